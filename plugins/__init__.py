@@ -1,0 +1,1 @@
+"""The constitutive laws shipped with porolines, registered as plugins."""

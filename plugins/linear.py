@@ -1,0 +1,22 @@
+"""Linear elasticity, f(phi) = phi."""
+
+import numpy as np
+
+from porolines import StressLaw, hookimpl
+
+
+class Linear(StressLaw):
+    """Linear elastic stress, f = phi (drained bulk modulus K)."""
+
+    name = "linear"
+
+    def elastic(self, phi):
+        return np.asarray(phi, dtype=float)
+
+    def elastic_inverse(self, sigma):
+        return np.asarray(sigma, dtype=float)
+
+
+@hookimpl
+def porolines_register_laws(register):
+    register(Linear)

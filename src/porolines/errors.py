@@ -1,0 +1,35 @@
+"""The exceptions porolines raises: one base class, so callers can catch all."""
+
+
+class PorolinesError(Exception):
+    """Base class of every error porolines raises on purpose."""
+
+
+class LawError(PorolinesError):
+    """A constitutive law is unknown, misconfigured or returned bad values."""
+
+
+class SolverError(PorolinesError):
+    """A solve failed part-way.
+
+    Attributes
+    ----------
+    phase : str
+        Name of the phase in which the failure happened.
+    time : float
+        Dimensionless time (units of T_pe) of the failure.
+    law : str
+        Name of the stress law in use.
+    cause : str
+        What went wrong, in words.
+    solution : porolines.Solution
+        Everything computed up to the failure (output times before it).
+    """
+
+    def __init__(self, phase, time, law, cause, solution):
+        self.phase, self.time, self.law, self.cause = phase, time, law, cause
+        self.solution = solution
+        super().__init__(
+            f"solve failed in phase '{phase}' at t = {time:.6g} T_pe "
+            f"(law '{law}'): {cause}"
+        )

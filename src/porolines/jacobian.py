@@ -1,0 +1,46 @@
+"""A grouped difference-quotient Jacobian for the sparse linear solver.
+
+IDA needs J = dF/dy + cj dF/dy'. Columns that share no row are perturbed
+together (one residual call per colour), so a Jacobian costs as many residual
+calls as there are colours, whatever N; every entry of the exact pattern is
+kept, so Newton stays exact despite the dense area column.
+"""
+
+import numpy as np
+import scipy.sparse as sp
+
+SQRT_EPS = np.sqrt(np.finfo(float).eps)
+
+
+class GroupedJacobian:
+    """Fills the CSC data array of J by grouped difference quotients.
+
+    Parameters
+    ----------
+    residual : callable ``(t, y, yp, res) -> None``
+    pattern : scipy.sparse.csc_matrix, shape (n, n), sorted indices
+    groups : ndarray of int, shape (n,), colour of each column
+    scale : ndarray, shape (n,), typical magnitude of each unknown (the
+        increment is sqrt(eps) * max(|y|, scale))
+    """
+
+    def __init__(self, residual, pattern: sp.csc_matrix, groups, scale):
+        self.residual = residual
+        n = pattern.shape[0]
+        self.rows = pattern.indices
+        self.cols = np.repeat(np.arange(n), np.diff(pattern.indptr))
+        self.groups = np.asarray(groups)
+        self.entry_group = self.groups[self.cols]
+        self.masks = [self.groups == g for g in range(self.groups.max() + 1)]
+        self.scale = np.asarray(scale, dtype=float)
+        self._perturbed = np.empty((len(self.masks), n))
+        self.evaluations = 0
+
+    def __call__(self, t, y, yp, res, cj, JJ):
+        inc = SQRT_EPS * np.maximum(np.abs(y), self.scale)
+        inc = (y + inc) - y  # exactly representable increments
+        for g, mask in enumerate(self.masks):
+            step = np.where(mask, inc, 0.0)
+            self.residual(t, y + step, yp + cj * step, self._perturbed[g])
+        self.evaluations += 1
+        JJ[:] = (self._perturbed[self.entry_group, self.rows] - res[self.rows]) / inc[self.cols]

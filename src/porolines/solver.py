@@ -1,0 +1,201 @@
+"""Integrating the semi-discrete model through a schedule of phases with IDA.
+
+One IDA object serves the whole run. Each phase sets alpha and restarts IDA
+from the state where the previous phase ended (``init_step`` with
+``calc_initcond='yp0'``: a and phi carry over unchanged; the stresses, which
+are algebraic, and all rates are made consistent). The loop advances one
+internal step at a time, so that steps are counted and capped per output
+interval; outputs at user times are interpolated by IDA, independent of its
+steps.
+"""
+
+import math
+import os
+import time as clock
+from dataclasses import dataclass, field
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # bundled OpenMP busy-waits on few cores
+
+import numpy as np  # noqa: E402
+import sksundae  # noqa: E402
+
+from .case import Case, Parameters, PhaseSpec  # noqa: E402
+from .errors import PorolinesError, SolverError  # noqa: E402
+from .grid import Grid  # noqa: E402
+from .jacobian import GroupedJacobian  # noqa: E402
+from .plugins import create_law  # noqa: E402
+from .residual import Discretisation  # noqa: E402
+from .solution import Solution  # noqa: E402
+
+EVENTS = ("steady", "closed")
+ROOT_RETURN = 2  # IDA_ROOT_RETURN
+TSTOP_RETURN = 1  # IDA_TSTOP_RETURN
+
+
+class _Failure(PorolinesError):
+    """A failure inside a phase, at a known time."""
+
+    def __init__(self, time, cause):
+        super().__init__(cause)
+        self.time, self.cause = time, cause
+
+
+class _Events:
+    """IDA event functions: |da/dt| - tol and (a - a0)/a0 - fraction, each
+    switched off (held at +1) in phases that do not end on it."""
+
+    def __init__(self, disc: Discretisation, steady_tolerance: float, closed_fraction: float):
+        self.disc, self.tol, self.frac = disc, steady_tolerance, closed_fraction
+        self.active = (False, False)
+        self.direction = [-1, -1]
+        self.terminal = [True, True]
+
+    def __call__(self, t, y, yp, events):
+        a0 = self.disc.a0
+        a = a0 * math.sqrt(y[-1])
+        da_dt = a0**2 * yp[-1] / (2 * a)
+        events[0] = abs(da_dt) - self.tol if self.active[0] else 1.0
+        events[1] = (a - a0) / a0 - self.frac if self.active[1] else 1.0
+
+
+@dataclass
+class _Recorder:
+    """Outputs recorded so far (dimensionless states) and solver counters."""
+
+    params: Parameters
+    times: list = field(default_factory=list)
+    states: list = field(default_factory=list)
+    rates: list = field(default_factory=list)
+    phase: list = field(default_factory=list)
+    steps: int = 0
+    residual_calls: int = 0
+
+    def record(self, t, y, yp, index):
+        self.times.append(t)
+        self.states.append(np.array(y))
+        self.rates.append(np.array(yp))
+        self.phase.append(index)
+
+
+class Integrator:
+    """IDA on a discretisation, run phase by phase."""
+
+    def __init__(self, disc: Discretisation, case: Case, params: Parameters):
+        self.disc, self.params = disc, params
+        self.numerics = case.numerics
+        self.recorder = _Recorder(params)
+        self.events = _Events(disc, case.events.steady_tolerance, case.events.closed_fraction)
+        self.jacobian = GroupedJacobian(
+            self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale()
+        )
+        atol = np.full(disc.size, self.numerics.atol)
+        atol[-1] = self.numerics.atol / params.a0**2
+        self.ida = sksundae.ida.IDA(
+            self._residual,
+            rtol=self.numerics.rtol,
+            atol=atol,
+            linsolver="sparse",
+            sparsity=disc.sparsity(),
+            jacfn=self.jacobian,
+            algebraic_idx=disc.algebraic,
+            calc_initcond="yp0",
+            calc_init_dt=1e-6,
+            eventsfn=self.events,
+            num_events=len(EVENTS),
+        )
+
+    def _increment_scale(self) -> np.ndarray:
+        """Typical sizes of the unknowns, floors for the DQ increments."""
+        scale = np.full(self.disc.size, 1e-3)
+        scale[-1] = 1.0
+        return scale
+
+    def _residual(self, t, y, yp, res):
+        self.recorder.residual_calls += 1
+        self.disc.residual(t, y, yp, res)
+
+    def run(self, interval: float) -> tuple[float, np.ndarray, np.ndarray]:
+        """All phases in turn; outputs every ``interval`` (T_pe) and at every
+        phase start and end. Raises :class:`_Failure` with the phase index
+        in ``self.current``."""
+        y, yp = self.disc.initial_state()
+        t = 0.0
+        for index, phase in enumerate(self.params.phases):
+            self.current = index
+            t, y, yp = self._phase(index, phase, t, y, yp, interval)
+        return t, y, yp
+
+    def _phase(self, index: int, phase: PhaseSpec, t0: float, y, yp, interval: float):
+        """Integrate one phase from (t0, y); return its end state."""
+        self.disc.alpha = phase.alpha
+        self.events.active = tuple(name in phase.until for name in EVENTS)
+        start = self.ida.init_step(t0, y, yp)
+        if not start.success:
+            raise _Failure(t0, f"no consistent initial state: {start.message}")
+        rec = self.recorder
+        rec.record(t0, start.y, start.yp, index)
+        t_end = t0 + phase.duration
+        next_out = (math.floor(t0 / interval + 1e-9) + 1) * interval
+        steps_since_output = 0
+        horizon = t_end if math.isfinite(t_end) else t0 + 1e12
+        while True:
+            step = self.ida.step(horizon, method="onestep", tstop=t_end if math.isfinite(t_end) else None)
+            if not step.success:
+                raise _Failure(step.t, f"IDA failed: {step.message}")
+            rec.steps += 1
+            steps_since_output += 1
+            while next_out < step.t and next_out < t_end:
+                out = self.ida.step(next_out, method="normal")
+                rec.record(out.t, out.y, out.yp, index)
+                next_out += interval
+                steps_since_output = 0
+            if step.status == ROOT_RETURN or step.t >= t_end:
+                rec.record(step.t, step.y, step.yp, index)
+                return step.t, step.y, step.yp
+            if steps_since_output > self.numerics.max_steps_per_output:
+                raise _Failure(step.t, f"more than {self.numerics.max_steps_per_output} steps "
+                                       "without reaching the next output time")
+
+
+def solve(case: Case) -> Solution:
+    """Run the case's schedule; return its outputs as a :class:`Solution`.
+
+    Raises :class:`SolverError`, carrying the solution up to the failure, if
+    the law or IDA fails, or if more than ``numerics.max_steps_per_output``
+    steps pass between two outputs.
+    """
+    params = case.parameters()
+    law = create_law(case.law.name, case.law.parameters, params.beta)
+    n = case.numerics
+    disc = Discretisation(Grid.graded(n.cells, n.stretching), law, params.a0)
+    integrator = Integrator(disc, case, params)
+    interval = n.output_interval / (params.scales.time or 1.0)
+    started = clock.perf_counter()
+    try:
+        integrator.run(interval)
+    except _Failure as exc:
+        phase = params.phases[integrator.current].name
+        partial = _solution(integrator, started, completed=False)
+        raise SolverError(phase, exc.time, law.name, exc.cause, partial) from None
+    except PorolinesError as exc:  # raised by the law inside the residual
+        phase = params.phases[integrator.current].name
+        partial = _solution(integrator, started, completed=False)
+        t = integrator.recorder.times[-1] if integrator.recorder.times else 0.0
+        raise SolverError(phase, t, law.name, str(exc), partial) from None
+    return _solution(integrator, started, completed=True)
+
+
+def _solution(integrator: Integrator, started: float, completed: bool) -> Solution:
+    rec, params = integrator.recorder, integrator.params
+    stats = {
+        "solve_time_s": clock.perf_counter() - started,
+        "steps": rec.steps,
+        "residual_calls": rec.residual_calls,
+        "jacobian_evaluations": integrator.jacobian.evaluations,
+        "cells": integrator.disc.grid.cells,
+    }
+    alphas = [params.phases[k].alpha for k in rec.phase]
+    return Solution.from_states(
+        integrator.disc, alphas, rec.times, rec.states, rec.rates, rec.phase,
+        [p.name for p in params.phases], params.scales, stats, completed,
+    )
