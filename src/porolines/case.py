@@ -94,11 +94,13 @@ class Events(Strict):
 
 
 class Numerics(Strict):
-    """Grid, tolerances and output; defaults from the convergence study in
-    the README (N = 400, stretching 2: a_ss within 1e-5)."""
+    """Grid, tolerances and output. The defaults come from the convergence
+    study (``benchmarks/convergence.py``, README): at N = 400 and stretching
+    1.5 the cavity radius is within 3e-7 of the converged one and within
+    1e-7 of the semi-analytic steady state."""
 
     cells: int = Field(default=400, ge=8)
-    stretching: float = Field(default=2.0, ge=1, le=4)
+    stretching: float = Field(default=1.5, ge=1, le=4)
     rtol: float = Field(default=1e-6, gt=0, lt=1)
     atol: float = Field(default=1e-9, gt=0)  # on phi and sigma
     output_interval: PositiveFloat = 1.0  # s or T_pe

@@ -1,9 +1,10 @@
 """A grouped difference-quotient Jacobian for the sparse linear solver.
 
 IDA needs J = dF/dy + cj dF/dy'. Columns that share no row are perturbed
-together (one residual call per colour), so a Jacobian costs as many residual
-calls as there are colours, whatever N; every entry of the exact pattern is
-kept, so Newton stays exact despite the dense area column.
+together, one perturbed state per colour, and all colours are evaluated in a
+single batched residual call, so a Jacobian costs one call on a
+(colours, n) batch whatever N. Every entry of the exact pattern is kept, so
+Newton stays exact despite the dense area column.
 """
 
 import numpy as np
@@ -17,7 +18,8 @@ class GroupedJacobian:
 
     Parameters
     ----------
-    residual : callable ``(t, y, yp, res) -> None``
+    residual : callable ``(t, y, yp, res) -> None`` accepting batches,
+        y of shape (colours, n)
     pattern : scipy.sparse.csc_matrix, shape (n, n), sorted indices
     groups : ndarray of int, shape (n,), colour of each column
     scale : ndarray, shape (n,), typical magnitude of each unknown (the
@@ -31,16 +33,16 @@ class GroupedJacobian:
         self.cols = np.repeat(np.arange(n), np.diff(pattern.indptr))
         self.groups = np.asarray(groups)
         self.entry_group = self.groups[self.cols]
-        self.masks = [self.groups == g for g in range(self.groups.max() + 1)]
+        colours = np.arange(self.groups.max() + 1)
+        self.masks = (self.groups == colours[:, None]).astype(float)  # (colours, n)
         self.scale = np.asarray(scale, dtype=float)
-        self._perturbed = np.empty((len(self.masks), n))
+        self._perturbed = np.empty((colours.size, n))
         self.evaluations = 0
 
     def __call__(self, t, y, yp, res, cj, JJ):
         inc = SQRT_EPS * np.maximum(np.abs(y), self.scale)
         inc = (y + inc) - y  # exactly representable increments
-        for g, mask in enumerate(self.masks):
-            step = np.where(mask, inc, 0.0)
-            self.residual(t, y + step, yp + cj * step, self._perturbed[g])
+        steps = self.masks * inc
+        self.residual(t, y + steps, yp + cj * steps, self._perturbed)
         self.evaluations += 1
         JJ[:] = (self._perturbed[self.entry_group, self.rows] - res[self.rows]) / inc[self.cols]

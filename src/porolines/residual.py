@@ -70,7 +70,17 @@ class Discretisation:
     v0: np.ndarray = field(init=False)
 
     def __post_init__(self):
+        xi, xc = self.grid.faces, self.grid.centres
         self.v0 = self.grid.volumes(self.a0)
+        self._one_minus_xi = 1 - xi
+        # V_i = (1 - a) (P_i + a Q_i), from V_i = (r_{i+1}^2 - r_i^2) / 2
+        dxi = np.diff(xi)
+        self._vol_p = dxi * (xi[1:] + xi[:-1]) / 2
+        self._vol_q = dxi * (2 - xi[1:] - xi[:-1]) / 2
+        self._inv_dxc = 1 / np.diff(xc)
+        self._inv_wall = 1 / xc[0]  # (1 - a) / (rho_0 - a)
+        # linear interpolation weights from centres to interior faces (independent of a)
+        self._face_weight = (xi[1:-1] - xc[:-1]) * self._inv_dxc
 
     @property
     def size(self) -> int:
@@ -93,56 +103,62 @@ class Discretisation:
         return 0.5 - self.a0**2 * area / 2 - np.dot(self.v0, x)
 
     def fields(self, y: np.ndarray, yp: np.ndarray) -> Fields:
-        """The discrete fields of state (y, y')."""
-        a0, xi = self.a0, self.grid.faces
-        a = a0 * np.sqrt(y[-1])
-        da_dt = a0**2 * yp[-1] / (2 * a)
-        r_f, r_c = self.grid.radii(a)
-        volumes = (r_f[1:] ** 2 - r_f[:-1] ** 2) / 2
-        phi = self.v0 * y[0:-1:2] / volumes
-        sigma = y[1:-1:2]
-        g = np.empty(xi.size)
-        g[0] = sigma[0] / (r_c[0] - a)
-        g[1:-1] = np.diff(sigma) / np.diff(r_c)
-        g[-1] = -self.alpha
+        """The discrete fields of state (y, y').
+
+        ``y`` and ``yp`` may carry leading batch dimensions, shape (..., 2N + 1);
+        the fields then have shapes (...,), (..., N) and (..., N + 1).
+        """
+        a = self.a0 * np.sqrt(y[..., -1])
+        da_dt = self.a0**2 * yp[..., -1] / (2 * a)
+        a_ = a[..., None]
+        gap = 1 - a_
+        r_f = self.grid.faces + a_ * self._one_minus_xi
+        volumes = gap * (self._vol_p + a_ * self._vol_q)
+        phi = self.v0 * y[..., 0:-1:2] / volumes
+        sigma = y[..., 1:-1:2]
+        g = np.empty(r_f.shape)
+        g[..., 0] = sigma[..., 0] * self._inv_wall
+        g[..., 1:-1] = (sigma[..., 1:] - sigma[..., :-1]) * self._inv_dxc
+        g[..., :-1] /= gap
+        g[..., -1] = -self.alpha
         velocity = self.alpha / r_f + g
-        velocity[-1] = 0.0
+        velocity[..., -1] = 0.0
+        r_c = a_ + gap * self.grid.centres
         return Fields(a, da_dt, r_f, r_c, volumes, phi, sigma, g, velocity)
 
     def residual(self, t, y, yp, res):
-        """Fill ``res`` (shape (2N + 1,)) with F(t, y, y'); see the module docstring."""
+        """Fill ``res`` with F(t, y, y'), shape (..., 2N + 1) like ``y``;
+        see the module docstring for the equations."""
         f = self.fields(y, yp)
-        r_f, r_c, phi = f.r_faces, f.r_centres, f.phi
-        w = f.da_dt * (1 - self.grid.faces)
-        dvol_dt = r_f[1:] * w[1:] - r_f[:-1] * w[:-1]
-        # porosity change at interior faces, interpolated linearly in r
-        weight = (r_f[1:-1] - r_c[:-1]) / (r_c[1:] - r_c[:-1])
-        phi_face = phi[:-1] + weight * (phi[1:] - phi[:-1])
-        flux = np.zeros_like(r_f)
-        flux[1:-1] = r_f[1:-1] * (1 - phi_face) * (f.velocity[1:-1] - w[1:-1])
-        dc_dt = self.v0 * yp[0:-1:2]
-        res[0:-1:2] = (dc_dt - dvol_dt + flux[:-1] - flux[1:]) / self.v0
+        r_f, phi, v = f.r_faces, f.phi, f.velocity
+        w = f.da_dt[..., None] * self._one_minus_xi  # face speeds; w_N = 0
+        # h_j = r_j w_j + G_j: volume swept by face j plus solid through it
+        h = r_f * w
+        phi_face = phi[..., :-1] + self._face_weight * (phi[..., 1:] - phi[..., :-1])
+        h[..., 1:-1] += r_f[..., 1:-1] * (1 - phi_face) * (v[..., 1:-1] - w[..., 1:-1])
+        res[..., 0:-1:2] = yp[..., 0:-1:2] + (h[..., :-1] - h[..., 1:]) / self.v0
 
-        rv = r_f * f.velocity
-        rate = (1 - phi) * (rv[1:] - rv[:-1]) / f.volumes
-        res[1:-1:2] = f.sigma - self._stress(phi, rate)
-        res[-1] = yp[-1] - 2 * f.a * f.velocity[0] / self.a0**2
+        rv = r_f * v
+        rate = (1 - phi) * (rv[..., 1:] - rv[..., :-1]) / f.volumes
+        res[..., 1:-1:2] = f.sigma - self._stress(phi, rate)
+        res[..., -1] = yp[..., -1] - 2 * f.a * v[..., 0] / self.a0**2
 
     def _stress(self, phi, rate):
-        """The law's stress, checked for shape and finiteness."""
-        sigma = self.law.stress(phi, rate)
-        if np.shape(sigma) != phi.shape:
+        """The law's stress, checked for shape and finiteness. Batches are
+        flattened: the law always sees 1-D arrays of cell values."""
+        sigma = self.law.stress(phi.ravel(), rate.ravel())
+        if np.shape(sigma) != (phi.size,):
             raise LawError(
                 f"law '{self.law.name}' returned stress of shape {np.shape(sigma)}, "
-                f"expected {phi.shape}"
+                f"expected ({phi.size},)"
             )
-        if not np.all(np.isfinite(sigma)):
+        if not np.isfinite(np.sum(sigma)) and not np.all(np.isfinite(sigma)):
             bad = int(np.flatnonzero(~np.isfinite(sigma))[0])
             raise LawError(
-                f"law '{self.law.name}' returned {sigma[bad]} in cell {bad} "
-                f"(phi = {phi[bad]:.6g}, Dphi/Dt = {rate[bad]:.6g})"
+                f"law '{self.law.name}' returned {sigma[bad]} in cell {bad % phi.shape[-1]} "
+                f"(phi = {phi.flat[bad]:.6g}, Dphi/Dt = {rate.flat[bad]:.6g})"
             )
-        return sigma
+        return sigma.reshape(phi.shape)
 
     def sparsity(self) -> sp.csc_matrix:
         """Exact Jacobian pattern: band -2..+3 around the diagonal, the area

@@ -62,6 +62,7 @@ class Solution:
         N = disc.grid.cells
         cols = {k: np.empty((T, N)) for k in ("r", "phi", "sigma", "pressure", "u", "v")}
         a, da_dt, p_a = np.empty(T), np.empty(T), np.empty(T)
+        faces = np.empty((T, N + 1))
         for k in range(T):
             disc.alpha = alphas[k]
             f = disc.fields(states[k], rates[k])
@@ -69,7 +70,7 @@ class Solution:
             a[k], da_dt[k], p_a[k] = f.a, f.da_dt, -sigma_rim  # p(a) = 0 - sigma(1)
             integral = _integral_at_centres(f)
             rho = f.r_centres
-            cols["r"][k] = rho
+            cols["r"][k], faces[k] = rho, f.r_faces
             cols["phi"][k] = f.phi
             cols["sigma"][k] = f.sigma
             cols["pressure"][k] = f.sigma - sigma_rim
@@ -90,6 +91,7 @@ class Solution:
             "cavity velocity": Variable(da_dt * vel[0], vel[1], "da/dt"),
             "injection pressure": Variable(p_a * K, K_u, "fluid pressure at the wall, p(a)"),
             "r": Variable(cols["r"] * L, L_u, "radius of the cell centres"),
+            "r faces": Variable(faces * L, L_u, "radius of the cell faces, shape (time, N + 1)"),
             "porosity change": Variable(cols["phi"], "1", "phi = (phi_f - phi_f0)/(1 - phi_f0)"),
             "stress": Variable(cols["sigma"] * K, K_u, "effective stress sigma'"),
             "pressure": Variable(cols["pressure"] * K, K_u, "fluid pressure, 0 at the rim"),

@@ -12,6 +12,7 @@ steps.
 import math
 import os
 import time as clock
+import warnings
 from dataclasses import dataclass, field
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # bundled OpenMP busy-waits on few cores
@@ -90,7 +91,13 @@ class Integrator:
         )
         atol = np.full(disc.size, self.numerics.atol)
         atol[-1] = self.numerics.atol / params.a0**2
-        self.ida = sksundae.ida.IDA(
+        with warnings.catch_warnings():  # "custom sparse Jacobian ... ignored": intended
+            warnings.simplefilter("ignore", UserWarning)
+            self.ida = self._make_ida(atol)
+
+    def _make_ida(self, atol):
+        disc = self.disc
+        return sksundae.ida.IDA(
             self._residual,
             rtol=self.numerics.rtol,
             atol=atol,
@@ -111,7 +118,7 @@ class Integrator:
         return scale
 
     def _residual(self, t, y, yp, res):
-        self.recorder.residual_calls += 1
+        self.recorder.residual_calls += 1 if y.ndim == 1 else y.shape[0]
         self.disc.residual(t, y, yp, res)
 
     def run(self, interval: float) -> tuple[float, np.ndarray, np.ndarray]:

@@ -1,0 +1,155 @@
+"""The transient solver against independent values: the semi-analytic steady
+state, the solid-volume identity, grid convergence, and the physics of
+relaxation and phase switches."""
+
+import math
+
+import numpy as np
+import pytest
+
+import porolines
+
+from conftest import A0, ALPHA, dimensionless_case, q16_phases
+
+STEADY_CASES = [
+    ("hertz", 0.0, None),
+    ("kelvin-voigt", 5.0, None),
+    ("linear", 0.0, None),
+    ("kelvin-voigt", 5.0, {"elastic": "linear"}),
+]
+
+
+@pytest.mark.parametrize("law, beta, parameters", STEADY_CASES)
+def test_long_injection_reaches_semi_analytic_steady_state(law, beta, parameters):
+    case = dimensionless_case(
+        [dict(rate=ALPHA, until=["steady"])], beta=beta, law=law, law_parameters=parameters,
+        events=dict(steady_tolerance=1e-9), output_interval=50.0,
+    )
+    sol = porolines.solve(case)
+    a_ss = porolines.steady_state(case, ALPHA).cavity_radius
+    assert sol["cavity radius"][-1] == pytest.approx(a_ss, rel=1e-5)
+    # and the whole profile: phi against f^-1(-alpha ln(r/a_ss)) at the cell centres
+    ss = porolines.steady_state(case, ALPHA)
+    r, phi = sol["r"][-1], sol["porosity change"][-1]
+    assert np.max(np.abs(phi - ss.phi(r))) < 2e-3 * np.max(np.abs(phi))
+
+
+def solid_volume(sol, k):
+    """sum_i (1 - phi_i) V_i and sum_i phi_i V_i of output k."""
+    r = sol["r faces"][k]
+    volumes = (r[1:] ** 2 - r[:-1] ** 2) / 2
+    return np.sum((1 - sol["porosity change"][k]) * volumes), np.sum(sol["porosity change"][k] * volumes)
+
+
+def test_solid_volume_is_conserved_to_round_off(q16_solution):
+    sol = q16_solution
+    exact = (1 - A0**2) / 2
+    drift = [abs(solid_volume(sol, k)[0] / exact - 1) for k in range(len(sol))]
+    assert max(drift) <= 1e-10
+    # the same identity read as a^2 - a0^2 = -2 sum phi_i V_i, at peak injection
+    k = int(np.argmax(sol["cavity radius"]))
+    a = sol["cavity radius"][k]
+    assert a**2 - A0**2 == pytest.approx(-2 * solid_volume(sol, k)[1], rel=1e-9)
+    assert a > 10 * A0  # a real deformation, not a trivially conserved rest state
+
+
+def test_q16_has_three_cycles_of_opening_and_closing(q16_solution):
+    sol = q16_solution
+    t, a, phase = sol["time"], sol["cavity radius"], sol.phase
+    assert len(sol.phase_names) == 6 and sol.phase_names[1] == "relaxation 1"
+    for k in range(3):
+        inj = phase == 2 * k
+        assert a[inj].max() > 0.15  # close to a_ss = 0.1708 after 90 T_pe
+    assert t[-1] == pytest.approx(540.0)
+
+
+def test_relaxation_closes_monotonically_and_phi_returns_to_zero():
+    case = dimensionless_case(q16_phases(90.0, 600.0), beta=5.0, output_interval=2.0)
+    sol = porolines.solve(case)
+    relax = sol.phase == 1
+    a = sol["cavity radius"][relax]
+    assert np.all(np.diff(a) < 0)
+    assert a[-1] < a[0] and a[-1] > A0
+    # halfway closed well before the end, and phi almost back to zero
+    assert a[-1] - A0 < 0.1 * (a[0] - A0)
+    phi = np.abs(sol["porosity change"][relax])
+    assert phi[-1].max() < 0.1 * phi[0].max()
+
+
+def test_phase_switches_keep_a_and_phi_continuous(q16_solution):
+    sol = q16_solution
+    t = sol["time"]
+    switches = np.flatnonzero(np.diff(sol.phase) != 0)
+    assert switches.size == 5
+    for k in switches:
+        assert t[k] == t[k + 1]
+        assert sol["cavity radius"][k + 1] == sol["cavity radius"][k]
+        np.testing.assert_array_equal(sol["porosity change"][k + 1], sol["porosity change"][k])
+    # while the stress jumps: stopping injection removes the drag at once
+    k = switches[0]
+    assert sol["injection pressure"][k] > 0.5 * ALPHA * math.log(1 / 0.2)
+    assert abs(sol["injection pressure"][k + 1]) < 0.2 * sol["injection pressure"][k]
+
+
+def test_outputs_at_user_times_independent_of_steps(q16_solution):
+    t = q16_solution["time"]
+    grid_times = t[np.isclose(t % 1.0, 0.0) | np.isclose(t % 1.0, 1.0)]
+    np.testing.assert_allclose(np.unique(grid_times), np.arange(0.0, 541.0), atol=1e-9)
+
+
+def crossing_time(t, y, level):
+    """Where y first falls through level after its peak, by cubic interpolation."""
+    peak = int(np.argmax(y))
+    k = peak + int(np.flatnonzero(y[peak:] < level)[0])
+    from scipy.interpolate import CubicSpline
+    from scipy.optimize import brentq
+    window = slice(max(k - 3, 0), k + 3)
+    spline = CubicSpline(t[window], y[window] - level)
+    return brentq(spline, t[k - 1], t[k])
+
+
+def test_closed_event_ends_relaxation_at_the_crossing_time():
+    fraction = 3.0  # a = 4 a0, reached about 175 T_pe after injection stops
+    closing = [dict(rate=ALPHA, duration=30.0), dict(rate=0.0, until=["closed"])]
+    events = dict(closed_fraction=fraction)
+    reference = porolines.solve(dimensionless_case(
+        q16_phases(30.0, 400.0), beta=5.0, output_interval=0.5, cells=100))
+    # the same grid for both, so only the event location differs
+    ended = porolines.solve(dimensionless_case(closing, beta=5.0, events=events,
+                                               output_interval=5.0, cells=100))
+    t_ref = crossing_time(reference["time"], reference["cavity radius"] / A0 - 1, fraction)
+    assert ended["time"][-1] == pytest.approx(t_ref, rel=1e-5)
+    assert ended["cavity radius"][-1] / A0 - 1 == pytest.approx(fraction, rel=1e-6)
+
+
+def test_steady_event_ends_injection_when_da_dt_falls_below_tolerance():
+    tol = 1e-4
+    case = dimensionless_case([dict(rate=ALPHA, until=["steady"])], beta=5.0,
+                              events=dict(steady_tolerance=tol), output_interval=1.0)
+    sol = porolines.solve(case)
+    v = sol["cavity velocity"]
+    assert v[-1] == pytest.approx(tol, rel=1e-4)
+    assert np.all(v[1:-1] > tol)
+
+
+def observed_orders(values):
+    """log2 of successive difference ratios for grids doubling in N."""
+    d = np.abs(np.diff(values, axis=0))
+    return np.log2(d[:-1] / d[1:])
+
+
+def test_second_order_convergence_in_injection_and_relaxation():
+    """a(t) at t = 30 (injection) and 120 (relaxation) for N = 50 ... 800.
+
+    Measured orders (stretching 2, beta = 5): about 2.0 in both phases
+    (see README, "Convergence")."""
+    values = []
+    for n in (50, 100, 200, 400, 800):
+        case = dimensionless_case(q16_phases(90.0, 40.0), beta=5.0, cells=n,
+                                  rtol=1e-10, atol=1e-13, output_interval=30.0)
+        sol = porolines.solve(case)
+        t = sol["time"]
+        values.append([sol["cavity radius"][np.flatnonzero(np.isclose(t, tk))[0]] for tk in (30.0, 120.0)])
+    orders = observed_orders(np.array(values))
+    assert np.all(orders[-2:] > 1.8), orders
+    assert np.all(orders[-2:] < 2.3), orders
