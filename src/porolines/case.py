@@ -103,6 +103,7 @@ class Numerics(Strict):
     stretching: float = Field(default=1.5, ge=1, le=4)
     rtol: float = Field(default=1e-6, gt=0, lt=1)
     atol: float = Field(default=1e-9, gt=0)  # on phi and sigma
+    max_order: int = Field(default=5, ge=1, le=5)  # of IDA's BDF; see README
     output_interval: PositiveFloat = 1.0  # s or T_pe
     max_steps_per_output: PositiveInt = 20000
 

@@ -70,6 +70,7 @@ class _Recorder:
     phase: list = field(default_factory=list)
     steps: int = 0
     residual_calls: int = 0
+    last_time: float = 0.0  # of the latest residual call
 
     def record(self, t, y, yp, index):
         self.times.append(t)
@@ -101,6 +102,7 @@ class Integrator:
             self._residual,
             rtol=self.numerics.rtol,
             atol=atol,
+            max_order=self.numerics.max_order,
             linsolver="sparse",
             sparsity=disc.sparsity(),
             jacfn=self.jacobian,
@@ -111,6 +113,11 @@ class Integrator:
             num_events=len(EVENTS),
         )
 
+    def close(self):
+        """Free the IDA memory now: its callbacks refer back to this object,
+        and freeing that cycle later from the garbage collector crashed."""
+        del self.ida
+
     def _increment_scale(self) -> np.ndarray:
         """Typical sizes of the unknowns, floors for the DQ increments."""
         scale = np.full(self.disc.size, 1e-3)
@@ -119,6 +126,7 @@ class Integrator:
 
     def _residual(self, t, y, yp, res):
         self.recorder.residual_calls += 1 if y.ndim == 1 else y.shape[0]
+        self.recorder.last_time = t
         self.disc.residual(t, y, yp, res)
 
     def run(self, interval: float) -> tuple[float, np.ndarray, np.ndarray]:
@@ -127,18 +135,32 @@ class Integrator:
         in ``self.current``."""
         y, yp = self.disc.initial_state()
         t = 0.0
+        self.current = 0
+        self._check_law(y, yp)
         for index, phase in enumerate(self.params.phases):
             self.current = index
             t, y, yp = self._phase(index, phase, t, y, yp, interval)
         return t, y, yp
 
+    def _check_law(self, y, yp):
+        """Evaluate the residual once, singly and as a batch, before IDA does.
+
+        A law that fails at once would otherwise fail inside IDA's first
+        (initial-condition) call, before the sparse solver is set up; freeing
+        that IDA object crashes the process (scikit-sundae 1.2.0)."""
+        self.disc.alpha = self.params.phases[0].alpha
+        res = np.empty((2, y.size))
+        self.disc.residual(0.0, np.stack([y, y]), np.stack([yp, yp]), res)
+        self.disc.residual(0.0, y, yp, res[0])
+
     def _phase(self, index: int, phase: PhaseSpec, t0: float, y, yp, interval: float):
         """Integrate one phase from (t0, y); return its end state."""
         self.disc.alpha = phase.alpha
         self.events.active = tuple(name in phase.until for name in EVENTS)
-        start = self.ida.init_step(t0, y, yp)
-        if not start.success:
-            raise _Failure(t0, f"no consistent initial state: {start.message}")
+        try:
+            start = self.ida.init_step(t0, y, yp)
+        except RuntimeError as exc:  # sksundae raises when IDACalcIC fails
+            raise _Failure(t0, f"IDA found no consistent initial state: {exc}") from None
         rec = self.recorder
         rec.record(t0, start.y, start.yp, index)
         t_end = t0 + phase.duration
@@ -178,18 +200,21 @@ def solve(case: Case) -> Solution:
     integrator = Integrator(disc, case, params)
     interval = n.output_interval / (params.scales.time or 1.0)
     started = clock.perf_counter()
+    failure = None
     try:
         integrator.run(interval)
     except _Failure as exc:
-        phase = params.phases[integrator.current].name
-        partial = _solution(integrator, started, completed=False)
-        raise SolverError(phase, exc.time, law.name, exc.cause, partial) from None
+        failure = exc.time, exc.cause
     except PorolinesError as exc:  # raised by the law inside the residual
+        failure = integrator.recorder.last_time, str(exc)
+    # The exception's traceback holds frames that hold the IDA object; it is
+    # gone now, so closing frees IDA at once rather than in the collector.
+    integrator.close()
+    solution = _solution(integrator, started, completed=failure is None)
+    if failure is not None:
         phase = params.phases[integrator.current].name
-        partial = _solution(integrator, started, completed=False)
-        t = integrator.recorder.times[-1] if integrator.recorder.times else 0.0
-        raise SolverError(phase, t, law.name, str(exc), partial) from None
-    return _solution(integrator, started, completed=True)
+        raise SolverError(phase, failure[0], law.name, failure[1], solution)
+    return solution
 
 
 def _solution(integrator: Integrator, started: float, completed: bool) -> Solution:

@@ -1,0 +1,98 @@
+"""Failures raise porolines errors that say where and why, and keep what was
+computed."""
+
+import numpy as np
+import pytest
+
+import porolines
+from porolines import SolverError, StressLaw, hookimpl
+from porolines.errors import LawError
+from porolines.plugins import plugin_manager
+
+from conftest import ALPHA, dimensionless_case, q16_phases
+
+
+class BreaksUnderLoad(StressLaw):
+    """Hertzian until compaction passes 1 %, then NaN (a law with a bug)."""
+
+    name = "test-breaks-under-load"
+    viscous = True
+
+    def elastic(self, phi):
+        return phi * np.sqrt(np.abs(phi))
+
+    def stress(self, phi, rate):
+        sigma = self.elastic(phi) + self.beta * rate
+        return np.where(phi < -0.01, np.nan, sigma)
+
+
+class WrongShape(StressLaw):
+    name = "test-wrong-shape"
+
+    def elastic(self, phi):
+        return phi[:-1]
+
+
+class TestLaws:
+    @hookimpl
+    def porolines_register_laws(self, register):
+        register(BreaksUnderLoad)
+        register(WrongShape)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def test_laws():
+    plugin = TestLaws()
+    plugin_manager().register(plugin, name="test-laws")
+    yield
+    plugin_manager().unregister(plugin)
+
+
+def test_nan_from_law_names_phase_time_law_and_keeps_partial_solution():
+    case = dimensionless_case(q16_phases(), beta=5.0, law="test-breaks-under-load")
+    with pytest.raises(SolverError) as info:
+        porolines.solve(case)
+    err = info.value
+    assert err.phase == "injection" and err.law == "test-breaks-under-load"
+    assert "nan" in err.cause.lower() and "cell" in err.cause
+    assert "injection" in str(err) and "test-breaks-under-load" in str(err)
+    partial = err.solution
+    assert not partial.completed and len(partial) > 1
+    assert 0 < err.time <= 90.0
+    # what was kept is real: compaction grew up to the failure, below the 1 % bound
+    assert partial["porosity change"][-1].min() > -0.0105
+    assert partial["cavity radius"][-1] > partial["cavity radius"][0]
+
+
+def test_wrong_shape_from_law_is_an_error():
+    with pytest.raises(SolverError, match="shape"):
+        porolines.solve(dimensionless_case(q16_phases(), law="test-wrong-shape"))
+
+
+def test_step_cap_stops_a_run_instead_of_hanging():
+    case = dimensionless_case(q16_phases(), beta=5.0, output_interval=50.0, max_steps_per_output=20)
+    with pytest.raises(SolverError, match="more than 20 steps") as info:
+        porolines.solve(case)
+    assert info.value.solution["time"].size >= 1
+
+
+def test_ida_failure_is_a_solver_error():
+    """An impossible tolerance makes IDA fail; porolines says so."""
+    case = dimensionless_case(q16_phases(), beta=5.0, rtol=1e-17, atol=1e-30)
+    with pytest.raises(SolverError, match="IDA") as info:
+        porolines.solve(case)
+    assert info.value.phase == "injection"
+
+
+def test_unknown_law_and_bad_parameters_are_law_errors():
+    with pytest.raises(LawError, match="unknown stress law 'nope'"):
+        porolines.create_law("nope")
+    with pytest.raises(LawError, match="kelvin-voigt.*colour"):
+        porolines.create_law("kelvin-voigt", {"colour": "red"}, beta=1.0)
+    with pytest.raises(LawError, match="purely elastic"):
+        porolines.create_law("hertz", beta=5.0)
+
+
+def test_phase_without_an_end_is_rejected():
+    with pytest.raises(ValueError, match="duration or an end event"):
+        dimensionless_case([dict(rate=ALPHA)])
