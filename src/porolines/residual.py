@@ -27,6 +27,7 @@ function of y, and the cell rows sum to its rate exactly: BDF with Newton
 keeps it to round-off whatever the Newton tolerance.
 """
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -102,11 +103,12 @@ class Discretisation:
         x, area = y[0:-1:2], y[-1]
         return 0.5 - self.a0**2 * area / 2 - np.dot(self.v0, x)
 
-    def fields(self, y: np.ndarray, yp: np.ndarray) -> Fields:
-        """The discrete fields of state (y, y').
+    def _state(self, y, yp):
+        """Geometry, porosity and the one discrete stress gradient of (y, y').
 
-        ``y`` and ``yp`` may carry leading batch dimensions, shape (..., 2N + 1);
-        the fields then have shapes (...,), (..., N) and (..., N + 1).
+        Returns a, da/dt (shape (...,)), face radii r_j and r_j v_j (the
+        solid flux per unit solid fraction, (..., N + 1)), cell volumes,
+        phi and sigma ((..., N)), and d(sigma)/dr at the faces.
         """
         a = self.a0 * np.sqrt(y[..., -1])
         da_dt = self.a0**2 * yp[..., -1] / (2 * a)
@@ -121,38 +123,44 @@ class Discretisation:
         g[..., 1:-1] = (sigma[..., 1:] - sigma[..., :-1]) * self._inv_dxc
         g[..., :-1] /= gap
         g[..., -1] = -self.alpha
-        velocity = self.alpha / r_f + g
-        velocity[..., -1] = 0.0
-        r_c = a_ + gap * self.grid.centres
-        return Fields(a, da_dt, r_f, r_c, volumes, phi, sigma, g, velocity)
+        rv = self.alpha + r_f * g  # r v_s = alpha + r d(sigma)/dr; exactly 0 at the rim
+        return a, da_dt, r_f, rv, volumes, phi, sigma, g
+
+    def fields(self, y: np.ndarray, yp: np.ndarray) -> Fields:
+        """The discrete fields of state (y, y').
+
+        ``y`` and ``yp`` may carry leading batch dimensions, shape (..., 2N + 1);
+        the fields then have shapes (...,), (..., N) and (..., N + 1).
+        """
+        a, da_dt, r_f, rv, volumes, phi, sigma, g = self._state(y, yp)
+        r_c = a[..., None] + (1 - a[..., None]) * self.grid.centres
+        return Fields(a, da_dt, r_f, r_c, volumes, phi, sigma, g, rv / r_f)
 
     def residual(self, t, y, yp, res):
         """Fill ``res`` with F(t, y, y'), shape (..., 2N + 1) like ``y``;
         see the module docstring for the equations."""
-        f = self.fields(y, yp)
-        r_f, phi, v = f.r_faces, f.phi, f.velocity
-        w = f.da_dt[..., None] * self._one_minus_xi  # face speeds; w_N = 0
-        # h_j = r_j w_j + G_j: volume swept by face j plus solid through it
-        h = r_f * w
+        a, da_dt, r_f, rv, volumes, phi, sigma, _ = self._state(y, yp)
+        # h_j = r_j w_j + G_j: volume swept by face j plus solid through it,
+        # G_j = r_j (1 - phi_j) (v_j - w_j), with w_j = a'(1 - xi_j) (w_N = 0)
+        h = r_f * (da_dt[..., None] * self._one_minus_xi)
         phi_face = phi[..., :-1] + self._face_weight * (phi[..., 1:] - phi[..., :-1])
-        h[..., 1:-1] += r_f[..., 1:-1] * (1 - phi_face) * (v[..., 1:-1] - w[..., 1:-1])
+        h[..., 1:-1] += (1 - phi_face) * (rv[..., 1:-1] - h[..., 1:-1])
         res[..., 0:-1:2] = yp[..., 0:-1:2] + (h[..., :-1] - h[..., 1:]) / self.v0
 
-        rv = r_f * v
-        rate = (1 - phi) * (rv[..., 1:] - rv[..., :-1]) / f.volumes
-        res[..., 1:-1:2] = f.sigma - self._stress(phi, rate)
-        res[..., -1] = yp[..., -1] - 2 * f.a * v[..., 0] / self.a0**2
+        rate = (1 - phi) * (rv[..., 1:] - rv[..., :-1]) / volumes
+        res[..., 1:-1:2] = sigma - self._stress(phi, rate)
+        res[..., -1] = yp[..., -1] - 2 * rv[..., 0] / self.a0**2  # 2 a v_0 = 2 r_0 v_0
 
     def _stress(self, phi, rate):
         """The law's stress, checked for shape and finiteness. Batches are
         flattened: the law always sees 1-D arrays of cell values."""
         sigma = self.law.stress(phi.ravel(), rate.ravel())
-        if np.shape(sigma) != (phi.size,):
+        if getattr(sigma, "shape", None) != (phi.size,):
             raise LawError(
                 f"law '{self.law.name}' returned stress of shape {np.shape(sigma)}, "
                 f"expected ({phi.size},)"
             )
-        if not np.isfinite(np.sum(sigma)) and not np.all(np.isfinite(sigma)):
+        if not math.isfinite(sigma.sum()) and not np.all(np.isfinite(sigma)):
             bad = int(np.flatnonzero(~np.isfinite(sigma))[0])
             raise LawError(
                 f"law '{self.law.name}' returned {sigma[bad]} in cell {bad % phi.shape[-1]} "
@@ -161,19 +169,27 @@ class Discretisation:
         return sigma.reshape(phi.shape)
 
     def sparsity(self) -> sp.csc_matrix:
-        """Exact Jacobian pattern: band -2..+3 around the diagonal, the area
-        column, and the wall row (sigma_0 and A)."""
+        """The exact Jacobian pattern, shape (2N + 1, 2N + 1).
+
+        Cell row 2i: x and sigma of cells i-1, i, i+1 (offsets -2..+3);
+        stress row 2i+1: x_i and sigma_i, and for a viscous law (the rate is
+        a Laplacian of sigma) sigma of cells i-1 and i+1 (offsets -1, 0,
+        and -2, +2); every row: the area A (the dense column); the wall row:
+        sigma_0 and A.
+        """
         n, last = self.size, self.size - 1
-        rows, cols = [], []
-        for offset in range(-2, 4):
-            k = np.arange(max(0, -offset), min(last, last - offset))
-            rows.append(k)
-            cols.append(k + offset)
-        rows += [np.arange(n), np.array([last])]
-        cols += [np.full(n, last), np.array([1])]
-        data = np.ones(sum(r.size for r in rows))
-        pattern = sp.coo_matrix((data, (np.concatenate(rows), np.concatenate(cols))), (n, n))
-        pattern = pattern.tocsc()
+        cells = np.arange(0, last, 2)
+        stress_offsets = (-2, -1, 0, 2) if self.law.viscous else (-1, 0)
+        rows, cols = [np.arange(n), np.array([last])], [np.full(n, last), np.array([1])]
+        for first, offsets in ((cells, range(-2, 4)), (cells + 1, stress_offsets)):
+            for offset in offsets:
+                col = first + offset
+                keep = (col >= 0) & (col < last)
+                rows.append(first[keep])
+                cols.append(col[keep])
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        pattern = sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
+        pattern.sum_duplicates()
         pattern.data[:] = 1.0
         pattern.sort_indices()
         return pattern

@@ -166,13 +166,16 @@ class Integrator:
         t_end = t0 + phase.duration
         next_out = (math.floor(t0 / interval + 1e-9) + 1) * interval
         steps_since_output = 0
+        reached = t0
         horizon = t_end if math.isfinite(t_end) else t0 + 1e12
         while True:
             step = self.ida.step(horizon, method="onestep", tstop=t_end if math.isfinite(t_end) else None)
             if not step.success:
                 raise _Failure(step.t, f"IDA failed: {step.message}")
-            rec.steps += 1
-            steps_since_output += 1
+            if step.t > reached:  # else IDA returned its last step after an output
+                rec.steps += 1
+                steps_since_output += 1
+                reached = step.t
             while next_out < step.t and next_out < t_end:
                 out = self.ida.step(next_out, method="normal")
                 rec.record(out.t, out.y, out.yp, index)

@@ -1,0 +1,76 @@
+"""Solver benchmark: the q16 schedule and how the cost per step grows with N.
+
+    python benchmarks/solver.py [--repeat 5] [--largest 6400]
+
+The q16 schedule: alpha = 0.004, beta = 5 (Kelvin-Voigt on Hertz), three
+cycles of 90 T_pe injection then 90 T_pe relaxation, rtol 1e-6. Targets (issue
+2): at most 0.2 s of solve time at N = 400 on a 2-core machine, and cost per
+step growing at most linearly in N (log-log slope <= 1) from 100 to 6400.
+Timings are the best of ``--repeat`` runs, measured side by side in this run.
+"""
+
+import argparse
+import math
+import os
+import platform
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+import porolines  # noqa: E402
+from porolines.case import Case  # noqa: E402
+
+A0 = 1.25 / 105.25
+
+
+def q16_case(cells: int) -> Case:
+    return Case(
+        dimensionless=dict(a0=A0, beta=5.0),
+        law=dict(name="kelvin-voigt"),
+        schedule=dict(phases=[dict(rate=0.004, duration=90.0), dict(rate=0.0, duration=90.0)], cycles=3),
+        numerics=dict(cells=cells, rtol=1e-6, output_interval=1.0),
+    )
+
+
+def best_run(cells: int, repeat: int) -> dict:
+    """Solver statistics of the fastest of ``repeat`` identical solves."""
+    runs = [porolines.solve(q16_case(cells)).stats for _ in range(repeat)]
+    return min(runs, key=lambda s: s["solve_time_s"])
+
+
+def main():
+    parser = argparse.ArgumentParser(description="porolines solver benchmark")
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--largest", type=int, default=6400)
+    args = parser.parse_args()
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}, porolines {porolines.__version__}")
+
+    q16 = best_run(400, args.repeat)
+    print("\nq16 schedule, N = 400, rtol 1e-6")
+    print(f"  solve time   {q16['solve_time_s']:.3f} s   (target 0.2 s: ratio "
+          f"{q16['solve_time_s'] / 0.2:.2f})")
+    print(f"  steps        {q16['steps']}")
+    print(f"  residual evaluations {q16['residual_calls']} (Jacobian columns included)")
+    print(f"  Jacobian evaluations {q16['jacobian_evaluations']}")
+
+    print("\nscaling: cost per step against N")
+    print(f"  {'N':>6} {'time s':>8} {'steps':>6} {'us/step':>9} {'ratio to N=100':>15}")
+    sizes, per_step = [], []
+    n = 100
+    while n <= args.largest:
+        s = best_run(n, args.repeat if n <= 1600 else 1)
+        sizes.append(n)
+        per_step.append(s["solve_time_s"] / s["steps"])
+        print(f"  {n:6d} {s['solve_time_s']:8.3f} {s['steps']:6d} {per_step[-1] * 1e6:9.1f} "
+              f"{per_step[-1] / per_step[0]:15.2f}")
+        n *= 2
+    slope = np.polyfit(np.log(sizes), np.log(per_step), 1)[0]
+    print(f"  log-log slope of time per step against N: {slope:.2f} (target <= 1)")
+    tail = math.log(per_step[-1] / per_step[-2]) / math.log(sizes[-1] / sizes[-2])
+    print(f"  slope over the last doubling: {tail:.2f}")
+
+
+if __name__ == "__main__":
+    main()
