@@ -15,11 +15,11 @@ class KelvinVoigtParameters(BaseModel):
 
 
 class KelvinVoigt(StressLaw):
-    """sigma = f(phi) + beta Dphi/Dt, the paper's law with f Hertzian."""
+    """sigma = f(phi) + beta Dphi/Dt: the paper's law (eq. B7) with f Hertzian."""
 
     name = "kelvin-voigt"
     Parameters = KelvinVoigtParameters
-    viscous = True
+    rate_dependent = True
 
     def __init__(self, parameters, beta=0.0):
         super().__init__(parameters, beta)
@@ -31,8 +31,11 @@ class KelvinVoigt(StressLaw):
     def elastic_inverse(self, sigma):
         return self.spring.elastic_inverse(sigma)
 
-    def stress(self, phi, rate):
-        return self.spring.elastic(phi) + self.beta * rate
+    def elastic_derivative(self, phi):
+        return self.spring.elastic_derivative(phi)
+
+    def viscous(self, phi, rate):
+        return self.beta * rate
 
 
 @hookimpl

@@ -16,7 +16,7 @@ class BreaksUnderLoad(StressLaw):
     """Hertzian until compaction passes 1 %, then NaN (a law with a bug)."""
 
     name = "test-breaks-under-load"
-    viscous = True
+    rate_dependent = True
 
     def elastic(self, phi):
         return phi * np.sqrt(np.abs(phi))
@@ -24,6 +24,20 @@ class BreaksUnderLoad(StressLaw):
     def stress(self, phi, rate):
         sigma = self.elastic(phi) + self.beta * rate
         return np.where(phi < -0.01, np.nan, sigma)
+
+
+class Softening(StressLaw):
+    """Kelvin-Voigt whose viscosity turns negative past 1 % compaction: the
+    model stops being well posed there, and IDA cannot continue."""
+
+    name = "test-softening"
+    rate_dependent = True
+
+    def elastic(self, phi):
+        return phi * np.sqrt(np.abs(phi))
+
+    def viscous(self, phi, rate):
+        return np.where(phi < -0.01, -10.0, 1.0) * self.beta * rate
 
 
 class WrongShape(StressLaw):
@@ -37,6 +51,7 @@ class TestLaws:
     @hookimpl
     def porolines_register_laws(self, register):
         register(BreaksUnderLoad)
+        register(Softening)
         register(WrongShape)
 
 
@@ -76,12 +91,34 @@ def test_step_cap_stops_a_run_instead_of_hanging():
     assert info.value.solution["time"].size >= 1
 
 
-def test_ida_failure_is_a_solver_error():
-    """An impossible tolerance makes IDA fail; porolines says so."""
-    case = dimensionless_case(q16_phases(), beta=5.0, rtol=1e-17, atol=1e-30)
-    with pytest.raises(SolverError, match="IDA") as info:
+def test_ill_posed_law_stops_at_the_step_cap_where_it_breaks():
+    """Negative viscosity past 1 % compaction: IDA crawls with ever smaller
+    steps; the cap ends it there, with the partial solution."""
+    case = dimensionless_case(q16_phases(), beta=5.0, law="test-softening",
+                              max_steps_per_output=2000)
+    with pytest.raises(SolverError, match="more than 2000 steps") as info:
         porolines.solve(case)
-    assert info.value.phase == "injection"
+    err = info.value
+    assert err.phase == "injection" and 0 < err.time < 90
+    assert err.solution["porosity change"][-1].min() == pytest.approx(-0.01, abs=1e-3)
+
+
+def test_ida_failure_is_a_solver_error():
+    """A second phase too short for IDA to resolve (its end rounds to its
+    start) makes IDA itself fail; porolines reports it with the phase."""
+    phases = [dict(rate=ALPHA, duration=90.0), dict(rate=0.0, duration=1e-300)]
+    with pytest.raises(SolverError, match="IDA failed") as info:
+        porolines.solve(dimensionless_case(phases, beta=5.0))
+    assert info.value.phase == "relaxation" and info.value.time == pytest.approx(90.0)
+    assert info.value.solution["time"][-1] == pytest.approx(90.0)
+
+
+def test_no_consistent_start_is_a_solver_error():
+    """An impossible tolerance: the stresses cannot be made consistent."""
+    case = dimensionless_case(q16_phases(), beta=5.0, rtol=1e-17, atol=1e-30)
+    with pytest.raises(SolverError, match="at the start of the phase") as info:
+        porolines.solve(case)
+    assert info.value.phase == "injection" and info.value.time == 0
 
 
 def test_unknown_law_and_bad_parameters_are_law_errors():

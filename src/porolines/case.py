@@ -8,6 +8,7 @@ in units of T_pe). Both reduce to the same :class:`Parameters`.
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, model_validator
@@ -55,10 +56,10 @@ class Dimensionless(Strict):
     porosity: float | None = Field(default=None, gt=0, lt=1)
 
 
-class Law(Strict):
-    """The stress law, by plugin name, with that plugin's parameters."""
+class LawChoice(Strict):
+    """A law by its registered name, with that law's parameters."""
 
-    name: str = "kelvin-voigt"
+    name: str
     parameters: dict = {}
 
 
@@ -105,7 +106,7 @@ class Numerics(Strict):
     atol: float = Field(default=1e-9, gt=0)  # on phi and sigma
     max_order: int = Field(default=5, ge=1, le=5)  # of IDA's BDF; see README
     output_interval: PositiveFloat = 1.0  # s or T_pe
-    max_steps_per_output: PositiveInt = 20000
+    max_steps_per_output: PositiveInt = 5000
 
 
 @dataclass(frozen=True)
@@ -143,7 +144,9 @@ class Case(Strict):
     fluid: Fluid | None = None
     packing: Packing | None = None
     dimensionless: Dimensionless | None = None
-    law: Law = Law()
+    plugins: list[str] = []  # single-file plugins to load (paths)
+    law: LawChoice = LawChoice(name="kelvin-voigt")
+    permeability: LawChoice = LawChoice(name="constant")
     schedule: Schedule
     events: Events = Events()
     numerics: Numerics = Numerics()
@@ -161,6 +164,19 @@ class Case(Strict):
     @property
     def physical(self) -> bool:
         return self.dimensionless is None
+
+    def materials(self, base: Path | None = None):
+        """The stress law and permeability law of this case, created through
+        the plugins (single-file plugins resolved against ``base``)."""
+        from .plugins import create_law, create_permeability, load_file
+
+        for path in self.plugins:
+            load_file(Path(base or ".") / path)
+        params = self.parameters()
+        law = create_law(self.law.name, self.law.parameters, params.beta)
+        permeability = create_permeability(self.permeability.name, self.permeability.parameters,
+                                           params.scales.porosity)
+        return law, permeability
 
     def alpha(self, rate: float) -> float:
         """The dimensionless rate alpha = mu Q / (2 pi h K k) of ``rate``

@@ -9,6 +9,10 @@ class LawError(PorolinesError):
     """A constitutive law is unknown, misconfigured or returned bad values."""
 
 
+class PluginError(LawError):
+    """A plugin failed to load or registered something malformed."""
+
+
 class SolverError(PorolinesError):
     """A solve failed part-way.
 

@@ -1,8 +1,9 @@
-"""The hooks a porolines plugin can implement.
+"""The hooks a porolines plugin implements.
 
-A plugin is a module (or object) with functions decorated by
-``porolines.hookimpl``; it is found through the ``porolines`` entry-point
-group, the same path the built-in laws in ``plugins/`` take.
+A plugin is a module (or any object) whose functions are decorated with
+``porolines.hookimpl``. porolines finds plugins through the ``porolines``
+entry-point group, the path its own laws in ``plugins/`` take too, and loads
+single files named in a case (``plugins: [my_law.py]``).
 """
 
 import pluggy
@@ -12,15 +13,25 @@ hookspec = pluggy.HookspecMarker("porolines")
 
 @hookspec
 def porolines_register_laws(register):
-    """Register stress laws.
+    """Register stress laws: call ``register(LawClass)`` once per law.
 
-    Call ``register(LawClass)`` once per law. ``LawClass`` subclasses
-    :class:`porolines.laws.StressLaw`: it has a unique ``name``, a pydantic
-    ``Parameters`` model, and vectorised methods over cells (arrays of shape
-    ``(N,)``, dimensionless: porosity change phi, its material rate
-    Dphi/Dt in 1/T_pe, stress in units of the bulk modulus K):
+    ``LawClass`` subclasses :class:`porolines.laws.StressLaw`, with a unique
+    ``name`` and a pydantic ``Parameters`` model. The core calls, with 1-D
+    float arrays of one value per cell (dimensionless: phi the normalised
+    porosity change, rate = Dphi/Dt in 1/T_pe, stresses in units of K):
 
-    - ``elastic(phi) -> sigma``, the elastic part f(phi);
-    - ``elastic_inverse(sigma) -> phi``, its inverse (for the steady state);
-    - ``stress(phi, rate) -> sigma``, the whole effective stress.
+    - ``stress(phi, rate) -> sigma`` in every residual evaluation;
+    - ``elastic_inverse(sigma) -> phi`` for the steady state;
+
+    both must return arrays of the shape of their arguments.
+    """
+
+
+@hookspec
+def porolines_register_permeabilities(register):
+    """Register permeability laws: call ``register(LawClass)`` once per law.
+
+    ``LawClass`` subclasses :class:`porolines.laws.PermeabilityLaw`; its
+    ``relative(phi) -> k / k0`` takes and returns 1-D arrays (one value per
+    cell face), with value 1 at phi = 0.
     """

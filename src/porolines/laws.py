@@ -1,9 +1,14 @@
-"""The interface between the core and a constitutive (stress) law.
+"""The interface between the core and the constitutive laws.
 
-The core never names a law: it asks one, through this interface, for the
-effective stress from the porosity change and its material rate, and for the
-inverse of the elastic part (the steady state needs it). Laws are plugins,
-registered through :mod:`porolines.hookspecs`.
+The core never names a law. It asks a *stress law* for the effective stress
+from the porosity change and its material rate, and for the inverse of the
+elastic part (the steady state needs it); it asks a *permeability law* for
+k(phi)/k0. Laws are plugins, registered through :mod:`porolines.hookspecs`.
+
+Everything here is dimensionless and vectorised over cells: ``phi`` is the
+normalised porosity change (<= 0 in compaction), ``rate`` its material rate
+Dphi/Dt in 1/T_pe, stresses are in units of the bulk modulus K, and arrays
+are 1-D, one value per cell.
 """
 
 from typing import ClassVar
@@ -18,40 +23,93 @@ class NoParameters(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class StressLaw:
-    """Base class of stress laws; dimensionless throughout.
-
-    Subclasses set ``name`` and, if they take parameters, ``Parameters`` (a
-    pydantic model with ``extra="forbid"``). A law with a rate-dependent part
-    sets ``viscous = True``; it then receives the case's dimensionless
-    viscosity ``beta = eta k / (mu b^2)``.
-
-    Arrays are shaped ``(N,)`` (one value per cell): ``phi`` is the
-    normalised porosity change (<= 0 in compaction), ``rate`` its material
-    rate Dphi/Dt in units of 1/T_pe, stresses are in units of K.
-    """
+class Law:
+    """What every law has: a unique ``name``, a pydantic ``Parameters`` model
+    (``extra="forbid"``), and the validated parameters as ``self.parameters``.
+    ``origin`` is filled in by the plugin manager (built-in, package, file)."""
 
     name: ClassVar[str]
     Parameters: ClassVar[type[BaseModel]] = NoParameters
-    viscous: ClassVar[bool] = False
+    origin: ClassVar[str] = "unregistered"
+
+    def describe(self) -> str:
+        """A one-line description with the parameter values, for logs."""
+        values = ", ".join(f"{k}={v!r}" for k, v in self.parameters)
+        return f"{self.name}({values})" if values else self.name
+
+
+class StressLaw(Law):
+    """Base class of stress laws: sigma = elastic(phi) + viscous(phi, rate).
+
+    Subclasses must define :meth:`elastic` (increasing, f(0) = 0). A law with
+    a rate-dependent part sets ``rate_dependent = True``, overrides :meth:`viscous`,
+    and receives the case's dimensionless viscosity
+    ``beta = eta k / (mu b^2)``. :meth:`elastic_inverse` and
+    :meth:`elastic_derivative` fall back to numerical versions; override them
+    with analytic ones where you have them.
+    """
+
+    rate_dependent: ClassVar[bool] = False
 
     def __init__(self, parameters: BaseModel, beta: float = 0.0):
         self.parameters = parameters
         self.beta = beta
 
     def elastic(self, phi: np.ndarray) -> np.ndarray:
-        """Elastic stress f(phi), shape of ``phi``; f(0) = 0, f increasing."""
-        raise NotImplementedError
+        """Elastic stress f(phi), shape of ``phi``."""
+        raise NotImplementedError(f"law '{self.name}' does not define elastic(phi)")
 
-    def elastic_inverse(self, sigma: np.ndarray) -> np.ndarray:
-        """The phi with f(phi) = sigma, shape of ``sigma``."""
-        raise NotImplementedError
+    def viscous(self, phi: np.ndarray, rate: np.ndarray) -> np.ndarray:
+        """Rate-dependent stress from phi and Dphi/Dt; zero by default."""
+        return np.zeros_like(phi)
 
     def stress(self, phi: np.ndarray, rate: np.ndarray) -> np.ndarray:
-        """Effective stress from phi and Dphi/Dt; purely elastic by default."""
-        return self.elastic(phi)
+        """The effective stress the core uses: elastic plus viscous."""
+        if not self.rate_dependent:
+            return self.elastic(phi)
+        return self.elastic(phi) + self.viscous(phi, rate)
 
-    def describe(self) -> str:
-        """A one-line description with the parameter values, for logs."""
-        values = ", ".join(f"{k}={v!r}" for k, v in self.parameters)
-        return f"{self.name}({values})" if values else self.name
+    def elastic_derivative(self, phi: np.ndarray) -> np.ndarray:
+        """f'(phi), by central differences unless overridden."""
+        phi = np.asarray(phi, dtype=float)
+        h = 1e-6 * np.maximum(np.abs(phi), 1e-3)
+        return (self.elastic(phi + h) - self.elastic(phi - h)) / (2 * h)
+
+    def elastic_inverse(self, sigma: np.ndarray) -> np.ndarray:
+        """The phi with f(phi) = sigma, by vectorised bisection unless overridden.
+
+        f must be increasing; the bracket grows until it holds sigma."""
+        sigma = np.asarray(sigma, dtype=float)
+        lo, hi = np.full(sigma.shape, -1.0), np.full(sigma.shape, 1.0)
+        for _ in range(60):
+            low = self.elastic(lo) > sigma
+            high = self.elastic(hi) < sigma
+            if not (low.any() or high.any()):
+                break
+            lo, hi = np.where(low, 2 * lo, lo), np.where(high, 2 * hi, hi)
+        for _ in range(200):
+            mid = (lo + hi) / 2
+            below = self.elastic(mid) < sigma
+            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+            if np.all(hi - lo <= 4 * np.finfo(float).eps * np.maximum(np.abs(mid), 1e-300)):
+                break
+        return (lo + hi) / 2
+
+
+class PermeabilityLaw(Law):
+    """Base class of permeability laws: k(phi) / k0, with k(0) / k0 = 1.
+
+    ``porosity`` is the packing's relaxed porosity phi_f0 (``None`` in a
+    dimensionless case that does not give it). A law whose value is 1
+    everywhere sets ``constant = True``: the core then skips it entirely.
+    """
+
+    constant: ClassVar[bool] = False
+
+    def __init__(self, parameters: BaseModel, porosity: float | None = None):
+        self.parameters = parameters
+        self.porosity = porosity
+
+    def relative(self, phi: np.ndarray) -> np.ndarray:
+        """k(phi) / k0, shape of ``phi``."""
+        raise NotImplementedError(f"permeability law '{self.name}' does not define relative(phi)")

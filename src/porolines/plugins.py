@@ -1,63 +1,160 @@
-"""Finding and creating stress laws through pluggy.
+"""Finding, listing and creating laws through pluggy.
 
-Every law, built-in or third-party, is registered through the ``porolines``
-entry-point group (see ``pyproject.toml``) and the hook
-``porolines_register_laws``.
+Every law, built-in or third-party, reaches porolines through a plugin: an
+installed package's ``porolines`` entry point (the built-in laws in
+``plugins/`` take this path too), or a single Python file named in a case.
+Set ``POROLINES_DISABLE_PLUGIN_AUTOLOAD=1`` to load no installed plugins but
+porolines' own.
 """
 
 import functools
+import importlib.util
+import os
+from importlib.metadata import entry_points
+from pathlib import Path
 
 import pluggy
 from pydantic import ValidationError
 
 from . import hookspecs
-from .errors import LawError
-from .laws import StressLaw
+from .errors import LawError, PluginError
+from .laws import Law, PermeabilityLaw, StressLaw
 
 hookimpl = pluggy.HookimplMarker("porolines")
+ENTRY_POINT_GROUP = "porolines"
+AUTOLOAD_ENV = "POROLINES_DISABLE_PLUGIN_AUTOLOAD"
+KINDS = {  # hook name -> (base class, what the law is called in messages)
+    "porolines_register_laws": (StressLaw, "stress law"),
+    "porolines_register_permeabilities": (PermeabilityLaw, "permeability law"),
+}
+
+
+class _Manager(pluggy.PluginManager):
+    """A plugin manager that remembers where each plugin came from."""
+
+    def __init__(self):
+        super().__init__("porolines")
+        self.add_hookspecs(hookspecs)
+        self.origins: dict[str, str] = {}
+
+    def add(self, plugin, name: str, origin: str):
+        """Register ``plugin``; it must implement at least one porolines hook."""
+        try:
+            self.register(plugin, name=name)
+            self.check_pending()
+        except (pluggy.PluginValidationError, ValueError) as exc:
+            if self.is_registered(plugin):
+                self.unregister(plugin)
+            raise PluginError(f"plugin '{name}' ({origin}): {exc}") from None
+        if not self.get_hookcallers(plugin):
+            self.unregister(plugin)
+            hooks = " or ".join(KINDS)
+            raise PluginError(f"plugin '{name}' ({origin}) implements no porolines hook ({hooks})")
+        self.origins[name] = origin
 
 
 @functools.cache
-def plugin_manager() -> pluggy.PluginManager:
+def plugin_manager() -> _Manager:
     """The process-wide plugin manager, with installed plugins loaded."""
-    pm = pluggy.PluginManager("porolines")
-    pm.add_hookspecs(hookspecs)
-    pm.load_setuptools_entrypoints("porolines")
+    pm = _Manager()
+    skip_third_party = os.environ.get(AUTOLOAD_ENV, "") not in ("", "0")
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        dist = ep.dist
+        builtin = dist is not None and dist.name == "porolines"
+        if skip_third_party and not builtin:
+            continue
+        origin = "built-in" if builtin else f"package {dist.name} {dist.version}" if dist else "entry point"
+        try:
+            plugin = ep.load()
+        except Exception as exc:  # any import failure of foreign code
+            raise PluginError(f"plugin '{ep.name}' ({origin}) failed to import: {exc}") from None
+        pm.add(plugin, ep.name, origin)
     return pm
+
+
+def load_file(path: str | Path) -> None:
+    """Load and register the plugin in a single Python file (once per path)."""
+    path = Path(path).resolve()
+    name = f"file:{path}"
+    pm = plugin_manager()
+    if pm.has_plugin(name):
+        return
+    if not path.is_file():
+        raise PluginError(f"plugin file {path} does not exist")
+    spec = importlib.util.spec_from_file_location(f"porolines_file_plugin_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:
+        raise PluginError(f"plugin file {path} failed to import: {type(exc).__name__}: {exc}") from None
+    pm.add(module, name, f"file {path}")
+
+
+def _collect(hook_name: str) -> dict[str, type[Law]]:
+    """Every law registered through ``hook_name``, by name, with its origin."""
+    base, kind = KINDS[hook_name]
+    pm = plugin_manager()
+    found: dict[str, type[Law]] = {}
+    for impl in getattr(pm.hook, hook_name).get_hookimpls():
+        origin = pm.origins.get(impl.plugin_name, impl.plugin_name)
+
+        def register(law_class, origin=origin, plugin=impl.plugin_name):
+            if not (isinstance(law_class, type) and issubclass(law_class, base)):
+                raise PluginError(f"plugin '{plugin}' ({origin}) registered {law_class!r}, "
+                                  f"which is not a {base.__name__} subclass")
+            name = getattr(law_class, "name", None)
+            if not isinstance(name, str) or not name:
+                raise PluginError(f"plugin '{plugin}' ({origin}): {law_class.__name__} has no name")
+            if name in found and found[name] is not law_class:
+                raise PluginError(f"two {kind}s are named '{name}': one from "
+                                  f"{found[name].origin}, one from {origin}")
+            law_class.origin = origin
+            found[name] = law_class
+
+        impl.function(register=register)
+    return found
 
 
 def laws() -> dict[str, type[StressLaw]]:
     """Every registered stress law, by name."""
-    found: dict[str, type[StressLaw]] = {}
-
-    def register(law_class):
-        if not (isinstance(law_class, type) and issubclass(law_class, StressLaw)):
-            raise LawError(f"register() takes a StressLaw subclass, got {law_class!r}")
-        if law_class.name in found and found[law_class.name] is not law_class:
-            raise LawError(f"two laws are named '{law_class.name}'")
-        found[law_class.name] = law_class
-
-    plugin_manager().hook.porolines_register_laws(register=register)
-    return found
+    return _collect("porolines_register_laws")
 
 
-def create_law(name: str, parameters: dict | None = None, beta: float = 0.0) -> StressLaw:
-    """An instance of the law called ``name`` with validated ``parameters``."""
-    available = laws()
-    if name not in available:
-        known = ", ".join(sorted(available)) or "none"
-        raise LawError(f"unknown stress law '{name}' (known: {known})")
-    law_class = available[name]
-    if beta > 0 and not law_class.viscous:
-        raise LawError(
-            f"law '{name}' is purely elastic but the case has a viscosity "
-            f"(beta = {beta:g}); use a viscous law such as 'kelvin-voigt'"
-        )
+def permeabilities() -> dict[str, type[PermeabilityLaw]]:
+    """Every registered permeability law, by name."""
+    return _collect("porolines_register_permeabilities")
+
+
+def _validated(law_class, parameters: dict | None):
     try:
-        params = law_class.Parameters(**(parameters or {}))
+        return law_class.Parameters(**(parameters or {}))
     except ValidationError as exc:
         problems = "; ".join(
             f"{'.'.join(map(str, e['loc'])) or 'parameters'}: {e['msg']}" for e in exc.errors()
         )
-        raise LawError(f"law '{name}': {problems}") from None
-    return law_class(params, beta)
+        raise LawError(f"law '{law_class.name}' ({law_class.origin}): {problems}") from None
+
+
+def _lookup(available: dict, name: str, kind: str):
+    if name not in available:
+        known = ", ".join(sorted(available)) or "none"
+        raise LawError(f"unknown {kind} '{name}' (known: {known})")
+    return available[name]
+
+
+def create_law(name: str, parameters: dict | None = None, beta: float = 0.0) -> StressLaw:
+    """An instance of the stress law ``name`` with validated ``parameters``."""
+    law_class = _lookup(laws(), name, "stress law")
+    if beta > 0 and not law_class.rate_dependent:
+        raise LawError(
+            f"law '{name}' is purely elastic but the case has a viscosity "
+            f"(beta = {beta:g}); use a viscous law such as 'kelvin-voigt'"
+        )
+    return law_class(_validated(law_class, parameters), beta)
+
+
+def create_permeability(name: str = "constant", parameters: dict | None = None,
+                        porosity: float | None = None) -> PermeabilityLaw:
+    """An instance of the permeability law ``name`` with validated ``parameters``."""
+    law_class = _lookup(permeabilities(), name, "permeability law")
+    return law_class(_validated(law_class, parameters), porosity)

@@ -35,7 +35,7 @@ import scipy.sparse as sp
 
 from .errors import LawError
 from .grid import Grid
-from .laws import StressLaw
+from .laws import PermeabilityLaw, StressLaw
 
 
 @dataclass
@@ -68,6 +68,7 @@ class Discretisation:
     law: StressLaw
     a0: float
     alpha: float = 0.0
+    permeability: PermeabilityLaw | None = None  # None: constant, k = k0
     v0: np.ndarray = field(init=False)
 
     def __post_init__(self):
@@ -82,6 +83,8 @@ class Discretisation:
         self._inv_wall = 1 / xc[0]  # (1 - a) / (rho_0 - a)
         # linear interpolation weights from centres to interior faces (independent of a)
         self._face_weight = (xi[1:-1] - xc[:-1]) * self._inv_dxc
+        if self.permeability is not None and self.permeability.constant:
+            self.permeability = None
 
     @property
     def size(self) -> int:
@@ -106,9 +109,10 @@ class Discretisation:
     def _state(self, y, yp):
         """Geometry, porosity and the one discrete stress gradient of (y, y').
 
-        Returns a, da/dt (shape (...,)), face radii r_j and r_j v_j (the
-        solid flux per unit solid fraction, (..., N + 1)), cell volumes,
-        phi and sigma ((..., N)), and d(sigma)/dr at the faces.
+        Returns a, da/dt (shape (...,)); face radii r_j and r_j v_j, the
+        solid velocity times radius ((..., N + 1)); cell volumes, phi and
+        sigma ((..., N)); phi at the interior faces ((..., N - 1)); and
+        d(sigma)/dr at the faces ((..., N + 1)).
         """
         a = self.a0 * np.sqrt(y[..., -1])
         da_dt = self.a0**2 * yp[..., -1] / (2 * a)
@@ -118,13 +122,20 @@ class Discretisation:
         volumes = gap * (self._vol_p + a_ * self._vol_q)
         phi = self.v0 * y[..., 0:-1:2] / volumes
         sigma = y[..., 1:-1:2]
+        phi_face = phi[..., :-1] + self._face_weight * (phi[..., 1:] - phi[..., :-1])
         g = np.empty(r_f.shape)
         g[..., 0] = sigma[..., 0] * self._inv_wall
         g[..., 1:-1] = (sigma[..., 1:] - sigma[..., :-1]) * self._inv_dxc
         g[..., :-1] /= gap
-        g[..., -1] = -self.alpha
-        rv = self.alpha + r_f * g  # r v_s = alpha + r d(sigma)/dr; exactly 0 at the rim
-        return a, da_dt, r_f, rv, volumes, phi, sigma, g
+        g[..., -1] = -self.alpha  # rigid rim: k(phi) d(sigma)/dr = -alpha
+        # v_s = alpha / r + (k / k0) d(sigma)/dr; k = k0 at the wall, where phi = 0
+        mobility = g
+        if self.permeability is not None:
+            mobility = g.copy()
+            mobility[..., 1:-1] *= self._checked(self.permeability.relative, phi_face)
+            g[..., -1] /= self._checked(self.permeability.relative, phi[..., -1:])[..., 0]
+        rv = self.alpha + r_f * mobility  # r v_s; exactly 0 at the rim
+        return a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g
 
     def fields(self, y: np.ndarray, yp: np.ndarray) -> Fields:
         """The discrete fields of state (y, y').
@@ -132,41 +143,70 @@ class Discretisation:
         ``y`` and ``yp`` may carry leading batch dimensions, shape (..., 2N + 1);
         the fields then have shapes (...,), (..., N) and (..., N + 1).
         """
-        a, da_dt, r_f, rv, volumes, phi, sigma, g = self._state(y, yp)
+        a, da_dt, r_f, rv, volumes, phi, sigma, _, g = self._state(y, yp)
         r_c = a[..., None] + (1 - a[..., None]) * self.grid.centres
         return Fields(a, da_dt, r_f, r_c, volumes, phi, sigma, g, rv / r_f)
 
     def residual(self, t, y, yp, res):
         """Fill ``res`` with F(t, y, y'), shape (..., 2N + 1) like ``y``;
         see the module docstring for the equations."""
-        a, da_dt, r_f, rv, volumes, phi, sigma, _ = self._state(y, yp)
+        a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, _ = self._state(y, yp)
         # h_j = r_j w_j + G_j: volume swept by face j plus solid through it,
         # G_j = r_j (1 - phi_j) (v_j - w_j), with w_j = a'(1 - xi_j) (w_N = 0)
         h = r_f * (da_dt[..., None] * self._one_minus_xi)
-        phi_face = phi[..., :-1] + self._face_weight * (phi[..., 1:] - phi[..., :-1])
         h[..., 1:-1] += (1 - phi_face) * (rv[..., 1:-1] - h[..., 1:-1])
         res[..., 0:-1:2] = yp[..., 0:-1:2] + (h[..., :-1] - h[..., 1:]) / self.v0
 
         rate = (1 - phi) * (rv[..., 1:] - rv[..., :-1]) / volumes
-        res[..., 1:-1:2] = sigma - self._stress(phi, rate)
+        res[..., 1:-1:2] = sigma - self._checked(self.law.stress, phi, rate)
         res[..., -1] = yp[..., -1] - 2 * rv[..., 0] / self.a0**2  # 2 a v_0 = 2 r_0 v_0
 
-    def _stress(self, phi, rate):
-        """The law's stress, checked for shape and finiteness. Batches are
-        flattened: the law always sees 1-D arrays of cell values."""
-        sigma = self.law.stress(phi.ravel(), rate.ravel())
-        if getattr(sigma, "shape", None) != (phi.size,):
+    def rate_coupling(self, y: np.ndarray):
+        """How the material rate depends on the stresses at state y.
+
+        The rate is affine in sigma at fixed porosity and area,
+        rate = R sigma + c, with R tridiagonal; returns the rates (N,) and R
+        in banded storage (3, N) (row 0: d rate_i / d sigma_{i+1} at column
+        i + 1; row 1: the diagonal; row 2: d rate_{i+1} / d sigma_i)."""
+        a, _, r_f, rv, volumes, phi, sigma, phi_face, _ = self._state(y, np.zeros_like(y))
+        gap = 1 - a
+        # d q_j / d sigma across face j: q_j = m_j (sigma_j - sigma_{j-1}) for 0 < j < N,
+        # q_0 = m_0 sigma_0; m includes the permeability, k/k0 = 1 at the wall
+        m = np.empty(r_f.size)
+        m[0] = self._inv_wall / gap
+        m[1:-1] = self._inv_dxc / gap
+        m[-1] = 0.0
+        if self.permeability is not None:
+            m[1:-1] *= self._checked(self.permeability.relative, phi_face)
+        c = (1 - phi) / volumes
+        rm = r_f * m  # d(r_j q_j) / d sigma_j (and minus d / d sigma_{j-1})
+        ab = np.zeros((3, self.grid.cells))
+        ab[1] = -c * (rm[1:] + rm[:-1])
+        ab[0, 1:] = c[:-1] * rm[1:-1]
+        ab[2, :-1] = c[1:] * rm[1:-1]
+        rate = c * (rv[1:] - rv[:-1])
+        return rate, ab
+
+    @staticmethod
+    def _checked(method, phi, *more):
+        """``method(phi, *more)`` of a law, checked for shape and finiteness.
+
+        Batches are flattened: a law always sees 1-D arrays of cell values."""
+        values = method(phi.ravel(), *(m.ravel() for m in more))
+        law = method.__self__
+        if getattr(values, "shape", None) != (phi.size,):
             raise LawError(
-                f"law '{self.law.name}' returned stress of shape {np.shape(sigma)}, "
-                f"expected ({phi.size},)"
+                f"law '{law.name}' ({law.origin}) returned {method.__name__} of shape "
+                f"{getattr(values, 'shape', type(values).__name__)}, expected ({phi.size},)"
             )
-        if not math.isfinite(sigma.sum()) and not np.all(np.isfinite(sigma)):
-            bad = int(np.flatnonzero(~np.isfinite(sigma))[0])
+        if not math.isfinite(values.sum()) and not np.all(np.isfinite(values)):
+            bad = int(np.flatnonzero(~np.isfinite(values))[0])
+            inputs = ", ".join(f"{x.flat[bad]:.6g}" for x in (phi, *more))
             raise LawError(
-                f"law '{self.law.name}' returned {sigma[bad]} in cell {bad % phi.shape[-1]} "
-                f"(phi = {phi.flat[bad]:.6g}, Dphi/Dt = {rate.flat[bad]:.6g})"
+                f"law '{law.name}' ({law.origin}) returned {method.__name__} = {values[bad]} "
+                f"in cell {bad % phi.shape[-1]} for (phi, ...) = ({inputs})"
             )
-        return sigma.reshape(phi.shape)
+        return values.reshape(phi.shape)
 
     def sparsity(self) -> sp.csc_matrix:
         """The exact Jacobian pattern, shape (2N + 1, 2N + 1).
@@ -179,7 +219,9 @@ class Discretisation:
         """
         n, last = self.size, self.size - 1
         cells = np.arange(0, last, 2)
-        stress_offsets = (-2, -1, 0, 2) if self.law.viscous else (-1, 0)
+        stress_offsets = (-2, -1, 0, 2) if self.law.rate_dependent else (-1, 0)
+        if self.law.rate_dependent and self.permeability is not None:
+            stress_offsets += (-3, 1)  # the mobility at faces i, i+1 uses x_{i-1}, x_{i+1}
         rows, cols = [np.arange(n), np.array([last])], [np.full(n, last), np.array([1])]
         for first, offsets in ((cells, range(-2, 4)), (cells + 1, stress_offsets)):
             for offset in offsets:
@@ -196,8 +238,13 @@ class Discretisation:
 
     def column_groups(self) -> np.ndarray:
         """Colour of each column for grouped difference quotients: columns of
-        one colour share no row. Banded columns 6 apart never do; the area
+        one colour share no row. In the banded part a column touches rows
+        within the band's width w of it, so colour = column mod w; the area
         column (dense) gets a colour of its own."""
-        groups = np.arange(self.size) % 6
-        groups[-1] = 6
+        pattern = self.sparsity().tocoo()
+        band = (pattern.row < self.size - 1) & (pattern.col < self.size - 1)
+        offsets = pattern.col[band] - pattern.row[band]
+        width = offsets.max() - offsets.min() + 1
+        groups = np.arange(self.size) % width
+        groups[-1] = width
         return groups

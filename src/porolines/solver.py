@@ -1,9 +1,9 @@
 """Integrating the semi-discrete model through a schedule of phases with IDA.
 
 One IDA object serves the whole run. Each phase sets alpha and restarts IDA
-from the state where the previous phase ended (``init_step`` with
-``calc_initcond='yp0'``: a and phi carry over unchanged; the stresses, which
-are algebraic, and all rates are made consistent). The loop advances one
+from the state where the previous phase ended: a and phi carry over
+unchanged; the stresses, which are algebraic, and all rates are made
+consistent first (:mod:`porolines.consistent`). The loop advances one
 internal step at a time, so that steps are counted and capped per output
 interval; outputs at user times are interpolated by IDA, independent of its
 steps.
@@ -21,10 +21,10 @@ import numpy as np  # noqa: E402
 import sksundae  # noqa: E402
 
 from .case import Case, Parameters, PhaseSpec  # noqa: E402
+from .consistent import InconsistentState, consistent_state  # noqa: E402
 from .errors import PorolinesError, SolverError  # noqa: E402
 from .grid import Grid  # noqa: E402
 from .jacobian import GroupedJacobian  # noqa: E402
-from .plugins import create_law  # noqa: E402
 from .residual import Discretisation  # noqa: E402
 from .solution import Solution  # noqa: E402
 
@@ -107,8 +107,6 @@ class Integrator:
             sparsity=disc.sparsity(),
             jacfn=self.jacobian,
             algebraic_idx=disc.algebraic,
-            calc_initcond="yp0",
-            calc_init_dt=1e-6,
             eventsfn=self.events,
             num_events=len(EVENTS),
         )
@@ -135,32 +133,30 @@ class Integrator:
         in ``self.current``."""
         y, yp = self.disc.initial_state()
         t = 0.0
-        self.current = 0
-        self._check_law(y, yp)
         for index, phase in enumerate(self.params.phases):
             self.current = index
             t, y, yp = self._phase(index, phase, t, y, yp, interval)
         return t, y, yp
 
-    def _check_law(self, y, yp):
-        """Evaluate the residual once, singly and as a batch, before IDA does.
-
-        A law that fails at once would otherwise fail inside IDA's first
-        (initial-condition) call, before the sparse solver is set up; freeing
-        that IDA object crashes the process (scikit-sundae 1.2.0)."""
-        self.disc.alpha = self.params.phases[0].alpha
-        res = np.empty((2, y.size))
-        self.disc.residual(0.0, np.stack([y, y]), np.stack([yp, yp]), res)
-        self.disc.residual(0.0, y, yp, res[0])
+    def _step(self, t, method, tstop=None):
+        """One call of IDA's step, its failures turned into :class:`_Failure`."""
+        try:
+            step = self.ida.step(t, method=method, tstop=tstop)
+        except KeyError as exc:  # scikit-sundae has no message for some flags
+            raise _Failure(self.recorder.last_time, f"IDA failed with flag {exc.args[0]}") from None
+        if not step.success:
+            raise _Failure(step.t, f"IDA failed: {step.message}")
+        return step
 
     def _phase(self, index: int, phase: PhaseSpec, t0: float, y, yp, interval: float):
         """Integrate one phase from (t0, y); return its end state."""
         self.disc.alpha = phase.alpha
         self.events.active = tuple(name in phase.until for name in EVENTS)
         try:
-            start = self.ida.init_step(t0, y, yp)
-        except RuntimeError as exc:  # sksundae raises when IDACalcIC fails
-            raise _Failure(t0, f"IDA found no consistent initial state: {exc}") from None
+            y, yp = consistent_state(self.disc, y, self.numerics.rtol, self.numerics.atol)
+        except InconsistentState as exc:
+            raise _Failure(t0, f"at the start of the phase, {exc}") from None
+        start = self.ida.init_step(t0, y, yp)
         rec = self.recorder
         rec.record(t0, start.y, start.yp, index)
         t_end = t0 + phase.duration
@@ -169,15 +165,13 @@ class Integrator:
         reached = t0
         horizon = t_end if math.isfinite(t_end) else t0 + 1e12
         while True:
-            step = self.ida.step(horizon, method="onestep", tstop=t_end if math.isfinite(t_end) else None)
-            if not step.success:
-                raise _Failure(step.t, f"IDA failed: {step.message}")
+            step = self._step(horizon, "onestep", t_end if math.isfinite(t_end) else None)
+            steps_since_output += 1  # every call counts: a stalled IDA must not loop forever
             if step.t > reached:  # else IDA returned its last step after an output
                 rec.steps += 1
-                steps_since_output += 1
                 reached = step.t
             while next_out < step.t and next_out < t_end:
-                out = self.ida.step(next_out, method="normal")
+                out = self._step(next_out, "normal")
                 rec.record(out.t, out.y, out.yp, index)
                 next_out += interval
                 steps_since_output = 0
@@ -197,9 +191,10 @@ def solve(case: Case) -> Solution:
     steps pass between two outputs.
     """
     params = case.parameters()
-    law = create_law(case.law.name, case.law.parameters, params.beta)
+    law, permeability = case.materials()
     n = case.numerics
-    disc = Discretisation(Grid.graded(n.cells, n.stretching), law, params.a0)
+    disc = Discretisation(Grid.graded(n.cells, n.stretching), law, params.a0,
+                          permeability=permeability)
     integrator = Integrator(disc, case, params)
     interval = n.output_interval / (params.scales.time or 1.0)
     started = clock.perf_counter()
