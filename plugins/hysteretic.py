@@ -5,16 +5,18 @@ of viscous dissipation due to rearrangement is likely different during
 relaxation than during cavity expansion" (Sec. V). Here the viscosity is
 beta (the case's eta k) while the packing compacts (Dphi/Dt < 0) and
 ``unloading`` times beta while it dilates (Dphi/Dt > 0). The switch is
-smoothed over rates of about ``width`` w so that Newton's method keeps
-converging, with min(r, 0) replaced by (r - sqrt(r^2 + w^2) + w) / 2:
+smoothed over rates of about ``width`` w, so that Newton's method keeps
+converging:
 
-    sigma_v(r) = beta [u r + (1 - u) (r - sqrt(r^2 + w^2) + w) / 2],  u = unloading
+    sigma_v(r) = beta [u r + (1 - u) m(r)],  m(r) = r (r <= 0),  w tanh(r / w) (r > 0)
 
-This keeps sigma_v(0) = 0 and d(sigma_v)/dr between u beta and beta, so the
-stress stays increasing in the rate (a tanh switch of the viscosity itself
-does not, for u below about 0.2, and Newton then fails). Far from the switch
-the viscous stress is offset by (1 - u) beta w / 2: keep w small against the
-stresses of interest divided by beta.
+with u = ``unloading``. In compaction this is exactly beta r (Kelvin-Voigt);
+d(sigma_v)/dr = beta [u + (1 - u) sech^2(r / w)] stays between u beta and
+beta, so the stress is increasing in the rate (a tanh switch of the
+viscosity itself is not, for u below about 0.2, and Newton then fails), and
+m is twice differentiable at 0. Past the switch, unloading stresses carry an
+offset (1 - u) beta w: keep w small against the stresses divided by beta.
+With w below about 1e-5 IDA's Newton iteration stalls on the switch.
 """
 
 import numpy as np
@@ -31,7 +33,7 @@ class HystereticParameters(BaseModel):
     elastic_parameters: dict = {}
     unloading: float = Field(default=1.0, gt=0)
     """Unloading viscosity over loading viscosity (1: Kelvin-Voigt)."""
-    width: float = Field(default=1e-7, gt=0)
+    width: float = Field(default=1e-4, gt=0)
     """Rate |Dphi/Dt| (1/T_pe) over which the viscosity switches."""
 
 
@@ -57,8 +59,8 @@ class Hysteretic(StressLaw):
 
     def viscous(self, phi, rate):
         u, w = self.parameters.unloading, self.parameters.width
-        smooth_min = (rate - np.sqrt(rate**2 + w**2) + w) / 2  # ~ min(rate, 0)
-        return self.beta * (u * rate + (1 - u) * smooth_min)
+        switched = np.where(rate > 0, w * np.tanh(rate / w), rate)
+        return self.beta * (u * rate + (1 - u) * switched)
 
 
 @hookimpl

@@ -37,9 +37,13 @@ def dense_jacobian(disc, y, yp, cj):
     return J
 
 
-@pytest.mark.parametrize("law, beta", [("hertz", 0.0), ("kelvin-voigt", 5.0)])
-def test_pattern_holds_every_nonzero_and_grouped_dq_matches_dense(law, beta):
-    disc = Discretisation(Grid.graded(13, 1.5), porolines.create_law(law, beta=beta), A0, ALPHA)
+@pytest.mark.parametrize("law, beta, permeability", [
+    ("hertz", 0.0, "constant"), ("kelvin-voigt", 5.0, "constant"),
+    ("hertz", 0.0, "kozeny-carman"), ("kelvin-voigt", 5.0, "kozeny-carman"),
+])
+def test_pattern_holds_every_nonzero_and_grouped_dq_matches_dense(law, beta, permeability):
+    disc = Discretisation(Grid.graded(13, 1.5), porolines.create_law(law, beta=beta), A0, ALPHA,
+                          permeability=porolines.create_permeability(permeability, porosity=0.51))
     y, yp = random_state(disc)
     cj = 7.0
     dense = dense_jacobian(disc, y, yp, cj)
@@ -51,7 +55,7 @@ def test_pattern_holds_every_nonzero_and_grouped_dq_matches_dense(law, beta):
     res = np.empty(disc.size)
     disc.residual(0.0, y, yp, res)
     jac = GroupedJacobian(disc.residual, disc.sparsity(), disc.column_groups(),
-                          np.full(disc.size, 1e-3))
+                          np.full(disc.size, 1e-3), exact=(disc.stress_jacobian, *disc.stress_block()))
     data = np.empty(disc.sparsity().nnz)
     jac(0.0, y, yp, res, cj, data)
     grouped = disc.sparsity().copy()

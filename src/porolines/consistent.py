@@ -28,26 +28,6 @@ def stress_residual(disc: Discretisation, y: np.ndarray) -> np.ndarray:
     return res[..., 1:-1:2]
 
 
-def _stress_jacobian(disc: Discretisation, y: np.ndarray) -> np.ndarray:
-    """d(stress rows)/d(sigma) at state y, banded storage (3, N).
-
-    F_i = sigma_i - S(phi_i, rate_i) with rate = R sigma + c: the stencil R
-    is exact, only dS/d(rate) is a (central, pointwise) difference quotient.
-    A difference quotient of the whole rows would not do: R spans beta/dr^2
-    near the wall down to 1, and its smooth modes drown in round-off."""
-    rate, ab = disc.rate_coupling(y)
-    phi = disc.fields(y, np.zeros_like(y)).phi
-    h = 1e-7 * np.abs(rate) + 1e-30
-    law = disc.law
-    ds = (disc._checked(law.stress, phi, rate + h) - disc._checked(law.stress, phi, rate - h)) / (2 * h)
-    ab = -ab
-    ab[1] *= ds
-    ab[0, 1:] *= ds[:-1]
-    ab[2, :-1] *= ds[1:]
-    ab[1] += 1.0
-    return ab
-
-
 def consistent_state(disc: Discretisation, y: np.ndarray, rtol: float, atol: float,
                      max_iterations: int = 50):
     """(y, y') with the stresses of y solved for and y' consistent.
@@ -61,7 +41,7 @@ def consistent_state(disc: Discretisation, y: np.ndarray, rtol: float, atol: flo
     y = np.array(y, dtype=float)
     f = stress_residual(disc, y)
     for _ in range(max_iterations):
-        step = solve_banded((1, 1), _stress_jacobian(disc, y), -f)
+        step = solve_banded((1, 1), disc.stress_jacobian(y), -f)
         weights = rtol * np.abs(y[1:-1:2] + step) + atol
         if np.sqrt(np.mean((step / weights) ** 2)) <= 1e-3:
             y[1:-1:2] += step

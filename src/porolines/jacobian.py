@@ -24,9 +24,12 @@ class GroupedJacobian:
     groups : ndarray of int, shape (n,), colour of each column
     scale : ndarray, shape (n,), typical magnitude of each unknown (the
         increment is sqrt(eps) * max(|y|, scale))
+    exact : optional ``(block, rows, cols)``: ``block(y)`` returns a banded
+        array whose entries ``[band_row, band_col]`` replace the difference
+        quotients at ``rows, cols`` (for blocks known better than by DQ)
     """
 
-    def __init__(self, residual, pattern: sp.csc_matrix, groups, scale):
+    def __init__(self, residual, pattern: sp.csc_matrix, groups, scale, exact=None):
         self.residual = residual
         n = pattern.shape[0]
         self.rows = pattern.indices
@@ -38,6 +41,12 @@ class GroupedJacobian:
         self.scale = np.asarray(scale, dtype=float)
         self._perturbed = np.empty((colours.size, n))
         self.evaluations = 0
+        self.exact = None
+        if exact is not None:
+            block, rows, cols, band_rows, band_cols = exact
+            where = {(r, c): k for k, (r, c) in enumerate(zip(self.rows, self.cols))}
+            positions = np.array([where[rc] for rc in zip(rows, cols)])
+            self.exact = block, positions, band_rows, band_cols
 
     def __call__(self, t, y, yp, res, cj, JJ):
         inc = SQRT_EPS * np.maximum(np.abs(y), self.scale)
@@ -46,3 +55,6 @@ class GroupedJacobian:
         self.residual(t, y + steps, yp + cj * steps, self._perturbed)
         self.evaluations += 1
         JJ[:] = (self._perturbed[self.entry_group, self.rows] - res[self.rows]) / inc[self.cols]
+        if self.exact is not None:
+            block, positions, band_rows, band_cols = self.exact
+            JJ[positions] = block(y)[band_rows, band_cols]

@@ -132,7 +132,11 @@ class Discretisation:
         mobility = g
         if self.permeability is not None:
             mobility = g.copy()
-            mobility[..., 1:-1] *= self._checked(self.permeability.relative, phi_face)
+            kappa = self._checked(self.permeability.relative, phi_face)
+            if kappa.min() <= 0:
+                raise LawError(f"permeability law '{self.permeability.name}' returned "
+                               f"k/k0 = {kappa.min():.3g} <= 0")
+            mobility[..., 1:-1] *= kappa
             g[..., -1] /= self._checked(self.permeability.relative, phi[..., -1:])[..., 0]
         rv = self.alpha + r_f * mobility  # r v_s; exactly 0 at the rim
         return a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g
@@ -187,6 +191,27 @@ class Discretisation:
         rate = c * (rv[1:] - rv[:-1])
         return rate, ab
 
+    def stress_jacobian(self, y: np.ndarray) -> np.ndarray:
+        """d(stress rows)/d(sigma) at state y, banded storage (3, N).
+
+        F_i = sigma_i - S(phi_i, rate_i) with rate = R sigma + c: the stencil
+        R is exact and only dS/d(rate) is a (central, pointwise) difference
+        quotient. A difference quotient of the whole rows would not do: R
+        spans beta / dr^2 near the wall down to 1, so its smooth modes drown
+        in round-off, and increments in sigma move the rate across any kink
+        of the law (the hysteretic switch)."""
+        rate, ab = self.rate_coupling(y)
+        phi = self.fields(y, np.zeros_like(y)).phi
+        h = 1e-7 * np.abs(rate) + 1e-30
+        stress = self.law.stress
+        ds = (self._checked(stress, phi, rate + h) - self._checked(stress, phi, rate - h)) / (2 * h)
+        ab = -ab
+        ab[1] *= ds
+        ab[0, 1:] *= ds[:-1]
+        ab[2, :-1] *= ds[1:]
+        ab[1] += 1.0
+        return ab
+
     @staticmethod
     def _checked(method, phi, *more):
         """``method(phi, *more)`` of a law, checked for shape and finiteness.
@@ -235,6 +260,18 @@ class Discretisation:
         pattern.data[:] = 1.0
         pattern.sort_indices()
         return pattern
+
+    def stress_block(self):
+        """Where :meth:`stress_jacobian` goes in the full Jacobian:
+        ``(rows, cols, band_rows, band_cols)`` for ``GroupedJacobian(exact=)``."""
+        n = self.grid.cells
+        i = np.repeat(np.arange(n), 3)
+        j = i + np.tile([-1, 0, 1], n)
+        keep = (j >= 0) & (j < n)
+        if not self.law.rate_dependent:
+            keep &= i == j
+        i, j = i[keep], j[keep]
+        return 2 * i + 1, 2 * j + 1, 1 + i - j, j
 
     def column_groups(self) -> np.ndarray:
         """Colour of each column for grouped difference quotients: columns of

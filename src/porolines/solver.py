@@ -88,7 +88,8 @@ class Integrator:
         self.recorder = _Recorder(params)
         self.events = _Events(disc, case.events.steady_tolerance, case.events.closed_fraction)
         self.jacobian = GroupedJacobian(
-            self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale()
+            self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
+            exact=(disc.stress_jacobian, *disc.stress_block()),
         )
         atol = np.full(disc.size, self.numerics.atol)
         atol[-1] = self.numerics.atol / params.a0**2

@@ -102,7 +102,10 @@ def steady_cavity(law: StressLaw, alpha: float, a0: float,
     def mismatch(a):
         if permeability is None:
             return a**2 - a0**2 - 2 * _integral(law, alpha, a, a)
-        return a**2 - a0**2 + 2 * _profile(law, permeability, alpha, a)(1.0)[1]
+        try:
+            return a**2 - a0**2 + 2 * _profile(law, permeability, alpha, a)(1.0)[1]
+        except ValueError:  # k -> 0 before the rim: the packing collapses, I(a) -> inf
+            return -1.0
 
     upper = 1 - 1e-12
     if mismatch(upper) <= 0:

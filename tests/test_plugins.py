@@ -1,0 +1,275 @@
+"""The plugin system: every hook, entry-point discovery of an installed
+package, single-file plugins, the autoload switch, and errors that name the
+plugin. Also the built-in laws' promised behaviour."""
+
+import inspect
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import porolines
+from porolines import PermeabilityLaw, PluginError, StressLaw, hookimpl, hookspecs
+from porolines.plugins import AUTOLOAD_ENV, plugin_manager
+
+from conftest import A0, ALPHA, dimensionless_case, q16_phases
+
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+
+
+@pytest.fixture
+def fresh_plugins():
+    """A plugin manager rebuilt from scratch, and again afterwards."""
+    plugin_manager.cache_clear()
+    yield
+    plugin_manager.cache_clear()
+
+
+def hook_names():
+    return [name for name, f in inspect.getmembers(hookspecs, inspect.isfunction)
+            if hasattr(f, "porolines_spec")]
+
+
+def test_every_hookspec_has_a_test():
+    tests = {name for name in globals() if name.startswith("test_hook_")}
+    assert hook_names(), "no hookspecs found"
+    for name in hook_names():
+        assert f"test_hook_{name}" in tests, f"hook {name} has no test"
+
+
+class Doubled(StressLaw):
+    name = "test-doubled-linear"
+
+    def elastic(self, phi):
+        return 2 * phi
+
+    def elastic_inverse(self, sigma):
+        return sigma / 2
+
+
+class HalfCompacted(PermeabilityLaw):
+    """k/k0 = exp(10 phi): halves where the packing compacts by 7 %."""
+
+    name = "test-exponential-permeability"
+
+    def relative(self, phi):
+        return np.exp(10 * phi)
+
+
+class ExamplePlugin:
+    @hookimpl
+    def porolines_register_laws(self, register):
+        register(Doubled)
+
+    @hookimpl
+    def porolines_register_permeabilities(self, register):
+        register(HalfCompacted)
+
+
+@pytest.fixture
+def example_plugin(fresh_plugins):
+    plugin_manager().add(ExamplePlugin(), "example", "test object")
+
+
+def test_hook_porolines_register_laws(example_plugin):
+    """A registered stress law is found, created and solved with; a stiffer
+    spring (f = 2 phi) gives exactly the steady cavity of alpha / 2."""
+    assert porolines.laws()["test-doubled-linear"].origin == "test object"
+    case = dimensionless_case([dict(rate=ALPHA, until=["steady"])], law="test-doubled-linear",
+                              events=dict(steady_tolerance=1e-9), output_interval=50.0)
+    a = porolines.solve(case)["cavity radius"][-1]
+    linear_half = porolines.steady_cavity(porolines.create_law("linear"), ALPHA / 2, A0)
+    assert a == pytest.approx(linear_half.cavity_radius, rel=1e-5)
+
+
+def test_hook_porolines_register_permeabilities(example_plugin):
+    """A registered permeability law reaches the flux: the transient ends at
+    the steady state that law predicts, which differs from constant k."""
+    assert "test-exponential-permeability" in porolines.permeabilities()
+    case = dimensionless_case([dict(rate=ALPHA, until=["steady"])], beta=5.0,
+                              events=dict(steady_tolerance=1e-9), output_interval=50.0)
+    case.permeability.name = "test-exponential-permeability"
+    a = porolines.solve(case)["cavity radius"][-1]
+    predicted = porolines.steady_state(case, ALPHA).cavity_radius
+    assert a == pytest.approx(predicted, rel=1e-5)
+    case.permeability.name = "constant"
+    assert predicted / porolines.steady_state(case, ALPHA).cavity_radius - 1 > 0.01
+
+
+def test_builtin_laws_come_through_the_entry_point_group(fresh_plugins):
+    from importlib.metadata import distribution
+
+    names = {ep.name for ep in distribution("porolines").entry_points if ep.group == "porolines"}
+    assert {"hertz", "linear", "kelvin_voigt", "hysteretic", "permeability"} <= names
+    assert all(plugin_manager().origins[name] == "built-in" for name in names)
+    assert porolines.laws()["hertz"].origin == "built-in"
+
+
+def install_fake_package(tmp_path, body, name="porolines_example_law", version="1.2"):
+    """A package installed the way pip leaves one: a module and a dist-info
+    folder with its entry point, on sys.path."""
+    (tmp_path / f"{name}.py").write_text(textwrap.dedent(body))
+    info = tmp_path / f"{name}-{version}.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: {version}\n")
+    (info / "entry_points.txt").write_text(f"[porolines]\nexample = {name}\n")
+    sys.path.insert(0, str(tmp_path))
+
+
+EXAMPLE_PACKAGE = """
+    import numpy as np
+    import porolines
+
+    class Cubic(porolines.StressLaw):
+        name = "example-cubic"
+
+        def elastic(self, phi):
+            return phi + phi**3
+
+    @porolines.hookimpl
+    def porolines_register_laws(register):
+        register(Cubic)
+"""
+
+
+@pytest.fixture
+def installed_package(tmp_path, fresh_plugins):
+    install_fake_package(tmp_path, EXAMPLE_PACKAGE)
+    yield
+    sys.path.remove(str(tmp_path))
+    sys.modules.pop("porolines_example_law", None)
+
+
+def test_installed_package_is_found_through_its_entry_point(installed_package):
+    law = porolines.laws()["example-cubic"]
+    assert law.origin == "package porolines_example_law 1.2"
+    # its elastic inverse falls back to the core's bisection
+    sigma = np.array([-0.3, 0.0, 0.002])
+    np.testing.assert_allclose(law(law.Parameters()).elastic(
+        law(law.Parameters()).elastic_inverse(sigma)), sigma, rtol=1e-13, atol=1e-16)
+
+
+def test_autoload_switch_skips_installed_packages_only(installed_package, monkeypatch):
+    monkeypatch.setenv(AUTOLOAD_ENV, "1")
+    plugin_manager.cache_clear()
+    assert "example-cubic" not in porolines.laws()
+    assert "hertz" in porolines.laws()
+
+
+def test_single_file_plugin_from_the_guide_runs_end_to_end(fresh_plugins):
+    """docs/writing-a-stress-law.md's example: a capped Hertzian law loaded
+    from a file named in the case reaches its own semi-analytic steady state,
+    a wider cavity than plain Hertz (the capped packing is softer)."""
+    case = dimensionless_case([dict(rate=ALPHA, until=["steady"])], law="capped-hertz",
+                              law_parameters={"cap": 0.01}, events=dict(steady_tolerance=1e-9),
+                              output_interval=50.0)
+    case.plugins = [str(DOCS / "capped_hertz.py")]
+    a = porolines.solve(case)["cavity radius"][-1]
+    ss = porolines.steady_state(case, ALPHA)
+    assert a == pytest.approx(ss.cavity_radius, rel=1e-5)
+    assert porolines.laws()["capped-hertz"].origin == f"file {DOCS / 'capped_hertz.py'}"
+    hertz = porolines.steady_cavity(porolines.create_law("hertz"), ALPHA, A0)
+    assert ss.cavity_radius > 1.02 * hertz.cavity_radius
+
+
+@pytest.mark.parametrize("body, message", [
+    ("raise ImportError('no module named fancy')", "failed to import: no module named fancy"),
+    ("x = 1", "implements no porolines hook"),
+    ("import porolines\n@porolines.hookimpl\ndef porolines_register_lawz(register): pass",
+     "porolines_register_lawz"),
+])
+def test_broken_package_plugins_are_named(tmp_path, fresh_plugins, body, message):
+    install_fake_package(tmp_path, body, name="porolines_broken")
+    try:
+        with pytest.raises(PluginError, match=message) as info:
+            porolines.laws()
+        assert "porolines_broken" in str(info.value) or "example" in str(info.value)
+    finally:
+        sys.path.remove(str(tmp_path))
+        sys.modules.pop("porolines_broken", None)
+
+
+def test_two_laws_with_one_name_are_an_error(fresh_plugins):
+    class Impostor(StressLaw):
+        name = "hertz"
+
+        def elastic(self, phi):
+            return phi
+
+    class Plugin:
+        @hookimpl
+        def porolines_register_laws(self, register):
+            register(Impostor)
+
+    plugin_manager().add(Plugin(), "impostor", "test object")
+    with pytest.raises(PluginError, match="two stress laws are named 'hertz'.*built-in.*test object"):
+        porolines.laws()
+
+
+def test_registering_something_else_is_an_error(fresh_plugins):
+    class Plugin:
+        @hookimpl
+        def porolines_register_laws(self, register):
+            register(len)
+
+    plugin_manager().add(Plugin(), "odd", "test object")
+    with pytest.raises(PluginError, match="'odd'.*not a StressLaw subclass"):
+        porolines.laws()
+
+
+def test_missing_plugin_file_and_bad_parameters(fresh_plugins, tmp_path):
+    from porolines.plugins import load_file
+
+    with pytest.raises(PluginError, match="does not exist"):
+        load_file(tmp_path / "nope.py")
+    with pytest.raises(porolines.LawError, match=r"law 'hysteretic' \(built-in\): unloading"):
+        porolines.create_law("hysteretic", {"unloading": -1}, beta=1.0)
+
+
+def relaxation_half_time(sol):
+    """T_pe from the end of injection until a is half way back to a0."""
+    t, a = sol["time"], sol["cavity radius"]
+    relax = np.flatnonzero(sol.phase == 1)
+    a_end = a[relax[0]]
+    below = relax[a[relax] < A0 + (a_end - A0) / 2][0]
+    return np.interp(A0 + (a_end - A0) / 2, a[[below, below - 1]], t[[below, below - 1]]) - t[relax[0]]
+
+
+def test_hysteretic_with_equal_viscosities_is_kelvin_voigt():
+    kv = porolines.solve(dimensionless_case(q16_phases(), beta=5.0))
+    hy = porolines.solve(dimensionless_case(q16_phases(), beta=5.0, law="hysteretic",
+                                            law_parameters={"unloading": 1.0}))
+    np.testing.assert_allclose(hy["cavity radius"], kv["cavity radius"], rtol=1e-12)
+
+
+def test_smaller_unloading_viscosity_closes_the_cavity_faster():
+    """q16 (beta = 5): unloading viscosity 0.2 beta. Measured: the relaxation
+    half-time falls from 60.2 to 20.6 T_pe, while injection is unchanged."""
+    kv = porolines.solve(dimensionless_case(q16_phases(90.0, 180.0), beta=5.0, output_interval=0.5))
+    fast = porolines.solve(dimensionless_case(q16_phases(90.0, 180.0), beta=5.0, law="hysteretic",
+                                              law_parameters={"unloading": 0.2}, output_interval=0.5))
+    injection = kv.phase == 0
+    np.testing.assert_allclose(fast["cavity radius"][injection], kv["cavity radius"][injection],
+                               rtol=2e-3)
+    t_kv, t_fast = relaxation_half_time(kv), relaxation_half_time(fast)
+    assert t_fast < 0.5 * t_kv
+
+
+def test_kozeny_carman_changes_the_steady_cavity_as_predicted():
+    """Compaction lowers k, so the packing near the rim is pushed harder: the
+    semi-analytic steady cavity grows by 2.6 % (0.17084 to 0.17521 at alpha =
+    0.004, phi_f0 = 0.51), and the transient reaches that value."""
+    from porolines.case import Case
+
+    def case(permeability):
+        return Case(dimensionless=dict(a0=A0, beta=5.0, porosity=0.51),
+                    permeability=dict(name=permeability),
+                    schedule=dict(phases=[dict(rate=ALPHA, until=["steady"])]),
+                    events=dict(steady_tolerance=1e-9), numerics=dict(output_interval=50.0))
+
+    kc, const = case("kozeny-carman"), case("constant")
+    a_kc = porolines.steady_state(kc, ALPHA).cavity_radius
+    assert a_kc / porolines.steady_state(const, ALPHA).cavity_radius - 1 == pytest.approx(0.0256, abs=5e-4)
+    assert porolines.solve(kc)["cavity radius"][-1] == pytest.approx(a_kc, rel=1e-5)
