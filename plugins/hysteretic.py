@@ -26,15 +26,15 @@ from porolines import StressLaw, create_law, hookimpl
 
 
 class HystereticParameters(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True)
 
     elastic: str = "hertz"
     """Name of the registered law that gives the elastic part f(phi)."""
     elastic_parameters: dict = {}
     unloading: float = Field(default=1.0, gt=0)
-    """Unloading viscosity over loading viscosity (1: Kelvin-Voigt)."""
+    """Unloading over loading viscosity, dimensionless (1: Kelvin-Voigt)."""
     width: float = Field(default=1e-4, gt=0)
-    """Rate |Dphi/Dt| (1/T_pe) over which the viscosity switches."""
+    """Rate |Dphi/Dt| over which the viscosity switches, in 1/T_pe."""
 
 
 class Hysteretic(StressLaw):

@@ -6,7 +6,7 @@ from porolines import StressLaw, create_law, hookimpl
 
 
 class KelvinVoigtParameters(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True)
 
     elastic: str = "hertz"
     """Name of the registered law that gives the elastic part f(phi)."""

@@ -7,6 +7,7 @@ SUNDIALS IDA. Start with :func:`solve` and :func:`steady_state`.
 
 from importlib.metadata import version as _version
 
+from . import plots
 from .case import Case
 from .errors import LawError, PluginError, PorolinesError, SolverError
 from .laws import PermeabilityLaw, StressLaw
@@ -25,8 +26,17 @@ def steady_state(case: Case, rate: float) -> SteadyState:
     return steady_cavity(law, case.alpha(rate), case.parameters().a0, permeability)
 
 
+def steady_states(case: Case) -> list[SteadyState]:
+    """The semi-analytic steady state for each distinct injection rate of
+    the case's schedule, in the order they first appear."""
+    law, permeability = case.materials()
+    a0 = case.parameters().a0
+    rates = list(dict.fromkeys(p.rate for p in case.schedule.phases if p.rate > 0))
+    return [steady_cavity(law, case.alpha(q), a0, permeability) for q in rates]
+
+
 __all__ = [
     "Case", "LawError", "PermeabilityLaw", "PluginError", "PorolinesError", "SolverError",
     "Solution", "SteadyState", "StressLaw", "create_law", "create_permeability", "hookimpl",
-    "laws", "permeabilities", "solve", "steady_state",
+    "laws", "permeabilities", "solve", "steady_state", "steady_states",
 ]

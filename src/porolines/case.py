@@ -1,9 +1,10 @@
 """The case: everything a run needs, validated by pydantic.
 
-A case is either *physical* (``cell``, ``fluid`` and ``packing`` given, in SI
-units: m, Pa s, Pa m^2; rates in m^3/s, durations in s) or *dimensionless*
-(``dimensionless`` given: a0 in units of b, beta; rates are alpha, durations
-in units of T_pe). Both reduce to the same :class:`Parameters`.
+A case is either *physical* (``cell``, ``fluid`` and ``packing`` given, with
+units; see :mod:`porolines.units`) or *dimensionless* (``dimensionless``
+given: a0 in units of b, beta; phase rates are alpha, durations and output
+intervals in units of T_pe). Both reduce to the same :class:`Parameters`.
+Dimensional values are stored in SI units once validated.
 """
 
 import math
@@ -11,9 +12,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, model_validator
+from pydantic import (BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, PrivateAttr,
+                      model_validator)
 
-NonNegativeFloat = Field(ge=0)
+from .units import si
+
+Length = si("m", "105.25 mm", PositiveFloat)
 
 
 class Strict(BaseModel):
@@ -21,11 +25,11 @@ class Strict(BaseModel):
 
 
 class Cell(Strict):
-    """The Hele-Shaw cell (SI units)."""
+    """The Hele-Shaw cell: outer radius b, gap h, injection port radius a0."""
 
-    outer_radius: PositiveFloat  # b, m
-    gap: PositiveFloat  # h, m
-    port_radius: PositiveFloat  # a0, m
+    outer_radius: Length
+    gap: Length
+    port_radius: Length
 
     @model_validator(mode="after")
     def _port_inside(self):
@@ -35,17 +39,45 @@ class Cell(Strict):
 
 
 class Fluid(Strict):
-    viscosity: PositiveFloat  # mu, Pa s
+    viscosity: si("Pa*s", "0.012 Pa*s", PositiveFloat)  # mu
 
 
 class Packing(Strict):
-    """The bead packing. K and k enter only as the product K k (eta k likewise);
-    give ``bulk_modulus`` too to have stresses and pressures in Pa."""
+    """The bead packing: relaxed porosity phi_f0, and either the products
+    K k and eta k (all the model needs) or K, k and eta separately. With K
+    known, stresses and pressures come out in Pa."""
 
-    porosity: float = Field(gt=0, lt=1)  # phi_f0
-    Kk: PositiveFloat  # K k, Pa m^2
-    etak: float = Field(default=0.0, ge=0)  # eta k, Pa s m^2
-    bulk_modulus: PositiveFloat | None = None  # K, Pa
+    porosity: float = Field(gt=0, lt=1)
+    Kk: si("Pa*m^2", "8.86e-5 Pa*m^2", PositiveFloat) | None = None
+    etak: si("Pa*s*m^2", "6.65e-4 Pa*s*m^2", float) | None = Field(default=None, ge=0)
+    bulk_modulus: si("Pa", "2 kPa", PositiveFloat) | None = None  # K
+    permeability: si("m^2", "4.4e-8 m^2", PositiveFloat) | None = None  # k
+    skeleton_viscosity: si("Pa*s", "1e4 Pa*s", float) | None = Field(default=None, ge=0)  # eta
+
+    @model_validator(mode="after")
+    def _products(self):
+        k, K, eta = self.permeability, self.bulk_modulus, self.skeleton_viscosity
+        if (self.Kk is None) == (K is None or k is None):
+            raise ValueError("give either Kk, or bulk_modulus and permeability")
+        if self.etak is not None and eta is not None:
+            raise ValueError("give either etak, or skeleton_viscosity (with permeability)")
+        if eta is not None and k is None:
+            raise ValueError("skeleton_viscosity needs permeability too")
+        return self
+
+    @property
+    def modulus_permeability(self) -> float:
+        """K k in Pa m^2."""
+        return self.Kk if self.Kk is not None else self.bulk_modulus * self.permeability
+
+    @property
+    def viscosity_permeability(self) -> float:
+        """eta k in Pa s m^2 (0 without a viscosity)."""
+        if self.etak is not None:
+            return self.etak
+        if self.skeleton_viscosity is not None:
+            return self.skeleton_viscosity * self.permeability
+        return 0.0
 
 
 class Dimensionless(Strict):
@@ -66,15 +98,16 @@ class LawChoice(Strict):
 class Phase(Strict):
     """One step of the schedule: a rate held until a duration or an event.
 
-    ``rate`` is Q in m^3/s (physical case) or alpha (dimensionless case);
-    ``duration`` in s or T_pe. ``until`` lists the events that end the phase
-    early: ``steady`` (|da/dt| below ``Events.steady_tolerance``) and
-    ``closed`` (a within ``Events.closed_fraction`` of a0).
+    ``rate`` is Q (physical case, e.g. ``16 mL/min``) or alpha (dimensionless);
+    ``duration`` a time (``135 s``) or a number of T_pe. ``until`` lists the
+    events that end the phase early: ``steady`` (|da/dt| below
+    ``events.steady_tolerance``) and ``closed`` (a within
+    ``events.closed_fraction`` of a0).
     """
 
     name: str | None = None
-    rate: float = Field(ge=0)
-    duration: PositiveFloat | None = None
+    rate: si("m^3/s", "16 mL/min", float) = Field(ge=0)
+    duration: si("s", "135 s", PositiveFloat) | None = None
     until: list[Literal["steady", "closed"]] = []
 
     @model_validator(mode="after")
@@ -105,8 +138,19 @@ class Numerics(Strict):
     rtol: float = Field(default=1e-6, gt=0, lt=1)
     atol: float = Field(default=1e-9, gt=0)  # on phi and sigma
     max_order: int = Field(default=5, ge=1, le=5)  # of IDA's BDF; see README
-    output_interval: PositiveFloat = 1.0  # s or T_pe
+    output_interval: si("s", "1 s", PositiveFloat) = 1.0
     max_steps_per_output: PositiveInt = 5000
+
+
+FIELDS = ("porosity", "stress", "pressure", "displacement", "solid_velocity")
+
+
+class Output(Strict):
+    """Where results go: ``path`` relative to the case file (default: the
+    case's name with ``.h5``, beside it), and which fields to keep."""
+
+    path: str | None = None
+    fields: list[Literal[FIELDS]] = list(FIELDS)
 
 
 @dataclass(frozen=True)
@@ -117,6 +161,7 @@ class PhaseSpec:
     alpha: float
     duration: float  # T_pe; math.inf when only events end it
     until: tuple[str, ...]
+    rate: float  # as given: m^3/s (physical) or alpha
 
 
 @dataclass(frozen=True)
@@ -144,12 +189,15 @@ class Case(Strict):
     fluid: Fluid | None = None
     packing: Packing | None = None
     dimensionless: Dimensionless | None = None
-    plugins: list[str] = []  # single-file plugins to load (paths)
+    plugins: list[str] = []  # single-file plugins, relative to the case file
     law: LawChoice = LawChoice(name="kelvin-voigt")
     permeability: LawChoice = LawChoice(name="constant")
     schedule: Schedule
     events: Events = Events()
     numerics: Numerics = Numerics()
+    output: Output = Output()
+    _directory: Path = PrivateAttr(default_factory=Path)  # of the case file
+    _text: str | None = PrivateAttr(default=None)  # the case file's text, if any
 
     @model_validator(mode="after")
     def _one_kind(self):
@@ -165,13 +213,19 @@ class Case(Strict):
     def physical(self) -> bool:
         return self.dimensionless is None
 
-    def materials(self, base: Path | None = None):
+    def as_yaml(self) -> str:
+        """The case as YAML: the file it came from, else its validated data."""
+        import yaml
+
+        return self._text or yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+
+    def materials(self):
         """The stress law and permeability law of this case, created through
-        the plugins (single-file plugins resolved against ``base``)."""
+        the plugins (single-file plugins relative to the case file)."""
         from .plugins import create_law, create_permeability, load_file
 
         for path in self.plugins:
-            load_file(Path(base or ".") / path)
+            load_file(self._directory / path)
         params = self.parameters()
         law = create_law(self.law.name, self.law.parameters, params.beta)
         permeability = create_permeability(self.permeability.name, self.permeability.parameters,
@@ -183,7 +237,8 @@ class Case(Strict):
         (Q in m^3/s; a dimensionless case's rates are alpha already)."""
         if not self.physical:
             return rate
-        return self.fluid.viscosity * rate / (2 * math.pi * self.cell.gap * self.packing.Kk)
+        Kk = self.packing.modulus_permeability
+        return self.fluid.viscosity * rate / (2 * math.pi * self.cell.gap * Kk)
 
     def parameters(self) -> Parameters:
         """The dimensionless parameters and the scales back to SI."""
@@ -192,18 +247,18 @@ class Case(Strict):
             scales = Scales(None, None, None, d.porosity)
             return Parameters(d.a0, d.beta, self._phases(1.0), scales)
         b, mu = self.cell.outer_radius, self.fluid.viscosity
-        T_pe = mu * b**2 / self.packing.Kk
+        T_pe = mu * b**2 / self.packing.modulus_permeability
         scales = Scales(b, T_pe, self.packing.bulk_modulus, self.packing.porosity)
-        beta = self.packing.etak / (mu * b**2)
+        beta = self.packing.viscosity_permeability / (mu * b**2)
         return Parameters(self.cell.port_radius / b, beta, self._phases(T_pe), scales)
 
     def _phases(self, time_unit: float) -> tuple[PhaseSpec, ...]:
         specs = []
         for cycle in range(self.schedule.cycles):
-            for k, p in enumerate(self.schedule.phases):
+            for p in self.schedule.phases:
                 name = p.name or ("injection" if p.rate > 0 else "relaxation")
                 if self.schedule.cycles > 1:
                     name = f"{name} {cycle + 1}"
                 duration = math.inf if p.duration is None else p.duration / time_unit
-                specs.append(PhaseSpec(name, self.alpha(p.rate), duration, tuple(p.until)))
+                specs.append(PhaseSpec(name, self.alpha(p.rate), duration, tuple(p.until), p.rate))
         return tuple(specs)

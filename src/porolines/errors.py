@@ -13,6 +13,10 @@ class PluginError(LawError):
     """A plugin failed to load or registered something malformed."""
 
 
+class SteadyStateError(PorolinesError):
+    """The semi-analytic steady state does not exist or cannot be found."""
+
+
 class SolverError(PorolinesError):
     """A solve failed part-way.
 

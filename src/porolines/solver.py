@@ -29,6 +29,7 @@ from .residual import Discretisation  # noqa: E402
 from .solution import Solution  # noqa: E402
 
 EVENTS = ("steady", "closed")
+INTERRUPTED = "interrupted"
 ROOT_RETURN = 2  # IDA_ROOT_RETURN
 TSTOP_RETURN = 1  # IDA_TSTOP_RETURN
 
@@ -82,8 +83,9 @@ class _Recorder:
 class Integrator:
     """IDA on a discretisation, run phase by phase."""
 
-    def __init__(self, disc: Discretisation, case: Case, params: Parameters):
+    def __init__(self, disc: Discretisation, case: Case, params: Parameters, progress=None):
         self.disc, self.params = disc, params
+        self.progress = progress
         self.numerics = case.numerics
         self.recorder = _Recorder(params)
         self.events = _Events(disc, case.events.steady_tolerance, case.events.closed_fraction)
@@ -174,6 +176,8 @@ class Integrator:
             while next_out < step.t and next_out < t_end:
                 out = self._step(next_out, "normal")
                 rec.record(out.t, out.y, out.yp, index)
+                if self.progress is not None:
+                    self.progress(index, phase, out.t - t0)
                 next_out += interval
                 steps_since_output = 0
             if step.status == ROOT_RETURN or step.t >= t_end:
@@ -184,19 +188,22 @@ class Integrator:
                                        "without reaching the next output time")
 
 
-def solve(case: Case) -> Solution:
+def solve(case: Case, progress=None) -> Solution:
     """Run the case's schedule; return its outputs as a :class:`Solution`.
 
-    Raises :class:`SolverError`, carrying the solution up to the failure, if
-    the law or IDA fails, or if more than ``numerics.max_steps_per_output``
-    steps pass between two outputs.
+    ``progress(index, phase, elapsed)``, if given, is called at every output
+    with the phase's index, its :class:`PhaseSpec` and the time (T_pe) since
+    it started. Raises :class:`SolverError`, carrying the solution up to the
+    failure, if the law or IDA fails, if more than
+    ``numerics.max_steps_per_output`` steps pass between two outputs, or if
+    the run is interrupted (Ctrl-C).
     """
     params = case.parameters()
     law, permeability = case.materials()
     n = case.numerics
     disc = Discretisation(Grid.graded(n.cells, n.stretching), law, params.a0,
                           permeability=permeability)
-    integrator = Integrator(disc, case, params)
+    integrator = Integrator(disc, case, params, progress)
     interval = n.output_interval / (params.scales.time or 1.0)
     started = clock.perf_counter()
     failure = None
@@ -206,6 +213,8 @@ def solve(case: Case) -> Solution:
         failure = exc.time, exc.cause
     except PorolinesError as exc:  # raised by the law inside the residual
         failure = integrator.recorder.last_time, str(exc)
+    except KeyboardInterrupt:
+        failure = integrator.recorder.last_time, INTERRUPTED
     # The exception's traceback holds frames that hold the IDA object; it is
     # gone now, so closing frees IDA at once rather than in the collector.
     integrator.close()

@@ -19,6 +19,7 @@ import numpy as np
 from scipy.integrate import quad, solve_ivp
 from scipy.optimize import brentq
 
+from .errors import SteadyStateError
 from .laws import PermeabilityLaw, StressLaw
 
 
@@ -87,7 +88,7 @@ def _profile(law: StressLaw, permeability: PermeabilityLaw, alpha: float, a: flo
     sol = solve_ivp(rhs, (a, 1.0), [0.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-16,
                     dense_output=True)
     if not sol.success:
-        raise ValueError(f"steady-state profile failed at alpha = {alpha:g}: {sol.message}")
+        raise SteadyStateError(f"steady-state profile failed at alpha = {alpha:g}: {sol.message}")
     return sol.sol
 
 
@@ -104,12 +105,12 @@ def steady_cavity(law: StressLaw, alpha: float, a0: float,
             return a**2 - a0**2 - 2 * _integral(law, alpha, a, a)
         try:
             return a**2 - a0**2 + 2 * _profile(law, permeability, alpha, a)(1.0)[1]
-        except ValueError:  # k -> 0 before the rim: the packing collapses, I(a) -> inf
+        except SteadyStateError:  # k -> 0 before the rim: the packing collapses, I(a) -> inf
             return -1.0
 
     upper = 1 - 1e-12
-    if mismatch(upper) <= 0:
-        raise ValueError(f"no steady cavity inside the cell at alpha = {alpha:g}")
+    if not mismatch(upper) > 0:
+        raise SteadyStateError(f"no steady cavity inside the cell at alpha = {alpha:g}")
     a_ss = brentq(mismatch, a0, upper, xtol=1e-15, rtol=4 * np.finfo(float).eps)
     profile = None if permeability is None else _profile(law, permeability, alpha, a_ss)
     return SteadyState(alpha, a0, a_ss, law, permeability, profile)

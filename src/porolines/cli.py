@@ -1,0 +1,259 @@
+"""The ``porolines`` command: run, validate, steady, plot, plugins."""
+
+import argparse
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import porolines
+
+from . import results
+from .casefile import CaseError, load_case
+from .errors import PorolinesError, SolverError, SteadyStateError
+from .solver import INTERRUPTED
+
+EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 1, 2, 130
+
+
+def _fail(message: str, status: int) -> int:
+    for line in message.splitlines():
+        print(f"porolines: {line}", file=sys.stderr)
+    return status
+
+
+def _numbers(case) -> dict:
+    """alpha per phase, beta and T_pe of a case, for messages and files."""
+    params = case.parameters()
+    return {"alpha": [p.alpha for p in params.phases], "beta": params.beta,
+            "T_pe": params.scales.time}
+
+
+def _describe(case) -> str:
+    n = _numbers(case)
+    alphas = ", ".join(f"{a:.4g}" for a in dict.fromkeys(n["alpha"]))
+    t_pe = f"{n['T_pe']:.4g} s" if n["T_pe"] else "1 (dimensionless case)"
+    return f"alpha = {alphas}; beta = {n['beta']:.4g}; T_pe = {t_pe}"
+
+
+def steady_block(case, points: int = 200) -> dict:
+    """The semi-analytic steady state of every injection rate, for the
+    result file: name -> (array, units), radii graded toward the wall."""
+    states = porolines.steady_states(case)
+    scales = case.parameters().scales
+    L = scales.length or 1.0
+    L_u, A_u = ("m", "m^2") if scales.length else ("1", "1")
+    K, K_u = (scales.stress, "Pa") if scales.stress else (1.0, "K" if case.physical else "1")
+    rates = list(dict.fromkeys(p.rate for p in case.schedule.phases if p.rate > 0))
+    block = {
+        "rate": (np.array(rates), "m^3/s" if case.physical else "1"),
+        "alpha": (np.array([s.alpha for s in states]), "1"),
+        "cavity_radius": (np.array([s.cavity_radius * L for s in states]), L_u),
+        "cavity_area": (np.array([s.cavity_area * L**2 for s in states]), A_u),
+    }
+    if not states:
+        return block
+    eta = np.linspace(0, 1, points) ** 2
+    r = np.array([s.cavity_radius + (1 - s.cavity_radius) * eta for s in states])
+    phi = np.array([s.phi(ri) for s, ri in zip(states, r)])
+    block.update({
+        "r": (r * L, L_u),
+        "porosity_change": (phi, "1"),
+        "stress": (np.array([s.stress(ri) for s, ri in zip(states, r)]) * K, K_u),
+        "pressure": (np.array([s.pressure(ri) for s, ri in zip(states, r)]) * K, K_u),
+        "displacement": (np.array([s.displacement(ri) for s, ri in zip(states, r)]) * L, L_u),
+    })
+    if scales.porosity is not None:
+        block["porosity"] = (scales.porosity + (1 - scales.porosity) * phi, "1")
+    return block
+
+
+def _output_path(case_path: Path, case, option: str | None) -> Path:
+    if option:
+        return Path(option)
+    if case.output.path:
+        return case_path.parent / case.output.path
+    return case_path.with_suffix(".h5")
+
+
+class _Progress:
+    """One line per phase on a terminal (stderr); silent otherwise."""
+
+    def __init__(self, stream):
+        self.stream, self.live = stream, stream.isatty()
+        self.current = None
+
+    def __call__(self, index, phase, elapsed):
+        if not self.live:
+            return
+        total = f"/{phase.duration:.0f}" if np.isfinite(phase.duration) else ""
+        end = "\n" if self.current not in (None, index) else ""
+        self.current = index
+        self.stream.write(f"{end}\r  {phase.name}: t = {elapsed:.1f}{total} T_pe")
+        self.stream.flush()
+
+    def close(self):
+        if self.live and self.current is not None:
+            self.stream.write("\n")
+
+
+def cmd_run(args) -> int:
+    case = load_case(args.case, args.set)
+    out = _output_path(Path(args.case), case, args.output)
+    partial = results.partial_path(out)
+    if out.exists() and not args.force:
+        return _fail(f"{out} exists; use --force to overwrite it", EXIT_INPUT)
+    if not out.parent.is_dir():
+        return _fail(f"{out.parent}: no such folder for the result", EXIT_INPUT)
+    print(f"porolines {porolines.__version__}: {args.case}: {_describe(case)}")
+    try:
+        steady = steady_block(case)
+    except SteadyStateError as exc:
+        print(f"porolines: warning: no semi-analytic steady state ({exc})", file=sys.stderr)
+        steady = {}
+    numbers = _numbers(case)
+    attrs = {"porolines_version": porolines.__version__, "case": case.as_yaml(),
+             "alpha": numbers["alpha"], "beta": numbers["beta"],
+             "T_pe": numbers["T_pe"] if numbers["T_pe"] else float("nan"),
+             "rate": [p.rate for p in case.parameters().phases]}
+    progress = _Progress(sys.stderr)
+    started = time.perf_counter()
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        solution = porolines.solve(case, progress=progress)
+    except SolverError as exc:
+        progress.close()
+        results.write(partial, exc.solution, attrs, steady, case.output.fields)
+        status = EXIT_INTERRUPTED if exc.cause == INTERRUPTED else EXIT_FAILED
+        return _fail(f"{exc}\nwhat was computed is in {partial} (completed = false)", status)
+    progress.close()
+    results.write(out, solution, attrs, steady, case.output.fields)
+    if partial.exists():
+        partial.unlink()  # superseded by the finished result
+    plots = porolines.plots.all_plots(solution, {k: v for k, (v, _) in steady.items()},
+                                      attrs["rate"], out.with_suffix(""))
+    scale, units = (1e6, "mm^2") if solution.units("cavity area") == "m^2" else (1.0, "b^2")
+    area = solution["cavity area"] * scale
+    print(f"  largest cavity area {area.max():.4g} {units}, final {area[-1]:.4g} {units}")
+    print(f"  wall time {time.perf_counter() - started:.2f} s "
+          f"({solution.stats['steps']} steps); wrote {out} and {len(plots)} plots")
+    return 0
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt
+
+
+def cmd_validate(args) -> int:
+    case = load_case(args.case, args.set)
+    print(f"{args.case}: valid ({'physical' if case.physical else 'dimensionless'} case, "
+          f"{len(case.parameters().phases)} phases)")
+    print(f"  {_describe(case)}; a0 = {case.parameters().a0:.5g} b")
+    return 0
+
+
+def cmd_steady(args) -> int:
+    case = load_case(args.case, args.set)
+    L = case.parameters().scales.length
+    report = {"units": "SI" if case.physical else "dimensionless", "beta": case.parameters().beta,
+              "T_pe_s": case.parameters().scales.time, "phases": []}
+    for state, phase in zip(porolines.steady_states(case),
+                            [p for p in case.schedule.phases if p.rate > 0]):
+        entry = {"name": phase.name or "injection", "alpha": state.alpha, "cavity_radius": state.cavity_radius,
+                 "cavity_area": state.cavity_area,
+                 "rate_m3_s": phase.rate if case.physical else None,
+                 "cavity_radius_m": state.cavity_radius * L if L else None,
+                 "cavity_area_m2": state.cavity_area * L**2 if L else None}
+        report["phases"].append(entry)
+    report["alpha"] = [p["alpha"] for p in report["phases"]]
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    for p in report["phases"]:
+        if case.physical:
+            print(f"Q = {p['rate_m3_s'] * 6e7:.4g} mL/min (alpha = {p['alpha']:.4g}): cavity radius "
+                  f"{p['cavity_radius_m'] * 1e3:.4g} mm, area {p['cavity_area_m2'] * 1e6:.4g} mm^2")
+        else:
+            print(f"alpha = {p['alpha']:.4g}: cavity radius {p['cavity_radius']:.6g} b, "
+                  f"area {p['cavity_area']:.6g} b^2")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    solution, attrs = results.read(Path(args.result))
+    plots = porolines.plots.all_plots(solution, attrs["steady"], list(attrs.get("rate", [])),
+                                      Path(args.result).with_suffix(""))
+    print("wrote " + ", ".join(str(p) for p in plots))
+    return 0
+
+
+def cmd_plugins(args) -> int:
+    from .plugins import laws, permeabilities
+
+    for title, found in (("stress laws", laws()), ("permeability laws", permeabilities())):
+        print(f"{title}:")
+        for name, law in sorted(found.items()):
+            summary = (law.__doc__ or "").strip().split("\n")[0]
+            print(f"  {name}  [{law.origin}]  {summary}".rstrip())
+            for field, info in law.Parameters.model_fields.items():
+                default = "required" if info.is_required() else f"default {info.default!r}"
+                note = f"  {info.description}" if info.description else ""
+                print(f"      {field}: {default}{note}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="porolines", description="Fluid-driven deformation of a "
+                                "soft porous packing (MacMinn, Dufresne & Wettlaufer, PRX 2015).")
+    p.add_argument("--version", action="version", version=f"porolines {porolines.__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def with_case(name, help_text):
+        s = sub.add_parser(name, help=help_text, description=help_text)
+        s.add_argument("case", help="case file (YAML)")
+        s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a case field by its dotted path, e.g. "
+                            "schedule.phases.0.rate='8 mL/min'")
+        return s
+
+    run = with_case("run", "validate and solve a case; write HDF5 results and plots")
+    run.add_argument("-o", "--output", help="result file (default: the case's output.path, "
+                     "or the case file's name with .h5)")
+    run.add_argument("--force", action="store_true", help="overwrite an existing result")
+    run.set_defaults(func=cmd_run)
+    with_case("validate", "check a case and print its dimensionless numbers").set_defaults(func=cmd_validate)
+    steady = with_case("steady", "semi-analytic steady cavity for each injection rate")
+    steady.add_argument("--json", action="store_true", help="one JSON object on stdout (SI values)")
+    steady.set_defaults(func=cmd_steady)
+    plot = sub.add_parser("plot", help="remake the plots of a result file",
+                          description="remake the plots of a result file")
+    plot.add_argument("result", help="result file (HDF5)")
+    plot.set_defaults(func=cmd_plot)
+    sub.add_parser("plugins", help="list every law, where it comes from, and its parameters",
+                   description="list every law, where it comes from, and its parameters"
+                   ).set_defaults(func=cmd_plugins)
+    return p
+
+
+def main(argv=None) -> int:
+    import os
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except CaseError as exc:
+        return _fail(str(exc), EXIT_INPUT)
+    except results.ResultFileError as exc:
+        return _fail(str(exc), EXIT_INPUT)
+    except PorolinesError as exc:
+        return _fail(str(exc), EXIT_FAILED)
+    except KeyboardInterrupt:
+        return _fail("interrupted", EXIT_INTERRUPTED)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,134 @@
+"""Plots of a result (matplotlib, Agg backend: no display needed).
+
+- ``*_area.png``: cavity area against time, phases shaded (as Fig. 2a);
+- ``*_profiles.png``: steady radial displacement and porosity (as Fig. 4),
+  semi-analytic, with the transient's profiles at the end of each injection;
+- ``*_spacetime.png``: the porosity change against radius and time;
+- ``*_rates.png``: steady cavity area against injection rate (as Fig. 2c),
+  when the case has several injection rates.
+"""
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .solution import Solution  # noqa: E402
+
+AREA_UNITS = {"m^2": (1e6, "mm$^2$"), "1": (1.0, "$b^2$")}
+LENGTH_UNITS = {"m": (1e3, "mm"), "1": (1.0, "$b$")}
+TIME_UNITS = {"s": "s", "1": "$T_{pe}$"}
+
+
+def _scale(table, units):
+    return table.get(units, (1.0, units))
+
+
+def cavity_area(sol: Solution, path: Path) -> Path:
+    t, area = sol["time"], sol["cavity area"]
+    k, label = _scale(AREA_UNITS, sol.units("cavity area"))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(t, area * k, color="k", lw=1.5)
+    for index, name in enumerate(sol.phase_names):
+        mask = sol.phase == index
+        if not mask.any():
+            continue
+        injecting = "relax" not in name
+        ax.axvspan(t[mask][0], t[mask][-1], color="tab:blue" if injecting else "tab:orange",
+                   alpha=0.12, lw=0)
+    ax.set_xlabel(f"time [{TIME_UNITS.get(sol.units('time'), sol.units('time'))}]")
+    ax.set_ylabel(f"cavity area [{label}]")
+    ax.set_title("Cavity area (blue: injection, orange: relaxation)")
+    ax.set_xlim(t[0], t[-1])
+    ax.set_ylim(bottom=0)
+    return _save(fig, path)
+
+
+def profiles(sol: Solution, steady: dict, path: Path) -> Path:
+    """Steady u_r(r) and porosity (semi-analytic) and the transient's profile
+    at the last output of the first injection phase."""
+    kr, r_label = _scale(LENGTH_UNITS, sol.units("r"))
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    have_porosity = "porosity" in sol
+    for k in range(len(steady.get("alpha", []))):
+        r = steady["r"][k] * kr
+        top.plot(r, steady["displacement"][k] * kr, lw=1.5, label=f"steady, alpha = {steady['alpha'][k]:.3g}")
+        key = "porosity" if have_porosity and "porosity" in steady else "porosity_change"
+        bottom.plot(r, steady[key][k], lw=1.5)
+    injection = np.flatnonzero(sol.phase == 0)
+    if injection.size:
+        last = injection[-1]
+        top.plot(sol["r"][last] * kr, sol["displacement"][last] * kr, "k--", lw=1,
+                 label=f"transient, end of {sol.phase_names[0]}")
+        y = sol["porosity"][last] if have_porosity else sol["porosity change"][last]
+        bottom.plot(sol["r"][last] * kr, y, "k--", lw=1)
+    top.set_ylabel(f"radial displacement $u_r$ [{LENGTH_UNITS.get(sol.units('r'), (1, ''))[1]}]")
+    bottom.set_ylabel("porosity $\\phi_f$" if have_porosity else "porosity change $\\phi$")
+    bottom.set_xlabel(f"radius r [{r_label}]")
+    top.legend(fontsize=8)
+    top.set_title("Steady-state profiles")
+    return _save(fig, path)
+
+
+def spacetime(sol: Solution, path: Path) -> Path:
+    kr, r_label = _scale(LENGTH_UNITS, sol.units("r"))
+    t = sol["time"]
+    keep = np.concatenate([[True], np.diff(t) > 0])  # drop the duplicated switch times
+    r, phi = sol["r"][keep] * kr, sol["porosity change"][keep]
+    tt = np.broadcast_to(t[keep][:, None], r.shape)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    limit = max(np.abs(phi).max(), 1e-12)
+    mesh = ax.pcolormesh(tt, r, phi, cmap="RdBu", vmin=-limit, vmax=limit, shading="gouraud")
+    fig.colorbar(mesh, ax=ax, label="porosity change $\\phi$ (< 0: compaction)")
+    ax.plot(t, sol["cavity radius"] * kr, "k", lw=1, label="cavity wall")
+    ax.set_xlabel(f"time [{TIME_UNITS.get(sol.units('time'), sol.units('time'))}]")
+    ax.set_ylabel(f"radius r [{r_label}]")
+    ax.set_yscale("log")
+    ax.legend(loc="upper right", fontsize=8)
+    return _save(fig, path)
+
+
+def rate_series(steady: dict, area_units: str, physical: bool, path: Path, reached=None) -> Path:
+    """Steady cavity area against injection rate; ``reached``: (rates, areas)
+    the transient run reached at the end of each injection phase, if any."""
+    ka, a_label = _scale(AREA_UNITS, area_units)
+    per_rate = 6e7 if physical else 1.0  # m^3/s -> mL/min
+    rate = steady["rate"] * per_rate
+    fig, ax = plt.subplots(figsize=(6, 4))
+    order = np.argsort(rate)
+    ax.plot(rate[order], steady["cavity_area"][order] * ka, "k-o", ms=4, label="semi-analytic steady state")
+    if reached is not None:
+        ax.plot(reached[0] * per_rate, reached[1] * ka, "x", color="tab:red",
+                label="transient run, end of phase")
+    ax.set_xlabel("injection rate Q [mL/min]" if physical else "alpha")
+    ax.set_ylabel(f"steady cavity area [{a_label}]")
+    ax.legend(fontsize=8)
+    ax.set_ylim(bottom=0)
+    return _save(fig, path)
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def all_plots(sol: Solution, steady: dict, phase_rates, stem: Path) -> list[Path]:
+    """Every plot that applies, named after ``stem`` (``out/q16`` ->
+    ``out/q16_area.png``); ``phase_rates`` is the rate of each phase."""
+    made = [cavity_area(sol, stem.with_name(stem.name + "_area.png")),
+            spacetime(sol, stem.with_name(stem.name + "_spacetime.png"))]
+    if "displacement" in sol and len(steady.get("alpha", [])):
+        made.append(profiles(sol, steady, stem.with_name(stem.name + "_profiles.png")))
+    if len(steady.get("alpha", [])) > 1:
+        ends = [(k, np.flatnonzero(sol.phase == k)[-1]) for k in range(len(sol.phase_names))
+                if np.any(sol.phase == k) and phase_rates[k] > 0]
+        reached = (np.array([phase_rates[k] for k, _ in ends]),
+                   sol["cavity area"][[i for _, i in ends]])
+        made.append(rate_series(steady, sol.units("cavity area"), sol.units("time") == "s",
+                                stem.with_name(stem.name + "_rates.png"), reached))
+    return made

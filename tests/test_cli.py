@@ -1,0 +1,199 @@
+"""The porolines command, case files and result files."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+import porolines
+from porolines import cli, results
+from porolines.casefile import load_case
+
+CASES = Path(__file__).resolve().parent.parent / "cases"
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+
+
+@pytest.fixture
+def workdir(tmp_path):
+    for case in CASES.glob("*.yaml"):
+        shutil.copy(case, tmp_path)
+    return tmp_path
+
+
+def run(capsys, *args):
+    status = cli.main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in CASES.glob("*.yaml")))
+def test_every_shipped_case_validates_and_runs(workdir, capsys, name):
+    status, out, err = run(capsys, "validate", workdir / name)
+    assert status == 0 and "valid" in out, err
+    status, out, err = run(capsys, "run", workdir / name)
+    assert status == 0, err
+    result = workdir / name.replace(".yaml", ".h5")
+    sol, attrs = results.read(result)
+    assert attrs["completed"] and attrs["case"] == (workdir / name).read_text()
+    assert sol.units("time") == "s" and sol.units("cavity area") == "m^2"
+    assert (workdir / name.replace(".yaml", "_area.png")).stat().st_size > 10_000
+    # the run ends each injection near the semi-analytic steady area
+    steady = attrs["steady"]
+    assert steady["cavity_area"].shape == steady["alpha"].shape
+    assert sol["cavity area"].max() <= steady["cavity_area"].max() * (1 + 1e-6)
+
+
+def test_q16_run_writes_the_documented_layout(workdir, capsys):
+    status, out, _ = run(capsys, "run", workdir / "q16.yaml")
+    assert status == 0
+    assert "alpha = 0.003991" in out and "beta = 5" in out and "T_pe = 1.5 s" in out
+    with h5py.File(workdir / "q16.h5") as f:
+        T = f["time"].shape[0]
+        for name, units in [("time", "s"), ("cavity/radius", "m"), ("cavity/area", "m^2"),
+                            ("injection_pressure", "K"), ("phase", "1"), ("fields/r", "m"),
+                            ("fields/porosity", "1"), ("fields/stress", "K"),
+                            ("fields/pressure", "K"), ("fields/displacement", "m"),
+                            ("fields/solid_velocity", "m/s"), ("steady/cavity_area", "m^2")]:
+            assert f[name].attrs["units"] == units, name
+        assert f["fields/porosity"].shape == (T, 400)
+        assert list(f["phase"].attrs["names"].astype(str))[:2] == ["injection 1", "relaxation 1"]
+        assert f.attrs["T_pe"] == pytest.approx(1.5, rel=1e-4)
+        assert f.attrs["beta"] == pytest.approx(5.0, rel=1e-4)
+        assert f.attrs["stats_steps"] > 100 and f.attrs["porolines_version"] == porolines.__version__
+        # 135 s of injection reaches the steady area to 0.5 %
+        assert f["cavity/area"][()].max() == pytest.approx(f["steady/cavity_area"][0], rel=5e-3)
+
+
+def test_result_file_round_trips_bit_for_bit(workdir, capsys):
+    case = load_case(workdir / "q16.yaml", ["schedule.cycles=1", "numerics.cells=50"])
+    sol = porolines.solve(case)
+    path = results.write(workdir / "x.h5", sol, {"case": case.as_yaml()})
+    back, attrs = results.read(path)
+    assert set(back.variables) == set(sol.variables)
+    for name in sol.variables:
+        np.testing.assert_array_equal(back[name], sol[name])
+        assert back.units(name) == sol.units(name)
+    np.testing.assert_array_equal(back.phase, sol.phase)
+    assert back.phase_names == sol.phase_names and back.completed
+
+
+def test_set_overrides_with_units(workdir, capsys):
+    status, out, _ = run(capsys, "validate", workdir / "q16.yaml", "--set",
+                         "schedule.phases.0.rate=8 mL/min")
+    assert status == 0 and "alpha = 0.001995" in out
+
+
+def test_steady_json_has_the_documented_shape(workdir, capsys):
+    status, out, _ = run(capsys, "steady", workdir / "rates.yaml", "--json")
+    report = json.loads(out)
+    assert status == 0 and report["units"] == "SI" and len(report["phases"]) == 7
+    first = report["phases"][0]
+    assert first["rate_m3_s"] == pytest.approx(4e-6 / 60)
+    assert first["cavity_area_m2"] == pytest.approx(np.pi * first["cavity_radius_m"] ** 2)
+    areas = [p["cavity_area_m2"] for p in report["phases"]]
+    assert np.all(np.diff(areas) > 0) and report["alpha"][3] == pytest.approx(0.003991, rel=1e-3)
+
+
+def test_existing_result_is_kept_without_force(workdir, capsys):
+    target = workdir / "q16.h5"
+    target.write_text("precious")
+    status, _, err = run(capsys, "run", workdir / "q16.yaml")
+    assert status == 2 and "--force" in err and target.read_text() == "precious"
+
+
+def test_failed_run_keeps_partial_result_under_an_unmistakable_name(workdir, capsys):
+    plugin = workdir / "fragile.py"
+    plugin.write_text(
+        "import numpy as np\nimport porolines\n"
+        "class Fragile(porolines.StressLaw):\n"
+        "    name = 'fragile'\n"
+        "    rate_dependent = True\n"
+        "    def elastic(self, phi):\n"
+        "        return np.where(phi < -0.01, np.inf, phi * np.sqrt(np.abs(phi)))\n"
+        "    def viscous(self, phi, rate):\n"
+        "        return self.beta * rate\n"
+        "@porolines.hookimpl\n"
+        "def porolines_register_laws(register):\n"
+        "    register(Fragile)\n")
+    data = yaml.safe_load((workdir / "q16.yaml").read_text())
+    data["plugins"] = ["fragile.py"]
+    data["law"] = {"name": "fragile"}
+    (workdir / "fragile.yaml").write_text(yaml.safe_dump(data))
+    status, _, err = run(capsys, "run", workdir / "fragile.yaml")
+    assert status == 1 and "fragile.partial.h5" in err and "fragile" in err
+    assert not (workdir / "fragile.h5").exists()
+    sol, attrs = results.read(workdir / "fragile.partial.h5")
+    assert not attrs["completed"] and len(sol) > 1 and sol["time"][-1] > 0
+
+
+BAD_INPUT = [
+    ("cell: [1, 2\n", "line 2", None),
+    ("q16 with extra\n", "fluid.colour: Extra inputs are not permitted", ("fluid", "colour", "blue")),
+    ("missing gap\n", "cell.gap: Field required", ("cell", "gap", None)),
+    ("wrong type\n", "numerics.cells", ("numerics", "cells", "many")),
+    ("wrong unit\n", "fluid.viscosity: Value error, '0.012 m' has dimension", ("fluid", "viscosity", "0.012 m")),
+    ("no unit\n", "cell.gap: Value error, give units", ("cell", "gap", 1.44)),
+    ("negative rate\n", "schedule.phases.0.rate", ("phase0", "rate", "-16 mL/min")),
+    ("negative duration\n", "schedule.phases.0.duration", ("phase0", "duration", "-1 s")),
+    ("port as large as cell\n", "port_radius must be smaller", ("cell", "port_radius", "105.25 mm")),
+    ("porosity\n", "packing.porosity", ("packing", "porosity", 1.2)),
+    ("zero cells\n", "numerics.cells", ("numerics", "cells", 0)),
+    ("unknown law\n", "unknown stress law 'hertzz'", ("law", "name", "hertzz")),
+]
+
+
+@pytest.mark.parametrize("text, message, change", BAD_INPUT, ids=[b[0].strip() for b in BAD_INPUT])
+def test_bad_input_is_one_line_per_problem_exit_2_nothing_written(workdir, capsys, text, message, change):
+    path = workdir / "bad.yaml"
+    if change is None:
+        path.write_text(text)
+    else:
+        data = yaml.safe_load((workdir / "q16.yaml").read_text())
+        section, key, value = change
+        node = data["schedule"]["phases"][0] if section == "phase0" else data[section]
+        if value is None:
+            del node[key]
+        else:
+            node[key] = value
+        path.write_text(yaml.safe_dump(data))
+    before = set(workdir.iterdir())
+    status, out, err = run(capsys, "run", path)
+    assert status == 2
+    assert message in err and str(path) in err
+    assert all(line.startswith("porolines: ") for line in err.strip().splitlines())
+    assert "Traceback" not in err
+    assert set(workdir.iterdir()) == before
+
+
+def test_console_script_has_help_and_version():
+    exe = Path(sys.executable).parent / "porolines"
+    for args in (["--version"], ["run", "--help"], ["steady", "--help"], ["plot", "--help"],
+                 ["validate", "--help"], ["plugins", "--help"]):
+        done = subprocess.run([exe, *args], capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0 and done.stdout.strip(), args
+
+
+def test_plot_remakes_plots_and_rejects_a_corrupt_file(workdir, capsys):
+    assert run(capsys, "run", workdir / "q16.yaml", "--set", "schedule.cycles=1")[0] == 0
+    (workdir / "q16_area.png").unlink()
+    status, out, _ = run(capsys, "plot", workdir / "q16.h5")
+    assert status == 0 and (workdir / "q16_area.png").exists()
+    corrupt = workdir / "corrupt.h5"
+    corrupt.write_bytes((workdir / "q16.h5").read_bytes()[:5000])
+    status, _, err = run(capsys, "plot", corrupt)
+    assert status == 2 and "corrupt.h5" in err and "Traceback" not in err
+
+
+def test_plugins_lists_every_law_with_origin_and_parameters(capsys):
+    status, out, _ = run(capsys, "plugins")
+    assert status == 0
+    for name in ("hertz", "linear", "kelvin-voigt", "hysteretic", "constant", "kozeny-carman"):
+        assert f"  {name}  [built-in]" in out
+    assert "unloading: default 1.0  Unloading over loading viscosity" in out
+    assert "width: default 0.0001" in out and "1/T_pe" in out
