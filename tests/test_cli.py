@@ -197,3 +197,34 @@ def test_plugins_lists_every_law_with_origin_and_parameters(capsys):
         assert f"  {name}  [built-in]" in out
     assert "unloading: default 1.0  Unloading over loading viscosity" in out
     assert "width: default 0.0001" in out and "1/T_pe" in out
+
+
+@pytest.mark.parametrize("signame", ["SIGINT", "SIGTERM"])
+def test_interrupted_run_leaves_a_readable_partial_result(workdir, signame):
+    import signal
+    import time
+
+    exe = Path(sys.executable).parent / "porolines"
+    proc = subprocess.Popen([exe, "run", workdir / "q16.yaml", "--set", "schedule.cycles=30",
+                             "--set", "numerics.cells=800"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert "alpha" in proc.stdout.readline()  # the solve has begun
+    time.sleep(1.5)
+    proc.send_signal(getattr(signal, signame))
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "q16.partial.h5" in err and "Traceback" not in err
+    assert not (workdir / "q16.h5").exists()
+    sol, attrs = results.read(workdir / "q16.partial.h5")
+    assert not attrs["completed"] and 0 < sol["time"][-1] < 30 * 270
+
+
+def test_traceback_only_when_asked(workdir, capsys):
+    bad = workdir / "bad.yaml"
+    bad.write_text("law: {name: nope}\nschedule: {phases: [{rate: 0.004, duration: 1}]}\n"
+                   "dimensionless: {a0: 0.01}\n")
+    status, _, err = run(capsys, "validate", bad)
+    assert status == 2 and "unknown stress law 'nope'" in err
+    from porolines.casefile import CaseError
+    with pytest.raises(CaseError):
+        cli.main(["--traceback", "validate", str(bad)])

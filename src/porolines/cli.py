@@ -108,7 +108,7 @@ def cmd_run(args) -> int:
         return _fail(f"{out} exists; use --force to overwrite it", EXIT_INPUT)
     if not out.parent.is_dir():
         return _fail(f"{out.parent}: no such folder for the result", EXIT_INPUT)
-    print(f"porolines {porolines.__version__}: {args.case}: {_describe(case)}")
+    print(f"porolines {porolines.__version__}: {args.case}: {_describe(case)}", flush=True)
     try:
         steady = steady_block(case)
     except SteadyStateError as exc:
@@ -121,6 +121,9 @@ def cmd_run(args) -> int:
              "rate": [p.rate for p in case.parameters().phases]}
     progress = _Progress(sys.stderr)
     started = time.perf_counter()
+    # Ctrl-C and kill both stop the solve and keep what it computed, even
+    # when the shell started us with SIGINT ignored (a background job)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _terminate)
     try:
         solution = porolines.solve(case, progress=progress)
@@ -209,6 +212,8 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="porolines", description="Fluid-driven deformation of a "
                                 "soft porous packing (MacMinn, Dufresne & Wettlaufer, PRX 2015).")
     p.add_argument("--version", action="version", version=f"porolines {porolines.__version__}")
+    p.add_argument("--traceback", action="store_true",
+                   help="show the Python traceback of an error (for plugin authors)")
     sub = p.add_subparsers(dest="command", required=True)
 
     def with_case(name, help_text):
@@ -245,11 +250,13 @@ def main(argv=None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.func(args)
-    except CaseError as exc:
-        return _fail(str(exc), EXIT_INPUT)
-    except results.ResultFileError as exc:
+    except (CaseError, results.ResultFileError) as exc:
+        if args.traceback:
+            raise
         return _fail(str(exc), EXIT_INPUT)
     except PorolinesError as exc:
+        if args.traceback:
+            raise
         return _fail(str(exc), EXIT_FAILED)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPTED)

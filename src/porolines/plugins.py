@@ -13,6 +13,7 @@ import os
 from importlib.metadata import entry_points
 from pathlib import Path
 
+import numpy as np
 import pluggy
 from pydantic import ValidationError
 
@@ -157,4 +158,9 @@ def create_permeability(name: str = "constant", parameters: dict | None = None,
                         porosity: float | None = None) -> PermeabilityLaw:
     """An instance of the permeability law ``name`` with validated ``parameters``."""
     law_class = _lookup(permeabilities(), name, "permeability law")
-    return law_class(_validated(law_class, parameters), porosity)
+    law = law_class(_validated(law_class, parameters), porosity)
+    at_rest = float(law.relative(np.zeros(1))[0])
+    if abs(at_rest - 1) > 1e-12:  # the wall condition uses k(0) = k0
+        raise LawError(f"permeability law '{name}' ({law_class.origin}) gives k/k0 = "
+                       f"{at_rest:g} at phi = 0; it must be 1")
+    return law
