@@ -20,42 +20,26 @@ With w below about 1e-5 IDA's Newton iteration stalls on the switch.
 """
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from porolines import StressLaw, create_law, hookimpl
+from porolines import hookimpl
+from porolines.laws import SpringAndDashpot, SpringParameters
 
 
-class HystereticParameters(BaseModel):
-    model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True)
-
+class HystereticParameters(SpringParameters):
     elastic: str = "hertz"
     """Name of the registered law that gives the elastic part f(phi)."""
-    elastic_parameters: dict = {}
     unloading: float = Field(default=1.0, gt=0)
     """Unloading over loading viscosity, dimensionless (1: Kelvin-Voigt)."""
     width: float = Field(default=1e-4, gt=0)
     """Rate |Dphi/Dt| over which the viscosity switches, in 1/T_pe."""
 
 
-class Hysteretic(StressLaw):
+class Hysteretic(SpringAndDashpot):
     """sigma = f(phi) + beta(Dphi/Dt) Dphi/Dt, loading and unloading viscosities."""
 
     name = "hysteretic"
     Parameters = HystereticParameters
-    rate_dependent = True
-
-    def __init__(self, parameters, beta=0.0):
-        super().__init__(parameters, beta)
-        self.spring = create_law(parameters.elastic, parameters.elastic_parameters)
-
-    def elastic(self, phi):
-        return self.spring.elastic(phi)
-
-    def elastic_inverse(self, sigma):
-        return self.spring.elastic_inverse(sigma)
-
-    def elastic_derivative(self, phi):
-        return self.spring.elastic_derivative(phi)
 
     def viscous(self, phi, rate):
         u, w = self.parameters.unloading, self.parameters.width

@@ -96,6 +96,41 @@ class StressLaw(Law):
         return (lo + hi) / 2
 
 
+class SpringParameters(BaseModel):
+    """Parameters of a law built on another law's elastic part."""
+
+    model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True)
+
+    elastic: str
+    """Name of the registered law that gives the elastic part f(phi)."""
+    elastic_parameters: dict = {}
+    """Parameters of that elastic law."""
+
+
+class SpringAndDashpot(StressLaw):
+    """A rate-dependent law whose elastic part is another registered law,
+    named by the ``elastic`` parameter (see :class:`SpringParameters`).
+    Subclasses define only :meth:`viscous`."""
+
+    Parameters: ClassVar[type[BaseModel]] = SpringParameters
+    rate_dependent: ClassVar[bool] = True
+
+    def __init__(self, parameters: BaseModel, beta: float = 0.0):
+        from .plugins import create_law  # plugins import this module
+
+        super().__init__(parameters, beta)
+        self.spring = create_law(parameters.elastic, parameters.elastic_parameters)
+
+    def elastic(self, phi):
+        return self.spring.elastic(phi)
+
+    def elastic_inverse(self, sigma):
+        return self.spring.elastic_inverse(sigma)
+
+    def elastic_derivative(self, phi):
+        return self.spring.elastic_derivative(phi)
+
+
 class PermeabilityLaw(Law):
     """Base class of permeability laws: k(phi) / k0, with k(0) / k0 = 1.
 
