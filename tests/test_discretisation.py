@@ -84,3 +84,23 @@ def test_grid_grading():
     assert np.sum(g.volumes(0.2)) == pytest.approx((1 - 0.2**2) / 2, rel=1e-14)
     with pytest.raises(ValueError):
         Grid.graded(100, 0.5)
+
+
+@pytest.mark.parametrize("law, params", [("kelvin-voigt", {}), ("hysteretic", {"unloading": 0.2})])
+def test_stress_block_matches_difference_quotients_even_at_rest(law, params):
+    """At rest (sigma = 0, rates 0) as well as in a deformed state."""
+    disc = Discretisation(Grid.graded(20, 1.5), porolines.create_law(law, params, beta=5.0), A0, ALPHA)
+    from porolines.consistent import stress_residual
+
+    rest, _ = disc.initial_state()
+    for y in (rest, random_state(disc)[0]):
+        f0 = stress_residual(disc, y)
+        dense = np.empty((20, 20))
+        for j in range(20):
+            e = y.copy()
+            h = 1e-7 * max(abs(y[2 * j + 1]), 1e-4)
+            e[2 * j + 1] += h
+            dense[:, j] = (stress_residual(disc, e) - f0) / h
+        ab = disc.stress_jacobian(y)
+        banded = np.diag(ab[1]) + np.diag(ab[0, 1:], 1) + np.diag(ab[2, :-1], -1)
+        assert np.max(np.abs(banded - dense)) < 1e-4 * np.max(np.abs(dense))

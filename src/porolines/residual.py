@@ -202,7 +202,7 @@ class Discretisation:
         of the law (the hysteretic switch)."""
         rate, ab = self.rate_coupling(y)
         phi = self.fields(y, np.zeros_like(y)).phi
-        h = 1e-7 * np.abs(rate) + 1e-30
+        h = 1e-7 * np.abs(rate) + 1e-12  # laws must be smooth on rates of 1e-12 / T_pe
         stress = self.law.stress
         ds = (self._checked(stress, phi, rate + h) - self._checked(stress, phi, rate - h)) / (2 * h)
         ab = -ab
