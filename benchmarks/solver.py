@@ -24,18 +24,18 @@ from porolines.case import Case  # noqa: E402
 A0 = 1.25 / 105.25
 
 
-def q16_case(cells: int) -> Case:
+def q16_case(cells: int, output_interval: float = 5.0) -> Case:
     return Case(
         dimensionless=dict(a0=A0, beta=5.0),
         law=dict(name="kelvin-voigt"),
         schedule=dict(phases=[dict(rate=0.004, duration=90.0), dict(rate=0.0, duration=90.0)], cycles=3),
-        numerics=dict(cells=cells, rtol=1e-6, output_interval=1.0),
+        numerics=dict(cells=cells, rtol=1e-6, output_interval=output_interval),
     )
 
 
-def best_run(cells: int, repeat: int) -> dict:
+def best_run(cells: int, repeat: int, output_interval: float = 5.0) -> dict:
     """Solver statistics of the fastest of ``repeat`` identical solves."""
-    runs = [porolines.solve(q16_case(cells)).stats for _ in range(repeat)]
+    runs = [porolines.solve(q16_case(cells, output_interval)).stats for _ in range(repeat)]
     return min(runs, key=lambda s: s["solve_time_s"])
 
 
@@ -48,9 +48,10 @@ def main():
           f"Python {platform.python_version()}, porolines {porolines.__version__}")
 
     q16 = best_run(400, args.repeat)
-    print("\nq16 schedule, N = 400, rtol 1e-6")
-    print(f"  solve time   {q16['solve_time_s']:.3f} s   (target 0.2 s: ratio "
-          f"{q16['solve_time_s'] / 0.2:.2f})")
+    dense = best_run(400, args.repeat, output_interval=1.0)
+    print("\nq16 schedule, N = 400, rtol 1e-6, outputs every 5 T_pe (every 1 T_pe)")
+    print(f"  solve time   {q16['solve_time_s']:.3f} s ({dense['solve_time_s']:.3f} s)   "
+          f"target 0.2 s: ratio {q16['solve_time_s'] / 0.2:.2f} ({dense['solve_time_s'] / 0.2:.2f})")
     print(f"  steps        {q16['steps']}")
     print(f"  residual evaluations {q16['residual_calls']} (Jacobian columns included)")
     print(f"  Jacobian evaluations {q16['jacobian_evaluations']}")

@@ -169,8 +169,8 @@ class Discretisation:
         """How the material rate depends on the stresses at state y.
 
         The rate is affine in sigma at fixed porosity and area,
-        rate = R sigma + c, with R tridiagonal; returns the rates (N,) and R
-        in banded storage (3, N) (row 0: d rate_i / d sigma_{i+1} at column
+        rate = R sigma + c, with R tridiagonal; returns phi and the rates
+        (N,), and R in banded storage (3, N) (row 0: d rate_i / d sigma_{i+1} at column
         i + 1; row 1: the diagonal; row 2: d rate_{i+1} / d sigma_i)."""
         a, _, r_f, rv, volumes, phi, sigma, phi_face, _ = self._state(y, np.zeros_like(y))
         gap = 1 - a
@@ -189,7 +189,7 @@ class Discretisation:
         ab[0, 1:] = c[:-1] * rm[1:-1]
         ab[2, :-1] = c[1:] * rm[1:-1]
         rate = c * (rv[1:] - rv[:-1])
-        return rate, ab
+        return phi, rate, ab
 
     def stress_jacobian(self, y: np.ndarray) -> np.ndarray:
         """d(stress rows)/d(sigma) at state y, banded storage (3, N).
@@ -200,8 +200,7 @@ class Discretisation:
         spans beta / dr^2 near the wall down to 1, so its smooth modes drown
         in round-off, and increments in sigma move the rate across any kink
         of the law (the hysteretic switch)."""
-        rate, ab = self.rate_coupling(y)
-        phi = self.fields(y, np.zeros_like(y)).phi
+        phi, rate, ab = self.rate_coupling(y)
         h = 1e-7 * np.abs(rate) + 1e-12  # laws must be smooth on rates of 1e-12 / T_pe
         stress = self.law.stress
         ds = (self._checked(stress, phi, rate + h) - self._checked(stress, phi, rate - h)) / (2 * h)
