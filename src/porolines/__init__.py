@@ -7,7 +7,6 @@ SUNDIALS IDA. Start with :func:`solve` and :func:`steady_state`.
 
 from importlib.metadata import version as _version
 
-from . import plots
 from .case import Case
 from .errors import LawError, PluginError, PorolinesError, SolverError
 from .laws import PermeabilityLaw, StressLaw

@@ -11,7 +11,7 @@ import numpy as np
 
 import porolines
 
-from . import results
+from . import plots, results
 from .casefile import CaseError, load_case
 from .errors import PorolinesError, SolverError, SteadyStateError
 from .solver import INTERRUPTED
@@ -136,13 +136,13 @@ def cmd_run(args) -> int:
     results.write(out, solution, attrs, steady, case.output.fields)
     if partial.exists():
         partial.unlink()  # superseded by the finished result
-    plots = porolines.plots.all_plots(solution, {k: v for k, (v, _) in steady.items()},
+    made = plots.all_plots(solution, {k: v for k, (v, _) in steady.items()},
                                       attrs["rate"], out.with_suffix(""))
     scale, units = (1e6, "mm^2") if solution.units("cavity area") == "m^2" else (1.0, "b^2")
     area = solution["cavity area"] * scale
     print(f"  largest cavity area {area.max():.4g} {units}, final {area[-1]:.4g} {units}")
     print(f"  wall time {time.perf_counter() - started:.2f} s "
-          f"({solution.stats['steps']} steps); wrote {out} and {len(plots)} plots")
+          f"({solution.stats['steps']} steps); wrote {out} and {len(made)} plots")
     return 0
 
 
@@ -187,9 +187,9 @@ def cmd_steady(args) -> int:
 
 def cmd_plot(args) -> int:
     solution, attrs = results.read(Path(args.result))
-    plots = porolines.plots.all_plots(solution, attrs["steady"], list(attrs.get("rate", [])),
+    made = plots.all_plots(solution, attrs["steady"], list(attrs.get("rate", [])),
                                       Path(args.result).with_suffix(""))
-    print("wrote " + ", ".join(str(p) for p in plots))
+    print("wrote " + ", ".join(str(p) for p in made))
     return 0
 
 
