@@ -76,8 +76,8 @@ class ReducedODE:
     """The same semi-discretisation as an ODE in z = (x, A): the stresses
     are eliminated by a banded solve, the rates follow explicitly."""
 
-    def __init__(self, cells):
-        law = porolines.create_law("kelvin-voigt", beta=BETA)
+    def __init__(self, cells, law=None):
+        law = law or porolines.create_law("kelvin-voigt", beta=BETA)
         self.disc = Discretisation(Grid.graded(cells, 1.5), law, A0)
         self.n = cells
         self.calls = 0
@@ -155,6 +155,16 @@ def matched(runner, target, rtols):
     return best
 
 
+def explicit_elastic_step(cells, duration):
+    """Median RK23 step over the first ``duration`` T_pe of injection with the
+    purely elastic Hertzian law (beta = 0), where the system is stiff."""
+    ode = ReducedODE(cells, porolines.create_law("hertz"))
+    ode.disc.alpha = ALPHA
+    started = time.perf_counter()
+    sol = solve_ivp(ode, (0.0, duration), ode.initial(), method="RK23", rtol=1e-6, atol=1e-9)
+    return float(np.median(np.diff(sol.t))), sol.t.size - 1, time.perf_counter() - started
+
+
 def scaling(largest):
     rows, n = [], 100
     while n <= largest:
@@ -222,8 +232,13 @@ def main():
     else:
         lines.append("No scipy variant reached porolines' error with the tolerances tried.")
     explicit_run = rows[-1][1]
-    lines.append(f"Explicit scheme: {explicit_run['wall'] / ours['wall']:.0f}x porolines' time "
-                 f"(target >= 100x).")
+    lines.append(f"Explicit scheme: {explicit_run['wall'] / ours['wall']:.1f}x porolines' time "
+                 f"(target >= 100x): with beta = 5 the system with the stresses eliminated is "
+                 f"not stiff.")
+    cells_e, span = (20, 0.5) if args.quick else (100, 2.0)
+    h, steps_e, wall_e = explicit_elastic_step(cells_e, span)
+    lines.append(f"The elastic case is: RK23 with the Hertzian law, beta = 0, N = {cells_e}, over the "
+                 f"first {span:g} T_pe: median step {h:.2e} T_pe, {steps_e} steps in {wall_e:.1f} s.")
 
     rows_s, slope = scaling(args.scaling_largest)
     lines += ["", "## Scaling: porolines on q16, rtol 1e-6", "",
