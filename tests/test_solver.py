@@ -153,3 +153,12 @@ def test_second_order_convergence_in_injection_and_relaxation():
     orders = observed_orders(np.array(values))
     assert np.all(orders[-2:] > 1.8), orders
     assert np.all(orders[-2:] < 2.3), orders
+
+
+def test_a_phase_whose_end_event_already_holds_ends_at_once():
+    """Relaxing a packing at rest until closed: it is closed from the start."""
+    phases = [dict(rate=0.0, until=["closed"]), dict(rate=ALPHA, duration=10.0)]
+    sol = porolines.solve(dimensionless_case(phases, beta=5.0, output_interval=1.0))
+    first = sol.phase == 0
+    assert np.all(sol["time"][first] == 0.0)
+    assert sol["time"][-1] == pytest.approx(10.0)

@@ -31,7 +31,6 @@ from .solution import Solution  # noqa: E402
 EVENTS = ("steady", "closed")
 INTERRUPTED = "interrupted"
 ROOT_RETURN = 2  # IDA_ROOT_RETURN
-TSTOP_RETURN = 1  # IDA_TSTOP_RETURN
 
 
 class _Failure(PorolinesError):
@@ -64,7 +63,6 @@ class _Events:
 class _Recorder:
     """Outputs recorded so far (dimensionless states) and solver counters."""
 
-    params: Parameters
     times: list = field(default_factory=list)
     states: list = field(default_factory=list)
     rates: list = field(default_factory=list)
@@ -87,7 +85,7 @@ class Integrator:
         self.disc, self.params = disc, params
         self.progress = progress
         self.numerics = case.numerics
-        self.recorder = _Recorder(params)
+        self.recorder = _Recorder()
         self.events = _Events(disc, case.events.steady_tolerance, case.events.closed_fraction)
         self.jacobian = GroupedJacobian(
             self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
@@ -141,6 +139,13 @@ class Integrator:
             t, y, yp = self._phase(index, phase, t, y, yp, interval)
         return t, y, yp
 
+    def _already_ended(self, t, y, yp) -> bool:
+        """Whether an end event of the phase holds at its start (IDA only
+        finds crossings, so a phase that starts steady or closed would run on)."""
+        values = np.empty(len(EVENTS))
+        self.events(t, y, yp, values)
+        return bool(np.any(values <= 0))
+
     def _step(self, t, method, tstop=None):
         """One call of IDA's step, its failures turned into :class:`_Failure`."""
         try:
@@ -162,8 +167,10 @@ class Integrator:
         start = self.ida.init_step(t0, y, yp)
         rec = self.recorder
         rec.record(t0, start.y, start.yp, index)
+        if self._already_ended(t0, start.y, start.yp):
+            return t0, start.y, start.yp
         t_end = t0 + phase.duration
-        next_out = (math.floor(t0 / interval + 1e-9) + 1) * interval
+        k_out = math.floor(t0 / interval + 1e-9) + 1  # outputs at k * interval
         steps_since_output = 0
         reached = t0
         horizon = t_end if math.isfinite(t_end) else t0 + 1e12
@@ -173,12 +180,12 @@ class Integrator:
             if step.t > reached:  # else IDA returned its last step after an output
                 rec.steps += 1
                 reached = step.t
-            while next_out < step.t and next_out < t_end:
-                out = self._step(next_out, "normal")
+            while k_out * interval < min(step.t, t_end):
+                out = self._step(k_out * interval, "normal")
                 rec.record(out.t, out.y, out.yp, index)
                 if self.progress is not None:
                     self.progress(index, phase, out.t - t0)
-                next_out += interval
+                k_out += 1
                 steps_since_output = 0
             if step.status == ROOT_RETURN or step.t >= t_end:
                 rec.record(step.t, step.y, step.yp, index)
