@@ -14,6 +14,7 @@ import porolines
 from . import plots, results
 from .casefile import CaseError, load_case
 from .errors import PorolinesError, SolverError, SteadyStateError
+from .limits import steady_warnings
 from .solver import INTERRUPTED
 
 EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 1, 2, 130
@@ -100,8 +101,15 @@ class _Progress:
             self.stream.write("\n")
 
 
+def _warn_limits(case) -> None:
+    """Say before solving which rates the steady state shows to be too much."""
+    for message in steady_warnings(case):
+        print(f"porolines: warning: {message}", file=sys.stderr)
+
+
 def cmd_run(args) -> int:
     case = load_case(args.case, args.set)
+    _warn_limits(case)
     out = _output_path(Path(args.case), case, args.output)
     partial = results.partial_path(out)
     if out.exists() and not args.force:
@@ -152,6 +160,7 @@ def _terminate(signum, frame):
 
 def cmd_validate(args) -> int:
     case = load_case(args.case, args.set)
+    _warn_limits(case)
     print(f"{args.case}: valid ({'physical' if case.physical else 'dimensionless'} case, "
           f"{len(case.parameters().phases)} phases)")
     print(f"  {_describe(case)}; a0 = {case.parameters().a0:.5g} b")

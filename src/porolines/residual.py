@@ -141,6 +141,11 @@ class Discretisation:
         rv = self.alpha + r_f * mobility  # r v_s; exactly 0 at the rim
         return a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g
 
+    def min_phi(self, y: np.ndarray) -> float:
+        """The smallest porosity change over the cells of state y (cheap)."""
+        a = self.a0 * math.sqrt(y[-1])
+        return float(np.min(self.v0 * y[0:-1:2] / ((1 - a) * (self._vol_p + a * self._vol_q))))
+
     def fields(self, y: np.ndarray, yp: np.ndarray) -> Fields:
         """The discrete fields of state (y, y').
 

@@ -25,10 +25,11 @@ from .consistent import InconsistentState, consistent_state  # noqa: E402
 from .errors import PorolinesError, SolverError  # noqa: E402
 from .grid import Grid  # noqa: E402
 from .jacobian import GroupedJacobian  # noqa: E402
+from .limits import limit_events  # noqa: E402
 from .residual import Discretisation  # noqa: E402
 from .solution import Solution  # noqa: E402
 
-EVENTS = ("steady", "closed")
+EVENTS = ("steady", "closed")  # phase-ending events; then the two limits
 INTERRUPTED = "interrupted"
 ROOT_RETURN = 2  # IDA_ROOT_RETURN
 
@@ -43,13 +44,16 @@ class _Failure(PorolinesError):
 
 class _Events:
     """IDA event functions: |da/dt| - tol and (a - a0)/a0 - fraction, each
-    switched off (held at +1) in phases that do not end on it."""
+    switched off (held at +1) in phases that do not end on it; then the
+    physical limits, always on (:func:`porolines.limits.limit_events`)."""
 
-    def __init__(self, disc: Discretisation, steady_tolerance: float, closed_fraction: float):
+    def __init__(self, disc: Discretisation, steady_tolerance: float, closed_fraction: float,
+                 porosity: float | None):
         self.disc, self.tol, self.frac = disc, steady_tolerance, closed_fraction
+        self.porosity = porosity
         self.active = (False, False)
-        self.direction = [-1, -1]
-        self.terminal = [True, True]
+        self.direction = [-1, -1, -1, -1]
+        self.terminal = [True, True, True, True]
 
     def __call__(self, t, y, yp, events):
         a0 = self.disc.a0
@@ -57,6 +61,7 @@ class _Events:
         da_dt = a0**2 * yp[-1] / (2 * a)
         events[0] = abs(da_dt) - self.tol if self.active[0] else 1.0
         events[1] = (a - a0) / a0 - self.frac if self.active[1] else 1.0
+        events[2], events[3] = limit_events(self.disc, self.porosity, y)
 
 
 @dataclass
@@ -86,7 +91,9 @@ class Integrator:
         self.progress = progress
         self.numerics = case.numerics
         self.recorder = _Recorder()
-        self.events = _Events(disc, case.events.steady_tolerance, case.events.closed_fraction)
+        self.events = _Events(disc, case.events.steady_tolerance, case.events.closed_fraction,
+                              params.scales.porosity)
+        self.length = params.scales.length
         self.jacobian = GroupedJacobian(
             self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
             exact=(disc.stress_jacobian, *disc.stress_block()),
@@ -109,7 +116,7 @@ class Integrator:
             jacfn=self.jacobian,
             algebraic_idx=disc.algebraic,
             eventsfn=self.events,
-            num_events=len(EVENTS),
+            num_events=len(EVENTS) + 2,
         )
 
     def close(self):
@@ -142,9 +149,21 @@ class Integrator:
     def _already_ended(self, t, y, yp) -> bool:
         """Whether an end event of the phase holds at its start (IDA only
         finds crossings, so a phase that starts steady or closed would run on)."""
-        values = np.empty(len(EVENTS))
+        values = np.empty(len(EVENTS) + 2)
         self.events(t, y, yp, values)
-        return bool(np.any(values <= 0))
+        return bool(np.any(values[: len(EVENTS)] <= 0))
+
+    def _check_limits(self, t, y):
+        """Raise :class:`_Failure` if the state has reached a physical limit."""
+        porosity_left, rim_left = limit_events(self.disc, self.events.porosity, y)
+        if porosity_left <= 1e-9:
+            f = self.disc.fields(y, np.zeros_like(y))
+            r = f.r_centres[int(np.argmin(f.phi))]
+            where = f"r = {r * self.length * 1e3:.4g} mm" if self.length else f"r = {r:.4g} b"
+            raise _Failure(t, f"the packing reached zero porosity at {where}: the rate is more "
+                              "than it bears (see the steady-state warning of 'porolines validate')")
+        if rim_left <= 1e-9:
+            raise _Failure(t, "the cavity reached the rim of the cell")
 
     def _step(self, t, method, tstop=None):
         """One call of IDA's step, its failures turned into :class:`_Failure`."""
@@ -189,6 +208,7 @@ class Integrator:
                 steps_since_output = 0
             if step.status == ROOT_RETURN or step.t >= t_end:
                 rec.record(step.t, step.y, step.yp, index)
+                self._check_limits(step.t, step.y)
                 return step.t, step.y, step.yp
             if steps_since_output > self.numerics.max_steps_per_output:
                 raise _Failure(step.t, f"more than {self.numerics.max_steps_per_output} steps "

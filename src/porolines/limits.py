@@ -1,0 +1,73 @@
+"""Physical limits of the model: zero porosity and a cavity at the rim.
+
+The porosity phi_f = phi_f0 + (1 - phi_f0) phi cannot fall below zero, so
+phi >= -phi_f0 / (1 - phi_f0); and the cavity cannot reach the rim, r = b.
+The steady state tells, before any transient run, whether a rate would take
+the packing there; the transient run stops if it gets there.
+"""
+
+import math
+
+from scipy.optimize import brentq
+
+from .errors import SteadyStateError
+from .steady import steady_cavity
+
+RIM = 0.999  # a / b at which a run stops: the Landau map degenerates at a = b
+
+
+def zero_porosity(porosity: float) -> float:
+    """The porosity change phi at which the porosity phi_f vanishes."""
+    return -porosity / (1 - porosity)
+
+
+def _compacts_through(law, permeability, alpha, a0, phi_zero) -> bool:
+    """Whether the steady state at alpha compacts the rim to zero porosity
+    (or has no cavity inside the cell)."""
+    try:
+        ss = steady_cavity(law, alpha, a0, permeability)
+    except SteadyStateError:
+        return True
+    return float(ss.phi(1.0)) <= phi_zero
+
+
+def steady_warnings(case) -> list[str]:
+    """One message for each injection rate whose steady state is beyond a
+    physical limit, with the largest rate this packing bears."""
+    law, permeability = case.materials()
+    params = case.parameters()
+    porosity = params.scales.porosity
+    phi_zero = zero_porosity(porosity) if porosity is not None else -math.inf
+    L = params.scales.length
+    messages = []
+    for phase in case.schedule.phases:
+        if phase.rate <= 0:
+            continue
+        alpha = case.alpha(phase.rate)
+        rate = f"{phase.rate * 6e7:.4g} mL/min" if case.physical else f"alpha = {alpha:.4g}"
+        try:
+            ss = steady_cavity(law, alpha, params.a0, permeability)
+        except SteadyStateError:
+            messages.append(f"{rate} would open the cavity to the rim: no steady state inside the cell")
+            continue
+        if float(ss.phi(1.0)) > phi_zero:
+            continue
+        r_zero = brentq(lambda r: float(ss.phi(r)) - phi_zero, ss.cavity_radius, 1.0, xtol=1e-12)
+        where = f"r = {r_zero * L * 1e3:.4g} mm" if L else f"r = {r_zero:.4g} b"
+        per_alpha = phase.rate / alpha
+        highest = brentq(lambda a: float(_compacts_through(law, permeability, a, params.a0, phi_zero)) - 0.5,
+                         1e-12, alpha, xtol=1e-10 * alpha)
+        bears = f"{highest * per_alpha * 6e7:.4g} mL/min" if case.physical else f"alpha = {highest:.4g}"
+        packing = f" with K k = {case.packing.modulus_permeability:.4g} Pa m^2" if case.physical else ""
+        messages.append(f"{rate}{packing} would compact the packing to zero porosity at {where}; "
+                        f"the largest rate this packing bears is about {bears}")
+    return messages
+
+
+def limit_events(disc, porosity: float | None, y) -> tuple[float, float]:
+    """Event values, positive inside the limits: min_i phi_i - phi_zero (1
+    when the porosity is unknown) and RIM - a / b."""
+    a = disc.a0 * math.sqrt(y[-1])
+    if porosity is None:
+        return 1.0, RIM - a
+    return disc.min_phi(y) - zero_porosity(porosity), RIM - a
