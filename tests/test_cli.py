@@ -228,3 +228,35 @@ def test_traceback_only_when_asked(workdir, capsys):
     from porolines.casefile import CaseError
     with pytest.raises(CaseError):
         cli.main(["--traceback", "validate", str(bad)])
+
+
+def test_more_bad_input_is_reported_not_raised(workdir, capsys):
+    status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set", "numerics.cells=[1")
+    assert status == 2 and "--set numerics.cells" in err
+    binary = workdir / "binary.yaml"
+    binary.write_bytes(b"\xff\xfe\x00bad")
+    status, _, err = run(capsys, "validate", binary)
+    assert status == 2 and "not a text" in err
+    status, _, err = run(capsys, "run", workdir / "q16.yaml", "-o", workdir, "--force")
+    assert status == 2 and "is a folder" in err
+
+
+def test_result_without_outputs_is_a_clear_error(workdir, capsys):
+    import porolines.solution as s
+
+    nothing = {name: s.Variable(np.zeros(0), units, "") for name, units in
+               (("time", "s"), ("cavity area", "m^2"), ("cavity radius", "m"))}
+    empty = s.Solution(nothing, np.zeros(0, dtype=int), ["injection"], {}, completed=False)
+    results.write(workdir / "empty.h5", empty, {})
+    status, _, err = run(capsys, "plot", workdir / "empty.h5")
+    assert status == 2 and "holds no outputs" in err
+
+
+def test_steady_json_has_one_entry_per_distinct_rate(tmp_path, capsys):
+    path = tmp_path / "repeat.yaml"
+    path.write_text("dimensionless: {a0: 0.0119}\nlaw: {name: hertz}\nschedule: {phases: ["
+                    "{name: a, rate: 0.004, duration: 1}, {name: b, rate: 0.004, duration: 1}, "
+                    "{name: c, rate: 0.002, duration: 1}]}\n")
+    status, out, _ = run(capsys, "steady", path, "--json")
+    phases = json.loads(out)["phases"]
+    assert [(p["name"], p["alpha"]) for p in phases] == [("a", 0.004), ("c", 0.002)]

@@ -40,7 +40,10 @@ def set_field(data: dict, dotted: str, text: str, source: str) -> None:
             node = node.setdefault(key, {})
         if not isinstance(node, (dict, list)):
             raise CaseError([f"{source}: --set {dotted}: {'.'.join(keys[:depth + 1])} is not a section"])
-    value = yaml.safe_load(text) if text.strip() else text
+    try:
+        value = yaml.safe_load(text) if text.strip() else text
+    except yaml.YAMLError:
+        raise CaseError([f"{source}: --set {dotted}: '{text}' is not a valid value"]) from None
     last = keys[-1]
     if isinstance(node, list):
         if not last.isdigit() or int(last) >= len(node):
@@ -75,6 +78,8 @@ def load_case(path: str | Path, overrides: list[str] = ()) -> Case:
         text = path.read_text()
     except OSError as exc:
         raise CaseError([f"{path}: cannot read: {exc.strerror}"]) from None
+    except UnicodeDecodeError:
+        raise CaseError([f"{path}: not a text (UTF-8) file"]) from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

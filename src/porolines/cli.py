@@ -109,13 +109,15 @@ def _warn_limits(case) -> None:
 
 def cmd_run(args) -> int:
     case = load_case(args.case, args.set)
-    _warn_limits(case)
     out = _output_path(Path(args.case), case, args.output)
     partial = results.partial_path(out)
+    if out.is_dir():
+        return _fail(f"{out} is a folder; give a file name for the result", EXIT_INPUT)
     if out.exists() and not args.force:
         return _fail(f"{out} exists; use --force to overwrite it", EXIT_INPUT)
     if not out.parent.is_dir():
         return _fail(f"{out.parent}: no such folder for the result", EXIT_INPUT)
+    _warn_limits(case)
     print(f"porolines {porolines.__version__}: {args.case}: {_describe(case)}", flush=True)
     try:
         steady = steady_block(case)
@@ -172,8 +174,11 @@ def cmd_steady(args) -> int:
     L = case.parameters().scales.length
     report = {"units": "SI" if case.physical else "dimensionless", "beta": case.parameters().beta,
               "T_pe_s": case.parameters().scales.time, "phases": []}
-    for state, phase in zip(porolines.steady_states(case),
-                            [p for p in case.schedule.phases if p.rate > 0]):
+    first_phases = {}
+    for p in case.schedule.phases:
+        if p.rate > 0:
+            first_phases.setdefault(p.rate, p)  # one entry per distinct rate, as steady_states
+    for state, phase in zip(porolines.steady_states(case), first_phases.values()):
         entry = {"name": phase.name or "injection", "alpha": state.alpha, "cavity_radius": state.cavity_radius,
                  "cavity_area": state.cavity_area,
                  "rate_m3_s": phase.rate if case.physical else None,

@@ -32,11 +32,6 @@ class Law:
     Parameters: ClassVar[type[BaseModel]] = NoParameters
     origin: ClassVar[str] = "unregistered"
 
-    def describe(self) -> str:
-        """A one-line description with the parameter values, for logs."""
-        values = ", ".join(f"{k}={v!r}" for k, v in self.parameters)
-        return f"{self.name}({values})" if values else self.name
-
 
 class StressLaw(Law):
     """Base class of stress laws: sigma = elastic(phi) + viscous(phi, rate).

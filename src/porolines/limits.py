@@ -8,6 +8,7 @@ the packing there; the transient run stops if it gets there.
 
 import math
 
+import numpy as np
 from scipy.optimize import brentq
 
 from .errors import SteadyStateError
@@ -28,7 +29,7 @@ def _compacts_through(law, permeability, alpha, a0, phi_zero) -> bool:
         ss = steady_cavity(law, alpha, a0, permeability)
     except SteadyStateError:
         return True
-    return float(ss.phi(1.0)) <= phi_zero
+    return float(ss.phi(np.array([1.0]))[0]) <= phi_zero
 
 
 def steady_warnings(case) -> list[str]:
@@ -40,9 +41,7 @@ def steady_warnings(case) -> list[str]:
     phi_zero = zero_porosity(porosity) if porosity is not None else -math.inf
     L = params.scales.length
     messages = []
-    for phase in case.schedule.phases:
-        if phase.rate <= 0:
-            continue
+    for phase in {p.rate: p for p in case.schedule.phases if p.rate > 0}.values():
         alpha = case.alpha(phase.rate)
         rate = f"{phase.rate * 6e7:.4g} mL/min" if case.physical else f"alpha = {alpha:.4g}"
         try:
@@ -50,13 +49,18 @@ def steady_warnings(case) -> list[str]:
         except SteadyStateError:
             messages.append(f"{rate} would open the cavity to the rim: no steady state inside the cell")
             continue
-        if float(ss.phi(1.0)) > phi_zero:
+        if float(ss.phi(np.array([1.0]))[0]) > phi_zero:
             continue
-        r_zero = brentq(lambda r: float(ss.phi(r)) - phi_zero, ss.cavity_radius, 1.0, xtol=1e-12)
+        try:
+            r_zero = brentq(lambda r: float(ss.phi(np.array([r]))[0]) - phi_zero, ss.cavity_radius, 1.0, xtol=1e-12)
+            highest = brentq(lambda a: float(_compacts_through(law, permeability, a, params.a0,
+                                                               phi_zero)) - 0.5,
+                             1e-12, alpha, xtol=1e-10 * alpha)
+        except (ValueError, RuntimeError):
+            messages.append(f"{rate} would compact the packing to zero porosity")
+            continue
         where = f"r = {r_zero * L * 1e3:.4g} mm" if L else f"r = {r_zero:.4g} b"
         per_alpha = phase.rate / alpha
-        highest = brentq(lambda a: float(_compacts_through(law, permeability, a, params.a0, phi_zero)) - 0.5,
-                         1e-12, alpha, xtol=1e-10 * alpha)
         bears = f"{highest * per_alpha * 6e7:.4g} mL/min" if case.physical else f"alpha = {highest:.4g}"
         packing = f" with K k = {case.packing.modulus_permeability:.4g} Pa m^2" if case.physical else ""
         messages.append(f"{rate}{packing} would compact the packing to zero porosity at {where}; "

@@ -21,7 +21,7 @@ Equations (dimensionless; r in units of b, t in units of T_pe):
 
 Every term uses one discrete stress gradient g_j at the faces: g_0 = sigma_0
 / (rho_0 - a) against sigma(a) = 0 at the wall, centred differences inside,
-and g_N = -alpha at the rim. Because the unknowns are cell volumes and the
+and (k/k0) g_N = -alpha at the rim. Because the unknowns are cell volumes and the
 area, the solid volume sum_i S_i = (1 - a^2)/2 - sum_i phi_i V_i is a linear
 function of y, and the cell rows sum to its rate exactly: BDF with Newton
 keeps it to round-off whatever the Newton tolerance.
@@ -159,7 +159,7 @@ class Discretisation:
     def residual(self, t, y, yp, res):
         """Fill ``res`` with F(t, y, y'), shape (..., 2N + 1) like ``y``;
         see the module docstring for the equations."""
-        a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, _ = self._state(y, yp)
+        _, da_dt, r_f, rv, volumes, phi, sigma, phi_face, _ = self._state(y, yp)
         # h_j = r_j w_j + G_j: volume swept by face j plus solid through it,
         # G_j = r_j (1 - phi_j) (v_j - w_j), with w_j = a'(1 - xi_j) (w_N = 0)
         h = r_f * (da_dt[..., None] * self._one_minus_xi)
@@ -177,7 +177,7 @@ class Discretisation:
         rate = R sigma + c, with R tridiagonal; returns phi and the rates
         (N,), and R in banded storage (3, N) (row 0: d rate_i / d sigma_{i+1} at column
         i + 1; row 1: the diagonal; row 2: d rate_{i+1} / d sigma_i)."""
-        a, _, r_f, rv, volumes, phi, sigma, phi_face, _ = self._state(y, np.zeros_like(y))
+        a, _, r_f, rv, volumes, phi, _, phi_face, _ = self._state(y, np.zeros_like(y))
         gap = 1 - a
         # d q_j / d sigma across face j: q_j = m_j (sigma_j - sigma_{j-1}) for 0 < j < N,
         # q_0 = m_0 sigma_0; m includes the permeability, k/k0 = 1 at the wall

@@ -88,6 +88,8 @@ def write(path: Path, solution: Solution, attrs: dict, steady: dict | None = Non
                 d = f.create_dataset(f"steady/{name}", data=values)
                 d.attrs["units"] = units
         os.replace(tmp, path)
+    except OSError as exc:
+        raise ResultFileError(f"{path}: cannot write the result ({exc})") from None
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -119,5 +121,7 @@ def read(path: Path) -> tuple[Solution, dict]:
     except (OSError, KeyError, ValueError) as exc:
         raise ResultFileError(f"{path}: unreadable result file ({exc})") from None
     attrs["steady"] = steady
+    if "cavity area" not in variables or len(phase) == 0:
+        raise ResultFileError(f"{path}: holds no outputs (a run that failed at its start)")
     solution = Solution(variables, phase, names, stats, bool(attrs.get("completed", False)))
     return solution, attrs
