@@ -186,6 +186,7 @@ class Integrator:
         start = self.ida.init_step(t0, y, yp)
         rec = self.recorder
         rec.record(t0, start.y, start.yp, index)
+        self._check_limits(t0, start.y)
         if self._already_ended(t0, start.y, start.yp):
             return t0, start.y, start.yp
         t_end = t0 + phase.duration

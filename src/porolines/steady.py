@@ -72,7 +72,7 @@ class SteadyState:
 def _integral(law: StressLaw, alpha: float, a: float, r: float) -> float:
     """I(r) for constant permeability and cavity radius a."""
     def integrand(s):
-        return -s * float(law.elastic_inverse(np.array(-alpha * np.log(s / a))))
+        return -s * float(law.elastic_inverse(np.array([-alpha * np.log(s / a)]))[0])
 
     value, _ = quad(integrand, r, 1.0, epsabs=1e-15, epsrel=1e-13, limit=200)
     return value
