@@ -45,3 +45,16 @@ def test_cli_warns_before_solving(tmp_path, capsys):
                     "schedule: {phases: [{rate: 0.01, duration: 10}]}\n")
     assert cli.main(["validate", str(path)]) == 0
     assert "warning: alpha = 0.01 would compact the packing to zero porosity" in capsys.readouterr().err
+
+
+def test_transient_run_stops_when_the_cavity_reaches_the_rim(monkeypatch):
+    """The rim guard, moved in to a = 0.1 b so that q16 reaches it."""
+    import porolines.limits
+
+    monkeypatch.setattr(porolines.limits, "RIM", 0.1)
+    case = Case(dimensionless=dict(a0=A0, beta=5.0),
+                schedule=dict(phases=[dict(rate=0.004, duration=90.0)]), numerics=dict(output_interval=1.0))
+    with pytest.raises(porolines.SolverError, match="cavity reached the rim") as info:
+        porolines.solve(case)
+    radius = info.value.solution["cavity radius"]
+    assert radius[-1] == pytest.approx(0.1, rel=1e-9) and np.all(radius[:-1] < 0.1)
