@@ -138,15 +138,17 @@ def observed_orders(values):
     return np.log2(d[:-1] / d[1:])
 
 
-def test_second_order_convergence_in_injection_and_relaxation():
+@pytest.mark.parametrize("law, beta", [("kelvin-voigt", 5.0), ("hertz", 0.0)])
+def test_second_order_convergence_in_injection_and_relaxation(law, beta):
     """a(t) at t = 30 (injection) and 120 (relaxation) for N = 50 ... 800.
 
-    Measured orders (stretching 2, beta = 5): about 2.0 in both phases
-    (see README, "Convergence")."""
+    Measured orders (stretching 1.5): 1.97-1.99 for Kelvin-Voigt (beta = 5),
+    1.99-2.01 for Hertz (beta = 0), in both phases (README, "Convergence")."""
     values = []
     for n in (50, 100, 200, 400, 800):
-        case = dimensionless_case(q16_phases(90.0, 40.0), beta=5.0, cells=n,
-                                  rtol=1e-10, atol=1e-13, output_interval=30.0)
+        case = dimensionless_case(q16_phases(90.0, 40.0), beta=beta, law=law, cells=n,
+                                  rtol=1e-10, atol=1e-13, output_interval=30.0,
+                                  max_steps_per_output=50000)
         sol = porolines.solve(case)
         t = sol["time"]
         values.append([sol["cavity radius"][np.flatnonzero(np.isclose(t, tk))[0]] for tk in (30.0, 120.0)])
