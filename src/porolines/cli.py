@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import os
 import signal
 import sys
 import time
@@ -207,6 +208,114 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def _study(args, name):
+    """Validate every variant, then run them all; (variants, results, folder)."""
+    from .studies import run_all, variants
+
+    items = variants([Path(c) for c in args.case], args.vary, args.set)
+    out = Path(args.output)
+    if (out / f"{name}.csv").exists() and not args.force:
+        raise CaseError([f"{out / (name + '.csv')} exists; use --force to overwrite the study"])
+    out.mkdir(parents=True, exist_ok=True)
+    bar = _Bar(sys.stderr)
+    results_ = run_all(items, args.workers, getattr(args, "scheduler", None), bar)
+    bar.close()
+    return items, results_, out
+
+
+class _Bar:
+    """One progress bar for a study, on a terminal only."""
+
+    def __init__(self, stream):
+        self.stream, self.live = stream, stream.isatty()
+
+    def __call__(self, done, total):
+        if self.live:
+            filled = int(30 * done / total)
+            self.stream.write(f"\r  [{'#' * filled}{'.' * (30 - filled)}] {done}/{total} runs")
+            self.stream.flush()
+
+    def close(self):
+        if self.live:
+            self.stream.write("\n")
+
+
+def _study_table(items, results_, out: Path, name: str, extra=None) -> tuple[list[str], int]:
+    """Write each run's HDF5 and the CSV table; print the table; failures."""
+    import csv
+
+    from .studies import summary
+
+    rows, failed = [], 0
+    for k, (item, (sol, error)) in enumerate(zip(items, results_)):
+        label = item.label
+        stem = "".join(c if c.isalnum() or c in "-_.=" else "_" for c in label)
+        target = out / f"{stem}.h5"
+        if error is not None:
+            failed += 1
+            target = results.partial_path(target)
+            print(f"porolines: run {label} failed: {error}", file=sys.stderr)
+        attrs = {"porolines_version": porolines.__version__, "case": item.case.as_yaml()}
+        if len(sol):
+            results.write(target, sol, attrs)
+        case = item.case
+        a0 = case.cell.port_radius if case.physical else case.dimensionless.a0
+        values = summary(sol, np.pi * a0**2) if len(sol) else {}
+        row = {"run": label, **values, **((extra or {}).get(k, {})), "file": str(target),
+               "completed": error is None}
+        rows.append(row)
+    fields = list(dict.fromkeys(key for row in rows for key in row))
+    with open(out / f"{name}.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    time_units = "s" if items[0].case.physical else "T_pe"
+    scale, a_units = (1e6, "mm^2") if items[0].case.physical else (1.0, "b^2")
+    print(f"{'run':30s} {'largest area':>14s} {'half-time':>12s} {'final area':>12s}")
+    for row in rows:
+        if "largest_area" in row:
+            print(f"{row['run']:30s} {row['largest_area'] * scale:10.4g} {a_units:3s} "
+                  f"{row['half_time']:8.4g} {time_units:3s} {row['final_area'] * scale:8.4g} {a_units}")
+    return rows, failed
+
+
+def cmd_compare(args) -> int:
+    items, results_, out = _study(args, "compare")
+    rows, failed = _study_table(items, results_, out, "compare")
+    finished = [(item.label, sol) for item, (sol, _) in zip(items, results_) if len(sol)]
+    if finished:
+        plots.overlay(finished, out / "compare.png")
+    print(f"wrote {out / 'compare.csv'}, {out / 'compare.png'} and {len(finished)} result files")
+    return EXIT_FAILED if failed else 0
+
+
+def cmd_sweep(args) -> int:
+    from .studies import parse_vary
+    from .units import UNITS
+
+    if args.vary is None:
+        return _fail("sweep needs --vary FIELD=v1,v2,...", EXIT_INPUT)
+    field, values = parse_vary(args.vary, args.case[0])
+    items, results_, out = _study(args, "sweep")
+    steady = {}
+    for k, item in enumerate(items):
+        try:
+            states = porolines.steady_states(item.case)
+            L = item.case.parameters().scales.length or 1.0
+            steady[k] = {"steady_area": states[0].cavity_area * L**2} if states else {}
+        except SteadyStateError:
+            steady[k] = {}
+    rows, failed = _study_table(items, results_, out, "sweep", steady)
+    quantities = [UNITS.Quantity(v) for v in values]
+    x = [float(q.magnitude) for q in quantities]
+    unit = f" [{quantities[0].units:~}]" if str(quantities[0].units) != "dimensionless" else ""
+    area_units = "m^2" if items[0].case.physical else "1"
+    plots.sweep(x, [steady[k].get("steady_area", np.nan) for k in range(len(items))], area_units,
+                f"{field}{unit}", out / "sweep.png", [r.get("largest_area", np.nan) for r in rows])
+    print(f"wrote {out / 'sweep.csv'}, {out / 'sweep.png'} and the result files")
+    return EXIT_FAILED if failed else 0
+
+
 def cmd_plugins(args) -> int:
     from .plugins import laws, permeabilities
 
@@ -251,6 +360,26 @@ def parser() -> argparse.ArgumentParser:
                           description="remake the plots of a result file")
     plot.add_argument("result", help="result file (HDF5)")
     plot.set_defaults(func=cmd_plot)
+    def study(name, help_text):
+        s = sub.add_parser(name, help=help_text, description=help_text)
+        s.add_argument("case", nargs="+", help="case file(s) (YAML)")
+        s.add_argument("--vary", metavar="FIELD=V1,V2,...",
+                       help="one run per value of a case field (dotted path, units allowed)")
+        s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a case field in every run")
+        s.add_argument("-o", "--output", default="study", help="folder for the results (default: study)")
+        s.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                       help="local processes (default: the machine's cores)")
+        s.add_argument("--force", action="store_true", help="overwrite an existing study")
+        return s
+
+    study("compare", "overlay the cavity area of several runs; table of largest area, "
+          "relaxation half-time and final area").set_defaults(func=cmd_compare)
+    sweep = study("sweep", "runs over the values of one field, with the steady cavity area "
+                  "against the swept value")
+    sweep.add_argument("--scheduler", help="address of a Dask distributed scheduler "
+                       "(default: a local process pool)")
+    sweep.set_defaults(func=cmd_sweep)
     sub.add_parser("plugins", help="list every law, where it comes from, and its parameters",
                    description="list every law, where it comes from, and its parameters"
                    ).set_defaults(func=cmd_plugins)

@@ -132,3 +132,35 @@ def all_plots(sol: Solution, steady: dict, phase_rates, stem: Path) -> list[Path
         made.append(rate_series(steady, sol.units("cavity area"), sol.units("time") == "s",
                                 stem.with_name(stem.name + "_rates.png"), reached))
     return made
+
+
+def overlay(solutions: list[tuple[str, Solution]], path: Path) -> Path:
+    """Cavity area against time for several runs, absolute and normalised by
+    each run's largest area."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for label, sol in solutions:
+        k, a_label = _scale(AREA_UNITS, sol.units("cavity area"))
+        area = sol["cavity area"]
+        top.plot(sol["time"], area * k, lw=1.3, label=label)
+        bottom.plot(sol["time"], area / area.max(), lw=1.3)
+    top.set_ylabel(f"cavity area [{a_label}]")
+    bottom.set_ylabel("area / largest area")
+    sol = solutions[0][1]
+    bottom.set_xlabel(f"time [{TIME_UNITS.get(sol.units('time'), sol.units('time'))}]")
+    top.legend(fontsize=8)
+    top.set_title("Comparison of runs")
+    return _save(fig, path)
+
+
+def sweep(values, steady_areas, area_units: str, xlabel: str, path: Path, reached=None) -> Path:
+    """Steady cavity area against the swept value (and the largest area each
+    transient run reached)."""
+    k, a_label = _scale(AREA_UNITS, area_units)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(values, np.asarray(steady_areas) * k, "k-o", ms=4, label="semi-analytic steady state")
+    if reached is not None:
+        ax.plot(values, np.asarray(reached) * k, "x", color="tab:red", label="largest area of the run")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(f"steady cavity area [{a_label}]")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
