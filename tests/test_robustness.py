@@ -55,11 +55,12 @@ def test_every_draw_solves_conserving_or_fails_with_a_reason(case):
     solid = np.sum((1 - sol["porosity change"]) * volumes, axis=1)
     assert np.max(np.abs(solid / ((1 - A0**2) / 2) - 1)) <= 1e-10
     assert sol.stats["steps"] <= 3000 * len(sol)  # bounded work
-    # relaxation after injection closes the cavity monotonically
+    # relaxation after injection closes the cavity monotonically, to within
+    # the integration tolerance once it is back at the port
     for k, phase in enumerate(case.parameters().phases):
         a = sol["cavity radius"][sol.phase == k]
         if phase.alpha == 0 and a.size > 2 and a[0] > 1.01 * A0:
-            assert np.all(np.diff(a) <= 1e-12 * a[0])
+            assert np.all(np.diff(a) <= case.numerics.rtol * A0)
 
 
 CASES = sorted(os.path.join(os.path.dirname(__file__), "..", "cases", name)
