@@ -87,3 +87,56 @@ def test_a_failing_run_is_reported_and_the_others_finish(workdir, capsys):
     rows = read_csv(workdir / "sw" / "sweep.csv")
     assert rows[0]["completed"] == "False" and rows[1]["completed"] == "True"
     assert (workdir / "sw" / "numerics.max_steps_per_output=5000.h5").exists()
+
+
+KK, ETAK = 8.862e-5, 6.646e-4  # the q16 values (T_pe = 1.5 s, beta = 5)
+FIT_SET = ["schedule.cycles=1", "numerics.cells=100"]
+
+
+def synthetic_data(path, noise_mm2=5.0, seed=3):
+    from porolines.fit import model_area
+
+    t = np.arange(1.0, 270.0, 2.0)
+    area = model_area(CASES / "q16.yaml", FIT_SET, KK, ETAK, t)
+    noisy = area + np.random.default_rng(seed).normal(0, noise_mm2 * 1e-6, t.size)
+    path.write_text("time [s], area [mm^2]\n" + "".join(f"{a}, {b * 1e6}\n" for a, b in zip(t, noisy)))
+
+
+@pytest.mark.parametrize("method", ["sequential", "joint"])
+def test_fit_recovers_known_parameters_within_stated_errors(workdir, capsys, method):
+    synthetic_data(workdir / "areas.csv")
+    start = ["--set", "packing.Kk=1.4e-4 Pa*m^2", "--set", "packing.etak=3e-4 Pa*s*m^2"]
+    args = ["fit", workdir / "q16.yaml", "--data", workdir / "areas.csv", "--method", method,
+            *[a for s in FIT_SET for a in ("--set", s)], *start, "-o", workdir / "fitted.yaml"]
+    status, out, err = run(capsys, *args)
+    assert status == 0, err
+    values = {}
+    for line in out.splitlines()[:2]:
+        name, rest = line.split("=")
+        value, error = rest.split("+-")
+        values[name.strip()] = (float(value), float(error.split()[0]))
+    for name, truth in (("K k", KK), ("eta k", ETAK)):
+        value, error = values[name]
+        assert abs(value - truth) <= 3 * error, (name, value, error)
+        assert error < 0.02 * truth
+    fitted = porolines_case(workdir / "fitted.yaml")
+    assert fitted.packing.Kk == pytest.approx(values["K k"][0], rel=1e-5)
+    assert (workdir / "fitted.png").exists()
+
+
+def porolines_case(path):
+    from porolines.casefile import load_case
+
+    return load_case(path)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("t [s], area [mm^2]\n1, 2\n2, 3\n3, 4\n", "missing column(s) time"),
+    ("time [s], area [mm^2]\n1, 2\n3, 3\n2, 4\n", "line 4: times must increase"),
+    ("time [s], area [mm^2]\n1, 2\n2, x\n3, 4\n", "line 3: 'area' is not a number"),
+    ("time [s], area [kg]\n1, 2\n2, 3\n3, 4\n", "unit 'kg' is not a m^2 unit"),
+])
+def test_bad_data_files_are_reported_before_any_run(workdir, capsys, text, message):
+    (workdir / "bad.csv").write_text(text)
+    status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "bad.csv")
+    assert status == 2 and message in err and "bad.csv" in err

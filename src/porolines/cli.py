@@ -316,6 +316,27 @@ def cmd_sweep(args) -> int:
     return EXIT_FAILED if failed else 0
 
 
+def cmd_fit(args) -> int:
+    from . import fit
+
+    times, areas = fit.read_data(Path(args.data))
+    load_case(args.case, args.set)  # validate before fitting
+    result = fit.fit(args.case, args.set, times, areas, args.method)
+    out = Path(args.output) if args.output else Path(args.case).with_name(Path(args.case).stem + "_fitted.yaml")
+    if out.exists() and not args.force:
+        return _fail(f"{out} exists; use --force to overwrite it", EXIT_INPUT)
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(fit.fitted_case_text(args.case, result))
+    tmp.replace(out)
+    plots.fit(result, out.with_suffix(".png"))
+    rms = float(np.sqrt(np.mean(result.residuals**2)))
+    print(f"K k   = {result.Kk:.5g} +- {result.Kk_error:.2g} Pa m^2")
+    print(f"eta k = {result.etak:.5g} +- {result.etak_error:.2g} Pa s m^2")
+    print(f"rms residual {rms * 1e6:.3g} mm^2 over {times.size} points ({result.method}); "
+          f"wrote {out} and {out.with_suffix('.png')}")
+    return 0
+
+
 def cmd_plugins(args) -> int:
     from .plugins import laws, permeabilities
 
@@ -380,6 +401,14 @@ def parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", help="address of a Dask distributed scheduler "
                        "(default: a local process pool)")
     sweep.set_defaults(func=cmd_sweep)
+    fit_parser = with_case("fit", "fit K k and eta k to a measured cavity area against time")
+    fit_parser.add_argument("--data", required=True,
+                            help="CSV with a header naming columns and units, e.g. 'time [s], area [mm^2]'")
+    fit_parser.add_argument("--method", choices=["sequential", "joint"], default="sequential",
+                            help="K k to the steady area then eta k (the paper's way), or both at once")
+    fit_parser.add_argument("-o", "--output", help="fitted case file (default: CASE_fitted.yaml)")
+    fit_parser.add_argument("--force", action="store_true", help="overwrite an existing fitted case")
+    fit_parser.set_defaults(func=cmd_fit)
     sub.add_parser("plugins", help="list every law, where it comes from, and its parameters",
                    description="list every law, where it comes from, and its parameters"
                    ).set_defaults(func=cmd_plugins)

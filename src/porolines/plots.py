@@ -164,3 +164,20 @@ def sweep(values, steady_areas, area_units: str, xlabel: str, path: Path, reache
     ax.set_ylabel(f"steady cavity area [{a_label}]")
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def fit(result, path: Path) -> Path:
+    """Measured and fitted cavity area, and the residuals."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True,
+                                      gridspec_kw={"height_ratios": [3, 1]})
+    top.plot(result.times, result.data * 1e6, ".", ms=3, color="0.4", label="data")
+    top.plot(result.times, result.model * 1e6, "-", color="tab:red",
+             label=f"fit ({result.method}): K k = {result.Kk:.3g} Pa m$^2$, "
+                   f"$\\eta$ k = {result.etak:.3g} Pa s m$^2$")
+    top.set_ylabel("cavity area [mm$^2$]")
+    top.legend(fontsize=8)
+    bottom.plot(result.times, result.residuals * 1e6, ".", ms=3, color="0.4")
+    bottom.axhline(0, color="k", lw=0.8)
+    bottom.set_ylabel("residual [mm$^2$]")
+    bottom.set_xlabel("time [s]")
+    return _save(fig, path)

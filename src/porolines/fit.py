@@ -1,0 +1,160 @@
+"""Fitting K k and eta k to a measured cavity area against time.
+
+As the paper did (Appendix B): K k to the steady cavity area (here the
+largest measured area), then eta k to the dynamics by least squares; or
+both jointly by least squares (scipy.optimize.least_squares, in log K k and
+log eta k). Standard errors come from the Jacobian at the optimum,
+cov = s^2 (J^T J)^-1 with s^2 the residual variance.
+
+Data files are CSV with a header naming the columns and their units, for
+example ``time [s], area [mm^2]``.
+"""
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import brentq, least_squares
+
+import porolines
+
+from .casefile import CaseError, load_case
+from .errors import PorolinesError, SteadyStateError
+from .units import UNITS
+
+
+def read_data(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Times (s) and areas (m^2) from a CSV file; CaseError if malformed."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as f:
+            rows = [row for row in csv.reader(f) if row and any(c.strip() for c in row)]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CaseError([f"{path}: cannot read the data ({exc})"]) from None
+    if len(rows) < 4:
+        raise CaseError([f"{path}: expected a header row and at least 3 data rows"])
+    columns = {}
+    for k, name in enumerate(rows[0]):
+        label, _, unit = name.strip().partition("[")
+        columns[label.strip().lower()] = (k, unit.rstrip("] ").strip() or "1")
+    missing = [c for c in ("time", "area") if c not in columns]
+    if missing:
+        raise CaseError([f"{path}: missing column(s) {', '.join(missing)} "
+                         f"(header: {', '.join(rows[0])}; expected e.g. 'time [s], area [mm^2]')"])
+    values = {}
+    for name, target in (("time", "s"), ("area", "m^2")):
+        k, unit = columns[name]
+        try:
+            factor = UNITS.Quantity(1, unit).to(target).magnitude
+        except Exception:
+            raise CaseError([f"{path}: column '{name}': unit '{unit}' is not a {target} unit"]) from None
+        try:
+            values[name] = np.array([float(row[k]) for row in rows[1:]]) * factor
+        except (ValueError, IndexError):
+            bad = next(i for i, row in enumerate(rows[1:], 2) if not _number(row, k))
+            raise CaseError([f"{path}: line {bad}: '{name}' is not a number"]) from None
+    t, area = values["time"], values["area"]
+    if not np.all(np.isfinite(t)) or not np.all(np.isfinite(area)):
+        raise CaseError([f"{path}: times and areas must be finite numbers"])
+    if np.any(np.diff(t) <= 0):
+        line = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 3
+        raise CaseError([f"{path}: line {line}: times must increase"])
+    return t, area
+
+
+def _number(row, k) -> bool:
+    try:
+        float(row[k])
+        return True
+    except (ValueError, IndexError):
+        return False
+
+
+@dataclass
+class FitResult:
+    Kk: float  # Pa m^2
+    etak: float  # Pa s m^2
+    Kk_error: float  # standard errors
+    etak_error: float
+    times: np.ndarray  # s
+    data: np.ndarray  # m^2
+    model: np.ndarray  # m^2, at the data times
+    method: str
+
+    @property
+    def residuals(self) -> np.ndarray:
+        return self.data - self.model
+
+
+def _case_with(path, overrides, Kk, etak):
+    return load_case(path, [*overrides, f"packing.Kk={float(Kk)!r} Pa*m^2",
+                            f"packing.etak={float(etak)!r} Pa*s*m^2"])
+
+
+def model_area(path, overrides, Kk, etak, times) -> np.ndarray:
+    """The case's cavity area (m^2) at ``times`` (s) for K k and eta k."""
+    sol = porolines.solve(_case_with(path, overrides, Kk, etak))
+    t, area = sol["time"], sol["cavity area"]
+    keep = np.concatenate([np.diff(t) > 0, [True]])
+    return np.interp(times, t[keep], area[keep])
+
+
+def _errors(result, log_params):
+    """Standard errors of exp(log_params) from a least_squares result."""
+    m, p = result.fun.size, result.x.size
+    s2 = 2 * result.cost / max(m - p, 1)
+    cov = s2 * np.linalg.pinv(result.jac.T @ result.jac)
+    return np.exp(log_params) * np.sqrt(np.diag(cov))
+
+
+def fit(path, overrides, times, areas, method: str = "sequential") -> FitResult:
+    """Fit K k and eta k of the case at ``path`` to (times, areas)."""
+    case = load_case(path, overrides)
+    if not case.physical or case.packing.Kk is None:
+        raise PorolinesError(f"{path}: fitting needs a physical case with packing.Kk and packing.etak")
+    Kk0, etak0 = case.packing.Kk, case.packing.viscosity_permeability or 1e-3
+    if method == "sequential":
+        target = float(np.max(areas))
+
+        def steady_mismatch(log_kk):
+            c = _case_with(path, overrides, math.exp(log_kk), etak0)
+            try:
+                return porolines.steady_states(c)[0].cavity_area * c.cell.outer_radius**2 - target
+            except SteadyStateError:  # K k so small that the cavity reaches the rim
+                return 1.0
+
+        log_kk = brentq(steady_mismatch, math.log(Kk0) - 5, math.log(Kk0) + 5, xtol=1e-10)
+        Kk = math.exp(log_kk)
+        res = least_squares(lambda q: model_area(path, overrides, Kk, math.exp(q[0]), times) - areas,
+                            [math.log(etak0)], x_scale=[1.0], diff_step=1e-4)
+        etak = math.exp(res.x[0])
+        (etak_err,) = _errors(res, res.x)
+        # K k's error from the noise on the plateau: sigma / |d A_ss / d K k|
+        sigma = math.sqrt(2 * res.cost / max(res.fun.size - 1, 1))
+        h = 1e-4
+        slope = (steady_mismatch(log_kk + h) - steady_mismatch(log_kk - h)) / (2 * h * Kk)
+        Kk_err = sigma / abs(slope)
+    elif method == "joint":
+        res = least_squares(lambda q: model_area(path, overrides, *np.exp(q), times) - areas,
+                            np.log([Kk0, etak0]), diff_step=1e-4)
+        Kk, etak = np.exp(res.x)
+        Kk_err, etak_err = _errors(res, res.x)
+    else:
+        raise PorolinesError(f"unknown fit method '{method}' (sequential or joint)")
+    model = model_area(path, overrides, Kk, etak, times)
+    return FitResult(float(Kk), float(etak), float(Kk_err), float(etak_err), times, areas, model, method)
+
+
+def fitted_case_text(path, result: FitResult) -> str:
+    """The case file's data with the fitted K k and eta k, as YAML."""
+    import yaml
+
+    data = yaml.safe_load(Path(path).read_text())
+    data["packing"]["Kk"] = f"{result.Kk:.6g} Pa*m^2"
+    data["packing"]["etak"] = f"{result.etak:.6g} Pa*s*m^2"
+    header = (f"# fitted by porolines {porolines.__version__} ({result.method}): "
+              f"K k = {result.Kk:.4g} +- {result.Kk_error:.2g} Pa m^2, "
+              f"eta k = {result.etak:.4g} +- {result.etak_error:.2g} Pa s m^2\n")
+    return header + yaml.safe_dump(data, sort_keys=False)
