@@ -140,3 +140,37 @@ def test_bad_data_files_are_reported_before_any_run(workdir, capsys, text, messa
     (workdir / "bad.csv").write_text(text)
     status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "bad.csv")
     assert status == 2 and message in err and "bad.csv" in err
+
+
+def test_sweep_on_a_dask_cluster_matches_the_local_pool(workdir, capsys):
+    from dask.distributed import LocalCluster
+
+    vary = ["--vary", "schedule.phases.0.rate=4 mL/min,16 mL/min", "--set", "schedule.cycles=1",
+            "--set", "numerics.cells=100"]
+    assert run(capsys, "sweep", workdir / "q16.yaml", *vary, "-o", workdir / "local")[0] == 0
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        status, _, err = run(capsys, "sweep", workdir / "q16.yaml", *vary, "-o", workdir / "dask",
+                             "--scheduler", cluster.scheduler_address)
+    assert status == 0, err
+    for name in ("schedule.phases.0.rate=4_mL_min.h5", "schedule.phases.0.rate=16_mL_min.h5"):
+        local, _ = results.read(workdir / "local" / name)
+        remote, _ = results.read(workdir / "dask" / name)
+        np.testing.assert_array_equal(remote["cavity area"], local["cavity area"])
+        np.testing.assert_array_equal(remote["porosity change"], local["porosity change"])
+
+
+def test_fit_on_a_dask_cluster_matches_the_local_pool(workdir, capsys):
+    from dask.distributed import LocalCluster
+
+    synthetic_data(workdir / "areas.csv")
+    args = ["fit", workdir / "q16.yaml", "--data", workdir / "areas.csv", "--method", "joint",
+            *[a for s in FIT_SET for a in ("--set", s)], "--set", "packing.Kk=1.2e-4 Pa*m^2"]
+    status, local, err = run(capsys, *args, "-o", workdir / "local.yaml", "--workers", "2")
+    assert status == 0, err
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        status, remote, err = run(capsys, *args, "-o", workdir / "remote.yaml",
+                                  "--scheduler", cluster.scheduler_address)
+    assert status == 0, err
+    assert remote.splitlines()[:2] == local.splitlines()[:2]

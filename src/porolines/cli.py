@@ -319,9 +319,12 @@ def cmd_sweep(args) -> int:
 def cmd_fit(args) -> int:
     from . import fit
 
+    from .studies import Mapper
+
     times, areas = fit.read_data(Path(args.data))
     load_case(args.case, args.set)  # validate before fitting
-    result = fit.fit(args.case, args.set, times, areas, args.method)
+    with Mapper(args.workers, args.scheduler) as pool:
+        result = fit.fit(args.case, args.set, times, areas, args.method, pool)
     out = Path(args.output) if args.output else Path(args.case).with_name(Path(args.case).stem + "_fitted.yaml")
     if out.exists() and not args.force:
         return _fail(f"{out} exists; use --force to overwrite it", EXIT_INPUT)
@@ -408,6 +411,9 @@ def parser() -> argparse.ArgumentParser:
                             help="K k to the steady area then eta k (the paper's way), or both at once")
     fit_parser.add_argument("-o", "--output", help="fitted case file (default: CASE_fitted.yaml)")
     fit_parser.add_argument("--force", action="store_true", help="overwrite an existing fitted case")
+    fit_parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                            help="local processes for the model runs of each Jacobian")
+    fit_parser.add_argument("--scheduler", help="address of a Dask distributed scheduler")
     fit_parser.set_defaults(func=cmd_fit)
     sub.add_parser("plugins", help="list every law, where it comes from, and its parameters",
                    description="list every law, where it comes from, and its parameters"

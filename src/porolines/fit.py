@@ -101,6 +101,45 @@ def model_area(path, overrides, Kk, etak, times) -> np.ndarray:
     return np.interp(times, t[keep], area[keep])
 
 
+class _Residuals:
+    """Residuals and their forward-difference Jacobian in log parameters;
+    the perturbed runs of a Jacobian go out together through ``mapper``
+    (a process pool or a Dask cluster), so they run in parallel."""
+
+    def __init__(self, path, overrides, times, areas, mapper, fixed_kk=None, step=1e-4):
+        self.args = path, overrides, times
+        self.areas, self.mapper, self.fixed_kk, self.step = areas, mapper, fixed_kk, step
+        self._cache = {}
+
+    def _parameters(self, q):
+        values = np.exp(q)
+        return (self.fixed_kk, values[0]) if self.fixed_kk is not None else tuple(values)
+
+    def _models(self, qs):
+        todo = [q for q in qs if tuple(q) not in self._cache]
+        jobs = [(*self.args[:2], *self._parameters(q), self.args[2]) for q in todo]
+        for q, model in zip(todo, self.mapper(jobs)):
+            self._cache[tuple(q)] = model
+        return [self._cache[tuple(q)] for q in qs]
+
+    def __call__(self, q):
+        return self._models([np.asarray(q)])[0] - self.areas
+
+    def jacobian(self, q):
+        q = np.asarray(q)
+        shifted = [q + self.step * np.eye(q.size)[k] for k in range(q.size)]
+        base, *moved = self._models([q, *shifted])
+        return np.column_stack([(m - base) / self.step for m in moved])
+
+
+def _model_job(job):
+    return model_area(*job)
+
+
+def serial_map(jobs):
+    return [_model_job(job) for job in jobs]
+
+
 def _errors(result, log_params):
     """Standard errors of exp(log_params) from a least_squares result."""
     m, p = result.fun.size, result.x.size
@@ -109,8 +148,11 @@ def _errors(result, log_params):
     return np.exp(log_params) * np.sqrt(np.diag(cov))
 
 
-def fit(path, overrides, times, areas, method: str = "sequential") -> FitResult:
-    """Fit K k and eta k of the case at ``path`` to (times, areas)."""
+def fit(path, overrides, times, areas, method: str = "sequential", mapper=serial_map) -> FitResult:
+    """Fit K k and eta k of the case at ``path`` to (times, areas).
+
+    ``mapper(jobs) -> models`` runs model evaluations, possibly in parallel
+    (see :class:`porolines.studies.Mapper`)."""
     case = load_case(path, overrides)
     if not case.physical or case.packing.Kk is None:
         raise PorolinesError(f"{path}: fitting needs a physical case with packing.Kk and packing.etak")
@@ -127,8 +169,8 @@ def fit(path, overrides, times, areas, method: str = "sequential") -> FitResult:
 
         log_kk = brentq(steady_mismatch, math.log(Kk0) - 5, math.log(Kk0) + 5, xtol=1e-10)
         Kk = math.exp(log_kk)
-        res = least_squares(lambda q: model_area(path, overrides, Kk, math.exp(q[0]), times) - areas,
-                            [math.log(etak0)], x_scale=[1.0], diff_step=1e-4)
+        residuals = _Residuals(path, overrides, times, areas, mapper, fixed_kk=Kk)
+        res = least_squares(residuals, [math.log(etak0)], jac=residuals.jacobian)
         etak = math.exp(res.x[0])
         (etak_err,) = _errors(res, res.x)
         # K k's error from the noise on the plateau: sigma / |d A_ss / d K k|
@@ -137,8 +179,8 @@ def fit(path, overrides, times, areas, method: str = "sequential") -> FitResult:
         slope = (steady_mismatch(log_kk + h) - steady_mismatch(log_kk - h)) / (2 * h * Kk)
         Kk_err = sigma / abs(slope)
     elif method == "joint":
-        res = least_squares(lambda q: model_area(path, overrides, *np.exp(q), times) - areas,
-                            np.log([Kk0, etak0]), diff_step=1e-4)
+        residuals = _Residuals(path, overrides, times, areas, mapper)
+        res = least_squares(residuals, np.log([Kk0, etak0]), jac=residuals.jacobian)
         Kk, etak = np.exp(res.x)
         Kk_err, etak_err = _errors(res, res.x)
     else:

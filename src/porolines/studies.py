@@ -127,3 +127,37 @@ def run_all(items: list[Variant], workers: int = 1, scheduler: str | None = None
             if progress:
                 progress(done, len(jobs))
     return results
+
+
+class Mapper:
+    """A ``map`` over jobs for :func:`porolines.fit.fit`: a Dask cluster at
+    ``scheduler``, else a local process pool of ``workers`` (serial if 1).
+    Use as a context manager."""
+
+    def __init__(self, workers: int = 1, scheduler: str | None = None):
+        self.workers, self.scheduler = workers, scheduler
+        self._pool = self._client = None
+
+    def __enter__(self):
+        if self.scheduler is not None:
+            from dask.distributed import Client
+
+            self._client = Client(self.scheduler)
+        elif self.workers > 1:
+            self._pool = ProcessPoolExecutor(max_workers=self.workers)
+        return self
+
+    def __exit__(self, *exc):
+        if self._client is not None:
+            self._client.close()
+        if self._pool is not None:
+            self._pool.shutdown()
+
+    def __call__(self, jobs):
+        from .fit import _model_job
+
+        if self._client is not None:
+            return self._client.gather(self._client.map(_model_job, jobs, pure=False))
+        if self._pool is not None:
+            return list(self._pool.map(_model_job, jobs))
+        return [_model_job(job) for job in jobs]
