@@ -1,3 +1,6 @@
+import shutil
+from pathlib import Path
+
 import pytest
 
 from porolines.case import Case
@@ -30,3 +33,23 @@ def q16_solution():
     import porolines
 
     return porolines.solve(dimensionless_case(q16_phases(), beta=5.0, cycles=3, output_interval=1.0))
+
+
+CASES = Path(__file__).resolve().parent.parent / "cases"
+
+
+@pytest.fixture
+def workdir(tmp_path):
+    """A folder holding copies of the shipped cases."""
+    for case in CASES.glob("*.yaml"):
+        shutil.copy(case, tmp_path)
+    return tmp_path
+
+
+def run(capsys, *args):
+    """``porolines ARGS`` in this process: (exit status, stdout, stderr)."""
+    from porolines import cli
+
+    status = cli.main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return status, out, err

@@ -1,7 +1,6 @@
 """The porolines command, case files and result files."""
 
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -15,21 +14,7 @@ import porolines
 from porolines import cli, results
 from porolines.casefile import load_case
 
-CASES = Path(__file__).resolve().parent.parent / "cases"
-DOCS = Path(__file__).resolve().parent.parent / "docs"
-
-
-@pytest.fixture
-def workdir(tmp_path):
-    for case in CASES.glob("*.yaml"):
-        shutil.copy(case, tmp_path)
-    return tmp_path
-
-
-def run(capsys, *args):
-    status = cli.main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return status, out, err
+from conftest import CASES, run
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in CASES.glob("*.yaml")))

@@ -1,28 +1,13 @@
 """porolines compare and sweep."""
 
 import csv
-import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from porolines import cli, results
+from porolines import results
 
-CASES = Path(__file__).resolve().parent.parent / "cases"
-
-
-@pytest.fixture
-def workdir(tmp_path):
-    for case in CASES.glob("*.yaml"):
-        shutil.copy(case, tmp_path)
-    return tmp_path
-
-
-def run(capsys, *args):
-    status = cli.main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return status, out, err
+from conftest import CASES, run
 
 
 def read_csv(path):
