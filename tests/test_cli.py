@@ -159,7 +159,8 @@ def test_bad_input_is_one_line_per_problem_exit_2_nothing_written(workdir, capsy
 def test_console_script_has_help_and_version():
     exe = Path(sys.executable).parent / "porolines"
     for args in (["--version"], ["run", "--help"], ["steady", "--help"], ["plot", "--help"],
-                 ["validate", "--help"], ["plugins", "--help"]):
+                 ["validate", "--help"], ["plugins", "--help"], ["compare", "--help"],
+                 ["sweep", "--help"], ["fit", "--help"]):
         done = subprocess.run([exe, *args], capture_output=True, text=True, timeout=60)
         assert done.returncode == 0 and done.stdout.strip(), args
 
