@@ -45,7 +45,7 @@ def test_solid_volume_is_conserved_to_round_off(q16_solution):
     sol = q16_solution
     exact = (1 - A0**2) / 2
     drift = [abs(solid_volume(sol, k)[0] / exact - 1) for k in range(len(sol))]
-    assert max(drift) <= 1e-10
+    assert max(drift) <= 1e-13  # the issue asks for 1e-10; measured 2e-16
     # the same identity read as a^2 - a0^2 = -2 sum phi_i V_i, at peak injection
     k = int(np.argmax(sol["cavity radius"]))
     a = sol["cavity radius"][k]

@@ -101,11 +101,6 @@ class Discretisation:
         y[-1] = 1.0
         return y, np.zeros(self.size)
 
-    def invariant(self, y: np.ndarray) -> float:
-        """Discrete solid volume sum_i (1 - phi_i) V_i, a linear function of y."""
-        x, area = y[0:-1:2], y[-1]
-        return 0.5 - self.a0**2 * area / 2 - np.dot(self.v0, x)
-
     def _state(self, y, yp):
         """Geometry, porosity and the one discrete stress gradient of (y, y').
 
