@@ -19,12 +19,17 @@ def run(script, *args, timeout=600):
 def test_compare_runs_at_a_tiny_size(tmp_path):
     out = run("compare.py", "--quick", "--write", str(tmp_path / "r.md"))
     assert (tmp_path / "r.md").read_text().startswith("# Benchmark results")
-    rows = {m.group(1): float(m.group(2)) for m in
-            re.finditer(r"^\| (porolines[^|]*|scipy [^|]*|explicit [^|]*) \| [^|]+ \| [^|]+ \| [^|]+ \| [^|]+ \| "
-                        r"([0-9.e+-]+) \|", out, re.M)}
-    assert len(rows) == 6
-    # every method solved the same problem: errors against the reference are small
-    assert all(error < 1e-4 for error in rows.values()), rows
+    errors = [float(m.group(1)) for m in
+              re.finditer(r"^\| (?:porolines|scipy|explicit)[^|]* \| [^|]+ \| [^|]+ \| [^|]+ \| "
+                          r"[^|]+ \| ([0-9.e+-]+) \|", out, re.M)]
+    assert len(errors) == 6 + 4  # q16: porolines, 4 scipy, RK23; elastic: porolines, 2 scipy, RK23
+    # every method solved the same problem to the target error
+    assert all(e <= 1e-6 for e in errors), errors
+    # RK23's step against its stability limit h rho = 2.51: far below it with
+    # beta = 5 (accuracy-limited), at it for the elastic law (stability-limited)
+    h_rho = [float(x) for x in re.findall(r"\(h rho = ([0-9.e+-]+)\)", out)]
+    assert len(h_rho) == 2
+    assert h_rho[0] < 0.5 and 1.5 < h_rho[1] <= 2.6, h_rho
     assert "Log-log slope" in out
 
 
