@@ -77,16 +77,21 @@ def spacetime(sol: Solution, path: Path) -> Path:
     kr, r_label = _scale(LENGTH_UNITS, sol.units("r"))
     t = sol["time"]
     keep = np.concatenate([[True], np.diff(t) > 0])  # drop the duplicated switch times
-    r, phi = sol["r"][keep] * kr, sol["porosity change"][keep]
-    tt = np.broadcast_to(t[keep][:, None], r.shape)
+    t, faces, phi = t[keep], sol["r faces"][keep] * kr, sol["porosity change"][keep]
+    # each output fills its cells from half way to the previous output to half
+    # way to the next; the faces at those times are the mean of the two outputs'
+    t_edges = np.concatenate([t[:1], (t[1:] + t[:-1]) / 2, t[-1:]])
+    r_edges = np.concatenate([faces[:1], (faces[1:] + faces[:-1]) / 2, faces[-1:]])
     fig, ax = plt.subplots(figsize=(7, 4))
     limit = max(np.abs(phi).max(), 1e-12)
-    mesh = ax.pcolormesh(tt, r, phi, cmap="RdBu", vmin=-limit, vmax=limit, shading="gouraud")
+    mesh = ax.pcolormesh(np.broadcast_to(t_edges[:, None], r_edges.shape), r_edges, phi,
+                         cmap="RdBu", vmin=-limit, vmax=limit, shading="flat")
     fig.colorbar(mesh, ax=ax, label="porosity change $\\phi$ (< 0: compaction)")
-    ax.plot(t, sol["cavity radius"] * kr, "k", lw=1, label="cavity wall")
+    ax.plot(t, sol["cavity radius"][keep] * kr, "k", lw=1, label="cavity wall")
     ax.set_xlabel(f"time [{TIME_UNITS.get(sol.units('time'), sol.units('time'))}]")
     ax.set_ylabel(f"radius r [{r_label}]")
     ax.set_yscale("log")
+    ax.set_ylim(faces.min(), faces.max())
     ax.legend(loc="upper right", fontsize=8)
     return _save(fig, path)
 
