@@ -34,7 +34,7 @@ integration is compared). Every method, porolines included, runs at rtol =
 (cheapest) run whose error is at most TARGET_ERROR.
 
 Stiffness: the spectral radius rho of the reduced ODE's Jacobian (dense,
-by differences, at the state part-way through the first injection) against
+by central differences, at the state part-way through the first injection) against
 RK23's step: RK23 is stable for h rho up to about 2.5 on the negative real
 axis, so a median step with h rho well below that is set by accuracy, not
 stability, and no implicit method can take many fewer steps.
@@ -157,14 +157,14 @@ class ReducedODE:
         return np.concatenate([y[0:-1:2], [y[-1]]])
 
     def jacobian(self, t, z):
-        """The dense Jacobian d(rhs)/dz by forward differences, (N + 1, N + 1)."""
-        f = self(t, z)
-        h = 1e-7 * np.maximum(np.abs(z), 1e-3)
+        """The dense Jacobian d(rhs)/dz by central differences, (N + 1, N + 1)."""
+        h = 1e-6 * np.maximum(np.abs(z), 1e-3)
         columns = []
         for k in range(z.size):
-            zk = z.copy()
-            zk[k] += h[k]
-            columns.append((self(t, zk) - f) / h[k])
+            up, down = z.copy(), z.copy()
+            up[k] += h[k]
+            down[k] -= h[k]
+            columns.append((self(t, up) - self(t, down)) / (2 * h[k]))
         return np.column_stack(columns)
 
 
@@ -227,14 +227,14 @@ def methods(problem: Problem, with_dense: bool):
     return rows
 
 
-def stiffness(problem: Problem, at: float) -> float:
-    """Spectral radius of the reduced ODE's Jacobian at time ``at`` of the
-    first (injection) phase, the state from a tight BDF run."""
+def spectrum(problem: Problem, at: float) -> np.ndarray:
+    """Eigenvalues of the reduced ODE's Jacobian at time ``at`` of the first
+    (injection) phase (per T_pe), the state from a tight BDF run."""
     ode = ReducedODE(problem)
     ode.disc.alpha = problem.phases[0][0]
     sol = solve_ivp(ode, (0.0, at), ode.initial(), method="BDF", rtol=1e-8, atol=1e-11,
                     jac_sparsity=ode.sparsity(False))
-    return float(np.max(np.abs(np.linalg.eigvals(ode.jacobian(at, sol.y[:, -1])))))
+    return np.linalg.eigvals(ode.jacobian(at, sol.y[:, -1]))
 
 
 def median_rk23_step(problem: Problem, rtol: float) -> float:
@@ -341,7 +341,13 @@ def main():
     ours = rows[0][1]
     scipy_rows, explicit_row = rows[:-1], [rows[0], rows[-1]]
     in_callbacks = callback_time(viscous, ours)
-    rho = stiffness(viscous, 30.0)
+    eigenvalues = spectrum(viscous, 30.0)
+    rho = float(np.max(np.abs(eigenvalues)))
+    oscillating = eigenvalues[np.argmax(np.abs(eigenvalues.imag))]
+    moving_grid = (f" The eigenvalue of largest imaginary part, {oscillating.real:.3g} "
+                   f"{oscillating.imag:+.3g}i per T_pe, comes from the moving grid (it grows in "
+                   f"proportion to N); it is what limits IDA's high BDF orders on fine grids "
+                   f"(README, Speed)." if abs(oscillating.imag) > 1e-6 else "")
     h_rk = median_rk23_step(viscous, explicit_row[1][1]["rtol"])
     lines += body + ["",
                      ratio_line(scipy_rows, "scipy variant", 10),
@@ -359,12 +365,12 @@ def main():
                      f"its median step in the first injection is {h_rk:.3g} T_pe (h rho = "
                      f"{h_rk * rho:.2g}): set by accuracy, not stability. With beta = 5 the system "
                      f"with the stresses eliminated is not stiff, and an explicit scheme is not "
-                     f"slowed by stability.", ""]
+                     f"slowed by stability.{moving_grid}", ""]
 
     lines += [f"## elastic at N = {stiff.cells}: linear elasticity, beta = 0, the first {stiff.phases[0][1]:g} "
               f"T_pe of injection, outputs every {stiff.interval:g} T_pe", ""]
     body, rows = table(stiff, with_dense=False)
-    rho = stiffness(stiff, stiff.phases[0][1] / 2)
+    rho = float(np.max(np.abs(spectrum(stiff, stiff.phases[0][1] / 2))))
     h_rk = median_rk23_step(stiff, rows[-1][1]["rtol"])
     lines += body + ["",
                      ratio_line(rows[:-1], "scipy variant", 10),

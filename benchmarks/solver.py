@@ -1,12 +1,14 @@
 """Solver benchmark: the q16 schedule and how the cost per step grows with N.
 
-    python benchmarks/solver.py [--repeat 5] [--largest 6400]
+    python benchmarks/solver.py [--repeat 5] [--largest 6400] [--orders]
 
 The q16 schedule: alpha = 0.004, beta = 5 (Kelvin-Voigt on Hertz), three
 cycles of 90 T_pe injection then 90 T_pe relaxation, rtol 1e-6. Targets (issue
 2): at most 0.2 s of solve time at N = 400 on a 2-core machine, and cost per
 step growing at most linearly in N (log-log slope <= 1) from 100 to 6400.
 Timings are the best of ``--repeat`` runs, measured side by side in this run.
+``--orders`` adds IDA's step counts for max_order 2..5 at N = 1600..6400
+(BDF3-5 lose stability on fine grids; see the README).
 """
 
 import argparse
@@ -24,12 +26,13 @@ from porolines.case import Case  # noqa: E402
 A0 = 1.25 / 105.25
 
 
-def q16_case(cells: int, output_interval: float = 5.0) -> Case:
+def q16_case(cells: int, output_interval: float = 5.0, max_order: int = 5) -> Case:
     return Case(
         dimensionless=dict(a0=A0, beta=5.0),
         law=dict(name="kelvin-voigt"),
         schedule=dict(phases=[dict(rate=0.004, duration=90.0), dict(rate=0.0, duration=90.0)], cycles=3),
-        numerics=dict(cells=cells, rtol=1e-6, output_interval=output_interval),
+        numerics=dict(cells=cells, rtol=1e-6, output_interval=output_interval,
+                      max_order=max_order),
     )
 
 
@@ -43,6 +46,8 @@ def main():
     parser = argparse.ArgumentParser(description="porolines solver benchmark")
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--largest", type=int, default=6400)
+    parser.add_argument("--orders", action="store_true",
+                        help="also count steps for max_order 2..5 at N = 1600..6400")
     args = parser.parse_args()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, porolines {porolines.__version__}")
@@ -71,6 +76,12 @@ def main():
     print(f"  log-log slope of time per step against N: {slope:.2f} (target <= 1)")
     tail = math.log(per_step[-1] / per_step[-2]) / math.log(sizes[-1] / sizes[-2])
     print(f"  slope over the last doubling: {tail:.2f}")
+    if args.orders:
+        print("\nIDA steps against numerics.max_order")
+        print(f"  {'N':>6} " + " ".join(f"{k:>6}" for k in range(2, 6)))
+        for n in (1600, 3200, 6400):
+            steps = [porolines.solve(q16_case(n, max_order=k)).stats["steps"] for k in range(2, 6)]
+            print(f"  {n:6d} " + " ".join(f"{k:6d}" for k in steps))
 
 
 if __name__ == "__main__":
