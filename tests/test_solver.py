@@ -27,11 +27,28 @@ def test_long_injection_reaches_semi_analytic_steady_state(law, beta, parameters
     )
     sol = porolines.solve(case)
     a_ss = porolines.steady_state(case, ALPHA).cavity_radius
-    assert sol["cavity radius"][-1] == pytest.approx(a_ss, rel=1e-5)
+    assert sol["cavity radius"][-1] == pytest.approx(a_ss, rel=1e-6)  # measured 7e-8
     # and the whole profile: phi against f^-1(-alpha ln(r/a_ss)) at the cell centres
     ss = porolines.steady_state(case, ALPHA)
     r, phi = sol["r"][-1], sol["porosity change"][-1]
     assert np.max(np.abs(phi - ss.phi(r))) < 2e-3 * np.max(np.abs(phi))
+
+
+def test_steady_outputs_match_the_closed_forms():
+    """Displacement, pressure and solid velocity at the steady state of the
+    transient run: p = -alpha ln r (constant k, p(1) = 0), u from eq. B11 by
+    quadrature (porolines.steady_state), v_s = 0. Measured: 9e-7 relative."""
+    case = dimensionless_case([dict(rate=ALPHA, until=["steady"])], law="hertz",
+                              events=dict(steady_tolerance=1e-10), output_interval=50.0)
+    sol = porolines.solve(case)
+    ss = porolines.steady_state(case, ALPHA)
+    r = sol["r"][-1]
+    pressure = -ALPHA * np.log(r)
+    assert np.max(np.abs(sol["pressure"][-1] - pressure)) < 5e-6 * np.max(pressure)
+    assert sol["injection pressure"][-1] == pytest.approx(-ALPHA * np.log(ss.cavity_radius), rel=5e-6)
+    u = ss.displacement(r)
+    assert np.max(np.abs(sol["displacement"][-1] - u)) < 5e-6 * np.max(np.abs(u))
+    assert np.max(np.abs(sol["solid velocity"][-1])) < 1e-6 * ALPHA / ss.cavity_radius
 
 
 def solid_volume(sol, k):
@@ -164,3 +181,28 @@ def test_a_phase_whose_end_event_already_holds_ends_at_once():
     first = sol.phase == 0
     assert np.all(sol["time"][first] == 0.0)
     assert sol["time"][-1] == pytest.approx(10.0)
+
+
+def test_transient_converges_to_an_independent_lagrangian_solution():
+    """a(t) through injection and relaxation against tests/lagrangian.py
+    (nodes moving with the solid, LSODA), Richardson-extrapolated from 400
+    and 800 cells; porolines' error must fall at second order to it.
+    Measured: 2.9e-6 (N = 200), 7.3e-7 (400), 1.8e-7 (800)."""
+    import lagrangian
+
+    phases, times = [(ALPHA, 90.0), (0.0, 40.0)], [10.0, 30.0, 90.0, 120.0, 130.0]
+    law = porolines.create_law("kelvin-voigt", beta=5.0)
+    coarse, fine = (lagrangian.cavity_radius(m, A0, law.elastic, 5.0, phases, times)
+                    for m in (400, 800))
+    assert np.max(np.abs(coarse / fine - 1)) < 1e-5  # the reference itself is converging
+    reference = (4 * fine - coarse) / 3  # both second order
+    errors = []
+    for cells in (200, 400):
+        case = dimensionless_case([dict(rate=a, duration=d) for a, d in phases], beta=5.0,
+                                  output_interval=10.0, cells=cells, rtol=1e-9, atol=1e-12)
+        sol = porolines.solve(case)
+        t, a = sol["time"], sol["cavity radius"]
+        keep = np.concatenate([np.diff(t) > 0, [True]])  # one value per time
+        errors.append(np.max(np.abs(np.interp(times, t[keep], a[keep]) / reference - 1)))
+    assert errors[1] < 1e-6
+    assert 1.8 < math.log2(errors[0] / errors[1]) < 2.2

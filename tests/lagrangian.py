@@ -1,0 +1,65 @@
+"""An independent solver of the model, for the tests: Lagrangian nodes and an
+ODE integrator, nothing shared with porolines' discretisation but the law.
+
+Nodes move with the solid. Node j starts at R_j (R_0 = a0, R_M = 1, graded
+as porolines' grid) and sits at r_j(t); the unknowns are q_j = r_j^2 for the
+nodes 0 .. M-1 (the rim node stays at 1). Between two nodes the solid keeps
+its volume, so the porosity change of cell i is phi_i = 1 - V_i(0) / V_i,
+V_i = (r_{i+1}^2 - r_i^2) / 2, and the solid volume is conserved exactly.
+
+For a Kelvin-Voigt law, sigma = f(phi) + beta Dphi/Dt with the material rate
+Dphi/Dt = (1 - phi) (1/r) d(r v_s)/dr, and the solid velocity
+r v_s = alpha + r d(sigma)/dr (with sigma(a) = 0 at the wall and r v_s = 0
+at the rim): the stresses solve one tridiagonal linear system, and
+dq_j/dt = 2 r_j v_j. The stress gradient at a node uses the stresses at the
+cells' area centres, sqrt((r_i^2 + r_{i+1}^2) / 2); porolines uses the
+centres of its Landau grid instead, so the two agree only as M, N grow.
+"""
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.linalg import solve_banded
+
+
+def reference_nodes(cells: int, a0: float, stretching: float = 1.5) -> np.ndarray:
+    """Initial node radii R_0 = a0 ... R_M = 1, shape (cells + 1,)."""
+    return a0 + (1 - a0) * np.linspace(0.0, 1.0, cells + 1) ** stretching
+
+
+def node_rates(t: float, q: np.ndarray, initial_area: np.ndarray, elastic, beta: float, alpha: float):
+    """dq/dt, shape (M,), for node positions q = r^2 of nodes 0 .. M-1;
+    ``initial_area`` is R_{i+1}^2 - R_i^2 (M,), ``elastic`` is f(phi)."""
+    r = np.sqrt(np.append(q, 1.0))
+    volumes = np.diff(r**2) / 2
+    phi = 1 - initial_area / (2 * volumes)
+    centres = np.sqrt((r[1:] ** 2 + r[:-1] ** 2) / 2)
+    spacing = np.concatenate([[centres[0] - r[0]], np.diff(centres)])  # node j to the centre before
+    m = r[:-1] / spacing  # r_j v_j = alpha + m_j (sigma_j - sigma_{j-1}), sigma_{-1} = 0
+    c = beta * (1 - phi) / volumes  # sigma_i = f(phi_i) + c_i (r_{i+1} v_{i+1} - r_i v_i)
+    bands = np.zeros((3, q.size))
+    bands[1] = 1 + c * (np.append(m[1:], 0.0) + m)
+    bands[0, 1:] = -c[:-1] * m[1:]
+    bands[2, :-1] = -c[1:] * m[1:]
+    rhs = np.array(elastic(phi), dtype=float)
+    rhs[-1] -= c[-1] * alpha  # r v_s = 0 at the rim
+    sigma = solve_banded((1, 1), bands, rhs)
+    gradient = np.diff(np.concatenate([[0.0], sigma])) / spacing
+    return 2 * (alpha + r[:-1] * gradient)
+
+
+def cavity_radius(cells: int, a0: float, elastic, beta: float, phases, times) -> np.ndarray:
+    """a(t) at ``times`` (increasing, T_pe) through ``phases`` [(alpha,
+    duration), ...], integrated by LSODA at rtol 1e-10."""
+    nodes = reference_nodes(cells, a0)
+    initial_area = np.diff(nodes**2)
+    q, start, radii = nodes[:-1] ** 2, 0.0, []
+    for alpha, duration in phases:
+        end = start + duration
+        inside = [t for t in times if start < t <= end]
+        sol = solve_ivp(node_rates, (start, end), q, method="LSODA", rtol=1e-10, atol=1e-14,
+                        t_eval=sorted(set(inside) | {end}), args=(initial_area, elastic, beta, alpha))
+        if not sol.success:
+            raise RuntimeError(sol.message)
+        radii.extend(np.sqrt(sol.y[0, :len(inside)]))
+        q, start = sol.y[:, -1], end
+    return np.array(radii)
