@@ -130,6 +130,13 @@ BAD_INPUT = [
     ("porosity\n", "packing.porosity", ("packing", "porosity", 1.2)),
     ("zero cells\n", "numerics.cells", ("numerics", "cells", 0)),
     ("unknown law\n", "unknown stress law 'hertzz'", ("law", "name", "hertzz")),
+    # pint alone reads these as 144 mm and 0 mL/min, and inf runs for ever
+    ("decimal comma\n", "cell.gap: Value error, '1,44 mm' is not a quantity", ("cell", "gap", "1,44 mm")),
+    ("thousands separator\n", "schedule.phases.0.rate: Value error, '1 000 mL/min' is not",
+     ("phase0", "rate", "1 000 mL/min")),
+    ("infinite duration\n", "schedule.phases.0.duration: Value error, 'inf s' is not",
+     ("phase0", "duration", "inf s")),
+    ("yes as a rate\n", "schedule.phases.0.rate: Value error, expected a quantity", ("phase0", "rate", True)),
 ]
 
 
@@ -225,6 +232,27 @@ def test_more_bad_input_is_reported_not_raised(workdir, capsys):
     assert status == 2 and "not a text" in err
     status, _, err = run(capsys, "run", workdir / "q16.yaml", "-o", workdir, "--force")
     assert status == 2 and "is a folder" in err
+
+
+def test_result_names_must_be_h5_files_not_folders_or_the_case(workdir, capsys):
+    for option, message in ((".", "is a folder"), ("sub/", "is a folder"),
+                            (str(workdir / "q16.yaml"), "name ending in .h5")):
+        status, _, err = run(capsys, "run", workdir / "q16.yaml", "-o", option, "--force")
+        assert status == 2 and message in err, option
+    assert (workdir / "q16.yaml").read_text().startswith("#")  # the case file is intact
+
+
+def test_run_whose_only_phase_has_ended_at_its_start(workdir):
+    """Relaxing at rest until steady: one output, no IDA step. (scikit-sundae
+    1.2.0 crashed freeing an initialised, never stepped sparse IDA.)"""
+    case = workdir / "rest.yaml"
+    case.write_text("dimensionless: {a0: 0.0119}\nlaw: {name: hertz}\n"
+                    "schedule: {phases: [{rate: 0, until: [steady]}]}\nnumerics: {cells: 50}\n")
+    exe = Path(sys.executable).parent / "porolines"
+    done = subprocess.run([exe, "run", case], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    sol, attrs = results.read(workdir / "rest.h5")
+    assert attrs["completed"] and len(sol) == 1 and sol.stats["steps"] == 0
 
 
 def test_result_without_outputs_is_a_clear_error(workdir, capsys):

@@ -40,6 +40,22 @@ class Softening(StressLaw):
         return np.where(phi < -0.01, -10.0, 1.0) * self.beta * rate
 
 
+class RaisesUnderLoad(StressLaw):
+    """Kelvin-Voigt that raises a plain ValueError past 1 % compaction (a
+    plugin with a bug that does not know about porolines' errors)."""
+
+    name = "test-raises-under-load"
+    rate_dependent = True
+
+    def elastic(self, phi):
+        return phi * np.sqrt(np.abs(phi))
+
+    def viscous(self, phi, rate):
+        if phi.min() < -0.01:
+            raise ValueError("table lookup out of range")
+        return self.beta * rate
+
+
 class WrongShape(StressLaw):
     name = "test-wrong-shape"
 
@@ -52,6 +68,7 @@ class TestLaws:
     def porolines_register_laws(self, register):
         register(BreaksUnderLoad)
         register(Softening)
+        register(RaisesUnderLoad)
         register(WrongShape)
 
 
@@ -77,6 +94,14 @@ def test_nan_from_law_names_phase_time_law_and_keeps_partial_solution():
     # what was kept is real: compaction grew up to the failure, below the 1 % bound
     assert partial["porosity change"][-1].min() > -0.0105
     assert partial["cavity radius"][-1] > partial["cavity radius"][0]
+
+
+def test_exception_from_a_law_names_it_and_keeps_partial_solution():
+    case = dimensionless_case(q16_phases(), beta=5.0, law="test-raises-under-load")
+    with pytest.raises(SolverError, match="raised ValueError in stress: table lookup") as info:
+        porolines.solve(case)
+    assert info.value.law == "test-raises-under-load" and 0 < info.value.time <= 90.0
+    assert len(info.value.solution) > 1
 
 
 def test_wrong_shape_from_law_is_an_error():
@@ -133,3 +158,6 @@ def test_unknown_law_and_bad_parameters_are_law_errors():
 def test_phase_without_an_end_is_rejected():
     with pytest.raises(ValueError, match="duration or an end event"):
         dimensionless_case([dict(rate=ALPHA)])
+    with pytest.raises(ValueError, match="never closes"):  # it would run for ever
+        dimensionless_case([dict(rate=ALPHA, until=["closed"])])
+    dimensionless_case([dict(rate=0.0, until=["closed"]), dict(rate=ALPHA, until=["steady"])])

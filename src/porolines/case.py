@@ -114,6 +114,9 @@ class Phase(Strict):
     def _ends(self):
         if self.duration is None and not self.until:
             raise ValueError("a phase needs a duration or an end event ('until')")
+        if self.duration is None and self.rate > 0 and self.until == ["closed"]:
+            raise ValueError("an injection phase never closes the cavity: give it a duration "
+                             "or 'until: [steady]'")
         return self
 
 

@@ -111,9 +111,11 @@ def _warn_limits(case) -> None:
 def cmd_run(args) -> int:
     case = load_case(args.case, args.set)
     out = _output_path(Path(args.case), case, args.output)
-    partial = results.partial_path(out)
-    if out.is_dir():
+    if out.is_dir() or str(args.output or case.output.path or "").endswith(("/", os.sep)):
         return _fail(f"{out} is a folder; give a file name for the result", EXIT_INPUT)
+    if out.suffix not in (".h5", ".hdf5"):
+        return _fail(f"{out}: give the result a name ending in .h5", EXIT_INPUT)
+    partial = results.partial_path(out)
     if out.exists() and not args.force:
         return _fail(f"{out} exists; use --force to overwrite it", EXIT_INPUT)
     if not out.parent.is_dir():
@@ -438,6 +440,11 @@ def main(argv=None) -> int:
         return _fail(str(exc), EXIT_FAILED)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPTED)
+    except Exception as exc:  # a bug, ours or a plugin's: one line, the rest on request
+        if args.traceback:
+            raise
+        return _fail(f"unexpected {type(exc).__name__}: {exc} (run with --traceback for "
+                     "details; if a plugin is involved, check it first)", EXIT_FAILED)
 
 
 if __name__ == "__main__":

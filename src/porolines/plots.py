@@ -42,7 +42,8 @@ def cavity_area(sol: Solution, path: Path) -> Path:
     ax.set_xlabel(f"time [{TIME_UNITS.get(sol.units('time'), sol.units('time'))}]")
     ax.set_ylabel(f"cavity area [{label}]")
     ax.set_title("Cavity area (blue: injection, orange: relaxation)")
-    ax.set_xlim(t[0], t[-1])
+    if t[-1] > t[0]:  # a run whose only phase ended at its start has one time
+        ax.set_xlim(t[0], t[-1])
     ax.set_ylim(bottom=0)
     return _save(fig, path)
 

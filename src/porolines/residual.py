@@ -216,8 +216,14 @@ class Discretisation:
         """``method(phi, *more)`` of a law, checked for shape and finiteness.
 
         Batches are flattened: a law always sees 1-D arrays of cell values."""
-        values = method(phi.ravel(), *(m.ravel() for m in more))
         law = method.__self__
+        try:
+            values = method(phi.ravel(), *(m.ravel() for m in more))
+        except LawError:
+            raise
+        except Exception as exc:  # a plugin's bug: name the law, keep the run's partial result
+            raise LawError(f"law '{law.name}' ({law.origin}) raised {type(exc).__name__} in "
+                           f"{method.__name__}: {exc}") from exc
         if getattr(values, "shape", None) != (phi.size,):
             raise LawError(
                 f"law '{law.name}' ({law.origin}) returned {method.__name__} of shape "

@@ -183,12 +183,15 @@ class Integrator:
             y, yp = consistent_state(self.disc, y, self.numerics.rtol, self.numerics.atol)
         except InconsistentState as exc:
             raise _Failure(t0, f"at the start of the phase, {exc}") from None
-        start = self.ida.init_step(t0, y, yp)
         rec = self.recorder
-        rec.record(t0, start.y, start.yp, index)
-        self._check_limits(t0, start.y)
-        if self._already_ended(t0, start.y, start.yp):
-            return t0, start.y, start.yp
+        rec.record(t0, y, yp, index)
+        self._check_limits(t0, y)
+        if self._already_ended(t0, y, yp):
+            return t0, y, yp
+        # only now: scikit-sundae 1.2.0 crashes freeing a sparse-solver IDA
+        # that was initialised but never stepped (a run whose phases all end
+        # at their start)
+        self.ida.init_step(t0, y, yp)
         t_end = t0 + phase.duration
         k_out = math.floor(t0 / interval + 1e-9) + 1  # outputs at k * interval
         steps_since_output = 0
@@ -234,7 +237,7 @@ def solve(case: Case, progress=None) -> Solution:
     integrator = Integrator(disc, case, params, progress)
     interval = n.output_interval / (params.scales.time or 1.0)
     started = clock.perf_counter()
-    failure = None
+    failure = cause = None
     try:
         integrator.run(interval)
     except _Failure as exc:
@@ -243,13 +246,15 @@ def solve(case: Case, progress=None) -> Solution:
         failure = integrator.recorder.last_time, str(exc)
     except KeyboardInterrupt:
         failure = integrator.recorder.last_time, INTERRUPTED
+    except Exception as exc:  # a bug (ours or a plugin's): still keep what was computed
+        failure, cause = (integrator.recorder.last_time, f"{type(exc).__name__}: {exc}"), exc
     # The exception's traceback holds frames that hold the IDA object; it is
     # gone now, so closing frees IDA at once rather than in the collector.
     integrator.close()
     solution = _solution(integrator, started, completed=failure is None)
     if failure is not None:
         phase = params.phases[integrator.current].name
-        raise SolverError(phase, failure[0], law.name, failure[1], solution)
+        raise SolverError(phase, failure[0], law.name, failure[1], solution) from cause
     return solution
 
 

@@ -13,12 +13,17 @@ Cases built in Python without that declaration accept both: strings with
 units, or numbers already in SI.
 """
 
+import math
+import re
 from typing import Annotated
 
 import pint
 from pydantic import BeforeValidator, ValidationInfo
 
 UNITS = pint.UnitRegistry()
+# a quantity string starts with one plain decimal number; pint alone would
+# read "1,44 mm" as 144 mm and "1 000 mL/min" as 0 mL/min
+NUMBER = re.compile(r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\s*")
 
 
 def quantity(unit: str, example: str) -> BeforeValidator:
@@ -30,20 +35,35 @@ def quantity(unit: str, example: str) -> BeforeValidator:
         if isinstance(value, str):
             if physical is False:
                 raise ValueError(f"a dimensionless case takes a plain number here, not '{value}'")
-            try:
-                q = UNITS.Quantity(value)
-            except Exception:
-                raise ValueError(f"'{value}' is not a quantity (expected e.g. '{example}')") from None
-            try:
-                return float(q.to(unit).magnitude)
-            except pint.DimensionalityError:
-                raise ValueError(f"'{value}' has dimension {q.dimensionality}, expected "
-                                 f"{dimension} (e.g. '{example}')") from None
-        if physical and isinstance(value, (int, float)) and not isinstance(value, bool) and value != 0:
+            return _parse(value, unit, dimension, example)
+        if isinstance(value, bool):
+            raise ValueError(f"expected a quantity such as '{example}', not {value}")
+        if isinstance(value, (int, float)) and not math.isfinite(value):
+            raise ValueError(f"expected a finite number, not {value}")
+        if physical and isinstance(value, (int, float)) and value != 0:
             raise ValueError(f"give units, e.g. '{example}' (a bare {value} is ambiguous)")
         return value
 
     return BeforeValidator(parse)
+
+
+def _parse(text: str, unit: str, dimension: str, example: str) -> float:
+    """The value of quantity string ``text`` in SI ``unit``; ValueError if it
+    does not start with one plain finite number or has the wrong dimension."""
+    number = NUMBER.match(text)
+    rest = text[number.end():] if number else text
+    if number is None or rest[:1].isdigit() or rest[:1] in ",.":
+        raise ValueError(f"'{text}' is not a quantity: write one plain number, then units, "
+                         f"e.g. '{example}' (no decimal commas, thousands separators or inf)")
+    try:
+        q = UNITS.Quantity(text)
+    except Exception:
+        raise ValueError(f"'{text}' is not a quantity (expected e.g. '{example}')") from None
+    try:
+        return float(q.to(unit).magnitude)
+    except pint.DimensionalityError:
+        raise ValueError(f"'{text}' has dimension {q.dimensionality}, expected "
+                         f"{dimension} (e.g. '{example}')") from None
 
 
 def si(unit: str, example: str, base=float):
