@@ -106,6 +106,7 @@ def test_fit_recovers_known_parameters_within_stated_errors(workdir, capsys, met
         assert error < 0.02 * truth
     fitted = porolines_case(workdir / "fitted.yaml")
     assert fitted.packing.Kk == pytest.approx(values["K k"][0], rel=1e-5)
+    assert fitted.schedule.cycles == 1 and fitted.numerics.cells == 100  # the --set it was fitted with
     assert (workdir / "fitted.png").exists()
 
 
@@ -125,6 +126,49 @@ def test_bad_data_files_are_reported_before_any_run(workdir, capsys, text, messa
     (workdir / "bad.csv").write_text(text)
     status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "bad.csv")
     assert status == 2 and message in err and "bad.csv" in err
+
+
+def test_fit_checks_data_against_the_case_before_fitting(workdir, capsys):
+    from porolines.fit import read_data
+
+    rows = "".join(f"{t}, {100 + t}\n" for t in range(1, 500, 10))
+    (workdir / "bom.csv").write_bytes("\ufefftime [s], area [mm^2]\n".encode() + rows.encode())
+    times, areas = read_data(workdir / "bom.csv")  # Excel's byte-order mark is not part of 'time'
+    assert times[0] == 1 and areas[0] == pytest.approx(101e-6)
+    one_cycle = ("--set", "schedule.cycles=1")  # 270 s, the data run to 491 s
+    status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "bom.csv", *one_cycle)
+    assert status == 2 and "schedule ends at 270 s" in err
+    (workdir / "m2.csv").write_text("time [s], area [m^2]\n" + rows)  # mm^2 values labelled m^2
+    status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "m2.csv",
+                         "--set", "schedule.cycles=2")
+    assert status == 1 and "no K k" in err and "Traceback" not in err
+    status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "m2.csv",
+                         "-o", workdir / "nowhere" / "f.yaml")
+    assert status == 2 and "no such folder" in err
+
+
+def test_studies_keep_every_result_and_refuse_to_overwrite(workdir, capsys):
+    fast = ("--set", "schedule.cycles=1", "--set", "numerics.cells=40")
+    rates = "schedule.phases.0.rate=8 mL/min,0.016 L/min"
+    status, _, err = run(capsys, "sweep", workdir / "q16.yaml", "--vary", rates, *fast, "-o", workdir / "s")
+    assert status == 0, err
+    rows = read_csv(workdir / "s" / "sweep.csv")
+    # 0.016 L/min is 16 mL/min on the sweep's axis: its steady area is larger than at 8
+    assert float(rows[1]["steady_area"]) > float(rows[0]["steady_area"])
+    # a compare of the same variants into the same folder would overwrite the sweep's runs
+    status, _, err = run(capsys, "compare", workdir / "q16.yaml", "--vary", rates, *fast, "-o", workdir / "s")
+    assert status == 2 and "rate=8_mL_min.h5 exists" in err
+    status, _, err = run(capsys, "compare", workdir / "q16.yaml", workdir / "q16.yaml", *fast,
+                         "-o", workdir / "two")
+    assert status == 0 and (workdir / "two" / "q16.h5").exists() and (workdir / "two" / "q16-2.h5").exists()
+    status, _, err = run(capsys, "sweep", workdir / "q16.yaml", "--vary", "law.name=kelvin-voigt,hysteretic",
+                         "-o", workdir / "names")
+    assert status == 2 and "sweep takes numbers" in err and not (workdir / "names").exists()
+    (workdir / "dimless.yaml").write_text("dimensionless: {a0: 0.0119}\nlaw: {name: hertz}\n"
+                                          "schedule: {phases: [{rate: 0.004, duration: 1}]}\n")
+    status, _, err = run(capsys, "compare", workdir / "q16.yaml", workdir / "dimless.yaml",
+                         "-o", workdir / "mixed")
+    assert status == 2 and "not both" in err
 
 
 def test_sweep_on_a_dask_cluster_matches_the_local_pool(workdir, capsys):

@@ -210,19 +210,36 @@ def cmd_plot(args) -> int:
     return 0
 
 
-def _study(args, name):
-    """Validate every variant, then run them all; (variants, results, folder)."""
-    from .studies import run_all, variants
+def _prepare_study(args, name):
+    """Validate every variant and make the study's folder, refusing to
+    overwrite any of its files without --force; (variants, folder)."""
+    from .studies import variants
 
     items = variants([Path(c) for c in args.case], args.vary, args.set)
     out = Path(args.output)
-    if (out / f"{name}.csv").exists() and not args.force:
-        raise CaseError([f"{out / (name + '.csv')} exists; use --force to overwrite the study"])
+    mine = [out / f"{name}.csv", out / f"{name}.png"]
+    for item in items:
+        mine += [_study_file(out, item.label), results.partial_path(_study_file(out, item.label))]
+    existing = [path for path in mine if path.exists()]
+    if existing and not args.force:
+        raise CaseError([f"{existing[0]} exists; use --force to overwrite it, or another -o"])
+    return items, out
+
+
+def _run_study(args, items, out):
+    """Run every variant (pool or Dask); their (solution, error) pairs."""
+    from .studies import run_all
+
     out.mkdir(parents=True, exist_ok=True)
     bar = _Bar(sys.stderr)
     results_ = run_all(items, args.workers, getattr(args, "scheduler", None), bar)
     bar.close()
-    return items, results_, out
+    return results_
+
+
+def _study_file(out: Path, label: str) -> Path:
+    """The result file of the run ``label`` of a study in folder ``out``."""
+    return out / ("".join(c if c.isalnum() or c in "-_.=" else "_" for c in label) + ".h5")
 
 
 class _Bar:
@@ -251,8 +268,7 @@ def _study_table(items, results_, out: Path, name: str, extra=None) -> tuple[lis
     rows, failed = [], 0
     for k, (item, (sol, error)) in enumerate(zip(items, results_)):
         label = item.label
-        stem = "".join(c if c.isalnum() or c in "-_.=" else "_" for c in label)
-        target = out / f"{stem}.h5"
+        target = _study_file(out, label)
         if error is not None:
             failed += 1
             target = results.partial_path(target)
@@ -282,7 +298,8 @@ def _study_table(items, results_, out: Path, name: str, extra=None) -> tuple[lis
 
 
 def cmd_compare(args) -> int:
-    items, results_, out = _study(args, "compare")
+    items, out = _prepare_study(args, "compare")
+    results_ = _run_study(args, items, out)
     rows, failed = _study_table(items, results_, out, "compare")
     finished = [(item.label, sol) for item, (sol, _) in zip(items, results_) if len(sol)]
     if finished:
@@ -291,14 +308,34 @@ def cmd_compare(args) -> int:
     return EXIT_FAILED if failed else 0
 
 
+def _sweep_axis(source: str, field: str, values: list[str]) -> tuple[list[float], str]:
+    """The swept values as numbers in the units of the first, and that unit
+    (" [mL/min]", or "" for plain numbers); CaseError if they are not numbers
+    of one dimension."""
+    import pint
+
+    from .units import UNITS
+
+    try:
+        quantities = [UNITS.Quantity(v) for v in values]
+        first = quantities[0].units
+        x = [float(q.to(first).magnitude) for q in quantities]
+    except (pint.PintError, ValueError, TypeError, AttributeError):
+        raise CaseError([f"{source}: --vary {field}: sweep takes numbers of one dimension "
+                         f"(e.g. 8 mL/min,16 mL/min); to compare names use 'porolines compare "
+                         f"--vary'"]) from None
+    return x, (f" [{first:~}]" if str(first) != "dimensionless" else "")
+
+
 def cmd_sweep(args) -> int:
     from .studies import parse_vary
-    from .units import UNITS
 
     if args.vary is None:
         return _fail("sweep needs --vary FIELD=v1,v2,...", EXIT_INPUT)
     field, values = parse_vary(args.vary, args.case[0])
-    items, results_, out = _study(args, "sweep")
+    items, out = _prepare_study(args, "sweep")
+    x, unit = _sweep_axis(args.case[0], field, values)
+    results_ = _run_study(args, items, out)
     steady = {}
     for k, item in enumerate(items):
         try:
@@ -308,9 +345,6 @@ def cmd_sweep(args) -> int:
         except SteadyStateError:
             steady[k] = {}
     rows, failed = _study_table(items, results_, out, "sweep", steady)
-    quantities = [UNITS.Quantity(v) for v in values]
-    x = [float(q.magnitude) for q in quantities]
-    unit = f" [{quantities[0].units:~}]" if str(quantities[0].units) != "dimensionless" else ""
     area_units = "m^2" if items[0].case.physical else "1"
     plots.sweep(x, [steady[k].get("steady_area", np.nan) for k in range(len(items))], area_units,
                 f"{field}{unit}", out / "sweep.png", [r.get("largest_area", np.nan) for r in rows])
@@ -325,13 +359,17 @@ def cmd_fit(args) -> int:
 
     times, areas = fit.read_data(Path(args.data))
     load_case(args.case, args.set)  # validate before fitting
-    with Mapper(args.workers, args.scheduler) as pool:
-        result = fit.fit(args.case, args.set, times, areas, args.method, pool)
     out = Path(args.output) if args.output else Path(args.case).with_name(Path(args.case).stem + "_fitted.yaml")
+    if out.is_dir():
+        return _fail(f"{out} is a folder; give a file name for the fitted case", EXIT_INPUT)
     if out.exists() and not args.force:
         return _fail(f"{out} exists; use --force to overwrite it", EXIT_INPUT)
+    if not out.parent.is_dir():
+        return _fail(f"{out.parent}: no such folder for the fitted case", EXIT_INPUT)
+    with Mapper(args.workers, args.scheduler) as pool:
+        result = fit.fit(args.case, args.set, times, areas, args.method, pool)
     tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(fit.fitted_case_text(args.case, result))
+    tmp.write_text(fit.fitted_case_text(args.case, args.set, result))
     tmp.replace(out)
     plots.fit(result, out.with_suffix(".png"))
     rms = float(np.sqrt(np.mean(result.residuals**2)))

@@ -29,7 +29,7 @@ def read_data(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Times (s) and areas (m^2) from a CSV file; CaseError if malformed."""
     path = Path(path)
     try:
-        with open(path, newline="") as f:
+        with open(path, newline="", encoding="utf-8-sig") as f:  # -sig: Excel's byte-order mark
             rows = [row for row in csv.reader(f) if row and any(c.strip() for c in row)]
     except (OSError, UnicodeDecodeError) as exc:
         raise CaseError([f"{path}: cannot read the data ({exc})"]) from None
@@ -155,7 +155,11 @@ def fit(path, overrides, times, areas, method: str = "sequential", mapper=serial
     (see :class:`porolines.studies.Mapper`)."""
     case = load_case(path, overrides)
     if not case.physical or case.packing.Kk is None:
-        raise PorolinesError(f"{path}: fitting needs a physical case with packing.Kk and packing.etak")
+        raise CaseError([f"{path}: fitting needs a physical case with packing.Kk and packing.etak"])
+    end = sum(p.duration for p in case.parameters().phases) * case.parameters().scales.time
+    if times[-1] > end * (1 + 1e-9):
+        raise CaseError([f"{path}: the data run to t = {times[-1]:.4g} s but the schedule ends at "
+                         f"{end:.4g} s; shorten the data or lengthen the schedule"])
     Kk0, etak0 = case.packing.Kk, case.packing.viscosity_permeability or 1e-3
     if method == "sequential":
         target = float(np.max(areas))
@@ -167,7 +171,13 @@ def fit(path, overrides, times, areas, method: str = "sequential", mapper=serial
             except SteadyStateError:  # K k so small that the cavity reaches the rim
                 return 1.0
 
-        log_kk = brentq(steady_mismatch, math.log(Kk0) - 5, math.log(Kk0) + 5, xtol=1e-10)
+        low, high = math.log(Kk0) - 5, math.log(Kk0) + 5
+        if steady_mismatch(low) * steady_mismatch(high) > 0:
+            raise PorolinesError(
+                f"{path}: no K k within e^5 of the case's {Kk0:.3g} Pa m^2 gives a steady cavity "
+                f"of the largest measured area, {target * 1e6:.4g} mm^2 (are the data's area units "
+                "right? is the area above the port's?)")
+        log_kk = brentq(steady_mismatch, low, high, xtol=1e-10)
         Kk = math.exp(log_kk)
         residuals = _Residuals(path, overrides, times, areas, mapper, fixed_kk=Kk)
         res = least_squares(residuals, [math.log(etak0)], jac=residuals.jacobian)
@@ -189,11 +199,12 @@ def fit(path, overrides, times, areas, method: str = "sequential", mapper=serial
     return FitResult(float(Kk), float(etak), float(Kk_err), float(etak_err), times, areas, model, method)
 
 
-def fitted_case_text(path, result: FitResult) -> str:
-    """The case file's data with the fitted K k and eta k, as YAML."""
+def fitted_case_text(path, overrides, result: FitResult) -> str:
+    """The case file's data, with its overrides applied and the fitted K k
+    and eta k, as YAML."""
     import yaml
 
-    data = yaml.safe_load(Path(path).read_text())
+    data = yaml.safe_load(load_case(path, overrides).as_yaml())
     data["packing"]["Kk"] = f"{result.Kk:.6g} Pa*m^2"
     data["packing"]["etak"] = f"{result.etak:.6g} Pa*s*m^2"
     header = (f"# fitted by porolines {porolines.__version__} ({result.method}): "

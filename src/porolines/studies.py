@@ -41,7 +41,11 @@ def variants(paths: list[Path], vary: str | None, overrides: list[str]) -> list[
     """All variants, validated: one per case file, or one per value of
     ``vary`` for a single case file. Raises CaseError before any run."""
     if vary is None:
-        return [Variant(p.stem, p, list(overrides), load_case(p, overrides)) for p in paths]
+        found = [Variant(p.stem, p, list(overrides), load_case(p, overrides)) for p in paths]
+        if len({item.case.physical for item in found}) > 1:
+            raise CaseError([f"{paths[0]}: a study compares physical cases or dimensionless "
+                             "ones, not both"])
+        return _unique_labels(found)
     if len(paths) != 1:
         raise CaseError([f"{paths[0]}: --vary takes a single case file"])
     field, values = parse_vary(vary, str(paths[0]))
@@ -54,6 +58,17 @@ def variants(paths: list[Path], vary: str | None, overrides: list[str]) -> list[
             problems += exc.problems
     if problems:
         raise CaseError(sorted(set(problems), key=problems.index))
+    return found
+
+
+def _unique_labels(found: list[Variant]) -> list[Variant]:
+    """Number repeated labels (two files named case.yaml in different
+    folders): each run gets its own result file."""
+    seen: dict[str, int] = {}
+    for item in found:
+        seen[item.label] = seen.get(item.label, 0) + 1
+        if seen[item.label] > 1:
+            item.label = f"{item.label}-{seen[item.label]}"
     return found
 
 
