@@ -274,3 +274,23 @@ def test_steady_json_has_one_entry_per_distinct_rate(tmp_path, capsys):
     status, out, _ = run(capsys, "steady", path, "--json")
     phases = json.loads(out)["phases"]
     assert [(p["name"], p["alpha"]) for p in phases] == [("a", 0.004), ("c", 0.002)]
+
+
+def test_law_problems_name_their_case_section(workdir, capsys):
+    data = yaml.safe_load((workdir / "q16.yaml").read_text())
+    for section, change, message in (
+            ("permeability", {"permeability": {"name": "kozeny-carman", "parameters": {"exp": 3}}},
+             "exp: Extra inputs"),
+            ("plugins", {"plugins": ["missing.py"]}, "missing.py does not exist"),
+            ("law", {"law": {"name": "hysteretic", "parameters": {"width": "wide"}}}, "width")):
+        (workdir / "bad.yaml").write_text(yaml.safe_dump({**data, **change}))
+        status, _, err = run(capsys, "validate", workdir / "bad.yaml")
+        assert status == 2 and f"bad.yaml: {section}: " in err and message in err, err
+
+
+def test_steady_warns_as_validate_does(workdir, capsys):
+    status, out, err = run(capsys, "steady", workdir / "q16.yaml", "--set",
+                           "schedule.phases.0.rate=100000 mL/min")
+    assert status == 0 and "zero porosity" in err
+    status, out, err = run(capsys, "steady", workdir / "q16.yaml", "--set", "schedule.phases.0.rate=0 mL/min")
+    assert status == 0 and "no phase injects" in err and not out.strip()

@@ -15,6 +15,7 @@ from typing import Literal
 from pydantic import (BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, PrivateAttr,
                       model_validator)
 
+from .errors import LawError
 from .units import si
 
 Length = si("m", "105.25 mm", PositiveFloat)
@@ -227,12 +228,19 @@ class Case(Strict):
         the plugins (single-file plugins relative to the case file)."""
         from .plugins import create_law, create_permeability, load_file
 
-        for path in self.plugins:
-            load_file(self._directory / path)
         params = self.parameters()
-        law = create_law(self.law.name, self.law.parameters, params.beta)
-        permeability = create_permeability(self.permeability.name, self.permeability.parameters,
-                                           params.scales.porosity)
+        section = "plugins"  # the case section a LawError belongs to
+        try:
+            for path in self.plugins:
+                load_file(self._directory / path)
+            section = "law"
+            law = create_law(self.law.name, self.law.parameters, params.beta)
+            section = "permeability"
+            permeability = create_permeability(self.permeability.name, self.permeability.parameters,
+                                               params.scales.porosity)
+        except LawError as exc:
+            exc.section = section
+            raise
         return law, permeability
 
     def alpha(self, rate: float) -> float:

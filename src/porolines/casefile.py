@@ -67,7 +67,7 @@ def parse_case(data, source: str, directory: Path = Path(".")) -> Case:
     try:
         case.materials()
     except LawError as exc:
-        raise CaseError([f"{source}: law: {exc}"]) from None
+        raise CaseError([f"{source}: {getattr(exc, 'section', 'law')}: {exc}"]) from None
     return case
 
 

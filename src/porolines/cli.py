@@ -174,6 +174,10 @@ def cmd_validate(args) -> int:
 
 def cmd_steady(args) -> int:
     case = load_case(args.case, args.set)
+    _warn_limits(case)
+    if not any(p.rate > 0 for p in case.schedule.phases):
+        print("porolines: warning: no phase injects: there is no steady cavity to report",
+              file=sys.stderr)
     L = case.parameters().scales.length
     report = {"units": "SI" if case.physical else "dimensionless", "beta": case.parameters().beta,
               "T_pe_s": case.parameters().scales.time, "phases": []}
