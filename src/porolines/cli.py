@@ -5,6 +5,7 @@ import json
 import os
 import signal
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -120,6 +121,10 @@ def cmd_run(args) -> int:
         return _fail(f"{out} exists; use --force to overwrite it", EXIT_INPUT)
     if not out.parent.is_dir():
         return _fail(f"{out.parent}: no such folder for the result", EXIT_INPUT)
+    try:  # find out now, not after the solve, that the result cannot be written there
+        tempfile.TemporaryFile(dir=out.parent).close()
+    except OSError as exc:
+        return _fail(f"{out.parent}: cannot write the result there ({exc.strerror})", EXIT_INPUT)
     _warn_limits(case)
     print(f"porolines {porolines.__version__}: {args.case}: {_describe(case)}", flush=True)
     try:
