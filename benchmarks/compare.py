@@ -33,11 +33,11 @@ integration is compared). Every method, porolines included, runs at rtol =
 1e-4, 10^-4.5, ..., 1e-8 from loose to tight, and its entry is the first
 (cheapest) run whose error is at most TARGET_ERROR.
 
-Stiffness: the spectral radius rho of the reduced ODE's Jacobian (dense,
-by central differences, at the state part-way through the first injection) against
-RK23's step: RK23 is stable for h rho up to about 2.5 on the negative real
-axis, so a median step with h rho well below that is set by accuracy, not
-stability, and no implicit method can take many fewer steps.
+Stiffness: the eigenvalues of the reduced ODE's Jacobian (dense, by central
+differences, at the state part-way through the first injection) give RK23's
+stable step h_s, the largest h with |R(h lambda)| <= 1 for all of them
+(R(z) = 1 + z + z^2/2 + z^3/6); a median RK23 step well below h_s is set by
+accuracy, not stability, and no implicit method can take many fewer steps.
 """
 
 import argparse
@@ -65,7 +65,6 @@ A0, ALPHA = 1.25 / 105.25, 0.004
 TARGET_ERROR = 1e-6
 RTOLS = tuple(10.0 ** -np.arange(4.0, 8.01, 0.5))
 REPEAT_BELOW = 5.0  # seconds
-RK23_STABILITY = 2.51  # real stability interval of Bogacki-Shampine RK23: [-2.51, 0]
 
 
 @dataclass(frozen=True)
@@ -246,6 +245,37 @@ def median_rk23_step(problem: Problem, rtol: float) -> float:
     return float(np.median(np.diff(sol.t)))
 
 
+def rk23_stable_step(eigenvalues: np.ndarray) -> float:
+    """The largest h at which RK23 (three stages, third order: R(z) = 1 + z +
+    z^2/2 + z^3/6) is stable on every eigenvalue with Re < 0 (those with
+    Re >= 0 are the conserved solid volume, 0, and round-off)."""
+    decaying = eigenvalues[eigenvalues.real < 0]
+    h = np.linspace(0.0, 4.0, 4001)[1:] / np.max(np.abs(decaying))
+    z = h[:, None] * decaying[None, :]
+    unstable = np.flatnonzero(np.max(np.abs(1 + z + z**2 / 2 + z**3 / 6), axis=1) > 1)
+    return float(h[unstable[0] - 1] if unstable.size else h[-1])
+
+
+def stiffness_lines(problem: Problem, at: float, rtol: float) -> str:
+    """The stiffness paragraph of ``problem`` at time ``at``: spectral
+    radius, RK23's stable step and its median step at ``rtol``."""
+    eigenvalues = spectrum(problem, at)
+    rho = float(np.max(np.abs(eigenvalues)))
+    stable, step = rk23_stable_step(eigenvalues), median_rk23_step(problem, rtol)
+    limited = ("held at the stability limit" if step > 0.5 * stable
+               else "set by accuracy, not stability: the system is not stiff")
+    text = (f"Stiffness at t = {at:g} T_pe: spectral radius of the reduced ODE's Jacobian rho = "
+            f"{rho:.3g} per T_pe; RK23 is stable up to h = {stable:.3g} T_pe, and its median "
+            f"step in the first injection is {step:.3g} T_pe (h rho = {step * rho:.2g}, "
+            f"{step / stable:.2g} of the limit): {limited}.")
+    oscillating = eigenvalues[np.argmax(np.abs(eigenvalues.imag))]
+    if abs(oscillating.imag) > 1e-6 * rho:
+        text += (f" The eigenvalue of largest imaginary part, {oscillating.real:.3g} "
+                 f"{oscillating.imag:+.3g}i per T_pe, comes from the moving grid; it grows with N "
+                 f"and limits IDA's high BDF orders on fine grids (README, Speed).")
+    return text
+
+
 def callback_time(problem: Problem, run: dict) -> float:
     """Seconds that ``run`` spent in porolines' Python callbacks (residual
     and Jacobian): their cost per call (at the consistent initial state, with
@@ -341,14 +371,6 @@ def main():
     ours = rows[0][1]
     scipy_rows, explicit_row = rows[:-1], [rows[0], rows[-1]]
     in_callbacks = callback_time(viscous, ours)
-    eigenvalues = spectrum(viscous, 30.0)
-    rho = float(np.max(np.abs(eigenvalues)))
-    oscillating = eigenvalues[np.argmax(np.abs(eigenvalues.imag))]
-    moving_grid = (f" The eigenvalue of largest imaginary part, {oscillating.real:.3g} "
-                   f"{oscillating.imag:+.3g}i per T_pe, comes from the moving grid (it grows in "
-                   f"proportion to N); it is what limits IDA's high BDF orders on fine grids "
-                   f"(README, Speed)." if abs(oscillating.imag) > 1e-6 else "")
-    h_rk = median_rk23_step(viscous, explicit_row[1][1]["rtol"])
     lines += body + ["",
                      ratio_line(scipy_rows, "scipy variant", 10),
                      ratio_line(explicit_row, "explicit scheme", 100), "",
@@ -358,26 +380,16 @@ def main():
                      f"and the scikit-sundae wrapper. Even with free callbacks the fastest scipy "
                      f"variant would be at most "
                      f"{min(r['wall'] for _, r in scipy_rows[1:]) / (ours['wall'] - in_callbacks):.1f}x "
-                     f"porolines' time.",
-                     "",
-                     f"Stiffness at t = 30 T_pe: spectral radius of the reduced ODE's Jacobian rho = "
-                     f"{rho:.3g} per T_pe, so RK23 is stable up to h = {RK23_STABILITY / rho:.3g} T_pe; "
-                     f"its median step in the first injection is {h_rk:.3g} T_pe (h rho = "
-                     f"{h_rk * rho:.2g}): set by accuracy, not stability. With beta = 5 the system "
-                     f"with the stresses eliminated is not stiff, and an explicit scheme is not "
-                     f"slowed by stability.{moving_grid}", ""]
+                     f"porolines' time.", "",
+                     stiffness_lines(viscous, 30.0, explicit_row[1][1]["rtol"]), ""]
 
     lines += [f"## elastic at N = {stiff.cells}: linear elasticity, beta = 0, the first {stiff.phases[0][1]:g} "
               f"T_pe of injection, outputs every {stiff.interval:g} T_pe", ""]
     body, rows = table(stiff, with_dense=False)
-    rho = float(np.max(np.abs(spectrum(stiff, stiff.phases[0][1] / 2))))
-    h_rk = median_rk23_step(stiff, rows[-1][1]["rtol"])
     lines += body + ["",
                      ratio_line(rows[:-1], "scipy variant", 10),
                      ratio_line([rows[0], rows[-1]], "explicit scheme", 100), "",
-                     f"Stiffness at t = {stiff.phases[0][1] / 2:g} T_pe: rho = {rho:.3g} per T_pe, RK23 "
-                     f"stable up to h = {RK23_STABILITY / rho:.3g} T_pe; its median step "
-                     f"{h_rk:.3g} T_pe (h rho = {h_rk * rho:.2g}): held at the stability limit."]
+                     stiffness_lines(stiff, stiff.phases[0][1] / 2, rows[-1][1]["rtol"])]
 
     rows_s, slope = scaling(args.scaling_largest)
     lines += ["", "## Scaling: porolines on q16, rtol 1e-6", "",

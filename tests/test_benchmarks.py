@@ -25,11 +25,12 @@ def test_compare_runs_at_a_tiny_size(tmp_path):
     assert len(errors) == 6 + 4  # q16: porolines, 4 scipy, RK23; elastic: porolines, 2 scipy, RK23
     # every method solved the same problem to the target error
     assert all(e <= 1e-6 for e in errors), errors
-    # RK23's step against its stability limit h rho = 2.51: far below it with
-    # beta = 5 (accuracy-limited), at it for the elastic law (stability-limited)
-    h_rho = [float(x) for x in re.findall(r"\(h rho = ([0-9.e+-]+)\)", out)]
-    assert len(h_rho) == 2
-    assert h_rho[0] < 0.5 and 1.5 < h_rho[1] <= 2.6, h_rho
+    # RK23's median step as a fraction of its stability limit (computed from the
+    # spectrum): far below it with beta = 5 (accuracy-limited), at it for the
+    # elastic law (stability-limited)
+    fractions = [float(x) for x in re.findall(r"h rho = [0-9.e+-]+, ([0-9.e+-]+) of the limit", out)]
+    assert len(fractions) == 2
+    assert fractions[0] < 0.2 and 0.8 < fractions[1] <= 1.0, fractions
     assert "Log-log slope" in out
 
 

@@ -237,7 +237,7 @@ def test_more_bad_input_is_reported_not_raised(workdir, capsys):
 def test_result_names_must_be_h5_files_not_folders_or_the_case(workdir, capsys):
     for option, message in ((".", "is a folder"), ("sub/", "is a folder"),
                             (str(workdir / "q16.yaml"), "name ending in .h5"),
-                            ("/proc/q16.h5", "cannot write the result there")):  # before solving
+                            ("/proc/q16.h5", "cannot write there")):  # before solving
         status, _, err = run(capsys, "run", workdir / "q16.yaml", "-o", option, "--force")
         assert status == 2 and message in err, option
     assert (workdir / "q16.yaml").read_text().startswith("#")  # the case file is intact

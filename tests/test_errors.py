@@ -98,10 +98,11 @@ def test_nan_from_law_names_phase_time_law_and_keeps_partial_solution():
 
 def test_exception_from_a_law_names_it_and_keeps_partial_solution():
     case = dimensionless_case(q16_phases(), beta=5.0, law="test-raises-under-load")
-    with pytest.raises(SolverError, match="raised ValueError in stress: table lookup") as info:
+    with pytest.raises(SolverError, match="raised ValueError: table lookup") as info:
         porolines.solve(case)
     assert info.value.law == "test-raises-under-load" and 0 < info.value.time <= 90.0
     assert len(info.value.solution) > 1
+    assert isinstance(info.value.__cause__.__cause__, ValueError)  # for --traceback
 
 
 def test_wrong_shape_from_law_is_an_error():

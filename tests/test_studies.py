@@ -145,6 +145,9 @@ def test_fit_checks_data_against_the_case_before_fitting(workdir, capsys):
     status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "m2.csv",
                          "-o", workdir / "nowhere" / "f.yaml")
     assert status == 2 and "no such folder" in err
+    status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "m2.csv",
+                         "-o", "/proc/f.yaml")
+    assert status == 2 and "cannot write there" in err
 
 
 def test_studies_keep_every_result_and_refuse_to_overwrite(workdir, capsys):
@@ -153,7 +156,7 @@ def test_studies_keep_every_result_and_refuse_to_overwrite(workdir, capsys):
     status, _, err = run(capsys, "sweep", workdir / "q16.yaml", "--vary", rates, *fast, "-o", workdir / "s")
     assert status == 0, err
     rows = read_csv(workdir / "s" / "sweep.csv")
-    # 0.016 L/min is 16 mL/min on the sweep's axis: its steady area is larger than at 8
+    # the second run injects 0.016 L/min = 16 mL/min: a larger steady cavity than at 8
     assert float(rows[1]["steady_area"]) > float(rows[0]["steady_area"])
     # a compare of the same variants into the same folder would overwrite the sweep's runs
     status, _, err = run(capsys, "compare", workdir / "q16.yaml", "--vary", rates, *fast, "-o", workdir / "s")
@@ -169,6 +172,26 @@ def test_studies_keep_every_result_and_refuse_to_overwrite(workdir, capsys):
     status, _, err = run(capsys, "compare", workdir / "q16.yaml", workdir / "dimless.yaml",
                          "-o", workdir / "mixed")
     assert status == 2 and "not both" in err
+
+
+def test_sweep_axis_is_in_the_units_of_the_first_value():
+    from porolines.cli import _sweep_axis
+
+    x, unit = _sweep_axis("c.yaml", "rate", ["8 mL/min", "0.016 L/min", "5e-7 m^3/s"])
+    assert x == pytest.approx([8.0, 16.0, 30.0]) and unit == " [ml / min]"
+
+
+def test_runs_whose_files_would_clash_get_labels_of_their_own(workdir):
+    from porolines.studies import file_stem, variants
+
+    for name in ("a/q16.yaml", "b/q16.yaml", "q16-2.yaml", "x y.yaml", "x_y.yaml"):
+        (workdir / name).parent.mkdir(exist_ok=True)
+        (workdir / name).write_text((workdir / "q16.yaml").read_text())
+    found = variants([workdir / n for n in ("a/q16.yaml", "b/q16.yaml", "q16-2.yaml", "x y.yaml",
+                                            "x_y.yaml")], None, [])
+    assert len({file_stem(v.label) for v in found}) == 5
+    twice = variants([workdir / "q16.yaml"], "schedule.phases.0.rate=8 mL/min,8 mL/min", [])
+    assert file_stem(twice[0].label) != file_stem(twice[1].label)
 
 
 def test_sweep_on_a_dask_cluster_matches_the_local_pool(workdir, capsys):

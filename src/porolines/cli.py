@@ -109,22 +109,33 @@ def _warn_limits(case) -> None:
         print(f"porolines: warning: {message}", file=sys.stderr)
 
 
-def cmd_run(args) -> int:
-    case = load_case(args.case, args.set)
-    out = _output_path(Path(args.case), case, args.output)
-    if out.is_dir() or str(args.output or case.output.path or "").endswith(("/", os.sep)):
-        return _fail(f"{out} is a folder; give a file name for the result", EXIT_INPUT)
-    if out.suffix not in (".h5", ".hdf5"):
-        return _fail(f"{out}: give the result a name ending in .h5", EXIT_INPUT)
-    partial = results.partial_path(out)
-    if out.exists() and not args.force:
-        return _fail(f"{out} exists; use --force to overwrite it", EXIT_INPUT)
+def _unwritable(out: Path, suffixes: tuple, force: bool, folder: bool = False) -> str | None:
+    """Why the file ``out`` cannot be written (a folder, the wrong suffix,
+    already there without --force, no such folder, no permission), or None:
+    checked before any work, so that nothing computed is lost at the end."""
+    if folder or out.is_dir():
+        return f"{out} is a folder; give a file name"
+    if out.suffix not in suffixes:
+        return f"{out}: give a name ending in {suffixes[0]}"
+    if out.exists() and not force:
+        return f"{out} exists; use --force to overwrite it"
     if not out.parent.is_dir():
-        return _fail(f"{out.parent}: no such folder for the result", EXIT_INPUT)
-    try:  # find out now, not after the solve, that the result cannot be written there
+        return f"{out.parent}: no such folder"
+    try:
         tempfile.TemporaryFile(dir=out.parent).close()
     except OSError as exc:
-        return _fail(f"{out.parent}: cannot write the result there ({exc.strerror})", EXIT_INPUT)
+        return f"{out.parent}: cannot write there ({exc.strerror})"
+    return None
+
+
+def cmd_run(args) -> int:
+    case = load_case(args.case, args.set)
+    given = str(args.output or case.output.path or "")
+    out = _output_path(Path(args.case), case, args.output)
+    problem = _unwritable(out, (".h5", ".hdf5"), args.force, given.endswith(("/", os.sep)))
+    if problem:
+        return _fail(problem, EXIT_INPUT)
+    partial = results.partial_path(out)
     _warn_limits(case)
     print(f"porolines {porolines.__version__}: {args.case}: {_describe(case)}", flush=True)
     try:
@@ -148,6 +159,8 @@ def cmd_run(args) -> int:
     except SolverError as exc:
         progress.close()
         results.write(partial, exc.solution, attrs, steady, case.output.fields)
+        if args.traceback and exc.__cause__ is not None:
+            raise  # a plugin's (or our) exception inside the solve, for its author
         status = EXIT_INTERRUPTED if exc.cause == INTERRUPTED else EXIT_FAILED
         return _fail(f"{exc}\nwhat was computed is in {partial} (completed = false)", status)
     progress.close()
@@ -220,8 +233,8 @@ def cmd_plot(args) -> int:
 
 
 def _prepare_study(args, name):
-    """Validate every variant and make the study's folder, refusing to
-    overwrite any of its files without --force; (variants, folder)."""
+    """Validate every variant, refusing to overwrite any of the study's
+    files without --force; (variants, folder)."""
     from .studies import variants
 
     items = variants([Path(c) for c in args.case], args.vary, args.set)
@@ -248,7 +261,9 @@ def _run_study(args, items, out):
 
 def _study_file(out: Path, label: str) -> Path:
     """The result file of the run ``label`` of a study in folder ``out``."""
-    return out / ("".join(c if c.isalnum() or c in "-_.=" else "_" for c in label) + ".h5")
+    from .studies import file_stem
+
+    return out / f"{file_stem(label)}.h5"
 
 
 class _Bar:
@@ -369,12 +384,9 @@ def cmd_fit(args) -> int:
     times, areas = fit.read_data(Path(args.data))
     load_case(args.case, args.set)  # validate before fitting
     out = Path(args.output) if args.output else Path(args.case).with_name(Path(args.case).stem + "_fitted.yaml")
-    if out.is_dir():
-        return _fail(f"{out} is a folder; give a file name for the fitted case", EXIT_INPUT)
-    if out.exists() and not args.force:
-        return _fail(f"{out} exists; use --force to overwrite it", EXIT_INPUT)
-    if not out.parent.is_dir():
-        return _fail(f"{out.parent}: no such folder for the fitted case", EXIT_INPUT)
+    problem = _unwritable(out, (".yaml", ".yml"), args.force)
+    if problem:
+        return _fail(problem, EXIT_INPUT)
     with Mapper(args.workers, args.scheduler) as pool:
         result = fit.fit(args.case, args.set, times, areas, args.method, pool)
     tmp = out.with_name(f".{out.name}.tmp")

@@ -222,8 +222,8 @@ class Discretisation:
         except LawError:
             raise
         except Exception as exc:  # a plugin's bug: name the law, keep the run's partial result
-            raise LawError(f"law '{law.name}' ({law.origin}) raised {type(exc).__name__} in "
-                           f"{method.__name__}: {exc}") from exc
+            raise LawError(f"law '{law.name}' ({law.origin}) raised {type(exc).__name__}: "
+                           f"{exc}") from exc
         if getattr(values, "shape", None) != (phi.size,):
             raise LawError(
                 f"law '{law.name}' ({law.origin}) returned {method.__name__} of shape "

@@ -243,7 +243,7 @@ def solve(case: Case, progress=None) -> Solution:
     except _Failure as exc:
         failure = exc.time, exc.cause
     except PorolinesError as exc:  # raised by the law inside the residual
-        failure = integrator.recorder.last_time, str(exc)
+        failure, cause = (integrator.recorder.last_time, str(exc)), exc
     except KeyboardInterrupt:
         failure = integrator.recorder.last_time, INTERRUPTED
     except Exception as exc:  # a bug (ours or a plugin's): still keep what was computed

@@ -58,17 +58,24 @@ def variants(paths: list[Path], vary: str | None, overrides: list[str]) -> list[
             problems += exc.problems
     if problems:
         raise CaseError(sorted(set(problems), key=problems.index))
-    return found
+    return _unique_labels(found)
+
+
+def file_stem(label: str) -> str:
+    """The file name (without suffix) of the run ``label``."""
+    return "".join(c if c.isalnum() or c in "-_.=" else "_" for c in label)
 
 
 def _unique_labels(found: list[Variant]) -> list[Variant]:
-    """Number repeated labels (two files named case.yaml in different
-    folders): each run gets its own result file."""
-    seen: dict[str, int] = {}
+    """Number labels whose files would clash (two files named case.yaml in
+    different folders, a value given twice): each run gets its own file."""
+    used = set()
     for item in found:
-        seen[item.label] = seen.get(item.label, 0) + 1
-        if seen[item.label] > 1:
-            item.label = f"{item.label}-{seen[item.label]}"
+        base, n = item.label, 1
+        while file_stem(item.label) in used:
+            n += 1
+            item.label = f"{base}-{n}"
+        used.add(file_stem(item.label))
     return found
 
 

@@ -32,12 +32,17 @@ def quantity(unit: str, example: str) -> BeforeValidator:
 
     def parse(value, info: ValidationInfo):
         physical = (info.context or {}).get("physical")
+        if isinstance(value, str) and physical is False:
+            try:  # YAML reads 4e-3 (no dot) as a string
+                value = float(value)
+            except ValueError:
+                raise ValueError(f"a dimensionless case takes a plain number here, "
+                                 f"not '{value}'") from None
         if isinstance(value, str):
-            if physical is False:
-                raise ValueError(f"a dimensionless case takes a plain number here, not '{value}'")
             return _parse(value, unit, dimension, example)
         if isinstance(value, bool):
-            raise ValueError(f"expected a quantity such as '{example}', not {value}")
+            expected = "a number" if physical is False else f"a quantity such as '{example}'"
+            raise ValueError(f"expected {expected}, not {value}")
         if isinstance(value, (int, float)) and not math.isfinite(value):
             raise ValueError(f"expected a finite number, not {value}")
         if physical and isinstance(value, (int, float)) and value != 0:
@@ -52,7 +57,7 @@ def _parse(text: str, unit: str, dimension: str, example: str) -> float:
     does not start with one plain finite number or has the wrong dimension."""
     number = NUMBER.match(text)
     rest = text[number.end():] if number else text
-    if number is None or rest[:1].isdigit() or rest[:1] in ",.":
+    if number is None or rest[:1].isdigit() or rest[:1] in ",._":
         raise ValueError(f"'{text}' is not a quantity: write one plain number, then units, "
                          f"e.g. '{example}' (no decimal commas, thousands separators or inf)")
     try:
@@ -60,10 +65,13 @@ def _parse(text: str, unit: str, dimension: str, example: str) -> float:
     except Exception:
         raise ValueError(f"'{text}' is not a quantity (expected e.g. '{example}')") from None
     try:
-        return float(q.to(unit).magnitude)
+        value = float(q.to(unit).magnitude)
     except pint.DimensionalityError:
         raise ValueError(f"'{text}' has dimension {q.dimensionality}, expected "
                          f"{dimension} (e.g. '{example}')") from None
+    if not math.isfinite(value):
+        raise ValueError(f"'{text}' is not a finite quantity")
+    return value
 
 
 def si(unit: str, example: str, base=float):
