@@ -167,8 +167,12 @@ def cmd_run(args) -> int:
     results.write(out, solution, attrs, steady, case.output.fields)
     if partial.exists():
         partial.unlink()  # superseded by the finished result
-    made = plots.all_plots(solution, {k: v for k, (v, _) in steady.items()},
-                                      attrs["rate"], out.with_suffix(""))
+    try:
+        made = plots.all_plots(solution, {k: v for k, (v, _) in steady.items()},
+                               attrs["rate"], out.with_suffix(""))
+    except KeyboardInterrupt:
+        return _fail(f"interrupted while plotting; {out} is complete "
+                     f"(porolines plot {out} makes the plots)", EXIT_INTERRUPTED)
     scale, units = (1e6, "mm^2") if solution.units("cavity area") == "m^2" else (1.0, "b^2")
     area = solution["cavity area"] * scale
     print(f"  largest cavity area {area.max():.4g} {units}, final {area[-1]:.4g} {units}")
