@@ -191,6 +191,16 @@ def test_broken_package_plugins_are_named(tmp_path, fresh_plugins, body, message
         sys.modules.pop("porolines_broken", None)
 
 
+def add_law_plugin(name: str, registered) -> None:
+    """Add a plugin called ``name`` whose law hook registers ``registered``."""
+    class Plugin:
+        @hookimpl
+        def porolines_register_laws(self, register):
+            register(registered)
+
+    plugin_manager().add(Plugin(), name, "test object")
+
+
 def test_two_laws_with_one_name_are_an_error(fresh_plugins):
     class Impostor(StressLaw):
         name = "hertz"
@@ -198,23 +208,13 @@ def test_two_laws_with_one_name_are_an_error(fresh_plugins):
         def elastic(self, phi):
             return phi
 
-    class Plugin:
-        @hookimpl
-        def porolines_register_laws(self, register):
-            register(Impostor)
-
-    plugin_manager().add(Plugin(), "impostor", "test object")
+    add_law_plugin("impostor", Impostor)
     with pytest.raises(PluginError, match="two stress laws are named 'hertz'.*built-in.*test object"):
         porolines.laws()
 
 
 def test_registering_something_else_is_an_error(fresh_plugins):
-    class Plugin:
-        @hookimpl
-        def porolines_register_laws(self, register):
-            register(len)
-
-    plugin_manager().add(Plugin(), "odd", "test object")
+    add_law_plugin("odd", len)
     with pytest.raises(PluginError, match="'odd'.*not a StressLaw subclass"):
         porolines.laws()
 

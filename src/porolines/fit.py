@@ -156,7 +156,8 @@ def fit(path, overrides, times, areas, method: str = "sequential", mapper=serial
     case = load_case(path, overrides)
     if not case.physical or case.packing.Kk is None:
         raise CaseError([f"{path}: fitting needs a physical case with packing.Kk and packing.etak"])
-    end = sum(p.duration for p in case.parameters().phases) * case.parameters().scales.time
+    params = case.parameters()
+    end = sum(p.duration for p in params.phases) * params.scales.time  # s
     if times[-1] > end * (1 + 1e-9):
         raise CaseError([f"{path}: the data run to t = {times[-1]:.4g} s but the schedule ends at "
                          f"{end:.4g} s; shorten the data or lengthen the schedule"])
