@@ -4,23 +4,21 @@ The paper's model relaxes more slowly than the experiment, since "the amount
 of viscous dissipation due to rearrangement is likely different during
 relaxation than during cavity expansion" (Sec. V). Here the viscosity is
 beta (the case's eta k) while the packing compacts (Dphi/Dt < 0) and
-``unloading`` times beta while it dilates (Dphi/Dt > 0). The switch is
-smoothed over rates of about ``width`` w, so that Newton's method keeps
-converging:
+``unloading`` times beta while it dilates (Dphi/Dt > 0):
 
-    sigma_v(r) = beta [u r + (1 - u) m(r)],  m(r) = r (r <= 0),  w tanh(r / w) (r > 0)
+    sigma = f(phi) + beta_eff Dphi/Dt,   beta_eff = beta (rate < 0), u beta (rate > 0)
 
-with u = ``unloading``. In compaction this is exactly beta r (Kelvin-Voigt);
-d(sigma_v)/dr = beta [u + (1 - u) sech^2(r / w)] stays between u beta and
-beta, so the stress is increasing in the rate (a tanh switch of the
-viscosity itself is not, for u below about 0.2, and Newton then fails), and
-m is twice differentiable at 0. Past the switch, unloading stresses carry an
-offset (1 - u) beta w: keep w small against the stresses divided by beta.
-With w below about 1e-5 IDA's Newton iteration stalls on the switch.
+with no smoothing. The switch is exact: the law declares the rate as its
+switching function, and the core holds each cell's branch fixed while it
+integrates and locates the moment a cell's rate changes sign. The viscous
+stress vanishes at zero rate on both branches, so the stress is continuous
+across the switch.
 """
 
+import math
+
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from porolines import hookimpl
 from porolines.laws import SpringAndDashpot, SpringParameters
@@ -31,20 +29,35 @@ class HystereticParameters(SpringParameters):
     """Name of the registered law that gives the elastic part f(phi)."""
     unloading: float = Field(default=1.0, gt=0)
     """Unloading over loading viscosity, dimensionless (1: Kelvin-Voigt)."""
-    width: float = Field(default=1e-4, gt=0)
-    """Rate |Dphi/Dt| over which the viscosity switches, in 1/T_pe."""
+
+    @field_validator("unloading")
+    @classmethod
+    def _finite(cls, value):
+        if not math.isfinite(value):
+            raise ValueError("must be a finite number")
+        return value
 
 
 class Hysteretic(SpringAndDashpot):
-    """sigma = f(phi) + beta(Dphi/Dt) Dphi/Dt, loading and unloading viscosities."""
+    """sigma = f(phi) + beta_eff Dphi/Dt: viscosity beta in compaction, unloading * beta in dilation."""
 
     name = "hysteretic"
     Parameters = HystereticParameters
+    switches = 1
 
-    def viscous(self, phi, rate):
-        u, w = self.parameters.unloading, self.parameters.width
-        switched = np.where(rate > 0, w * np.tanh(rate / w), rate)
-        return self.beta * (u * rate + (1 - u) * switched)
+    def __init__(self, parameters, beta=0.0):
+        super().__init__(parameters, beta)
+        if parameters.unloading == 1:
+            self.switches = 0  # one viscosity: no kink, exactly Kelvin-Voigt
+
+    def switching(self, phi, rate):
+        return rate[None, :]  # branch 0 holds where the packing dilates
+
+    def viscosity(self, phi, branch=None):
+        if branch is None:
+            return np.full_like(phi, self.beta)
+        dilating = branch[0]
+        return np.where(dilating, self.parameters.unloading * self.beta, self.beta)
 
 
 @hookimpl

@@ -1,5 +1,7 @@
 """Kelvin-Voigt: any elastic law plus a linear viscous stress beta Dphi/Dt."""
 
+import numpy as np
+
 from porolines import hookimpl
 from porolines.laws import SpringAndDashpot, SpringParameters
 
@@ -15,8 +17,8 @@ class KelvinVoigt(SpringAndDashpot):
     name = "kelvin-voigt"
     Parameters = KelvinVoigtParameters
 
-    def viscous(self, phi, rate):
-        return self.beta * rate
+    def viscosity(self, phi):
+        return np.full_like(phi, self.beta)
 
 
 @hookimpl

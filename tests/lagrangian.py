@@ -7,7 +7,8 @@ nodes 0 .. M-1 (the rim node stays at 1). Between two nodes the solid keeps
 its volume, so the porosity change of cell i is phi_i = 1 - V_i(0) / V_i,
 V_i = (r_{i+1}^2 - r_i^2) / 2, and the solid volume is conserved exactly.
 
-For a Kelvin-Voigt law, sigma = f(phi) + beta Dphi/Dt with the material rate
+For a Kelvin-Voigt law, sigma = f(phi) + beta Dphi/Dt (beta a number, or a
+function of phi for a viscosity that depends on the state) with the material rate
 Dphi/Dt = (1 - phi) (1/r) d(r v_s)/dr, and the solid velocity
 r v_s = alpha + r d(sigma)/dr (with sigma(a) = 0 at the wall and r v_s = 0
 at the rim): the stresses solve one tridiagonal linear system, and
@@ -26,16 +27,18 @@ def reference_nodes(cells: int, a0: float, stretching: float = 1.5) -> np.ndarra
     return a0 + (1 - a0) * np.linspace(0.0, 1.0, cells + 1) ** stretching
 
 
-def node_rates(t: float, q: np.ndarray, initial_area: np.ndarray, elastic, beta: float, alpha: float):
+def node_rates(t: float, q: np.ndarray, initial_area: np.ndarray, elastic, beta, alpha: float):
     """dq/dt, shape (M,), for node positions q = r^2 of nodes 0 .. M-1;
-    ``initial_area`` is R_{i+1}^2 - R_i^2 (M,), ``elastic`` is f(phi)."""
+    ``initial_area`` is R_{i+1}^2 - R_i^2 (M,), ``elastic`` is f(phi),
+    ``beta`` the viscosity: a number or a function of phi (M,) -> (M,)."""
     r = np.sqrt(np.append(q, 1.0))
     volumes = np.diff(r**2) / 2
     phi = 1 - initial_area / (2 * volumes)
     centres = np.sqrt((r[1:] ** 2 + r[:-1] ** 2) / 2)
     spacing = np.concatenate([[centres[0] - r[0]], np.diff(centres)])  # node j to the centre before
     m = r[:-1] / spacing  # r_j v_j = alpha + m_j (sigma_j - sigma_{j-1}), sigma_{-1} = 0
-    c = beta * (1 - phi) / volumes  # sigma_i = f(phi_i) + c_i (r_{i+1} v_{i+1} - r_i v_i)
+    viscosity = beta(phi) if callable(beta) else beta
+    c = viscosity * (1 - phi) / volumes  # sigma_i = f(phi_i) + c_i (r_{i+1} v_{i+1} - r_i v_i)
     bands = np.zeros((3, q.size))
     bands[1] = 1 + c * (np.append(m[1:], 0.0) + m)
     bands[0, 1:] = -c[:-1] * m[1:]
@@ -47,7 +50,7 @@ def node_rates(t: float, q: np.ndarray, initial_area: np.ndarray, elastic, beta:
     return 2 * (alpha + r[:-1] * gradient)
 
 
-def cavity_radius(cells: int, a0: float, elastic, beta: float, phases, times) -> np.ndarray:
+def cavity_radius(cells: int, a0: float, elastic, beta, phases, times) -> np.ndarray:
     """a(t) at ``times`` (increasing, T_pe) through ``phases`` [(alpha,
     duration), ...], integrated by LSODA at rtol 1e-10."""
     nodes = reference_nodes(cells, a0)

@@ -189,7 +189,8 @@ def test_plugins_lists_every_law_with_origin_and_parameters(capsys):
     for name in ("hertz", "linear", "kelvin-voigt", "hysteretic", "constant", "kozeny-carman"):
         assert f"  {name}  [built-in]" in out
     assert "unloading: default 1.0  Unloading over loading viscosity" in out
-    assert "width: default 0.0001" in out and "1/T_pe" in out
+    assert "elastic: default 'hertz'" in out
+    assert "sigma_ref: default 1.0  Stress at which the viscosity has grown" in out
 
 
 @pytest.mark.parametrize("signame", ["SIGINT", "SIGTERM"])
@@ -283,7 +284,7 @@ def test_law_problems_name_their_case_section(workdir, capsys):
             ("permeability", {"permeability": {"name": "kozeny-carman", "parameters": {"exp": 3}}},
              "exp: Extra inputs"),
             ("plugins", {"plugins": ["missing.py"]}, "missing.py does not exist"),
-            ("law", {"law": {"name": "hysteretic", "parameters": {"width": "wide"}}}, "width")):
+            ("law", {"law": {"name": "hysteretic", "parameters": {"unloading": "wide"}}}, "unloading")):
         (workdir / "bad.yaml").write_text(yaml.safe_dump({**data, **change}))
         status, _, err = run(capsys, "validate", workdir / "bad.yaml")
         assert status == 2 and f"bad.yaml: {section}: " in err and message in err, err

@@ -237,22 +237,16 @@ def relaxation_half_time(sol):
     return np.interp(A0 + (a_end - A0) / 2, a[[below, below - 1]], t[[below, below - 1]]) - t[relax[0]]
 
 
-def test_hysteretic_with_equal_viscosities_is_kelvin_voigt():
-    kv = porolines.solve(dimensionless_case(q16_phases(), beta=5.0))
-    hy = porolines.solve(dimensionless_case(q16_phases(), beta=5.0, law="hysteretic",
-                                            law_parameters={"unloading": 1.0}))
-    np.testing.assert_allclose(hy["cavity radius"], kv["cavity radius"], rtol=1e-12)
-
-
 def test_smaller_unloading_viscosity_closes_the_cavity_faster():
     """q16 (beta = 5): unloading viscosity 0.2 beta. Measured: the relaxation
-    half-time falls from 60.2 to 20.6 T_pe, while injection is unchanged."""
+    half-time (of a) falls from 59.1 to 17.8 T_pe, while injection is unchanged
+    (measured: identical, since the loading branch is Kelvin-Voigt's)."""
     kv = porolines.solve(dimensionless_case(q16_phases(90.0, 180.0), beta=5.0, output_interval=0.5))
     fast = porolines.solve(dimensionless_case(q16_phases(90.0, 180.0), beta=5.0, law="hysteretic",
                                               law_parameters={"unloading": 0.2}, output_interval=0.5))
     injection = kv.phase == 0
     np.testing.assert_allclose(fast["cavity radius"][injection], kv["cavity radius"][injection],
-                               rtol=2e-3)
+                               rtol=1e-9)
     t_kv, t_fast = relaxation_half_time(kv), relaxation_half_time(fast)
     assert t_fast < 0.5 * t_kv
 

@@ -6,9 +6,16 @@ y'. So at a phase start, with the porosity volumes and the area carried over
 unchanged, the stresses solve a tridiagonal nonlinear system on their own;
 y' of the area and the cells then follows explicitly, since their equations
 are y' + (terms in y and the area's rate). Solving this here with a damped
-Newton method is more robust than IDA's own initial-condition search for laws
-with a kink (the hysteretic viscosity), and a law that fails at the start
-fails here, in Python, with a clear message.
+Newton method is more robust than IDA's own initial-condition search, and a
+law that fails at the start fails here, in Python, with a clear message.
+
+For a law with kinks the branch of each cell is part of the solution: with
+the branches fixed the stress equations are smooth; an active-set iteration
+(solve, set each cell's branch from the signs of the law's switching
+functions there, repeat until no branch changes) finds the branches and
+stresses that agree. For a viscosity that switches with the sign of the
+rate the equations are monotone and piecewise linear in the stresses, with
+a unique solution, and the iteration settles in a few sweeps.
 """
 
 import numpy as np
@@ -16,6 +23,9 @@ from scipy.linalg import solve_banded
 
 from .errors import PorolinesError
 from .residual import Discretisation
+
+NEWTON_TOLERANCE = 1e-3  # of the error weights rtol |sigma| + atol
+
 
 class InconsistentState(PorolinesError):
     """No stresses satisfy the stress equations at this state."""
@@ -28,22 +38,65 @@ def stress_residual(disc: Discretisation, y: np.ndarray) -> np.ndarray:
     return res[..., 1:-1:2]
 
 
-def consistent_state(disc: Discretisation, y: np.ndarray, rtol: float, atol: float,
-                     max_iterations: int = 50):
+def consistent_state(disc: Discretisation, y: np.ndarray, rtol: float, atol: float):
     """(y, y') with the stresses of y solved for and y' consistent.
 
-    Only the stresses of ``y`` change; the porosity volumes and the area are
-    kept exactly. Newton stops when its step is below 1e-3 of the error
+    Only the stresses of ``y`` (and, for a law with kinks, the branches in
+    ``disc.branch``) change; the porosity volumes and the area are kept
+    exactly. Raises :class:`InconsistentState` if no stresses satisfy the
+    law, or if the branches do not settle."""
+    y = np.array(y, dtype=float)
+    y = _solve_stresses(disc, y, rtol, atol)
+    sweeps = 0
+    while disc.branch is not None:
+        wanted = _branches(disc, y, rtol, atol)
+        if np.array_equal(wanted, disc.branch):
+            break
+        sweeps += 1
+        if sweeps > disc.grid.cells + 5:
+            raise InconsistentState(f"the branches of law '{disc.law.name}' did not settle "
+                                    f"after {sweeps - 1} sweeps")
+        disc.branch = wanted
+        y = _solve_stresses(disc, y, rtol, atol)
+    # y' of the area is explicit, then y' of the cells given the area's rate
+    yp = np.zeros_like(y)
+    res = np.empty_like(y)
+    disc.residual(0.0, y, yp, res)
+    yp[-1] = -res[-1]
+    disc.residual(0.0, y, yp, res)
+    yp[0:-1:2] = -res[0:-1:2]
+    return y, yp
+
+
+def _branches(disc: Discretisation, y: np.ndarray, rtol: float, atol: float) -> np.ndarray:
+    """The branches (switches, N) that the switching functions choose at
+    state y, except in cells where the chosen branch gives the same stress
+    as the current one to within the stresses' own convergence test (a rate
+    at round-off, where the sign of the switching function means nothing)."""
+    phi, rate = disc.law_rate(y)
+    values = disc._checked(disc.law.switching, phi, rate, rows=disc.branch.shape[0])
+    wanted = values > 0
+    changed = np.any(wanted != disc.branch, axis=0)
+    if not changed.any():
+        return disc.branch
+    difference = disc.stress(phi, rate, wanted) - disc.stress(phi, rate)
+    matters = np.abs(difference) > NEWTON_TOLERANCE * (rtol * np.abs(y[1:-1:2]) + atol)
+    return np.where(changed & matters, wanted, disc.branch)
+
+
+def _solve_stresses(disc: Discretisation, y: np.ndarray, rtol: float, atol: float,
+                    max_iterations: int = 50) -> np.ndarray:
+    """y with its stresses solved for on the current branches, by damped Newton.
+
+    Newton stops when its step is below ``NEWTON_TOLERANCE`` of the error
     weights rtol |sigma| + atol in the RMS norm (IDA's own initial-condition
     test is 0.0033); the residual norm is no guide, since the stress system
-    is stiff (its Jacobian spans beta / dr^2 near the wall to 1).
-    Raises :class:`InconsistentState` if Newton fails."""
-    y = np.array(y, dtype=float)
+    is stiff (its Jacobian spans beta / dr^2 near the wall to 1)."""
     f = stress_residual(disc, y)
     for _ in range(max_iterations):
         step = solve_banded((1, 1), disc.stress_jacobian(y), -f)
         weights = rtol * np.abs(y[1:-1:2] + step) + atol
-        if np.sqrt(np.mean((step / weights) ** 2)) <= 1e-3:
+        if np.sqrt(np.mean((step / weights) ** 2)) <= NEWTON_TOLERANCE:
             y[1:-1:2] += step
             break
         norm = np.linalg.norm(f)
@@ -59,11 +112,4 @@ def consistent_state(disc: Discretisation, y: np.ndarray, rtol: float, atol: flo
         y, f = trial, f_trial
     else:
         raise InconsistentState(f"no consistent stresses after {max_iterations} Newton iterations")
-    # y' of the area is explicit, then y' of the cells given the area's rate
-    yp = np.zeros_like(y)
-    res = np.empty_like(y)
-    disc.residual(0.0, y, yp, res)
-    yp[-1] = -res[-1]
-    disc.residual(0.0, y, yp, res)
-    yp[0:-1:2] = -res[0:-1:2]
-    return y, yp
+    return y

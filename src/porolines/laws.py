@@ -42,9 +42,19 @@ class StressLaw(Law):
     ``beta = eta k / (mu b^2)``. :meth:`elastic_inverse` and
     :meth:`elastic_derivative` fall back to numerical versions; override them
     with analytic ones where you have them.
+
+    A law with kinks (a stress that is smooth except where some function of
+    phi and the rate changes sign, as a loading/unloading switch) declares
+    ``switches = K > 0`` and defines :meth:`switching`, whose K values per
+    cell pick the branch. The core then calls ``viscous(phi, rate, branch)``
+    with ``branch[k]`` true where switching function k is positive, holds
+    each cell's branch fixed while it integrates, and locates every sign
+    change in time, so that each branch is smooth and the kink is exact.
+    The stress must be continuous across a switch.
     """
 
     rate_dependent: ClassVar[bool] = False
+    switches: ClassVar[int] = 0
 
     def __init__(self, parameters: BaseModel, beta: float = 0.0):
         self.parameters = parameters
@@ -54,15 +64,42 @@ class StressLaw(Law):
         """Elastic stress f(phi), shape of ``phi``."""
         raise NotImplementedError(f"law '{self.name}' does not define elastic(phi)")
 
-    def viscous(self, phi: np.ndarray, rate: np.ndarray) -> np.ndarray:
-        """Rate-dependent stress from phi and Dphi/Dt; zero by default."""
-        return np.zeros_like(phi)
+    def viscous(self, phi: np.ndarray, rate: np.ndarray, branch: np.ndarray | None = None
+                ) -> np.ndarray:
+        """Rate-dependent stress from phi and Dphi/Dt, shape of ``phi``.
+        ``branch`` (bool, shape (switches, n)) is given to laws with
+        switches only. By default :meth:`viscosity` times the rate if the
+        law defines it, else zero."""
+        if not self.linear_in_rate:
+            return np.zeros_like(phi)
+        return (self.viscosity(phi) if branch is None else self.viscosity(phi, branch)) * rate
 
-    def stress(self, phi: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    def viscosity(self, phi: np.ndarray, branch: np.ndarray | None = None) -> np.ndarray:
+        """For a viscous stress linear in the rate, its coefficient B
+        (viscous = B Dphi/Dt, units of K T_pe, shape of ``phi``; ``branch``
+        as in :meth:`viscous`). Define it instead of :meth:`viscous` where
+        it applies: the core then gets the rate from a stress exactly."""
+        raise NotImplementedError(f"law '{self.name}' has no viscosity linear in the rate")
+
+    @property
+    def linear_in_rate(self) -> bool:
+        """Whether the viscous stress is :meth:`viscosity` times the rate."""
+        return type(self).viscosity is not StressLaw.viscosity
+
+    def switching(self, phi: np.ndarray, rate: np.ndarray) -> np.ndarray:
+        """The switching functions, shape (switches, n): branch k of a cell
+        holds where value k is positive. Continuous in phi and the rate."""
+        raise NotImplementedError(f"law '{self.name}' declares {self.switches} switches "
+                                  "but does not define switching(phi, rate)")
+
+    def stress(self, phi: np.ndarray, rate: np.ndarray, branch: np.ndarray | None = None
+               ) -> np.ndarray:
         """The effective stress the core uses: elastic plus viscous."""
         if not self.rate_dependent:
             return self.elastic(phi)
-        return self.elastic(phi) + self.viscous(phi, rate)
+        if branch is None:
+            return self.elastic(phi) + self.viscous(phi, rate)
+        return self.elastic(phi) + self.viscous(phi, rate, branch)
 
     def elastic_derivative(self, phi: np.ndarray) -> np.ndarray:
         """f'(phi), by central differences unless overridden."""
@@ -105,7 +142,8 @@ class SpringParameters(BaseModel):
 class SpringAndDashpot(StressLaw):
     """A rate-dependent law whose elastic part is another registered law,
     named by the ``elastic`` parameter (see :class:`SpringParameters`).
-    Subclasses define only :meth:`viscous`."""
+    Subclasses define only :meth:`viscosity` (a viscous stress linear in the
+    rate) or :meth:`viscous`."""
 
     Parameters: ClassVar[type[BaseModel]] = SpringParameters
     rate_dependent: ClassVar[bool] = True

@@ -70,6 +70,7 @@ class Discretisation:
     alpha: float = 0.0
     permeability: PermeabilityLaw | None = None  # None: constant, k = k0
     v0: np.ndarray = field(init=False)
+    branch: np.ndarray | None = field(init=False)  # (switches, N) bool; None: no kinks
 
     def __post_init__(self):
         xi, xc = self.grid.faces, self.grid.centres
@@ -85,6 +86,8 @@ class Discretisation:
         self._face_weight = (xi[1:-1] - xc[:-1]) * self._inv_dxc
         if self.permeability is not None and self.permeability.constant:
             self.permeability = None
+        switches = self.law.switches if self.law.rate_dependent else 0
+        self.branch = np.zeros((switches, self.grid.cells), bool) if switches else None
 
     @property
     def size(self) -> int:
@@ -136,10 +139,14 @@ class Discretisation:
         rv = self.alpha + r_f * mobility  # r v_s; exactly 0 at the rim
         return a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g
 
+    def porosity_change(self, y: np.ndarray) -> np.ndarray:
+        """phi of the cells of state y (one state), shape (N,) (cheap)."""
+        a = self.a0 * math.sqrt(y[-1])
+        return self.v0 * y[0:-1:2] / ((1 - a) * (self._vol_p + a * self._vol_q))
+
     def min_phi(self, y: np.ndarray) -> float:
         """The smallest porosity change over the cells of state y (cheap)."""
-        a = self.a0 * math.sqrt(y[-1])
-        return float(np.min(self.v0 * y[0:-1:2] / ((1 - a) * (self._vol_p + a * self._vol_q))))
+        return float(np.min(self.porosity_change(y)))
 
     def fields(self, y: np.ndarray, yp: np.ndarray) -> Fields:
         """The discrete fields of state (y, y').
@@ -162,7 +169,7 @@ class Discretisation:
         res[..., 0:-1:2] = yp[..., 0:-1:2] + (h[..., :-1] - h[..., 1:]) / self.v0
 
         rate = (1 - phi) * (rv[..., 1:] - rv[..., :-1]) / volumes
-        res[..., 1:-1:2] = sigma - self._checked(self.law.stress, phi, rate)
+        res[..., 1:-1:2] = sigma - self.stress(phi, rate)
         res[..., -1] = yp[..., -1] - 2 * rv[..., 0] / self.a0**2  # 2 a v_0 = 2 r_0 v_0
 
     def rate_coupling(self, y: np.ndarray):
@@ -202,8 +209,7 @@ class Discretisation:
         of the law (the hysteretic switch)."""
         phi, rate, ab = self.rate_coupling(y)
         h = 1e-7 * np.abs(rate) + 1e-12  # laws must be smooth on rates of 1e-12 / T_pe
-        stress = self.law.stress
-        ds = (self._checked(stress, phi, rate + h) - self._checked(stress, phi, rate - h)) / (2 * h)
+        ds = (self.stress(phi, rate + h) - self.stress(phi, rate - h)) / (2 * h)
         ab = -ab
         ab[1] *= ds
         ab[0, 1:] *= ds[:-1]
@@ -211,32 +217,90 @@ class Discretisation:
         ab[1] += 1.0
         return ab
 
-    @staticmethod
-    def _checked(method, phi, *more):
-        """``method(phi, *more)`` of a law, checked for shape and finiteness.
+    def stress(self, phi: np.ndarray, rate: np.ndarray, branch: np.ndarray | None = None
+               ) -> np.ndarray:
+        """The law's stress (..., N), on ``branch`` (default: the current
+        branches) if it has kinks."""
+        if self.branch is None:
+            return self._checked(self.law.stress, phi, rate)
+        return self._checked(self.law.stress, phi, rate,
+                             branch=self.branch if branch is None else branch)
 
-        Batches are flattened: a law always sees 1-D arrays of cell values."""
+    def switching(self, y: np.ndarray) -> np.ndarray:
+        """The law's switching functions at state y, shape (switches, N), at
+        the rate the law gives on the current branches (see :meth:`law_rate`)."""
+        phi, rate = self.law_rate(y)
+        return self._checked(self.law.switching, phi, rate, rows=self.branch.shape[0])
+
+    def law_rate(self, y: np.ndarray, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
+        """phi and the material rate at which the law gives the stresses of
+        state y, shapes (N,): the rate from the stresses through the law
+        rather than through the stencil. Both agree where y is consistent,
+        but the stencil's rate carries the stresses' errors magnified by
+        1/dr^2 (near the wall, IDA's interpolated states give rates wrong by
+        1e-5 where the law's rate is 2e-6); the law's rate is as accurate as
+        the stresses. Exact for a viscosity linear in the rate; otherwise
+        Newton on the law's stress from the stencil's rate."""
+        sigma = y[1:-1:2]
+        if self.law.rate_dependent and self.law.linear_in_rate:
+            phi = self.porosity_change(y)
+            elastic = self._checked(self.law.elastic, phi)
+            if self.branch is None:
+                viscosity = self._checked(self.law.viscosity, phi)
+            else:
+                viscosity = self._checked(self.law.viscosity, phi, branch=self.branch)
+            return phi, (sigma - elastic) / viscosity
+        phi, rate, _ = self.rate_coupling(y)
+        if not self.law.rate_dependent:
+            return phi, rate
+        h = 1e-7 * np.abs(rate) + 1e-12
+        up, down = self.stress(phi, rate + h), self.stress(phi, rate - h)
+        slope = (up - down) / (2 * h)  # kept: a modified Newton iteration
+        step = ((up + down) / 2 - sigma) / slope
+        for _ in range(iterations):
+            rate = rate - step
+            if np.all(np.abs(step) <= 1e-10 * np.abs(rate) + 1e-300):
+                break
+            step = (self.stress(phi, rate) - sigma) / slope
+        return phi, rate
+
+    @staticmethod
+    def _checked(method, phi, *more, branch=None, rows=None):
+        """``method(phi, *more[, branch])`` of a law, checked for shape and
+        finiteness; ``rows``: the method returns that many values per cell.
+
+        Batches are flattened: a law always sees 1-D arrays of cell values,
+        and ``branch`` (switches, N) is repeated for every state of a batch."""
         law = method.__self__
+        args = [phi.ravel(), *(m.ravel() for m in more)]
+        if branch is not None and phi.ndim > 1:  # the same branches for every state
+            args.append(np.broadcast_to(branch[:, None, :], (branch.shape[0], *phi.shape))
+                        .reshape(branch.shape[0], -1))
+        elif branch is not None:
+            args.append(branch)
+        expected = (phi.size,) if rows is None else (rows, phi.size)
         try:
-            values = method(phi.ravel(), *(m.ravel() for m in more))
+            values = method(*args)
         except LawError:
             raise
         except Exception as exc:  # a plugin's bug: name the law, keep the run's partial result
             raise LawError(f"law '{law.name}' ({law.origin}) raised {type(exc).__name__}: "
                            f"{exc}") from exc
-        if getattr(values, "shape", None) != (phi.size,):
+        if getattr(values, "shape", None) != expected:
             raise LawError(
                 f"law '{law.name}' ({law.origin}) returned {method.__name__} of shape "
-                f"{getattr(values, 'shape', type(values).__name__)}, expected ({phi.size},)"
+                f"{getattr(values, 'shape', type(values).__name__)}, expected {expected}"
             )
         if not math.isfinite(values.sum()) and not np.all(np.isfinite(values)):
-            bad = int(np.flatnonzero(~np.isfinite(values))[0])
+            bad = int(np.flatnonzero(~np.isfinite(values))[0]) % phi.size
             inputs = ", ".join(f"{x.flat[bad]:.6g}" for x in (phi, *more))
+            value = values.reshape(-1, phi.size)[:, bad]
             raise LawError(
-                f"law '{law.name}' ({law.origin}) returned {method.__name__} = {values[bad]} "
-                f"in cell {bad % phi.shape[-1]} for (phi, ...) = ({inputs})"
+                f"law '{law.name}' ({law.origin}) returned {method.__name__} = "
+                f"{value[0] if rows is None else value} in cell {bad % phi.shape[-1]} "
+                f"for (phi, ...) = ({inputs})"
             )
-        return values.reshape(phi.shape)
+        return values.reshape(phi.shape if rows is None else (rows, *phi.shape))
 
     def sparsity(self) -> sp.csc_matrix:
         """The exact Jacobian pattern, shape (2N + 1, 2N + 1).

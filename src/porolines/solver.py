@@ -32,6 +32,7 @@ from .solution import Solution  # noqa: E402
 EVENTS = ("steady", "closed")  # phase-ending events; then the two limits
 INTERRUPTED = "interrupted"
 ROOT_RETURN = 2  # IDA_ROOT_RETURN
+TINY = np.finfo(float).tiny
 
 
 class _Failure(PorolinesError):
@@ -45,15 +46,21 @@ class _Failure(PorolinesError):
 class _Events:
     """IDA event functions: |da/dt| - tol and (a - a0)/a0 - fraction, each
     switched off (held at +1) in phases that do not end on it; then the
-    physical limits, always on (:func:`porolines.limits.limit_events`)."""
+    physical limits, always on (:func:`porolines.limits.limit_events`); then,
+    for a law with kinks, one per switching function and cell, which rises
+    through zero when that cell's branch no longer holds."""
+
+    ENDS = len(EVENTS) + 2  # the events that end a phase
 
     def __init__(self, disc: Discretisation, steady_tolerance: float, closed_fraction: float,
                  porosity: float | None):
         self.disc, self.tol, self.frac = disc, steady_tolerance, closed_fraction
         self.porosity = porosity
         self.active = (False, False)
-        self.direction = [-1, -1, -1, -1]
-        self.terminal = [True, True, True, True]
+        switches = 0 if disc.branch is None else disc.branch.size
+        self.count = self.ENDS + switches
+        self.direction = [-1] * self.ENDS + [1] * switches
+        self.terminal = [True] * self.count
 
     def __call__(self, t, y, yp, events):
         a0 = self.disc.a0
@@ -62,6 +69,22 @@ class _Events:
         events[0] = abs(da_dt) - self.tol if self.active[0] else 1.0
         events[1] = (a - a0) / a0 - self.frac if self.active[1] else 1.0
         events[2], events[3] = limit_events(self.disc, self.porosity, y)
+        if self.count > self.ENDS:
+            values = self.disc.switching(y)
+            leaving = np.where(self.disc.branch, -values, values).ravel()
+            # an exact zero (a cell at rest) is inside either branch; IDA
+            # warns about event functions that stay exactly zero
+            leaving[leaving == 0] = -TINY
+            events[self.ENDS:] = leaving
+
+    def fired(self) -> np.ndarray:
+        """Which events the latest root return found (IDAGetRootInfo), and
+        forget the record: scikit-sundae keeps every root and converts the
+        whole list at every step."""
+        found = self._i[-1] != 0
+        for record in (self._i, self._t, self._y, self._yp):
+            record.clear()
+        return found
 
 
 @dataclass
@@ -74,6 +97,7 @@ class _Recorder:
     phase: list = field(default_factory=list)
     steps: int = 0
     residual_calls: int = 0
+    switches: int = 0  # branch changes of a law with kinks, located in time
     last_time: float = 0.0  # of the latest residual call
 
     def record(self, t, y, yp, index):
@@ -116,7 +140,7 @@ class Integrator:
             jacfn=self.jacobian,
             algebraic_idx=disc.algebraic,
             eventsfn=self.events,
-            num_events=len(EVENTS) + 2,
+            num_events=self.events.count,
         )
 
     def close(self):
@@ -149,7 +173,7 @@ class Integrator:
     def _already_ended(self, t, y, yp) -> bool:
         """Whether an end event of the phase holds at its start (IDA only
         finds crossings, so a phase that starts steady or closed would run on)."""
-        values = np.empty(len(EVENTS) + 2)
+        values = np.empty(self.events.count)
         self.events(t, y, yp, values)
         return bool(np.any(values[: len(EVENTS)] <= 0))
 
@@ -175,14 +199,29 @@ class Integrator:
             raise _Failure(step.t, f"IDA failed: {step.message}")
         return step
 
+    def _consistent(self, t, y, where: str):
+        """(y, y') made consistent at time t, or :class:`_Failure`."""
+        try:
+            return consistent_state(self.disc, y, self.numerics.rtol, self.numerics.atol)
+        except InconsistentState as exc:
+            raise _Failure(t, f"{where}, {exc}") from None
+
+    def _switch(self, step, fired):
+        """A root of the switching functions: flip the branches of the cells
+        in ``fired`` and restart IDA there. The stress is continuous across a
+        switch, so the state carries over; IDA, which has stepped past the
+        root, restarts from it, so that no step mixes two branches."""
+        fired = fired.reshape(self.disc.branch.shape)
+        self.disc.branch = self.disc.branch ^ fired
+        self.recorder.switches += int(fired.sum())
+        y, yp = self._consistent(step.t, step.y, "at a switch of the law's branches")
+        self.ida.init_step(step.t, y, yp)
+
     def _phase(self, index: int, phase: PhaseSpec, t0: float, y, yp, interval: float):
         """Integrate one phase from (t0, y); return its end state."""
         self.disc.alpha = phase.alpha
         self.events.active = tuple(name in phase.until for name in EVENTS)
-        try:
-            y, yp = consistent_state(self.disc, y, self.numerics.rtol, self.numerics.atol)
-        except InconsistentState as exc:
-            raise _Failure(t0, f"at the start of the phase, {exc}") from None
+        y, yp = self._consistent(t0, y, "at the start of the phase")
         rec = self.recorder
         rec.record(t0, y, yp, index)
         self._check_limits(t0, y)
@@ -210,6 +249,11 @@ class Integrator:
                     self.progress(index, phase, out.t - t0)
                 k_out += 1
                 steps_since_output = 0
+            if step.status == ROOT_RETURN:
+                fired = self.events.fired()
+                if not fired[:self.events.ENDS].any():
+                    self._switch(step, fired[self.events.ENDS:])
+                    continue
             if step.status == ROOT_RETURN or step.t >= t_end:
                 rec.record(step.t, step.y, step.yp, index)
                 self._check_limits(step.t, step.y)
@@ -265,6 +309,7 @@ def _solution(integrator: Integrator, started: float, completed: bool) -> Soluti
         "steps": rec.steps,
         "residual_calls": rec.residual_calls,
         "jacobian_evaluations": integrator.jacobian.evaluations,
+        "switches": rec.switches,
         "cells": integrator.disc.grid.cells,
     }
     alphas = [params.phases[k].alpha for k in rec.phase]

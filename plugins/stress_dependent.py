@@ -1,0 +1,53 @@
+"""Kelvin-Voigt with a viscosity that grows with the local stress.
+
+The paper keeps one viscosity for simplicity, although "the viscosity
+should itself be a function of the local volumetric stress" (Sec. V, after
+Boyer, Guazzelli & Pouliquen, PRL 107, 188301, 2011, where the viscosity of
+a dense suspension grows with the confining pressure). Here
+
+    sigma = f(phi) + beta (1 + |f(phi)| / sigma_ref)^m Dphi/Dt,
+
+with the elastic stress f(phi) as the local stress (so that the viscosity
+is known from the state, and the viscous stress stays linear in the rate).
+``m = 0`` is Kelvin-Voigt exactly.
+"""
+
+import math
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from porolines import hookimpl
+from porolines.laws import SpringAndDashpot, SpringParameters
+
+
+class StressDependentParameters(SpringParameters):
+    elastic: str = "hertz"
+    """Name of the registered law that gives the elastic part f(phi)."""
+    sigma_ref: float = Field(default=1.0, gt=0)
+    """Stress at which the viscosity has grown by 2^m, in units of the bulk modulus K."""
+    exponent: float = 1.0
+    """m: the viscosity is beta (1 + |f| / sigma_ref)^m (0: Kelvin-Voigt)."""
+
+    @field_validator("sigma_ref", "exponent")
+    @classmethod
+    def _finite(cls, value):
+        if not math.isfinite(value):
+            raise ValueError("must be a finite number")
+        return value
+
+
+class StressDependent(SpringAndDashpot):
+    """sigma = f(phi) + beta (1 + |f(phi)|/sigma_ref)^m Dphi/Dt: a viscosity growing with the stress."""
+
+    name = "stress-dependent"
+    Parameters = StressDependentParameters
+
+    def viscosity(self, phi):
+        p = self.parameters
+        return self.beta * (1 + np.abs(self.elastic(phi)) / p.sigma_ref) ** p.exponent
+
+
+@hookimpl
+def porolines_register_laws(register):
+    register(StressDependent)
