@@ -282,12 +282,9 @@ def callback_time(problem: Problem, run: dict) -> float:
     injection on; the cost of numpy operations does not depend on the values)
     times the counts of the run. The rest of its time is IDA, SuperLU_MT and
     the scikit-sundae wrapper."""
-    case = problem.case(run["rtol"])
-    params = case.parameters()
-    law, _ = case.materials()
-    disc = Discretisation(Grid.graded(problem.cells, 1.5), law, A0)
+    integrator = Integrator(porolines.Simulation(problem.case(run["rtol"])))
+    disc = integrator.disc
     disc.alpha = problem.phases[0][0]
-    integrator = Integrator(disc, case, params)
     try:
         ode = ReducedODE(problem)
         ode.disc.alpha = disc.alpha

@@ -32,7 +32,6 @@ class CappedHertz(porolines.StressLaw):
         h = cap * np.arctanh(np.clip(sigma / cap, -1 + 1e-16, 1 - 1e-16))
         return np.sign(h) * np.abs(h) ** (2 / 3)
 
-    # elastic_derivative is left to the core's numerical fallback
 
 
 @porolines.hookimpl

@@ -262,7 +262,7 @@ def test_result_without_outputs_is_a_clear_error(workdir, capsys):
 
     nothing = {name: s.Variable(np.zeros(0), units, "") for name, units in
                (("time", "s"), ("cavity area", "m^2"), ("cavity radius", "m"))}
-    empty = s.Solution(nothing, np.zeros(0, dtype=int), ["injection"], {}, completed=False)
+    empty = s.Solution(nothing, np.zeros(0, dtype=int), ["injection"], completed=False)
     results.write(workdir / "empty.h5", empty, {})
     status, _, err = run(capsys, "plot", workdir / "empty.h5")
     assert status == 2 and "holds no outputs" in err

@@ -7,6 +7,7 @@ import pytest
 import porolines
 from porolines.case import Case
 from porolines.limits import steady_warnings, zero_porosity
+from porolines.simulation import Simulation
 
 from conftest import A0
 
@@ -18,14 +19,14 @@ def thin_packing(alpha, **phase):
 
 
 def test_steady_state_foresees_zero_porosity_and_the_largest_rate():
-    (message,) = steady_warnings(thin_packing(0.01, until=["steady"]))
+    (message,) = steady_warnings(Simulation(thin_packing(0.01, until=["steady"])))
     assert "alpha = 0.01 would compact the packing to zero porosity at r = 0.723 b" in message
     largest = float(message.rsplit("alpha = ", 1)[1])
     # independent check: at that rate the steady rim porosity is just zero
     law = porolines.create_law("kelvin-voigt", beta=5.0)
     phi_rim = porolines.steady_cavity(law, largest, A0).phi(1.0)
     assert phi_rim == pytest.approx(zero_porosity(0.05), rel=2e-3)
-    assert steady_warnings(thin_packing(0.9 * largest, until=["steady"])) == []
+    assert steady_warnings(Simulation(thin_packing(0.9 * largest, until=["steady"]))) == []
 
 
 def test_transient_run_stops_at_zero_porosity_and_keeps_its_result():

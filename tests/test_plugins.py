@@ -98,13 +98,43 @@ def test_hook_porolines_register_permeabilities(example_plugin):
     assert predicted / porolines.steady_state(case, ALPHA).cavity_radius - 1 > 0.01
 
 
-def test_builtin_laws_come_through_the_entry_point_group(fresh_plugins):
+def test_builtin_laws_are_registered_by_import(fresh_plugins):
+    """porolines' own plugins are its modules, not entry points (which are
+    for third-party packages)."""
     from importlib.metadata import distribution
 
-    names = {ep.name for ep in distribution("porolines").entry_points if ep.group == "porolines"}
-    assert {"hertz", "linear", "kelvin_voigt", "hysteretic", "permeability"} <= names
-    assert all(plugin_manager().origins[name] == "built-in" for name in names)
-    assert porolines.laws()["hertz"].origin == "built-in"
+    from porolines.plugins import BUILTIN_PLUGINS
+
+    assert not [ep for ep in distribution("porolines").entry_points if ep.group == "porolines"]
+    assert all(plugin_manager().origins[name] == "built-in" for name in BUILTIN_PLUGINS)
+    found = porolines.laws()
+    assert {"hertz", "linear", "kelvin-voigt", "hysteretic", "stress-dependent"} <= found.keys()
+    assert found["hertz"].origin == "built-in"
+    assert found["hertz"].plugin == "porolines.builtin.hertz"
+
+
+def test_a_source_checkout_finds_the_builtin_laws(tmp_path):
+    """PYTHONPATH=src, without the installed package metadata."""
+    import os
+    import subprocess
+
+    src = Path(porolines.__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    hide_metadata = textwrap.dedent("""
+        import importlib.metadata as metadata, runpy, sys
+        found = metadata.distribution
+        def distribution(name):
+            if name == "porolines":
+                raise metadata.PackageNotFoundError(name)
+            return found(name)
+        metadata.distribution = distribution
+        sys.argv = ["porolines", "plugins"]
+        runpy.run_module("porolines.cli", run_name="__main__")
+    """)
+    done = subprocess.run([sys.executable, "-c", hide_metadata], env=env, cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "kelvin-voigt  [built-in]" in done.stdout and "hysteretic  [built-in]" in done.stdout
 
 
 def install_fake_package(tmp_path, body, name="porolines_example_law", version="1.2"):
@@ -143,12 +173,13 @@ def installed_package(tmp_path, fresh_plugins):
 
 
 def test_installed_package_is_found_through_its_entry_point(installed_package):
-    law = porolines.laws()["example-cubic"]
-    assert law.origin == "package porolines_example_law 1.2"
+    entry = porolines.laws()["example-cubic"]
+    assert entry.origin == "package porolines_example_law 1.2"
     # its elastic inverse falls back to the core's bisection
     sigma = np.array([-0.3, 0.0, 0.002])
-    np.testing.assert_allclose(law(law.Parameters()).elastic(
-        law(law.Parameters()).elastic_inverse(sigma)), sigma, rtol=1e-13, atol=1e-16)
+    law = porolines.create_law("example-cubic")
+    assert law.origin == entry.origin
+    np.testing.assert_allclose(law.elastic(law.elastic_inverse(sigma)), sigma, rtol=1e-13, atol=1e-16)
 
 
 def test_autoload_switch_skips_installed_packages_only(installed_package, monkeypatch):

@@ -22,8 +22,8 @@ def test_compare_unloading_viscosities(workdir, capsys):
     assert status == 0, err
     rows = read_csv(workdir / "cmp" / "compare.csv")
     assert [r["run"] for r in rows] == [f.stem for f in files]
-    largest = [float(r["largest_area"]) for r in rows]
-    half = [float(r["half_time"]) for r in rows]
+    largest = [float(r["largest_area [mm^2]"]) for r in rows]
+    half = [float(r["half_time [s]"]) for r in rows]
     assert np.ptp(largest) < 1e-3 * largest[0]
     assert half[0] > half[1] > half[2] and half[2] < 0.5 * half[0]
     # each run's result equals a serial run of the same case, bit for bit
@@ -43,8 +43,8 @@ def test_sweep_rate_gives_steady_area_against_q(workdir, capsys):
                            "-o", workdir / "sw")
     assert status == 0, err
     rows = read_csv(workdir / "sw" / "sweep.csv")
-    steady = [float(r["steady_area"]) for r in rows]
-    largest = [float(r["largest_area"]) for r in rows]
+    steady = [float(r["steady_area [mm^2]"]) for r in rows]
+    largest = [float(r["largest_area [mm^2]"]) for r in rows]
     assert np.all(np.diff(steady) > 0)
     assert np.all(np.array(largest) <= np.array(steady) * 1.001)
     assert (workdir / "sw" / "sweep.png").exists()
@@ -157,7 +157,7 @@ def test_studies_keep_every_result_and_refuse_to_overwrite(workdir, capsys):
     assert status == 0, err
     rows = read_csv(workdir / "s" / "sweep.csv")
     # the second run injects 0.016 L/min = 16 mL/min: a larger steady cavity than at 8
-    assert float(rows[1]["steady_area"]) > float(rows[0]["steady_area"])
+    assert float(rows[1]["steady_area [mm^2]"]) > float(rows[0]["steady_area [mm^2]"])
     # a compare of the same variants into the same folder would overwrite the sweep's runs
     status, _, err = run(capsys, "compare", workdir / "q16.yaml", "--vary", rates, *fast, "-o", workdir / "s")
     assert status == 2 and "rate=8_mL_min.h5 exists" in err
@@ -175,7 +175,7 @@ def test_studies_keep_every_result_and_refuse_to_overwrite(workdir, capsys):
 
 
 def test_sweep_axis_is_in_the_units_of_the_first_value():
-    from porolines.cli import _sweep_axis
+    from porolines.studies import sweep_axis as _sweep_axis
 
     x, unit = _sweep_axis("c.yaml", "rate", ["8 mL/min", "0.016 L/min", "5e-7 m^3/s"])
     assert x == pytest.approx([8.0, 16.0, 30.0]) and unit == " [ml / min]"

@@ -5,37 +5,39 @@ Solves the radial injection model of MacMinn, Dufresne & Wettlaufer
 SUNDIALS IDA. Start with :func:`solve` and :func:`steady_state`.
 """
 
-from importlib.metadata import version as _version
+__version__ = "0.1.0"  # the one place; pyproject.toml reads it; first, for the modules below
 
-from .case import Case
-from .errors import LawError, PluginError, PorolinesError, SolverError
-from .laws import PermeabilityLaw, StressLaw
-from .plugins import create_law, create_permeability, hookimpl, laws, permeabilities
-from .solution import Solution
-from .solver import solve
-from .steady import SteadyState, steady_cavity
-
-__version__ = _version("porolines")
+from .case import Case  # noqa: E402
+from .errors import LawError, PluginError, PorolinesError, SolverError  # noqa: E402
+from .laws import PermeabilityLaw, StressLaw  # noqa: E402
+from .plugins import create_law, create_permeability, hookimpl, laws, permeabilities  # noqa: E402
+from .simulation import Simulation  # noqa: E402
+from .solution import Solution  # noqa: E402
+from .steady import SteadyState, steady_cavity  # noqa: E402
 
 
-def steady_state(case: Case, rate: float) -> SteadyState:
-    """The semi-analytic steady state of ``case`` at injection ``rate``
-    (m^3/s for a physical case, alpha for a dimensionless one)."""
-    law, permeability = case.materials()
-    return steady_cavity(law, case.alpha(rate), case.parameters().a0, permeability)
+def solve(case: Case, progress=None) -> Solution:
+    """Run the case's schedule; see :meth:`Simulation.solve`."""
+    return Simulation(case).solve(progress)
+
+
+def steady_state(case: Case, rate) -> SteadyState:
+    """The semi-analytic steady state of ``case`` at injection ``rate``: a
+    quantity ('16 mL/min', or a pint quantity) or a number in m^3/s for a
+    physical case; alpha for a dimensionless one."""
+    from .units import rate_value
+
+    return Simulation(case).steady_state(rate_value(rate, case.physical))
 
 
 def steady_states(case: Case) -> list[SteadyState]:
     """The semi-analytic steady state for each distinct injection rate of
     the case's schedule, in the order they first appear."""
-    law, permeability = case.materials()
-    a0 = case.parameters().a0
-    rates = list(dict.fromkeys(p.rate for p in case.schedule.phases if p.rate > 0))
-    return [steady_cavity(law, case.alpha(q), a0, permeability) for q in rates]
+    return Simulation(case).steady_states
 
 
 __all__ = [
-    "Case", "LawError", "PermeabilityLaw", "PluginError", "PorolinesError", "SolverError",
-    "Solution", "SteadyState", "StressLaw", "create_law", "create_permeability", "hookimpl",
-    "laws", "permeabilities", "solve", "steady_state", "steady_states",
+    "Case", "LawError", "PermeabilityLaw", "PluginError", "PorolinesError", "Simulation",
+    "SolverError", "Solution", "SteadyState", "StressLaw", "create_law", "create_permeability",
+    "hookimpl", "laws", "permeabilities", "solve", "steady_state", "steady_states",
 ]

@@ -16,6 +16,7 @@ from pydantic import (BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, 
                       model_validator)
 
 from .errors import LawError
+from .scales import Scales
 from .units import si
 
 Length = si("m", "105.25 mm", PositiveFloat)
@@ -169,16 +170,6 @@ class PhaseSpec:
 
 
 @dataclass(frozen=True)
-class Scales:
-    """Units of the dimensionless variables; ``None`` where unknown."""
-
-    length: float | None  # b, m
-    time: float | None  # T_pe, s
-    stress: float | None  # K, Pa
-    porosity: float | None  # phi_f0
-
-
-@dataclass(frozen=True)
 class Parameters:
     """A case reduced to the dimensionless model."""
 
@@ -246,30 +237,35 @@ class Case(Strict):
     def alpha(self, rate: float) -> float:
         """The dimensionless rate alpha = mu Q / (2 pi h K k) of ``rate``
         (Q in m^3/s; a dimensionless case's rates are alpha already)."""
+        return rate / self.scales().rate if self.physical else rate
+
+    def scales(self) -> Scales:
+        """The units of the dimensionless model: b, T_pe = mu b^2 / (K k),
+        K, phi_f0, and the rate Q = 2 pi h K k / mu of alpha = 1."""
         if not self.physical:
-            return rate
-        Kk = self.packing.modulus_permeability
-        return self.fluid.viscosity * rate / (2 * math.pi * self.cell.gap * Kk)
+            return Scales(None, None, None, self.dimensionless.porosity)
+        b, mu, Kk = self.cell.outer_radius, self.fluid.viscosity, self.packing.modulus_permeability
+        return Scales(b, mu * b**2 / Kk, self.packing.bulk_modulus, self.packing.porosity,
+                      2 * math.pi * self.cell.gap * Kk / mu)
 
     def parameters(self) -> Parameters:
         """The dimensionless parameters and the scales back to SI."""
+        scales = self.scales()
         if not self.physical:
             d = self.dimensionless
-            scales = Scales(None, None, None, d.porosity)
-            return Parameters(d.a0, d.beta, self._phases(1.0), scales)
+            return Parameters(d.a0, d.beta, self._phases(scales), scales)
         b, mu = self.cell.outer_radius, self.fluid.viscosity
-        T_pe = mu * b**2 / self.packing.modulus_permeability
-        scales = Scales(b, T_pe, self.packing.bulk_modulus, self.packing.porosity)
         beta = self.packing.viscosity_permeability / (mu * b**2)
-        return Parameters(self.cell.port_radius / b, beta, self._phases(T_pe), scales)
+        return Parameters(self.cell.port_radius / b, beta, self._phases(scales), scales)
 
-    def _phases(self, time_unit: float) -> tuple[PhaseSpec, ...]:
+    def _phases(self, scales: Scales) -> tuple[PhaseSpec, ...]:
         specs = []
         for cycle in range(self.schedule.cycles):
             for p in self.schedule.phases:
                 name = p.name or ("injection" if p.rate > 0 else "relaxation")
                 if self.schedule.cycles > 1:
                     name = f"{name} {cycle + 1}"
-                duration = math.inf if p.duration is None else p.duration / time_unit
-                specs.append(PhaseSpec(name, self.alpha(p.rate), duration, tuple(p.until), p.rate))
+                duration = math.inf if p.duration is None else p.duration / (scales.time or 1.0)
+                alpha = p.rate / scales.rate if scales.rate else p.rate
+                specs.append(PhaseSpec(name, alpha, duration, tuple(p.until), p.rate))
         return tuple(specs)

@@ -32,11 +32,14 @@ class SolverError(PorolinesError):
         What went wrong, in words.
     solution : porolines.Solution
         Everything computed up to the failure (output times before it).
+    reason : str
+        How the phase ended, as its record says: "failed", "interrupted",
+        or the physical limit reached ("limit: zero porosity", "limit: rim").
     """
 
-    def __init__(self, phase, time, law, cause, solution):
+    def __init__(self, phase, time, law, cause, solution, reason="failed"):
         self.phase, self.time, self.law, self.cause = phase, time, law, cause
-        self.solution = solution
+        self.solution, self.reason = solution, reason
         super().__init__(
             f"solve failed in phase '{phase}' at t = {time:.6g} T_pe "
             f"(law '{law}'): {cause}"

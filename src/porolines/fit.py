@@ -22,6 +22,7 @@ import porolines
 
 from .casefile import CaseError, load_case
 from .errors import PorolinesError, SteadyStateError
+from .executor import Executor
 from .units import UNITS
 
 
@@ -96,19 +97,18 @@ def _case_with(path, overrides, Kk, etak):
 def model_area(path, overrides, Kk, etak, times) -> np.ndarray:
     """The case's cavity area (m^2) at ``times`` (s) for K k and eta k."""
     sol = porolines.solve(_case_with(path, overrides, Kk, etak))
-    t, area = sol["time"], sol["cavity area"]
-    keep = np.concatenate([np.diff(t) > 0, [True]])
-    return np.interp(times, t[keep], area[keep])
+    keep = sol.distinct
+    return np.interp(times, sol["time"][keep], sol["cavity area"][keep])
 
 
 class _Residuals:
     """Residuals and their forward-difference Jacobian in log parameters;
-    the perturbed runs of a Jacobian go out together through ``mapper``
-    (a process pool or a Dask cluster), so they run in parallel."""
+    the perturbed runs of a Jacobian go out together through ``executor``
+    (:class:`porolines.executor.Executor`), so they run in parallel."""
 
-    def __init__(self, path, overrides, times, areas, mapper, fixed_kk=None, step=1e-4):
+    def __init__(self, path, overrides, times, areas, executor, fixed_kk=None, step=1e-4):
         self.args = path, overrides, times
-        self.areas, self.mapper, self.fixed_kk, self.step = areas, mapper, fixed_kk, step
+        self.areas, self.executor, self.fixed_kk, self.step = areas, executor, fixed_kk, step
         self._cache = {}
 
     def _parameters(self, q):
@@ -118,7 +118,7 @@ class _Residuals:
     def _models(self, qs):
         todo = [q for q in qs if tuple(q) not in self._cache]
         jobs = [(*self.args[:2], *self._parameters(q), self.args[2]) for q in todo]
-        for q, model in zip(todo, self.mapper(jobs)):
+        for q, model in zip(todo, self.executor.map(_model_job, jobs)):
             self._cache[tuple(q)] = model
         return [self._cache[tuple(q)] for q in qs]
 
@@ -136,10 +136,6 @@ def _model_job(job):
     return model_area(*job)
 
 
-def serial_map(jobs):
-    return [_model_job(job) for job in jobs]
-
-
 def _errors(result, log_params):
     """Standard errors of exp(log_params) from a least_squares result."""
     m, p = result.fun.size, result.x.size
@@ -148,11 +144,12 @@ def _errors(result, log_params):
     return np.exp(log_params) * np.sqrt(np.diag(cov))
 
 
-def fit(path, overrides, times, areas, method: str = "sequential", mapper=serial_map) -> FitResult:
+def fit(path, overrides, times, areas, method: str = "sequential", executor=None) -> FitResult:
     """Fit K k and eta k of the case at ``path`` to (times, areas).
 
-    ``mapper(jobs) -> models`` runs model evaluations, possibly in parallel
-    (see :class:`porolines.studies.Mapper`)."""
+    ``executor`` (:class:`porolines.executor.Executor`, serial by default)
+    runs the model evaluations, possibly in parallel."""
+    executor = executor or Executor()
     case = load_case(path, overrides)
     if not case.physical or case.packing.Kk is None:
         raise CaseError([f"{path}: fitting needs a physical case with packing.Kk and packing.etak"])
@@ -180,7 +177,7 @@ def fit(path, overrides, times, areas, method: str = "sequential", mapper=serial
                 "right? is the area above the port's?)")
         log_kk = brentq(steady_mismatch, low, high, xtol=1e-10)
         Kk = math.exp(log_kk)
-        residuals = _Residuals(path, overrides, times, areas, mapper, fixed_kk=Kk)
+        residuals = _Residuals(path, overrides, times, areas, executor, fixed_kk=Kk)
         res = least_squares(residuals, [math.log(etak0)], jac=residuals.jacobian)
         etak = math.exp(res.x[0])
         (etak_err,) = _errors(res, res.x)
@@ -190,7 +187,7 @@ def fit(path, overrides, times, areas, method: str = "sequential", mapper=serial
         slope = (steady_mismatch(log_kk + h) - steady_mismatch(log_kk - h)) / (2 * h * Kk)
         Kk_err = sigma / abs(slope)
     elif method == "joint":
-        residuals = _Residuals(path, overrides, times, areas, mapper)
+        residuals = _Residuals(path, overrides, times, areas, executor)
         res = least_squares(residuals, np.log([Kk0, etak0]), jac=residuals.jacobian)
         Kk, etak = np.exp(res.x)
         Kk_err, etak_err = _errors(res, res.x)

@@ -43,10 +43,6 @@ class Grid:
     def cells(self) -> int:
         return self.centres.size
 
-    def radii(self, a: float) -> tuple[np.ndarray, np.ndarray]:
-        """Face and centre radii r = a + (1 - a) xi, shapes (N + 1,), (N,)."""
-        return a + (1 - a) * self.faces, a + (1 - a) * self.centres
-
     def volumes(self, a: float) -> np.ndarray:
         """Cell volumes V_i = (r_{i+1}^2 - r_i^2) / 2 (per radian per gap), shape (N,)."""
         r = a + (1 - a) * self.faces

@@ -26,11 +26,12 @@ class NoParameters(BaseModel):
 class Law:
     """What every law has: a unique ``name``, a pydantic ``Parameters`` model
     (``extra="forbid"``), and the validated parameters as ``self.parameters``.
-    ``origin`` is filled in by the plugin manager (built-in, package, file)."""
+    ``origin`` (built-in, package, file) is set on each instance by
+    :func:`porolines.plugins.create_law`."""
 
     name: ClassVar[str]
     Parameters: ClassVar[type[BaseModel]] = NoParameters
-    origin: ClassVar[str] = "unregistered"
+    origin: str = "unregistered"
 
 
 class StressLaw(Law):
@@ -39,9 +40,8 @@ class StressLaw(Law):
     Subclasses must define :meth:`elastic` (increasing, f(0) = 0). A law with
     a rate-dependent part sets ``rate_dependent = True``, overrides :meth:`viscous`,
     and receives the case's dimensionless viscosity
-    ``beta = eta k / (mu b^2)``. :meth:`elastic_inverse` and
-    :meth:`elastic_derivative` fall back to numerical versions; override them
-    with analytic ones where you have them.
+    ``beta = eta k / (mu b^2)``. :meth:`elastic_inverse` falls back to a
+    numerical inverse; override it with an analytic one where you have it.
 
     A law with kinks (a stress that is smooth except where some function of
     phi and the rate changes sign, as a loading/unloading switch) declares
@@ -101,12 +101,6 @@ class StressLaw(Law):
             return self.elastic(phi) + self.viscous(phi, rate)
         return self.elastic(phi) + self.viscous(phi, rate, branch)
 
-    def elastic_derivative(self, phi: np.ndarray) -> np.ndarray:
-        """f'(phi), by central differences unless overridden."""
-        phi = np.asarray(phi, dtype=float)
-        h = 1e-6 * np.maximum(np.abs(phi), 1e-3)
-        return (self.elastic(phi + h) - self.elastic(phi - h)) / (2 * h)
-
     def elastic_inverse(self, sigma: np.ndarray) -> np.ndarray:
         """The phi with f(phi) = sigma, by vectorised bisection unless overridden.
 
@@ -148,20 +142,15 @@ class SpringAndDashpot(StressLaw):
     Parameters: ClassVar[type[BaseModel]] = SpringParameters
     rate_dependent: ClassVar[bool] = True
 
-    def __init__(self, parameters: BaseModel, beta: float = 0.0):
-        from .plugins import create_law  # plugins import this module
-
+    def __init__(self, parameters: BaseModel, beta: float, spring: StressLaw):
         super().__init__(parameters, beta)
-        self.spring = create_law(parameters.elastic, parameters.elastic_parameters)
+        self.spring = spring  # the elastic law, made by porolines.plugins.create_law
 
     def elastic(self, phi):
         return self.spring.elastic(phi)
 
     def elastic_inverse(self, sigma):
         return self.spring.elastic_inverse(sigma)
-
-    def elastic_derivative(self, phi):
-        return self.spring.elastic_derivative(phi)
 
 
 class PermeabilityLaw(Law):

@@ -32,39 +32,38 @@ def _compacts_through(law, permeability, alpha, a0, phi_zero) -> bool:
     return float(ss.phi(np.array([1.0]))[0]) <= phi_zero
 
 
-def steady_warnings(case) -> list[str]:
-    """One message for each injection rate whose steady state is beyond a
+def steady_warnings(sim) -> list[str]:
+    """One message for each injection rate of a
+    :class:`porolines.simulation.Simulation` whose steady state is beyond a
     physical limit, with the largest rate this packing bears."""
-    law, permeability = case.materials()
-    params = case.parameters()
-    porosity = params.scales.porosity
+    law, permeability, a0 = sim.law, sim.permeability, sim.parameters.a0
+    porosity = sim.scales.porosity
     phi_zero = zero_porosity(porosity) if porosity is not None else -math.inf
-    L = params.scales.length
     messages = []
-    for phase in {p.rate: p for p in case.schedule.phases if p.rate > 0}.values():
-        alpha = case.alpha(phase.rate)
-        rate = f"{phase.rate * 6e7:.4g} mL/min" if case.physical else f"alpha = {alpha:.4g}"
+    for rate in sim.rates:
+        alpha = sim.alpha(rate)
+        said = sim.scales.format("rate", alpha)
         try:
-            ss = steady_cavity(law, alpha, params.a0, permeability)
+            ss = steady_cavity(law, alpha, a0, permeability)
         except SteadyStateError:
-            messages.append(f"{rate} would open the cavity to the rim: no steady state inside the cell")
+            messages.append(f"{said} would open the cavity to the rim: no steady state inside the cell")
             continue
         if float(ss.phi(np.array([1.0]))[0]) > phi_zero:
             continue
         try:
-            r_zero = brentq(lambda r: float(ss.phi(np.array([r]))[0]) - phi_zero, ss.cavity_radius, 1.0, xtol=1e-12)
-            highest = brentq(lambda a: float(_compacts_through(law, permeability, a, params.a0,
+            r_zero = brentq(lambda r: float(ss.phi(np.array([r]))[0]) - phi_zero,
+                            ss.cavity_radius, 1.0, xtol=1e-12)
+            highest = brentq(lambda a: float(_compacts_through(law, permeability, a, a0,
                                                                phi_zero)) - 0.5,
                              1e-12, alpha, xtol=1e-10 * alpha)
         except (ValueError, RuntimeError):
-            messages.append(f"{rate} would compact the packing to zero porosity")
+            messages.append(f"{said} would compact the packing to zero porosity")
             continue
-        where = f"r = {r_zero * L * 1e3:.4g} mm" if L else f"r = {r_zero:.4g} b"
-        per_alpha = phase.rate / alpha
-        bears = f"{highest * per_alpha * 6e7:.4g} mL/min" if case.physical else f"alpha = {highest:.4g}"
-        packing = f" with K k = {case.packing.modulus_permeability:.4g} Pa m^2" if case.physical else ""
-        messages.append(f"{rate}{packing} would compact the packing to zero porosity at {where}; "
-                        f"the largest rate this packing bears is about {bears}")
+        packing = (f" with K k = {sim.case.packing.modulus_permeability:.4g} Pa m^2"
+                   if sim.case.physical else "")
+        messages.append(f"{said}{packing} would compact the packing to zero porosity at "
+                        f"r = {sim.scales.format('length', r_zero)}; the largest rate this "
+                        f"packing bears is about {sim.scales.format('rate', highest)}")
     return messages
 
 

@@ -16,30 +16,32 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .scales import display  # noqa: E402
 from .solution import Solution  # noqa: E402
 
-AREA_UNITS = {"m^2": (1e6, "mm$^2$"), "1": (1.0, "$b^2$")}
-LENGTH_UNITS = {"m": (1e3, "mm"), "1": (1.0, "$b$")}
-TIME_UNITS = {"s": "s", "1": "$T_{pe}$"}
+TEX = {"mm^2": "mm$^2$", "b^2": "$b^2$", "b": "$b$", "T_pe": "$T_{pe}$", "alpha": r"$\alpha$"}
 
 
-def _scale(table, units):
-    return table.get(units, (1.0, units))
+def _shown(sol: Solution, name: str) -> tuple[float, str]:
+    """The factor from a variable's stored values to display units, and the
+    unit as an axis label."""
+    factor, unit = display(sol.units(name), sol.variables[name].quantity)
+    return factor, TEX.get(unit, unit)
 
 
 def cavity_area(sol: Solution, path: Path) -> Path:
     t, area = sol["time"], sol["cavity area"]
-    k, label = _scale(AREA_UNITS, sol.units("cavity area"))
+    k, label = _shown(sol, "cavity area")
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(t, area * k, color="k", lw=1.5)
     for index, name in enumerate(sol.phase_names):
         mask = sol.phase == index
         if not mask.any():
             continue
-        injecting = "relax" not in name
+        injecting = sol.phase_rates[index] > 0 if sol.phase_rates else "relax" not in name
         ax.axvspan(t[mask][0], t[mask][-1], color="tab:blue" if injecting else "tab:orange",
                    alpha=0.12, lw=0)
-    ax.set_xlabel(f"time [{TIME_UNITS.get(sol.units('time'), sol.units('time'))}]")
+    ax.set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
     ax.set_ylabel(f"cavity area [{label}]")
     ax.set_title("Cavity area (blue: injection, orange: relaxation)")
     if t[-1] > t[0]:  # a run whose only phase ended at its start has one time
@@ -51,7 +53,7 @@ def cavity_area(sol: Solution, path: Path) -> Path:
 def profiles(sol: Solution, steady: dict, path: Path) -> Path:
     """Steady u_r(r) and porosity (semi-analytic) and the transient's profile
     at the last output of the first injection phase."""
-    kr, r_label = _scale(LENGTH_UNITS, sol.units("r"))
+    kr, r_label = _shown(sol, "r")
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     have_porosity = "porosity" in sol
     for k in range(len(steady.get("alpha", []))):
@@ -66,7 +68,7 @@ def profiles(sol: Solution, steady: dict, path: Path) -> Path:
                  label=f"transient, end of {sol.phase_names[0]}")
         y = sol["porosity"][last] if have_porosity else sol["porosity change"][last]
         bottom.plot(sol["r"][last] * kr, y, "k--", lw=1)
-    top.set_ylabel(f"radial displacement $u_r$ [{LENGTH_UNITS.get(sol.units('r'), (1, ''))[1]}]")
+    top.set_ylabel(f"radial displacement $u_r$ [{r_label}]")
     bottom.set_ylabel("porosity $\\phi_f$" if have_porosity else "porosity change $\\phi$")
     bottom.set_xlabel(f"radius r [{r_label}]")
     top.legend(fontsize=8)
@@ -75,10 +77,9 @@ def profiles(sol: Solution, steady: dict, path: Path) -> Path:
 
 
 def spacetime(sol: Solution, path: Path) -> Path:
-    kr, r_label = _scale(LENGTH_UNITS, sol.units("r"))
-    t = sol["time"]
-    keep = np.concatenate([[True], np.diff(t) > 0])  # drop the duplicated switch times
-    t, faces, phi = t[keep], sol["r faces"][keep] * kr, sol["porosity change"][keep]
+    kr, r_label = _shown(sol, "r")
+    keep = sol.distinct
+    t, faces, phi = sol["time"][keep], sol["r faces"][keep] * kr, sol["porosity change"][keep]
     # each output fills its cells from half way to the previous output to half
     # way to the next; the faces at those times are the mean of the two outputs'
     t_edges = np.concatenate([t[:1], (t[1:] + t[:-1]) / 2, t[-1:]])
@@ -89,7 +90,7 @@ def spacetime(sol: Solution, path: Path) -> Path:
                          cmap="RdBu", vmin=-limit, vmax=limit, shading="flat")
     fig.colorbar(mesh, ax=ax, label="porosity change $\\phi$ (< 0: compaction)")
     ax.plot(t, sol["cavity radius"][keep] * kr, "k", lw=1, label="cavity wall")
-    ax.set_xlabel(f"time [{TIME_UNITS.get(sol.units('time'), sol.units('time'))}]")
+    ax.set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
     ax.set_ylabel(f"radius r [{r_label}]")
     ax.set_yscale("log")
     ax.set_ylim(faces.min(), faces.max())
@@ -97,11 +98,11 @@ def spacetime(sol: Solution, path: Path) -> Path:
     return _save(fig, path)
 
 
-def rate_series(steady: dict, area_units: str, physical: bool, path: Path, reached=None) -> Path:
+def rate_series(steady: dict, sol: Solution, path: Path, reached=None) -> Path:
     """Steady cavity area against injection rate; ``reached``: (rates, areas)
     the transient run reached at the end of each injection phase, if any."""
-    ka, a_label = _scale(AREA_UNITS, area_units)
-    per_rate = 6e7 if physical else 1.0  # m^3/s -> mL/min
+    ka, a_label = _shown(sol, "cavity area")
+    per_rate, rate_label = display("m^3/s" if sol.units("time") == "s" else "1", "rate")
     rate = steady["rate"] * per_rate
     fig, ax = plt.subplots(figsize=(6, 4))
     order = np.argsort(rate)
@@ -109,7 +110,7 @@ def rate_series(steady: dict, area_units: str, physical: bool, path: Path, reach
     if reached is not None:
         ax.plot(reached[0] * per_rate, reached[1] * ka, "x", color="tab:red",
                 label="transient run, end of phase")
-    ax.set_xlabel("injection rate Q [mL/min]" if physical else "alpha")
+    ax.set_xlabel(f"injection rate Q [{rate_label}]" if rate_label != "alpha" else "alpha")
     ax.set_ylabel(f"steady cavity area [{a_label}]")
     ax.legend(fontsize=8)
     ax.set_ylim(bottom=0)
@@ -123,9 +124,10 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def all_plots(sol: Solution, steady: dict, phase_rates, stem: Path) -> list[Path]:
+def all_plots(sol: Solution, steady: dict, stem: Path) -> list[Path]:
     """Every plot that applies, named after ``stem`` (``out/q16`` ->
-    ``out/q16_area.png``); ``phase_rates`` is the rate of each phase."""
+    ``out/q16_area.png``)."""
+    phase_rates = sol.phase_rates
     made = [cavity_area(sol, stem.with_name(stem.name + "_area.png")),
             spacetime(sol, stem.with_name(stem.name + "_spacetime.png"))]
     if "displacement" in sol and len(steady.get("alpha", [])):
@@ -135,8 +137,7 @@ def all_plots(sol: Solution, steady: dict, phase_rates, stem: Path) -> list[Path
                 if np.any(sol.phase == k) and phase_rates[k] > 0]
         reached = (np.array([phase_rates[k] for k, _ in ends]),
                    sol["cavity area"][[i for _, i in ends]])
-        made.append(rate_series(steady, sol.units("cavity area"), sol.units("time") == "s",
-                                stem.with_name(stem.name + "_rates.png"), reached))
+        made.append(rate_series(steady, sol, stem.with_name(stem.name + "_rates.png"), reached))
     return made
 
 
@@ -145,29 +146,31 @@ def overlay(solutions: list[tuple[str, Solution]], path: Path) -> Path:
     each run's largest area."""
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     for label, sol in solutions:
-        k, a_label = _scale(AREA_UNITS, sol.units("cavity area"))
+        k, a_label = _shown(sol, "cavity area")
         area = sol["cavity area"]
         top.plot(sol["time"], area * k, lw=1.3, label=label)
         bottom.plot(sol["time"], area / area.max(), lw=1.3)
     top.set_ylabel(f"cavity area [{a_label}]")
     bottom.set_ylabel("area / largest area")
     sol = solutions[0][1]
-    bottom.set_xlabel(f"time [{TIME_UNITS.get(sol.units('time'), sol.units('time'))}]")
+    bottom.set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
     top.legend(fontsize=8)
     top.set_title("Comparison of runs")
     return _save(fig, path)
 
 
-def sweep(values, steady_areas, area_units: str, xlabel: str, path: Path, reached=None) -> Path:
+def sweep(values, steady_areas, area_unit: str, xlabel: str, path: Path, reached=None) -> Path:
     """Steady cavity area against the swept value (and the largest area each
-    transient run reached)."""
-    k, a_label = _scale(AREA_UNITS, area_units)
+    transient run reached), areas in ``area_unit`` ('' or None where unknown)."""
+    def numbers(areas):
+        return np.array([np.nan if a in ("", None) else a for a in areas], dtype=float)
+
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(values, np.asarray(steady_areas) * k, "k-o", ms=4, label="semi-analytic steady state")
+    ax.plot(values, numbers(steady_areas), "k-o", ms=4, label="semi-analytic steady state")
     if reached is not None:
-        ax.plot(values, np.asarray(reached) * k, "x", color="tab:red", label="largest area of the run")
+        ax.plot(values, numbers(reached), "x", color="tab:red", label="largest area of the run")
     ax.set_xlabel(xlabel)
-    ax.set_ylabel(f"steady cavity area [{a_label}]")
+    ax.set_ylabel(f"steady cavity area [{TEX.get(area_unit, area_unit)}]")
     ax.legend(fontsize=8)
     return _save(fig, path)
 
@@ -176,14 +179,15 @@ def fit(result, path: Path) -> Path:
     """Measured and fitted cavity area, and the residuals."""
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True,
                                       gridspec_kw={"height_ratios": [3, 1]})
-    top.plot(result.times, result.data * 1e6, ".", ms=3, color="0.4", label="data")
-    top.plot(result.times, result.model * 1e6, "-", color="tab:red",
+    k, unit = display("m^2", "area")
+    top.plot(result.times, result.data * k, ".", ms=3, color="0.4", label="data")
+    top.plot(result.times, result.model * k, "-", color="tab:red",
              label=f"fit ({result.method}): K k = {result.Kk:.3g} Pa m$^2$, "
                    f"$\\eta$ k = {result.etak:.3g} Pa s m$^2$")
-    top.set_ylabel("cavity area [mm$^2$]")
+    top.set_ylabel(f"cavity area [{TEX[unit]}]")
     top.legend(fontsize=8)
-    bottom.plot(result.times, result.residuals * 1e6, ".", ms=3, color="0.4")
+    bottom.plot(result.times, result.residuals * k, ".", ms=3, color="0.4")
     bottom.axhline(0, color="k", lw=0.8)
-    bottom.set_ylabel("residual [mm$^2$]")
+    bottom.set_ylabel(f"residual [{TEX[unit]}]")
     bottom.set_xlabel("time [s]")
     return _save(fig, path)

@@ -1,17 +1,28 @@
 """Finding, listing and creating laws through pluggy.
 
-Every law, built-in or third-party, reaches porolines through a plugin: an
-installed package's ``porolines`` entry point (the built-in laws in
-``plugins/`` take this path too), or a single Python file named in a case.
-Set ``POROLINES_DISABLE_PLUGIN_AUTOLOAD=1`` to load no installed plugins but
-porolines' own.
+Every law reaches porolines through a plugin, a module (or any object)
+implementing the hooks of :mod:`porolines.hookspecs`:
+
+- porolines' own laws, the modules in ``BUILTIN_PLUGINS``, registered by
+  import (as pytest, datasette and llm register theirs);
+- an installed package's ``porolines`` entry point (set
+  ``POROLINES_DISABLE_PLUGIN_AUTOLOAD=1`` to load none of these);
+- a single Python file named in a case (``plugins: [my_law.py]``).
+
+The hooks are called one implementation at a time
+(``get_hookimpls()``) rather than through ``pm.hook``: each law is
+attributed to the plugin that registered it, and that origin is named in
+every message about the law; ``pm.hook`` returns results without saying
+which implementation gave them.
 """
 
 import functools
+import importlib
 import importlib.util
 import os
 from importlib.metadata import entry_points
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pluggy
@@ -19,15 +30,27 @@ from pydantic import ValidationError
 
 from . import hookspecs
 from .errors import LawError, PluginError
-from .laws import Law, PermeabilityLaw, StressLaw
+from .laws import Law, PermeabilityLaw, SpringAndDashpot, StressLaw
 
 hookimpl = pluggy.HookimplMarker("porolines")
+BUILTIN_PLUGINS = tuple(f"porolines.builtin.{name}" for name in (
+    "hertz", "linear", "kelvin_voigt", "hysteretic", "stress_dependent", "permeability"))
+BUILTIN = "built-in"
 ENTRY_POINT_GROUP = "porolines"
 AUTOLOAD_ENV = "POROLINES_DISABLE_PLUGIN_AUTOLOAD"
 KINDS = {  # hook name -> (base class, what the law is called in messages)
     "porolines_register_laws": (StressLaw, "stress law"),
     "porolines_register_permeabilities": (PermeabilityLaw, "permeability law"),
 }
+
+
+class Registered(NamedTuple):
+    """A registered law: its class, where it came from (built-in, a
+    package and its version, a file) and the plugin that registered it."""
+
+    cls: type[Law]
+    origin: str
+    plugin: str
 
 
 class _Manager(pluggy.PluginManager):
@@ -56,15 +79,16 @@ class _Manager(pluggy.PluginManager):
 
 @functools.cache
 def plugin_manager() -> _Manager:
-    """The process-wide plugin manager, with installed plugins loaded."""
+    """The process-wide plugin manager: porolines' own plugins, then the
+    installed packages' entry points."""
     pm = _Manager()
-    skip_third_party = os.environ.get(AUTOLOAD_ENV, "") not in ("", "0")
+    for module in BUILTIN_PLUGINS:
+        pm.add(importlib.import_module(module), module, BUILTIN)
+    if os.environ.get(AUTOLOAD_ENV, "") not in ("", "0"):
+        return pm
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         dist = ep.dist
-        builtin = dist is not None and dist.name == "porolines"
-        if skip_third_party and not builtin:
-            continue
-        origin = "built-in" if builtin else f"package {dist.name} {dist.version}" if dist else "entry point"
+        origin = f"package {dist.name} {dist.version}" if dist else "entry point"
         try:
             plugin = ep.load()
         except Exception as exc:  # any import failure of foreign code
@@ -91,11 +115,11 @@ def load_file(path: str | Path) -> None:
     pm.add(module, name, f"file {path}")
 
 
-def _collect(hook_name: str) -> dict[str, type[Law]]:
-    """Every law registered through ``hook_name``, by name, with its origin."""
+def _collect(hook_name: str) -> dict[str, Registered]:
+    """Every law registered through ``hook_name``, by name."""
     base, kind = KINDS[hook_name]
     pm = plugin_manager()
-    found: dict[str, type[Law]] = {}
+    found: dict[str, Registered] = {}
     for impl in getattr(pm.hook, hook_name).get_hookimpls():
         origin = pm.origins.get(impl.plugin_name, impl.plugin_name)
 
@@ -106,37 +130,36 @@ def _collect(hook_name: str) -> dict[str, type[Law]]:
             name = getattr(law_class, "name", None)
             if not isinstance(name, str) or not name:
                 raise PluginError(f"plugin '{plugin}' ({origin}): {law_class.__name__} has no name")
-            if name in found and found[name] is not law_class:
+            if name in found and found[name].cls is not law_class:
                 raise PluginError(f"two {kind}s are named '{name}': one from "
                                   f"{found[name].origin}, one from {origin}")
-            law_class.origin = origin
-            found[name] = law_class
+            found[name] = Registered(law_class, origin, plugin)
 
         impl.function(register=register)
     return found
 
 
-def laws() -> dict[str, type[StressLaw]]:
+def laws() -> dict[str, Registered]:
     """Every registered stress law, by name."""
     return _collect("porolines_register_laws")
 
 
-def permeabilities() -> dict[str, type[PermeabilityLaw]]:
+def permeabilities() -> dict[str, Registered]:
     """Every registered permeability law, by name."""
     return _collect("porolines_register_permeabilities")
 
 
-def _validated(law_class, parameters: dict | None):
+def _validated(entry: Registered, name: str, parameters: dict | None):
     try:
-        return law_class.Parameters(**(parameters or {}))
+        return entry.cls.Parameters(**(parameters or {}))
     except ValidationError as exc:
         problems = "; ".join(
             f"{'.'.join(map(str, e['loc'])) or 'parameters'}: {e['msg']}" for e in exc.errors()
         )
-        raise LawError(f"law '{law_class.name}' ({law_class.origin}): {problems}") from None
+        raise LawError(f"law '{name}' ({entry.origin}): {problems}") from None
 
 
-def _lookup(available: dict, name: str, kind: str):
+def _lookup(available: dict, name: str, kind: str) -> Registered:
     if name not in available:
         known = ", ".join(sorted(available)) or "none"
         raise LawError(f"unknown {kind} '{name}' (known: {known})")
@@ -144,23 +167,32 @@ def _lookup(available: dict, name: str, kind: str):
 
 
 def create_law(name: str, parameters: dict | None = None, beta: float = 0.0) -> StressLaw:
-    """An instance of the stress law ``name`` with validated ``parameters``."""
-    law_class = _lookup(laws(), name, "stress law")
-    if beta > 0 and not law_class.rate_dependent:
+    """An instance of the stress law ``name`` with validated ``parameters``
+    (and, for a law on a spring, the named elastic law inside it)."""
+    entry = _lookup(laws(), name, "stress law")
+    if beta > 0 and not entry.cls.rate_dependent:
         raise LawError(
             f"law '{name}' is purely elastic but the case has a viscosity "
             f"(beta = {beta:g}); use a viscous law such as 'kelvin-voigt'"
         )
-    return law_class(_validated(law_class, parameters), beta)
+    validated = _validated(entry, name, parameters)
+    if issubclass(entry.cls, SpringAndDashpot):
+        spring = create_law(validated.elastic, validated.elastic_parameters)
+        law = entry.cls(validated, beta, spring)
+    else:
+        law = entry.cls(validated, beta)
+    law.origin = entry.origin
+    return law
 
 
 def create_permeability(name: str = "constant", parameters: dict | None = None,
                         porosity: float | None = None) -> PermeabilityLaw:
     """An instance of the permeability law ``name`` with validated ``parameters``."""
-    law_class = _lookup(permeabilities(), name, "permeability law")
-    law = law_class(_validated(law_class, parameters), porosity)
+    entry = _lookup(permeabilities(), name, "permeability law")
+    law = entry.cls(_validated(entry, name, parameters), porosity)
+    law.origin = entry.origin
     at_rest = float(law.relative(np.zeros(1))[0])
     if abs(at_rest - 1) > 1e-12:  # the wall condition uses k(0) = k0
-        raise LawError(f"permeability law '{name}' ({law_class.origin}) gives k/k0 = "
+        raise LawError(f"permeability law '{name}' ({entry.origin}) gives k/k0 = "
                        f"{at_rest:g} at phi = 0; it must be 1")
     return law

@@ -39,21 +39,30 @@ from .laws import PermeabilityLaw, StressLaw
 
 
 @dataclass
-class Fields:
-    """Discrete fields of one state; all arrays dimensionless.
+class State:
+    """The discrete fields of a state (y, y'), all dimensionless, with any
+    leading batch dimensions of y: shapes (...,) for scalars, (..., N) at
+    cell centres, (..., N + 1) at faces and (..., N - 1) at interior faces."""
 
-    Shapes: ``(N,)`` at cell centres, ``(N + 1,)`` at faces.
-    """
-
-    a: float
-    da_dt: float
+    a: np.ndarray  # cavity radius
+    da_dt: np.ndarray
     r_faces: np.ndarray
-    r_centres: np.ndarray
-    volumes: np.ndarray
+    rv: np.ndarray  # r v_s at the faces: the solid flux per unit porosity; 0 at the rim
+    volumes: np.ndarray  # cell volumes (r_{i+1}^2 - r_i^2) / 2
     phi: np.ndarray
     sigma: np.ndarray
-    gradient: np.ndarray  # d(sigma)/dr at faces
-    velocity: np.ndarray  # solid velocity v_s at faces
+    phi_face: np.ndarray  # phi at the interior faces
+    gradient: np.ndarray  # d(sigma)/dr at the faces
+    xi_centres: np.ndarray  # of the grid, (N,)
+
+    @property
+    def r_centres(self) -> np.ndarray:
+        return self.a[..., None] + (1 - self.a[..., None]) * self.xi_centres
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """The solid velocity v_s at the faces."""
+        return self.rv / self.r_faces
 
 
 @dataclass
@@ -104,14 +113,9 @@ class Discretisation:
         y[-1] = 1.0
         return y, np.zeros(self.size)
 
-    def _state(self, y, yp):
-        """Geometry, porosity and the one discrete stress gradient of (y, y').
-
-        Returns a, da/dt (shape (...,)); face radii r_j and r_j v_j, the
-        solid velocity times radius ((..., N + 1)); cell volumes, phi and
-        sigma ((..., N)); phi at the interior faces ((..., N - 1)); and
-        d(sigma)/dr at the faces ((..., N + 1)).
-        """
+    def state(self, y: np.ndarray, yp: np.ndarray) -> State:
+        """Geometry, porosity and the one discrete stress gradient of (y, y'),
+        shapes (..., 2N + 1) (batches allowed)."""
         a = self.a0 * np.sqrt(y[..., -1])
         da_dt = self.a0**2 * yp[..., -1] / (2 * a)
         a_ = a[..., None]
@@ -137,7 +141,7 @@ class Discretisation:
             mobility[..., 1:-1] *= kappa
             g[..., -1] /= self._checked(self.permeability.relative, phi[..., -1:])[..., 0]
         rv = self.alpha + r_f * mobility  # r v_s; exactly 0 at the rim
-        return a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g
+        return State(a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g, self.grid.centres)
 
     def porosity_change(self, y: np.ndarray) -> np.ndarray:
         """phi of the cells of state y (one state), shape (N,) (cheap)."""
@@ -148,28 +152,19 @@ class Discretisation:
         """The smallest porosity change over the cells of state y (cheap)."""
         return float(np.min(self.porosity_change(y)))
 
-    def fields(self, y: np.ndarray, yp: np.ndarray) -> Fields:
-        """The discrete fields of state (y, y').
-
-        ``y`` and ``yp`` may carry leading batch dimensions, shape (..., 2N + 1);
-        the fields then have shapes (...,), (..., N) and (..., N + 1).
-        """
-        a, da_dt, r_f, rv, volumes, phi, sigma, _, g = self._state(y, yp)
-        r_c = a[..., None] + (1 - a[..., None]) * self.grid.centres
-        return Fields(a, da_dt, r_f, r_c, volumes, phi, sigma, g, rv / r_f)
-
     def residual(self, t, y, yp, res):
         """Fill ``res`` with F(t, y, y'), shape (..., 2N + 1) like ``y``;
         see the module docstring for the equations."""
-        _, da_dt, r_f, rv, volumes, phi, sigma, phi_face, _ = self._state(y, yp)
+        f = self.state(y, yp)
+        r_f, rv, phi = f.r_faces, f.rv, f.phi
         # h_j = r_j w_j + G_j: volume swept by face j plus solid through it,
         # G_j = r_j (1 - phi_j) (v_j - w_j), with w_j = a'(1 - xi_j) (w_N = 0)
-        h = r_f * (da_dt[..., None] * self._one_minus_xi)
-        h[..., 1:-1] += (1 - phi_face) * (rv[..., 1:-1] - h[..., 1:-1])
+        h = r_f * (f.da_dt[..., None] * self._one_minus_xi)
+        h[..., 1:-1] += (1 - f.phi_face) * (rv[..., 1:-1] - h[..., 1:-1])
         res[..., 0:-1:2] = yp[..., 0:-1:2] + (h[..., :-1] - h[..., 1:]) / self.v0
 
-        rate = (1 - phi) * (rv[..., 1:] - rv[..., :-1]) / volumes
-        res[..., 1:-1:2] = sigma - self.stress(phi, rate)
+        rate = (1 - phi) * (rv[..., 1:] - rv[..., :-1]) / f.volumes
+        res[..., 1:-1:2] = f.sigma - self.stress(phi, rate)
         res[..., -1] = yp[..., -1] - 2 * rv[..., 0] / self.a0**2  # 2 a v_0 = 2 r_0 v_0
 
     def rate_coupling(self, y: np.ndarray):
@@ -179,8 +174,9 @@ class Discretisation:
         rate = R sigma + c, with R tridiagonal; returns phi and the rates
         (N,), and R in banded storage (3, N) (row 0: d rate_i / d sigma_{i+1} at column
         i + 1; row 1: the diagonal; row 2: d rate_{i+1} / d sigma_i)."""
-        a, _, r_f, rv, volumes, phi, _, phi_face, _ = self._state(y, np.zeros_like(y))
-        gap = 1 - a
+        f = self.state(y, np.zeros_like(y))
+        r_f, rv, phi = f.r_faces, f.rv, f.phi
+        gap = 1 - f.a
         # d q_j / d sigma across face j: q_j = m_j (sigma_j - sigma_{j-1}) for 0 < j < N,
         # q_0 = m_0 sigma_0; m includes the permeability, k/k0 = 1 at the wall
         m = np.empty(r_f.size)
@@ -188,8 +184,8 @@ class Discretisation:
         m[1:-1] = self._inv_dxc / gap
         m[-1] = 0.0
         if self.permeability is not None:
-            m[1:-1] *= self._checked(self.permeability.relative, phi_face)
-        c = (1 - phi) / volumes
+            m[1:-1] *= self._checked(self.permeability.relative, f.phi_face)
+        c = (1 - phi) / f.volumes
         rm = r_f * m  # d(r_j q_j) / d sigma_j (and minus d / d sigma_{j-1})
         ab = np.zeros((3, self.grid.cells))
         ab[1] = -c * (rm[1:] + rm[:-1])

@@ -20,27 +20,28 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # bundled OpenMP busy-waits on fe
 import numpy as np  # noqa: E402
 import sksundae  # noqa: E402
 
-from .case import Case, Parameters, PhaseSpec  # noqa: E402
+from .case import PhaseSpec  # noqa: E402
 from .consistent import InconsistentState, consistent_state  # noqa: E402
 from .errors import PorolinesError, SolverError  # noqa: E402
-from .grid import Grid  # noqa: E402
 from .jacobian import GroupedJacobian  # noqa: E402
 from .limits import limit_events  # noqa: E402
 from .residual import Discretisation  # noqa: E402
-from .solution import Solution  # noqa: E402
+from .solution import PhaseRecord, Solution  # noqa: E402
 
 EVENTS = ("steady", "closed")  # phase-ending events; then the two limits
+LIMITS = ("limit: zero porosity", "limit: rim")  # their reasons, as the phase records say
 INTERRUPTED = "interrupted"
 ROOT_RETURN = 2  # IDA_ROOT_RETURN
 TINY = np.finfo(float).tiny
 
 
 class _Failure(PorolinesError):
-    """A failure inside a phase, at a known time."""
+    """A failure inside a phase, at a known time; ``reason`` as in
+    :data:`porolines.solution.REASONS`."""
 
-    def __init__(self, time, cause):
+    def __init__(self, time, cause, reason="failed"):
         super().__init__(cause)
-        self.time, self.cause = time, cause
+        self.time, self.cause, self.reason = time, cause, reason
 
 
 class _Events:
@@ -95,6 +96,7 @@ class _Recorder:
     states: list = field(default_factory=list)
     rates: list = field(default_factory=list)
     phase: list = field(default_factory=list)
+    phases: list = field(default_factory=list)  # PhaseRecord, times in T_pe
     steps: int = 0
     residual_calls: int = 0
     switches: int = 0  # branch changes of a law with kinks, located in time
@@ -108,22 +110,24 @@ class _Recorder:
 
 
 class Integrator:
-    """IDA on a discretisation, run phase by phase."""
+    """IDA on the discretisation of a :class:`porolines.simulation.Simulation`,
+    run phase by phase."""
 
-    def __init__(self, disc: Discretisation, case: Case, params: Parameters, progress=None):
-        self.disc, self.params = disc, params
+    def __init__(self, sim, progress=None):
+        self.sim, self.params = sim, sim.parameters
+        self.disc = disc = sim.discretisation()
         self.progress = progress
-        self.numerics = case.numerics
+        self.numerics = sim.case.numerics
         self.recorder = _Recorder()
-        self.events = _Events(disc, case.events.steady_tolerance, case.events.closed_fraction,
-                              params.scales.porosity)
-        self.length = params.scales.length
+        events = sim.case.events
+        self.events = _Events(disc, events.steady_tolerance, events.closed_fraction,
+                              sim.scales.porosity)
         self.jacobian = GroupedJacobian(
             self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
             exact=(disc.stress_jacobian, *disc.stress_block()),
         )
         atol = np.full(disc.size, self.numerics.atol)
-        atol[-1] = self.numerics.atol / params.a0**2
+        atol[-1] = self.numerics.atol / self.params.a0**2
         with warnings.catch_warnings():  # "custom sparse Jacobian ... ignored": intended
             warnings.simplefilter("ignore", UserWarning)
             self.ida = self._make_ida(atol)
@@ -159,35 +163,44 @@ class Integrator:
         self.recorder.last_time = t
         self.disc.residual(t, y, yp, res)
 
-    def run(self, interval: float) -> tuple[float, np.ndarray, np.ndarray]:
+    def run(self, interval: float) -> None:
         """All phases in turn; outputs every ``interval`` (T_pe) and at every
-        phase start and end. Raises :class:`_Failure` with the phase index
-        in ``self.current``."""
+        phase start and end, and a :class:`PhaseRecord` per phase. Raises
+        :class:`_Failure`, or the law's error, with the phase index in
+        ``self.current`` and its record still open."""
         y, yp = self.disc.initial_state()
         t = 0.0
         for index, phase in enumerate(self.params.phases):
-            self.current = index
-            t, y, yp = self._phase(index, phase, t, y, yp, interval)
-        return t, y, yp
+            self.current, self.started = index, t
+            t, y, yp, reason = self._phase(index, phase, t, y, yp, interval)
+            self.recorder.phases.append(PhaseRecord(phase.name, self.started, t, reason))
 
-    def _already_ended(self, t, y, yp) -> bool:
-        """Whether an end event of the phase holds at its start (IDA only
-        finds crossings, so a phase that starts steady or closed would run on)."""
+    def close_record(self, time: float, reason: str) -> None:
+        """End the record of the phase that was running when the run stopped."""
+        if len(self.recorder.phases) == getattr(self, "current", -1):
+            name = self.params.phases[self.current].name
+            self.recorder.phases.append(PhaseRecord(name, self.started, time, reason))
+
+    def _ended_at_start(self, t, y, yp) -> str | None:
+        """The end event of the phase that holds at its start, if any (IDA
+        only finds crossings, so a phase that starts steady or closed would
+        run on)."""
         values = np.empty(self.events.count)
         self.events(t, y, yp, values)
-        return bool(np.any(values[: len(EVENTS)] <= 0))
+        held = np.flatnonzero(values[: len(EVENTS)] <= 0)
+        return EVENTS[held[0]] if held.size else None
 
     def _check_limits(self, t, y):
         """Raise :class:`_Failure` if the state has reached a physical limit."""
         porosity_left, rim_left = limit_events(self.disc, self.events.porosity, y)
         if porosity_left <= 1e-9:
-            f = self.disc.fields(y, np.zeros_like(y))
-            r = f.r_centres[int(np.argmin(f.phi))]
-            where = f"r = {r * self.length * 1e3:.4g} mm" if self.length else f"r = {r:.4g} b"
-            raise _Failure(t, f"the packing reached zero porosity at {where}: the rate is more "
-                              "than it bears (see the steady-state warning of 'porolines validate')")
+            f = self.disc.state(y, np.zeros_like(y))
+            where = self.sim.scales.format("length", f.r_centres[int(np.argmin(f.phi))])
+            raise _Failure(t, f"the packing reached zero porosity at r = {where}: the rate is "
+                              "more than it bears (see the steady-state warning of 'porolines "
+                              "validate')", LIMITS[0])
         if rim_left <= 1e-9:
-            raise _Failure(t, "the cavity reached the rim of the cell")
+            raise _Failure(t, "the cavity reached the rim of the cell", LIMITS[1])
 
     def _step(self, t, method, tstop=None):
         """One call of IDA's step, its failures turned into :class:`_Failure`."""
@@ -218,15 +231,16 @@ class Integrator:
         self.ida.init_step(step.t, y, yp)
 
     def _phase(self, index: int, phase: PhaseSpec, t0: float, y, yp, interval: float):
-        """Integrate one phase from (t0, y); return its end state."""
+        """Integrate one phase from (t0, y); return its end state and why it ended."""
         self.disc.alpha = phase.alpha
         self.events.active = tuple(name in phase.until for name in EVENTS)
         y, yp = self._consistent(t0, y, "at the start of the phase")
         rec = self.recorder
         rec.record(t0, y, yp, index)
         self._check_limits(t0, y)
-        if self._already_ended(t0, y, yp):
-            return t0, y, yp
+        held = self._ended_at_start(t0, y, yp)
+        if held:
+            return t0, y, yp, held
         # only now: scikit-sundae 1.2.0 crashes freeing a sparse-solver IDA
         # that was initialised but never stepped (a run whose phases all end
         # at their start)
@@ -249,56 +263,58 @@ class Integrator:
                     self.progress(index, phase, out.t - t0)
                 k_out += 1
                 steps_since_output = 0
+            reason = "duration" if step.t >= t_end else None
             if step.status == ROOT_RETURN:
                 fired = self.events.fired()
                 if not fired[:self.events.ENDS].any():
                     self._switch(step, fired[self.events.ENDS:])
                     continue
-            if step.status == ROOT_RETURN or step.t >= t_end:
+                reason = (*EVENTS, *LIMITS)[int(np.flatnonzero(fired[:self.events.ENDS])[0])]
+            if reason is not None:
                 rec.record(step.t, step.y, step.yp, index)
                 self._check_limits(step.t, step.y)
-                return step.t, step.y, step.yp
+                return step.t, step.y, step.yp, reason
             if steps_since_output > self.numerics.max_steps_per_output:
                 raise _Failure(step.t, f"more than {self.numerics.max_steps_per_output} steps "
                                        "without reaching the next output time")
 
 
-def solve(case: Case, progress=None) -> Solution:
-    """Run the case's schedule; return its outputs as a :class:`Solution`.
+def integrate(sim, progress=None) -> Solution:
+    """Run the schedule of a :class:`porolines.simulation.Simulation`;
+    return its outputs as a :class:`Solution`.
 
     ``progress(index, phase, elapsed)``, if given, is called at every output
     with the phase's index, its :class:`PhaseSpec` and the time (T_pe) since
     it started. Raises :class:`SolverError`, carrying the solution up to the
     failure, if the law or IDA fails, if more than
-    ``numerics.max_steps_per_output`` steps pass between two outputs, or if
-    the run is interrupted (Ctrl-C).
+    ``numerics.max_steps_per_output`` steps pass between two outputs, if a
+    physical limit is reached, or if the run is interrupted (Ctrl-C).
     """
-    params = case.parameters()
-    law, permeability = case.materials()
-    n = case.numerics
-    disc = Discretisation(Grid.graded(n.cells, n.stretching), law, params.a0,
-                          permeability=permeability)
-    integrator = Integrator(disc, case, params, progress)
-    interval = n.output_interval / (params.scales.time or 1.0)
+    integrator = Integrator(sim, progress)
+    interval = sim.case.numerics.output_interval / (sim.scales.time or 1.0)
     started = clock.perf_counter()
     failure = cause = None
+    rec = integrator.recorder
     try:
         integrator.run(interval)
     except _Failure as exc:
-        failure = exc.time, exc.cause
+        failure = exc.time, exc.cause, exc.reason
     except PorolinesError as exc:  # raised by the law inside the residual
-        failure, cause = (integrator.recorder.last_time, str(exc)), exc
+        failure, cause = (rec.last_time, str(exc), "failed"), exc
     except KeyboardInterrupt:
-        failure = integrator.recorder.last_time, INTERRUPTED
+        failure = rec.last_time, INTERRUPTED, "interrupted"
     except Exception as exc:  # a bug (ours or a plugin's): still keep what was computed
-        failure, cause = (integrator.recorder.last_time, f"{type(exc).__name__}: {exc}"), exc
+        failure, cause = (rec.last_time, f"{type(exc).__name__}: {exc}", "failed"), exc
     # The exception's traceback holds frames that hold the IDA object; it is
     # gone now, so closing frees IDA at once rather than in the collector.
     integrator.close()
+    if failure is not None:
+        integrator.close_record(failure[0], failure[2])
     solution = _solution(integrator, started, completed=failure is None)
     if failure is not None:
-        phase = params.phases[integrator.current].name
-        raise SolverError(phase, failure[0], law.name, failure[1], solution) from cause
+        phase = sim.parameters.phases[integrator.current].name
+        raise SolverError(phase, failure[0], sim.law.name, failure[1], solution,
+                          failure[2]) from cause
     return solution
 
 
@@ -315,5 +331,6 @@ def _solution(integrator: Integrator, started: float, completed: bool) -> Soluti
     alphas = [params.phases[k].alpha for k in rec.phase]
     return Solution.from_states(
         integrator.disc, alphas, rec.times, rec.states, rec.rates, rec.phase,
-        [p.name for p in params.phases], params.scales, stats, completed,
+        [p.name for p in params.phases], [p.rate for p in params.phases], params.scales, stats,
+        completed, rec.phases,
     )

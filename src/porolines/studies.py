@@ -1,20 +1,33 @@
-"""Studies over several runs: variants of a case, their summaries, and
-running them in parallel processes (or on a Dask cluster).
+"""Studies over several runs: variants of a case, running them, and what
+each run says about relaxation.
 
 A variant is a case with one field changed (``--vary FIELD=v1,v2,...``,
-the same dotted paths and units as ``--set``). Every variant is validated
-before any run starts. Runs go to separate processes: scikit-sundae holds
-the GIL for a whole solve, and results are bit-identical to serial runs.
+the same dotted paths and units as ``--set``), or one of several case
+files. Every variant is validated, and every file the study would write is
+checked, before any run starts. Runs go through
+:class:`porolines.executor.Executor`.
+
+Per run and per cycle (an injection phase followed by a relaxation phase)
+a study reports the largest cavity area, the relaxation half-time (from the
+end of injection until the area is half way back to the port area), the
+time to 90 % closure, and the area at the end of the relaxation; a time
+that is not reached within the relaxation is left empty, with a note.
 """
 
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import csv
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.interpolate import CubicHermiteSpline
+from scipy.optimize import brentq
 
+from . import results
 from .casefile import CaseError, load_case
-from .errors import SolverError
+from .errors import SolverError, SteadyStateError
+from .scales import display
+from .simulation import Simulation
 from .solution import Solution
 
 
@@ -55,7 +68,7 @@ def variants(paths: list[Path], vary: str | None, overrides: list[str]) -> list[
         try:
             found.append(Variant(f"{field}={value}", paths[0], extra, load_case(paths[0], extra)))
         except CaseError as exc:
-            problems += exc.problems
+            problems += [f"{line} (variant {field}={value})" for line in exc.problems]
     if problems:
         raise CaseError(sorted(set(problems), key=problems.index))
     return _unique_labels(found)
@@ -79,107 +92,194 @@ def _unique_labels(found: list[Variant]) -> list[Variant]:
     return found
 
 
-def relaxation_half_time(sol: Solution, port_area: float) -> float:
-    """Time from the end of the first injection until the cavity area has
-    fallen half way back to the port area (NaN if it never does)."""
-    t, area = sol["time"], sol["cavity area"]
-    names = sol.phase_names
-    for k in range(len(names) - 1):
-        inject, relax = sol.phase == k, sol.phase == k + 1
-        if not (inject.any() and relax.any()):
+def sweep_axis(source: str, field: str, values: list[str]) -> tuple[list[float], str]:
+    """The swept values as numbers in the units of the first, and that unit
+    (" [mL/min]", or "" for plain numbers); CaseError if they are not numbers
+    of one dimension."""
+    import pint
+
+    from .units import UNITS
+
+    try:
+        quantities = [UNITS.Quantity(v) for v in values]
+        first = quantities[0].units
+        x = [float(q.to(first).magnitude) for q in quantities]
+    except (pint.PintError, ValueError, TypeError, AttributeError):
+        raise CaseError([f"{source}: --vary {field}: sweep takes numbers of one dimension "
+                         f"(e.g. 8 mL/min,16 mL/min); to compare names use 'porolines compare "
+                         f"--vary'"]) from None
+    return x, (f" [{first:~}]" if str(first) != "dimensionless" else "")
+
+
+@dataclass
+class Cycle:
+    """What one injection and the relaxation after it did, in the
+    solution's units; a time is None when the relaxation ended before it."""
+
+    index: int  # 1, 2, ...
+    largest_area: float
+    half_time: float | None
+    closure_90_time: float | None
+    final_area: float
+    relaxation: float  # how long the relaxation phase ran
+
+
+def relaxation_cycles(sol: Solution, port_area: float) -> list[Cycle]:
+    """Every injection phase followed by a relaxation phase (rate 0), in
+    order; ``port_area`` is pi a0^2 in the solution's area units. Crossing times come from cubic Hermite
+    interpolation of a(t) with the output da/dt (fourth order in the output
+    interval)."""
+    cycles, phase_rates = [], sol.phase_rates
+    for k in range(len(phase_rates) - 1):
+        inject, relax = sol.phase_slice(k), sol.phase_slice(k + 1)
+        if not (phase_rates[k] > 0 and phase_rates[k + 1] == 0) or relax.stop - relax.start < 2:
             continue
-        start = np.flatnonzero(relax)[0]
-        a_end = area[start]
-        if a_end <= area[np.flatnonzero(inject)[0]]:
-            continue  # not an injection followed by relaxation
-        level = port_area + (a_end - port_area) / 2
-        below = np.flatnonzero(relax & (area <= level))
-        if below.size == 0:
-            return float("nan")
-        i = below[0]
-        return float(np.interp(level, [area[i], area[i - 1]], [t[i], t[i - 1]]) - t[start])
-    return float("nan")
+        t = sol["time"][relax]
+        a, da_dt = sol["cavity radius"][relax], sol["cavity velocity"][relax]
+        scale = sol["cavity area"][relax][0] / a[0] ** 2  # area = scale a^2 (pi, in its units)
+        opened = scale * a[0] ** 2
+        times = [_crossing(t, a, da_dt, math.sqrt((port_area + f * (opened - port_area)) / scale))
+                 for f in (0.5, 0.1)]
+        cycles.append(Cycle(len(cycles) + 1, float(np.max(sol["cavity area"][inject])),
+                            times[0], times[1], float(scale * a[-1] ** 2), float(t[-1] - t[0])))
+    return cycles
 
 
-def summary(sol: Solution, port_area: float) -> dict:
-    """Largest area, relaxation half-time and final area of a run."""
-    area = sol["cavity area"]
-    return {"largest_area": float(area.max()), "half_time": relaxation_half_time(sol, port_area),
-            "final_area": float(area[-1])}
+def relaxation_half_time(sol: Solution, port_area: float) -> float | None:
+    """The half-time of the first cycle (None if it never half closes)."""
+    cycles = relaxation_cycles(sol, port_area)
+    return cycles[0].half_time if cycles else None
 
 
-def _solve(path: Path, overrides: list[str]):
-    """One run in a worker process: (solution, None) or (partial, message)."""
+def _crossing(t: np.ndarray, a: np.ndarray, da_dt: np.ndarray, level: float) -> float | None:
+    """The time after t[0] at which a first falls to ``level``, or None."""
+    below = np.flatnonzero(a <= level)
+    if below.size == 0:
+        return None
+    i = below[0]
+    if i == 0:
+        return 0.0
+    spline = CubicHermiteSpline(t[i - 1:i + 1], a[i - 1:i + 1] - level, da_dt[i - 1:i + 1])
+    return float(brentq(spline, t[i - 1], t[i], xtol=1e-12 * max(abs(t[i]), 1.0)) - t[0])
+
+
+def _solve(job):
+    """One run in a worker: (solution, None) or (the partial solution, message)."""
     import porolines
 
+    path, overrides = job
     try:
         return porolines.solve(load_case(path, overrides)), None
     except SolverError as exc:
         return exc.solution, str(exc)
 
 
-def run_all(items: list[Variant], workers: int = 1, scheduler: str | None = None,
-            progress=None) -> list[tuple[Solution, str | None]]:
-    """Solve every variant, in order; ``progress(done, total)`` after each.
+class Study:
+    """The runs of ``items``, their files in ``folder`` (``name``.csv and
+    ``name``.png, and one result file per run)."""
 
-    ``workers`` > 1 uses a local process pool; ``scheduler`` a Dask
-    distributed cluster at that address."""
-    jobs = [(v.path, v.overrides) for v in items]
-    results = [None] * len(jobs)
-    if scheduler is not None:
-        from dask.distributed import Client, as_completed as dask_completed
+    def __init__(self, name: str, items: list[Variant], folder: Path, force: bool = False):
+        self.name, self.items, self.folder = name, items, Path(folder)
+        mine = [self.table_path, self.plot_path]
+        for item in items:
+            mine += [self.result_path(item), results.partial_path(self.result_path(item))]
+        existing = [path for path in mine if path.exists()]
+        if existing and not force:
+            raise CaseError([f"{existing[0]} exists; use --force to overwrite it, or another -o"])
 
-        with Client(scheduler) as client:
-            futures = {client.submit(_solve, *job, pure=False): k for k, job in enumerate(jobs)}
-            for done, future in enumerate(dask_completed(futures), 1):
-                results[futures[future]] = future.result()
-                if progress:
-                    progress(done, len(jobs))
-        return results
-    if workers <= 1:
-        for k, job in enumerate(jobs):
-            results[k] = _solve(*job)
-            if progress:
-                progress(k + 1, len(jobs))
-        return results
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(_solve, *job): k for k, job in enumerate(jobs)}
-        for done, future in enumerate(as_completed(futures), 1):
-            results[futures[future]] = future.result()
-            if progress:
-                progress(done, len(jobs))
-    return results
+    @property
+    def table_path(self) -> Path:
+        return self.folder / f"{self.name}.csv"
+
+    @property
+    def plot_path(self) -> Path:
+        return self.folder / f"{self.name}.png"
+
+    def result_path(self, item: Variant) -> Path:
+        return self.folder / f"{file_stem(item.label)}.h5"
+
+    def run(self, executor, progress=None) -> list[tuple[Solution, str | None]]:
+        """Solve every variant through ``executor``: (solution, error) each."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        return executor.map(_solve, [(v.path, v.overrides) for v in self.items], progress)
+
+    def write_results(self, runs) -> list[Path]:
+        """Each run's result file (a partial one for a failed run)."""
+        written = []
+        for item, (sol, error) in zip(self.items, runs):
+            target = self.result_path(item)
+            if error is not None:
+                target = results.partial_path(target)
+            if len(sol):
+                results.write(target, sol, results.run_attributes(Simulation(item.case)))
+            written.append(target)
+        return written
+
+    @property
+    def area_unit(self) -> str:
+        """The unit in which the study shows areas (mm^2, or b^2)."""
+        return self.items[0].case.scales().display("area")[1]
+
+    def area_factor(self, sol: Solution) -> float:
+        """From a run's stored areas to :attr:`area_unit`."""
+        return display(sol.units("cavity area"), "area")[0]
+
+    def rows(self, runs, written, extra=None) -> list[dict]:
+        """One row per run and cycle, headers with units (display units:
+        mm^2 and s, or b^2 and T_pe); a time not reached is empty, and the
+        row's note says why. ``extra``: more columns for each run."""
+        rows = []
+        for k, (item, (sol, error), path) in enumerate(zip(self.items, runs, written)):
+            parameters = item.case.parameters()
+            row = {"run": item.label, **(extra[k] if extra else {})}
+            cycles = []
+            if len(sol):
+                area, area_unit = display(sol.units("cavity area"), "area")
+                time, time_unit = display(sol.units("time"), "time")
+                port = math.pi * parameters.a0**2 * parameters.scales.unit("area")[0]
+                cycles = relaxation_cycles(sol, port)
+            for cycle in cycles:
+                times = {f"{key} [{time_unit}]": "" if value is None else value * time
+                         for key, value in (("half_time", cycle.half_time),
+                                            ("closure_90_time", cycle.closure_90_time))}
+                rows.append({**row, "cycle": cycle.index,
+                             f"largest_area [{area_unit}]": cycle.largest_area * area, **times,
+                             f"final_area [{area_unit}]": cycle.final_area * area,
+                             "note": _note(cycle, time, time_unit), "file": str(path),
+                             "completed": error is None})
+            if not cycles:
+                note = "no injection followed by relaxation" if len(sol) else "no outputs"
+                rows.append({**row, "note": note, "file": str(path), "completed": error is None})
+        return rows
+
+    def steady_areas(self) -> list[float | str]:
+        """The semi-analytic steady area (in :attr:`area_unit`) of each
+        variant's first injection rate, '' where there is none."""
+        found = []
+        for item in self.items:
+            sim = Simulation(item.case)
+            try:
+                states = sim.steady_states
+            except SteadyStateError:
+                states = []
+            found.append(states[0].cavity_area * sim.scales.display("area")[0] if states else "")
+        return found
+
+    def write_table(self, rows: list[dict]) -> Path:
+        """The CSV table of ``rows``."""
+        fields = list(dict.fromkeys(key for row in rows for key in row))
+        with open(self.table_path, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=fields)
+            writer.writeheader()
+            writer.writerows(rows)
+        return self.table_path
 
 
-class Mapper:
-    """A ``map`` over jobs for :func:`porolines.fit.fit`: a Dask cluster at
-    ``scheduler``, else a local process pool of ``workers`` (serial if 1).
-    Use as a context manager."""
-
-    def __init__(self, workers: int = 1, scheduler: str | None = None):
-        self.workers, self.scheduler = workers, scheduler
-        self._pool = self._client = None
-
-    def __enter__(self):
-        if self.scheduler is not None:
-            from dask.distributed import Client
-
-            self._client = Client(self.scheduler)
-        elif self.workers > 1:
-            self._pool = ProcessPoolExecutor(max_workers=self.workers)
-        return self
-
-    def __exit__(self, *exc):
-        if self._client is not None:
-            self._client.close()
-        if self._pool is not None:
-            self._pool.shutdown()
-
-    def __call__(self, jobs):
-        from .fit import _model_job
-
-        if self._client is not None:
-            return self._client.gather(self._client.map(_model_job, jobs, pure=False))
-        if self._pool is not None:
-            return list(self._pool.map(_model_job, jobs))
-        return [_model_job(job) for job in jobs]
+def _note(cycle: Cycle, time_factor: float, time_unit: str) -> str:
+    """Why a cycle's times are missing, or ''."""
+    missing = [name for name, value in (("half-closed", cycle.half_time),
+                                        ("90 % closed", cycle.closure_90_time)) if value is None]
+    if not missing:
+        return ""
+    return (f"not {' or '.join(missing)} within the {cycle.relaxation * time_factor:.4g} "
+            f"{time_unit} of relaxation")

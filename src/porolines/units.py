@@ -77,3 +77,18 @@ def _parse(text: str, unit: str, dimension: str, example: str) -> float:
 def si(unit: str, example: str, base=float):
     """``Annotated[base, quantity(unit, example)]``: a dimensional field."""
     return Annotated[base, quantity(unit, example)]
+
+
+def rate_value(rate, physical: bool) -> float:
+    """An injection rate given in Python as the case file would give it: in
+    a physical case a quantity string ('16 mL/min'), a pint quantity, or a
+    number in m^3/s; in a dimensionless case alpha, a number."""
+    if isinstance(rate, pint.Quantity):
+        rate = f"{rate:~}" if physical else rate.to("").magnitude
+    if isinstance(rate, str):
+        if not physical:
+            raise ValueError(f"a dimensionless case takes alpha, a number, not '{rate}'")
+        return _parse(rate, "m^3/s", "[length] ** 3 / [time]", "16 mL/min")
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate):
+        raise ValueError(f"expected a rate such as '16 mL/min' or a number, not {rate!r}")
+    return float(rate)

@@ -45,8 +45,8 @@ class Hysteretic(SpringAndDashpot):
     Parameters = HystereticParameters
     switches = 1
 
-    def __init__(self, parameters, beta=0.0):
-        super().__init__(parameters, beta)
+    def __init__(self, parameters, beta, spring):
+        super().__init__(parameters, beta, spring)
         if parameters.unloading == 1:
             self.switches = 0  # one viscosity: no kink, exactly Kelvin-Voigt
 

@@ -16,9 +16,6 @@ class Linear(StressLaw):
     def elastic_inverse(self, sigma):
         return np.asarray(sigma, dtype=float)
 
-    def elastic_derivative(self, phi):
-        return np.ones_like(phi, dtype=float)
-
 
 @hookimpl
 def porolines_register_laws(register):

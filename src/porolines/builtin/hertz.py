@@ -16,9 +16,6 @@ class Hertz(StressLaw):
     def elastic_inverse(self, sigma):
         return np.sign(sigma) * np.abs(sigma) ** (2.0 / 3.0)
 
-    def elastic_derivative(self, phi):
-        return 1.5 * np.sqrt(np.abs(phi))
-
 
 @hookimpl
 def porolines_register_laws(register):

@@ -1,0 +1,72 @@
+"""Units of the dimensionless variables: the one place that turns them into
+SI values, the units written into result files, and the units shown to
+people (mm, mm^2, mL/min).
+
+The model is solved in units of b (lengths), T_pe (times), K (stresses)
+and alpha (injection rates). A physical case knows b, T_pe and the rate per
+unit alpha, and K if it gives the bulk modulus; a dimensionless case knows
+none of them.
+"""
+
+from dataclasses import dataclass
+
+QUANTITIES = ("length", "area", "time", "velocity", "stress", "rate", "1")
+SI = {"length": "m", "area": "m^2", "time": "s", "velocity": "m/s", "stress": "Pa",
+      "rate": "m^3/s", "1": "1"}
+DIMENSIONLESS = {"length": "b", "area": "b^2", "time": "T_pe", "velocity": "b/T_pe",
+                 "stress": "K", "rate": "alpha", "1": "1"}
+# SI unit -> (factor, unit) in which people read it
+DISPLAY = {"m": (1e3, "mm"), "m^2": (1e6, "mm^2"), "m/s": (1e3, "mm/s"),
+           "m^3/s": (6e7, "mL/min"), "s": (1.0, "s"), "Pa": (1.0, "Pa"), "1": (1.0, "1")}
+
+
+@dataclass(frozen=True)
+class Scales:
+    """Units of the dimensionless variables; ``None`` where unknown."""
+
+    length: float | None  # b, m
+    time: float | None  # T_pe, s
+    stress: float | None  # K, Pa
+    porosity: float | None  # phi_f0
+    rate: float | None = None  # Q per unit alpha, m^3/s
+
+    @property
+    def physical(self) -> bool:
+        return self.length is not None
+
+    def unit(self, quantity: str) -> tuple[float, str]:
+        """The factor from the dimensionless value of ``quantity`` to the
+        value stored in results, and that value's unit: SI where the scale
+        is known, else "1" ("K" for stresses of a physical case without K)."""
+        scale = {"length": self.length, "time": self.time, "stress": self.stress,
+                 "rate": self.rate, "1": 1.0,
+                 "area": self.length and self.length**2,
+                 "velocity": self.length and self.time and self.length / self.time}[quantity]
+        if scale is not None:
+            return scale, SI[quantity]
+        return 1.0, "K" if quantity == "stress" and self.physical else "1"
+
+    def display(self, quantity: str) -> tuple[float, str]:
+        """The factor from the dimensionless value of ``quantity`` to the
+        value people read, and its unit (mm^2 or b^2, mL/min or alpha)."""
+        factor, unit = self.unit(quantity)
+        shown, label = display(unit, quantity)
+        return factor * shown, label
+
+    def format(self, quantity: str, value: float, digits: int = 4) -> str:
+        """``value`` (dimensionless) as text in display units: '16 mL/min'."""
+        factor, label = self.display(quantity)
+        if label == "alpha":
+            return f"alpha = {value:.{digits}g}"
+        return f"{value * factor:.{digits}g} {label}" if label != "1" else f"{value:.{digits}g}"
+
+
+def display(unit: str, quantity: str) -> tuple[float, str]:
+    """The factor and unit in which people read a value stored in ``unit``
+    (a result's units attribute): m^2 -> mm^2; a dimensionless value of
+    ``quantity`` is labelled in the model's units (b^2, T_pe, alpha)."""
+    if unit in DISPLAY and unit != "1":
+        return DISPLAY[unit]
+    if unit == "K":
+        return 1.0, "K"
+    return 1.0, DIMENSIONLESS[quantity]
