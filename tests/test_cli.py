@@ -14,7 +14,7 @@ import porolines
 from porolines import cli, results
 from porolines.casefile import load_case
 
-from conftest import CASES, run
+from helpers import CASES, run
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in CASES.glob("*.yaml")))

@@ -9,7 +9,7 @@ from porolines.grid import Grid
 from porolines.jacobian import GroupedJacobian
 from porolines.residual import Discretisation
 
-from conftest import A0, ALPHA
+from helpers import A0, ALPHA
 
 
 def random_state(disc, seed=1):

@@ -6,49 +6,41 @@ import pytest
 
 import porolines
 from porolines import SolverError, StressLaw, hookimpl
+from porolines.builtin.hertz import Hertz
 from porolines.errors import LawError
 from porolines.plugins import plugin_manager
 
-from conftest import ALPHA, dimensionless_case, q16_phases
+from helpers import ALPHA, dimensionless_case, q16_phases
 
 
-class BreaksUnderLoad(StressLaw):
+class BreaksUnderLoad(Hertz):
     """Hertzian until compaction passes 1 %, then NaN (a law with a bug)."""
 
     name = "test-breaks-under-load"
     rate_dependent = True
-
-    def elastic(self, phi):
-        return phi * np.sqrt(np.abs(phi))
 
     def stress(self, phi, rate):
         sigma = self.elastic(phi) + self.beta * rate
         return np.where(phi < -0.01, np.nan, sigma)
 
 
-class Softening(StressLaw):
+class Softening(Hertz):
     """Kelvin-Voigt whose viscosity turns negative past 1 % compaction: the
     model stops being well posed there, and IDA cannot continue."""
 
     name = "test-softening"
     rate_dependent = True
 
-    def elastic(self, phi):
-        return phi * np.sqrt(np.abs(phi))
-
     def viscous(self, phi, rate):
         return np.where(phi < -0.01, -10.0, 1.0) * self.beta * rate
 
 
-class RaisesUnderLoad(StressLaw):
+class RaisesUnderLoad(Hertz):
     """Kelvin-Voigt that raises a plain ValueError past 1 % compaction (a
     plugin with a bug that does not know about porolines' errors)."""
 
     name = "test-raises-under-load"
     rate_dependent = True
-
-    def elastic(self, phi):
-        return phi * np.sqrt(np.abs(phi))
 
     def viscous(self, phi, rate):
         if phi.min() < -0.01:
@@ -63,7 +55,7 @@ class WrongShape(StressLaw):
         return phi[:-1]
 
 
-class TestLaws:
+class BrokenLaws:
     @hookimpl
     def porolines_register_laws(self, register):
         register(BreaksUnderLoad)
@@ -73,8 +65,8 @@ class TestLaws:
 
 
 @pytest.fixture(scope="module", autouse=True)
-def test_laws():
-    plugin = TestLaws()
+def broken_laws():
+    plugin = BrokenLaws()
     plugin_manager().register(plugin, name="test-laws")
     yield
     plugin_manager().unregister(plugin)

@@ -9,7 +9,7 @@ from porolines.case import Case
 from porolines.limits import steady_warnings, zero_porosity
 from porolines.simulation import Simulation
 
-from conftest import A0
+from helpers import A0
 
 
 def thin_packing(alpha, **phase):

@@ -13,8 +13,9 @@ import pytest
 import porolines
 from porolines import PermeabilityLaw, PluginError, StressLaw, hookimpl, hookspecs
 from porolines.plugins import AUTOLOAD_ENV, plugin_manager
+from porolines.studies import relaxation_half_time
 
-from conftest import A0, ALPHA, dimensionless_case, q16_phases
+from helpers import A0, ALPHA, dimensionless_case, q16_phases
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 
@@ -259,18 +260,9 @@ def test_missing_plugin_file_and_bad_parameters(fresh_plugins, tmp_path):
         porolines.create_law("hysteretic", {"unloading": -1}, beta=1.0)
 
 
-def relaxation_half_time(sol):
-    """T_pe from the end of injection until a is half way back to a0."""
-    t, a = sol["time"], sol["cavity radius"]
-    relax = np.flatnonzero(sol.phase == 1)
-    a_end = a[relax[0]]
-    below = relax[a[relax] < A0 + (a_end - A0) / 2][0]
-    return np.interp(A0 + (a_end - A0) / 2, a[[below, below - 1]], t[[below, below - 1]]) - t[relax[0]]
-
-
 def test_smaller_unloading_viscosity_closes_the_cavity_faster():
     """q16 (beta = 5): unloading viscosity 0.2 beta. Measured: the relaxation
-    half-time (of a) falls from 59.1 to 17.8 T_pe, while injection is unchanged
+    half-time (of the area) falls from 27.4 to 8.0 T_pe, while injection is unchanged
     (measured: identical, since the loading branch is Kelvin-Voigt's)."""
     kv = porolines.solve(dimensionless_case(q16_phases(90.0, 180.0), beta=5.0, output_interval=0.5))
     fast = porolines.solve(dimensionless_case(q16_phases(90.0, 180.0), beta=5.0, law="hysteretic",
@@ -278,7 +270,8 @@ def test_smaller_unloading_viscosity_closes_the_cavity_faster():
     injection = kv.phase == 0
     np.testing.assert_allclose(fast["cavity radius"][injection], kv["cavity radius"][injection],
                                rtol=1e-9)
-    t_kv, t_fast = relaxation_half_time(kv), relaxation_half_time(fast)
+    port = np.pi * A0**2
+    t_kv, t_fast = relaxation_half_time(kv, port), relaxation_half_time(fast, port)
     assert t_fast < 0.5 * t_kv
 
 

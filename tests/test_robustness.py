@@ -13,8 +13,10 @@ from hypothesis import strategies as st
 import porolines
 from porolines.case import Case
 from porolines.casefile import CaseError, parse_case
+from porolines.limits import steady_warnings
+from porolines.simulation import Simulation
 
-from conftest import A0
+from helpers import A0
 
 settings.register_profile("ci", max_examples=12, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
@@ -37,18 +39,25 @@ def cases(draw):
         alpha = draw(st.one_of(st.just(0.0), st.floats(1e-5, 0.05)))
         phases.append(dict(rate=alpha, duration=draw(st.floats(1.0, 40.0))))
     numerics = dict(cells=draw(st.integers(20, 800)), stretching=draw(st.floats(1.0, 4.0)),
-                    output_interval=5.0, max_steps_per_output=3000)
+                    output_interval=5.0, max_steps_per_output=20000)
     return Case(dimensionless=dict(a0=A0, beta=beta, porosity=0.51),
                 law=dict(name=name, parameters=params),
                 schedule=dict(phases=phases), numerics=numerics)
 
 
 @given(cases())
-def test_every_draw_solves_conserving_or_fails_with_a_reason(case):
+def test_every_draw_inside_the_limits_solves_conserving_and_the_others_stop_at_one(case):
+    """A draw whose steady states stay inside the physical limits (no
+    warning from the steady state) must solve; the others may stop, but
+    only at a limit, with their partial result."""
+    sim = Simulation(case)
+    inside = not steady_warnings(sim)
     try:
-        sol = porolines.solve(case)
+        sol = sim.solve()
     except porolines.SolverError as exc:
-        assert exc.cause and exc.phase and exc.solution is not None
+        assert not inside, f"a draw inside the physical limits failed: {exc}"
+        assert exc.reason.startswith("limit"), exc
+        assert exc.solution is not None and exc.solution.phases[-1].reason == exc.reason
         return
     r = sol["r faces"]
     volumes = (r[:, 1:] ** 2 - r[:, :-1] ** 2) / 2

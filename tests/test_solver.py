@@ -9,7 +9,7 @@ import pytest
 
 import porolines
 
-from conftest import A0, ALPHA, dimensionless_case, q16_phases
+from helpers import A0, ALPHA, dimensionless_case, q16_phases
 
 STEADY_CASES = [
     ("hertz", 0.0, None),

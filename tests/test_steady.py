@@ -8,7 +8,7 @@ from scipy.optimize import brentq
 import porolines
 from porolines import steady_cavity
 
-from conftest import A0, ALPHA
+from helpers import A0, ALPHA
 
 
 def linear_law_cavity(alpha, a0):

@@ -7,7 +7,7 @@ import pytest
 
 from porolines import results
 
-from conftest import CASES, run
+from helpers import CASES, run
 
 
 def read_csv(path):

@@ -13,7 +13,7 @@ from hypothesis import given, settings, strategies as st
 import porolines
 from porolines.case import Case
 
-from conftest import A0, ALPHA, dimensionless_case, q16_phases, run
+from helpers import A0, ALPHA, dimensionless_case, q16_phases, run
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 
@@ -125,7 +125,7 @@ def test_the_kink_example_switches_exactly():
 
 @pytest.mark.parametrize("field, value, message", [
     ("unloading", 0, "greater than 0"), ("unloading", -0.5, "greater than 0"),
-    ("unloading", ".inf", "finite"), ("unloading", ".nan", "greater than 0"),
+    ("unloading", ".inf", "finite"), ("unloading", ".nan", "finite"),
 ])
 def test_bad_unloading_is_one_line_naming_the_field(workdir, capsys, field, value, message):
     case = workdir / "relaxation_unloading_0.2.yaml"

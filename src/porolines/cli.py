@@ -120,20 +120,23 @@ def cmd_run(args) -> int:
     return 0
 
 
-def cmd_validate(args) -> int:
-    case = load_case(args.case, args.set)
-    sim = Simulation(case)
+def _simulation(args) -> Simulation:
+    """The case of ``args``, validated and built, with its limit warnings said."""
+    sim = Simulation(load_case(args.case, args.set))
     _warn_limits(sim)
-    print(f"{args.case}: valid ({'physical' if case.physical else 'dimensionless'} case, "
+    return sim
+
+
+def cmd_validate(args) -> int:
+    sim = _simulation(args)
+    print(f"{args.case}: valid ({'physical' if sim.case.physical else 'dimensionless'} case, "
           f"{len(sim.parameters.phases)} phases)")
     print(f"  {_describe(sim)}; a0 = {sim.parameters.a0:.5g} b")
     return 0
 
 
 def cmd_steady(args) -> int:
-    case = load_case(args.case, args.set)
-    sim = Simulation(case)
-    _warn_limits(sim)
+    sim = _simulation(args)
     if not sim.rates:
         print("porolines: warning: no phase injects: there is no steady cavity to report",
               file=sys.stderr)
@@ -219,7 +222,9 @@ def cmd_compare(args) -> int:
 
     study = _prepare(args, "compare")
     runs = _run_study(args, study)
-    finished = [(item.label, sol) for item, (sol, _) in zip(study.items, runs) if len(sol)]
+    finished = [(item.label, sol, [(c.start + c.half_time, c.half_area)
+                                   for c in study.cycles(item, sol) if c.half_time is not None])
+                for item, (sol, _) in zip(study.items, runs) if len(sol)]
     if finished:
         plots.overlay(finished, study.plot_path)
     print(f"wrote {study.table_path}, {study.plot_path} and {len(finished)} result files")

@@ -11,9 +11,10 @@ law that fails at the start fails here, in Python, with a clear message.
 
 For a law with kinks the branch of each cell is part of the solution: with
 the branches fixed the stress equations are smooth; an active-set iteration
-(solve, set each cell's branch from the signs of the law's switching
-functions there, repeat until no branch changes) finds the branches and
-stresses that agree. For a viscosity that switches with the sign of the
+(solve, flip the branch of each cell whose switching function has the
+other sign where that changes its stress by more than the tolerance, see
+:meth:`Discretisation.branch_margins`, repeat until no branch changes)
+finds the branches and stresses that agree. For a viscosity that switches with the sign of the
 rate the equations are monotone and piecewise linear in the stresses, with
 a unique solution, and the iteration settles in a few sweeps.
 """
@@ -49,14 +50,14 @@ def consistent_state(disc: Discretisation, y: np.ndarray, rtol: float, atol: flo
     y = _solve_stresses(disc, y, rtol, atol)
     sweeps = 0
     while disc.branch is not None:
-        wanted = _branches(disc, y, rtol, atol)
-        if np.array_equal(wanted, disc.branch):
+        leaving = disc.branch_margins(y, rtol, atol) > 0
+        if not leaving.any():
             break
         sweeps += 1
         if sweeps > disc.grid.cells + 5:
             raise InconsistentState(f"the branches of law '{disc.law.name}' did not settle "
                                     f"after {sweeps - 1} sweeps")
-        disc.branch = wanted
+        disc.branch = disc.branch ^ leaving
         y = _solve_stresses(disc, y, rtol, atol)
     # y' of the area is explicit, then y' of the cells given the area's rate
     yp = np.zeros_like(y)
@@ -66,22 +67,6 @@ def consistent_state(disc: Discretisation, y: np.ndarray, rtol: float, atol: flo
     disc.residual(0.0, y, yp, res)
     yp[0:-1:2] = -res[0:-1:2]
     return y, yp
-
-
-def _branches(disc: Discretisation, y: np.ndarray, rtol: float, atol: float) -> np.ndarray:
-    """The branches (switches, N) that the switching functions choose at
-    state y, except in cells where the chosen branch gives the same stress
-    as the current one to within the stresses' own convergence test (a rate
-    at round-off, where the sign of the switching function means nothing)."""
-    phi, rate = disc.law_rate(y)
-    values = disc._checked(disc.law.switching, phi, rate, rows=disc.branch.shape[0])
-    wanted = values > 0
-    changed = np.any(wanted != disc.branch, axis=0)
-    if not changed.any():
-        return disc.branch
-    difference = disc.stress(phi, rate, wanted) - disc.stress(phi, rate)
-    matters = np.abs(difference) > NEWTON_TOLERANCE * (rtol * np.abs(y[1:-1:2]) + atol)
-    return np.where(changed & matters, wanted, disc.branch)
 
 
 def _solve_stresses(disc: Discretisation, y: np.ndarray, rtol: float, atol: float,

@@ -48,6 +48,10 @@ def steady_warnings(sim) -> list[str]:
         except SteadyStateError:
             messages.append(f"{said} would open the cavity to the rim: no steady state inside the cell")
             continue
+        if ss.cavity_radius >= RIM:
+            messages.append(f"{said} would open the cavity to the rim: its steady radius is "
+                            f"{ss.cavity_radius:.6g} b (a run stops at {RIM} b)")
+            continue
         if float(ss.phi(np.array([1.0]))[0]) > phi_zero:
             continue
         try:

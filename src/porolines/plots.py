@@ -141,19 +141,30 @@ def all_plots(sol: Solution, steady: dict, stem: Path) -> list[Path]:
     return made
 
 
-def overlay(solutions: list[tuple[str, Solution]], path: Path) -> Path:
-    """Cavity area against time for several runs, absolute and normalised by
-    each run's largest area."""
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    for label, sol in solutions:
+def overlay(runs: list[tuple[str, Solution, list]], path: Path) -> Path:
+    """Cavity area against time for several runs ``(label, solution,
+    half-times)``, each half-time a point (time, area) marked on its curve;
+    below, each run normalised by its largest area, unless that would only
+    repeat the panel above (all runs open to the same area within 1 %)."""
+    largest = [sol["cavity area"].max() for _, sol, _ in runs]
+    normalised = max(largest) > 1.01 * min(largest)
+    fig, axes = plt.subplots(2 if normalised else 1, 1, figsize=(7, 6 if normalised else 4),
+                             sharex=True, squeeze=False)
+    top = axes[0, 0]
+    for (label, sol, marks), peak in zip(runs, largest):
         k, a_label = _shown(sol, "cavity area")
-        area = sol["cavity area"]
-        top.plot(sol["time"], area * k, lw=1.3, label=label)
-        bottom.plot(sol["time"], area / area.max(), lw=1.3)
+        line, = top.plot(sol["time"], sol["cavity area"] * k, lw=1.3, label=label)
+        if marks:
+            t, area = np.array(marks).T
+            top.plot(t, area * k, "o", ms=5, mfc="none", color=line.get_color())
+        if normalised:
+            axes[1, 0].plot(sol["time"], sol["cavity area"] / peak, lw=1.3, color=line.get_color())
+    top.plot([], [], "o", ms=5, mfc="none", color="0.3", label="relaxation half-time")
     top.set_ylabel(f"cavity area [{a_label}]")
-    bottom.set_ylabel("area / largest area")
-    sol = solutions[0][1]
-    bottom.set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
+    if normalised:
+        axes[1, 0].set_ylabel("area / largest area")
+    sol = runs[0][1]
+    axes[-1, 0].set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
     top.legend(fontsize=8)
     top.set_title("Comparison of runs")
     return _save(fig, path)

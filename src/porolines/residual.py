@@ -222,20 +222,40 @@ class Discretisation:
         return self._checked(self.law.stress, phi, rate,
                              branch=self.branch if branch is None else branch)
 
-    def switching(self, y: np.ndarray) -> np.ndarray:
-        """The law's switching functions at state y, shape (switches, N), at
-        the rate the law gives on the current branches (see :meth:`law_rate`)."""
-        phi, rate = self.law_rate(y)
-        return self._checked(self.law.switching, phi, rate, rows=self.branch.shape[0])
+    def branch_margins(self, y: np.ndarray, rtol: float, atol: float) -> np.ndarray:
+        """How far each cell is from leaving its branch, shape (switches, N):
+        positive where switching function k has the other sign than the
+        cell's branch AND the other branch's stress differs from this one's
+        by more than the stresses' tolerance rtol |sigma| + atol, so that a
+        rate at round-off (whose sign means nothing, and whose branch changes
+        the stress by less than the integration error) never switches.
+        Continuous in y: IDA's root functions. The rate is the law's
+        (:meth:`law_rate`)."""
+        phi, rate, viscosity = self.law_rate(y)
+        values = self._checked(self.law.switching, phi, rate, rows=self.branch.shape[0])
+        leaving = np.where(self.branch, -values, values)
+        now = self.stress(phi, rate) if viscosity is None else None
+        tolerance = rtol * np.abs(y[1:-1:2]) + atol
+        for k in range(self.branch.shape[0]):
+            other = self.branch.copy()
+            other[k] = ~other[k]
+            if viscosity is None:
+                change = self.stress(phi, rate, other) - now
+            else:  # linear in the rate: only the viscosity changes
+                change = (self._checked(self.law.viscosity, phi, branch=other) - viscosity) * rate
+            leaving[k] = np.minimum(leaving[k], np.abs(change) - tolerance)
+        return leaving
 
-    def law_rate(self, y: np.ndarray, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
-        """phi and the material rate at which the law gives the stresses of
-        state y, shapes (N,): the rate from the stresses through the law
-        rather than through the stencil. Both agree where y is consistent,
-        but the stencil's rate carries the stresses' errors magnified by
-        1/dr^2 (near the wall, IDA's interpolated states give rates wrong by
-        1e-5 where the law's rate is 2e-6); the law's rate is as accurate as
-        the stresses. Exact for a viscosity linear in the rate; otherwise
+    def law_rate(self, y: np.ndarray, iterations: int = 8):
+        """phi, the material rate at which the law gives the stresses of
+        state y, and (for a viscous stress linear in the rate) the
+        viscosity there, shapes (N,) (viscosity None otherwise). The rate
+        comes from the stresses through the law rather than through the
+        stencil: both agree where y is consistent, but the stencil's rate
+        carries the stresses' errors magnified by 1/dr^2 (near the wall,
+        IDA's interpolated states give rates wrong by 1e-5 where the law's
+        rate is 2e-6); the law's is as accurate as the stresses (divided by
+        the viscosity). Exact for a viscosity linear in the rate; otherwise
         Newton on the law's stress from the stencil's rate."""
         sigma = y[1:-1:2]
         if self.law.rate_dependent and self.law.linear_in_rate:
@@ -245,10 +265,16 @@ class Discretisation:
                 viscosity = self._checked(self.law.viscosity, phi)
             else:
                 viscosity = self._checked(self.law.viscosity, phi, branch=self.branch)
-            return phi, (sigma - elastic) / viscosity
+            if np.all(viscosity > 0):
+                return phi, (sigma - elastic) / viscosity, viscosity
+            # where the law has no viscosity, it does not know the rate
+            _, rate, _ = self.rate_coupling(y)
+            inviscid = viscosity <= 0
+            rate = np.where(inviscid, rate, (sigma - elastic) / np.where(inviscid, 1, viscosity))
+            return phi, rate, viscosity
         phi, rate, _ = self.rate_coupling(y)
         if not self.law.rate_dependent:
-            return phi, rate
+            return phi, rate, None
         h = 1e-7 * np.abs(rate) + 1e-12
         up, down = self.stress(phi, rate + h), self.stress(phi, rate - h)
         slope = (up - down) / (2 * h)  # kept: a modified Newton iteration
@@ -258,7 +284,7 @@ class Discretisation:
             if np.all(np.abs(step) <= 1e-10 * np.abs(rate) + 1e-300):
                 break
             step = (self.stress(phi, rate) - sigma) / slope
-        return phi, rate
+        return phi, rate, None
 
     @staticmethod
     def _checked(method, phi, *more, branch=None, rows=None):

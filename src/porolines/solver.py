@@ -32,7 +32,6 @@ EVENTS = ("steady", "closed")  # phase-ending events; then the two limits
 LIMITS = ("limit: zero porosity", "limit: rim")  # their reasons, as the phase records say
 INTERRUPTED = "interrupted"
 ROOT_RETURN = 2  # IDA_ROOT_RETURN
-TINY = np.finfo(float).tiny
 
 
 class _Failure(PorolinesError):
@@ -49,14 +48,15 @@ class _Events:
     switched off (held at +1) in phases that do not end on it; then the
     physical limits, always on (:func:`porolines.limits.limit_events`); then,
     for a law with kinks, one per switching function and cell, which rises
-    through zero when that cell's branch no longer holds."""
+    through zero when that cell's branch no longer holds
+    (:meth:`Discretisation.branch_margins`)."""
 
     ENDS = len(EVENTS) + 2  # the events that end a phase
 
     def __init__(self, disc: Discretisation, steady_tolerance: float, closed_fraction: float,
-                 porosity: float | None):
+                 porosity: float | None, rtol: float, atol: float):
         self.disc, self.tol, self.frac = disc, steady_tolerance, closed_fraction
-        self.porosity = porosity
+        self.porosity, self.rtol, self.atol = porosity, rtol, atol
         self.active = (False, False)
         switches = 0 if disc.branch is None else disc.branch.size
         self.count = self.ENDS + switches
@@ -71,12 +71,7 @@ class _Events:
         events[1] = (a - a0) / a0 - self.frac if self.active[1] else 1.0
         events[2], events[3] = limit_events(self.disc, self.porosity, y)
         if self.count > self.ENDS:
-            values = self.disc.switching(y)
-            leaving = np.where(self.disc.branch, -values, values).ravel()
-            # an exact zero (a cell at rest) is inside either branch; IDA
-            # warns about event functions that stay exactly zero
-            leaving[leaving == 0] = -TINY
-            events[self.ENDS:] = leaving
+            events[self.ENDS:] = self.disc.branch_margins(y, self.rtol, self.atol).ravel()
 
     def fired(self) -> np.ndarray:
         """Which events the latest root return found (IDAGetRootInfo), and
@@ -121,7 +116,7 @@ class Integrator:
         self.recorder = _Recorder()
         events = sim.case.events
         self.events = _Events(disc, events.steady_tolerance, events.closed_fraction,
-                              sim.scales.porosity)
+                              sim.scales.porosity, self.numerics.rtol, self.numerics.atol)
         self.jacobian = GroupedJacobian(
             self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
             exact=(disc.stress_jacobian, *disc.stress_block()),

@@ -117,8 +117,10 @@ class Cycle:
     solution's units; a time is None when the relaxation ended before it."""
 
     index: int  # 1, 2, ...
+    start: float  # of the relaxation
     largest_area: float
-    half_time: float | None
+    half_time: float | None  # after start
+    half_area: float  # the area half way back to the port's
     closure_90_time: float | None
     final_area: float
     relaxation: float  # how long the relaxation phase ran
@@ -138,10 +140,11 @@ def relaxation_cycles(sol: Solution, port_area: float) -> list[Cycle]:
         a, da_dt = sol["cavity radius"][relax], sol["cavity velocity"][relax]
         scale = sol["cavity area"][relax][0] / a[0] ** 2  # area = scale a^2 (pi, in its units)
         opened = scale * a[0] ** 2
-        times = [_crossing(t, a, da_dt, math.sqrt((port_area + f * (opened - port_area)) / scale))
-                 for f in (0.5, 0.1)]
-        cycles.append(Cycle(len(cycles) + 1, float(np.max(sol["cavity area"][inject])),
-                            times[0], times[1], float(scale * a[-1] ** 2), float(t[-1] - t[0])))
+        levels = [port_area + f * (opened - port_area) for f in (0.5, 0.1)]
+        times = [_crossing(t, a, da_dt, math.sqrt(level / scale)) for level in levels]
+        cycles.append(Cycle(len(cycles) + 1, float(t[0]), float(np.max(sol["cavity area"][inject])),
+                            times[0], levels[0], times[1], float(scale * a[-1] ** 2),
+                            float(t[-1] - t[0])))
     return cycles
 
 
@@ -224,20 +227,25 @@ class Study:
         """From a run's stored areas to :attr:`area_unit`."""
         return display(sol.units("cavity area"), "area")[0]
 
+    def cycles(self, item: Variant, sol: Solution) -> list[Cycle]:
+        """The relaxation cycles of the run of ``item``."""
+        if not len(sol):
+            return []
+        parameters = item.case.parameters()
+        port = math.pi * parameters.a0**2 * parameters.scales.unit("area")[0]
+        return relaxation_cycles(sol, port)
+
     def rows(self, runs, written, extra=None) -> list[dict]:
         """One row per run and cycle, headers with units (display units:
         mm^2 and s, or b^2 and T_pe); a time not reached is empty, and the
         row's note says why. ``extra``: more columns for each run."""
         rows = []
         for k, (item, (sol, error), path) in enumerate(zip(self.items, runs, written)):
-            parameters = item.case.parameters()
             row = {"run": item.label, **(extra[k] if extra else {})}
-            cycles = []
-            if len(sol):
+            cycles = self.cycles(item, sol)
+            if cycles:
                 area, area_unit = display(sol.units("cavity area"), "area")
                 time, time_unit = display(sol.units("time"), "time")
-                port = math.pi * parameters.a0**2 * parameters.scales.unit("area")[0]
-                cycles = relaxation_cycles(sol, port)
             for cycle in cycles:
                 times = {f"{key} [{time_unit}]": "" if value is None else value * time
                          for key, value in (("half_time", cycle.half_time),

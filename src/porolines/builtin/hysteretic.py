@@ -15,10 +15,8 @@ stress vanishes at zero rate on both branches, so the stress is continuous
 across the switch.
 """
 
-import math
-
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field
 
 from porolines import hookimpl
 from porolines.laws import SpringAndDashpot, SpringParameters
@@ -27,15 +25,8 @@ from porolines.laws import SpringAndDashpot, SpringParameters
 class HystereticParameters(SpringParameters):
     elastic: str = "hertz"
     """Name of the registered law that gives the elastic part f(phi)."""
-    unloading: float = Field(default=1.0, gt=0)
+    unloading: float = Field(default=1.0, gt=0, allow_inf_nan=False)
     """Unloading over loading viscosity, dimensionless (1: Kelvin-Voigt)."""
-
-    @field_validator("unloading")
-    @classmethod
-    def _finite(cls, value):
-        if not math.isfinite(value):
-            raise ValueError("must be a finite number")
-        return value
 
 
 class Hysteretic(SpringAndDashpot):
@@ -47,8 +38,8 @@ class Hysteretic(SpringAndDashpot):
 
     def __init__(self, parameters, beta, spring):
         super().__init__(parameters, beta, spring)
-        if parameters.unloading == 1:
-            self.switches = 0  # one viscosity: no kink, exactly Kelvin-Voigt
+        if parameters.unloading == 1 or beta == 0:
+            self.switches = 0  # one viscosity (or none): no kink, exactly Kelvin-Voigt
 
     def switching(self, phi, rate):
         return rate[None, :]  # branch 0 holds where the packing dilates

@@ -12,10 +12,8 @@ is known from the state, and the viscous stress stays linear in the rate).
 ``m = 0`` is Kelvin-Voigt exactly.
 """
 
-import math
-
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field
 
 from porolines import hookimpl
 from porolines.laws import SpringAndDashpot, SpringParameters
@@ -24,17 +22,10 @@ from porolines.laws import SpringAndDashpot, SpringParameters
 class StressDependentParameters(SpringParameters):
     elastic: str = "hertz"
     """Name of the registered law that gives the elastic part f(phi)."""
-    sigma_ref: float = Field(default=1.0, gt=0)
+    sigma_ref: float = Field(default=1.0, gt=0, allow_inf_nan=False)
     """Stress at which the viscosity has grown by 2^m, in units of the bulk modulus K."""
-    exponent: float = 1.0
+    exponent: float = Field(default=1.0, allow_inf_nan=False)
     """m: the viscosity is beta (1 + |f| / sigma_ref)^m (0: Kelvin-Voigt)."""
-
-    @field_validator("sigma_ref", "exponent")
-    @classmethod
-    def _finite(cls, value):
-        if not math.isfinite(value):
-            raise ValueError("must be a finite number")
-        return value
 
 
 class StressDependent(SpringAndDashpot):
