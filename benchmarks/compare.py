@@ -282,7 +282,7 @@ def callback_time(problem: Problem, run: dict) -> float:
     injection on; the cost of numpy operations does not depend on the values)
     times the counts of the run. The rest of its time is IDA, SuperLU_MT and
     the scikit-sundae wrapper."""
-    integrator = Integrator(porolines.Simulation(problem.case(run["rtol"])))
+    integrator = Integrator(porolines.Simulation(problem.case(run["rtol"])), None)
     disc = integrator.disc
     disc.alpha = problem.phases[0][0]
     try:

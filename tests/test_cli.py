@@ -41,12 +41,12 @@ def test_q16_run_writes_the_documented_layout(workdir, capsys):
     with h5py.File(workdir / "q16.h5") as f:
         T = f["time"].shape[0]
         for name, units in [("time", "s"), ("cavity/radius", "m"), ("cavity/area", "m^2"),
-                            ("injection_pressure", "K"), ("phase", "1"), ("fields/r", "m"),
-                            ("fields/porosity", "1"), ("fields/stress", "K"),
-                            ("fields/pressure", "K"), ("fields/displacement", "m"),
-                            ("fields/solid_velocity", "m/s"), ("steady/cavity_area", "m^2")]:
+                            ("injection_pressure", "K"), ("phase", "1"), ("state/y", "1"),
+                            ("state/area_rate", "1"), ("state/alpha", "1"),
+                            ("steady/cavity_area", "m^2"), ("phases/start", "s")]:
             assert f[name].attrs["units"] == units, name
-        assert f["fields/porosity"].shape == (T, 400)
+        assert f["state/y"].shape == (T, 801) and f["grid/xi_faces"].shape == (401,)
+        assert "fields" not in f and "state/kappa" not in f and "state/branch" not in f
         assert list(f["phase"].attrs["names"].astype(str))[:2] == ["injection 1", "relaxation 1"]
         assert f.attrs["T_pe"] == pytest.approx(1.5, rel=1e-4)
         assert f.attrs["beta"] == pytest.approx(5.0, rel=1e-4)
@@ -58,10 +58,10 @@ def test_q16_run_writes_the_documented_layout(workdir, capsys):
 def test_result_file_round_trips_bit_for_bit(workdir, capsys):
     case = load_case(workdir / "q16.yaml", ["schedule.cycles=1", "numerics.cells=50"])
     sol = porolines.solve(case)
-    path = results.write(workdir / "x.h5", sol, {"case": case.as_yaml()})
+    path = results.write(workdir / "x.h5", sol, porolines.Simulation(case))
     back, attrs = results.read(path)
-    assert set(back.variables) == set(sol.variables)
-    for name in sol.variables:
+    assert back.names == sol.names
+    for name in sol.names:
         np.testing.assert_array_equal(back[name], sol[name])
         assert back.units(name) == sol.units(name)
     np.testing.assert_array_equal(back.phase, sol.phase)
@@ -258,13 +258,9 @@ def test_run_whose_only_phase_has_ended_at_its_start(workdir):
 
 
 def test_result_without_outputs_is_a_clear_error(workdir, capsys):
-    import porolines.solution as s
-
-    nothing = {name: s.Variable(np.zeros(0), units, "") for name, units in
-               (("time", "s"), ("cavity area", "m^2"), ("cavity radius", "m"))}
-    empty = s.Solution(nothing, np.zeros(0, dtype=int), ["injection"], completed=False)
-    results.write(workdir / "empty.h5", empty, {})
-    status, _, err = run(capsys, "plot", workdir / "empty.h5")
+    sim = porolines.Simulation(load_case(workdir / "q16.yaml"))
+    empty = results.ResultWriter(workdir / "empty.h5", sim).finish(False, {})
+    status, _, err = run(capsys, "plot", empty)
     assert status == 2 and "holds no outputs" in err
 
 

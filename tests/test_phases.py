@@ -21,9 +21,9 @@ def stopped(case, progress=None):
         return exc.solution
 
 
-def recorded(sol, tmp_path):
+def recorded(sol, case, tmp_path):
     """The phase records of ``sol`` as written to and read from a result file."""
-    path = results.write(tmp_path / "r.h5", sol, {})
+    path = results.write(tmp_path / "r.h5", sol, porolines.Simulation(case))
     with h5py.File(path) as f:
         assert f["phases/start"].attrs["units"] == sol.units("time")
         assert f["phases/name"].shape == f["phases/reason"].shape == f["phases/end"].shape
@@ -75,7 +75,7 @@ def test_every_reason_is_tested():
 def test_the_phase_record_says_why_each_phase_ended(reason, tmp_path):
     case, progress, expected = CASES[reason]
     sol = stopped(case, progress)
-    for phases in (sol.phases, recorded(sol, tmp_path)):
+    for phases in (sol.phases, recorded(sol, case, tmp_path)):
         assert [(p.name, p.reason) for p in phases] == expected
         starts, ends = np.array([p.start for p in phases]), np.array([p.end for p in phases])
         assert starts[0] == 0 and np.all(ends >= starts) and np.all(starts[1:] == ends[:-1])

@@ -20,8 +20,8 @@ DOCS = Path(__file__).resolve().parent.parent / "docs"
 
 def same_solution(a, b):
     """Every variable of two solutions is identical, bit for bit."""
-    assert a.variables.keys() == b.variables.keys()
-    for name in a.variables:
+    assert a.names == b.names
+    for name in a.names:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
 
 

@@ -5,7 +5,7 @@ Solves the radial injection model of MacMinn, Dufresne & Wettlaufer
 SUNDIALS IDA. Start with :func:`solve` and :func:`steady_state`.
 """
 
-__version__ = "0.1.0"  # the one place; pyproject.toml reads it; first, for the modules below
+__version__ = "0.2.0"  # the one place; pyproject.toml reads it; first, for the modules below
 
 from .case import Case  # noqa: E402
 from .errors import LawError, PluginError, PorolinesError, SolverError  # noqa: E402
@@ -16,9 +16,10 @@ from .solution import Solution  # noqa: E402
 from .steady import SteadyState, steady_cavity  # noqa: E402
 
 
-def solve(case: Case, progress=None) -> Solution:
-    """Run the case's schedule; see :meth:`Simulation.solve`."""
-    return Simulation(case).solve(progress)
+def solve(case: Case, progress=None, restart=None) -> Solution:
+    """Run the case's schedule, or continue ``restart`` (a Solution or a
+    result file's path) with it; see :meth:`Simulation.solve`."""
+    return Simulation(case).solve(progress, restart)
 
 
 def steady_state(case: Case, rate) -> SteadyState:

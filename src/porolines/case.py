@@ -147,15 +147,18 @@ class Numerics(Strict):
     max_steps_per_output: PositiveInt = 5000
 
 
-FIELDS = ("porosity", "stress", "pressure", "displacement", "solid_velocity")
+FIELDS = ("r", "r_faces", "porosity_change", "porosity", "stress", "pressure", "displacement",
+          "solid_velocity")
 
 
 class Output(Strict):
     """Where results go: ``path`` relative to the case file (default: the
-    case's name with ``.h5``, beside it), and which fields to keep."""
+    case's name with ``.h5``, beside it), and which fields to store in the
+    file as datasets of their own, for readers other than porolines (none
+    by default: porolines derives every field from the stored state)."""
 
     path: str | None = None
-    fields: list[Literal[FIELDS]] = list(FIELDS)
+    fields: list[Literal[FIELDS]] = []
 
 
 @dataclass(frozen=True)

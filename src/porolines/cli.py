@@ -14,7 +14,7 @@ import porolines
 
 from . import results
 from .casefile import CaseError, load_case
-from .errors import PorolinesError, SolverError, SteadyStateError
+from .errors import PorolinesError, RestartError, SolverError, SteadyStateError
 from .limits import steady_warnings
 from .simulation import Simulation
 
@@ -61,7 +61,32 @@ class _Progress:
             self.stream.write("\n")
 
 
-def _terminate(signum, frame):
+class _Stop:
+    """Ctrl-C or kill (SIGINT, SIGTERM) during a solve: the first asks the
+    solver to stop at its next step (it keeps what it computed); a second
+    one stops at once. Installed even when the shell started us with SIGINT
+    ignored (a background job)."""
+
+    def __init__(self):
+        self.requested = False
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, self._handle)
+
+    def _handle(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __call__(self) -> bool:
+        return self.requested
+
+    def release(self):
+        """After the solve: signals interrupt at once again (plotting)."""
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, _raise_interrupt)
+
+
+def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
@@ -73,7 +98,18 @@ def cmd_run(args) -> int:
     if problem:
         return _fail(problem, EXIT_INPUT)
     partial = results.partial_path(out)
+    restart = Path(args.restart) if args.restart else None
+    if partial.exists() and not args.force and \
+            (restart is None or partial.resolve() != restart.resolve()):
+        return _fail(f"{partial} exists (a run that did not finish); continue it with "
+                     f"--restart {partial}, or use --force to start again", EXIT_INPUT)
     sim = Simulation(case)
+    previous = None
+    if restart is not None:  # checked before anything is written
+        from .restart import resume_point
+
+        previous = results.read(restart, lazy=True)[0]
+        resume_point(sim, previous, str(restart))
     _warn_limits(sim)
     print(f"porolines {porolines.__version__}: {args.case}: {_describe(sim)}", flush=True)
     try:
@@ -81,26 +117,22 @@ def cmd_run(args) -> int:
     except SteadyStateError as exc:
         print(f"porolines: warning: no semi-analytic steady state ({exc})", file=sys.stderr)
         steady = {}
-    attrs = results.run_attributes(sim)
     progress = _Progress(sys.stderr)
     started = time.perf_counter()
-    # Ctrl-C and kill both stop the solve and keep what it computed, even
-    # when the shell started us with SIGINT ignored (a background job)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, _terminate)
+    stop = _Stop()
     try:
-        solution = sim.solve(progress=progress)
+        with results.set_aside(partial if previous is not None else None):
+            solution = sim.solve(progress, previous, out, steady, case.output.fields, stop)
     except SolverError as exc:
+        stop.release()
         progress.close()
-        results.write(partial, exc.solution, attrs, steady, case.output.fields)
         if args.traceback and exc.__cause__ is not None:
             raise  # a plugin's (or our) exception inside the solve, for its author
         status = EXIT_INTERRUPTED if exc.reason == "interrupted" else EXIT_FAILED
-        return _fail(f"{exc}\nwhat was computed is in {partial} (completed = false)", status)
+        return _fail(f"{exc}\nwhat was computed is in {partial} (completed = false; "
+                     f"porolines run {args.case} --restart {partial} continues it)", status)
+    stop.release()
     progress.close()
-    results.write(out, solution, attrs, steady, case.output.fields)
-    if partial.exists():
-        partial.unlink()  # superseded by the finished result
     from . import plots
 
     try:
@@ -309,6 +341,9 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("-o", "--output", help="result file (default: the case's output.path, "
                      "or the case file's name with .h5)")
     run.add_argument("--force", action="store_true", help="overwrite an existing result")
+    run.add_argument("--restart", metavar="FROM.h5",
+                     help="continue the run in a result file (complete or partial) of the same "
+                          "physics, whose phases this case's schedule begins with")
     run.set_defaults(func=cmd_run)
     with_case("validate", "check a case and print its dimensionless numbers").set_defaults(func=cmd_validate)
     steady = with_case("steady", "semi-analytic steady cavity for each injection rate")
@@ -362,7 +397,7 @@ def main(argv=None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.func(args)
-    except (CaseError, results.ResultFileError) as exc:
+    except (CaseError, results.ResultFileError, RestartError) as exc:
         if args.traceback:
             raise
         return _fail(str(exc), EXIT_INPUT)

@@ -13,6 +13,11 @@ class PluginError(LawError):
     """A plugin failed to load or registered something malformed."""
 
 
+class RestartError(PorolinesError):
+    """A run cannot continue from a result: not the same physics, or a
+    schedule that does not begin with the phases the result ran."""
+
+
 class SteadyStateError(PorolinesError):
     """The semi-analytic steady state does not exist or cannot be found."""
 

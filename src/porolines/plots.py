@@ -25,7 +25,7 @@ TEX = {"mm^2": "mm$^2$", "b^2": "$b^2$", "b": "$b$", "T_pe": "$T_{pe}$", "alpha"
 def _shown(sol: Solution, name: str) -> tuple[float, str]:
     """The factor from a variable's stored values to display units, and the
     unit as an axis label."""
-    factor, unit = display(sol.units(name), sol.variables[name].quantity)
+    factor, unit = display(sol.units(name), sol.quantity(name))
     return factor, TEX.get(unit, unit)
 
 
@@ -63,11 +63,12 @@ def profiles(sol: Solution, steady: dict, path: Path) -> Path:
         bottom.plot(r, steady[key][k], lw=1.5)
     injection = np.flatnonzero(sol.phase == 0)
     if injection.size:
-        last = injection[-1]
-        top.plot(sol["r"][last] * kr, sol["displacement"][last] * kr, "k--", lw=1,
+        last = [injection[-1]]
+        r = sol.field("r", last)[0] * kr
+        top.plot(r, sol.field("displacement", last)[0] * kr, "k--", lw=1,
                  label=f"transient, end of {sol.phase_names[0]}")
-        y = sol["porosity"][last] if have_porosity else sol["porosity change"][last]
-        bottom.plot(sol["r"][last] * kr, y, "k--", lw=1)
+        y = sol.field("porosity" if have_porosity else "porosity change", last)[0]
+        bottom.plot(r, y, "k--", lw=1)
     top.set_ylabel(f"radial displacement $u_r$ [{r_label}]")
     bottom.set_ylabel("porosity $\\phi_f$" if have_porosity else "porosity change $\\phi$")
     bottom.set_xlabel(f"radius r [{r_label}]")
@@ -76,10 +77,19 @@ def profiles(sol: Solution, steady: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
-def spacetime(sol: Solution, path: Path) -> Path:
+def spacetime(sol: Solution, path: Path, times: int = 1000, cells: int = 800) -> Path:
+    """The porosity change against radius and time, at most ``times``
+    outputs by ``cells`` cells (a long run's outputs are sampled, a fine
+    grid's cells merged in groups, each group's mean shown)."""
     kr, r_label = _shown(sol, "r")
-    keep = sol.distinct
-    t, faces, phi = sol["time"][keep], sol["r faces"][keep] * kr, sol["porosity change"][keep]
+    rows = np.flatnonzero(sol.distinct)
+    rows = rows[::max(1, -(-rows.size // times))]
+    t, faces, phi = sol["time"][rows], sol.field("r faces", rows) * kr, sol.field("porosity change", rows)
+    group = -(-phi.shape[1] // cells)
+    if group > 1:
+        padded = np.pad(phi, ((0, 0), (0, -phi.shape[1] % group)), mode="edge")
+        phi = padded.reshape(phi.shape[0], -1, group).mean(axis=2)
+        faces = np.concatenate([faces[:, ::group], faces[:, -1:]], axis=1)[:, :phi.shape[1] + 1]
     # each output fills its cells from half way to the previous output to half
     # way to the next; the faces at those times are the mean of the two outputs'
     t_edges = np.concatenate([t[:1], (t[1:] + t[:-1]) / 2, t[-1:]])
@@ -89,7 +99,7 @@ def spacetime(sol: Solution, path: Path) -> Path:
     mesh = ax.pcolormesh(np.broadcast_to(t_edges[:, None], r_edges.shape), r_edges, phi,
                          cmap="RdBu", vmin=-limit, vmax=limit, shading="flat")
     fig.colorbar(mesh, ax=ax, label="porosity change $\\phi$ (< 0: compaction)")
-    ax.plot(t, sol["cavity radius"][keep] * kr, "k", lw=1, label="cavity wall")
+    ax.plot(t, sol["cavity radius"][rows] * kr, "k", lw=1, label="cavity wall")
     ax.set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
     ax.set_ylabel(f"radius r [{r_label}]")
     ax.set_yscale("log")

@@ -28,7 +28,7 @@ keeps it to round-off whatever the Newton tolerance.
 """
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -65,25 +65,17 @@ class State:
         return self.rv / self.r_faces
 
 
-@dataclass
-class Discretisation:
-    """The residual F(t, y, y') = 0 of the model on a grid, for one law.
+class Kinematics:
+    """The Landau-mapped grid of cells for a port radius a0, and what a
+    state (y, y') means on it, without any law: the one place that turns
+    the unknowns into radii, volumes, porosity and the discrete stress
+    gradient. The solver's :class:`Discretisation` and the readers of
+    result files both use it."""
 
-    ``alpha`` (the dimensionless injection rate) is the only parameter that
-    changes between phases; set it and restart the integrator.
-    """
-
-    grid: Grid
-    law: StressLaw
-    a0: float
-    alpha: float = 0.0
-    permeability: PermeabilityLaw | None = None  # None: constant, k = k0
-    v0: np.ndarray = field(init=False)
-    branch: np.ndarray | None = field(init=False)  # (switches, N) bool; None: no kinks
-
-    def __post_init__(self):
-        xi, xc = self.grid.faces, self.grid.centres
-        self.v0 = self.grid.volumes(self.a0)
+    def __init__(self, grid: Grid, a0: float):
+        self.grid, self.a0 = grid, a0
+        xi, xc = grid.faces, grid.centres
+        self.v0 = grid.volumes(a0)
         self._one_minus_xi = 1 - xi
         # V_i = (1 - a) (P_i + a Q_i), from V_i = (r_{i+1}^2 - r_i^2) / 2
         dxi = np.diff(xi)
@@ -93,29 +85,18 @@ class Discretisation:
         self._inv_wall = 1 / xc[0]  # (1 - a) / (rho_0 - a)
         # linear interpolation weights from centres to interior faces (independent of a)
         self._face_weight = (xi[1:-1] - xc[:-1]) * self._inv_dxc
-        if self.permeability is not None and self.permeability.constant:
-            self.permeability = None
-        switches = self.law.switches if self.law.rate_dependent else 0
-        self.branch = np.zeros((switches, self.grid.cells), bool) if switches else None
 
     @property
     def size(self) -> int:
         return 2 * self.grid.cells + 1
 
-    @property
-    def algebraic(self) -> np.ndarray:
-        """Indices of the algebraic unknowns (the stresses)."""
-        return np.arange(1, 2 * self.grid.cells, 2)
-
-    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """y, y' at rest (phi = 0, a = a0); IDA makes sigma and y' consistent."""
-        y = np.zeros(self.size)
-        y[-1] = 1.0
-        return y, np.zeros(self.size)
-
-    def state(self, y: np.ndarray, yp: np.ndarray) -> State:
-        """Geometry, porosity and the one discrete stress gradient of (y, y'),
-        shapes (..., 2N + 1) (batches allowed)."""
+    def state_at(self, y: np.ndarray, yp: np.ndarray, alpha: float, kappa=None) -> State:
+        """Geometry, porosity and the one discrete stress gradient of (y, y')
+        at injection rate alpha, shapes (..., 2N + 1) (batches allowed).
+        ``kappa(phi_face, phi)`` gives k/k0 at the interior faces and in the
+        last cell, shapes (..., N - 1) and (...,); None for constant k.
+        ``alpha`` is a number, or an array of the batch shape (...,)."""
+        alpha = np.asarray(alpha, dtype=float)
         a = self.a0 * np.sqrt(y[..., -1])
         da_dt = self.a0**2 * yp[..., -1] / (2 * a)
         a_ = a[..., None]
@@ -129,19 +110,57 @@ class Discretisation:
         g[..., 0] = sigma[..., 0] * self._inv_wall
         g[..., 1:-1] = (sigma[..., 1:] - sigma[..., :-1]) * self._inv_dxc
         g[..., :-1] /= gap
-        g[..., -1] = -self.alpha  # rigid rim: k(phi) d(sigma)/dr = -alpha
+        g[..., -1] = -alpha  # rigid rim: k(phi) d(sigma)/dr = -alpha
         # v_s = alpha / r + (k / k0) d(sigma)/dr; k = k0 at the wall, where phi = 0
         mobility = g
-        if self.permeability is not None:
+        if kappa is not None:
             mobility = g.copy()
-            kappa = self._checked(self.permeability.relative, phi_face)
-            if kappa.min() <= 0:
-                raise LawError(f"permeability law '{self.permeability.name}' returned "
-                               f"k/k0 = {kappa.min():.3g} <= 0")
-            mobility[..., 1:-1] *= kappa
-            g[..., -1] /= self._checked(self.permeability.relative, phi[..., -1:])[..., 0]
-        rv = self.alpha + r_f * mobility  # r v_s; exactly 0 at the rim
+            at_faces, at_rim = kappa(phi_face, phi)
+            mobility[..., 1:-1] *= at_faces
+            g[..., -1] /= at_rim
+        rv = alpha[..., None] + r_f * mobility  # r v_s; exactly 0 at the rim
         return State(a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g, self.grid.centres)
+
+
+class Discretisation(Kinematics):
+    """The residual F(t, y, y') = 0 of the model on a grid, for one law.
+
+    ``alpha`` (the dimensionless injection rate) and, for a law with kinks,
+    ``branch`` (shape (switches, N), bool) change as a run goes on; set them
+    and restart the integrator.
+    """
+
+    def __init__(self, grid: Grid, law: StressLaw, a0: float, alpha: float = 0.0,
+                 permeability: PermeabilityLaw | None = None):
+        super().__init__(grid, a0)
+        self.law, self.alpha = law, alpha
+        # None: constant, k = k0
+        self.permeability = None if permeability is None or permeability.constant else permeability
+        switches = law.switches if law.rate_dependent else 0
+        self.branch = np.zeros((switches, grid.cells), bool) if switches else None
+
+    @property
+    def algebraic(self) -> np.ndarray:
+        """Indices of the algebraic unknowns (the stresses)."""
+        return np.arange(1, 2 * self.grid.cells, 2)
+
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """y, y' at rest (phi = 0, a = a0); IDA makes sigma and y' consistent."""
+        y = np.zeros(self.size)
+        y[-1] = 1.0
+        return y, np.zeros(self.size)
+
+    def state(self, y: np.ndarray, yp: np.ndarray) -> State:
+        """:meth:`Kinematics.state_at` at the current rate, with the law's permeability."""
+        return self.state_at(y, yp, self.alpha, None if self.permeability is None else self.kappa)
+
+    def kappa(self, phi_face: np.ndarray, phi: np.ndarray):
+        """k/k0 of the permeability law at the interior faces and in the last cell."""
+        at_faces = self._checked(self.permeability.relative, phi_face)
+        if at_faces.min() <= 0:
+            raise LawError(f"permeability law '{self.permeability.name}' returned "
+                           f"k/k0 = {at_faces.min():.3g} <= 0")
+        return at_faces, self._checked(self.permeability.relative, phi[..., -1:])[..., 0]
 
     def porosity_change(self, y: np.ndarray) -> np.ndarray:
         """phi of the cells of state y (one state), shape (N,) (cheap)."""

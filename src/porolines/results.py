@@ -1,31 +1,46 @@
-"""Result files (HDF5): writing atomically, reading back into a Solution.
+"""Result files (HDF5): streamed while a run goes on, read back into a Solution.
+
+A run writes its outputs as they come to ``CASE.partial.h5`` (chunked,
+resizable, compressed datasets in HDF5's single-writer mode, flushed at
+every phase end and every few seconds), so that a kill at any moment
+leaves a file holding every output up to the last flush; when the run
+ends it is marked completed and renamed to ``CASE.h5``. The file holds the
+solver's state at each output, from which porolines derives every field;
+the fields named in the case's ``output.fields`` are stored as well, for
+other readers.
 
 Layout (every dataset has a ``units`` attribute, "1" when dimensionless):
 
-    /time                      (T,)      s, or T_pe in a dimensionless case
-    /cavity/radius             (T,)      m
-    /cavity/area               (T,)      m^2
-    /cavity/velocity           (T,)      m/s
-    /injection_pressure        (T,)      Pa (or units of K)
-    /phase                     (T,)      index into the attributes ``names`` and ``rates``
-    /fields/r                  (T, N)    cell centres
-    /fields/r_faces            (T, N+1)  cell faces
-    /fields/porosity_change    (T, N)
-    /fields/porosity, stress, pressure, displacement, solid_velocity   (T, N)
-    /phases/name, start, end, reason                                     (P,)
-    /steady/rate, alpha, cavity_radius, cavity_area                      (R,)
-    /steady/r, porosity_change, stress, pressure, displacement          (R, M)
+    /time                      (T,)        s, or T_pe in a dimensionless case
+    /cavity/radius, area, velocity (T,)    m, m^2, m/s
+    /injection_pressure        (T,)        Pa (or units of K)
+    /phase                     (T,)        index into the attributes ``names`` and ``rates``
+    /state/y                   (T, 2N+1)   the solver's unknowns (porolines.residual)
+    /state/area_rate           (T,)        dA/dt, A = a^2/a0^2
+    /state/alpha               (T,)        the injection rate, dimensionless
+    /state/kappa               (T, N)      k/k0 at the interior faces and the last cell
+                                           (a permeability law that is not constant)
+    /state/branch              (T, K, N)   branches of a law with kinks
+    /grid/xi_faces, xi_centres (N+1,), (N,) the Landau grid; attribute ``a0``
+    /fields/<name>             (T, N)      the fields of ``output.fields``, if any
+    /phases/name, start, end, reason (P,)  each phase that ran and why it ended
+    /steady/rate, alpha, cavity_radius, cavity_area               (R,)
+    /steady/r, porosity_change, stress, pressure, displacement    (R, M)
 
-``/phases`` records each phase that ran: its name, its start and end (in
-the units of /time) and why it ended (porolines.solution.REASONS).
 Root attributes: ``porolines_version``, ``case`` (the case as YAML),
 ``alpha`` and ``rate`` (per phase), ``beta``, ``T_pe`` (s, NaN if
-dimensionless), ``completed`` (bool), and the solver statistics under
-``stats_*``.
+dimensionless), the scales ``scale_length``, ``scale_time``,
+``scale_stress``, ``scale_porosity``, ``scale_rate`` (NaN where unknown),
+``completed`` (bool), and the solver statistics under ``stats_*``.
+A partial file left by a killed run opens with ``h5py.File(path, "r",
+swmr=True)`` (or :func:`read`).
 """
 
+import contextlib
+import math
 import os
 import tempfile
+import time
 from pathlib import Path
 
 import h5py
@@ -33,28 +48,19 @@ import numpy as np
 
 from . import __version__
 from .errors import PorolinesError
-from .solution import VARIABLES, PhaseRecord, Solution, Variable
+from .grid import Grid
+from .residual import Kinematics
+from .scales import Scales
+from .solution import (FIELDS, SCALARS, History, PhaseRecord, Solution, derived, replay,
+                       scalars_of)
 
 STRINGS = h5py.string_dtype()
-
-SCALARS = {  # solution variable -> dataset
-    "time": "time",
-    "cavity radius": "cavity/radius",
-    "cavity area": "cavity/area",
-    "cavity velocity": "cavity/velocity",
-    "injection pressure": "injection_pressure",
-}
-FIELDS = {
-    "r": "fields/r",
-    "r faces": "fields/r_faces",
-    "porosity change": "fields/porosity_change",
-    "porosity": "fields/porosity",
-    "stress": "fields/stress",
-    "pressure": "fields/pressure",
-    "displacement": "fields/displacement",
-    "solid velocity": "fields/solid_velocity",
-}
-ALWAYS = {"r", "r faces", "porosity change"}
+DATASETS = {"time": "time", "cavity radius": "cavity/radius", "cavity area": "cavity/area",
+            "cavity velocity": "cavity/velocity", "injection pressure": "injection_pressure"}
+COMPRESSION = dict(compression="gzip", compression_opts=4, shuffle=True)
+CHUNK_BYTES = 256 * 1024
+FLUSH_SECONDS = 2.0
+BUFFER_ROWS = 256
 
 
 class ResultFileError(PorolinesError):
@@ -98,10 +104,14 @@ def unwritable(out: Path, suffixes: tuple, force: bool, folder: bool = False) ->
 def run_attributes(sim) -> dict:
     """The root attributes of a run's result file, from its
     :class:`porolines.simulation.Simulation`."""
-    phases = sim.parameters.phases
-    return {"porolines_version": __version__, "case": sim.case.as_yaml(),
-            "alpha": [p.alpha for p in phases], "beta": sim.parameters.beta,
-            "T_pe": sim.scales.time or float("nan"), "rate": [p.rate for p in phases]}
+    phases, scales = sim.parameters.phases, sim.scales
+    attrs = {"porolines_version": __version__, "case": sim.case.as_yaml(),
+             "alpha": [p.alpha for p in phases], "beta": sim.parameters.beta,
+             "T_pe": scales.time or float("nan"), "rate": [p.rate for p in phases]}
+    for key in ("length", "time", "stress", "porosity", "rate"):
+        value = getattr(scales, key)
+        attrs[f"scale_{key}"] = float("nan") if value is None else value
+    return attrs
 
 
 def steady_block(sim, points: int = 200) -> dict:
@@ -154,56 +164,244 @@ def steady_report(sim) -> dict:
     return report
 
 
-def write(path: Path, solution: Solution, attrs: dict, steady: dict | None = None,
-          keep_fields=None) -> Path:
-    """Write ``solution`` to ``path`` through a temporary file in the same
-    folder, renamed only when complete. ``keep_fields`` lists the output
-    field names to keep (``porosity``, ``solid_velocity``, ...; all if None)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with h5py.File(tmp, "w") as f:
-            for name, dataset in {**SCALARS, **FIELDS}.items():
-                if name not in solution:
-                    continue
-                if name not in ALWAYS and name in FIELDS and keep_fields is not None \
-                        and dataset.split("/")[1] not in keep_fields:
-                    continue
-                var = solution.variables[name]
-                d = f.create_dataset(dataset, data=var.values)
-                d.attrs["units"], d.attrs["description"] = var.units, var.description
-            phase = f.create_dataset("phase", data=solution.phase)
-            phase.attrs["units"] = "1"
-            phase.attrs["names"] = np.array(solution.phase_names, dtype=STRINGS)
-            phase.attrs["rates"] = np.array(solution.phase_rates, dtype=float)
-            _write_phases(f, solution)
-            for key, value in attrs.items():
-                f.attrs[key] = value
-            f.attrs["completed"] = solution.completed
-            for key, value in solution.stats.items():
+class ResultWriter:
+    """Streams the outputs of a run (or of a solution) to ``partial``, an
+    HDF5 file in single-writer mode; :meth:`finish` marks it completed and
+    renames it to ``path``. The sink of :func:`porolines.solver.integrate`.
+
+    ``fields``: the field names to store explicitly too (``output.fields``).
+    Rows are buffered and written every ``FLUSH_SECONDS`` of wall time,
+    every ``BUFFER_ROWS`` rows and at every phase end, so that memory does
+    not grow with the length of the run.
+    """
+
+    def __init__(self, path: Path, sim, steady: dict | None = None, fields=(),
+                 partial: Path | None = None):
+        self.path, self.sim = Path(path), sim
+        self.partial = partial or partial_path(self.path)
+        self.kinematics = Kinematics(sim.grid, sim.parameters.a0)
+        self.fields = [name for name in FIELDS if name.replace(" ", "_") in fields
+                       or name in fields]
+        self._rows, self._last_flush = [], time.monotonic()
+        self.kinks = sim.law.switches if sim.law.rate_dependent else 0
+        self.varying_k = sim.permeability is not None and not sim.permeability.constant
+        try:
+            self.file = h5py.File(self.partial, "w", libver="latest")
+            self._create(steady or {})
+        except OSError as exc:
+            raise ResultFileError(f"{self.partial}: cannot write the result ({exc})") from None
+        self.file.swmr_mode = True
+
+    def _create(self, steady: dict) -> None:
+        f, sim, n = self.file, self.sim, self.kinematics.size
+        cells = self.kinematics.grid.cells
+        for key, value in {**run_attributes(sim), "completed": False}.items():
+            f.attrs[key] = value
+        f.attrs["stats_cells"] = cells
+        grid = f.create_group("grid")
+        grid.attrs["a0"] = sim.parameters.a0
+        grid.create_dataset("xi_faces", data=self.kinematics.grid.faces)
+        grid.create_dataset("xi_centres", data=self.kinematics.grid.centres)
+        for name, dataset in DATASETS.items():
+            self._series(dataset, (), sim.scales.unit(SCALARS[name][0])[1], SCALARS[name][1])
+        phase = self._series("phase", (), "1", "index of the phase", dtype=int)
+        phase.attrs["names"] = np.array([p.name for p in sim.parameters.phases], dtype=STRINGS)
+        phase.attrs["rates"] = np.array([p.rate for p in sim.parameters.phases], dtype=float)
+        self._series("state/y", (n,), "1", "the solver's unknowns")
+        self._series("state/area_rate", (), "1", "dA/dt, A = a^2 / a0^2")
+        self._series("state/alpha", (), "1", "dimensionless injection rate")
+        if self.varying_k:
+            self._series("state/kappa", (cells,), "1", "k/k0 at the interior faces and last cell")
+        if self.kinks:
+            self._series("state/branch", (self.kinks, cells), "1", "branches", dtype=bool)
+        for name in self.fields:
+            width = cells + 1 if name == "r faces" else cells
+            self._series(f"fields/{name.replace(' ', '_')}", (width,),
+                         sim.scales.unit(FIELDS[name][0])[1], FIELDS[name][1])
+        phases = f.create_group("phases")
+        for key, dtype in (("name", STRINGS), ("reason", STRINGS), ("start", float), ("end", float)):
+            d = phases.create_dataset(key, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(64,))
+            if key in ("start", "end"):
+                d.attrs["units"] = sim.scales.unit("time")[1]
+        for name, (values, units) in steady.items():
+            d = f.create_dataset(f"steady/{name}", data=values)
+            d.attrs["units"] = units
+
+    def _series(self, name: str, shape: tuple, units: str, description: str, dtype=float):
+        """A resizable dataset of one row per output, chunked and compressed."""
+        row = max(1, int(np.prod(shape)) * np.dtype(dtype).itemsize)
+        chunk = (max(1, min(4096, CHUNK_BYTES // row)), *shape)
+        d = self.file.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape),
+                                     dtype=dtype, chunks=chunk, **COMPRESSION)
+        d.attrs["units"], d.attrs["description"] = units, description
+        return d
+
+    def output(self, t, index, y, yp, alpha, kappa, branch) -> None:
+        """One output: time (T_pe), phase index, state, rate, k/k0, branches."""
+        self._rows.append((t, index, np.array(y), yp[-1], alpha, kappa,
+                           None if branch is None else branch.copy()))
+        if len(self._rows) >= BUFFER_ROWS or time.monotonic() - self._last_flush > FLUSH_SECONDS:
+            self.flush()
+
+    def phase_ended(self, record: PhaseRecord) -> None:
+        """A phase's record (times in T_pe); flushes everything so far."""
+        group, factor = self.file["phases"], self.sim.scales.unit("time")[0]
+        for key, value in (("name", record.name), ("reason", record.reason),
+                           ("start", record.start * factor), ("end", record.end * factor)):
+            _append(group[key], np.array([value], dtype=group[key].dtype))
+        self.flush()
+
+    def flush(self) -> None:
+        """Write the buffered rows and flush the file (readable after a kill)."""
+        if self._rows:
+            t, index, y, area_rate, alpha, kappa, branch = zip(*self._rows)
+            history = History(np.array(y), np.array(area_rate, float), np.array(alpha, float),
+                              np.array(kappa) if self.varying_k else None,
+                              np.array(branch) if self.kinks else None)
+            state = history.state(self.kinematics, slice(None))
+            scales = self.sim.scales
+            values = {"time": np.array(t, float), **scalars_of(state)}
+            for name, dataset in DATASETS.items():
+                _append(self.file[dataset], values[name] * scales.unit(SCALARS[name][0])[0])
+            _append(self.file["phase"], np.array(index, int))
+            _append(self.file["state/y"], history.y)
+            _append(self.file["state/area_rate"], history.area_rate)
+            _append(self.file["state/alpha"], history.alpha)
+            if self.varying_k:
+                _append(self.file["state/kappa"], history.kappa)
+            if self.kinks:
+                _append(self.file["state/branch"], history.branch)
+            for name in self.fields:
+                factor = scales.unit(FIELDS[name][0])[0]
+                data = (scales.porosity + (1 - scales.porosity) * state.phi if name == "porosity"
+                        else derived(state, name) * factor)
+                _append(self.file[f"fields/{name.replace(' ', '_')}"], data)
+            self._rows = []
+        self.file.flush()
+        self._last_flush = time.monotonic()
+
+    def finish(self, completed: bool, stats: dict) -> Path:
+        """Flush and close; mark the file completed (and rename it to
+        ``path``) or leave it as the partial result. Returns its path."""
+        self.flush()
+        self.file.close()
+        with h5py.File(self.partial, "r+") as f:
+            f.attrs["completed"] = completed
+            for key, value in stats.items():
                 f.attrs[f"stats_{key}"] = value
-            for name, (values, units) in (steady or {}).items():
-                d = f.create_dataset(f"steady/{name}", data=values)
-                d.attrs["units"] = units
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise ResultFileError(f"{path}: cannot write the result ({exc})") from None
+        if not completed:
+            return self.partial
+        os.replace(self.partial, self.path)
+        return self.path
+
+    def abandon(self) -> None:
+        """Close without finishing (the file stays a partial result)."""
+        if self.file.id.valid:
+            self.flush()
+            self.file.close()
+
+
+@contextlib.contextmanager
+def set_aside(partial: Path | None):
+    """While a run continues the partial result it will write to again,
+    that file is moved aside (a run reads it through a handle kept open),
+    then removed once the new partial file exists, which holds all it held
+    and more; if the run wrote nothing, it goes back."""
+    if partial is None or not partial.exists():
+        yield
+        return
+    aside = partial.with_name(f".{partial.name}.continued")
+    os.replace(partial, aside)
+    try:
+        yield
     finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+        if partial.exists():
+            aside.unlink()
+        else:
+            os.replace(aside, partial)
 
 
-def _write_phases(f: h5py.File, solution: Solution) -> None:
-    """The /phases group: one entry per phase that ran."""
-    group = f.create_group("phases")
-    records = solution.phases
-    group.create_dataset("name", data=np.array([p.name for p in records], dtype=STRINGS))
-    group.create_dataset("reason", data=np.array([p.reason for p in records], dtype=STRINGS))
-    time_units = solution.units("time") if "time" in solution else "1"
-    for key in ("start", "end"):
-        d = group.create_dataset(key, data=np.array([getattr(p, key) for p in records], float))
-        d.attrs["units"] = time_units
+def _append(dataset: h5py.Dataset, rows: np.ndarray) -> None:
+    n = dataset.shape[0]
+    dataset.resize(n + len(rows), axis=0)
+    dataset[n:] = rows
+
+
+def write(path: Path, solution: Solution, sim, steady: dict | None = None, fields=()) -> Path:
+    """Write an in-memory ``solution`` of ``sim`` to ``path`` (through its
+    partial file, renamed when complete; a solution that did not complete
+    stays at the partial path, which is returned)."""
+    writer = ResultWriter(path, sim, steady, fields)
+    try:
+        replay(solution, writer, solution.phases)
+    except BaseException:
+        writer.abandon()
+        raise
+    return writer.finish(solution.completed, solution.stats)
+
+
+def _open(path: Path) -> h5py.File:
+    """The file for reading: a completed result, or a partial one, which
+    HDF5 marks as still open for writing when a killed run left it (it
+    opens in single-writer-multiple-reader mode, whose metadata a flush
+    keeps consistent)."""
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        if "already open for write" not in str(exc):
+            raise
+        return h5py.File(path, "r", swmr=True)
+
+
+def read(path: Path, lazy: bool = False) -> tuple[Solution, dict]:
+    """A result file back as (Solution, root attributes); ResultFileError if
+    it cannot be read. ``lazy``: keep the file open and read the states of
+    the outputs only as fields are asked for (for long runs); otherwise all
+    is read now."""
+    path = Path(path)
+    if not path.is_file():
+        raise ResultFileError(f"{path}: no such result file")
+    if not h5py.is_hdf5(path):
+        raise ResultFileError(f"{path}: not a porolines result (not an HDF5 file)")
+    try:
+        f = _open(path)
+    except OSError as exc:
+        raise ResultFileError(f"{path}: unreadable result file ({exc})") from None
+    try:
+        if "time" not in f or "phase" not in f or "state" not in f:
+            raise ResultFileError(f"{path}: not a porolines result (no /time, /phase or /state)")
+        attrs = dict(f.attrs)
+        scales = Scales(*(None if math.isnan(v) else float(v) for v in
+                          (attrs[f"scale_{k}"] for k in ("length", "time", "stress", "porosity",
+                                                         "rate"))))
+        grid = Grid(faces=f["grid/xi_faces"][()], centres=f["grid/xi_centres"][()])
+        kinematics = Kinematics(grid, float(f["grid"].attrs["a0"]))
+        state = f["state"]
+        pick = (lambda d: d) if lazy else (lambda d: d[()])
+        history = History(pick(state["y"]), state["area_rate"][()], state["alpha"][()],
+                          pick(state["kappa"]) if "kappa" in state else None,
+                          pick(state["branch"]) if "branch" in state else None)
+        scalars = {name: f[dataset][()] for name, dataset in DATASETS.items()}
+        phase = f["phase"][()]
+        names = [str(n) for n in f["phase"].attrs["names"]]
+        rates = [float(q) for q in f["phase"].attrs.get("rates", [])]
+        phases = _read_phases(f)
+        stats = {k[6:]: v.item() if hasattr(v, "item") else v
+                 for k, v in attrs.items() if k.startswith("stats_")}
+        attrs["steady"] = {k: f["steady"][k][()] for k in f["steady"]} if "steady" in f else {}
+    except ResultFileError:
+        f.close()
+        raise
+    except (OSError, KeyError, ValueError) as exc:
+        f.close()
+        raise ResultFileError(f"{path}: unreadable result file ({exc})") from None
+    if not lazy:
+        f.close()
+    if len(phase) == 0:
+        raise ResultFileError(f"{path}: holds no outputs (a run that failed at its start)")
+    solution = Solution(scalars, history, kinematics, scales, phase, names, rates, phases, stats,
+                        bool(attrs.get("completed", False)), str(attrs.get("case", "")))
+    return solution, attrs
 
 
 def _read_phases(f: h5py.File) -> list[PhaseRecord]:
@@ -213,38 +411,3 @@ def _read_phases(f: h5py.File) -> list[PhaseRecord]:
     names, reasons = (g[k].asstr()[()] for k in ("name", "reason"))
     return [PhaseRecord(str(n), float(s), float(e), str(r))
             for n, s, e, r in zip(names, g["start"][()], g["end"][()], reasons)]
-
-
-def read(path: Path) -> tuple[Solution, dict]:
-    """A result file back as (Solution, root attributes); ResultFileError if
-    it cannot be read."""
-    path = Path(path)
-    if not path.is_file():
-        raise ResultFileError(f"{path}: no such result file")
-    try:
-        with h5py.File(path, "r") as f:
-            if "time" not in f or "phase" not in f:
-                raise ResultFileError(f"{path}: not a porolines result (no /time or /phase)")
-            variables = {}
-            for name, dataset in {**SCALARS, **FIELDS}.items():
-                if dataset in f:
-                    d = f[dataset]
-                    variables[name] = Variable(d[()], d.attrs["units"],
-                                               d.attrs.get("description", ""), VARIABLES[name][0])
-            phase = f["phase"][()]
-            names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["phase"].attrs["names"]]
-            rates = [float(q) for q in f["phase"].attrs.get("rates", [])]
-            phases = _read_phases(f)
-            attrs = dict(f.attrs)
-            stats = {k[6:]: v for k, v in attrs.items() if k.startswith("stats_")}
-            steady = {k: f["steady"][k][()] for k in f["steady"]} if "steady" in f else {}
-    except ResultFileError:
-        raise
-    except (OSError, KeyError, ValueError) as exc:
-        raise ResultFileError(f"{path}: unreadable result file ({exc})") from None
-    attrs["steady"] = steady
-    if "cavity area" not in variables or len(phase) == 0:
-        raise ResultFileError(f"{path}: holds no outputs (a run that failed at its start)")
-    solution = Solution(variables, phase, names, rates, phases, stats,
-                        bool(attrs.get("completed", False)))
-    return solution, attrs

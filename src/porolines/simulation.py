@@ -7,11 +7,13 @@ the fits all work through it.
 """
 
 from functools import cached_property
+from pathlib import Path
 
 from .case import Case
+from .errors import SolverError
 from .grid import Grid
-from .residual import Discretisation
-from .solution import Solution
+from .residual import Discretisation, Kinematics
+from .solution import Recording, Solution, replay
 from .steady import SteadyState, steady_cavity
 
 
@@ -48,15 +50,62 @@ class Simulation:
         """The steady state of each of :attr:`rates`."""
         return [self.steady_state(rate) for rate in self.rates]
 
+    @cached_property
+    def grid(self) -> Grid:
+        n = self.case.numerics
+        return Grid.graded(n.cells, n.stretching)
+
     def discretisation(self) -> Discretisation:
         """A new discretisation of the model on the case's grid (a solve
         changes its injection rate and branches as it goes)."""
-        n = self.case.numerics
-        return Discretisation(Grid.graded(n.cells, n.stretching), self.law, self.parameters.a0,
+        return Discretisation(self.grid, self.law, self.parameters.a0,
                               permeability=self.permeability)
 
-    def solve(self, progress=None) -> Solution:
-        """The transient run of the schedule (see :func:`porolines.solver.integrate`)."""
+    def solve(self, progress=None, restart=None, output=None, steady=None,
+              fields=(), stop=None) -> Solution:
+        """The transient run of the schedule (see :func:`porolines.solver.integrate`).
+
+        ``restart``: a :class:`Solution` or the path of a result file (complete
+        or partial) of the same physics whose schedule this case's begins
+        with; the run continues it, and its outputs come first.
+        ``output``: a result file to stream the outputs to (through its
+        partial file, renamed when the run completes; ``steady`` and
+        ``fields`` as :class:`porolines.results.ResultWriter` takes them);
+        the solution then reads its fields from that file as they are asked
+        for. Without it, the solution is kept in memory. ``stop()``: asked
+        before every step whether to stop as if interrupted. Raises
+        :class:`SolverError` carrying the solution up to the failure.
+        """
+        from . import results
+        from .restart import resume_point
         from .solver import integrate  # imports SUNDIALS: only when solving
 
-        return integrate(self, progress)
+        resume, previous, kept = None, None, []
+        if restart is not None:
+            previous = restart if isinstance(restart, Solution) else \
+                results.read(Path(restart), lazy=True)[0]
+            resume, kept = resume_point(self, previous, str(restart))
+        sink = Recording() if output is None else results.ResultWriter(output, self, steady, fields)
+        try:
+            if previous is not None:
+                replay(previous, sink, kept)
+            stats = integrate(self, sink, progress, resume, stop)
+        except SolverError as exc:
+            exc.solution = self._finish(sink, exc.stats, False)
+            raise
+        except BaseException:
+            if output is not None:
+                sink.abandon()
+            raise
+        return self._finish(sink, stats, True)
+
+    def _finish(self, sink, stats: dict, completed: bool) -> Solution:
+        """The solution a sink has gathered, its file finished if it has one."""
+        if isinstance(sink, Recording):
+            return sink.solution(Kinematics(self.grid, self.parameters.a0), self.scales,
+                                 [p.name for p in self.parameters.phases],
+                                 [p.rate for p in self.parameters.phases], stats, completed,
+                                 self.case.as_yaml())
+        from . import results
+
+        return results.read(sink.finish(completed, stats), lazy=True)[0]

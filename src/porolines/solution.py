@@ -1,20 +1,29 @@
 """The result of a solve: variables indexed by name, with units, and a
-record of each phase: when it started and ended, and why it ended."""
+record of each phase: when it started and ended, and why it ended.
+
+A solution keeps the solver's state at each output (:class:`History`),
+the same thing a result file stores, and derives the fields (porosity,
+stress, displacement, ...) from it when asked, through
+:class:`porolines.residual.Kinematics`: a solution read back from a file
+gives the very numbers the solver gave.
+"""
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .residual import Discretisation
+from .residual import Kinematics, State
 from .scales import Scales
 
 # name -> (quantity, description); quantities as in porolines.scales
-VARIABLES = {
+SCALARS = {
     "time": ("time", "time since the start of the run"),
     "cavity radius": ("length", "radius a of the cavity"),
     "cavity area": ("area", "cavity area pi a^2"),
     "cavity velocity": ("velocity", "da/dt"),
     "injection pressure": ("stress", "fluid pressure at the wall, p(a)"),
+}
+FIELDS = {
     "r": ("length", "radius of the cell centres"),
     "r faces": ("length", "radius of the cell faces, shape (time, N + 1)"),
     "porosity change": ("1", "phi = (phi_f - phi_f0)/(1 - phi_f0)"),
@@ -24,6 +33,7 @@ VARIABLES = {
     "displacement": ("length", "radial solid displacement u_r"),
     "solid velocity": ("velocity", "radial solid velocity v_s"),
 }
+VARIABLES = {**SCALARS, **FIELDS}
 # why a phase ended
 REASONS = ("duration", "steady", "closed", "limit: zero porosity", "limit: rim",
            "interrupted", "failed")
@@ -51,41 +61,104 @@ class PhaseRecord:
 
 
 @dataclass
+class History:
+    """The solver's state at each of T outputs, dimensionless: all a
+    solution's fields derive from it, and a run can restart from any of it.
+
+    ``y`` (T, 2N + 1): the unknowns; ``area_rate`` (T,): dA/dt, the y' of
+    the area; ``alpha`` (T,): the injection rate; ``kappa`` (T, N): k/k0 at
+    the N - 1 interior faces and in the last cell, or None for a constant
+    permeability; ``branch`` (T, switches, N): the branches of a law with
+    kinks, or None. Arrays, or datasets of an open result file.
+    """
+
+    y: np.ndarray
+    area_rate: np.ndarray
+    alpha: np.ndarray
+    kappa: np.ndarray | None = None
+    branch: np.ndarray | None = None
+
+    def state(self, kinematics: Kinematics, rows) -> State:
+        """The discrete fields of outputs ``rows`` (an index array or slice)."""
+        y = np.asarray(self.y[rows])
+        yp = np.zeros_like(y)
+        yp[..., -1] = self.area_rate[rows]
+        alpha = np.asarray(self.alpha[rows])
+        kappa = None
+        if self.kappa is not None:
+            stored = np.asarray(self.kappa[rows])
+            kappa = lambda phi_face, phi: (stored[..., :-1], stored[..., -1])  # noqa: E731
+        return kinematics.state_at(y, yp, alpha, kappa)
+
+
 class Solution:
     """Outputs of a solve, indexed by variable name: ``solution["cavity area"]``.
 
     Scalars have shape ``(T,)``, fields ``(T, N)`` (cell centres), for the T
-    output times. ``phase[k]`` is the index in ``phase_names`` of the phase
+    output times; ``solution.field(name, rows)`` derives a field at some
+    outputs only. ``phase[k]`` is the index in ``phase_names`` of the phase
     output k belongs to; a phase switch appears twice (end of the old phase,
     start of the new one, at the same time), since stresses jump there.
     ``phase_rates`` is each phase's injection rate as the case gives it
     (m^3/s, or alpha in a dimensionless case); ``phases`` records each phase
-    that ran and why it ended.
+    that ran and why it ended; ``case`` is the case as YAML.
     """
 
-    variables: dict[str, Variable]
-    phase: np.ndarray
-    phase_names: list[str]
-    phase_rates: list[float] = field(default_factory=list)
-    phases: list[PhaseRecord] = field(default_factory=list)
-    stats: dict = field(default_factory=dict)
-    completed: bool = True
+    def __init__(self, scalars: dict[str, np.ndarray], history: History | None,
+                 kinematics: Kinematics | None, scales: Scales, phase, phase_names,
+                 phase_rates=(), phases=(), stats=None, completed=True, case: str = ""):
+        self.scales, self.history, self.kinematics = scales, history, kinematics
+        self.case = case  # the case as YAML, for a run that continues this one
+        self._scalars = {name: np.asarray(values) for name, values in scalars.items()}
+        self.phase = np.asarray(phase, dtype=int)
+        self.phase_names, self.phase_rates = list(phase_names), list(phase_rates)
+        self.phases = list(phases)
+        self.stats, self.completed = dict(stats or {}), completed
+        self._cache = {}
 
-    def __getitem__(self, name: str) -> np.ndarray:
-        try:
-            return self.variables[name].values
-        except KeyError:
-            known = ", ".join(self.variables)
-            raise KeyError(f"no variable '{name}' (known: {known})") from None
-
-    def units(self, name: str) -> str:
-        return self.variables[name].units
+    @property
+    def names(self) -> list[str]:
+        """The variables this solution has."""
+        fields = [name for name in FIELDS if name != "porosity" or self.scales.porosity is not None]
+        return [*self._scalars, *(fields if self.history is not None else [])]
 
     def __contains__(self, name: str) -> bool:
-        return name in self.variables
+        return name in self.names
 
     def __len__(self) -> int:
         return self.phase.size
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name in self._scalars:
+            return self._scalars[name]
+        if name not in self.names:
+            raise KeyError(f"no variable '{name}' (known: {', '.join(self.names)})")
+        if name not in self._cache:
+            self._cache[name] = self.field(name)
+        return self._cache[name]
+
+    def units(self, name: str) -> str:
+        return self.scales.unit(VARIABLES[name][0])[1]
+
+    def quantity(self, name: str) -> str:
+        return VARIABLES[name][0]
+
+    @property
+    def variables(self) -> dict[str, Variable]:
+        """Every variable with its values and units (derives every field)."""
+        return {name: Variable(self[name], self.units(name), VARIABLES[name][1],
+                               self.quantity(name)) for name in self.names}
+
+    def field(self, name: str, rows=slice(None)) -> np.ndarray:
+        """Field ``name`` at outputs ``rows``, in result units, shape (rows, N)."""
+        if len(self) == 0:
+            return np.zeros((0, self.kinematics.grid.cells))
+        state = self.history.state(self.kinematics, rows)
+        factor = self.scales.unit(FIELDS[name][0])[0]
+        if name == "porosity":
+            phi0 = self.scales.porosity
+            return phi0 + (1 - phi0) * state.phi
+        return derived(state, name) * factor
 
     @property
     def distinct(self) -> np.ndarray:
@@ -99,59 +172,108 @@ class Solution:
         where = np.flatnonzero(self.phase == index)
         return slice(where[0], where[-1] + 1) if where.size else slice(0, 0)
 
-    @classmethod
-    def from_states(cls, disc: Discretisation, alphas, times, states, rates, phase,
-                    phase_names, phase_rates, scales: Scales, stats, completed,
-                    phases=()) -> "Solution":
-        """Build the variables from raw solver states (dimensionless);
-        ``phases`` as :class:`PhaseRecord` with times in T_pe."""
-        rows = [output_fields(disc, alpha, y, yp) for alpha, y, yp in zip(alphas, states, rates)]
-        values = {name: np.array([row[name] for row in rows]) for name in rows[0]} if rows else {}
-        values["time"] = np.asarray(times, dtype=float)
-        if scales.porosity is not None and rows:
-            values["porosity"] = scales.porosity + (1 - scales.porosity) * values["porosity change"]
-        variables = {name: scaled(scales, name, data) for name, data in values.items()}
-        time_factor, _ = scales.unit("time")
-        records = [PhaseRecord(p.name, p.start * time_factor, p.end * time_factor, p.reason)
-                   for p in phases]
-        return cls(variables, np.asarray(phase, dtype=int), list(phase_names), list(phase_rates),
-                   records, stats, completed)
+
+def scalars_of(state: State) -> dict[str, np.ndarray]:
+    """The scalar outputs of a state (dimensionless), by name (all but time)."""
+    return {"cavity radius": state.a, "cavity area": np.pi * state.a**2,
+            "cavity velocity": state.da_dt, "injection pressure": -rim_stress(state)}
 
 
-def scaled(scales: Scales, name: str, dimensionless: np.ndarray) -> Variable:
-    """The variable ``name`` from its dimensionless values, in result units."""
-    quantity, description = VARIABLES[name]
-    factor, unit = scales.unit(quantity)
-    return Variable(dimensionless * factor, unit, description, quantity)
+def rim_stress(state: State) -> np.ndarray:
+    """sigma at the rim, extrapolated from the last cell with the rim
+    gradient: the injection pressure is p(a) = 0 - sigma(1) (p(1) = 0)."""
+    return state.sigma[..., -1] + state.gradient[..., -1] * (1 - state.r_centres[..., -1])
 
 
-def output_fields(disc: Discretisation, alpha: float, y: np.ndarray, yp: np.ndarray) -> dict:
-    """The output variables of one state (y, y') at injection rate alpha,
-    dimensionless, by name (all but time and porosity)."""
-    disc.alpha = alpha
-    f = disc.state(y, yp)
-    sigma_rim = f.sigma[-1] + f.gradient[-1] * (1 - f.r_centres[-1])
-    rho = f.r_centres
-    integral = _integral_at_centres(f)
-    w = (rho - f.r_faces[:-1]) / (f.r_faces[1:] - f.r_faces[:-1])
-    velocity = f.velocity
-    return {
-        "cavity radius": f.a,
-        "cavity area": np.pi * f.a**2,
-        "cavity velocity": f.da_dt,
-        "injection pressure": -sigma_rim,  # p(a) = 0 - sigma(1)
-        "r": rho,
-        "r faces": f.r_faces,
-        "porosity change": f.phi,
-        "stress": f.sigma,
-        "pressure": f.sigma - sigma_rim,
-        "displacement": 2 * integral / (rho + np.sqrt(rho**2 - 2 * integral)),
-        "solid velocity": velocity[:-1] + w * (velocity[1:] - velocity[:-1]),
-    }
+def derived(state: State, name: str) -> np.ndarray:
+    """Field ``name`` of a state, dimensionless."""
+    rho = state.r_centres
+    if name == "r":
+        return rho
+    if name == "r faces":
+        return state.r_faces
+    if name == "porosity change":
+        return state.phi
+    if name == "stress":
+        return state.sigma
+    if name == "pressure":
+        return state.sigma - rim_stress(state)[..., None]
+    if name == "displacement":
+        integral = _integral_at_centres(state)
+        return 2 * integral / (rho + np.sqrt(rho**2 - 2 * integral))
+    if name == "solid velocity":
+        v, r_f = state.velocity, state.r_faces
+        w = (rho - r_f[..., :-1]) / (r_f[..., 1:] - r_f[..., :-1])
+        return v[..., :-1] + w * (v[..., 1:] - v[..., :-1])
+    raise KeyError(name)
 
 
-def _integral_at_centres(f) -> np.ndarray:
+def _integral_at_centres(f: State) -> np.ndarray:
     """I(rho_i) = -integral_{rho_i}^1 s phi ds with phi piecewise constant."""
     cell = f.phi * f.volumes
-    beyond = np.concatenate([np.cumsum(cell[::-1])[::-1][1:], [0.0]])
-    return -(beyond + f.phi * (f.r_faces[1:] ** 2 - f.r_centres**2) / 2)
+    beyond = np.concatenate([np.cumsum(cell[..., ::-1], axis=-1)[..., ::-1][..., 1:],
+                             np.zeros(cell.shape[:-1] + (1,))], axis=-1)
+    return -(beyond + f.phi * (f.r_faces[..., 1:] ** 2 - f.r_centres**2) / 2)
+
+
+@dataclass
+class Recording:
+    """Outputs gathered in memory while a run goes on (the sink of
+    :func:`porolines.solver.integrate` for ``porolines.solve``)."""
+
+    times: list = field(default_factory=list)
+    phase: list = field(default_factory=list)
+    y: list = field(default_factory=list)
+    area_rate: list = field(default_factory=list)
+    alpha: list = field(default_factory=list)
+    kappa: list = field(default_factory=list)
+    branch: list = field(default_factory=list)
+    phases: list = field(default_factory=list)  # PhaseRecord, times in T_pe
+
+    def output(self, t, index, y, yp, alpha, kappa, branch) -> None:
+        self.times.append(t)
+        self.phase.append(index)
+        self.y.append(np.array(y))
+        self.area_rate.append(yp[-1])
+        self.alpha.append(alpha)
+        if kappa is not None:
+            self.kappa.append(kappa)
+        if branch is not None:
+            self.branch.append(branch.copy())
+
+    def phase_ended(self, record: PhaseRecord) -> None:
+        self.phases.append(record)
+
+    def solution(self, kinematics: Kinematics, scales: Scales, phase_names, phase_rates,
+                 stats, completed, case: str = "") -> Solution:
+        """The outputs as a :class:`Solution`."""
+        n = kinematics.size
+        history = History(np.array(self.y).reshape(-1, n), np.array(self.area_rate, float),
+                          np.array(self.alpha, float),
+                          np.array(self.kappa) if self.kappa else None,
+                          np.array(self.branch) if self.branch else None)
+        state = history.state(kinematics, slice(None))
+        values = {"time": np.array(self.times, float), **scalars_of(state)}
+        scalars = {name: values[name] * scales.unit(SCALARS[name][0])[0] for name in SCALARS}
+        time_factor = scales.unit("time")[0]
+        records = [PhaseRecord(p.name, p.start * time_factor, p.end * time_factor, p.reason)
+                   for p in self.phases]
+        return Solution(scalars, history, kinematics, scales, self.phase, phase_names,
+                        phase_rates, records, stats, completed, case)
+
+
+def replay(solution: Solution, sink, records) -> None:
+    """Send the outputs of ``solution`` and its phase ``records`` to a sink
+    (porolines.solver.Sink), times back in T_pe: a run that continues
+    ``solution`` starts with them."""
+    h, factor = solution.history, solution.scales.unit("time")[0]
+    times = solution["time"] / factor
+    yp = np.zeros(solution.kinematics.size)
+    for k, t in enumerate(times):
+        yp[-1] = h.area_rate[k]
+        sink.output(float(t), int(solution.phase[k]), np.asarray(h.y[k]), yp, float(h.alpha[k]),
+                    None if h.kappa is None else np.asarray(h.kappa[k]),
+                    None if h.branch is None else np.asarray(h.branch[k]))
+    for record in records:
+        sink.phase_ended(PhaseRecord(record.name, record.start / factor, record.end / factor,
+                                     record.reason))

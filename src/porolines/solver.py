@@ -13,7 +13,8 @@ import math
 import os
 import time as clock
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Protocol
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # bundled OpenMP busy-waits on few cores
 
@@ -26,7 +27,8 @@ from .errors import PorolinesError, SolverError  # noqa: E402
 from .jacobian import GroupedJacobian  # noqa: E402
 from .limits import limit_events  # noqa: E402
 from .residual import Discretisation  # noqa: E402
-from .solution import PhaseRecord, Solution  # noqa: E402
+from .restart import Resume  # noqa: E402
+from .solution import PhaseRecord  # noqa: E402
 
 EVENTS = ("steady", "closed")  # phase-ending events; then the two limits
 LIMITS = ("limit: zero porosity", "limit: rim")  # their reasons, as the phase records say
@@ -84,36 +86,34 @@ class _Events:
 
 
 @dataclass
-class _Recorder:
-    """Outputs recorded so far (dimensionless states) and solver counters."""
+class _Counters:
+    """What the solver did, for the statistics of a run."""
 
-    times: list = field(default_factory=list)
-    states: list = field(default_factory=list)
-    rates: list = field(default_factory=list)
-    phase: list = field(default_factory=list)
-    phases: list = field(default_factory=list)  # PhaseRecord, times in T_pe
     steps: int = 0
     residual_calls: int = 0
     switches: int = 0  # branch changes of a law with kinks, located in time
     last_time: float = 0.0  # of the latest residual call
 
-    def record(self, t, y, yp, index):
-        self.times.append(t)
-        self.states.append(np.array(y))
-        self.rates.append(np.array(yp))
-        self.phase.append(index)
+
+class Sink(Protocol):
+    """Where the outputs of a run go (porolines.solution.Recording,
+    porolines.results.ResultWriter)."""
+
+    def output(self, t, index, y, yp, alpha, kappa, branch) -> None: ...
+
+    def phase_ended(self, record: PhaseRecord) -> None: ...
 
 
 class Integrator:
     """IDA on the discretisation of a :class:`porolines.simulation.Simulation`,
     run phase by phase."""
 
-    def __init__(self, sim, progress=None):
-        self.sim, self.params = sim, sim.parameters
+    def __init__(self, sim, sink: Sink, progress=None, stop=None):
+        self.sim, self.params, self.sink = sim, sim.parameters, sink
         self.disc = disc = sim.discretisation()
-        self.progress = progress
+        self.progress, self.stop = progress, stop
         self.numerics = sim.case.numerics
-        self.recorder = _Recorder()
+        self.recorder = _Counters()
         events = sim.case.events
         self.events = _Events(disc, events.steady_tolerance, events.closed_fraction,
                               sim.scales.porosity, self.numerics.rtol, self.numerics.atol)
@@ -158,23 +158,34 @@ class Integrator:
         self.recorder.last_time = t
         self.disc.residual(t, y, yp, res)
 
-    def run(self, interval: float) -> None:
-        """All phases in turn; outputs every ``interval`` (T_pe) and at every
-        phase start and end, and a :class:`PhaseRecord` per phase. Raises
+    def run(self, interval: float, resume: Resume | None = None) -> None:
+        """All phases in turn (or those from ``resume`` on); outputs every
+        ``interval`` (T_pe) and at every phase start and end, and a
+        :class:`PhaseRecord` per phase, to the sink. Raises
         :class:`_Failure`, or the law's error, with the phase index in
-        ``self.current`` and its record still open."""
+        ``self.current`` and its start in ``self.started``."""
         y, yp = self.disc.initial_state()
-        t = 0.0
-        for index, phase in enumerate(self.params.phases):
-            self.current, self.started = index, t
-            t, y, yp, reason = self._phase(index, phase, t, y, yp, interval)
-            self.recorder.phases.append(PhaseRecord(phase.name, self.started, t, reason))
+        t, first, within = 0.0, 0, False
+        if resume is not None:
+            first, t, y, within = resume.index, resume.time, np.array(resume.y), resume.within
+            if resume.branch is not None:
+                self.disc.branch = np.array(resume.branch, bool)
+        for index in range(first, len(self.params.phases)):
+            phase = self.params.phases[index]
+            self.current = index
+            self.started = resume.start if within else t
+            t, y, yp, reason = self._phase(index, phase, t, y, interval, within)
+            self.sink.phase_ended(PhaseRecord(phase.name, self.started, t, reason))
+            within = False
 
-    def close_record(self, time: float, reason: str) -> None:
-        """End the record of the phase that was running when the run stopped."""
-        if len(self.recorder.phases) == getattr(self, "current", -1):
-            name = self.params.phases[self.current].name
-            self.recorder.phases.append(PhaseRecord(name, self.started, time, reason))
+    def output(self, t, y, yp, index) -> None:
+        """Send one output to the sink, with what a restart or a reader needs."""
+        kappa = None
+        if self.disc.permeability is not None:
+            f = self.disc.state(y, yp)
+            faces, rim = self.disc.kappa(f.phi_face, f.phi)
+            kappa = np.append(faces, rim)
+        self.sink.output(t, index, y, yp, self.disc.alpha, kappa, self.disc.branch)
 
     def _ended_at_start(self, t, y, yp) -> str | None:
         """The end event of the phase that holds at its start, if any (IDA
@@ -225,27 +236,33 @@ class Integrator:
         y, yp = self._consistent(step.t, step.y, "at a switch of the law's branches")
         self.ida.init_step(step.t, y, yp)
 
-    def _phase(self, index: int, phase: PhaseSpec, t0: float, y, yp, interval: float):
-        """Integrate one phase from (t0, y); return its end state and why it ended."""
+    def _phase(self, index: int, phase: PhaseSpec, t0: float, y, interval: float,
+               within: bool = False):
+        """Integrate phase ``index`` from (t0, y), its start, or (``within``)
+        a time inside it already output; return its end state and why it ended."""
         self.disc.alpha = phase.alpha
         self.events.active = tuple(name in phase.until for name in EVENTS)
-        y, yp = self._consistent(t0, y, "at the start of the phase")
+        y, yp = self._consistent(t0, y, "at the start of the phase" if not within
+                                 else "where the run continues")
         rec = self.recorder
-        rec.record(t0, y, yp, index)
-        self._check_limits(t0, y)
-        held = self._ended_at_start(t0, y, yp)
-        if held:
-            return t0, y, yp, held
+        if not within:
+            self.output(t0, y, yp, index)
+            self._check_limits(t0, y)
+            held = self._ended_at_start(t0, y, yp)
+            if held:
+                return t0, y, yp, held
         # only now: scikit-sundae 1.2.0 crashes freeing a sparse-solver IDA
         # that was initialised but never stepped (a run whose phases all end
         # at their start)
         self.ida.init_step(t0, y, yp)
-        t_end = t0 + phase.duration
+        t_end = self.started + phase.duration
         k_out = math.floor(t0 / interval + 1e-9) + 1  # outputs at k * interval
         steps_since_output = 0
         reached = t0
         horizon = t_end if math.isfinite(t_end) else t0 + 1e12
         while True:
+            if self.stop is not None and self.stop():
+                raise KeyboardInterrupt  # here, between steps, where it is safe
             step = self._step(horizon, "onestep", t_end if math.isfinite(t_end) else None)
             steps_since_output += 1  # every call counts: a stalled IDA must not loop forever
             if step.t > reached:  # else IDA returned its last step after an output
@@ -253,7 +270,7 @@ class Integrator:
                 reached = step.t
             while k_out * interval < min(step.t, t_end):
                 out = self._step(k_out * interval, "normal")
-                rec.record(out.t, out.y, out.yp, index)
+                self.output(out.t, out.y, out.yp, index)
                 if self.progress is not None:
                     self.progress(index, phase, out.t - t0)
                 k_out += 1
@@ -266,7 +283,7 @@ class Integrator:
                     continue
                 reason = (*EVENTS, *LIMITS)[int(np.flatnonzero(fired[:self.events.ENDS])[0])]
             if reason is not None:
-                rec.record(step.t, step.y, step.yp, index)
+                self.output(step.t, step.y, step.yp, index)
                 self._check_limits(step.t, step.y)
                 return step.t, step.y, step.yp, reason
             if steps_since_output > self.numerics.max_steps_per_output:
@@ -274,24 +291,31 @@ class Integrator:
                                        "without reaching the next output time")
 
 
-def integrate(sim, progress=None) -> Solution:
-    """Run the schedule of a :class:`porolines.simulation.Simulation`;
-    return its outputs as a :class:`Solution`.
+def integrate(sim, sink: Sink, progress=None, resume: Resume | None = None, stop=None) -> dict:
+    """Run the schedule of a :class:`porolines.simulation.Simulation`,
+    sending its outputs and phase records to ``sink``; return the solver's
+    statistics.
 
     ``progress(index, phase, elapsed)``, if given, is called at every output
     with the phase's index, its :class:`PhaseSpec` and the time (T_pe) since
-    it started. Raises :class:`SolverError`, carrying the solution up to the
-    failure, if the law or IDA fails, if more than
-    ``numerics.max_steps_per_output`` steps pass between two outputs, if a
-    physical limit is reached, or if the run is interrupted (Ctrl-C).
+    it started. ``resume`` continues a run from a point of an earlier one.
+    ``stop()``, if given, is asked before every step whether to stop as if
+    interrupted (a signal handler that sets a flag: safer than raising
+    KeyboardInterrupt from the handler, which can land where Python
+    ignores it, as in a garbage-collection callback).
+    Raises :class:`SolverError` (with the statistics in ``stats`` and the
+    phase that stopped recorded in the sink) if the law or IDA fails, if
+    more than ``numerics.max_steps_per_output`` steps pass between two
+    outputs, if a physical limit is reached, or if the run is interrupted
+    (Ctrl-C).
     """
-    integrator = Integrator(sim, progress)
+    integrator = Integrator(sim, sink, progress, stop)
     interval = sim.case.numerics.output_interval / (sim.scales.time or 1.0)
     started = clock.perf_counter()
     failure = cause = None
     rec = integrator.recorder
     try:
-        integrator.run(interval)
+        integrator.run(interval, resume)
     except _Failure as exc:
         failure = exc.time, exc.cause, exc.reason
     except PorolinesError as exc:  # raised by the law inside the residual
@@ -303,29 +327,16 @@ def integrate(sim, progress=None) -> Solution:
     # The exception's traceback holds frames that hold the IDA object; it is
     # gone now, so closing frees IDA at once rather than in the collector.
     integrator.close()
-    if failure is not None:
-        integrator.close_record(failure[0], failure[2])
-    solution = _solution(integrator, started, completed=failure is None)
-    if failure is not None:
-        phase = sim.parameters.phases[integrator.current].name
-        raise SolverError(phase, failure[0], sim.law.name, failure[1], solution,
-                          failure[2]) from cause
-    return solution
-
-
-def _solution(integrator: Integrator, started: float, completed: bool) -> Solution:
-    rec, params = integrator.recorder, integrator.params
-    stats = {
-        "solve_time_s": clock.perf_counter() - started,
-        "steps": rec.steps,
-        "residual_calls": rec.residual_calls,
-        "jacobian_evaluations": integrator.jacobian.evaluations,
-        "switches": rec.switches,
-        "cells": integrator.disc.grid.cells,
-    }
-    alphas = [params.phases[k].alpha for k in rec.phase]
-    return Solution.from_states(
-        integrator.disc, alphas, rec.times, rec.states, rec.rates, rec.phase,
-        [p.name for p in params.phases], [p.rate for p in params.phases], params.scales, stats,
-        completed, rec.phases,
-    )
+    stats = {"solve_time_s": clock.perf_counter() - started, "steps": rec.steps,
+             "residual_calls": rec.residual_calls,
+             "jacobian_evaluations": integrator.jacobian.evaluations,
+             "switches": rec.switches, "cells": integrator.disc.grid.cells}
+    if failure is None:
+        return stats
+    time, message, reason = failure
+    index = getattr(integrator, "current", 0)
+    phase = sim.parameters.phases[index].name
+    sink.phase_ended(PhaseRecord(phase, getattr(integrator, "started", 0.0), time, reason))
+    error = SolverError(phase, time, sim.law.name, message, None, reason)
+    error.stats = stats
+    raise error from cause

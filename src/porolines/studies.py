@@ -211,10 +211,10 @@ class Study:
         written = []
         for item, (sol, error) in zip(self.items, runs):
             target = self.result_path(item)
-            if error is not None:
-                target = results.partial_path(target)
             if len(sol):
-                results.write(target, sol, results.run_attributes(Simulation(item.case)))
+                target = results.write(target, sol, Simulation(item.case))
+            elif error is not None:
+                target = results.partial_path(target)
             written.append(target)
         return written
 
