@@ -17,6 +17,8 @@ cells' area centres, sqrt((r_i^2 + r_{i+1}^2) / 2); porolines uses the
 centres of its Landau grid instead, so the two agree only as M, N grow.
 """
 
+from typing import NamedTuple
+
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import solve_banded
@@ -27,27 +29,50 @@ def reference_nodes(cells: int, a0: float, stretching: float = 1.5) -> np.ndarra
     return a0 + (1 - a0) * np.linspace(0.0, 1.0, cells + 1) ** stretching
 
 
-def node_rates(t: float, q: np.ndarray, initial_area: np.ndarray, elastic, beta, alpha: float):
-    """dq/dt, shape (M,), for node positions q = r^2 of nodes 0 .. M-1;
-    ``initial_area`` is R_{i+1}^2 - R_i^2 (M,), ``elastic`` is f(phi),
-    ``beta`` the viscosity: a number or a function of phi (M,) -> (M,)."""
+class Nodes(NamedTuple):
+    """The discrete fields at node positions q = r^2 (nodes 0 .. M-1):
+    ``r`` (M + 1,) the node radii, the rim last; ``volumes``, ``phi``,
+    ``sigma``, ``elastic`` = f(phi) (M,) per cell; ``m`` (M,) with
+    r_j v_j = alpha + m_j (sigma_j - sigma_{j-1}) (sigma_{-1} = 0); ``w``
+    (M,) = r_j v_j, the solid flux at the nodes (0 at the rim)."""
+
+    r: np.ndarray
+    volumes: np.ndarray
+    phi: np.ndarray
+    sigma: np.ndarray
+    elastic: np.ndarray
+    m: np.ndarray
+    w: np.ndarray
+
+
+def nodes_at(q: np.ndarray, initial_area: np.ndarray, elastic, viscosity, alpha: float) -> Nodes:
+    """The fields at node positions q (M,); ``initial_area`` is R_{i+1}^2 -
+    R_i^2 (M,), ``elastic`` is f(phi), ``viscosity`` a number, an array (M,)
+    of one per cell, or a function of phi (M,) -> (M,)."""
     r = np.sqrt(np.append(q, 1.0))
     volumes = np.diff(r**2) / 2
     phi = 1 - initial_area / (2 * volumes)
     centres = np.sqrt((r[1:] ** 2 + r[:-1] ** 2) / 2)
     spacing = np.concatenate([[centres[0] - r[0]], np.diff(centres)])  # node j to the centre before
-    m = r[:-1] / spacing  # r_j v_j = alpha + m_j (sigma_j - sigma_{j-1}), sigma_{-1} = 0
-    viscosity = beta(phi) if callable(beta) else beta
+    m = r[:-1] / spacing
+    viscosity = viscosity(phi) if callable(viscosity) else viscosity
     c = viscosity * (1 - phi) / volumes  # sigma_i = f(phi_i) + c_i (r_{i+1} v_{i+1} - r_i v_i)
     bands = np.zeros((3, q.size))
     bands[1] = 1 + c * (np.append(m[1:], 0.0) + m)
     bands[0, 1:] = -c[:-1] * m[1:]
     bands[2, :-1] = -c[1:] * m[1:]
-    rhs = np.array(elastic(phi), dtype=float)
+    f = np.array(elastic(phi), dtype=float)
+    rhs = f.copy()
     rhs[-1] -= c[-1] * alpha  # r v_s = 0 at the rim
     sigma = solve_banded((1, 1), bands, rhs)
-    gradient = np.diff(np.concatenate([[0.0], sigma])) / spacing
-    return 2 * (alpha + r[:-1] * gradient)
+    w = alpha + m * np.diff(np.concatenate([[0.0], sigma]))
+    return Nodes(r, volumes, phi, sigma, f, m, w)
+
+
+def node_rates(t: float, q: np.ndarray, initial_area: np.ndarray, elastic, beta, alpha: float):
+    """dq/dt = 2 r v_s, shape (M,), for node positions q = r^2 of nodes 0 ..
+    M-1 (see :func:`nodes_at`; ``beta`` the viscosity)."""
+    return 2 * nodes_at(q, initial_area, elastic, beta, alpha).w
 
 
 def cavity_radius(cells: int, a0: float, elastic, beta, phases, times) -> np.ndarray:

@@ -12,6 +12,7 @@ from hypothesis import given, settings, strategies as st
 
 import porolines
 from porolines.case import Case
+from porolines.studies import relaxation_cycles
 
 from helpers import A0, ALPHA, dimensionless_case, q16_phases, run
 
@@ -71,6 +72,41 @@ def test_stress_dependent_viscosity_converges_to_an_independent_lagrangian_solut
         errors.append(np.max(np.abs(np.interp(times, t[keep], a[keep]) / reference - 1)))
     assert errors[1] < 1.5e-6, errors
     assert 1.8 < math.log2(errors[0] / errors[1]) < 2.2, errors
+
+
+@pytest.mark.parametrize("unloading", [0.2, 0.5])
+def test_the_exact_switch_converges_to_an_independent_solution(unloading):
+    """The hysteretic law against tests/hysteresis_reference.py (Lagrangian
+    nodes, DOP853 with each cell's branch held within a step and every
+    switch located on the dense output), Richardson-extrapolated from 400
+    and 800 nodes: the half-time, the final area and a(t) in relaxation
+    converge at second order. Measured (unloading 0.2, N = 200 / 400):
+    half-time 2.9e-6 / 7.3e-7, final area 1.8e-5 / 4.4e-6, a(t) 6.7e-6 / 1.7e-6."""
+    import hysteresis_reference as reference
+
+    times = [95.0, 100.0, 120.0, 200.0]
+    coarse, fine = (reference.relaxation_summary(m, A0, 5.0, unloading, ALPHA, 90.0, 180.0)
+                    for m in (400, 800))
+    half = (4 * fine.half_time - coarse.half_time) / 3
+    final = (4 * fine.final_area - coarse.final_area) / 3
+    a_coarse, a_fine = (reference.cavity_radius(m, A0, 5.0, unloading, [(ALPHA, 90.0), (0.0, 180.0)],
+                                                times) for m in (400, 800))
+    a_reference = (4 * a_fine - a_coarse) / 3
+    errors = []
+    for cells in (200, 400):
+        sol = porolines.solve(dimensionless_case(
+            q16_phases(90.0, 180.0), beta=5.0, law="hysteretic",
+            law_parameters={"unloading": unloading}, cells=cells, rtol=1e-9, atol=1e-12,
+            output_interval=1.0))
+        (cycle,) = relaxation_cycles(sol, math.pi * A0**2)
+        keep = sol.distinct
+        a = np.interp(times, sol["time"][keep], sol["cavity radius"][keep])
+        errors.append([abs(cycle.half_time / half - 1), abs(cycle.final_area / final - 1),
+                       np.max(np.abs(a / a_reference - 1))])
+    errors = np.array(errors)
+    assert np.all(errors[1] < [2e-6, 1e-5, 3e-6]), errors
+    orders = np.log2(errors[0] / errors[1])
+    assert np.all((orders > 1.8) & (orders < 2.2)), orders
 
 
 @settings(max_examples=8, deadline=None)

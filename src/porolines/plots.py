@@ -77,19 +77,29 @@ def profiles(sol: Solution, steady: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
-def spacetime(sol: Solution, path: Path, times: int = 1000, cells: int = 800) -> Path:
+def spacetime(sol: Solution, path: Path, times: int = 600, cells: int = 400) -> Path:
     """The porosity change against radius and time, at most ``times``
-    outputs by ``cells`` cells (a long run's outputs are sampled, a fine
-    grid's cells merged in groups, each group's mean shown)."""
+    outputs by ``cells`` cells, about the figure's resolution (a long run's
+    outputs are sampled, a fine grid's cells merged in groups, each group's
+    mean shown), derived a block of outputs at a time so that memory stays
+    small."""
     kr, r_label = _shown(sol, "r")
     rows = np.flatnonzero(sol.distinct)
     rows = rows[::max(1, -(-rows.size // times))]
-    t, faces, phi = sol["time"][rows], sol.field("r faces", rows) * kr, sol.field("porosity change", rows)
-    group = -(-phi.shape[1] // cells)
-    if group > 1:
-        padded = np.pad(phi, ((0, 0), (0, -phi.shape[1] % group)), mode="edge")
-        phi = padded.reshape(phi.shape[0], -1, group).mean(axis=2)
-        faces = np.concatenate([faces[:, ::group], faces[:, -1:]], axis=1)[:, :phi.shape[1] + 1]
+    n = sol.kinematics.grid.cells
+    group = -(-n // cells)
+    block = max(1, 500_000 // n)
+    faces, phi = [], []
+    for start in range(0, rows.size, block):
+        some = rows[start:start + block]
+        f, p = sol.field("r faces", some) * kr, sol.field("porosity change", some)
+        if group > 1:
+            p = np.pad(p, ((0, 0), (0, -n % group)), mode="edge").reshape(len(some), -1, group)
+            p = p.mean(axis=2)
+            f = np.concatenate([f[:, ::group], f[:, -1:]], axis=1)[:, :p.shape[1] + 1]
+        faces.append(f)
+        phi.append(p)
+    t, faces, phi = sol["time"][rows], np.concatenate(faces), np.concatenate(phi)
     # each output fills its cells from half way to the previous output to half
     # way to the next; the faces at those times are the mean of the two outputs'
     t_edges = np.concatenate([t[:1], (t[1:] + t[:-1]) / 2, t[-1:]])

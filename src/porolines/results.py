@@ -60,7 +60,7 @@ DATASETS = {"time": "time", "cavity radius": "cavity/radius", "cavity area": "ca
 COMPRESSION = dict(compression="gzip", compression_opts=4, shuffle=True)
 CHUNK_BYTES = 256 * 1024
 FLUSH_SECONDS = 2.0
-BUFFER_ROWS = 256
+BUFFER_BYTES = 8 * 1024 * 1024  # of buffered states, before they are written
 
 
 class ResultFileError(PorolinesError):
@@ -171,8 +171,8 @@ class ResultWriter:
 
     ``fields``: the field names to store explicitly too (``output.fields``).
     Rows are buffered and written every ``FLUSH_SECONDS`` of wall time,
-    every ``BUFFER_ROWS`` rows and at every phase end, so that memory does
-    not grow with the length of the run.
+    when ``BUFFER_BYTES`` of states are waiting, and at every phase end, so
+    that memory does not grow with the length of the run.
     """
 
     def __init__(self, path: Path, sim, steady: dict | None = None, fields=(),
@@ -182,9 +182,10 @@ class ResultWriter:
         self.kinematics = Kinematics(sim.grid, sim.parameters.a0)
         self.fields = [name for name in FIELDS if name.replace(" ", "_") in fields
                        or name in fields]
-        self._rows, self._last_flush = [], time.monotonic()
         self.kinks = sim.law.switches if sim.law.rate_dependent else 0
         self.varying_k = sim.permeability is not None and not sim.permeability.constant
+        self._buffer = self._empty(max(1, BUFFER_BYTES // (8 * self.kinematics.size)))
+        self._count, self._last_flush = 0, time.monotonic()
         try:
             self.file = h5py.File(self.partial, "w", libver="latest")
             self._create(steady or {})
@@ -236,11 +237,39 @@ class ResultWriter:
         d.attrs["units"], d.attrs["description"] = units, description
         return d
 
+    def _empty(self, rows: int) -> tuple:
+        """The buffer, allocated once, rows filled in place (buffers made
+        and dropped at each flush let the heap grow with the run): the
+        output variables (scalars and stored fields, in result units),
+        phase indices, and a History."""
+        cells, n = self.kinematics.grid.cells, self.kinematics.size
+        history = History(np.empty((rows, n)), np.empty(rows), np.empty(rows),
+                          np.empty((rows, cells)) if self.varying_k else None,
+                          np.empty((rows, self.kinks, cells), bool) if self.kinks else None)
+        values = {name: np.empty(rows) for name in SCALARS}
+        values.update({name: np.empty((rows, cells + (name == "r faces"))) for name in self.fields})
+        return values, np.empty(rows, int), history
+
     def output(self, t, index, y, yp, alpha, kappa, branch) -> None:
         """One output: time (T_pe), phase index, state, rate, k/k0, branches."""
-        self._rows.append((t, index, np.array(y), yp[-1], alpha, kappa,
-                           None if branch is None else branch.copy()))
-        if len(self._rows) >= BUFFER_ROWS or time.monotonic() - self._last_flush > FLUSH_SECONDS:
+        values, phases, h = self._buffer
+        k = self._count
+        phases[k], h.y[k], h.area_rate[k], h.alpha[k] = index, y, yp[-1], alpha
+        if self.varying_k:
+            h.kappa[k] = kappa
+        if self.kinks:
+            h.branch[k] = branch
+        scales = self.sim.scales
+        state = h.state(self.kinematics, slice(k, k + 1))  # a batch of one: as a solution does
+        values["time"][k] = t * scales.unit("time")[0]
+        for name, value in scalars_of(state).items():
+            values[name][k] = value[0] * scales.unit(SCALARS[name][0])[0]
+        for name in self.fields:
+            values[name][k] = (scales.porosity + (1 - scales.porosity) * state.phi
+                               if name == "porosity"
+                               else derived(state, name) * scales.unit(FIELDS[name][0])[0])[0]
+        self._count += 1
+        if self._count == phases.size or time.monotonic() - self._last_flush > FLUSH_SECONDS:
             self.flush()
 
     def phase_ended(self, record: PhaseRecord) -> None:
@@ -253,30 +282,22 @@ class ResultWriter:
 
     def flush(self) -> None:
         """Write the buffered rows and flush the file (readable after a kill)."""
-        if self._rows:
-            t, index, y, area_rate, alpha, kappa, branch = zip(*self._rows)
-            history = History(np.array(y), np.array(area_rate, float), np.array(alpha, float),
-                              np.array(kappa) if self.varying_k else None,
-                              np.array(branch) if self.kinks else None)
-            state = history.state(self.kinematics, slice(None))
-            scales = self.sim.scales
-            values = {"time": np.array(t, float), **scalars_of(state)}
+        if self._count:
+            values, phases, h = self._buffer
+            rows = slice(0, self._count)
             for name, dataset in DATASETS.items():
-                _append(self.file[dataset], values[name] * scales.unit(SCALARS[name][0])[0])
-            _append(self.file["phase"], np.array(index, int))
-            _append(self.file["state/y"], history.y)
-            _append(self.file["state/area_rate"], history.area_rate)
-            _append(self.file["state/alpha"], history.alpha)
+                _append(self.file[dataset], values[name][rows])
+            _append(self.file["phase"], phases[rows])
+            _append(self.file["state/y"], h.y[rows])
+            _append(self.file["state/area_rate"], h.area_rate[rows])
+            _append(self.file["state/alpha"], h.alpha[rows])
             if self.varying_k:
-                _append(self.file["state/kappa"], history.kappa)
+                _append(self.file["state/kappa"], h.kappa[rows])
             if self.kinks:
-                _append(self.file["state/branch"], history.branch)
+                _append(self.file["state/branch"], h.branch[rows])
             for name in self.fields:
-                factor = scales.unit(FIELDS[name][0])[0]
-                data = (scales.porosity + (1 - scales.porosity) * state.phi if name == "porosity"
-                        else derived(state, name) * factor)
-                _append(self.file[f"fields/{name.replace(' ', '_')}"], data)
-            self._rows = []
+                _append(self.file[f"fields/{name.replace(' ', '_')}"], values[name][rows])
+            self._count = 0
         self.file.flush()
         self._last_flush = time.monotonic()
 
@@ -304,9 +325,10 @@ class ResultWriter:
 @contextlib.contextmanager
 def set_aside(partial: Path | None):
     """While a run continues the partial result it will write to again,
-    that file is moved aside (a run reads it through a handle kept open),
-    then removed once the new partial file exists, which holds all it held
-    and more; if the run wrote nothing, it goes back."""
+    that file is moved aside (the run reads it through a handle kept open),
+    then removed once the run has ended or left a new partial file, which
+    holds all the old one held and more; if the run wrote nothing, it goes
+    back."""
     if partial is None or not partial.exists():
         yield
         return
@@ -314,11 +336,13 @@ def set_aside(partial: Path | None):
     os.replace(partial, aside)
     try:
         yield
-    finally:
+    except BaseException:
         if partial.exists():
             aside.unlink()
         else:
             os.replace(aside, partial)
+        raise
+    aside.unlink()
 
 
 def _append(dataset: h5py.Dataset, rows: np.ndarray) -> None:

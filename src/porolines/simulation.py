@@ -88,7 +88,7 @@ class Simulation:
         sink = Recording() if output is None else results.ResultWriter(output, self, steady, fields)
         try:
             if previous is not None:
-                replay(previous, sink, kept)
+                replay(previous, sink, kept, [p.name for p in self.parameters.phases])
             stats = integrate(self, sink, progress, resume, stop)
         except SolverError as exc:
             exc.solution = self._finish(sink, exc.stats, False)

@@ -262,10 +262,11 @@ class Recording:
                         phase_rates, records, stats, completed, case)
 
 
-def replay(solution: Solution, sink, records) -> None:
+def replay(solution: Solution, sink, records, names=None) -> None:
     """Send the outputs of ``solution`` and its phase ``records`` to a sink
     (porolines.solver.Sink), times back in T_pe: a run that continues
-    ``solution`` starts with them."""
+    ``solution`` starts with them. ``names``: the phase names of the run
+    that continues it (a schedule of more cycles numbers its phases)."""
     h, factor = solution.history, solution.scales.unit("time")[0]
     times = solution["time"] / factor
     yp = np.zeros(solution.kinematics.size)
@@ -274,6 +275,6 @@ def replay(solution: Solution, sink, records) -> None:
         sink.output(float(t), int(solution.phase[k]), np.asarray(h.y[k]), yp, float(h.alpha[k]),
                     None if h.kappa is None else np.asarray(h.kappa[k]),
                     None if h.branch is None else np.asarray(h.branch[k]))
-    for record in records:
-        sink.phase_ended(PhaseRecord(record.name, record.start / factor, record.end / factor,
-                                     record.reason))
+    for k, record in enumerate(records):
+        sink.phase_ended(PhaseRecord(names[k] if names else record.name, record.start / factor,
+                                     record.end / factor, record.reason))

@@ -1,0 +1,163 @@
+"""Results that survive a kill, and runs that continue from a result."""
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import porolines
+from porolines import results
+from porolines.casefile import load_case
+
+from helpers import run
+
+EXE = Path(sys.executable).parent / "porolines"
+
+
+def fast(cycles, *more):
+    return [f"schedule.cycles={cycles}", "numerics.cells=100", *more]
+
+
+def same(a, b):
+    """Two solutions with the same outputs and phase records, bit for bit."""
+    assert a.names == b.names and len(a) == len(b)
+    for name in a.names:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert a.phase_names == b.phase_names
+    assert [(p.name, p.reason, p.start, p.end) for p in a.phases] == \
+           [(p.name, p.reason, p.start, p.end) for p in b.phases]
+
+
+def test_a_result_continued_after_a_phase_equals_the_uninterrupted_run(workdir):
+    """One cycle, written to a file, continued to two cycles: the same
+    outputs as two cycles in one go, bit for bit (the state at the end of a
+    phase is stored exactly, and each phase restarts IDA anyway)."""
+    one = load_case(workdir / "q16.yaml", fast(1))
+    two = load_case(workdir / "q16.yaml", fast(2))
+    first = porolines.Simulation(one).solve(output=workdir / "one.h5")
+    assert first.completed
+    for source in (workdir / "one.h5", first):
+        same(porolines.solve(two, restart=source), porolines.solve(two))
+
+
+def test_a_run_stopped_inside_a_phase_continues_within_the_tolerance(workdir):
+    """Interrupted 27 s into the first injection, then continued: IDA
+    restarts there, so the outputs agree with the uninterrupted run to the
+    integration tolerance (measured 7e-7 in a at rtol 1e-6), not bit for bit."""
+    case = load_case(workdir / "q16.yaml", fast(2))
+    steps = iter(range(10**9))
+    with pytest.raises(porolines.SolverError) as info:
+        porolines.Simulation(case).solve(stop=lambda: next(steps) > 300)
+    partial = info.value.solution
+    assert partial.phases[-1].reason == "interrupted" and 0 < partial["time"][-1] < 135
+    continued, whole = porolines.solve(case, restart=partial), porolines.solve(case)
+    assert len(continued) == len(whole)
+    np.testing.assert_array_equal(continued["time"], whole["time"])
+    assert [p.reason for p in continued.phases] == ["duration"] * 4
+    a, a_whole = continued["cavity radius"], whole["cavity radius"]
+    assert np.max(np.abs(a / a_whole - 1)) < 1e-5
+    assert np.max(np.abs(a / a_whole - 1)) > 0  # a real restart, not a copy
+
+
+def wait_for_outputs(path: Path, at_least: int, timeout: float = 60) -> int:
+    """Wait until the partial result at ``path`` holds ``at_least`` outputs
+    (another process is writing it); their number."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists():
+            try:
+                n = len(results.read(path)[0])
+            except results.ResultFileError:
+                n = 0
+            if n >= at_least:
+                return n
+        time.sleep(0.2)
+    raise AssertionError(f"{path} never held {at_least} outputs")
+
+
+def test_a_run_killed_with_sigkill_leaves_its_outputs_and_continues(workdir):
+    """kill -9 leaves no chance to clean up: the partial file must open and
+    hold every output up to its last flush, and --restart finishes the run."""
+    args = ["--set", "schedule.cycles=3", "--set", "numerics.cells=800"]
+    proc = subprocess.Popen([EXE, "run", workdir / "q16.yaml", *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    partial = workdir / "q16.partial.h5"
+    try:
+        wait_for_outputs(partial, 20)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    sol, attrs = results.read(partial)
+    t = sol["time"]
+    assert not attrs["completed"] and len(sol) >= 20 and np.all(np.diff(t) >= 0)
+    assert t[-1] < 810 and np.all(np.isfinite(sol["stress"]))
+    status = subprocess.run([EXE, "run", workdir / "q16.yaml", *args, "--restart", partial],
+                            capture_output=True, text=True, timeout=600)
+    assert status.returncode == 0, status.stderr
+    assert not partial.exists() and not list(workdir.glob(".*continued"))
+    done, attrs = results.read(workdir / "q16.h5")
+    assert attrs["completed"] and done["time"][-1] == pytest.approx(810)
+    whole = porolines.solve(load_case(workdir / "q16.yaml", [a for a in args if a != "--set"]))
+    np.testing.assert_array_equal(done["time"], whole["time"])
+    assert np.max(np.abs(done["cavity radius"] / whole["cavity radius"] - 1)) < 1e-5
+
+
+def files(folder: Path) -> dict:
+    return {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+
+
+@pytest.mark.parametrize("change, message", [
+    (["packing.Kk=1e-4 Pa*m^2"], "not the same physics as this case: packing.Kk"),
+    (["numerics.cells=120"], "numerics.cells (here 120, there 100)"),
+    (["law.name=hysteretic", "law.parameters.unloading=0.5"], "law.name"),
+    (["schedule.phases.0.duration=100 s"], "schedule does not begin with the 2 phase(s)"),
+    (["schedule.cycles=1"], "ran all 2 phases of this case already"),
+])
+def test_restart_from_another_run_is_refused_with_one_line(workdir, capsys, change, message):
+    source = workdir / "from.h5"
+    porolines.Simulation(load_case(workdir / "q16.yaml", fast(1))).solve(output=source)
+    before = files(workdir)
+    overrides = [item for setting in [*fast(2), *change] for item in ("--set", setting)]
+    status, out, err = run(capsys, "run", workdir / "q16.yaml", *overrides, "--restart", source)
+    assert status == 2 and err.count("\n") == 1 and message in err, err
+    assert files(workdir) == before  # nothing written or changed
+
+
+@pytest.mark.parametrize("kind", ["missing", "text", "other hdf5"])
+def test_restart_from_what_is_not_a_result_is_refused(workdir, capsys, kind):
+    import h5py
+
+    source = workdir / "from.h5"
+    if kind == "text":
+        source.write_text("not hdf5\n")
+    elif kind == "other hdf5":
+        with h5py.File(source, "w") as f:
+            f["x"] = [1.0]
+    before = files(workdir)
+    status, _, err = run(capsys, "run", workdir / "q16.yaml", "--restart", source)
+    assert status == 2 and err.count("\n") == 1 and "from.h5" in err, err
+    assert files(workdir) == before
+
+
+def test_a_partial_result_is_not_overwritten_by_a_new_run(workdir, capsys):
+    (workdir / "q16.partial.h5").write_bytes(b"an earlier run's outputs")
+    status, _, err = run(capsys, "run", workdir / "q16.yaml")
+    assert status == 2 and "--restart" in err and "--force" in err
+    assert (workdir / "q16.partial.h5").read_bytes() == b"an earlier run's outputs"
+
+
+def test_a_streamed_run_reads_its_states_from_the_file(workdir):
+    """A run streamed to a file keeps at most a few hundred outputs in
+    memory while it runs (benchmarks/memory.py measures the peak), and its
+    solution reads the states from the file as fields are asked for."""
+    import h5py
+
+    sol = porolines.Simulation(load_case(workdir / "q16.yaml", fast(2))).solve(
+        output=workdir / "s.h5")
+    assert isinstance(sol.history.y, h5py.Dataset) and sol.history.y.shape[0] == len(sol)
+    rows = [0, len(sol) // 2, len(sol) - 1]
+    np.testing.assert_array_equal(sol.field("stress", rows), sol["stress"][rows])
