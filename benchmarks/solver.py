@@ -1,4 +1,5 @@
-"""Solver benchmark: the q16 schedule and how the cost per step grows with N.
+"""Solver benchmark: the q16 schedule, how the cost per step grows with N,
+and the exact loading/unloading switch against Kelvin-Voigt.
 
     python benchmarks/solver.py [--repeat 5] [--largest 6400] [--orders]
 
@@ -9,6 +10,11 @@ step growing at most linearly in N (log-log slope <= 1) from 100 to 6400.
 Timings are the best of ``--repeat`` runs, measured side by side in this run.
 ``--orders`` adds IDA's step counts for max_order 2..5 at N = 1600..6400
 (BDF3-5 lose stability on fine grids; see the README).
+
+The switch (issue 11): q16 with the hysteretic law (unloading 0.2) against
+Kelvin-Voigt, solve times side by side (target: within 2x); and 20 phases
+alternating alpha and alpha / 2 every 6.7 T_pe, then 40 T_pe of
+relaxation, IDA steps (target: within 3x of Kelvin-Voigt's).
 """
 
 import argparse
@@ -26,14 +32,43 @@ from porolines.case import Case  # noqa: E402
 A0 = 1.25 / 105.25
 
 
-def q16_case(cells: int, output_interval: float = 5.0, max_order: int = 5) -> Case:
+def q16_case(cells: int, output_interval: float = 5.0, max_order: int = 5,
+             law: dict | None = None, phases: list | None = None, cycles: int = 3) -> Case:
     return Case(
         dimensionless=dict(a0=A0, beta=5.0),
-        law=dict(name="kelvin-voigt"),
-        schedule=dict(phases=[dict(rate=0.004, duration=90.0), dict(rate=0.0, duration=90.0)], cycles=3),
+        law=law or dict(name="kelvin-voigt"),
+        schedule=dict(phases=phases or [dict(rate=0.004, duration=90.0),
+                                        dict(rate=0.0, duration=90.0)], cycles=cycles),
         numerics=dict(cells=cells, rtol=1e-6, output_interval=output_interval,
                       max_order=max_order),
     )
+
+
+HYSTERETIC = dict(name="hysteretic", parameters=dict(unloading=0.2))
+ALTERNATING = [dict(rate=0.004 / (1 + k % 2), duration=20 / 3) for k in range(20)] + \
+    [dict(rate=0.0, duration=40.0)]
+
+
+def switch_table(repeat: int) -> None:
+    """The hysteretic law against Kelvin-Voigt: q16 solve times, best of
+    ``repeat`` interleaved runs, and the many-switch schedule's steps."""
+    times = {"kelvin-voigt": [], "hysteretic": []}
+    for _ in range(repeat):
+        for name, law in (("kelvin-voigt", None), ("hysteretic", HYSTERETIC)):
+            times[name].append(porolines.solve(q16_case(400, law=law)).stats)
+    kv, hy = (min(times[k], key=lambda s: s["solve_time_s"]) for k in times)
+    ratio = hy["solve_time_s"] / kv["solve_time_s"]
+    print("\nexact switch: q16 (N = 400, outputs every 5 T_pe), unloading 0.2 against "
+          "Kelvin-Voigt")
+    print(f"  solve time {hy['solve_time_s']:.3f} s against {kv['solve_time_s']:.3f} s: "
+          f"{ratio:.2f}x (target <= 2x: {'met' if ratio <= 2 else 'NOT met'}); steps "
+          f"{hy['steps']} against {kv['steps']}, {hy['switches']} located switches")
+    kv, hy = (porolines.solve(q16_case(400, 1.0, law=law, phases=ALTERNATING, cycles=1)).stats
+              for law in (None, HYSTERETIC))
+    ratio = hy["steps"] / kv["steps"]
+    print(f"  20 phases alternating 16 and 8 mL/min every 10 s, then relaxation: {hy['steps']} "
+          f"steps against {kv['steps']}: {ratio:.2f}x (target <= 3x: "
+          f"{'met' if ratio <= 3 else 'NOT met'}); {hy['switches']} located switches")
 
 
 def best_run(cells: int, repeat: int, output_interval: float = 5.0) -> dict:
@@ -52,6 +87,7 @@ def main():
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, porolines {porolines.__version__}")
 
+    switch_table(args.repeat)
     q16 = best_run(400, args.repeat)
     dense = best_run(400, args.repeat, output_interval=1.0)
     print("\nq16 schedule, N = 400, rtol 1e-6, outputs every 5 T_pe (every 1 T_pe)")

@@ -9,6 +9,7 @@ interval; outputs at user times are interpolated by IDA, independent of its
 steps.
 """
 
+import ctypes
 import math
 import os
 import time as clock
@@ -121,31 +122,41 @@ class Integrator:
             self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
             exact=(disc.stress_jacobian, *disc.stress_block()),
         )
-        atol = np.full(disc.size, self.numerics.atol)
-        atol[-1] = self.numerics.atol / self.params.a0**2
-        with warnings.catch_warnings():  # "custom sparse Jacobian ... ignored": intended
-            warnings.simplefilter("ignore", UserWarning)
-            self.ida = self._make_ida(atol)
+        self.atol = np.full(disc.size, self.numerics.atol)
+        self.atol[-1] = self.numerics.atol / self.params.a0**2
+        self.pattern = disc.sparsity()
+        self.ida, self.stepped = None, False
 
-    def _make_ida(self, atol):
-        disc = self.disc
-        return sksundae.ida.IDA(
-            self._residual,
-            rtol=self.numerics.rtol,
-            atol=atol,
-            max_order=self.numerics.max_order,
-            linsolver="sparse",
-            sparsity=disc.sparsity(),
-            jacfn=self.jacobian,
-            algebraic_idx=disc.algebraic,
-            eventsfn=self.events,
-            num_events=self.events.count,
-        )
+    def _start(self, t, y, yp) -> None:
+        """(Re)start IDA at (t, y, y'), a consistent state, with a new IDA
+        object: re-initialising one (IDAReInit) with the sparse solver leaks
+        about 1.3 MB per restart at 12801 unknowns in scikit-sundae 1.2.0 (2
+        MB per phase at N = 6400), a new one does not, and costs 1-2 ms. But
+        freeing a sparse-solver IDA that never completed a step crashes
+        (scikit-sundae 1.2.0, shared/notes): such a one is re-initialised
+        instead. Called only where IDA will step next."""
+        if self.ida is None or self.stepped:
+            self.close()
+            with warnings.catch_warnings():  # "custom sparse Jacobian ... ignored": intended
+                warnings.simplefilter("ignore", UserWarning)
+                self.ida = sksundae.ida.IDA(
+                    self._residual, rtol=self.numerics.rtol, atol=self.atol,
+                    max_order=self.numerics.max_order, linsolver="sparse",
+                    sparsity=self.pattern, jacfn=self.jacobian,
+                    algebraic_idx=self.disc.algebraic, eventsfn=self.events,
+                    num_events=self.events.count)
+            self.stepped = False
+        self.ida.init_step(t, y, yp)
 
     def close(self):
         """Free the IDA memory now: its callbacks refer back to this object,
-        and freeing that cycle later from the garbage collector crashed."""
-        del self.ida
+        and freeing that cycle later from the garbage collector crashed. One
+        that never completed a step cannot be freed without crashing: it is
+        kept for the life of the process (a deliberate leak, after a run
+        that failed at its first step)."""
+        if self.ida is not None and not self.stepped:
+            ctypes.pythonapi.Py_IncRef(ctypes.py_object(self.ida))
+        self.ida = None
 
     def _increment_scale(self) -> np.ndarray:
         """Typical sizes of the unknowns, floors for the DQ increments."""
@@ -216,6 +227,7 @@ class Integrator:
             raise _Failure(self.recorder.last_time, f"IDA failed with flag {exc.args[0]}") from None
         if not step.success:
             raise _Failure(step.t, f"IDA failed: {step.message}")
+        self.stepped = True
         return step
 
     def _consistent(self, t, y, where: str):
@@ -234,7 +246,7 @@ class Integrator:
         self.disc.branch = self.disc.branch ^ fired
         self.recorder.switches += int(fired.sum())
         y, yp = self._consistent(step.t, step.y, "at a switch of the law's branches")
-        self.ida.init_step(step.t, y, yp)
+        self._start(step.t, y, yp)
 
     def _phase(self, index: int, phase: PhaseSpec, t0: float, y, interval: float,
                within: bool = False):
@@ -251,19 +263,18 @@ class Integrator:
             held = self._ended_at_start(t0, y, yp)
             if held:
                 return t0, y, yp, held
-        # only now: scikit-sundae 1.2.0 crashes freeing a sparse-solver IDA
-        # that was initialised but never stepped (a run whose phases all end
-        # at their start)
-        self.ida.init_step(t0, y, yp)
+        self._start(t0, y, yp)
         t_end = self.started + phase.duration
         k_out = math.floor(t0 / interval + 1e-9) + 1  # outputs at k * interval
         steps_since_output = 0
         reached = t0
         horizon = t_end if math.isfinite(t_end) else t0 + 1e12
         while True:
-            if self.stop is not None and self.stop():
-                raise KeyboardInterrupt  # here, between steps, where it is safe
             step = self._step(horizon, "onestep", t_end if math.isfinite(t_end) else None)
+            if self.stop is not None and self.stop():
+                # here, after a step, where it is safe (and never before an
+                # IDA's first step: freeing one that never stepped crashes)
+                raise KeyboardInterrupt
             steps_since_output += 1  # every call counts: a stalled IDA must not loop forever
             if step.t > reached:  # else IDA returned its last step after an output
                 rec.steps += 1
