@@ -202,7 +202,7 @@ def test_transient_converges_to_an_independent_lagrangian_solution():
                                   output_interval=10.0, cells=cells, rtol=1e-9, atol=1e-12)
         sol = porolines.solve(case)
         t, a = sol["time"], sol["cavity radius"]
-        keep = np.concatenate([np.diff(t) > 0, [True]])  # one value per time
+        keep = sol.distinct  # one value per time
         errors.append(np.max(np.abs(np.interp(times, t[keep], a[keep]) / reference - 1)))
     assert errors[1] < 1e-6
     assert 1.8 < math.log2(errors[0] / errors[1]) < 2.2

@@ -68,7 +68,7 @@ def test_stress_dependent_viscosity_converges_to_an_independent_lagrangian_solut
                                   output_interval=10.0, cells=cells, rtol=1e-9, atol=1e-12)
         sol = porolines.solve(case)
         t, a = sol["time"], sol["cavity radius"]
-        keep = np.concatenate([np.diff(t) > 0, [True]])
+        keep = sol.distinct
         errors.append(np.max(np.abs(np.interp(times, t[keep], a[keep]) / reference - 1)))
     assert errors[1] < 1.5e-6, errors
     assert 1.8 < math.log2(errors[0] / errors[1]) < 2.2, errors

@@ -16,6 +16,7 @@ from . import results
 from .casefile import CaseError, load_case
 from .errors import PorolinesError, RestartError, SolverError, SteadyStateError
 from .limits import steady_warnings
+from .scales import display
 from .simulation import Simulation
 
 EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 1, 2, 130
@@ -94,15 +95,11 @@ def cmd_run(args) -> int:
     case = load_case(args.case, args.set)
     given = str(args.output or case.output.path or "")
     out = results.output_path(Path(args.case), case, args.output)
-    problem = results.unwritable(out, (".h5", ".hdf5"), args.force, given.endswith(("/", os.sep)))
+    restart = Path(args.restart) if args.restart else None
+    problem = results.unwritable_run(out, args.force, given.endswith(("/", os.sep)), restart)
     if problem:
         return _fail(problem, EXIT_INPUT)
     partial = results.partial_path(out)
-    restart = Path(args.restart) if args.restart else None
-    if partial.exists() and not args.force and \
-            (restart is None or partial.resolve() != restart.resolve()):
-        return _fail(f"{partial} exists (a run that did not finish); continue it with "
-                     f"--restart {partial}, or use --force to start again", EXIT_INPUT)
     sim = Simulation(case)
     previous = None
     if restart is not None:  # checked before anything is written
@@ -274,9 +271,8 @@ def cmd_sweep(args) -> int:
     x, unit = sweep_axis(args.case[0], field, values)
     steady = study.steady_areas()
     runs = _run_study(args, study, [{f"steady_area [{study.area_unit}]": a} for a in steady])
-    largest = [sol["cavity area"].max() * study.area_factor(sol) if len(sol) else None
-               for sol, _ in runs]
-    plots.sweep(x, steady, study.area_unit, f"{field}{unit}", study.plot_path, largest)
+    plots.sweep(x, steady, study.area_unit, f"{field}{unit}", study.plot_path,
+                study.largest_areas(runs))
     print(f"wrote {study.table_path}, {study.plot_path} and the result files")
     return EXIT_FAILED if any(error for _, error in runs) else 0
 
@@ -299,10 +295,11 @@ def cmd_fit(args) -> int:
     tmp.replace(out)
     plots.fit(result, out.with_suffix(".png"))
     rms = float((result.residuals**2).mean() ** 0.5)
+    area, area_unit = display("m^2", "area")
     print(f"K k   = {result.Kk:.5g} +- {result.Kk_error:.2g} Pa m^2")
     print(f"eta k = {result.etak:.5g} +- {result.etak_error:.2g} Pa s m^2")
-    print(f"rms residual {rms * 1e6:.3g} mm^2 over {times.size} points ({result.method}); "
-          f"wrote {out} and {out.with_suffix('.png')}")
+    print(f"rms residual {rms * area:.3g} {area_unit} over {times.size} points "
+          f"({result.method}); wrote {out} and {out.with_suffix('.png')}")
     return 0
 
 

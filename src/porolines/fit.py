@@ -23,6 +23,7 @@ import porolines
 from .casefile import CaseError, load_case
 from .errors import PorolinesError, SteadyStateError
 from .executor import Executor
+from .scales import DISPLAY
 from .units import UNITS
 
 
@@ -173,7 +174,7 @@ def fit(path, overrides, times, areas, method: str = "sequential", executor=None
         if steady_mismatch(low) * steady_mismatch(high) > 0:
             raise PorolinesError(
                 f"{path}: no K k within e^5 of the case's {Kk0:.3g} Pa m^2 gives a steady cavity "
-                f"of the largest measured area, {target * 1e6:.4g} mm^2 (are the data's area units "
+                f"of the largest measured area, {target * DISPLAY['m^2'][0]:.4g} mm^2 (are the data's area units "
                 "right? is the area above the port's?)")
         log_kk = brentq(steady_mismatch, low, high, xtol=1e-10)
         Kk = math.exp(log_kk)

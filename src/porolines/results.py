@@ -101,6 +101,21 @@ def unwritable(out: Path, suffixes: tuple, force: bool, folder: bool = False) ->
     return None
 
 
+def unwritable_run(out: Path, force: bool, folder: bool, restart: Path | None) -> str | None:
+    """Why a run cannot write its result to ``out`` (see :func:`unwritable`),
+    or leave its partial file there: a partial file of an earlier run is
+    never overwritten, unless ``force``, or this run continues it."""
+    problem = unwritable(out, (".h5", ".hdf5"), force, folder)
+    if problem:
+        return problem
+    partial = partial_path(out)
+    if partial.exists() and not force and (restart is None or
+                                           partial.resolve() != restart.resolve()):
+        return (f"{partial} exists (a run that did not finish); continue it with --restart "
+                f"{partial}, or use --force to start again")
+    return None
+
+
 def run_attributes(sim) -> dict:
     """The root attributes of a run's result file, from its
     :class:`porolines.simulation.Simulation`."""

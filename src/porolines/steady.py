@@ -32,7 +32,6 @@ class SteadyState:
     """
 
     alpha: float
-    a0: float
     cavity_radius: float
     law: StressLaw
     permeability: PermeabilityLaw | None = None
@@ -98,7 +97,7 @@ def steady_cavity(law: StressLaw, alpha: float, a0: float,
     if permeability is not None and permeability.constant:
         permeability = None
     if alpha == 0:
-        return SteadyState(alpha, a0, a0, law, permeability)
+        return SteadyState(alpha, a0, law, permeability)
 
     def mismatch(a):
         if permeability is None:
@@ -113,4 +112,4 @@ def steady_cavity(law: StressLaw, alpha: float, a0: float,
         raise SteadyStateError(f"no steady cavity inside the cell at alpha = {alpha:g}")
     a_ss = brentq(mismatch, a0, upper, xtol=1e-15, rtol=4 * np.finfo(float).eps)
     profile = None if permeability is None else _profile(law, permeability, alpha, a_ss)
-    return SteadyState(alpha, a0, a_ss, law, permeability, profile)
+    return SteadyState(alpha, a_ss, law, permeability, profile)

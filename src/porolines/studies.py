@@ -17,6 +17,7 @@ that is not reached within the relaxation is left empty, with a note.
 import csv
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,10 @@ class Variant:
     path: Path
     overrides: list[str]
     case: object
+
+    @cached_property
+    def simulation(self) -> Simulation:
+        return Simulation(self.case)
 
 
 def parse_vary(text: str, source: str) -> tuple[str, list[str]]:
@@ -212,7 +217,7 @@ class Study:
         for item, (sol, error) in zip(self.items, runs):
             target = self.result_path(item)
             if len(sol):
-                target = results.write(target, sol, Simulation(item.case))
+                target = results.write(target, sol, item.simulation)
             elif error is not None:
                 target = results.partial_path(target)
             written.append(target)
@@ -223,15 +228,16 @@ class Study:
         """The unit in which the study shows areas (mm^2, or b^2)."""
         return self.items[0].case.scales().display("area")[1]
 
-    def area_factor(self, sol: Solution) -> float:
-        """From a run's stored areas to :attr:`area_unit`."""
-        return display(sol.units("cavity area"), "area")[0]
+    def largest_areas(self, runs) -> list[float | None]:
+        """The largest cavity area (in :attr:`area_unit`) of each run."""
+        return [sol["cavity area"].max() * display(sol.units("cavity area"), "area")[0]
+                if len(sol) else None for sol, _ in runs]
 
     def cycles(self, item: Variant, sol: Solution) -> list[Cycle]:
         """The relaxation cycles of the run of ``item``."""
         if not len(sol):
             return []
-        parameters = item.case.parameters()
+        parameters = item.simulation.parameters
         port = math.pi * parameters.a0**2 * parameters.scales.unit("area")[0]
         return relaxation_cycles(sol, port)
 
@@ -265,7 +271,7 @@ class Study:
         variant's first injection rate, '' where there is none."""
         found = []
         for item in self.items:
-            sim = Simulation(item.case)
+            sim = item.simulation
             try:
                 states = sim.steady_states
             except SteadyStateError:
