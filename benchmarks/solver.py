@@ -33,14 +33,15 @@ A0 = 1.25 / 105.25
 
 
 def q16_case(cells: int, output_interval: float = 5.0, max_order: int = 5,
-             law: dict | None = None, phases: list | None = None, cycles: int = 3) -> Case:
+             law: dict | None = None, phases: list | None = None, cycles: int = 3,
+             integrator: str = "ida") -> Case:
     return Case(
         dimensionless=dict(a0=A0, beta=5.0),
         law=law or dict(name="kelvin-voigt"),
         schedule=dict(phases=phases or [dict(rate=0.004, duration=90.0),
                                         dict(rate=0.0, duration=90.0)], cycles=cycles),
         numerics=dict(cells=cells, rtol=1e-6, output_interval=output_interval,
-                      max_order=max_order),
+                      max_order=max_order, integrator=integrator),
     )
 
 

@@ -51,7 +51,7 @@ def test_q16_run_writes_the_documented_layout(workdir, capsys):
         assert list(f["phase"].attrs["names"].astype(str))[:2] == ["injection 1", "relaxation 1"]
         assert f.attrs["T_pe"] == pytest.approx(1.5, rel=1e-4)
         assert f.attrs["beta"] == pytest.approx(5.0, rel=1e-4)
-        assert f.attrs["stats_steps"] > 100 and f.attrs["porolines_version"] == porolines.__version__
+        assert f.attrs["stats_steps"] > 10 and f.attrs["porolines_version"] == porolines.__version__
         # 135 s of injection reaches the steady area to 0.5 %
         assert f["cavity/area"][()].max() == pytest.approx(f["steady/cavity_area"][0], rel=5e-3)
     assert (workdir / "q16.h5").stat().st_size <= 5e6  # measured 4.6 MB; 21 MB when it held the fields

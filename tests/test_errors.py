@@ -102,9 +102,11 @@ def test_wrong_shape_from_law_is_an_error():
         porolines.solve(dimensionless_case(q16_phases(), law="test-wrong-shape"))
 
 
-def test_step_cap_stops_a_run_instead_of_hanging():
-    case = dimensionless_case(q16_phases(), beta=5.0, output_interval=50.0, max_steps_per_output=20)
-    with pytest.raises(SolverError, match="more than 20 steps") as info:
+@pytest.mark.parametrize("integrator, cap", [("ida", 20), ("explicit", 3)])
+def test_step_cap_stops_a_run_instead_of_hanging(integrator, cap):
+    case = dimensionless_case(q16_phases(), beta=5.0, output_interval=50.0,
+                              max_steps_per_output=cap, integrator=integrator)
+    with pytest.raises(SolverError, match=f"more than {cap} steps") as info:
         porolines.solve(case)
     assert info.value.solution["time"].size >= 1
 
@@ -121,14 +123,41 @@ def test_ill_posed_law_stops_at_the_step_cap_where_it_breaks():
     assert err.solution["porosity change"][-1].min() == pytest.approx(-0.01, abs=1e-3)
 
 
-def test_ida_failure_is_a_solver_error():
-    """A second phase too short for IDA to resolve (its end rounds to its
-    start) makes IDA itself fail; porolines reports it with the phase."""
-    phases = [dict(rate=ALPHA, duration=90.0), dict(rate=0.0, duration=1e-300)]
-    with pytest.raises(SolverError, match="IDA failed") as info:
-        porolines.solve(dimensionless_case(phases, beta=5.0))
-    assert info.value.phase == "relaxation" and info.value.time == pytest.approx(90.0)
-    assert info.value.solution["time"][-1] == pytest.approx(90.0)
+@pytest.mark.parametrize("integrator", ["ida", "explicit"])
+def test_a_phase_too_short_to_tell_from_its_start_ends_there(integrator):
+    """A second phase whose end rounds to its start (1e-300 T_pe after 90)
+    ends at once, by its duration (IDA would fail on it)."""
+    phases = [dict(rate=ALPHA, duration=90.0), dict(rate=0.0, duration=1e-300),
+              dict(rate=ALPHA, duration=5.0)]
+    sol = porolines.solve(dimensionless_case(phases, beta=5.0, integrator=integrator))
+    assert [p.reason for p in sol.phases] == ["duration"] * 3
+    assert sol.phases[1].start == sol.phases[1].end == pytest.approx(90.0)
+
+
+def test_ida_failure_is_a_solver_error(monkeypatch):
+    """When IDA itself fails (here made to fail at its 250th step, as it does
+    on error-test or convergence failures), porolines says so with the phase
+    and the time, and keeps what was computed."""
+    import sksundae
+
+    class FailingIDA(sksundae.ida.IDA):
+        calls = 0
+
+        def step(self, *args, **kwargs):
+            result = super().step(*args, **kwargs)
+            FailingIDA.calls += 1
+            if FailingIDA.calls < 250:
+                return result
+            return type("Failed", (), dict(success=False, t=result.t, status=-3,
+                                           message="error test failed repeatedly"))()
+
+    monkeypatch.setattr(sksundae.ida, "IDA", FailingIDA)
+    case = dimensionless_case(q16_phases(), beta=5.0, integrator="ida")
+    with pytest.raises(SolverError, match="IDA failed: error test failed repeatedly") as info:
+        porolines.solve(case)
+    assert info.value.phase == "injection" and 0 < info.value.time < 90.0
+    kept = info.value.solution
+    assert len(kept) > 1 and kept["time"][-1] <= info.value.time
 
 
 def test_no_consistent_start_is_a_solver_error():

@@ -44,14 +44,17 @@ def test_a_result_continued_after_a_phase_equals_the_uninterrupted_run(workdir):
         same(porolines.solve(two, restart=source), porolines.solve(two))
 
 
-def test_a_run_stopped_inside_a_phase_continues_within_the_tolerance(workdir):
-    """Interrupted 27 s into the first injection, then continued: IDA
-    restarts there, so the outputs agree with the uninterrupted run to the
-    integration tolerance (measured 7e-7 in a at rtol 1e-6), not bit for bit."""
-    case = load_case(workdir / "q16.yaml", fast(2))
-    steps = iter(range(10**9))
+@pytest.mark.parametrize("integrator", ["ida", "explicit"])
+def test_a_run_stopped_inside_a_phase_continues_within_the_tolerance(workdir, integrator):
+    """Interrupted 20 outputs (20 s) into the first injection, then
+    continued: the integrator restarts there, so the outputs agree with the
+    uninterrupted run to the integration tolerance (measured 7e-7 in a at
+    rtol 1e-6), not bit for bit."""
+    case = load_case(workdir / "q16.yaml", fast(2, f"numerics.integrator={integrator}"))
+    outputs = []
     with pytest.raises(porolines.SolverError) as info:
-        porolines.Simulation(case).solve(stop=lambda: next(steps) > 300)
+        porolines.Simulation(case).solve(progress=lambda *args: outputs.append(args),
+                                         stop=lambda: len(outputs) >= 20)
     partial = info.value.solution
     assert partial.phases[-1].reason == "interrupted" and 0 < partial["time"][-1] < 135
     continued, whole = porolines.solve(case, restart=partial), porolines.solve(case)

@@ -183,11 +183,13 @@ def test_a_phase_whose_end_event_already_holds_ends_at_once():
     assert sol["time"][-1] == pytest.approx(10.0)
 
 
-def test_transient_converges_to_an_independent_lagrangian_solution():
+@pytest.mark.parametrize("integrator", ["explicit", "ida"])
+def test_transient_converges_to_an_independent_lagrangian_solution(integrator):
     """a(t) through injection and relaxation against tests/lagrangian.py
     (nodes moving with the solid, LSODA), Richardson-extrapolated from 400
     and 800 cells; porolines' error must fall at second order to it.
-    Measured: 2.9e-6 (N = 200), 7.3e-7 (400), 1.8e-7 (800)."""
+    Measured: 2.9e-6 (N = 200), 7.3e-7 (400), 1.8e-7 (800), with either
+    integrator (IDA on the DAE, DOP853 on the reduced ODE)."""
     import lagrangian
 
     phases, times = [(ALPHA, 90.0), (0.0, 40.0)], [10.0, 30.0, 90.0, 120.0, 130.0]
@@ -199,7 +201,8 @@ def test_transient_converges_to_an_independent_lagrangian_solution():
     errors = []
     for cells in (200, 400):
         case = dimensionless_case([dict(rate=a, duration=d) for a, d in phases], beta=5.0,
-                                  output_interval=10.0, cells=cells, rtol=1e-9, atol=1e-12)
+                                  output_interval=10.0, cells=cells, rtol=1e-9, atol=1e-12,
+                                  integrator=integrator)
         sol = porolines.solve(case)
         t, a = sol["time"], sol["cavity radius"]
         keep = sol.distinct  # one value per time

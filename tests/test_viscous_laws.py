@@ -74,8 +74,8 @@ def test_stress_dependent_viscosity_converges_to_an_independent_lagrangian_solut
     assert 1.8 < math.log2(errors[0] / errors[1]) < 2.2, errors
 
 
-@pytest.mark.parametrize("unloading", [0.2, 0.5])
-def test_the_exact_switch_converges_to_an_independent_solution(unloading):
+@pytest.mark.parametrize("unloading, integrator", [(0.2, "explicit"), (0.5, "explicit"), (0.2, "ida")])
+def test_the_exact_switch_converges_to_an_independent_solution(unloading, integrator):
     """The hysteretic law against tests/hysteresis_reference.py (Lagrangian
     nodes, DOP853 with each cell's branch held within a step and every
     switch located on the dense output), Richardson-extrapolated from 400
@@ -97,7 +97,7 @@ def test_the_exact_switch_converges_to_an_independent_solution(unloading):
         sol = porolines.solve(dimensionless_case(
             q16_phases(90.0, 180.0), beta=5.0, law="hysteretic",
             law_parameters={"unloading": unloading}, cells=cells, rtol=1e-9, atol=1e-12,
-            output_interval=1.0))
+            output_interval=1.0, integrator=integrator))
         (cycle,) = relaxation_cycles(sol, math.pi * A0**2)
         keep = sol.distinct
         a = np.interp(times, sol["time"][keep], sol["cavity radius"][keep])

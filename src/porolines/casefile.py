@@ -65,9 +65,15 @@ def parse_case(data, source: str, directory: Path = Path(".")) -> Case:
         raise CaseError([f"{source}: {_location(e['loc'])}: {e['msg']}" for e in exc.errors()]) from None
     case._directory = directory
     try:
-        case.materials()
+        law, _ = case.materials()
     except LawError as exc:
         raise CaseError([f"{source}: {getattr(exc, 'section', 'law')}: {exc}"]) from None
+    from .simulation import integrator_for
+
+    _, problem = integrator_for(case.numerics.integrator, law, case.parameters().beta)
+    if case.numerics.integrator == "explicit" and problem:
+        raise CaseError([f"{source}: numerics.integrator: explicit cannot be used: {problem} "
+                         "(use ida or auto)"])
     return case
 
 

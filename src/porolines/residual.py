@@ -175,16 +175,26 @@ class Discretisation(Kinematics):
         """Fill ``res`` with F(t, y, y'), shape (..., 2N + 1) like ``y``;
         see the module docstring for the equations."""
         f = self.state(y, yp)
-        r_f, rv, phi = f.r_faces, f.rv, f.phi
-        # h_j = r_j w_j + G_j: volume swept by face j plus solid through it,
-        # G_j = r_j (1 - phi_j) (v_j - w_j), with w_j = a'(1 - xi_j) (w_N = 0)
-        h = r_f * (f.da_dt[..., None] * self._one_minus_xi)
-        h[..., 1:-1] += (1 - f.phi_face) * (rv[..., 1:-1] - h[..., 1:-1])
-        res[..., 0:-1:2] = yp[..., 0:-1:2] + (h[..., :-1] - h[..., 1:]) / self.v0
+        res[..., 0:-1:2] = yp[..., 0:-1:2] - self.volume_rates(f, f.da_dt)
+        res[..., 1:-1:2] = f.sigma - self.stress(f.phi, self.material_rate(f))
+        res[..., -1] = yp[..., -1] - self.area_rate(f)
 
-        rate = (1 - phi) * (rv[..., 1:] - rv[..., :-1]) / f.volumes
-        res[..., 1:-1:2] = f.sigma - self.stress(phi, rate)
-        res[..., -1] = yp[..., -1] - 2 * rv[..., 0] / self.a0**2  # 2 a v_0 = 2 r_0 v_0
+    def volume_rates(self, f: State, da_dt: np.ndarray) -> np.ndarray:
+        """dx_i/dt from the cell balances, shape (..., N), for the fields f
+        and the wall speed da_dt: the volume h_j swept by face j plus the
+        solid through it, h_j = r_j w_j + G_j with G_j = r_j (1 - phi_j) (v_j
+        - w_j) and w_j = a'(1 - xi_j) (G_0 = 0: the wall is material; w_N = 0)."""
+        h = f.r_faces * (da_dt[..., None] * self._one_minus_xi)
+        h[..., 1:-1] += (1 - f.phi_face) * (f.rv[..., 1:-1] - h[..., 1:-1])
+        return (h[..., 1:] - h[..., :-1]) / self.v0
+
+    def material_rate(self, f: State) -> np.ndarray:
+        """Dphi/Dt over each cell from solid incompressibility, (..., N)."""
+        return (1 - f.phi) * (f.rv[..., 1:] - f.rv[..., :-1]) / f.volumes
+
+    def area_rate(self, f: State) -> np.ndarray:
+        """dA/dt = 2 a v_0 / a0^2, the kinematic condition at the wall (r_0 = a)."""
+        return 2 * f.rv[..., 0] / self.a0**2
 
     def rate_coupling(self, y: np.ndarray):
         """How the material rate depends on the stresses at state y.
@@ -194,24 +204,27 @@ class Discretisation(Kinematics):
         (N,), and R in banded storage (3, N) (row 0: d rate_i / d sigma_{i+1} at column
         i + 1; row 1: the diagonal; row 2: d rate_{i+1} / d sigma_i)."""
         f = self.state(y, np.zeros_like(y))
-        r_f, rv, phi = f.r_faces, f.rv, f.phi
+        rm, c = self.stencil(f)
+        ab = np.zeros((3, self.grid.cells))
+        ab[1] = -c * (rm[1:] + rm[:-1])
+        ab[0, 1:] = c[:-1] * rm[1:-1]
+        ab[2, :-1] = c[1:] * rm[1:-1]
+        return f.phi, self.material_rate(f), ab
+
+    def stencil(self, f: State) -> tuple[np.ndarray, np.ndarray]:
+        """The affine map from the stresses to the rates at the geometry of
+        one state f: ``rm`` (N + 1,) and ``c`` (N,) with r_j v_j = alpha +
+        rm_j (sigma_j - sigma_{j-1}) for j < N (sigma_{-1} = 0: the wall),
+        r_N v_N = 0 (the rim), and rate_i = c_i (r_{i+1} v_{i+1} - r_i v_i).
+        rm includes the permeability (k/k0 = 1 at the wall)."""
         gap = 1 - f.a
-        # d q_j / d sigma across face j: q_j = m_j (sigma_j - sigma_{j-1}) for 0 < j < N,
-        # q_0 = m_0 sigma_0; m includes the permeability, k/k0 = 1 at the wall
-        m = np.empty(r_f.size)
+        m = np.empty(f.r_faces.size)
         m[0] = self._inv_wall / gap
         m[1:-1] = self._inv_dxc / gap
         m[-1] = 0.0
         if self.permeability is not None:
             m[1:-1] *= self._checked(self.permeability.relative, f.phi_face)
-        c = (1 - phi) / f.volumes
-        rm = r_f * m  # d(r_j q_j) / d sigma_j (and minus d / d sigma_{j-1})
-        ab = np.zeros((3, self.grid.cells))
-        ab[1] = -c * (rm[1:] + rm[:-1])
-        ab[0, 1:] = c[:-1] * rm[1:-1]
-        ab[2, :-1] = c[1:] * rm[1:-1]
-        rate = c * (rv[1:] - rv[:-1])
-        return phi, rate, ab
+        return f.r_faces * m, (1 - f.phi) / f.volumes
 
     def stress_jacobian(self, y: np.ndarray) -> np.ndarray:
         """d(stress rows)/d(sigma) at state y, banded storage (3, N).

@@ -17,6 +17,27 @@ from .solution import Recording, Solution, replay
 from .steady import SteadyState, steady_cavity
 
 
+BETA_EXPLICIT = 1e-2  # below it the reduced system is stiff (see the README, Speed)
+
+
+def integrator_for(choice: str, law, beta: float) -> tuple[str, str | None]:
+    """The integrator ``numerics.integrator`` names for ``law`` at viscosity
+    ``beta``, and why the explicit one cannot be used there (or None):
+    ``explicit`` (DOP853 on the reduced ODE, :mod:`porolines.explicit`)
+    needs a viscous stress linear in the rate and a viscosity, ``ida``
+    (the DAE, :mod:`porolines.solver`) takes every law; ``auto`` is the
+    explicit one where it applies and beta >= BETA_EXPLICIT."""
+    if not (law.rate_dependent and law.linear_in_rate):
+        problem = f"law '{law.name}' has no viscosity linear in the rate"
+    elif beta <= 0:
+        problem = "there is no viscosity (beta = 0): the system is stiff"
+    else:
+        problem = None
+    if choice == "explicit" or (choice == "auto" and problem is None and beta >= BETA_EXPLICIT):
+        return "explicit", problem
+    return "ida", None
+
+
 class Simulation:
     """Everything a run of ``case`` needs.
 
@@ -30,6 +51,8 @@ class Simulation:
         self.parameters = case.parameters()
         self.scales = self.parameters.scales
         self.law, self.permeability = case.materials()
+        self.integrator, _ = integrator_for(case.numerics.integrator, self.law,
+                                            self.parameters.beta)
 
     @cached_property
     def rates(self) -> list[float]:

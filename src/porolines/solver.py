@@ -105,9 +105,12 @@ class Sink(Protocol):
     def phase_ended(self, record: PhaseRecord) -> None: ...
 
 
-class Integrator:
-    """IDA on the discretisation of a :class:`porolines.simulation.Simulation`,
-    run phase by phase."""
+class PhaseRunner:
+    """What every integrator of the schedule does: phase by phase, from a
+    consistent state, outputs and phase records to the sink, the events that
+    end a phase, the physical limits. Subclasses march a phase in time
+    (:meth:`_march`): :class:`Integrator` (IDA on the DAE) and
+    :class:`porolines.explicit.ExplicitIntegrator`."""
 
     def __init__(self, sim, sink: Sink, progress=None, stop=None):
         self.sim, self.params, self.sink = sim, sim.parameters, sink
@@ -118,56 +121,6 @@ class Integrator:
         events = sim.case.events
         self.events = _Events(disc, events.steady_tolerance, events.closed_fraction,
                               sim.scales.porosity, self.numerics.rtol, self.numerics.atol)
-        self.jacobian = GroupedJacobian(
-            self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
-            exact=(disc.stress_jacobian, *disc.stress_block()),
-        )
-        self.atol = np.full(disc.size, self.numerics.atol)
-        self.atol[-1] = self.numerics.atol / self.params.a0**2
-        self.pattern = disc.sparsity()
-        self.ida, self.stepped = None, False
-
-    def _start(self, t, y, yp) -> None:
-        """(Re)start IDA at (t, y, y'), a consistent state, with a new IDA
-        object: re-initialising one (IDAReInit) with the sparse solver leaks
-        about 1.3 MB per restart at 12801 unknowns in scikit-sundae 1.2.0 (2
-        MB per phase at N = 6400), a new one does not, and costs 1-2 ms. But
-        freeing a sparse-solver IDA that never completed a step crashes
-        (scikit-sundae 1.2.0, shared/notes): such a one is re-initialised
-        instead. Called only where IDA will step next."""
-        if self.ida is None or self.stepped:
-            self.close()
-            with warnings.catch_warnings():  # "custom sparse Jacobian ... ignored": intended
-                warnings.simplefilter("ignore", UserWarning)
-                self.ida = sksundae.ida.IDA(
-                    self._residual, rtol=self.numerics.rtol, atol=self.atol,
-                    max_order=self.numerics.max_order, linsolver="sparse",
-                    sparsity=self.pattern, jacfn=self.jacobian,
-                    algebraic_idx=self.disc.algebraic, eventsfn=self.events,
-                    num_events=self.events.count)
-            self.stepped = False
-        self.ida.init_step(t, y, yp)
-
-    def close(self):
-        """Free the IDA memory now: its callbacks refer back to this object,
-        and freeing that cycle later from the garbage collector crashed. One
-        that never completed a step cannot be freed without crashing: it is
-        kept for the life of the process (a deliberate leak, after a run
-        that failed at its first step)."""
-        if self.ida is not None and not self.stepped:
-            ctypes.pythonapi.Py_IncRef(ctypes.py_object(self.ida))
-        self.ida = None
-
-    def _increment_scale(self) -> np.ndarray:
-        """Typical sizes of the unknowns, floors for the DQ increments."""
-        scale = np.full(self.disc.size, 1e-3)
-        scale[-1] = 1.0
-        return scale
-
-    def _residual(self, t, y, yp, res):
-        self.recorder.residual_calls += 1 if y.ndim == 1 else y.shape[0]
-        self.recorder.last_time = t
-        self.disc.residual(t, y, yp, res)
 
     def run(self, interval: float, resume: Resume | None = None) -> None:
         """All phases in turn (or those from ``resume`` on); outputs every
@@ -219,34 +172,12 @@ class Integrator:
         if rim_left <= 1e-9:
             raise _Failure(t, "the cavity reached the rim of the cell", LIMITS[1])
 
-    def _step(self, t, method, tstop=None):
-        """One call of IDA's step, its failures turned into :class:`_Failure`."""
-        try:
-            step = self.ida.step(t, method=method, tstop=tstop)
-        except KeyError as exc:  # scikit-sundae has no message for some flags
-            raise _Failure(self.recorder.last_time, f"IDA failed with flag {exc.args[0]}") from None
-        if not step.success:
-            raise _Failure(step.t, f"IDA failed: {step.message}")
-        self.stepped = True
-        return step
-
     def _consistent(self, t, y, where: str):
         """(y, y') made consistent at time t, or :class:`_Failure`."""
         try:
             return consistent_state(self.disc, y, self.numerics.rtol, self.numerics.atol)
         except InconsistentState as exc:
             raise _Failure(t, f"{where}, {exc}") from None
-
-    def _switch(self, step, fired):
-        """A root of the switching functions: flip the branches of the cells
-        in ``fired`` and restart IDA there. The stress is continuous across a
-        switch, so the state carries over; IDA, which has stepped past the
-        root, restarts from it, so that no step mixes two branches."""
-        fired = fired.reshape(self.disc.branch.shape)
-        self.disc.branch = self.disc.branch ^ fired
-        self.recorder.switches += int(fired.sum())
-        y, yp = self._consistent(step.t, step.y, "at a switch of the law's branches")
-        self._start(step.t, y, yp)
 
     def _phase(self, index: int, phase: PhaseSpec, t0: float, y, interval: float,
                within: bool = False):
@@ -256,13 +187,95 @@ class Integrator:
         self.events.active = tuple(name in phase.until for name in EVENTS)
         y, yp = self._consistent(t0, y, "at the start of the phase" if not within
                                  else "where the run continues")
-        rec = self.recorder
         if not within:
             self.output(t0, y, yp, index)
             self._check_limits(t0, y)
             held = self._ended_at_start(t0, y, yp)
             if held:
                 return t0, y, yp, held
+        if self.started + phase.duration <= t0:  # too short to tell from its start
+            self.output(t0, y, yp, index)
+            return t0, y, yp, "duration"
+        return self._march(index, phase, t0, y, yp, interval)
+
+    def _march(self, index: int, phase: PhaseSpec, t0: float, y, yp, interval: float):
+        """Integrate phase ``index`` in time from the consistent (t0, y, y');
+        return its end state and why it ended."""
+        raise NotImplementedError
+
+    def close(self):
+        """Free what the integrator holds (nothing here)."""
+
+    @property
+    def jacobian_evaluations(self) -> int:
+        return 0
+
+
+class Integrator(PhaseRunner):
+    """IDA on the discretisation of a :class:`porolines.simulation.Simulation`,
+    run phase by phase."""
+
+    def __init__(self, sim, sink: Sink, progress=None, stop=None):
+        super().__init__(sim, sink, progress, stop)
+        disc = self.disc
+        self.jacobian = GroupedJacobian(
+            self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
+            exact=(disc.stress_jacobian, *disc.stress_block()),
+        )
+        self.atol = np.full(disc.size, self.numerics.atol)
+        self.atol[-1] = self.numerics.atol / self.params.a0**2
+        self.pattern = disc.sparsity()
+        self.ida, self.stepped = None, False
+
+    def _start(self, t, y, yp) -> None:
+        """(Re)start IDA at (t, y, y'), a consistent state, with a new IDA
+        object: re-initialising one (IDAReInit) with the sparse solver leaks
+        about 1.3 MB per restart at 12801 unknowns in scikit-sundae 1.2.0 (2
+        MB per phase at N = 6400), a new one does not, and costs 1-2 ms. But
+        freeing a sparse-solver IDA that never completed a step crashes
+        (scikit-sundae 1.2.0, shared/notes): such a one is re-initialised
+        instead. Called only where IDA will step next."""
+        if self.ida is None or self.stepped:
+            self.close()
+            with warnings.catch_warnings():  # "custom sparse Jacobian ... ignored": intended
+                warnings.simplefilter("ignore", UserWarning)
+                self.ida = sksundae.ida.IDA(
+                    self._residual, rtol=self.numerics.rtol, atol=self.atol,
+                    max_order=self.numerics.max_order, linsolver="sparse",
+                    sparsity=self.pattern, jacfn=self.jacobian,
+                    algebraic_idx=self.disc.algebraic, eventsfn=self.events,
+                    num_events=self.events.count)
+            self.stepped = False
+        self.ida.init_step(t, y, yp)
+
+    def close(self):
+        """Free the IDA memory now: its callbacks refer back to this object,
+        and freeing that cycle later from the garbage collector crashed. One
+        that never completed a step cannot be freed without crashing: it is
+        kept for the life of the process (a deliberate leak, after a run
+        that failed at its first step)."""
+        if self.ida is not None and not self.stepped:
+            ctypes.pythonapi.Py_IncRef(ctypes.py_object(self.ida))
+        self.ida = None
+
+    @property
+    def jacobian_evaluations(self) -> int:
+        return self.jacobian.evaluations
+
+    def _increment_scale(self) -> np.ndarray:
+        """Typical sizes of the unknowns, floors for the DQ increments."""
+        scale = np.full(self.disc.size, 1e-3)
+        scale[-1] = 1.0
+        return scale
+
+    def _residual(self, t, y, yp, res):
+        self.recorder.residual_calls += 1 if y.ndim == 1 else y.shape[0]
+        self.recorder.last_time = t
+        self.disc.residual(t, y, yp, res)
+
+    def _march(self, index: int, phase: PhaseSpec, t0: float, y, yp, interval: float):
+        """IDA through phase ``index`` from the consistent (t0, y, y')."""
+        rec = self.recorder
         self._start(t0, y, yp)
         t_end = self.started + phase.duration
         k_out = math.floor(t0 / interval + 1e-9) + 1  # outputs at k * interval
@@ -283,7 +296,7 @@ class Integrator:
                 out = self._step(k_out * interval, "normal")
                 self.output(out.t, out.y, out.yp, index)
                 if self.progress is not None:
-                    self.progress(index, phase, out.t - t0)
+                    self.progress(index, phase, out.t - self.started)
                 k_out += 1
                 steps_since_output = 0
             reason = "duration" if step.t >= t_end else None
@@ -301,6 +314,27 @@ class Integrator:
                 raise _Failure(step.t, f"more than {self.numerics.max_steps_per_output} steps "
                                        "without reaching the next output time")
 
+    def _step(self, t, method, tstop=None):
+        """One call of IDA's step, its failures turned into :class:`_Failure`."""
+        try:
+            step = self.ida.step(t, method=method, tstop=tstop)
+        except KeyError as exc:  # scikit-sundae has no message for some flags
+            raise _Failure(self.recorder.last_time, f"IDA failed with flag {exc.args[0]}") from None
+        if not step.success:
+            raise _Failure(step.t, f"IDA failed: {step.message}")
+        self.stepped = True
+        return step
+
+    def _switch(self, step, fired):
+        """A root of the switching functions: flip the branches of the cells
+        in ``fired`` and restart IDA there. The stress is continuous across a
+        switch, so the state carries over; IDA, which has stepped past the
+        root, restarts from it, so that no step mixes two branches."""
+        fired = fired.reshape(self.disc.branch.shape)
+        self.disc.branch = self.disc.branch ^ fired
+        self.recorder.switches += int(fired.sum())
+        y, yp = self._consistent(step.t, step.y, "at a switch of the law's branches")
+        self._start(step.t, y, yp)
 
 def integrate(sim, sink: Sink, progress=None, resume: Resume | None = None, stop=None) -> dict:
     """Run the schedule of a :class:`porolines.simulation.Simulation`,
@@ -320,7 +354,11 @@ def integrate(sim, sink: Sink, progress=None, resume: Resume | None = None, stop
     outputs, if a physical limit is reached, or if the run is interrupted
     (Ctrl-C).
     """
-    integrator = Integrator(sim, sink, progress, stop)
+    if sim.integrator == "explicit":
+        from .explicit import ExplicitIntegrator as chosen
+    else:
+        chosen = Integrator
+    integrator = chosen(sim, sink, progress, stop)
     interval = sim.case.numerics.output_interval / (sim.scales.time or 1.0)
     started = clock.perf_counter()
     failure = cause = None
@@ -340,7 +378,7 @@ def integrate(sim, sink: Sink, progress=None, resume: Resume | None = None, stop
     integrator.close()
     stats = {"solve_time_s": clock.perf_counter() - started, "steps": rec.steps,
              "residual_calls": rec.residual_calls,
-             "jacobian_evaluations": integrator.jacobian.evaluations,
+             "jacobian_evaluations": integrator.jacobian_evaluations,
              "switches": rec.switches, "cells": integrator.disc.grid.cells}
     if failure is None:
         return stats

@@ -1,0 +1,139 @@
+"""An explicit integrator for laws linear in the rate with beta > 0:
+scipy's DOP853 (Dormand-Prince, order 8 with a 5th/3rd-order error
+estimate and 7th-order dense output) on the reduced ODE of
+:mod:`porolines.reduced`.
+
+With a viscosity the reduced system is not stiff, and a high-order
+one-step method takes far fewer steps than IDA's BDF on the DAE (q16 at
+N = 400: about 60 against 930), restarts for free at phase switches and
+at the switches of a law with kinks (no history to rebuild), and locates
+events on its dense output. Every output is the DAE state with its
+stresses solved for, so the sinks, readers and restarts see what they
+see from IDA. Numerics names the choice (``numerics.integrator``).
+"""
+
+import numpy as np
+from scipy.integrate import DOP853
+from scipy.optimize import brentq
+
+from .case import PhaseSpec
+from .reduced import ReducedModel
+from .solver import EVENTS, LIMITS, PhaseRunner, _Failure
+
+
+class ExplicitIntegrator(PhaseRunner):
+    """DOP853 on the reduced ODE, phase by phase (see :class:`PhaseRunner`)."""
+
+    def __init__(self, sim, sink, progress=None, stop=None):
+        super().__init__(sim, sink, progress, stop)
+        self.model = ReducedModel(self.disc)
+        n = self.model.size
+        self.atol = np.full(n, self.numerics.atol)
+        self.atol[-1] = self.numerics.atol / self.params.a0**2
+        self.first_step = None  # the last step taken, for the next start
+        self._values = np.empty(self.events.count)
+
+    def _rhs(self, t, z):
+        """The reduced ODE, or NaN where a trial stage of a step left the
+        physical domain (area <= 0, the cavity past the rim, non-finite),
+        which makes DOP853 reject the step and try a smaller one."""
+        self.recorder.last_time = t
+        self.recorder.residual_calls += 1
+        if not (np.all(np.isfinite(z)) and 0 < z[-1] < 1 / self.params.a0**2):
+            return np.full_like(z, np.nan)
+        return self.model(t, z)
+
+    def _solver(self, t, z, t_bound):
+        """DOP853 from (t, z), its first step the last one taken (a one-step
+        method restarts at full speed), within the time left."""
+        first = None if self.first_step is None else min(self.first_step, t_bound - t)
+        return DOP853(self._rhs, t, z, t_bound, rtol=self.numerics.rtol, atol=self.atol,
+                      first_step=first)
+
+    def _events(self, t, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The event values at (t, z) and the DAE state and rates there."""
+        y, yp = self.model.solve(z)
+        self.events(t, y, yp, self._values)
+        return self._values.copy(), y, yp
+
+    def _march(self, index: int, phase: PhaseSpec, t0: float, y, yp, interval: float):
+        """DOP853 through phase ``index`` from the consistent (t0, y, y'),
+        its first step chosen afresh (a phase starts with a jump in the
+        rates), so that a run continued at a phase start is the same run."""
+        rec = self.recorder
+        self.first_step = None
+        t_end = self.started + phase.duration
+        t_bound = t_end if np.isfinite(t_end) else t0 + 1e12
+        k_out = int(np.floor(t0 / interval + 1e-9)) + 1  # outputs at k * interval
+        z = self.model.z_of(y)
+        solver = self._solver(t0, z, t_bound)
+        before, *_ = self._events(t0, z)
+        steps_since_output = 0
+        while True:
+            solver.step()
+            if solver.status == "failed":
+                raise _Failure(solver.t, f"DOP853 failed: {solver.message}")
+            if self.stop is not None and self.stop():
+                raise KeyboardInterrupt
+            rec.steps += 1
+            steps_since_output += 1
+            self.first_step = solver.step_size
+            after, y, yp = self._events(solver.t, solver.y)  # before dense_output: a cached state
+            dense, t_old = solver.dense_output(), solver.t_old
+            hit = self._first_crossing(dense, t_old, solver.t, before, after)
+            t_stop = solver.t if hit is None else hit[0]
+            while k_out * interval < min(t_stop, t_end):
+                self.output(k_out * interval, *self.model.solve(dense(k_out * interval)), index)
+                if self.progress is not None:
+                    self.progress(index, phase, k_out * interval - self.started)
+                k_out += 1
+                steps_since_output = 0
+            if hit is not None:
+                t_hit, fired, (values, y, yp) = hit
+                if not fired[:self.events.ENDS].any():  # switches of a law with kinks
+                    self._switch(fired[self.events.ENDS:])
+                    z = self.model.z_of(y)
+                    solver = self._solver(t_hit, z, t_bound)
+                    before, *_ = self._events(t_hit, z)
+                    continue
+                reason = (*EVENTS, *LIMITS)[int(np.flatnonzero(fired[:self.events.ENDS])[0])]
+                return self._end(index, t_hit, y, yp, reason)
+            if solver.t >= t_end:
+                return self._end(index, solver.t, y, yp, "duration")
+            before = after
+            if steps_since_output > self.numerics.max_steps_per_output:
+                raise _Failure(solver.t, f"more than {self.numerics.max_steps_per_output} "
+                                         "steps without reaching the next output time")
+
+    def _end(self, index, t, y, yp, reason):
+        self.output(t, y, yp, index)
+        self._check_limits(t, y)
+        return t, y, yp, reason
+
+    def _first_crossing(self, dense, t_old, t_new, before, after):
+        """The earliest event that crossed zero in its direction during the
+        step (t_old, t_new]: (time, which events, (values, y, y') there), or
+        None. The phase-ending events fire falling through zero, the
+        switches rising; each crossing is found by Brent's method on the
+        dense output, and those within the root's tolerance of the first
+        fire together."""
+        direction = np.asarray(self.events.direction)
+        crossed = np.flatnonzero((direction * before < 0) & (direction * after >= 0))
+        if crossed.size == 0:
+            return None
+        roots = [brentq(lambda t, k=k: self._events(t, dense(t))[0][k], t_old, t_new,
+                        xtol=1e-14 * max(1.0, abs(t_new)), rtol=4 * np.finfo(float).eps)
+                 for k in crossed]
+        t_hit = min(roots)
+        tolerance = 1e-12 * max(1.0, abs(t_hit))
+        at = self._events(t_hit, dense(t_hit))
+        fired = np.zeros(direction.size, bool)
+        fired[[k for k, root in zip(crossed, roots) if root <= t_hit + tolerance]] = True
+        return t_hit, fired, at
+
+    def _switch(self, fired):
+        """Flip the branches of the cells in ``fired`` (the state carries
+        over: the stress is continuous across a switch)."""
+        fired = fired.reshape(self.disc.branch.shape)
+        self.disc.branch = self.disc.branch ^ fired
+        self.recorder.switches += int(fired.sum())

@@ -1,0 +1,89 @@
+"""The model with the stresses eliminated, for laws whose viscous stress is
+linear in the rate: an ODE z' = F(z) in z = (x_1 .. x_N, A).
+
+At a given state (porosity volumes x and area A) the material rate is
+affine in the stresses, rate = R sigma + c with R tridiagonal
+(:meth:`Discretisation.rate_coupling`), and the law is sigma = f(phi) +
+B(phi) rate. So the stresses solve one tridiagonal linear system,
+
+    (I - diag(B) R) sigma = f(phi) + B c,
+
+and the rates of x and A follow from the same cell balances and wall
+condition as in the DAE (:meth:`Discretisation.volume_rates`,
+:meth:`Discretisation.area_rate`): this is the same semi-discretisation,
+not another one. With beta > 0 the reduced system is not stiff (its
+spectral radius is about 0.2 / T_pe at N = 400 for q16), which is what an
+explicit integrator needs (:mod:`porolines.explicit`).
+"""
+
+import numpy as np
+from scipy.linalg.lapack import dgtsv
+
+from .errors import LawError
+from .residual import Discretisation
+
+
+class ReducedModel:
+    """The ODE of a discretisation whose law is linear in the rate.
+
+    ``calls`` counts the right-hand side's evaluations."""
+
+    def __init__(self, disc: Discretisation):
+        if not (disc.law.rate_dependent and disc.law.linear_in_rate):
+            raise ValueError(f"law '{disc.law.name}' has no viscosity linear in the rate")
+        self.disc = disc
+        self.calls = 0
+        self._zero = np.zeros(disc.size)
+        self._last = None  # (z, y, y') of the last solve
+
+    @property
+    def size(self) -> int:
+        return self.disc.grid.cells + 1
+
+    @staticmethod
+    def z_of(y: np.ndarray) -> np.ndarray:
+        """The ODE's unknowns (x, A) of a DAE state y, shape (N + 1,)."""
+        return np.append(y[0:-1:2], y[-1])
+
+    def solve(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The DAE state y (2N + 1,) of z, its stresses solved for, and its
+        rates y' (the cells' and the area's; the stresses' rates are left 0).
+        The last one is kept: an integrator asks for the state where its
+        last stage left it (DOP853's last stage is its step's end)."""
+        if self._last is not None and np.array_equal(self._last[0], z):
+            return self._last[1], self._last[2]
+        d = self.disc
+        y = np.zeros(d.size)
+        y[0:-1:2], y[-1] = z[:-1], z[-1]
+        f = d.state(y, self._zero)  # the geometry, and the rates at sigma = 0
+        rm, c = d.stencil(f)
+        elastic = d._checked(d.law.elastic, f.phi)
+        if d.branch is None:
+            viscosity = d._checked(d.law.viscosity, f.phi)
+        else:
+            viscosity = d._checked(d.law.viscosity, f.phi, branch=d.branch)
+        # (I - B R) sigma = f + B rate(sigma = 0), R = c (diff of rm Delta sigma)
+        bc = viscosity * c
+        diagonal = 1 + bc * (rm[1:] + rm[:-1])
+        upper, lower = -bc[:-1] * rm[1:-1], -bc[1:] * rm[1:-1]
+        *_, sigma, info = dgtsv(lower, diagonal, upper,
+                                elastic + viscosity * d.material_rate(f))
+        if info != 0:
+            raise LawError(f"law '{d.law.name}' ({d.law.origin}): the stresses cannot be "
+                           "solved for here (a singular system)")
+        y[1:-1:2] = sigma
+        jump = sigma.copy()
+        jump[1:] -= sigma[:-1]  # sigma_j - sigma_{j-1}, sigma_{-1} = 0
+        f.rv[:-1] = d.alpha + rm[:-1] * jump
+        f.rv[-1] = 0.0
+        f.sigma = sigma
+        yp = np.zeros(d.size)
+        yp[0:-1:2] = d.volume_rates(f, f.rv[0] / f.a)  # da/dt = v_s(a)
+        yp[-1] = d.area_rate(f)
+        self._last = z.copy(), y, yp
+        return y, yp
+
+    def __call__(self, t: float, z: np.ndarray) -> np.ndarray:
+        """z' = F(z), shape (N + 1,)."""
+        self.calls += 1
+        return self.z_of(self.solve(z)[1])
