@@ -2,18 +2,19 @@
 ODE integrator, nothing shared with porolines' discretisation but the law.
 
 Nodes move with the solid. Node j starts at R_j (R_0 = a0, R_M = 1, graded
-as porolines' grid) and sits at r_j(t); the unknowns are q_j = r_j^2 for the
-nodes 0 .. M-1 (the rim node stays at 1). Between two nodes the solid keeps
-its volume, so the porosity change of cell i is phi_i = 1 - V_i(0) / V_i,
-V_i = (r_{i+1}^2 - r_i^2) / 2, and the solid volume is conserved exactly.
+as porolines' grid) and sits at r_j(t); the unknowns are q_j = r_j^d for the
+nodes 0 .. M-1 (the rim node stays at 1), in d = 1, 2, 3 dimensions (planar,
+cylindrical, spherical). Between two nodes the solid keeps its volume, so
+the porosity change of cell i is phi_i = 1 - V_i(0) / V_i, V_i = (r_{i+1}^d -
+r_i^d) / d, and the solid volume is conserved exactly.
 
 For a Kelvin-Voigt law, sigma = f(phi) + beta Dphi/Dt (beta a number, or a
 function of phi for a viscosity that depends on the state) with the material rate
-Dphi/Dt = (1 - phi) (1/r) d(r v_s)/dr, and the solid velocity
-r v_s = alpha + r d(sigma)/dr (with sigma(a) = 0 at the wall and r v_s = 0
+Dphi/Dt = (1 - phi) (1/s) d(s v_s)/dr, s = r^(d-1), and the solid velocity
+s v_s = alpha + s d(sigma)/dr (with sigma(a) = 0 at the wall and s v_s = 0
 at the rim): the stresses solve one tridiagonal linear system, and
-dq_j/dt = 2 r_j v_j. The stress gradient at a node uses the stresses at the
-cells' area centres, sqrt((r_i^2 + r_{i+1}^2) / 2); porolines uses the
+dq_j/dt = d s_j v_j. The stress gradient at a node uses the stresses at the
+cells' volume centres, ((r_i^d + r_{i+1}^d) / 2)^(1/d); porolines uses the
 centres of its Landau grid instead, so the two agree only as M, N grow.
 """
 
@@ -30,11 +31,11 @@ def reference_nodes(cells: int, a0: float, stretching: float = 1.5) -> np.ndarra
 
 
 class Nodes(NamedTuple):
-    """The discrete fields at node positions q = r^2 (nodes 0 .. M-1):
+    """The discrete fields at node positions q = r^d (nodes 0 .. M-1):
     ``r`` (M + 1,) the node radii, the rim last; ``volumes``, ``phi``,
     ``sigma``, ``elastic`` = f(phi) (M,) per cell; ``m`` (M,) with
-    r_j v_j = alpha + m_j (sigma_j - sigma_{j-1}) (sigma_{-1} = 0); ``w``
-    (M,) = r_j v_j, the solid flux at the nodes (0 at the rim)."""
+    s_j v_j = alpha + m_j (sigma_j - sigma_{j-1}) (sigma_{-1} = 0); ``w``
+    (M,) = s_j v_j, the solid flux at the nodes (0 at the rim)."""
 
     r: np.ndarray
     volumes: np.ndarray
@@ -45,16 +46,18 @@ class Nodes(NamedTuple):
     w: np.ndarray
 
 
-def nodes_at(q: np.ndarray, initial_area: np.ndarray, elastic, viscosity, alpha: float) -> Nodes:
-    """The fields at node positions q (M,); ``initial_area`` is R_{i+1}^2 -
-    R_i^2 (M,), ``elastic`` is f(phi), ``viscosity`` a number, an array (M,)
+def nodes_at(q: np.ndarray, initial_area: np.ndarray, elastic, viscosity, alpha: float,
+             d: int = 2) -> Nodes:
+    """The fields at node positions q (M,); ``initial_area`` is R_{i+1}^d -
+    R_i^d (M,), ``elastic`` is f(phi), ``viscosity`` a number, an array (M,)
     of one per cell, or a function of phi (M,) -> (M,)."""
-    r = np.sqrt(np.append(q, 1.0))
-    volumes = np.diff(r**2) / 2
-    phi = 1 - initial_area / (2 * volumes)
-    centres = np.sqrt((r[1:] ** 2 + r[:-1] ** 2) / 2)
+    qs = np.append(q, 1.0)
+    r = qs ** (1 / d)
+    volumes = np.diff(qs) / d
+    phi = 1 - initial_area / (d * volumes)
+    centres = ((qs[1:] + qs[:-1]) / 2) ** (1 / d)
     spacing = np.concatenate([[centres[0] - r[0]], np.diff(centres)])  # node j to the centre before
-    m = r[:-1] / spacing
+    m = r[:-1] ** (d - 1) / spacing
     viscosity = viscosity(phi) if callable(viscosity) else viscosity
     c = viscosity * (1 - phi) / volumes  # sigma_i = f(phi_i) + c_i (r_{i+1} v_{i+1} - r_i v_i)
     bands = np.zeros((3, q.size))
@@ -69,25 +72,27 @@ def nodes_at(q: np.ndarray, initial_area: np.ndarray, elastic, viscosity, alpha:
     return Nodes(r, volumes, phi, sigma, f, m, w)
 
 
-def node_rates(t: float, q: np.ndarray, initial_area: np.ndarray, elastic, beta, alpha: float):
-    """dq/dt = 2 r v_s, shape (M,), for node positions q = r^2 of nodes 0 ..
+def node_rates(t: float, q: np.ndarray, initial_area: np.ndarray, elastic, beta, alpha: float,
+               d: int = 2):
+    """dq/dt = d s v_s, shape (M,), for node positions q = r^d of nodes 0 ..
     M-1 (see :func:`nodes_at`; ``beta`` the viscosity)."""
-    return 2 * nodes_at(q, initial_area, elastic, beta, alpha).w
+    return d * nodes_at(q, initial_area, elastic, beta, alpha, d).w
 
 
-def cavity_radius(cells: int, a0: float, elastic, beta, phases, times) -> np.ndarray:
+def cavity_radius(cells: int, a0: float, elastic, beta, phases, times, d: int = 2) -> np.ndarray:
     """a(t) at ``times`` (increasing, T_pe) through ``phases`` [(alpha,
-    duration), ...], integrated by LSODA at rtol 1e-10."""
+    duration), ...] in d dimensions, integrated by LSODA at rtol 1e-10."""
     nodes = reference_nodes(cells, a0)
-    initial_area = np.diff(nodes**2)
-    q, start, radii = nodes[:-1] ** 2, 0.0, []
+    initial_area = np.diff(nodes**d)
+    q, start, radii = nodes[:-1] ** d, 0.0, []
     for alpha, duration in phases:
         end = start + duration
         inside = [t for t in times if start < t <= end]
         sol = solve_ivp(node_rates, (start, end), q, method="LSODA", rtol=1e-10, atol=1e-14,
-                        t_eval=sorted(set(inside) | {end}), args=(initial_area, elastic, beta, alpha))
+                        t_eval=sorted(set(inside) | {end}),
+                        args=(initial_area, elastic, beta, alpha, d))
         if not sol.success:
             raise RuntimeError(sol.message)
-        radii.extend(np.sqrt(sol.y[0, :len(inside)]))
+        radii.extend(sol.y[0, :len(inside)] ** (1 / d))
         q, start = sol.y[:, -1], end
     return np.array(radii)

@@ -122,7 +122,7 @@ def test_failed_run_keeps_partial_result_under_an_unmistakable_name(workdir, cap
 BAD_INPUT = [
     ("cell: [1, 2\n", "line 2", None),
     ("q16 with extra\n", "fluid.colour: Extra inputs are not permitted", ("fluid", "colour", "blue")),
-    ("missing gap\n", "cell.gap: Field required", ("cell", "gap", None)),
+    ("missing gap\n", "cell: Value error, a cylindrical cell needs 'gap'", ("cell", "gap", None)),
     ("wrong type\n", "numerics.cells", ("numerics", "cells", "many")),
     ("wrong unit\n", "fluid.viscosity: Value error, '0.012 m' has dimension", ("fluid", "viscosity", "0.012 m")),
     ("no unit\n", "cell.gap: Value error, give units", ("cell", "gap", 1.44)),

@@ -16,6 +16,7 @@ from pydantic import (BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, 
                       model_validator)
 
 from .errors import LawError
+from .geometry import GEOMETRIES, Geometry
 from .scales import Scales
 from .units import si
 
@@ -26,18 +27,53 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class Cell(Strict):
-    """The Hele-Shaw cell: outer radius b, gap h, injection port radius a0."""
+GeometryName = Literal["cylindrical", "spherical", "planar"]
+# the fields of a cell that only some geometries use
+USES = {"gap": ("cylindrical",), "area": ("planar",)}
 
+
+class Cell(Strict):
+    """The cell: its geometry, the rigid rim at r = b (``outer_radius``),
+    the injection port at r = a0 (``port_radius``; the inlet position in a
+    planar cell), and the gap h between the plates of the paper's
+    (cylindrical) Hele-Shaw cell or the cross-section A of a planar one."""
+
+    geometry: GeometryName = "cylindrical"
     outer_radius: Length
-    gap: Length
     port_radius: Length
+    gap: Length | None = None
+    area: si("m^2", "1 cm^2", PositiveFloat) | None = None
 
     @model_validator(mode="after")
-    def _port_inside(self):
+    def _fields_of_the_geometry(self):
+        for name, users in USES.items():
+            given = getattr(self, name) is not None
+            if given and self.geometry not in users:
+                raise ValueError(f"'{name}' is not used by a {self.geometry} cell "
+                                 f"(only by {' and '.join(users)}): remove it")
+            if not given and self.geometry in users:
+                raise ValueError(f"a {self.geometry} cell needs '{name}'")
         if self.port_radius >= self.outer_radius:
             raise ValueError("port_radius must be smaller than outer_radius")
         return self
+
+    @property
+    def shape(self) -> Geometry:
+        return GEOMETRIES[self.geometry]
+
+    def rate_scale(self, Kk: float, mu: float) -> float:
+        """The injection rate Q (m^3/s) of alpha = 1: 2 pi h K k / mu
+        (cylindrical), 4 pi b K k / mu (spherical), A K k / (mu b) (planar)."""
+        extent = {"cylindrical": self.gap, "spherical": self.outer_radius,
+                  "planar": self.area and self.area / self.outer_radius}[self.geometry]
+        return self.shape.flux_angle * extent * Kk / mu
+
+    @property
+    def volume_scale(self) -> float:
+        """The volume (m^3) of a unit of the model's volumes: h b^2, b^3, A b."""
+        b = self.outer_radius
+        return {"cylindrical": self.gap and self.gap * b**2, "spherical": b**3,
+                "planar": self.area and self.area * b}[self.geometry]
 
 
 class Fluid(Strict):
@@ -88,6 +124,7 @@ class Dimensionless(Strict):
     a0: float = Field(gt=0, lt=1)
     beta: float = Field(default=0.0, ge=0)
     porosity: float | None = Field(default=None, gt=0, lt=1)
+    geometry: GeometryName = "cylindrical"
 
 
 class LawChoice(Strict):
@@ -181,6 +218,7 @@ class Parameters:
     beta: float
     phases: tuple[PhaseSpec, ...]
     scales: Scales
+    geometry: Geometry
 
 
 class Case(Strict):
@@ -239,28 +277,35 @@ class Case(Strict):
         return law, permeability
 
     def alpha(self, rate: float) -> float:
-        """The dimensionless rate alpha = mu Q / (2 pi h K k) of ``rate``
-        (Q in m^3/s; a dimensionless case's rates are alpha already)."""
+        """The dimensionless rate alpha of ``rate`` (Q in m^3/s; a
+        dimensionless case's rates are alpha already): mu Q / (2 pi h K k)
+        in the paper's cell, see :meth:`Cell.rate_scale`."""
         return rate / self.scales().rate if self.physical else rate
+
+    @property
+    def geometry(self) -> Geometry:
+        return self.cell.shape if self.physical else GEOMETRIES[self.dimensionless.geometry]
 
     def scales(self) -> Scales:
         """The units of the dimensionless model: b, T_pe = mu b^2 / (K k),
-        K, phi_f0, and the rate Q = 2 pi h K k / mu of alpha = 1."""
+        K, phi_f0, the rate Q of alpha = 1 and the unit of volumes."""
+        geometry = self.geometry.name
         if not self.physical:
-            return Scales(None, None, None, self.dimensionless.porosity)
+            return Scales(None, None, None, self.dimensionless.porosity, geometry=geometry)
         b, mu, Kk = self.cell.outer_radius, self.fluid.viscosity, self.packing.modulus_permeability
         return Scales(b, mu * b**2 / Kk, self.packing.bulk_modulus, self.packing.porosity,
-                      2 * math.pi * self.cell.gap * Kk / mu)
+                      self.cell.rate_scale(Kk, mu), self.cell.volume_scale, geometry)
 
     def parameters(self) -> Parameters:
         """The dimensionless parameters and the scales back to SI."""
         scales = self.scales()
         if not self.physical:
             d = self.dimensionless
-            return Parameters(d.a0, d.beta, self._phases(scales), scales)
+            return Parameters(d.a0, d.beta, self._phases(scales), scales, self.geometry)
         b, mu = self.cell.outer_radius, self.fluid.viscosity
         beta = self.packing.viscosity_permeability / (mu * b**2)
-        return Parameters(self.cell.port_radius / b, beta, self._phases(scales), scales)
+        return Parameters(self.cell.port_radius / b, beta, self._phases(scales), scales,
+                          self.geometry)
 
     def _phases(self, scales: Scales) -> tuple[PhaseSpec, ...]:
         specs = []

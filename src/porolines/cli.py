@@ -138,9 +138,10 @@ def cmd_run(args) -> int:
     except KeyboardInterrupt:
         return _fail(f"interrupted while plotting; {out} is complete "
                      f"(porolines plot {out} makes the plots)", EXIT_INTERRUPTED)
-    area = solution["cavity area"]
-    show = lambda value: sim.scales.format("area", value / sim.scales.unit("area")[0])  # noqa: E731
-    print(f"  largest cavity area {show(area.max())}, final {show(area[-1])}")
+    name = solution.size_name
+    size, quantity = solution[name], solution.quantity(name)
+    show = lambda value: sim.scales.format(quantity, value / sim.scales.unit(quantity)[0])  # noqa: E731
+    print(f"  largest {name} {show(size.max())}, final {show(size[-1])}")
     for record in solution.phases:
         print(f"  {record.name}: {record.start:.4g} to {record.end:.4g} "
               f"{solution.units('time')}, ended by {record.reason}")
@@ -176,7 +177,8 @@ def cmd_steady(args) -> int:
     for entry, state in zip(report["phases"], sim.steady_states):
         print(f"{sim.scales.format('rate', state.alpha)}: cavity radius "
               f"{sim.scales.format('length', state.cavity_radius)}, "
-              f"area {sim.scales.format('area', state.cavity_area)}")
+              f"{sim.parameters.geometry.size_name.split()[1]} "
+              f"{sim.scales.format(results.size_of(sim)[1], state.size)}")
     return 0
 
 

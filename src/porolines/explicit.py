@@ -29,7 +29,7 @@ class ExplicitIntegrator(PhaseRunner):
         self.model = ReducedModel(self.disc)
         n = self.model.size
         self.atol = np.full(n, self.numerics.atol)
-        self.atol[-1] = self.numerics.atol / self.params.a0**2
+        self.atol[-1] = self.numerics.atol / self.params.a0**self.disc.d
         self.first_step = None  # the last step taken, for the next start
         self._values = np.empty(self.events.count)
 
@@ -39,7 +39,7 @@ class ExplicitIntegrator(PhaseRunner):
         which makes DOP853 reject the step and try a smaller one."""
         self.recorder.last_time = t
         self.recorder.residual_calls += 1
-        if not (np.all(np.isfinite(z)) and 0 < z[-1] < 1 / self.params.a0**2):
+        if not (np.all(np.isfinite(z)) and 0 < z[-1] < 1 / self.params.a0**self.disc.d):
             return np.full_like(z, np.nan)
         return self.model(t, z)
 

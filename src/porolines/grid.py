@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .geometry import CYLINDRICAL, Geometry
+
 
 @dataclass(frozen=True)
 class Grid:
@@ -43,7 +45,6 @@ class Grid:
     def cells(self) -> int:
         return self.centres.size
 
-    def volumes(self, a: float) -> np.ndarray:
-        """Cell volumes V_i = (r_{i+1}^2 - r_i^2) / 2 (per radian per gap), shape (N,)."""
-        r = a + (1 - a) * self.faces
-        return (r[1:] ** 2 - r[:-1] ** 2) / 2
+    def volumes(self, a: float, geometry: Geometry = CYLINDRICAL) -> np.ndarray:
+        """Cell volumes V_i = (r_{i+1}^d - r_i^d) / d for a cavity radius a, shape (N,)."""
+        return geometry.volumes(a + (1 - a) * self.faces)

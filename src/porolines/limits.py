@@ -74,7 +74,7 @@ def steady_warnings(sim) -> list[str]:
 def limit_events(disc, porosity: float | None, y) -> tuple[float, float]:
     """Event values, positive inside the limits: min_i phi_i - phi_zero (1
     when the porosity is unknown) and RIM - a / b."""
-    a = disc.a0 * math.sqrt(y[-1])
+    a = float(disc.radius(y))
     if porosity is None:
         return 1.0, RIM - a
     return disc.min_phi(y) - zero_porosity(porosity), RIM - a

@@ -78,7 +78,7 @@ class ReducedModel:
         f.rv[-1] = 0.0
         f.sigma = sigma
         yp = np.zeros(d.size)
-        yp[0:-1:2] = d.volume_rates(f, f.rv[0] / f.a)  # da/dt = v_s(a)
+        yp[0:-1:2] = d.volume_rates(f, f.rv[0] / d.geometry.area_factor(f.a))  # a' = v_s(a)
         yp[-1] = d.area_rate(f)
         self._last = z.copy(), y, yp
         return y, yp

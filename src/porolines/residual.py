@@ -6,18 +6,22 @@ dense column (``2N + 1`` in all)::
     y[2i]     x_i   = phi_i V_i / V_i(a0)   porosity change volume of cell i,
                                            scaled to be about phi_i
     y[2i + 1] s_i   = sigma_i               effective stress of cell i (algebraic)
-    y[2N]     A     = a^2 / a0^2            cavity area, relative to the port
+    y[2N]     A     = (a / a0)^d            cavity measure, relative to the port
+
+in d = 1, 2, 3 dimensions (planar, cylindrical, spherical; see
+:mod:`porolines.geometry`), with cell volumes V_i = (r_{i+1}^d - r_i^d) / d
+and r^(d-1) written s(r) below.
 
 Equations (dimensionless; r in units of b, t in units of T_pe):
 
 - cell i, solid volume S_i = V_i - phi_i V_i:
-  dS_i/dt = G_i - G_{i+1}, with G_j = r_j (1 - phi_j)(v_j - w_j) the solid
+  dS_i/dt = G_i - G_{i+1}, with G_j = s(r_j) (1 - phi_j)(v_j - w_j) the solid
   flux through face j moving at w_j = a'(1 - xi_j). G_0 = 0 (the wall is a
   material surface) and G_N = 0 (rigid rim).
 - stress: sigma_i = law.stress(phi_i, Dphi_i/Dt), with the material rate from
-  solid incompressibility, Dphi/Dt = (1 - phi) (1/r) d(r v_s)/dr, taken over
-  the cell: (1 - phi_i) (r_{i+1} v_{i+1} - r_i v_i) / V_i.
-- wall: dA/dt = 2 a v_0 / a0^2, v_0 = alpha / a + g_0 (kinematic condition).
+  solid incompressibility, Dphi/Dt = (1 - phi) (1/s) d(s v_s)/dr, taken over
+  the cell: (1 - phi_i) (s_{i+1} v_{i+1} - s_i v_i) / V_i.
+- wall: dA/dt = d s(a) v_0 / a0^d, v_0 = alpha / s(a) + g_0 (kinematic condition).
 
 Every term uses one discrete stress gradient g_j at the faces: g_0 = sigma_0
 / (rho_0 - a) against sigma(a) = 0 at the wall, centred differences inside,
@@ -34,6 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import LawError
+from .geometry import CYLINDRICAL, Geometry
 from .grid import Grid
 from .laws import PermeabilityLaw, StressLaw
 
@@ -47,13 +52,14 @@ class State:
     a: np.ndarray  # cavity radius
     da_dt: np.ndarray
     r_faces: np.ndarray
-    rv: np.ndarray  # r v_s at the faces: the solid flux per unit porosity; 0 at the rim
-    volumes: np.ndarray  # cell volumes (r_{i+1}^2 - r_i^2) / 2
+    rv: np.ndarray  # r^(d-1) v_s at the faces: the solid flux per unit porosity; 0 at the rim
+    volumes: np.ndarray  # cell volumes (r_{i+1}^d - r_i^d) / d
     phi: np.ndarray
     sigma: np.ndarray
     phi_face: np.ndarray  # phi at the interior faces
     gradient: np.ndarray  # d(sigma)/dr at the faces
     xi_centres: np.ndarray  # of the grid, (N,)
+    geometry: Geometry = CYLINDRICAL
 
     @property
     def r_centres(self) -> np.ndarray:
@@ -62,25 +68,22 @@ class State:
     @property
     def velocity(self) -> np.ndarray:
         """The solid velocity v_s at the faces."""
-        return self.rv / self.r_faces
+        return self.rv / self.geometry.area_factor(self.r_faces)
 
 
 class Kinematics:
-    """The Landau-mapped grid of cells for a port radius a0, and what a
-    state (y, y') means on it, without any law: the one place that turns
-    the unknowns into radii, volumes, porosity and the discrete stress
-    gradient. The solver's :class:`Discretisation` and the readers of
-    result files both use it."""
+    """The Landau-mapped grid of cells for a port radius a0 in a geometry,
+    and what a state (y, y') means on it, without any law: the one place
+    that turns the unknowns into radii, volumes, porosity and the discrete
+    stress gradient. The solver's :class:`Discretisation` and the readers
+    of result files both use it."""
 
-    def __init__(self, grid: Grid, a0: float):
-        self.grid, self.a0 = grid, a0
+    def __init__(self, grid: Grid, a0: float, geometry: Geometry = CYLINDRICAL):
+        self.grid, self.a0, self.geometry = grid, a0, geometry
+        self.d = geometry.dimension
         xi, xc = grid.faces, grid.centres
-        self.v0 = grid.volumes(a0)
+        self.v0 = grid.volumes(a0, geometry)
         self._one_minus_xi = 1 - xi
-        # V_i = (1 - a) (P_i + a Q_i), from V_i = (r_{i+1}^2 - r_i^2) / 2
-        dxi = np.diff(xi)
-        self._vol_p = dxi * (xi[1:] + xi[:-1]) / 2
-        self._vol_q = dxi * (2 - xi[1:] - xi[:-1]) / 2
         self._inv_dxc = 1 / np.diff(xc)
         self._inv_wall = 1 / xc[0]  # (1 - a) / (rho_0 - a)
         # linear interpolation weights from centres to interior faces (independent of a)
@@ -97,12 +100,12 @@ class Kinematics:
         last cell, shapes (..., N - 1) and (...,); None for constant k.
         ``alpha`` is a number, or an array of the batch shape (...,)."""
         alpha = np.asarray(alpha, dtype=float)
-        a = self.a0 * np.sqrt(y[..., -1])
-        da_dt = self.a0**2 * yp[..., -1] / (2 * a)
+        a = self.radius(y)
+        da_dt = self.radius_rate(a, yp[..., -1])
         a_ = a[..., None]
         gap = 1 - a_
         r_f = self.grid.faces + a_ * self._one_minus_xi
-        volumes = gap * (self._vol_p + a_ * self._vol_q)
+        volumes = self.geometry.volumes(r_f)
         phi = self.v0 * y[..., 0:-1:2] / volumes
         sigma = y[..., 1:-1:2]
         phi_face = phi[..., :-1] + self._face_weight * (phi[..., 1:] - phi[..., :-1])
@@ -118,8 +121,20 @@ class Kinematics:
             at_faces, at_rim = kappa(phi_face, phi)
             mobility[..., 1:-1] *= at_faces
             g[..., -1] /= at_rim
-        rv = alpha[..., None] + r_f * mobility  # r v_s; exactly 0 at the rim
-        return State(a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g, self.grid.centres)
+        rv = alpha[..., None] + self.geometry.area_factor(r_f) * mobility  # exactly 0 at the rim
+        return State(a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g, self.grid.centres,
+                     self.geometry)
+
+    def radius(self, y: np.ndarray) -> np.ndarray:
+        """The cavity radius a = a0 A^(1/d) of states y (..., 2N + 1), shape (...,)."""
+        measure = y[..., -1]
+        if self.d == 2:
+            return self.a0 * np.sqrt(measure)
+        return self.a0 * measure ** (1 / self.d)
+
+    def radius_rate(self, a, measure_rate):
+        """da/dt = a0^d A' / (d a^(d-1)) from A' = dA/dt, shapes (...,)."""
+        return self.a0**self.d * measure_rate / (self.d * self.geometry.area_factor(a))
 
 
 class Discretisation(Kinematics):
@@ -131,8 +146,8 @@ class Discretisation(Kinematics):
     """
 
     def __init__(self, grid: Grid, law: StressLaw, a0: float, alpha: float = 0.0,
-                 permeability: PermeabilityLaw | None = None):
-        super().__init__(grid, a0)
+                 permeability: PermeabilityLaw | None = None, geometry: Geometry = CYLINDRICAL):
+        super().__init__(grid, a0, geometry)
         self.law, self.alpha = law, alpha
         # None: constant, k = k0
         self.permeability = None if permeability is None or permeability.constant else permeability
@@ -164,8 +179,8 @@ class Discretisation(Kinematics):
 
     def porosity_change(self, y: np.ndarray) -> np.ndarray:
         """phi of the cells of state y (one state), shape (N,) (cheap)."""
-        a = self.a0 * math.sqrt(y[-1])
-        return self.v0 * y[0:-1:2] / ((1 - a) * (self._vol_p + a * self._vol_q))
+        a = float(self.radius(y))
+        return self.v0 * y[0:-1:2] / self.grid.volumes(a, self.geometry)
 
     def min_phi(self, y: np.ndarray) -> float:
         """The smallest porosity change over the cells of state y (cheap)."""
@@ -182,9 +197,10 @@ class Discretisation(Kinematics):
     def volume_rates(self, f: State, da_dt: np.ndarray) -> np.ndarray:
         """dx_i/dt from the cell balances, shape (..., N), for the fields f
         and the wall speed da_dt: the volume h_j swept by face j plus the
-        solid through it, h_j = r_j w_j + G_j with G_j = r_j (1 - phi_j) (v_j
-        - w_j) and w_j = a'(1 - xi_j) (G_0 = 0: the wall is material; w_N = 0)."""
-        h = f.r_faces * (da_dt[..., None] * self._one_minus_xi)
+        solid through it, h_j = s_j w_j + G_j with G_j = s_j (1 - phi_j) (v_j
+        - w_j), s_j = r_j^(d-1) and w_j = a'(1 - xi_j) (G_0 = 0: the wall is
+        material; w_N = 0)."""
+        h = self.geometry.area_factor(f.r_faces) * (da_dt[..., None] * self._one_minus_xi)
         h[..., 1:-1] += (1 - f.phi_face) * (f.rv[..., 1:-1] - h[..., 1:-1])
         return (h[..., 1:] - h[..., :-1]) / self.v0
 
@@ -193,8 +209,8 @@ class Discretisation(Kinematics):
         return (1 - f.phi) * (f.rv[..., 1:] - f.rv[..., :-1]) / f.volumes
 
     def area_rate(self, f: State) -> np.ndarray:
-        """dA/dt = 2 a v_0 / a0^2, the kinematic condition at the wall (r_0 = a)."""
-        return 2 * f.rv[..., 0] / self.a0**2
+        """dA/dt = d a^(d-1) v_0 / a0^d, the kinematic condition at the wall (r_0 = a)."""
+        return self.d * f.rv[..., 0] / self.a0**self.d
 
     def rate_coupling(self, y: np.ndarray):
         """How the material rate depends on the stresses at state y.
@@ -213,9 +229,10 @@ class Discretisation(Kinematics):
 
     def stencil(self, f: State) -> tuple[np.ndarray, np.ndarray]:
         """The affine map from the stresses to the rates at the geometry of
-        one state f: ``rm`` (N + 1,) and ``c`` (N,) with r_j v_j = alpha +
+        one state f: ``rm`` (N + 1,) and ``c`` (N,) with s_j v_j = alpha +
         rm_j (sigma_j - sigma_{j-1}) for j < N (sigma_{-1} = 0: the wall),
-        r_N v_N = 0 (the rim), and rate_i = c_i (r_{i+1} v_{i+1} - r_i v_i).
+        s_N v_N = 0 (the rim), and rate_i = c_i (s_{i+1} v_{i+1} - s_i v_i),
+        s_j = r_j^(d-1).
         rm includes the permeability (k/k0 = 1 at the wall)."""
         gap = 1 - f.a
         m = np.empty(f.r_faces.size)
@@ -224,7 +241,7 @@ class Discretisation(Kinematics):
         m[-1] = 0.0
         if self.permeability is not None:
             m[1:-1] *= self._checked(self.permeability.relative, f.phi_face)
-        return f.r_faces * m, (1 - f.phi) / f.volumes
+        return self.geometry.area_factor(f.r_faces) * m, (1 - f.phi) / f.volumes
 
     def stress_jacobian(self, y: np.ndarray) -> np.ndarray:
         """d(stress rows)/d(sigma) at state y, banded storage (3, N).

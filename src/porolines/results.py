@@ -12,16 +12,17 @@ other readers.
 Layout (every dataset has a ``units`` attribute, "1" when dimensionless):
 
     /time                      (T,)        s, or T_pe in a dimensionless case
-    /cavity/radius, area, velocity (T,)    m, m^2, m/s
+    /cavity/radius, velocity   (T,)        m, m/s
+    /cavity/area or volume     (T,)        m^2 (cylindrical) or m^3 (spherical, planar)
     /injection_pressure        (T,)        Pa (or units of K)
     /phase                     (T,)        index into the attributes ``names`` and ``rates``
     /state/y                   (T, 2N+1)   the solver's unknowns (porolines.residual)
-    /state/area_rate           (T,)        dA/dt, A = a^2/a0^2
+    /state/area_rate           (T,)        dA/dt, A = (a/a0)^d
     /state/alpha               (T,)        the injection rate, dimensionless
     /state/kappa               (T, N)      k/k0 at the interior faces and the last cell
                                            (a permeability law that is not constant)
     /state/branch              (T, K, N)   branches of a law with kinks
-    /grid/xi_faces, xi_centres (N+1,), (N,) the Landau grid; attribute ``a0``
+    /grid/xi_faces, xi_centres (N+1,), (N,) the Landau grid; attributes ``a0``, ``geometry``
     /fields/<name>             (T, N)      the fields of ``output.fields``, if any
     /phases/name, start, end, reason (P,)  each phase that ran and why it ended
     /steady/rate, alpha, cavity_radius, cavity_area               (R,)
@@ -30,7 +31,8 @@ Layout (every dataset has a ``units`` attribute, "1" when dimensionless):
 Root attributes: ``porolines_version``, ``case`` (the case as YAML),
 ``alpha`` and ``rate`` (per phase), ``beta``, ``T_pe`` (s, NaN if
 dimensionless), the scales ``scale_length``, ``scale_time``,
-``scale_stress``, ``scale_porosity``, ``scale_rate`` (NaN where unknown),
+``scale_stress``, ``scale_porosity``, ``scale_rate``, ``scale_volume`` (NaN
+where unknown), ``geometry``,
 ``completed`` (bool), and the solver statistics under ``stats_*``.
 A partial file left by a killed run opens with ``h5py.File(path, "r",
 swmr=True)`` (or :func:`read`).
@@ -48,14 +50,17 @@ import numpy as np
 
 from . import __version__
 from .errors import PorolinesError
+from .geometry import GEOMETRIES
 from .grid import Grid
 from .residual import Kinematics
 from .scales import Scales
 from .solution import (FIELDS, SCALARS, History, PhaseRecord, Solution, derived, replay,
-                       scalars_of)
+                       scalar_names, scalars_of)
 
 STRINGS = h5py.string_dtype()
+SCALE_KEYS = ("length", "time", "stress", "porosity", "rate", "volume")  # of Scales
 DATASETS = {"time": "time", "cavity radius": "cavity/radius", "cavity area": "cavity/area",
+            "cavity volume": "cavity/volume",
             "cavity velocity": "cavity/velocity", "injection pressure": "injection_pressure"}
 COMPRESSION = dict(compression="gzip", compression_opts=4, shuffle=True)
 CHUNK_BYTES = 256 * 1024
@@ -123,9 +128,10 @@ def run_attributes(sim) -> dict:
     attrs = {"porolines_version": __version__, "case": sim.case.as_yaml(),
              "alpha": [p.alpha for p in phases], "beta": sim.parameters.beta,
              "T_pe": scales.time or float("nan"), "rate": [p.rate for p in phases]}
-    for key in ("length", "time", "stress", "porosity", "rate"):
+    for key in SCALE_KEYS:
         value = getattr(scales, key)
         attrs[f"scale_{key}"] = float("nan") if value is None else value
+    attrs["geometry"] = scales.geometry
     return attrs
 
 
@@ -135,13 +141,14 @@ def steady_block(sim, points: int = 200) -> dict:
     (array, units), profiles on radii graded toward the wall."""
     states, scales = sim.steady_states, sim.scales
     L, L_u = scales.unit("length")
-    A, A_u = scales.unit("area")
+    size_name, size_quantity = size_of(sim)
+    A, A_u = scales.unit(size_quantity)
     K, K_u = scales.unit("stress")
     block = {
         "rate": (np.array(sim.rates), scales.unit("rate")[1]),
         "alpha": (np.array([s.alpha for s in states]), "1"),
         "cavity_radius": (np.array([s.cavity_radius for s in states]) * L, L_u),
-        "cavity_area": (np.array([s.cavity_area for s in states]) * A, A_u),
+        size_name: (np.array([s.size for s in states]) * A, A_u),
     }
     if not states:
         return block
@@ -160,11 +167,20 @@ def steady_block(sim, points: int = 200) -> dict:
     return block
 
 
+def size_of(sim) -> tuple[str, str]:
+    """The name of the cavity's measure in a steady block or report
+    (``cavity_area`` or ``cavity_volume``) and its quantity (area, volume)."""
+    name = sim.parameters.geometry.size_name
+    return name.replace(" ", "_"), SCALARS[name][0]
+
+
 def steady_report(sim) -> dict:
     """The semi-analytic steady state of each injection rate, as the JSON
     object of ``porolines steady --json`` (SI, and units of b)."""
-    L, A = sim.scales.length, sim.scales.length and sim.scales.length**2
-    report = {"units": "SI" if sim.case.physical else "dimensionless",
+    L = sim.scales.length
+    size_name, size_quantity = size_of(sim)
+    A, unit = sim.scales.unit(size_quantity)
+    report = {"geometry": sim.parameters.geometry.name, "units": "SI" if sim.case.physical else "dimensionless",
               "beta": sim.parameters.beta, "T_pe_s": sim.scales.time, "phases": []}
     names = {}
     for p in sim.case.schedule.phases:
@@ -172,9 +188,9 @@ def steady_report(sim) -> dict:
     for rate, state in zip(sim.rates, sim.steady_states):
         report["phases"].append({
             "name": names[rate], "alpha": state.alpha, "cavity_radius": state.cavity_radius,
-            "cavity_area": state.cavity_area, "rate_m3_s": rate if sim.case.physical else None,
+            size_name: state.size, "rate_m3_s": rate if sim.case.physical else None,
             "cavity_radius_m": state.cavity_radius * L if L else None,
-            "cavity_area_m2": state.cavity_area * A if A else None})
+            f"{size_name}_{unit.replace('^', '')}": state.size * A if unit != "1" else None})
     report["alpha"] = [p["alpha"] for p in report["phases"]]
     return report
 
@@ -194,7 +210,8 @@ class ResultWriter:
                  partial: Path | None = None):
         self.path, self.sim = Path(path), sim
         self.partial = partial or partial_path(self.path)
-        self.kinematics = Kinematics(sim.grid, sim.parameters.a0)
+        self.kinematics = Kinematics(sim.grid, sim.parameters.a0, sim.parameters.geometry)
+        self.scalars = {name: DATASETS[name] for name in scalar_names(sim.parameters.geometry)}
         self.fields = [name for name in FIELDS if name.replace(" ", "_") in fields
                        or name in fields]
         self.kinks = sim.law.switches if sim.law.rate_dependent else 0
@@ -218,13 +235,14 @@ class ResultWriter:
         grid.attrs["a0"] = sim.parameters.a0
         grid.create_dataset("xi_faces", data=self.kinematics.grid.faces)
         grid.create_dataset("xi_centres", data=self.kinematics.grid.centres)
-        for name, dataset in DATASETS.items():
+        grid.attrs["geometry"] = sim.parameters.geometry.name
+        for name, dataset in self.scalars.items():
             self._series(dataset, (), sim.scales.unit(SCALARS[name][0])[1], SCALARS[name][1])
         phase = self._series("phase", (), "1", "index of the phase", dtype=int)
         phase.attrs["names"] = np.array([p.name for p in sim.parameters.phases], dtype=STRINGS)
         phase.attrs["rates"] = np.array([p.rate for p in sim.parameters.phases], dtype=float)
         self._series("state/y", (n,), "1", "the solver's unknowns")
-        self._series("state/area_rate", (), "1", "dA/dt, A = a^2 / a0^2")
+        self._series("state/area_rate", (), "1", "dA/dt, A = (a / a0)^d")
         self._series("state/alpha", (), "1", "dimensionless injection rate")
         if self.varying_k:
             self._series("state/kappa", (cells,), "1", "k/k0 at the interior faces and last cell")
@@ -261,7 +279,7 @@ class ResultWriter:
         history = History(np.empty((rows, n)), np.empty(rows), np.empty(rows),
                           np.empty((rows, cells)) if self.varying_k else None,
                           np.empty((rows, self.kinks, cells), bool) if self.kinks else None)
-        values = {name: np.empty(rows) for name in SCALARS}
+        values = {name: np.empty(rows) for name in self.scalars}
         values.update({name: np.empty((rows, cells + (name == "r faces"))) for name in self.fields})
         return values, np.empty(rows, int), history
 
@@ -300,7 +318,7 @@ class ResultWriter:
         if self._count:
             values, phases, h = self._buffer
             rows = slice(0, self._count)
-            for name, dataset in DATASETS.items():
+            for name, dataset in self.scalars.items():
                 _append(self.file[dataset], values[name][rows])
             _append(self.file["phase"], phases[rows])
             _append(self.file["state/y"], h.y[rows])
@@ -410,17 +428,18 @@ def read(path: Path, lazy: bool = False) -> tuple[Solution, dict]:
         if "time" not in f or "phase" not in f or "state" not in f:
             raise ResultFileError(f"{path}: not a porolines result (no /time, /phase or /state)")
         attrs = dict(f.attrs)
+        geometry = GEOMETRIES[str(f["grid"].attrs.get("geometry", "cylindrical"))]
         scales = Scales(*(None if math.isnan(v) else float(v) for v in
-                          (attrs[f"scale_{k}"] for k in ("length", "time", "stress", "porosity",
-                                                         "rate"))))
+                          (attrs.get(f"scale_{k}", math.nan) for k in SCALE_KEYS)),
+                        geometry=geometry.name)
         grid = Grid(faces=f["grid/xi_faces"][()], centres=f["grid/xi_centres"][()])
-        kinematics = Kinematics(grid, float(f["grid"].attrs["a0"]))
+        kinematics = Kinematics(grid, float(f["grid"].attrs["a0"]), geometry)
         state = f["state"]
         pick = (lambda d: d) if lazy else (lambda d: d[()])
         history = History(pick(state["y"]), state["area_rate"][()], state["alpha"][()],
                           pick(state["kappa"]) if "kappa" in state else None,
                           pick(state["branch"]) if "branch" in state else None)
-        scalars = {name: f[dataset][()] for name, dataset in DATASETS.items()}
+        scalars = {name: f[dataset][()] for name, dataset in DATASETS.items() if dataset in f}
         phase = f["phase"][()]
         names = [str(n) for n in f["phase"].attrs["names"]]
         rates = [float(q) for q in f["phase"].attrs.get("rates", [])]

@@ -10,13 +10,15 @@ none of them.
 
 from dataclasses import dataclass
 
-QUANTITIES = ("length", "area", "time", "velocity", "stress", "rate", "1")
-SI = {"length": "m", "area": "m^2", "time": "s", "velocity": "m/s", "stress": "Pa",
-      "rate": "m^3/s", "1": "1"}
-DIMENSIONLESS = {"length": "b", "area": "b^2", "time": "T_pe", "velocity": "b/T_pe",
-                 "stress": "K", "rate": "alpha", "1": "1"}
+QUANTITIES = ("length", "area", "volume", "time", "velocity", "stress", "rate", "1")
+SI = {"length": "m", "area": "m^2", "volume": "m^3", "time": "s", "velocity": "m/s",
+      "stress": "Pa", "rate": "m^3/s", "1": "1"}
+DIMENSIONLESS = {"length": "b", "area": "b^2", "volume": "b^3", "time": "T_pe",
+                 "velocity": "b/T_pe", "stress": "K", "rate": "alpha", "1": "1"}
+# the model's unit of volume where it is not b^3 (the planar cell's is A b)
+VOLUME_UNIT = {"planar": "A b", "cylindrical": "h b^2"}
 # SI unit -> (factor, unit) in which people read it
-DISPLAY = {"m": (1e3, "mm"), "m^2": (1e6, "mm^2"), "m/s": (1e3, "mm/s"),
+DISPLAY = {"m": (1e3, "mm"), "m^2": (1e6, "mm^2"), "m^3": (1e6, "mL"), "m/s": (1e3, "mm/s"),
            "m^3/s": (6e7, "mL/min"), "s": (1.0, "s"), "Pa": (1.0, "Pa"), "1": (1.0, "1")}
 
 
@@ -29,6 +31,8 @@ class Scales:
     stress: float | None  # K, Pa
     porosity: float | None  # phi_f0
     rate: float | None = None  # Q per unit alpha, m^3/s
+    volume: float | None = None  # m^3 per unit of the model's volumes (b^3, A b, h b^2)
+    geometry: str = "cylindrical"
 
     @property
     def physical(self) -> bool:
@@ -39,7 +43,7 @@ class Scales:
         value stored in results, and that value's unit: SI where the scale
         is known, else "1" ("K" for stresses of a physical case without K)."""
         scale = {"length": self.length, "time": self.time, "stress": self.stress,
-                 "rate": self.rate, "1": 1.0,
+                 "rate": self.rate, "1": 1.0, "volume": self.volume,
                  "area": self.length and self.length**2,
                  "velocity": self.length and self.time and self.length / self.time}[quantity]
         if scale is not None:
@@ -51,6 +55,8 @@ class Scales:
         value people read, and its unit (mm^2 or b^2, mL/min or alpha)."""
         factor, unit = self.unit(quantity)
         shown, label = display(unit, quantity)
+        if unit == "1" and quantity == "volume":
+            label = VOLUME_UNIT.get(self.geometry, label)
         return factor * shown, label
 
     def format(self, quantity: str, value: float, digits: int = 4) -> str:

@@ -66,7 +66,8 @@ class Simulation:
 
     def steady_state(self, rate: float) -> SteadyState:
         """The semi-analytic steady state at injection ``rate`` (as given)."""
-        return steady_cavity(self.law, self.alpha(rate), self.parameters.a0, self.permeability)
+        return steady_cavity(self.law, self.alpha(rate), self.parameters.a0, self.permeability,
+                             self.parameters.geometry)
 
     @cached_property
     def steady_states(self) -> list[SteadyState]:
@@ -82,7 +83,7 @@ class Simulation:
         """A new discretisation of the model on the case's grid (a solve
         changes its injection rate and branches as it goes)."""
         return Discretisation(self.grid, self.law, self.parameters.a0,
-                              permeability=self.permeability)
+                              permeability=self.permeability, geometry=self.parameters.geometry)
 
     def solve(self, progress=None, restart=None, output=None, steady=None,
               fields=(), stop=None) -> Solution:
@@ -125,7 +126,8 @@ class Simulation:
     def _finish(self, sink, stats: dict, completed: bool) -> Solution:
         """The solution a sink has gathered, its file finished if it has one."""
         if isinstance(sink, Recording):
-            return sink.solution(Kinematics(self.grid, self.parameters.a0), self.scales,
+            return sink.solution(Kinematics(self.grid, self.parameters.a0, self.parameters.geometry),
+                                 self.scales,
                                  [p.name for p in self.parameters.phases],
                                  [p.rate for p in self.parameters.phases], stats, completed,
                                  self.case.as_yaml())

@@ -19,7 +19,8 @@ from .scales import Scales
 SCALARS = {
     "time": ("time", "time since the start of the run"),
     "cavity radius": ("length", "radius a of the cavity"),
-    "cavity area": ("area", "cavity area pi a^2"),
+    "cavity area": ("area", "cavity area pi a^2 (cylindrical cells)"),
+    "cavity volume": ("volume", "cavity volume: 4/3 pi a^3 (spherical), A a (planar)"),
     "cavity velocity": ("velocity", "da/dt"),
     "injection pressure": ("stress", "fluid pressure at the wall, p(a)"),
 }
@@ -161,6 +162,12 @@ class Solution:
         return derived(state, name) * factor
 
     @property
+    def size_name(self) -> str:
+        """The cavity's measure that this geometry reports: "cavity area"
+        (the paper's cell) or "cavity volume"."""
+        return "cavity area" if "cavity area" in self._scalars else "cavity volume"
+
+    @property
     def distinct(self) -> np.ndarray:
         """Mask (T,) of one output per time: a phase's first output is left
         out where it repeats the time at which the phase before ended."""
@@ -173,9 +180,16 @@ class Solution:
         return slice(where[0], where[-1] + 1) if where.size else slice(0, 0)
 
 
+def scalar_names(geometry) -> list[str]:
+    """The scalar outputs of a run in a geometry (:mod:`porolines.geometry`)."""
+    return [name for name in SCALARS if name not in ("cavity area", "cavity volume")
+            or name == geometry.size_name]
+
+
 def scalars_of(state: State) -> dict[str, np.ndarray]:
     """The scalar outputs of a state (dimensionless), by name (all but time)."""
-    return {"cavity radius": state.a, "cavity area": np.pi * state.a**2,
+    geometry = state.geometry
+    return {"cavity radius": state.a, geometry.size_name: geometry.size(state.a),
             "cavity velocity": state.da_dt, "injection pressure": -rim_stress(state)}
 
 
@@ -199,8 +213,7 @@ def derived(state: State, name: str) -> np.ndarray:
     if name == "pressure":
         return state.sigma - rim_stress(state)[..., None]
     if name == "displacement":
-        integral = _integral_at_centres(state)
-        return 2 * integral / (rho + np.sqrt(rho**2 - 2 * integral))
+        return state.geometry.displacement(rho, _integral_at_centres(state))
     if name == "solid velocity":
         v, r_f = state.velocity, state.r_faces
         w = (rho - r_f[..., :-1]) / (r_f[..., 1:] - r_f[..., :-1])
@@ -209,11 +222,12 @@ def derived(state: State, name: str) -> np.ndarray:
 
 
 def _integral_at_centres(f: State) -> np.ndarray:
-    """I(rho_i) = -integral_{rho_i}^1 s phi ds with phi piecewise constant."""
+    """I(rho_i) = -integral_{rho_i}^1 s^(d-1) phi ds with phi piecewise constant."""
     cell = f.phi * f.volumes
     beyond = np.concatenate([np.cumsum(cell[..., ::-1], axis=-1)[..., ::-1][..., 1:],
                              np.zeros(cell.shape[:-1] + (1,))], axis=-1)
-    return -(beyond + f.phi * (f.r_faces[..., 1:] ** 2 - f.r_centres**2) / 2)
+    measure = f.geometry.measure
+    return -(beyond + f.phi * (measure(f.r_faces[..., 1:]) - measure(f.r_centres)))
 
 
 @dataclass
@@ -254,7 +268,8 @@ class Recording:
                           np.array(self.branch) if self.branch else None)
         state = history.state(kinematics, slice(None))
         values = {"time": np.array(self.times, float), **scalars_of(state)}
-        scalars = {name: values[name] * scales.unit(SCALARS[name][0])[0] for name in SCALARS}
+        scalars = {name: values[name] * scales.unit(SCALARS[name][0])[0] for name in SCALARS
+                   if name in values}
         time_factor = scales.unit("time")[0]
         records = [PhaseRecord(p.name, p.start * time_factor, p.end * time_factor, p.reason)
                    for p in self.phases]

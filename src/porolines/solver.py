@@ -68,8 +68,8 @@ class _Events:
 
     def __call__(self, t, y, yp, events):
         a0 = self.disc.a0
-        a = a0 * math.sqrt(y[-1])
-        da_dt = a0**2 * yp[-1] / (2 * a)
+        a = float(self.disc.radius(y))
+        da_dt = float(self.disc.radius_rate(a, yp[-1]))
         events[0] = abs(da_dt) - self.tol if self.active[0] else 1.0
         events[1] = (a - a0) / a0 - self.frac if self.active[1] else 1.0
         events[2], events[3] = limit_events(self.disc, self.porosity, y)
@@ -223,7 +223,7 @@ class Integrator(PhaseRunner):
             exact=(disc.stress_jacobian, *disc.stress_block()),
         )
         self.atol = np.full(disc.size, self.numerics.atol)
-        self.atol[-1] = self.numerics.atol / self.params.a0**2
+        self.atol[-1] = self.numerics.atol / self.params.a0**self.disc.d
         self.pattern = disc.sparsity()
         self.ida, self.stepped = None, False
 

@@ -1,12 +1,13 @@
 """The semi-analytic steady state (paper eqs. B14-B17), for any elastic law
-and any permeability law.
+and any permeability law, in any geometry (d = 1, 2, 3).
 
-At steady state the solid is at rest, v_s = alpha / r + (k/k0) sigma_r = 0,
-so the stress solves d(sigma)/dr = -alpha / (r k(phi)/k0) from sigma(a) = 0,
-with phi = f^-1(sigma); for constant permeability sigma = -alpha ln(r / a).
+At steady state the solid is at rest, v_s = alpha / r^(d-1) + (k/k0) sigma_r
+= 0, so the stress solves d(sigma)/dr = -alpha / (r^(d-1) k(phi)/k0) from
+sigma(a) = 0, with phi = f^-1(sigma); for constant permeability sigma =
+-alpha g(r; a), g = r - a, ln(r/a), 1/a - 1/r (:meth:`Geometry.potential`).
 The cavity radius solves
 
-    a_ss^2 = a0^2 + 2 I(a_ss),   I(r) = -integral_r^1 s phi_ss(s) ds,
+    a_ss^d = a0^d + d I(a_ss),   I(r) = -integral_r^1 s^(d-1) phi_ss(s) ds,
 
 by Brent's method; I by adaptive quadrature (constant permeability: the
 (r - a)^(2/3) behaviour at the wall is integrable and handled by QUADPACK),
@@ -20,6 +21,7 @@ from scipy.integrate import quad, solve_ivp
 from scipy.optimize import brentq
 
 from .errors import SteadyStateError
+from .geometry import CYLINDRICAL, Geometry
 from .laws import PermeabilityLaw, StressLaw
 
 
@@ -35,12 +37,13 @@ class SteadyState:
     cavity_radius: float
     law: StressLaw
     permeability: PermeabilityLaw | None = None
+    geometry: Geometry = CYLINDRICAL
     _profile: object = field(default=None, repr=False)  # dense sigma(r), I(r)
 
     def stress(self, r):
         r = np.asarray(r, dtype=float)
         if self._profile is None:
-            return -self.alpha * np.log(r / self.cavity_radius)
+            return -self.alpha * self.geometry.potential(r, self.cavity_radius)
         return self._profile(r)[0]
 
     def phi(self, r):
@@ -51,38 +54,48 @@ class SteadyState:
         return self.stress(r) - self.stress(1.0)
 
     def integral(self, r):
-        """I(r) = -integral_r^1 s phi_ss(s) ds."""
+        """I(r) = -integral_r^1 s^(d-1) phi_ss(s) ds."""
         r = np.asarray(r, dtype=float)
         if self._profile is None:
-            return np.vectorize(lambda s: _integral(self.law, self.alpha, self.cavity_radius, s))(r)
+            return np.vectorize(lambda s: _integral(self.law, self.alpha, self.cavity_radius, s,
+                                                    self.geometry))(r)
         return self._profile(r)[1] - self._profile(1.0)[1]
 
     def displacement(self, r):
-        """Radial displacement u = r - sqrt(r^2 - 2 I(r)) (eq. B11)."""
+        """Radial displacement u, r^d - (r - u)^d = d I(r) (eq. B11)."""
         r = np.asarray(r, dtype=float)
-        integral = self.integral(r)
-        return 2 * integral / (r + np.sqrt(r**2 - 2 * integral))
+        return self.geometry.displacement(r, self.integral(r))
 
     @property
     def cavity_area(self) -> float:
+        """pi a^2: the cavity's area in the paper's (cylindrical) cell."""
         return np.pi * self.cavity_radius**2
 
+    @property
+    def size(self) -> float:
+        """The cavity's measure in this geometry (:meth:`Geometry.size`)."""
+        return float(self.geometry.size(self.cavity_radius))
 
-def _integral(law: StressLaw, alpha: float, a: float, r: float) -> float:
+
+def _integral(law: StressLaw, alpha: float, a: float, r: float,
+              geometry: Geometry = CYLINDRICAL) -> float:
     """I(r) for constant permeability and cavity radius a."""
     def integrand(s):
-        return -s * float(law.elastic_inverse(np.array([-alpha * np.log(s / a)]))[0])
+        sigma = -alpha * geometry.potential(s, a)
+        return -geometry.area_factor(s) * float(law.elastic_inverse(np.array([sigma]))[0])
 
     value, _ = quad(integrand, r, 1.0, epsabs=1e-15, epsrel=1e-13, limit=200)
     return value
 
 
-def _profile(law: StressLaw, permeability: PermeabilityLaw, alpha: float, a: float):
-    """sigma(r) and K(r) = integral_a^r s phi ds, so that I(r) = K(r) - K(1)."""
+def _profile(law: StressLaw, permeability: PermeabilityLaw, alpha: float, a: float,
+             geometry: Geometry = CYLINDRICAL):
+    """sigma(r) and K(r) = integral_a^r s^(d-1) phi ds, so that I(r) = K(r) - K(1)."""
     def rhs(r, z):
         phi = law.elastic_inverse(np.array([z[0]]))
         mobility = permeability.relative(phi)[0]
-        return [-alpha / (r * mobility), r * phi[0]]
+        s = geometry.area_factor(r)
+        return [-alpha / (s * mobility), s * phi[0]]
 
     sol = solve_ivp(rhs, (a, 1.0), [0.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-16,
                     dense_output=True)
@@ -92,18 +105,20 @@ def _profile(law: StressLaw, permeability: PermeabilityLaw, alpha: float, a: flo
 
 
 def steady_cavity(law: StressLaw, alpha: float, a0: float,
-                  permeability: PermeabilityLaw | None = None) -> SteadyState:
-    """Solve a^2 = a0^2 + 2 I(a) for the steady cavity radius at rate alpha."""
+                  permeability: PermeabilityLaw | None = None,
+                  geometry: Geometry = CYLINDRICAL) -> SteadyState:
+    """Solve a^d = a0^d + d I(a) for the steady cavity radius at rate alpha."""
     if permeability is not None and permeability.constant:
         permeability = None
     if alpha == 0:
-        return SteadyState(alpha, a0, law, permeability)
+        return SteadyState(alpha, a0, law, permeability, geometry)
+    d = geometry.dimension
 
     def mismatch(a):
         if permeability is None:
-            return a**2 - a0**2 - 2 * _integral(law, alpha, a, a)
+            return a**d - a0**d - d * _integral(law, alpha, a, a, geometry)
         try:
-            return a**2 - a0**2 + 2 * _profile(law, permeability, alpha, a)(1.0)[1]
+            return a**d - a0**d + d * _profile(law, permeability, alpha, a, geometry)(1.0)[1]
         except SteadyStateError:  # k -> 0 before the rim: the packing collapses, I(a) -> inf
             return -1.0
 
@@ -111,5 +126,5 @@ def steady_cavity(law: StressLaw, alpha: float, a0: float,
     if not mismatch(upper) > 0:
         raise SteadyStateError(f"no steady cavity inside the cell at alpha = {alpha:g}")
     a_ss = brentq(mismatch, a0, upper, xtol=1e-15, rtol=4 * np.finfo(float).eps)
-    profile = None if permeability is None else _profile(law, permeability, alpha, a_ss)
-    return SteadyState(alpha, a_ss, law, permeability, profile)
+    profile = None if permeability is None else _profile(law, permeability, alpha, a_ss, geometry)
+    return SteadyState(alpha, a_ss, law, permeability, geometry, profile)
