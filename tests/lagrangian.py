@@ -16,6 +16,10 @@ at the rim): the stresses solve one tridiagonal linear system, and
 dq_j/dt = d s_j v_j. The stress gradient at a node uses the stresses at the
 cells' volume centres, ((r_i^d + r_{i+1}^d) / 2)^(1/d); porolines uses the
 centres of its Landau grid instead, so the two agree only as M, N grow.
+
+Under a held injection pressure P the rim is a Dirichlet boundary, sigma(1)
+= -P, with s v_s = 0 there still: the rate alpha = m_M (P + sigma_{M-1})
+follows from the stress of the last cell, m_M = 1 / (1 - its centre).
 """
 
 from typing import NamedTuple
@@ -47,10 +51,11 @@ class Nodes(NamedTuple):
 
 
 def nodes_at(q: np.ndarray, initial_area: np.ndarray, elastic, viscosity, alpha: float,
-             d: int = 2) -> Nodes:
+             d: int = 2, pressure: float | None = None) -> Nodes:
     """The fields at node positions q (M,); ``initial_area`` is R_{i+1}^d -
     R_i^d (M,), ``elastic`` is f(phi), ``viscosity`` a number, an array (M,)
-    of one per cell, or a function of phi (M,) -> (M,)."""
+    of one per cell, or a function of phi (M,) -> (M,). With ``pressure``
+    P held, ``alpha`` is ignored and follows from the stresses."""
     qs = np.append(q, 1.0)
     r = qs ** (1 / d)
     volumes = np.diff(qs) / d
@@ -66,31 +71,43 @@ def nodes_at(q: np.ndarray, initial_area: np.ndarray, elastic, viscosity, alpha:
     bands[2, :-1] = -c[1:] * m[1:]
     f = np.array(elastic(phi), dtype=float)
     rhs = f.copy()
-    rhs[-1] -= c[-1] * alpha  # r v_s = 0 at the rim
+    if pressure is None:
+        rhs[-1] -= c[-1] * alpha  # r v_s = 0 at the rim
+    else:  # alpha = rim (P + sigma_{M-1})
+        rim = 1 / (1 - centres[-1])
+        bands[1, -1] += c[-1] * rim
+        rhs[-1] -= c[-1] * rim * pressure
     sigma = solve_banded((1, 1), bands, rhs)
+    if pressure is not None:
+        alpha = rim * (pressure + sigma[-1])
     w = alpha + m * np.diff(np.concatenate([[0.0], sigma]))
     return Nodes(r, volumes, phi, sigma, f, m, w)
 
 
 def node_rates(t: float, q: np.ndarray, initial_area: np.ndarray, elastic, beta, alpha: float,
-               d: int = 2):
+               d: int = 2, pressure: float | None = None):
     """dq/dt = d s v_s, shape (M,), for node positions q = r^d of nodes 0 ..
     M-1 (see :func:`nodes_at`; ``beta`` the viscosity)."""
-    return d * nodes_at(q, initial_area, elastic, beta, alpha, d).w
+    return d * nodes_at(q, initial_area, elastic, beta, alpha, d, pressure).w
 
 
 def cavity_radius(cells: int, a0: float, elastic, beta, phases, times, d: int = 2) -> np.ndarray:
     """a(t) at ``times`` (increasing, T_pe) through ``phases`` [(alpha,
-    duration), ...] in d dimensions, integrated by LSODA at rtol 1e-10."""
+    duration), ...] in d dimensions, integrated by LSODA at rtol 1e-10; a
+    phase ("pressure", P, duration) holds the pressure P instead."""
     nodes = reference_nodes(cells, a0)
     initial_area = np.diff(nodes**d)
     q, start, radii = nodes[:-1] ** d, 0.0, []
-    for alpha, duration in phases:
+    for phase in phases:
+        if phase[0] == "pressure":
+            (_, pressure, duration), alpha = phase, 0.0
+        else:
+            (alpha, duration), pressure = phase, None
         end = start + duration
         inside = [t for t in times if start < t <= end]
         sol = solve_ivp(node_rates, (start, end), q, method="LSODA", rtol=1e-10, atol=1e-14,
                         t_eval=sorted(set(inside) | {end}),
-                        args=(initial_area, elastic, beta, alpha, d))
+                        args=(initial_area, elastic, beta, alpha, d, pressure))
         if not sol.success:
             raise RuntimeError(sol.message)
         radii.extend(sol.y[0, :len(inside)] ** (1 / d))

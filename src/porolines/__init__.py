@@ -13,7 +13,7 @@ from .laws import PermeabilityLaw, StressLaw  # noqa: E402
 from .plugins import create_law, create_permeability, hookimpl, laws, permeabilities  # noqa: E402
 from .simulation import Simulation  # noqa: E402
 from .solution import Solution  # noqa: E402
-from .steady import SteadyState, steady_cavity  # noqa: E402
+from .steady import SteadyState, steady_cavity, steady_under_pressure  # noqa: E402
 
 
 def solve(case: Case, progress=None, restart=None) -> Solution:
@@ -33,12 +33,14 @@ def steady_state(case: Case, rate) -> SteadyState:
 
 def steady_states(case: Case) -> list[SteadyState]:
     """The semi-analytic steady state for each distinct injection rate of
-    the case's schedule, in the order they first appear."""
+    the case's schedule, in the order they first appear, then for each
+    distinct pressure that its phases hold."""
     return Simulation(case).steady_states
 
 
 __all__ = [
     "Case", "LawError", "PermeabilityLaw", "PluginError", "PorolinesError", "Simulation",
     "SolverError", "Solution", "SteadyState", "StressLaw", "create_law", "create_permeability",
-    "hookimpl", "laws", "permeabilities", "solve", "steady_state", "steady_states",
+    "hookimpl", "laws", "permeabilities", "solve", "steady_cavity", "steady_state",
+    "steady_states", "steady_under_pressure",
 ]

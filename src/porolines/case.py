@@ -135,28 +135,44 @@ class LawChoice(Strict):
 
 
 class Phase(Strict):
-    """One step of the schedule: a rate held until a duration or an event.
+    """One step of the schedule: a rate or a pressure held until a duration
+    or an event.
 
-    ``rate`` is Q (physical case, e.g. ``16 mL/min``) or alpha (dimensionless);
-    ``duration`` a time (``135 s``) or a number of T_pe. ``until`` lists the
-    events that end the phase early: ``steady`` (|da/dt| below
-    ``events.steady_tolerance``) and ``closed`` (a within
-    ``events.closed_fraction`` of a0).
+    ``rate`` is Q (physical case, e.g. ``16 mL/min``) or alpha
+    (dimensionless); ``pressure``, instead of a rate, the injection pressure
+    p(a) - p(b) held (``2 kPa``, or in units of K in a dimensionless case),
+    the rate then following from it. ``duration`` a time (``135 s``) or a
+    number of T_pe. ``until`` lists the events that end the phase early:
+    ``steady`` (|da/dt| below ``events.steady_tolerance``) and ``closed``
+    (a within ``events.closed_fraction`` of a0).
     """
 
     name: str | None = None
-    rate: si("m^3/s", "16 mL/min", float) = Field(ge=0)
+    rate: si("m^3/s", "16 mL/min", float) | None = Field(default=None, ge=0)
+    pressure: si("Pa", "2 kPa", float) | None = Field(default=None, ge=0)
     duration: si("s", "135 s", PositiveFloat) | None = None
     until: list[Literal["steady", "closed"]] = []
 
     @model_validator(mode="after")
     def _ends(self):
+        if (self.rate is None) == (self.pressure is None):
+            raise ValueError("a phase needs exactly one of 'rate' and 'pressure'")
         if self.duration is None and not self.until:
             raise ValueError("a phase needs a duration or an end event ('until')")
-        if self.duration is None and self.rate > 0 and self.until == ["closed"]:
+        if self.duration is None and self.given > 0 and self.until == ["closed"]:
             raise ValueError("an injection phase never closes the cavity: give it a duration "
                              "or 'until: [steady]'")
         return self
+
+    @property
+    def control(self) -> str:
+        """What the phase holds: "rate" or "pressure"."""
+        return "rate" if self.rate is not None else "pressure"
+
+    @property
+    def given(self) -> float:
+        """The rate or pressure held, as given (SI, or dimensionless)."""
+        return self.rate if self.rate is not None else self.pressure
 
 
 class Schedule(Strict):
@@ -204,10 +220,15 @@ class PhaseSpec:
     """A phase in dimensionless form (what the solver runs)."""
 
     name: str
-    alpha: float
+    alpha: float  # NaN where the pressure is held
     duration: float  # T_pe; math.inf when only events end it
     until: tuple[str, ...]
-    rate: float  # as given: m^3/s (physical) or alpha
+    rate: float  # the rate or pressure held, as given: m^3/s or Pa (physical), or alpha or P/K
+    pressure: float | None = None  # P/K where the pressure is held
+
+    @property
+    def control(self) -> str:
+        return "rate" if self.pressure is None else "pressure"
 
 
 @dataclass(frozen=True)
@@ -244,6 +265,10 @@ class Case(Strict):
                 raise ValueError("give either 'dimensionless' or 'cell', 'fluid' and 'packing', not both")
         elif any(p is None for p in physical):
             raise ValueError("a physical case needs 'cell', 'fluid' and 'packing' (or give 'dimensionless')")
+        elif self.packing.bulk_modulus is None and any(
+                p.control == "pressure" for p in self.schedule.phases):
+            raise ValueError("packing.bulk_modulus: a phase that holds a pressure needs the bulk "
+                             "modulus K itself (give bulk_modulus and permeability, not Kk)")
         return self
 
     @property
@@ -311,10 +336,15 @@ class Case(Strict):
         specs = []
         for cycle in range(self.schedule.cycles):
             for p in self.schedule.phases:
-                name = p.name or ("injection" if p.rate > 0 else "relaxation")
+                name = p.name or ("injection" if p.given > 0 else "relaxation")
                 if self.schedule.cycles > 1:
                     name = f"{name} {cycle + 1}"
                 duration = math.inf if p.duration is None else p.duration / (scales.time or 1.0)
+                if p.control == "pressure":
+                    pressure = p.pressure / scales.stress if scales.stress else p.pressure
+                    specs.append(PhaseSpec(name, math.nan, duration, tuple(p.until), p.pressure,
+                                           pressure))
+                    continue
                 alpha = p.rate / scales.rate if scales.rate else p.rate
                 specs.append(PhaseSpec(name, alpha, duration, tuple(p.until), p.rate))
         return tuple(specs)

@@ -22,11 +22,11 @@ def zero_porosity(porosity: float) -> float:
     return -porosity / (1 - porosity)
 
 
-def _compacts_through(law, permeability, alpha, a0, phi_zero) -> bool:
+def _compacts_through(law, permeability, alpha, a0, phi_zero, geometry) -> bool:
     """Whether the steady state at alpha compacts the rim to zero porosity
     (or has no cavity inside the cell)."""
     try:
-        ss = steady_cavity(law, alpha, a0, permeability)
+        ss = steady_cavity(law, alpha, a0, permeability, geometry)
     except SteadyStateError:
         return True
     return float(ss.phi(np.array([1.0]))[0]) <= phi_zero
@@ -37,14 +37,15 @@ def steady_warnings(sim) -> list[str]:
     :class:`porolines.simulation.Simulation` whose steady state is beyond a
     physical limit, with the largest rate this packing bears."""
     law, permeability, a0 = sim.law, sim.permeability, sim.parameters.a0
+    geometry = sim.parameters.geometry
     porosity = sim.scales.porosity
     phi_zero = zero_porosity(porosity) if porosity is not None else -math.inf
-    messages = []
+    messages = _pressure_warnings(sim, phi_zero)
     for rate in sim.rates:
         alpha = sim.alpha(rate)
         said = sim.scales.format("rate", alpha)
         try:
-            ss = steady_cavity(law, alpha, a0, permeability)
+            ss = steady_cavity(law, alpha, a0, permeability, geometry)
         except SteadyStateError:
             messages.append(f"{said} would open the cavity to the rim: no steady state inside the cell")
             continue
@@ -58,7 +59,7 @@ def steady_warnings(sim) -> list[str]:
             r_zero = brentq(lambda r: float(ss.phi(np.array([r]))[0]) - phi_zero,
                             ss.cavity_radius, 1.0, xtol=1e-12)
             highest = brentq(lambda a: float(_compacts_through(law, permeability, a, a0,
-                                                               phi_zero)) - 0.5,
+                                                               phi_zero, geometry)) - 0.5,
                              1e-12, alpha, xtol=1e-10 * alpha)
         except (ValueError, RuntimeError):
             messages.append(f"{said} would compact the packing to zero porosity")
@@ -69,6 +70,20 @@ def steady_warnings(sim) -> list[str]:
                         f"r = {sim.scales.format('length', r_zero)}; the largest rate this "
                         f"packing bears is about {sim.scales.format('rate', highest)}")
     return messages
+
+
+def _pressure_warnings(sim, phi_zero: float) -> list[str]:
+    """One message for each held pressure that compacts the packing to zero
+    porosity: at steady state sigma(b) = -P, the most compressive stress, so
+    P must stay below -f(phi_zero) (in units of K) whatever the geometry."""
+    if not math.isfinite(phi_zero) or not sim.pressures:
+        return []
+    bearable = -float(sim.law.elastic(np.array([phi_zero]))[0])
+    stress = sim.scales.stress or 1.0
+    return [f"{sim.scales.format('stress', p / stress)} would compact the packing to zero "
+            f"porosity at the rim; the largest pressure this packing bears is about "
+            f"{sim.scales.format('stress', bearable)}"
+            for p in sim.pressures if p / stress >= bearable]
 
 
 def limit_events(disc, porosity: float | None, y) -> tuple[float, float]:

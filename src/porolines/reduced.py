@@ -74,7 +74,8 @@ class ReducedModel:
         y[1:-1:2] = sigma
         jump = sigma.copy()
         jump[1:] -= sigma[:-1]  # sigma_j - sigma_{j-1}, sigma_{-1} = 0
-        f.rv[:-1] = d.alpha + rm[:-1] * jump
+        f.alpha = d.alpha if d.pressure is None else rm[-1] * (d.pressure + sigma[-1])
+        f.rv[:-1] = f.alpha + rm[:-1] * jump
         f.rv[-1] = 0.0
         f.sigma = sigma
         yp = np.zeros(d.size)

@@ -22,6 +22,12 @@ Equations (dimensionless; r in units of b, t in units of T_pe):
   solid incompressibility, Dphi/Dt = (1 - phi) (1/s) d(s v_s)/dr, taken over
   the cell: (1 - phi_i) (s_{i+1} v_{i+1} - s_i v_i) / V_i.
 - wall: dA/dt = d s(a) v_0 / a0^d, v_0 = alpha / s(a) + g_0 (kinematic condition).
+- injection: at a given rate alpha, or at a given pressure P = p(a) - p(b)
+  = -sigma(b) (units of K; sigma(a) = 0 and dp/dr = d(sigma)/dr), which
+  makes alpha a function of the state: the rim's stress, extrapolated from
+  the last cell with the rim's gradient -alpha/(k/k0), must be -P (the rule
+  by which every run reports its injection pressure), so
+  alpha = (k/k0) (P + sigma_{N-1}) / (1 - rho_{N-1}).
 
 Every term uses one discrete stress gradient g_j at the faces: g_0 = sigma_0
 / (rho_0 - a) against sigma(a) = 0 at the wall, centred differences inside,
@@ -60,6 +66,7 @@ class State:
     gradient: np.ndarray  # d(sigma)/dr at the faces
     xi_centres: np.ndarray  # of the grid, (N,)
     geometry: Geometry = CYLINDRICAL
+    alpha: np.ndarray | float = 0.0  # the injection rate
 
     @property
     def r_centres(self) -> np.ndarray:
@@ -123,7 +130,7 @@ class Kinematics:
             g[..., -1] /= at_rim
         rv = alpha[..., None] + self.geometry.area_factor(r_f) * mobility  # exactly 0 at the rim
         return State(a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g, self.grid.centres,
-                     self.geometry)
+                     self.geometry, alpha)
 
     def radius(self, y: np.ndarray) -> np.ndarray:
         """The cavity radius a = a0 A^(1/d) of states y (..., 2N + 1), shape (...,)."""
@@ -140,15 +147,20 @@ class Kinematics:
 class Discretisation(Kinematics):
     """The residual F(t, y, y') = 0 of the model on a grid, for one law.
 
-    ``alpha`` (the dimensionless injection rate) and, for a law with kinks,
-    ``branch`` (shape (switches, N), bool) change as a run goes on; set them
-    and restart the integrator.
+    ``alpha`` (the dimensionless injection rate), or ``pressure`` (the
+    injection pressure P/K held instead, None otherwise), and, for a law
+    with kinks, ``branch`` (shape (switches, N), bool) change as a run goes
+    on; set them and restart the integrator. ``pressure_control``: whether
+    any phase will hold a pressure (the Jacobian's pattern then has the
+    last cell's columns dense, since alpha depends on them).
     """
 
     def __init__(self, grid: Grid, law: StressLaw, a0: float, alpha: float = 0.0,
-                 permeability: PermeabilityLaw | None = None, geometry: Geometry = CYLINDRICAL):
+                 permeability: PermeabilityLaw | None = None, geometry: Geometry = CYLINDRICAL,
+                 pressure_control: bool = False):
         super().__init__(grid, a0, geometry)
         self.law, self.alpha = law, alpha
+        self.pressure, self.pressure_control = None, pressure_control
         # None: constant, k = k0
         self.permeability = None if permeability is None or permeability.constant else permeability
         switches = law.switches if law.rate_dependent else 0
@@ -167,7 +179,28 @@ class Discretisation(Kinematics):
 
     def state(self, y: np.ndarray, yp: np.ndarray) -> State:
         """:meth:`Kinematics.state_at` at the current rate, with the law's permeability."""
-        return self.state_at(y, yp, self.alpha, None if self.permeability is None else self.kappa)
+        return self.state_at(y, yp, self.injection_rate(y),
+                             None if self.permeability is None else self.kappa)
+
+    def injection_rate(self, y: np.ndarray):
+        """alpha of states y (..., 2N + 1): the phase's rate, or under a held
+        pressure the rate at which the rim's stress is -P (see the module
+        docstring), shape (...,)."""
+        if self.pressure is None:
+            return self.alpha
+        return self.rim_mobility(y) * (self.pressure + y[..., -2])
+
+    def rim_mobility(self, y: np.ndarray):
+        """(k/k0) / (1 - rho_{N-1}) of states y: the rim's conductance from
+        the last cell's centre, shape (...,)."""
+        a = self.radius(y)
+        distance = (1 - a) * (1 - self.grid.centres[-1])
+        if self.permeability is None:
+            return 1 / distance
+        a_ = np.asarray(a)[..., None]
+        last = self.geometry.volumes(a_ + (1 - a_) * self.grid.faces[-2:])[..., 0]
+        phi = self.v0[-1] * y[..., -3] / last
+        return self._checked(self.permeability.relative, np.asarray(phi)[..., None])[..., 0] / distance
 
     def kappa(self, phi_face: np.ndarray, phi: np.ndarray):
         """k/k0 of the permeability law at the interior faces and in the last cell."""
@@ -232,7 +265,9 @@ class Discretisation(Kinematics):
         one state f: ``rm`` (N + 1,) and ``c`` (N,) with s_j v_j = alpha +
         rm_j (sigma_j - sigma_{j-1}) for j < N (sigma_{-1} = 0: the wall),
         s_N v_N = 0 (the rim), and rate_i = c_i (s_{i+1} v_{i+1} - s_i v_i),
-        s_j = r_j^(d-1).
+        s_j = r_j^(d-1). Under a held pressure, alpha = rm_N (P +
+        sigma_{N-1}) too (rm_N = 0 otherwise), so that the rates are R sigma
+        + c with the same R whether the rate or the pressure is held.
         rm includes the permeability (k/k0 = 1 at the wall)."""
         gap = 1 - f.a
         m = np.empty(f.r_faces.size)
@@ -241,6 +276,11 @@ class Discretisation(Kinematics):
         m[-1] = 0.0
         if self.permeability is not None:
             m[1:-1] *= self._checked(self.permeability.relative, f.phi_face)
+        if self.pressure is not None:  # alpha = m_N (P + sigma_{N-1}): a Dirichlet rim, sigma_N = -P
+            phi_last = f.phi[-1:]
+            kappa = 1.0 if self.permeability is None else \
+                self._checked(self.permeability.relative, phi_last)[0]
+            m[-1] = kappa / (gap * (1 - self.grid.centres[-1]))
         return self.geometry.area_factor(f.r_faces) * m, (1 - f.phi) / f.volumes
 
     def stress_jacobian(self, y: np.ndarray) -> np.ndarray:
@@ -384,10 +424,12 @@ class Discretisation(Kinematics):
         """
         n, last = self.size, self.size - 1
         cells = np.arange(0, last, 2)
+        dense = self.dense_columns
         stress_offsets = (-2, -1, 0, 2) if self.law.rate_dependent else (-1, 0)
         if self.law.rate_dependent and self.permeability is not None:
             stress_offsets += (-3, 1)  # the mobility at faces i, i+1 uses x_{i-1}, x_{i+1}
-        rows, cols = [np.arange(n), np.array([last])], [np.full(n, last), np.array([1])]
+        rows = [np.tile(np.arange(n), dense.size), np.array([last])]
+        cols = [np.repeat(dense, n), np.array([1])]
         for first, offsets in ((cells, range(-2, 4)), (cells + 1, stress_offsets)):
             for offset in offsets:
                 col = first + offset
@@ -417,11 +459,19 @@ class Discretisation(Kinematics):
         """Colour of each column for grouped difference quotients: columns of
         one colour share no row. In the banded part a column touches rows
         within the band's width w of it, so colour = column mod w; the area
-        column (dense) gets a colour of its own."""
+        columns (dense) get a colour each."""
         pattern = self.sparsity().tocoo()
-        band = (pattern.row < self.size - 1) & (pattern.col < self.size - 1)
+        dense = self.dense_columns
+        band = (pattern.row < self.size - 1) & ~np.isin(pattern.col, dense)
         offsets = pattern.col[band] - pattern.row[band]
         width = offsets.max() - offsets.min() + 1
         groups = np.arange(self.size) % width
-        groups[-1] = width
+        groups[dense] = width + np.arange(dense.size)
         return groups
+
+    @property
+    def dense_columns(self) -> np.ndarray:
+        """The columns every row may depend on: the area A, and under a held
+        pressure the last cell's x and sigma (through alpha)."""
+        last = self.size - 1
+        return np.array([last - 2, last - 1, last]) if self.pressure_control else np.array([last])

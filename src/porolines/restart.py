@@ -74,8 +74,8 @@ def resume_point(sim, previous: Solution, source: str):
 
 
 def _spec(phase) -> tuple:
-    """What makes two phases the same: rate, duration and end events."""
-    return phase.alpha, phase.duration, tuple(sorted(phase.until))
+    """What makes two phases the same: rate or pressure, duration and end events."""
+    return phase.control, phase.rate, phase.duration, tuple(sorted(phase.until))
 
 
 def _case_of(previous: Solution, source: str) -> Case:

@@ -15,7 +15,10 @@ Layout (every dataset has a ``units`` attribute, "1" when dimensionless):
     /cavity/radius, velocity   (T,)        m, m/s
     /cavity/area or volume     (T,)        m^2 (cylindrical) or m^3 (spherical, planar)
     /injection_pressure        (T,)        Pa (or units of K)
-    /phase                     (T,)        index into the attributes ``names`` and ``rates``
+    /injection_rate            (T,)        m^3/s (or alpha): as held, or as found under a held pressure
+    /phase                     (T,)        index into the attributes ``names``, ``rates``
+                                           (the rate or pressure held, as given) and
+                                           ``controls`` ("rate" or "pressure")
     /state/y                   (T, 2N+1)   the solver's unknowns (porolines.residual)
     /state/area_rate           (T,)        dA/dt, A = (a/a0)^d
     /state/alpha               (T,)        the injection rate, dimensionless
@@ -60,8 +63,8 @@ from .solution import (FIELDS, SCALARS, History, PhaseRecord, Solution, derived,
 STRINGS = h5py.string_dtype()
 SCALE_KEYS = ("length", "time", "stress", "porosity", "rate", "volume")  # of Scales
 DATASETS = {"time": "time", "cavity radius": "cavity/radius", "cavity area": "cavity/area",
-            "cavity volume": "cavity/volume",
-            "cavity velocity": "cavity/velocity", "injection pressure": "injection_pressure"}
+            "cavity volume": "cavity/volume", "cavity velocity": "cavity/velocity",
+            "injection pressure": "injection_pressure", "injection rate": "injection_rate"}
 COMPRESSION = dict(compression="gzip", compression_opts=4, shuffle=True)
 CHUNK_BYTES = 256 * 1024
 FLUSH_SECONDS = 2.0
@@ -145,7 +148,7 @@ def steady_block(sim, points: int = 200) -> dict:
     A, A_u = scales.unit(size_quantity)
     K, K_u = scales.unit("stress")
     block = {
-        "rate": (np.array(sim.rates), scales.unit("rate")[1]),
+        "rate": (np.array(sim.steady_rates), scales.unit("rate")[1]),
         "alpha": (np.array([s.alpha for s in states]), "1"),
         "cavity_radius": (np.array([s.cavity_radius for s in states]) * L, L_u),
         size_name: (np.array([s.size for s in states]) * A, A_u),
@@ -184,11 +187,15 @@ def steady_report(sim) -> dict:
               "beta": sim.parameters.beta, "T_pe_s": sim.scales.time, "phases": []}
     names = {}
     for p in sim.case.schedule.phases:
-        names.setdefault(p.rate, p.name or "injection")
-    for rate, state in zip(sim.rates, sim.steady_states):
+        names.setdefault((p.control, p.given), p.name or "injection")
+    targets = [("rate", r) for r in sim.rates] + [("pressure", p) for p in sim.pressures]
+    for target, rate, state in zip(targets, sim.steady_rates, sim.steady_states):
+        P = -float(state.stress(1.0))
         report["phases"].append({
-            "name": names[rate], "alpha": state.alpha, "cavity_radius": state.cavity_radius,
-            size_name: state.size, "rate_m3_s": rate if sim.case.physical else None,
+            "name": names[target], "control": target[0], "alpha": state.alpha,
+            "pressure": P, "cavity_radius": state.cavity_radius, size_name: state.size,
+            "rate_m3_s": rate if sim.case.physical else None,
+            "pressure_Pa": P * sim.scales.stress if sim.scales.stress else None,
             "cavity_radius_m": state.cavity_radius * L if L else None,
             f"{size_name}_{unit.replace('^', '')}": state.size * A if unit != "1" else None})
     report["alpha"] = [p["alpha"] for p in report["phases"]]
@@ -241,6 +248,8 @@ class ResultWriter:
         phase = self._series("phase", (), "1", "index of the phase", dtype=int)
         phase.attrs["names"] = np.array([p.name for p in sim.parameters.phases], dtype=STRINGS)
         phase.attrs["rates"] = np.array([p.rate for p in sim.parameters.phases], dtype=float)
+        phase.attrs["controls"] = np.array([p.control for p in sim.parameters.phases],
+                                           dtype=STRINGS)
         self._series("state/y", (n,), "1", "the solver's unknowns")
         self._series("state/area_rate", (), "1", "dA/dt, A = (a / a0)^d")
         self._series("state/alpha", (), "1", "dimensionless injection rate")

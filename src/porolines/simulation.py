@@ -14,7 +14,7 @@ from .errors import SolverError
 from .grid import Grid
 from .residual import Discretisation, Kinematics
 from .solution import Recording, Solution, replay
-from .steady import SteadyState, steady_cavity
+from .steady import SteadyState, steady_cavity, steady_under_pressure
 
 
 BETA_EXPLICIT = 1e-2  # below it the reduced system is stiff (see the README, Speed)
@@ -58,7 +58,15 @@ class Simulation:
     def rates(self) -> list[float]:
         """The distinct injection rates of the schedule (> 0), in the order
         they first appear, as given: m^3/s, or alpha in a dimensionless case."""
-        return list(dict.fromkeys(p.rate for p in self.case.schedule.phases if p.rate > 0))
+        return list(dict.fromkeys(p.rate for p in self.case.schedule.phases
+                                  if p.control == "rate" and p.rate > 0))
+
+    @cached_property
+    def pressures(self) -> list[float]:
+        """The distinct injection pressures (> 0) that phases hold, in the
+        order they first appear, as given: Pa, or P/K in a dimensionless case."""
+        return list(dict.fromkeys(p.pressure for p in self.case.schedule.phases
+                                  if p.control == "pressure" and p.pressure > 0))
 
     def alpha(self, rate: float) -> float:
         """The dimensionless rate of an injection rate given as the case gives them."""
@@ -69,10 +77,24 @@ class Simulation:
         return steady_cavity(self.law, self.alpha(rate), self.parameters.a0, self.permeability,
                              self.parameters.geometry)
 
+    def steady_under_pressure(self, pressure: float) -> SteadyState:
+        """The semi-analytic steady state at injection ``pressure`` (as given)."""
+        stress = self.scales.stress or 1.0
+        return steady_under_pressure(self.law, pressure / stress, self.parameters.a0,
+                                     self.permeability, self.parameters.geometry)
+
     @cached_property
     def steady_states(self) -> list[SteadyState]:
-        """The steady state of each of :attr:`rates`."""
-        return [self.steady_state(rate) for rate in self.rates]
+        """The steady state of each of :attr:`rates`, then of each of :attr:`pressures`."""
+        return ([self.steady_state(rate) for rate in self.rates]
+                + [self.steady_under_pressure(p) for p in self.pressures])
+
+    @property
+    def steady_rates(self) -> list[float]:
+        """The injection rate of each of :attr:`steady_states`, as the case
+        gives rates (m^3/s, or alpha): given, or found for a held pressure."""
+        found = [s.alpha * (self.scales.rate or 1.0) for s in self.steady_states[len(self.rates):]]
+        return self.rates + found
 
     @cached_property
     def grid(self) -> Grid:
@@ -83,7 +105,9 @@ class Simulation:
         """A new discretisation of the model on the case's grid (a solve
         changes its injection rate and branches as it goes)."""
         return Discretisation(self.grid, self.law, self.parameters.a0,
-                              permeability=self.permeability, geometry=self.parameters.geometry)
+                              permeability=self.permeability, geometry=self.parameters.geometry,
+                              pressure_control=any(p.pressure is not None
+                                                   for p in self.parameters.phases))
 
     def solve(self, progress=None, restart=None, output=None, steady=None,
               fields=(), stop=None) -> Solution:

@@ -23,6 +23,7 @@ SCALARS = {
     "cavity volume": ("volume", "cavity volume: 4/3 pi a^3 (spherical), A a (planar)"),
     "cavity velocity": ("velocity", "da/dt"),
     "injection pressure": ("stress", "fluid pressure at the wall, p(a)"),
+    "injection rate": ("rate", "injection rate Q"),
 }
 FIELDS = {
     "r": ("length", "radius of the cell centres"),
@@ -101,7 +102,8 @@ class Solution:
     output k belongs to; a phase switch appears twice (end of the old phase,
     start of the new one, at the same time), since stresses jump there.
     ``phase_rates`` is each phase's injection rate as the case gives it
-    (m^3/s, or alpha in a dimensionless case); ``phases`` records each phase
+    (m^3/s, or alpha in a dimensionless case), or for a phase that holds a
+    pressure that pressure as given (so > 0 means injecting); ``phases`` records each phase
     that ran and why it ended; ``case`` is the case as YAML.
     """
 
@@ -190,7 +192,8 @@ def scalars_of(state: State) -> dict[str, np.ndarray]:
     """The scalar outputs of a state (dimensionless), by name (all but time)."""
     geometry = state.geometry
     return {"cavity radius": state.a, geometry.size_name: geometry.size(state.a),
-            "cavity velocity": state.da_dt, "injection pressure": -rim_stress(state)}
+            "cavity velocity": state.da_dt, "injection pressure": -rim_stress(state),
+            "injection rate": np.broadcast_to(state.alpha, state.a.shape)}
 
 
 def rim_stress(state: State) -> np.ndarray:

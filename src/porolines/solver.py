@@ -149,7 +149,8 @@ class PhaseRunner:
             f = self.disc.state(y, yp)
             faces, rim = self.disc.kappa(f.phi_face, f.phi)
             kappa = np.append(faces, rim)
-        self.sink.output(t, index, y, yp, self.disc.alpha, kappa, self.disc.branch)
+        self.sink.output(t, index, y, yp, float(self.disc.injection_rate(y)), kappa,
+                         self.disc.branch)
 
     def _ended_at_start(self, t, y, yp) -> str | None:
         """The end event of the phase that holds at its start, if any (IDA
@@ -183,7 +184,7 @@ class PhaseRunner:
                within: bool = False):
         """Integrate phase ``index`` from (t0, y), its start, or (``within``)
         a time inside it already output; return its end state and why it ended."""
-        self.disc.alpha = phase.alpha
+        self.disc.alpha, self.disc.pressure = phase.alpha, phase.pressure
         self.events.active = tuple(name in phase.until for name in EVENTS)
         y, yp = self._consistent(t0, y, "at the start of the phase" if not within
                                  else "where the run continues")

@@ -128,3 +128,29 @@ def steady_cavity(law: StressLaw, alpha: float, a0: float,
     a_ss = brentq(mismatch, a0, upper, xtol=1e-15, rtol=4 * np.finfo(float).eps)
     profile = None if permeability is None else _profile(law, permeability, alpha, a_ss, geometry)
     return SteadyState(alpha, a_ss, law, permeability, geometry, profile)
+
+
+def steady_under_pressure(law: StressLaw, pressure: float, a0: float,
+                          permeability: PermeabilityLaw | None = None,
+                          geometry: Geometry = CYLINDRICAL) -> SteadyState:
+    """The steady state at injection pressure P = p(a) - p(b) = -sigma(1)
+    (units of K): the rate alpha at which the steady stress at the rim is
+    -P, by Brent's method on alpha (for constant permeability in the
+    paper's cell, P = alpha ln(1/a_ss) with a_ss(alpha) the cavity)."""
+    if pressure == 0:
+        return steady_cavity(law, 0.0, a0, permeability, geometry)
+
+    def mismatch(alpha):
+        return -float(steady_cavity(law, alpha, a0, permeability, geometry).stress(1.0)) - pressure
+
+    # a_ss >= a0, so P(alpha) <= alpha g(1; a0): the rate is at least P / g(1; a0)
+    low = pressure / float(geometry.potential(1.0, a0))
+    high = 2 * low
+    try:
+        while mismatch(high) < 0:
+            low, high = high, 2 * high
+    except SteadyStateError:
+        raise SteadyStateError(f"no steady cavity inside the cell at pressure {pressure:g} K "
+                               "(the cavity would reach the rim)") from None
+    alpha = brentq(mismatch, low, high, xtol=1e-15 * high, rtol=4 * np.finfo(float).eps)
+    return steady_cavity(law, alpha, a0, permeability, geometry)

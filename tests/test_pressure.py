@@ -1,0 +1,130 @@
+"""Pressure-controlled injection: a phase holds p(a) - p(b) and the rate
+follows, checked against the closed-form steady state, the independent
+Lagrangian solver under the same rim condition, and conservation."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+from scipy.optimize import brentq
+
+import porolines
+from porolines.casefile import load_case
+from porolines.geometry import GEOMETRIES
+
+from helpers import A0, dimensionless_case, run
+
+P = 0.02  # P/K: compaction of a few percent, as at 16 mL/min
+
+
+def test_steady_state_under_pressure_in_closed_form():
+    """Linear law, constant k, the paper's cell: P = alpha ln(1/a) and
+    a^2 = a0^2 + 2 alpha (-ln(a)/2 - (1 - a^2)/4), solved here by hand."""
+    def cavity(a):
+        alpha = P / math.log(1 / a)
+        return a**2 - A0**2 - 2 * alpha * (-math.log(a) / 2 - (1 - a**2) / 4)
+
+    a = brentq(cavity, A0 * (1 + 1e-9), 0.9, xtol=1e-15)
+    ss = porolines.steady_under_pressure(porolines.create_law("linear"), P, A0)
+    assert ss.cavity_radius == pytest.approx(a, rel=1e-10)
+    assert ss.alpha == pytest.approx(P / math.log(1 / a), rel=1e-10)
+    assert -ss.stress(1.0) == pytest.approx(P, rel=1e-12)
+
+
+@pytest.mark.parametrize("integrator, beta", [("explicit", 5.0), ("ida", 5.0), ("ida", 0.0)])
+def test_a_held_pressure_reaches_its_steady_state_and_conserves_the_solid(integrator, beta):
+    case = dimensionless_case([dict(pressure=P, until=["steady"]), dict(rate=0.0, duration=30.0)],
+                              beta=beta, integrator=integrator, output_interval=5.0,
+                              events={"steady_tolerance": 1e-9})
+    sol = porolines.solve(case)
+    steady = porolines.Simulation(case).steady_states[0]
+    held = sol.phase == 0
+    assert sol.phases[0].reason == "steady"
+    # the pressure is held at every output, and the rate found is recorded
+    np.testing.assert_allclose(sol["injection pressure"][held], P, rtol=1e-12)
+    end = np.flatnonzero(held)[-1]
+    assert sol["cavity radius"][end] == pytest.approx(steady.cavity_radius, rel=2e-6)
+    assert sol["injection rate"][end] == pytest.approx(steady.alpha, rel=1e-4)
+    assert np.all(sol["injection rate"][~held] == 0)
+    state = sol.history.state(sol.kinematics, slice(None))
+    solid = (1 - state.a**2) / 2 - np.sum(state.phi * state.volumes, axis=-1)
+    assert np.ptp(solid) < 1e-15
+
+
+@pytest.mark.parametrize("geometry", ["cylindrical", "spherical"])
+def test_pressure_controlled_transient_converges_to_the_lagrangian_solver(geometry):
+    """a(t) under a held pressure, then at rate 0, against tests/lagrangian.py
+    with the same rim condition (sigma(1) = -P, v_s(1) = 0), Richardson-
+    extrapolated from 400 and 800 nodes: second order. Measured (N = 100 /
+    200): cylindrical 2.1e-6 / 5.2e-7, spherical 5.8e-7 / 1.4e-7."""
+    import lagrangian
+
+    d, a0 = GEOMETRIES[geometry].dimension, 0.05
+    phases, times = [("pressure", P, 40.0), (0.0, 30.0)], [2.0, 10.0, 40.0, 45.0, 70.0]
+    law = porolines.create_law("kelvin-voigt", beta=5.0)
+    coarse, fine = (lagrangian.cavity_radius(m, a0, law.elastic, 5.0, phases, times, d)
+                    for m in (400, 800))
+    assert np.max(np.abs(coarse / fine - 1)) < 1e-5
+    reference = (4 * fine - coarse) / 3
+    errors = []
+    for cells in (100, 200):
+        case = dimensionless_case([dict(pressure=P, duration=40.0), dict(rate=0.0, duration=30.0)],
+                                  beta=5.0, geometry=geometry, a0=a0, cells=cells, rtol=1e-9,
+                                  atol=1e-12, output_interval=1.0)
+        sol = porolines.solve(case)
+        keep = sol.distinct
+        a = np.interp(times, sol["time"][keep], sol["cavity radius"][keep])
+        errors.append(np.max(np.abs(a / reference - 1)))
+    assert errors[1] < 2e-6, errors
+    assert 1.8 < math.log2(errors[0] / errors[1]) < 2.3, errors
+
+
+def pressure_case(workdir, packing=None, phase=None):
+    data = yaml.safe_load((workdir / "q16.yaml").read_text())
+    data["packing"] = packing or {"porosity": 0.4, "bulk_modulus": "2 kPa",
+                                  "permeability": "4.4e-8 m^2", "etak": "6.65e-4 Pa*s*m^2"}
+    data["schedule"] = {"phases": [phase or {"pressure": "40 Pa", "duration": "60 s"},
+                                   {"rate": "0 mL/min", "duration": "30 s"}]}
+    data["numerics"] = {"cells": 100}
+    path = workdir / "pressure.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_steady_json_gives_the_rate_and_cavity_of_a_pressure_phase(workdir, capsys):
+    path = pressure_case(workdir)
+    status, out, err = run(capsys, "steady", path, "--json")
+    assert status == 0, err
+    (phase,) = json.loads(out)["phases"]
+    case = load_case(path)
+    ss = porolines.Simulation(case).steady_states[0]
+    assert phase["control"] == "pressure" and phase["pressure_Pa"] == pytest.approx(40.0)
+    assert phase["rate_m3_s"] == pytest.approx(ss.alpha * case.scales().rate, rel=1e-12)
+    assert phase["cavity_radius_m"] == pytest.approx(ss.cavity_radius * 0.10525, rel=1e-12)
+    assert phase["cavity_area_m2"] == pytest.approx(math.pi * phase["cavity_radius_m"]**2)
+
+
+@pytest.mark.parametrize("packing, phase, message", [
+    ({"porosity": 0.4, "Kk": "8.86e-5 Pa*m^2"}, None, "packing.bulk_modulus: a phase that holds"),
+    (None, {"pressure": "40 Pa", "rate": "16 mL/min", "duration": "60 s"},
+     "exactly one of 'rate' and 'pressure'"),
+    (None, {"duration": "60 s"}, "exactly one of 'rate' and 'pressure'"),
+    (None, {"pressure": "40 mL/min", "duration": "60 s"}, "expected [mass]"),
+])
+def test_bad_pressure_input_is_one_line_exit_2(workdir, capsys, packing, phase, message):
+    path = pressure_case(workdir, packing, phase)
+    status, out, err = run(capsys, "validate", path)
+    assert status == 2 and message in err and str(path) in err, err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_a_pressure_beyond_what_the_packing_bears_is_warned(workdir, capsys):
+    """At steady state sigma(b) = -P, so a Hertzian packing of porosity 0.4
+    bears P < K |f(phi_zero)| = 2 kPa (2/3)^(3/2) = 1089 Pa."""
+    path = pressure_case(workdir, phase={"pressure": "2 kPa", "duration": "60 s"})
+    status, out, err = run(capsys, "validate", path)
+    assert status == 0
+    assert "2000 Pa would compact the packing to zero porosity at the rim" in err
+    assert f"bears is about {2000 * (2 / 3) ** 1.5:.4g} Pa" in err
