@@ -66,3 +66,13 @@ def test_steady_state_of_a_physical_case_uses_its_alpha():
     ss = porolines.steady_state(case, 16e-6 / 60)
     expected = steady_cavity(porolines.create_law("hertz"), case.alpha(16e-6 / 60), 1.25e-3 / b)
     assert ss.cavity_radius == pytest.approx(expected.cavity_radius, rel=1e-14)
+
+
+def test_the_steady_integral_by_cumulative_quadrature_matches_its_closed_form():
+    """Linear law: I(r) = alpha [s^2/2 ln(s/a) - s^2/4]_r^1, at radii in any
+    order and with repeats (one cumulative quadrature serves them all)."""
+    ss = steady_cavity(porolines.create_law("linear"), ALPHA, A0)
+    a = ss.cavity_radius
+    r = np.array([[0.9, a, 0.3], [0.3, 1.0, a + 1e-6]])
+    closed = ALPHA * ((-0.25 - np.log(a) / 2) - (r**2 / 2 * np.log(r / a) - r**2 / 4))
+    np.testing.assert_allclose(ss.integral(r), closed, rtol=1e-12, atol=1e-18)

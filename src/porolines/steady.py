@@ -54,12 +54,19 @@ class SteadyState:
         return self.stress(r) - self.stress(1.0)
 
     def integral(self, r):
-        """I(r) = -integral_r^1 s^(d-1) phi_ss(s) ds."""
+        """I(r) = -integral_r^1 s^(d-1) phi_ss(s) ds, any shape of r in [a_ss, 1].
+
+        For constant permeability, by one cumulative quadrature: adaptive
+        quadrature over each interval between consecutive radii, summed from
+        the rim, so that a profile costs about one integral, not one each."""
         r = np.asarray(r, dtype=float)
-        if self._profile is None:
-            return np.vectorize(lambda s: _integral(self.law, self.alpha, self.cavity_radius, s,
-                                                    self.geometry))(r)
-        return self._profile(r)[1] - self._profile(1.0)[1]
+        if self._profile is not None:
+            return self._profile(r)[1] - self._profile(1.0)[1]
+        points, where = np.unique(np.append(r.ravel(), 1.0), return_inverse=True)
+        pieces = [_integral(self.law, self.alpha, self.cavity_radius, lo, self.geometry, hi)
+                  for lo, hi in zip(points[:-1], points[1:])]
+        beyond = np.append(np.cumsum(pieces[::-1])[::-1], 0.0)  # I at each point
+        return beyond[where[:-1]].reshape(r.shape)
 
     def displacement(self, r):
         """Radial displacement u, r^d - (r - u)^d = d I(r) (eq. B11)."""
@@ -78,13 +85,14 @@ class SteadyState:
 
 
 def _integral(law: StressLaw, alpha: float, a: float, r: float,
-              geometry: Geometry = CYLINDRICAL) -> float:
-    """I(r) for constant permeability and cavity radius a."""
+              geometry: Geometry = CYLINDRICAL, upper: float = 1.0) -> float:
+    """I(r) for constant permeability and cavity radius a (the integral to
+    ``upper`` instead of the rim, if given)."""
     def integrand(s):
         sigma = -alpha * geometry.potential(s, a)
         return -geometry.area_factor(s) * float(law.elastic_inverse(np.array([sigma]))[0])
 
-    value, _ = quad(integrand, r, 1.0, epsabs=1e-15, epsrel=1e-13, limit=200)
+    value, _ = quad(integrand, r, upper, epsabs=1e-15, epsrel=1e-13, limit=200)
     return value
 
 
