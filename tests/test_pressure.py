@@ -128,3 +128,21 @@ def test_a_pressure_beyond_what_the_packing_bears_is_warned(workdir, capsys):
     assert status == 0
     assert "2000 Pa would compact the packing to zero porosity at the rim" in err
     assert f"bears is about {2000 * (2 / 3) ** 1.5:.4g} Pa" in err
+
+
+def test_a_pressure_case_runs_and_records_its_rate(workdir, capsys):
+    """The shipped example, on a coarse grid: the file records the rate
+    found (m^3/s), and the pressure held at every output of the phase. The
+    rate grows as the cavity opens (the drop ln(b/a) shrinks) toward the
+    steady 15.86 mL/min."""
+    from porolines import results
+
+    path = workdir / "pressure.yaml"
+    status, out, err = run(capsys, "run", path, "--set", "numerics.cells=100")
+    assert status == 0, err
+    sol, _ = results.read(path.with_suffix(".h5"))
+    held = sol.phase == 0
+    assert sol.units("injection rate") == "m^3/s"
+    np.testing.assert_allclose(sol["injection pressure"][held], 14.0, rtol=1e-10)
+    rate = sol["injection rate"][held]
+    assert np.all(np.diff(rate) > 0) and 0.99 * 15.86 < rate[-1] * 6e7 < 15.86

@@ -29,10 +29,13 @@ def _fail(message: str, status: int) -> int:
 
 
 def _describe(sim: Simulation) -> str:
-    """alpha of each rate, beta and T_pe, for a one-line summary."""
-    alphas = ", ".join(f"{a:.4g}" for a in dict.fromkeys(p.alpha for p in sim.parameters.phases))
+    """alpha of each rate (P/K of each pressure held), beta, T_pe and the
+    geometry, for a one-line summary."""
+    held = dict.fromkeys(f"alpha = {p.alpha:.4g}" if p.pressure is None else f"P = {p.pressure:.4g} K"
+                         for p in sim.parameters.phases)
     t_pe = sim.scales.format("time", 1.0) if sim.scales.time else "1 (dimensionless case)"
-    return f"alpha = {alphas}; beta = {sim.parameters.beta:.4g}; T_pe = {t_pe}"
+    return (f"{', '.join(held)}; beta = {sim.parameters.beta:.4g}; T_pe = {t_pe}; "
+            f"{sim.parameters.geometry.name} cell")
 
 
 def _warn_limits(sim: Simulation) -> None:
@@ -167,7 +170,7 @@ def cmd_validate(args) -> int:
 
 def cmd_steady(args) -> int:
     sim = _simulation(args)
-    if not sim.rates:
+    if not sim.steady_states:
         print("porolines: warning: no phase injects: there is no steady cavity to report",
               file=sys.stderr)
     report = results.steady_report(sim)
@@ -175,7 +178,9 @@ def cmd_steady(args) -> int:
         print(json.dumps(report))
         return 0
     for entry, state in zip(report["phases"], sim.steady_states):
-        print(f"{sim.scales.format('rate', state.alpha)}: cavity radius "
+        held = "" if entry["control"] == "rate" else \
+            f"{sim.scales.format('stress', entry['pressure'])} held, "
+        print(f"{held}{sim.scales.format('rate', state.alpha)}: cavity radius "
               f"{sim.scales.format('length', state.cavity_radius)}, "
               f"{sim.parameters.geometry.size_name.split()[1]} "
               f"{sim.scales.format(results.size_of(sim)[1], state.size)}")
