@@ -184,7 +184,8 @@ def cmd_plot(args) -> int:
     from . import plots
 
     solution, attrs = results.read(Path(args.result))
-    made = plots.all_plots(solution, attrs["steady"], Path(args.result).with_suffix(""))
+    made = plots.all_plots(solution, attrs["steady"], Path(args.result).with_suffix(""),
+                           args.format)
     print("wrote " + ", ".join(str(p) for p in made))
     return 0
 
@@ -349,6 +350,8 @@ def parser() -> argparse.ArgumentParser:
     plot = sub.add_parser("plot", help="remake the plots of a result file",
                           description="remake the plots of a result file")
     plot.add_argument("result", help="result file (HDF5)")
+    plot.add_argument("--format", choices=("png", "pdf", "svg"), default="png",
+                      help="file format of the plots (default: png)")
     plot.set_defaults(func=cmd_plot)
 
     def study(name, help_text):

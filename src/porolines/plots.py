@@ -1,25 +1,44 @@
-"""Plots of a result (matplotlib, Agg backend: no display needed).
+"""Plots of a result, built as matplotlib figures (no display needed) and
+written by :func:`save` as PNG, PDF or SVG (``FORMATS``).
 
-- ``*_area.png``: cavity area against time, phases shaded (as Fig. 2a);
-- ``*_profiles.png``: steady radial displacement and porosity (as Fig. 4),
-  semi-analytic, with the transient's profiles at the end of each injection;
-- ``*_spacetime.png``: the porosity change against radius and time;
-- ``*_rates.png``: steady cavity area against injection rate (as Fig. 2c),
-  when the case has several injection rates.
+Of a run (:func:`figures`, written by :func:`all_plots`):
+
+- ``area``: cavity area against time (as Fig. 2a), each phase shaded by its
+  injection rate, the semi-analytic steady area of each rate and the port
+  area pi a0^2 marked;
+- ``pressure``: the injection pressure p(a) against time, shaded alike,
+  with the steady injection pressure of each rate;
+- ``spacetime``: the porosity change against radius and time, the cavity
+  drawn in grey;
+- ``profiles``: steady radial displacement and porosity (as Fig. 4),
+  effective stress and fluid pressure against r, semi-analytic, with the
+  transient's profiles at the end of the first phase of each rate;
+- ``rates``: steady cavity area against injection rate (as Fig. 2c), when
+  the case has several injection rates.
+
+Of a study: :func:`overlay_figure` (compare), :func:`sweep`, :func:`fit`.
+Every value is shown in the units :mod:`porolines.scales` gives people.
 """
 
+from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib import colormaps, ticker
+from matplotlib.colors import to_rgb
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .scales import display
+from .solution import Solution
 
-from .scales import display  # noqa: E402
-from .solution import Solution  # noqa: E402
-
-TEX = {"mm^2": "mm$^2$", "b^2": "$b^2$", "b": "$b$", "T_pe": "$T_{pe}$", "alpha": r"$\alpha$"}
+FORMATS = ("png", "pdf", "svg")
+TEX = {"mm^2": "mm$^2$", "b^2": "$b^2$", "b": "$b$", "T_pe": "$T_{pe}$", "alpha": r"$\alpha$",
+       "K": r"$\mathcal{K}$"}
+RELAXATION = "tab:orange"  # phases without injection
+CAVITY = "0.6"  # the cavity (fluid only) in the space-time map
+SHADE = 0.3  # how much of a phase's colour its band shows (the rest white)
 
 
 def _shown(sol: Solution, name: str) -> tuple[float, str]:
@@ -29,60 +48,185 @@ def _shown(sol: Solution, name: str) -> tuple[float, str]:
     return factor, TEX.get(unit, unit)
 
 
-def cavity_area(sol: Solution, path: Path) -> Path:
-    t, area = sol["time"], sol["cavity area"]
-    k, label = _shown(sol, "cavity area")
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(t, area * k, color="k", lw=1.5)
+@dataclass(frozen=True)
+class Span:
+    """The outputs of one phase: first and last time (the solution's time
+    units), its dimensionless injection rate alpha, its name, and the index
+    of its last output."""
+
+    start: float
+    end: float
+    alpha: float
+    name: str
+    last: int
+
+
+def phase_spans(sol: Solution) -> list[Span]:
+    """Every phase that has outputs, with the rate it injected at (read
+    from the solver's state, so independent of the phase's name)."""
+    t, spans = sol["time"], []
     for index, name in enumerate(sol.phase_names):
-        mask = sol.phase == index
-        if not mask.any():
-            continue
-        injecting = sol.phase_rates[index] > 0 if sol.phase_rates else "relax" not in name
-        ax.axvspan(t[mask][0], t[mask][-1], color="tab:blue" if injecting else "tab:orange",
-                   alpha=0.12, lw=0)
+        rows = np.flatnonzero(sol.phase == index)
+        if rows.size:
+            spans.append(Span(float(t[rows[0]]), float(t[rows[-1]]),
+                              float(sol.history.alpha[rows[-1]]), name, int(rows[-1])))
+    return spans
+
+
+def rate_key(sol: Solution, spans: list[Span]) -> dict[float, tuple[tuple, str]]:
+    """alpha -> (band colour, legend label) for each rate of ``spans``:
+    relaxation orange, one injection rate blue, several rates shades of
+    blue darkening with the rate, each labelled in the case's units."""
+    rates = sorted({s.alpha for s in spans if s.alpha > 0})
+    shades = colormaps["Blues"]  # its lighter half: light enough to read a curve over
+    key = {}
+    for i, alpha in enumerate(rates):
+        colour = _light("tab:blue") if len(rates) == 1 else \
+            shades(0.1 + 0.45 * i / (len(rates) - 1))[:3]
+        key[alpha] = (colour, f"injection, {sol.scales.format('rate', alpha, 3)}")
+    if any(s.alpha == 0 for s in spans):
+        key[0.0] = (_light(RELAXATION), "no injection (relaxation)")
+    return key
+
+
+def _light(colour) -> tuple:
+    """``colour`` blended with white, a band behind curves (opaque, so that
+    its legend patch shows the same colour)."""
+    return tuple(1 - SHADE * (1 - c) for c in to_rgb(colour))
+
+
+def _time_axes(sol: Solution, steady: dict, variable: str, steady_values, ylabel: str):
+    """A figure of ``variable`` against time with its phases shaded by rate,
+    each injection band labelled with its rate, and ``steady_values`` (one
+    per alpha of ``steady``, result units) marked over the phases of that
+    rate. Returns the figure, its axes and its legend handles so far."""
+    t, k = sol["time"], _shown(sol, variable)[0]
+    spans = phase_spans(sol)
+    key = rate_key(sol, spans)
+    fig = Figure(figsize=(7, 4.2), layout="constrained")
+    ax = fig.subplots()
+    for s in spans:
+        ax.axvspan(s.start, s.end, color=key[s.alpha][0], lw=0)
+    ax.plot(t, sol[variable] * k, color="k", lw=1.5)
+    handles = [Patch(color=colour, label=label) for colour, label in key.values()]
+    alphas = list(steady.get("alpha", []))
+    marked = False
+    for s in spans:
+        match = [i for i, a in enumerate(alphas) if s.alpha > 0 and np.isclose(a, s.alpha)]
+        if match:
+            ax.hlines(steady_values[match[0]] * k, s.start, s.end, colors="0.25", lw=1,
+                      linestyles=(0, (1, 2)))
+            marked = True
+    if marked:
+        handles.append(Line2D([], [], color="0.25", lw=1, ls=(0, (1, 2)),
+                              label="semi-analytic steady state"))
     ax.set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
-    ax.set_ylabel(f"cavity area [{label}]")
-    ax.set_title("Cavity area (blue: injection, orange: relaxation)")
+    ax.set_ylabel(ylabel)
     if t[-1] > t[0]:  # a run whose only phase ended at its start has one time
         ax.set_xlim(t[0], t[-1])
-    ax.set_ylim(bottom=0)
-    return _save(fig, path)
+    top = max(np.max(sol[variable] * k), max((v * k for v in steady_values), default=0))
+    ax.set_ylim(0, 1.15 * top if top > 0 else 1)
+    _label_bands(fig, ax, sol, spans)
+    return fig, ax, handles
 
 
-def profiles(sol: Solution, steady: dict, path: Path) -> Path:
-    """Steady u_r(r) and porosity (semi-analytic) and the transient's profile
-    at the last output of the first injection phase."""
+def _label_bands(fig: Figure, ax, sol: Solution, spans: list[Span]) -> None:
+    """Each injection band's rate written at the top of the band, where
+    it fits in the band's width (a short phase stays unlabelled; the
+    legend gives its colour)."""
+    labels = [(s, ax.text((s.start + s.end) / 2, 0.98, sol.scales.format("rate", s.alpha, 3),
+                          transform=ax.get_xaxis_transform(), ha="center", va="top",
+                          fontsize=7, color="0.15"))
+              for s in spans if s.alpha > 0]
+    fig.draw_without_rendering()
+    for s, text in labels:
+        (x0, _), (x1, _) = ax.transData.transform([(s.start, 0), (s.end, 0)])
+        if text.get_window_extent().width > 0.95 * (x1 - x0):
+            text.remove()
+
+
+def _legend_above(ax, handles) -> None:
+    """The colour key above the axes, clear of the data."""
+    ax.legend(handles=handles, loc="lower left", bbox_to_anchor=(0, 1.01, 1, 0.1),
+              mode="expand", ncol=min(3, len(handles)), fontsize=8, frameon=False,
+              borderaxespad=0)
+
+
+def area_figure(sol: Solution, steady: dict) -> Figure:
+    """Cavity area against time (Fig. 2a), phases shaded by rate, the steady
+    area of each rate and the port area pi a0^2 marked."""
+    k, label = _shown(sol, "cavity area")
+    fig, ax, handles = _time_axes(sol, steady, "cavity area", steady.get("cavity_area", []),
+                                  f"cavity area [{label}]")
+    port = np.pi * sol.kinematics.a0**2 * sol.scales.unit("area")[0] * k
+    ax.axhline(port, color="tab:red", lw=1.2, ls="--")
+    handles.append(Line2D([], [], color="tab:red", lw=1.2, ls="--",
+                          label=f"port area $\\pi a_0^2$ = {port:.3g} {label}"))
+    _legend_above(ax, handles)
+    return fig
+
+
+def pressure_figure(sol: Solution, steady: dict) -> Figure:
+    """The injection pressure p(a) against time, phases shaded by rate, with
+    the steady injection pressure of each rate (the steady p at the wall)."""
+    label = _shown(sol, "injection pressure")[1]
+    walls = [profile[0] for profile in steady.get("pressure", [])]
+    fig, ax, handles = _time_axes(sol, steady, "injection pressure", walls,
+                                  f"injection pressure $p(a)$ [{label}]")
+    _legend_above(ax, handles)
+    return fig
+
+
+def profiles_figure(sol: Solution, steady: dict) -> Figure:
+    """Steady u_r, porosity, effective stress and fluid pressure against r
+    (semi-analytic, one curve per rate), and the transient's profiles at the
+    last output of the first phase of each rate."""
     kr, r_label = _shown(sol, "r")
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    have_porosity = "porosity" in sol
-    for k in range(len(steady.get("alpha", []))):
-        r = steady["r"][k] * kr
-        top.plot(r, steady["displacement"][k] * kr, lw=1.5, label=f"steady, alpha = {steady['alpha'][k]:.3g}")
-        key = "porosity" if have_porosity and "porosity" in steady else "porosity_change"
-        bottom.plot(r, steady[key][k], lw=1.5)
-    injection = np.flatnonzero(sol.phase == 0)
-    if injection.size:
-        last = [injection[-1]]
-        r = sol.field("r", last)[0] * kr
-        top.plot(r, sol.field("displacement", last)[0] * kr, "k--", lw=1,
-                 label=f"transient, end of {sol.phase_names[0]}")
-        y = sol.field("porosity" if have_porosity else "porosity change", last)[0]
-        bottom.plot(r, y, "k--", lw=1)
-    top.set_ylabel(f"radial displacement $u_r$ [{r_label}]")
-    bottom.set_ylabel("porosity $\\phi_f$" if have_porosity else "porosity change $\\phi$")
-    bottom.set_xlabel(f"radius r [{r_label}]")
-    top.legend(fontsize=8)
-    top.set_title("Steady-state profiles")
-    return _save(fig, path)
+    ks, s_label = _shown(sol, "stress")
+    porosity = "porosity" in sol and "porosity" in steady
+    panels = [("displacement", "displacement", kr, f"radial displacement $u_r$ [{r_label}]"),
+              ("porosity" if porosity else "porosity_change",
+               "porosity" if porosity else "porosity change", 1.0,
+               "porosity $\\phi_f$" if porosity else "porosity change $\\phi$"),
+              ("stress", "stress", ks, f"effective stress $\\sigma'$ [{s_label}]"),
+              ("pressure", "pressure", ks, f"fluid pressure $p$ [{s_label}]")]
+    fig = Figure(figsize=(10, 7), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True).ravel()
+    ends = _first_phase_ends(sol)
+    for ax, (key, field, factor, ylabel) in zip(axes, panels):
+        for i, alpha in enumerate(steady["alpha"]):
+            ax.plot(steady["r"][i] * kr, steady[key][i] * factor, lw=1.5,
+                    label=f"steady, {sol.scales.format('rate', alpha, 3)}")
+        for j, span in enumerate(ends):
+            row = [span.last]
+            ax.plot(sol.field("r", row)[0] * kr, sol.field(field, row)[0] * factor, "k--", lw=1,
+                    label=None if j else (f"transient, end of {span.name}" if len(ends) == 1
+                                          else "transient, end of the first phase of each rate"))
+        ax.set_ylabel(ylabel)
+    for ax in axes[2:]:
+        ax.set_xlabel(f"radius r [{r_label}]")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=8,
+               frameon=False)
+    fig.suptitle("Steady-state profiles")
+    return fig
 
 
-def spacetime(sol: Solution, path: Path, times: int = 600, cells: int = 400) -> Path:
+def _first_phase_ends(sol: Solution) -> list[Span]:
+    """The first phase of each injection rate."""
+    firsts = {}
+    for span in phase_spans(sol):
+        if span.alpha > 0:
+            firsts.setdefault(span.alpha, span)
+    return list(firsts.values())
+
+
+def spacetime_figure(sol: Solution, times: int = 600, cells: int = 400) -> Figure:
     """The porosity change against radius and time, at most ``times``
     outputs by ``cells`` cells, about the figure's resolution (a long run's
     outputs are sampled, a fine grid's cells merged in groups, each group's
     mean shown), derived a block of outputs at a time so that memory stays
-    small."""
+    small. One-sided colours when phi has one sign; the cavity grey."""
     kr, r_label = _shown(sol, "r")
     rows = np.flatnonzero(sol.distinct)
     rows = rows[::max(1, -(-rows.size // times))]
@@ -104,72 +248,100 @@ def spacetime(sol: Solution, path: Path, times: int = 600, cells: int = 400) -> 
     # way to the next; the faces at those times are the mean of the two outputs'
     t_edges = np.concatenate([t[:1], (t[1:] + t[:-1]) / 2, t[-1:]])
     r_edges = np.concatenate([faces[:1], (faces[1:] + faces[:-1]) / 2, faces[-1:]])
-    fig, ax = plt.subplots(figsize=(7, 4))
-    limit = max(np.abs(phi).max(), 1e-12)
+    fig = Figure(figsize=(7, 4), layout="constrained")
+    ax = fig.subplots()
+    cmap, vmin, vmax = _porosity_colours(phi)
     mesh = ax.pcolormesh(np.broadcast_to(t_edges[:, None], r_edges.shape), r_edges, phi,
-                         cmap="RdBu", vmin=-limit, vmax=limit, shading="flat")
+                         cmap=cmap, vmin=vmin, vmax=vmax, shading="flat")
     fig.colorbar(mesh, ax=ax, label="porosity change $\\phi$ (< 0: compaction)")
-    ax.plot(t, sol["cavity radius"][rows] * kr, "k", lw=1, label="cavity wall")
+    wall = sol["cavity radius"][rows] * kr
+    port = sol.kinematics.a0 * sol.scales.unit("length")[0] * kr
+    ax.fill_between(t, port, wall, color=CAVITY, lw=0, zorder=0.5, label="cavity")
+    ax.plot(t, wall, "k", lw=1, label="cavity wall")
     ax.set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
     ax.set_ylabel(f"radius r [{r_label}]")
-    ax.set_yscale("log")
-    ax.set_ylim(faces.min(), faces.max())
+    _log_radius(ax)
+    ax.set_ylim(port, faces.max())
     ax.legend(loc="upper right", fontsize=8)
-    return _save(fig, path)
+    return fig
 
 
-def rate_series(steady: dict, sol: Solution, path: Path, reached=None) -> Path:
-    """Steady cavity area against injection rate; ``reached``: (rates, areas)
-    the transient run reached at the end of each injection phase, if any."""
+def _porosity_colours(phi: np.ndarray) -> tuple[str, float, float]:
+    """Colour map and limits: red for compaction, blue for dilation, white
+    at phi = 0; one-sided when phi has one sign."""
+    limit = max(np.abs(phi).max(), 1e-12)
+    if phi.max() > 0 and phi.min() < 0:
+        return "RdBu", -limit, limit
+    if phi.max() > 0:
+        return "Blues", 0.0, limit
+    return "Reds_r", -limit, 0.0
+
+
+def _log_radius(ax) -> None:
+    """A logarithmic radius axis ticked at 1, 2 and 5 of each decade, the
+    numbers written plainly (2, 5, 10, 20, ...)."""
+    ax.set_yscale("log")
+    ax.yaxis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(ticker.FuncFormatter(lambda value, _: f"{value:g}"))
+    ax.yaxis.set_minor_formatter(ticker.NullFormatter())
+
+
+def rates_figure(sol: Solution, steady: dict) -> Figure:
+    """Steady cavity area against injection rate (Fig. 2c), and the area the
+    transient run reached at the end of each injection phase."""
     ka, a_label = _shown(sol, "cavity area")
-    per_rate, rate_label = display("m^3/s" if sol.units("time") == "s" else "1", "rate")
-    rate = steady["rate"] * per_rate
-    fig, ax = plt.subplots(figsize=(6, 4))
+    per_alpha, rate_label = sol.scales.display("rate")
+    rate = np.asarray(steady["alpha"]) * per_alpha
+    ends = [span for span in phase_spans(sol) if span.alpha > 0]
+    fig = Figure(figsize=(6, 4), layout="constrained")
+    ax = fig.subplots()
     order = np.argsort(rate)
-    ax.plot(rate[order], steady["cavity_area"][order] * ka, "k-o", ms=4, label="semi-analytic steady state")
-    if reached is not None:
-        ax.plot(reached[0] * per_rate, reached[1] * ka, "x", color="tab:red",
-                label="transient run, end of phase")
-    ax.set_xlabel(f"injection rate Q [{rate_label}]" if rate_label != "alpha" else "alpha")
+    ax.plot(rate[order], steady["cavity_area"][order] * ka, "k-o", ms=4,
+            label="semi-analytic steady state")
+    if ends:
+        ax.plot(np.array([s.alpha for s in ends]) * per_alpha,
+                sol["cavity area"][[s.last for s in ends]] * ka, "x",
+                color="tab:red", label="transient run, end of phase")
+    ax.set_xlabel(f"injection rate Q [{rate_label}]" if rate_label != "alpha" else r"$\alpha$")
     ax.set_ylabel(f"steady cavity area [{a_label}]")
     ax.legend(fontsize=8)
     ax.set_ylim(bottom=0)
-    return _save(fig, path)
+    return fig
 
 
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
+def save(fig: Figure, path: Path) -> Path:
+    """Write ``fig`` to ``path``, in the format its suffix names."""
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path
 
 
-def all_plots(sol: Solution, steady: dict, stem: Path) -> list[Path]:
-    """Every plot that applies, named after ``stem`` (``out/q16`` ->
-    ``out/q16_area.png``)."""
-    phase_rates = sol.phase_rates
-    made = [cavity_area(sol, stem.with_name(stem.name + "_area.png")),
-            spacetime(sol, stem.with_name(stem.name + "_spacetime.png"))]
-    if "displacement" in sol and len(steady.get("alpha", [])):
-        made.append(profiles(sol, steady, stem.with_name(stem.name + "_profiles.png")))
+def figures(sol: Solution, steady: dict):
+    """(name, figure) of every plot of a run that applies, one at a time."""
+    yield "area", area_figure(sol, steady)
+    yield "pressure", pressure_figure(sol, steady)
+    yield "spacetime", spacetime_figure(sol)
+    if len(steady.get("alpha", [])):
+        yield "profiles", profiles_figure(sol, steady)
     if len(steady.get("alpha", [])) > 1:
-        ends = [(k, np.flatnonzero(sol.phase == k)[-1]) for k in range(len(sol.phase_names))
-                if np.any(sol.phase == k) and phase_rates[k] > 0]
-        reached = (np.array([phase_rates[k] for k, _ in ends]),
-                   sol["cavity area"][[i for _, i in ends]])
-        made.append(rate_series(steady, sol, stem.with_name(stem.name + "_rates.png"), reached))
-    return made
+        yield "rates", rates_figure(sol, steady)
 
 
-def overlay(runs: list[tuple[str, Solution, list]], path: Path) -> Path:
+def all_plots(sol: Solution, steady: dict, stem: Path, fmt: str = "png") -> list[Path]:
+    """Every plot that applies, named after ``stem`` (``out/q16`` ->
+    ``out/q16_area.png``), in format ``fmt`` (one of ``FORMATS``)."""
+    return [save(fig, stem.with_name(f"{stem.name}_{name}.{fmt}"))
+            for name, fig in figures(sol, steady)]
+
+
+def overlay_figure(runs: list[tuple[str, Solution, list]]) -> Figure:
     """Cavity area against time for several runs ``(label, solution,
     half-times)``, each half-time a point (time, area) marked on its curve;
     below, each run normalised by its largest area, unless that would only
     repeat the panel above (all runs open to the same area within 1 %)."""
     largest = [sol["cavity area"].max() for _, sol, _ in runs]
     normalised = max(largest) > 1.01 * min(largest)
-    fig, axes = plt.subplots(2 if normalised else 1, 1, figsize=(7, 6 if normalised else 4),
-                             sharex=True, squeeze=False)
+    fig = Figure(figsize=(7, 6 if normalised else 4), layout="constrained")
+    axes = fig.subplots(2 if normalised else 1, 1, sharex=True, squeeze=False)
     top = axes[0, 0]
     for (label, sol, marks), peak in zip(runs, largest):
         k, a_label = _shown(sol, "cavity area")
@@ -187,7 +359,12 @@ def overlay(runs: list[tuple[str, Solution, list]], path: Path) -> Path:
     axes[-1, 0].set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
     top.legend(fontsize=8)
     top.set_title("Comparison of runs")
-    return _save(fig, path)
+    return fig
+
+
+def overlay(runs: list[tuple[str, Solution, list]], path: Path) -> Path:
+    """:func:`overlay_figure` written to ``path``."""
+    return save(overlay_figure(runs), path)
 
 
 def sweep(values, steady_areas, area_unit: str, xlabel: str, path: Path, reached=None) -> Path:
@@ -196,20 +373,21 @@ def sweep(values, steady_areas, area_unit: str, xlabel: str, path: Path, reached
     def numbers(areas):
         return np.array([np.nan if a in ("", None) else a for a in areas], dtype=float)
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig = Figure(figsize=(6, 4), layout="constrained")
+    ax = fig.subplots()
     ax.plot(values, numbers(steady_areas), "k-o", ms=4, label="semi-analytic steady state")
     if reached is not None:
         ax.plot(values, numbers(reached), "x", color="tab:red", label="largest area of the run")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(f"steady cavity area [{TEX.get(area_unit, area_unit)}]")
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def fit(result, path: Path) -> Path:
     """Measured and fitted cavity area, and the residuals."""
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True,
-                                      gridspec_kw={"height_ratios": [3, 1]})
+    fig = Figure(figsize=(7, 5.5), layout="constrained")
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     k, unit = display("m^2", "area")
     top.plot(result.times, result.data * k, ".", ms=3, color="0.4", label="data")
     top.plot(result.times, result.model * k, "-", color="tab:red",
@@ -221,4 +399,4 @@ def fit(result, path: Path) -> Path:
     bottom.axhline(0, color="k", lw=0.8)
     bottom.set_ylabel(f"residual [{TEX[unit]}]")
     bottom.set_xlabel("time [s]")
-    return _save(fig, path)
+    return save(fig, path)
