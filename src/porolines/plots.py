@@ -250,7 +250,7 @@ def spacetime_figure(sol: Solution, times: int = 600, cells: int = 400) -> Figur
     r_edges = np.concatenate([faces[:1], (faces[1:] + faces[:-1]) / 2, faces[-1:]])
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.subplots()
-    cmap, vmin, vmax = _porosity_colours(phi)
+    cmap, vmin, vmax = porosity_colours(phi)
     mesh = ax.pcolormesh(np.broadcast_to(t_edges[:, None], r_edges.shape), r_edges, phi,
                          cmap=cmap, vmin=vmin, vmax=vmax, shading="flat")
     fig.colorbar(mesh, ax=ax, label="porosity change $\\phi$ (< 0: compaction)")
@@ -262,11 +262,11 @@ def spacetime_figure(sol: Solution, times: int = 600, cells: int = 400) -> Figur
     ax.set_ylabel(f"radius r [{r_label}]")
     _log_radius(ax)
     ax.set_ylim(port, faces.max())
-    ax.legend(loc="upper right", fontsize=8)
+    ax.legend(loc="lower right", fontsize=8)  # over the cavity, clear of the map
     return fig
 
 
-def _porosity_colours(phi: np.ndarray) -> tuple[str, float, float]:
+def porosity_colours(phi: np.ndarray) -> tuple[str, float, float]:
     """Colour map and limits: red for compaction, blue for dilation, white
     at phi = 0; one-sided when phi has one sign."""
     limit = max(np.abs(phi).max(), 1e-12)
