@@ -269,3 +269,10 @@ def test_compare_plot_marks_half_times_and_drops_a_repeated_panel():
             area_half, rel=2e-3)
         assert area_half == pytest.approx((sol["cavity area"].max() + math.pi * A0**2) / 2,
                                           rel=1e-3)
+    # and on the normalised curves below, at the same times
+    low = fig.axes[1]
+    for curve, marker, sol in ((low.lines[0], low.lines[1], one), (low.lines[2], low.lines[3], two)):
+        (t_half, area_half), = half_marks(sol)
+        assert marker.get_xdata()[0] == t_half
+        assert marker.get_ydata()[0] == pytest.approx(area_half / sol["cavity area"].max())
+    assert fig.axes[1].get_xlim() == pytest.approx((0, 90))

@@ -96,18 +96,18 @@ def _light(colour) -> tuple:
 
 
 def _time_axes(sol: Solution, steady: dict, variable: str, steady_values, ylabel: str):
-    """A figure of ``variable`` against time with its phases shaded by rate,
-    each injection band labelled with its rate, and ``steady_values`` (one
-    per alpha of ``steady``, result units) marked over the phases of that
-    rate. Returns the figure, its axes and its legend handles so far."""
+    """A figure of ``variable`` against time with its phases shaded by rate
+    and ``steady_values`` (one per alpha of ``steady``, result units) marked
+    over the phases of that rate. Returns the figure, its axes and its
+    legend handles so far (:func:`_finish` completes it)."""
     t, k = sol["time"], _shown(sol, variable)[0]
-    spans = phase_spans(sol)
+    shown, spans = sol[variable] * k, phase_spans(sol)
     key = rate_key(sol, spans)
     fig = Figure(figsize=(7, 4.2), layout="constrained")
     ax = fig.subplots()
     for s in spans:
         ax.axvspan(s.start, s.end, color=key[s.alpha][0], lw=0)
-    ax.plot(t, sol[variable] * k, color="k", lw=1.5)
+    ax.plot(t, shown, color="k", lw=1.5)
     handles = [Patch(color=colour, label=label) for colour, label in key.values()]
     alphas = list(steady.get("alpha", []))
     marked = False
@@ -124,32 +124,29 @@ def _time_axes(sol: Solution, steady: dict, variable: str, steady_values, ylabel
     ax.set_ylabel(ylabel)
     if t[-1] > t[0]:  # a run whose only phase ended at its start has one time
         ax.set_xlim(t[0], t[-1])
-    top = max(np.max(sol[variable] * k), max((v * k for v in steady_values), default=0))
-    ax.set_ylim(0, 1.15 * top if top > 0 else 1)
-    _label_bands(fig, ax, sol, spans)
+    low, top = min(0.0, shown.min()), max([shown.max(), *(v * k for v in steady_values)])
+    ax.set_ylim(1.15 * low, 1.15 * top if top > 0 else 1)  # room for the band labels
     return fig, ax, handles
 
 
-def _label_bands(fig: Figure, ax, sol: Solution, spans: list[Span]) -> None:
-    """Each injection band's rate written at the top of the band, where
-    it fits in the band's width (a short phase stays unlabelled; the
-    legend gives its colour)."""
+def _finish(fig: Figure, ax, sol: Solution, handles) -> Figure:
+    """The colour key above the axes, clear of the data; then each
+    injection band's rate written at the top of the band, where it fits in
+    the band's width (a short phase stays unlabelled; the key gives its
+    colour)."""
+    ax.legend(handles=handles, loc="lower left", bbox_to_anchor=(0, 1.01, 1, 0.1),
+              mode="expand", ncol=min(3, len(handles)), fontsize=8, frameon=False,
+              borderaxespad=0)
     labels = [(s, ax.text((s.start + s.end) / 2, 0.98, sol.scales.format("rate", s.alpha, 3),
                           transform=ax.get_xaxis_transform(), ha="center", va="top",
                           fontsize=7, color="0.15"))
-              for s in spans if s.alpha > 0]
-    fig.draw_without_rendering()
+              for s in phase_spans(sol) if s.alpha > 0]
+    fig.draw_without_rendering()  # lays the figure out: the bands' final widths
     for s, text in labels:
         (x0, _), (x1, _) = ax.transData.transform([(s.start, 0), (s.end, 0)])
         if text.get_window_extent().width > 0.95 * (x1 - x0):
             text.remove()
-
-
-def _legend_above(ax, handles) -> None:
-    """The colour key above the axes, clear of the data."""
-    ax.legend(handles=handles, loc="lower left", bbox_to_anchor=(0, 1.01, 1, 0.1),
-              mode="expand", ncol=min(3, len(handles)), fontsize=8, frameon=False,
-              borderaxespad=0)
+    return fig
 
 
 def area_figure(sol: Solution, steady: dict) -> Figure:
@@ -162,8 +159,7 @@ def area_figure(sol: Solution, steady: dict) -> Figure:
     ax.axhline(port, color="tab:red", lw=1.2, ls="--")
     handles.append(Line2D([], [], color="tab:red", lw=1.2, ls="--",
                           label=f"port area $\\pi a_0^2$ = {port:.3g} {label}"))
-    _legend_above(ax, handles)
-    return fig
+    return _finish(fig, ax, sol, handles)
 
 
 def pressure_figure(sol: Solution, steady: dict) -> Figure:
@@ -173,8 +169,7 @@ def pressure_figure(sol: Solution, steady: dict) -> Figure:
     walls = [profile[0] for profile in steady.get("pressure", [])]
     fig, ax, handles = _time_axes(sol, steady, "injection pressure", walls,
                                   f"injection pressure $p(a)$ [{label}]")
-    _legend_above(ax, handles)
-    return fig
+    return _finish(fig, ax, sol, handles)
 
 
 def profiles_figure(sol: Solution, steady: dict) -> Figure:
@@ -336,8 +331,9 @@ def all_plots(sol: Solution, steady: dict, stem: Path, fmt: str = "png") -> list
 def overlay_figure(runs: list[tuple[str, Solution, list]]) -> Figure:
     """Cavity area against time for several runs ``(label, solution,
     half-times)``, each half-time a point (time, area) marked on its curve;
-    below, each run normalised by its largest area, unless that would only
-    repeat the panel above (all runs open to the same area within 1 %)."""
+    below, each run (and its half-times) normalised by its largest area,
+    unless that would only repeat the panel above (all runs open to the same
+    area within 1 %)."""
     largest = [sol["cavity area"].max() for _, sol, _ in runs]
     normalised = max(largest) > 1.01 * min(largest)
     fig = Figure(figsize=(7, 6 if normalised else 4), layout="constrained")
@@ -346,17 +342,20 @@ def overlay_figure(runs: list[tuple[str, Solution, list]]) -> Figure:
     for (label, sol, marks), peak in zip(runs, largest):
         k, a_label = _shown(sol, "cavity area")
         line, = top.plot(sol["time"], sol["cavity area"] * k, lw=1.3, label=label)
-        if marks:
-            t, area = np.array(marks).T
-            top.plot(t, area * k, "o", ms=5, mfc="none", color=line.get_color())
+        t, area = np.array(marks).reshape(-1, 2).T
+        top.plot(t, area * k, "o", ms=5, mfc="none", color=line.get_color())
         if normalised:
             axes[1, 0].plot(sol["time"], sol["cavity area"] / peak, lw=1.3, color=line.get_color())
-    top.plot([], [], "o", ms=5, mfc="none", color="0.3", label="relaxation half-time")
+            axes[1, 0].plot(t, area / peak, "o", ms=5, mfc="none", color=line.get_color())
+    if any(marks for _, _, marks in runs):
+        top.plot([], [], "o", ms=5, mfc="none", color="0.3", label="relaxation half-time")
     top.set_ylabel(f"cavity area [{a_label}]")
     if normalised:
         axes[1, 0].set_ylabel("area / largest area")
     sol = runs[0][1]
     axes[-1, 0].set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
+    times = [s["time"] for _, s, _ in runs]
+    axes[-1, 0].set_xlim(min(t[0] for t in times), max(t[-1] for t in times))
     top.legend(fontsize=8)
     top.set_title("Comparison of runs")
     return fig
