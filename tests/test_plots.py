@@ -276,3 +276,21 @@ def test_compare_plot_marks_half_times_and_drops_a_repeated_panel():
         assert marker.get_xdata()[0] == t_half
         assert marker.get_ydata()[0] == pytest.approx(area_half / sol["cavity area"].max())
     assert fig.axes[1].get_xlim() == pytest.approx((0, 90))
+
+
+def test_a_failed_save_keeps_the_plot_that_was_there(tmp_path, monkeypatch, q16):
+    sol, steady = q16
+    old = tmp_path / "q16_area.png"
+    old.write_bytes(b"the plot before")
+    fig = plots.area_figure(sol, steady)
+
+    def fail(self, fname, **kwargs):
+        with open(fname, "wb") as f:
+            f.write(b"\x89PNG half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(type(fig), "savefig", fail)
+    with pytest.raises(KeyboardInterrupt):
+        plots.save(fig, old)
+    assert old.read_bytes() == b"the plot before"
+    assert [p.name for p in tmp_path.iterdir()] == ["q16_area.png"]

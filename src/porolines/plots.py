@@ -20,6 +20,7 @@ Of a study: :func:`overlay_figure` (compare), :func:`sweep`, :func:`fit`.
 Every value is shown in the units :mod:`porolines.scales` gives people.
 """
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -112,7 +113,8 @@ def _time_axes(sol: Solution, steady: dict, variable: str, steady_values, ylabel
     alphas = list(steady.get("alpha", []))
     marked = False
     for s in spans:
-        match = [i for i, a in enumerate(alphas) if s.alpha > 0 and np.isclose(a, s.alpha)]
+        match = [i for i, a in enumerate(alphas)
+                 if s.alpha > 0 and np.isclose(a, s.alpha, rtol=1e-9, atol=0)]
         if match:
             ax.hlines(steady_values[match[0]] * k, s.start, s.end, colors="0.25", lw=1,
                       linestyles=(0, (1, 2)))
@@ -305,8 +307,15 @@ def rates_figure(sol: Solution, steady: dict) -> Figure:
 
 
 def save(fig: Figure, path: Path) -> Path:
-    """Write ``fig`` to ``path``, in the format its suffix names."""
-    fig.savefig(path, dpi=120)
+    """Write ``fig`` to ``path``, in the format its suffix names, through a
+    temporary file beside it: a plot there before is replaced whole or kept."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        fig.savefig(tmp, dpi=120, format=path.suffix[1:])
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
@@ -397,5 +406,5 @@ def fit(result, path: Path) -> Path:
     bottom.plot(result.times, result.residuals * k, ".", ms=3, color="0.4")
     bottom.axhline(0, color="k", lw=0.8)
     bottom.set_ylabel(f"residual [{TEX[unit]}]")
-    bottom.set_xlabel("time [s]")
+    bottom.set_xlabel(f"time [{display('s', 'time')[1]}]")
     return save(fig, path)
