@@ -228,6 +228,9 @@ def test_plot_command_writes_every_plot_in_the_chosen_format(workdir, capsys, fm
     for name in names:
         head = (workdir / name).read_bytes()[:200]
         assert head.startswith(magic), name
+        # the space-time map is a raster inside PDF and SVG: 119 kB of SVG at
+        # 400 cells, 30 MB when its cells were drawn as polygons
+        assert (workdir / name).stat().st_size < 1_000_000, name
         if fmt == "svg":
             assert b"<svg" in (workdir / name).read_bytes()[:2000]
 

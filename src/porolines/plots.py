@@ -249,7 +249,8 @@ def spacetime_figure(sol: Solution, times: int = 600, cells: int = 400) -> Figur
     ax = fig.subplots()
     cmap, vmin, vmax = porosity_colours(phi)
     mesh = ax.pcolormesh(np.broadcast_to(t_edges[:, None], r_edges.shape), r_edges, phi,
-                         cmap=cmap, vmin=vmin, vmax=vmax, shading="flat")
+                         cmap=cmap, vmin=vmin, vmax=vmax, shading="flat",
+                         rasterized=True)  # a raster inside PDF and SVG (not 10^5 polygons)
     fig.colorbar(mesh, ax=ax, label="porosity change $\\phi$ (< 0: compaction)")
     wall = sol["cavity radius"][rows] * kr
     port = sol.kinematics.a0 * sol.scales.unit("length")[0] * kr
