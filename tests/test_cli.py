@@ -26,12 +26,14 @@ def test_every_shipped_case_validates_and_runs(workdir, capsys, name):
     result = workdir / name.replace(".yaml", ".h5")
     sol, attrs = results.read(result)
     assert attrs["completed"] and attrs["case"] == (workdir / name).read_text()
-    assert sol.units("time") == "s" and sol.units("cavity area") == "m^2"
+    size = sol.size_name  # the cavity's area, or its volume in a spherical cell
+    assert sol.units("time") == "s" and sol.units(size) == ("m^2" if size == "cavity area" else "m^3")
     assert (workdir / name.replace(".yaml", "_area.png")).stat().st_size > 10_000
     # the run ends each injection near the semi-analytic steady area
     steady = attrs["steady"]
-    assert steady["cavity_area"].shape == steady["alpha"].shape
-    assert sol["cavity area"].max() <= steady["cavity_area"].max() * (1 + 1e-6)
+    key = size.replace(" ", "_")
+    assert steady[key].shape == steady["alpha"].shape
+    assert sol[size].max() <= steady[key].max() * (1 + 1e-6)
 
 
 def test_q16_run_writes_the_documented_layout(workdir, capsys):

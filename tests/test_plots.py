@@ -297,3 +297,27 @@ def test_a_failed_save_keeps_the_plot_that_was_there(tmp_path, monkeypatch, q16)
         plots.save(fig, old)
     assert old.read_bytes() == b"the plot before"
     assert [p.name for p in tmp_path.iterdir()] == ["q16_area.png"]
+
+
+def test_a_pressure_phase_is_keyed_by_its_pressure_and_marked_at_its_steady_area():
+    """cases/pressure.yaml: the band says what was held (14 Pa), and the
+    steady area marked is the one under that pressure."""
+    sol, steady = solved(load_case(CASES / "pressure.yaml", ["numerics.cells=100"]))
+    fig = plots.area_figure(sol, steady)
+    ax = fig.axes[0]
+    texts = legend_texts(ax.get_legend())
+    assert "injection at 14 Pa" in texts and "no injection (relaxation)" in texts
+    (marked,) = [c for c in ax.collections if isinstance(c, LineCollection)]
+    level = marked.get_segments()[0][0][1]
+    assert level == pytest.approx(steady["cavity_area"][0] * 1e6, rel=1e-12)
+
+
+def test_a_spherical_cell_plots_the_cavity_volume_and_the_port_volume():
+    sol, steady = solved(load_case(CASES / "spherical.yaml", ["numerics.cells=100"]))
+    ax = plots.area_figure(sol, steady).axes[0]
+    assert ax.get_ylabel() == "cavity volume [mL]"
+    port = [t for t in legend_texts(ax.get_legend()) if t.startswith("port volume")]
+    expected = 4 / 3 * math.pi * 2.5e-3**3 * 1e6  # mL
+    assert port == [f"port volume $\\frac{{4}}{{3}}\\pi a_0^3$ = {expected:.3g} mL"]
+    curve = max(ax.get_lines(), key=lambda line: len(line.get_ydata()))
+    np.testing.assert_allclose(curve.get_ydata(), sol["cavity volume"] * 1e6, rtol=1e-14)

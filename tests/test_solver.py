@@ -209,3 +209,25 @@ def test_transient_converges_to_an_independent_lagrangian_solution(integrator):
         errors.append(np.max(np.abs(np.interp(times, t[keep], a[keep]) / reference - 1)))
     assert errors[1] < 1e-6
     assert 1.8 < math.log2(errors[0] / errors[1]) < 2.2
+
+
+@pytest.mark.parametrize("law, beta, numerics, chosen", [
+    ("kelvin-voigt", 5.0, {}, "explicit"),
+    ("hertz", 0.0, {}, "ida"),  # no viscosity: stiff
+    ("kelvin-voigt", 1e-3, {}, "ida"),  # beta below BETA_EXPLICIT: stiff
+    ("kelvin-voigt", 5.0, {"stretching": 4.0}, "ida"),  # wall cells too thin
+    ("kelvin-voigt", 5.0, {"integrator": "ida"}, "ida"),
+    ("hertz", 0.0, {"integrator": "ida"}, "ida"),
+])
+def test_auto_picks_the_integrator_and_the_run_says_which(law, beta, numerics, chosen):
+    case = dimensionless_case(q16_phases(5.0, 5.0), beta=beta, law=law, cells=50,
+                              output_interval=5.0, **numerics)
+    assert porolines.solve(case).stats["integrator"] == chosen
+
+
+def test_explicit_cannot_be_asked_for_a_law_without_viscosity(workdir, capsys):
+    from helpers import run
+
+    status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set",
+                         "numerics.integrator=explicit", "--set", "packing.etak=0 Pa*s*m^2")
+    assert status == 2 and "numerics.integrator: explicit cannot be used" in err

@@ -79,6 +79,11 @@ class Geometry:
         the paper's cell, its volume otherwise."""
         return "cavity area" if self.dimension == 2 else "cavity volume"
 
+    def size_formula(self, radius: str = "a") -> str:
+        """The cavity's measure as a formula in ``radius`` (TeX, for plot labels)."""
+        return {1: f"A {radius}", 2: rf"\pi {radius}^2",
+                3: rf"\frac{{4}}{{3}}\pi {radius}^3"}[self.dimension]
+
     def size(self, a):
         """The cavity's measure in units of the model (b^2; b^3; the
         cross-section times b): pi a^2, 4/3 pi a^3, a."""

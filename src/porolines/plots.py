@@ -36,7 +36,7 @@ from .solution import Solution
 
 FORMATS = ("png", "pdf", "svg")
 TEX = {"mm^2": "mm$^2$", "b^2": "$b^2$", "b": "$b$", "T_pe": "$T_{pe}$", "alpha": r"$\alpha$",
-       "K": r"$\mathcal{K}$"}
+       "K": r"$\mathcal{K}$", "b^3": "$b^3$", "A b": "$A b$"}
 RELAXATION = "tab:orange"  # phases without injection
 CAVITY = "0.6"  # the cavity (fluid only) in the space-time map
 SHADE = 0.3  # how much of a phase's colour its band shows (the rest white)
@@ -52,42 +52,66 @@ def _shown(sol: Solution, name: str) -> tuple[float, str]:
 @dataclass(frozen=True)
 class Span:
     """The outputs of one phase: first and last time (the solution's time
-    units), its dimensionless injection rate alpha, its name, and the index
-    of its last output."""
+    units), its dimensionless injection rate alpha at its end, its name,
+    the index of its last output, and what it held: ``("rate", alpha)`` or
+    ``("pressure", P/K)``."""
 
     start: float
     end: float
     alpha: float
     name: str
     last: int
+    held: tuple = ("rate", 0.0)
+
+    @property
+    def injecting(self) -> bool:
+        return self.held[1] > 0
+
+    def label(self, sol: Solution) -> str:
+        """What the phase held, in the case's units: '16 mL/min', '14 Pa'."""
+        control, value = self.held
+        return sol.scales.format("rate" if control == "rate" else "stress", value, 3)
 
 
 def phase_spans(sol: Solution) -> list[Span]:
     """Every phase that has outputs, with the rate it injected at (read
-    from the solver's state, so independent of the phase's name)."""
+    from the solver's state, so independent of the phase's name), or the
+    pressure it held (from the state's injection pressure)."""
     t, spans = sol["time"], []
+    pressure = sol["injection pressure"] / sol.scales.unit("stress")[0]
     for index, name in enumerate(sol.phase_names):
         rows = np.flatnonzero(sol.phase == index)
         if rows.size:
-            spans.append(Span(float(t[rows[0]]), float(t[rows[-1]]),
-                              float(sol.history.alpha[rows[-1]]), name, int(rows[-1])))
+            alpha = float(sol.history.alpha[rows[-1]])
+            held = ("rate", alpha) if sol.phase_controls[index] == "rate" else \
+                ("pressure", float(pressure[rows[-1]]))
+            spans.append(Span(float(t[rows[0]]), float(t[rows[-1]]), alpha, name,
+                              int(rows[-1]), held))
     return spans
 
 
-def rate_key(sol: Solution, spans: list[Span]) -> dict[float, tuple[tuple, str]]:
-    """alpha -> (band colour, legend label) for each rate of ``spans``:
-    relaxation orange, one injection rate blue, several rates shades of
-    blue darkening with the rate, each labelled in the case's units."""
-    rates = sorted({s.alpha for s in spans if s.alpha > 0})
-    shades = colormaps["Blues"]  # its lighter half: light enough to read a curve over
+def rate_key(sol: Solution, spans: list[Span]) -> dict[tuple, tuple[tuple, str]]:
+    """What a phase held -> (band colour, legend label) for each of
+    ``spans``: relaxation orange, one injection rate (or pressure) blue,
+    several shades of blue darkening with the rate (pressures in shades of
+    green), each labelled in the case's units."""
     key = {}
-    for i, alpha in enumerate(rates):
-        colour = _light("tab:blue") if len(rates) == 1 else \
-            shades(0.1 + 0.45 * i / (len(rates) - 1))[:3]
-        key[alpha] = (colour, f"injection, {sol.scales.format('rate', alpha, 3)}")
-    if any(s.alpha == 0 for s in spans):
-        key[0.0] = (_light(RELAXATION), "no injection (relaxation)")
+    for control, colours, base in (("rate", "Blues", "tab:blue"),
+                                   ("pressure", "Greens", "tab:green")):
+        held = sorted({s.held for s in spans if s.injecting and s.held[0] == control})
+        for i, target in enumerate(held):
+            colour = _light(base) if len(held) == 1 else \
+                colormaps[colours](0.1 + 0.45 * i / (len(held) - 1))[:3]  # the lighter half
+            shown = next(s for s in spans if s.held == target).label(sol)
+            key[target] = (colour, f"injection, {shown}" if control == "rate"
+                           else f"injection at {shown}")
+    if any(not s.injecting for s in spans):
+        key["relaxation"] = (_light(RELAXATION), "no injection (relaxation)")
     return key
+
+
+def _key_of(span: Span):
+    return span.held if span.injecting else "relaxation"
 
 
 def _light(colour) -> tuple:
@@ -107,14 +131,17 @@ def _time_axes(sol: Solution, steady: dict, variable: str, steady_values, ylabel
     fig = Figure(figsize=(7, 4.2), layout="constrained")
     ax = fig.subplots()
     for s in spans:
-        ax.axvspan(s.start, s.end, color=key[s.alpha][0], lw=0)
+        ax.axvspan(s.start, s.end, color=key[_key_of(s)][0], lw=0)
     ax.plot(t, shown, color="k", lw=1.5)
     handles = [Patch(color=colour, label=label) for colour, label in key.values()]
-    alphas = list(steady.get("alpha", []))
+    targets = {"rate": list(steady.get("alpha", [])),
+               "pressure": [profile[0] / sol.scales.unit("stress")[0]
+                            for profile in steady.get("pressure", [])]}
     marked = False
     for s in spans:
-        match = [i for i, a in enumerate(alphas)
-                 if s.alpha > 0 and np.isclose(a, s.alpha, rtol=1e-9, atol=0)]
+        control, value = s.held
+        match = [i for i, v in enumerate(targets[control])
+                 if s.injecting and np.isclose(v, value, rtol=1e-9, atol=0)]
         if match:
             ax.hlines(steady_values[match[0]] * k, s.start, s.end, colors="0.25", lw=1,
                       linestyles=(0, (1, 2)))
@@ -139,10 +166,10 @@ def _finish(fig: Figure, ax, sol: Solution, handles) -> Figure:
     ax.legend(handles=handles, loc="lower left", bbox_to_anchor=(0, 1.01, 1, 0.1),
               mode="expand", ncol=min(3, len(handles)), fontsize=8, frameon=False,
               borderaxespad=0)
-    labels = [(s, ax.text((s.start + s.end) / 2, 0.98, sol.scales.format("rate", s.alpha, 3),
+    labels = [(s, ax.text((s.start + s.end) / 2, 0.98, s.label(sol),
                           transform=ax.get_xaxis_transform(), ha="center", va="top",
                           fontsize=7, color="0.15"))
-              for s in phase_spans(sol) if s.alpha > 0]
+              for s in phase_spans(sol) if s.injecting]
     fig.draw_without_rendering()  # lays the figure out: the bands' final widths
     for s, text in labels:
         (x0, _), (x1, _) = ax.transData.transform([(s.start, 0), (s.end, 0)])
@@ -153,14 +180,18 @@ def _finish(fig: Figure, ax, sol: Solution, handles) -> Figure:
 
 def area_figure(sol: Solution, steady: dict) -> Figure:
     """Cavity area against time (Fig. 2a), phases shaded by rate, the steady
-    area of each rate and the port area pi a0^2 marked."""
-    k, label = _shown(sol, "cavity area")
-    fig, ax, handles = _time_axes(sol, steady, "cavity area", steady.get("cavity_area", []),
-                                  f"cavity area [{label}]")
-    port = np.pi * sol.kinematics.a0**2 * sol.scales.unit("area")[0] * k
+    area of each rate and the port area pi a0^2 marked (the cavity's volume
+    and the port's in a spherical or planar cell)."""
+    name = sol.size_name
+    k, label = _shown(sol, name)
+    fig, ax, handles = _time_axes(sol, steady, name, steady.get(name.replace(" ", "_"), []),
+                                  f"{name} [{label}]")
+    geometry = sol.kinematics.geometry
+    port = float(geometry.size(sol.kinematics.a0)) * sol.scales.unit(sol.quantity(name))[0] * k
     ax.axhline(port, color="tab:red", lw=1.2, ls="--")
+    formula = geometry.size_formula("a_0")
     handles.append(Line2D([], [], color="tab:red", lw=1.2, ls="--",
-                          label=f"port area $\\pi a_0^2$ = {port:.3g} {label}"))
+                          label=f"port {name.split()[1]} ${formula}$ = {port:.3g} {label}"))
     return _finish(fig, ax, sol, handles)
 
 
@@ -213,8 +244,8 @@ def _first_phase_ends(sol: Solution) -> list[Span]:
     """The first phase of each injection rate."""
     firsts = {}
     for span in phase_spans(sol):
-        if span.alpha > 0:
-            firsts.setdefault(span.alpha, span)
+        if span.injecting:
+            firsts.setdefault(span.held, span)
     return list(firsts.values())
 
 
@@ -287,21 +318,22 @@ def _log_radius(ax) -> None:
 def rates_figure(sol: Solution, steady: dict) -> Figure:
     """Steady cavity area against injection rate (Fig. 2c), and the area the
     transient run reached at the end of each injection phase."""
-    ka, a_label = _shown(sol, "cavity area")
+    name = sol.size_name
+    ka, a_label = _shown(sol, name)
     per_alpha, rate_label = sol.scales.display("rate")
     rate = np.asarray(steady["alpha"]) * per_alpha
-    ends = [span for span in phase_spans(sol) if span.alpha > 0]
+    ends = [span for span in phase_spans(sol) if span.injecting]
     fig = Figure(figsize=(6, 4), layout="constrained")
     ax = fig.subplots()
     order = np.argsort(rate)
-    ax.plot(rate[order], steady["cavity_area"][order] * ka, "k-o", ms=4,
+    ax.plot(rate[order], steady[name.replace(" ", "_")][order] * ka, "k-o", ms=4,
             label="semi-analytic steady state")
     if ends:
         ax.plot(np.array([s.alpha for s in ends]) * per_alpha,
-                sol["cavity area"][[s.last for s in ends]] * ka, "x",
+                sol[name][[s.last for s in ends]] * ka, "x",
                 color="tab:red", label="transient run, end of phase")
     ax.set_xlabel(f"injection rate Q [{rate_label}]" if rate_label != "alpha" else r"$\alpha$")
-    ax.set_ylabel(f"steady cavity area [{a_label}]")
+    ax.set_ylabel(f"steady {name} [{a_label}]")
     ax.legend(fontsize=8)
     ax.set_ylim(bottom=0)
     return fig
@@ -344,24 +376,25 @@ def overlay_figure(runs: list[tuple[str, Solution, list]]) -> Figure:
     below, each run (and its half-times) normalised by its largest area,
     unless that would only repeat the panel above (all runs open to the same
     area within 1 %)."""
-    largest = [sol["cavity area"].max() for _, sol, _ in runs]
+    name = runs[0][1].size_name
+    largest = [sol[name].max() for _, sol, _ in runs]
     normalised = max(largest) > 1.01 * min(largest)
     fig = Figure(figsize=(7, 6 if normalised else 4), layout="constrained")
     axes = fig.subplots(2 if normalised else 1, 1, sharex=True, squeeze=False)
     top = axes[0, 0]
     for (label, sol, marks), peak in zip(runs, largest):
-        k, a_label = _shown(sol, "cavity area")
-        line, = top.plot(sol["time"], sol["cavity area"] * k, lw=1.3, label=label)
+        k, a_label = _shown(sol, name)
+        line, = top.plot(sol["time"], sol[name] * k, lw=1.3, label=label)
         t, area = np.array(marks).reshape(-1, 2).T
         top.plot(t, area * k, "o", ms=5, mfc="none", color=line.get_color())
         if normalised:
-            axes[1, 0].plot(sol["time"], sol["cavity area"] / peak, lw=1.3, color=line.get_color())
+            axes[1, 0].plot(sol["time"], sol[name] / peak, lw=1.3, color=line.get_color())
             axes[1, 0].plot(t, area / peak, "o", ms=5, mfc="none", color=line.get_color())
     if any(marks for _, _, marks in runs):
         top.plot([], [], "o", ms=5, mfc="none", color="0.3", label="relaxation half-time")
-    top.set_ylabel(f"cavity area [{a_label}]")
+    top.set_ylabel(f"{name} [{a_label}]")
     if normalised:
-        axes[1, 0].set_ylabel("area / largest area")
+        axes[1, 0].set_ylabel(f"{name.split()[1]} / largest {name.split()[1]}")
     sol = runs[0][1]
     axes[-1, 0].set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
     times = [s["time"] for _, s, _ in runs]

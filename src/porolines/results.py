@@ -452,6 +452,7 @@ def read(path: Path, lazy: bool = False) -> tuple[Solution, dict]:
         phase = f["phase"][()]
         names = [str(n) for n in f["phase"].attrs["names"]]
         rates = [float(q) for q in f["phase"].attrs.get("rates", [])]
+        controls = [str(c) for c in f["phase"].attrs.get("controls", [])] or None
         phases = _read_phases(f)
         stats = {k[6:]: v.item() if hasattr(v, "item") else v
                  for k, v in attrs.items() if k.startswith("stats_")}
@@ -467,7 +468,7 @@ def read(path: Path, lazy: bool = False) -> tuple[Solution, dict]:
     if len(phase) == 0:
         raise ResultFileError(f"{path}: holds no outputs (a run that failed at its start)")
     solution = Solution(scalars, history, kinematics, scales, phase, names, rates, phases, stats,
-                        bool(attrs.get("completed", False)), str(attrs.get("case", "")))
+                        bool(attrs.get("completed", False)), str(attrs.get("case", "")), controls)
     return solution, attrs
 
 

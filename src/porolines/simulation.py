@@ -18,22 +18,29 @@ from .steady import SteadyState, steady_cavity, steady_under_pressure
 
 
 BETA_EXPLICIT = 1e-2  # below it the reduced system is stiff (see the README, Speed)
+# above it the wall cells are so thin that IDA wins: at N = 467, alpha = 0.038,
+# beta = 1.85 (6.6 T_pe), explicit / IDA took 0.77 / 1.53 s at stretching 3.25,
+# 3.60 / 3.37 s at 3.5 and 59 / 15 s at 4 (15649 / 7167 steps)
+STRETCHING_EXPLICIT = 3.25
 
 
-def integrator_for(choice: str, law, beta: float) -> tuple[str, str | None]:
+def integrator_for(choice: str, law, beta: float, stretching: float = 1.5
+                   ) -> tuple[str, str | None]:
     """The integrator ``numerics.integrator`` names for ``law`` at viscosity
-    ``beta``, and why the explicit one cannot be used there (or None):
-    ``explicit`` (DOP853 on the reduced ODE, :mod:`porolines.explicit`)
-    needs a viscous stress linear in the rate and a viscosity, ``ida``
-    (the DAE, :mod:`porolines.solver`) takes every law; ``auto`` is the
-    explicit one where it applies and beta >= BETA_EXPLICIT."""
+    ``beta`` on a grid of ``stretching``, and why the explicit one cannot be
+    used there (or None): ``explicit`` (DOP853 on the reduced ODE,
+    :mod:`porolines.explicit`) needs a viscous stress linear in the rate and
+    a viscosity, ``ida`` (the DAE, :mod:`porolines.solver`) takes every law;
+    ``auto`` is the explicit one where it applies, beta >= BETA_EXPLICIT and
+    stretching <= STRETCHING_EXPLICIT."""
     if not (law.rate_dependent and law.linear_in_rate):
         problem = f"law '{law.name}' has no viscosity linear in the rate"
     elif beta <= 0:
         problem = "there is no viscosity (beta = 0): the system is stiff"
     else:
         problem = None
-    if choice == "explicit" or (choice == "auto" and problem is None and beta >= BETA_EXPLICIT):
+    fits = problem is None and beta >= BETA_EXPLICIT and stretching <= STRETCHING_EXPLICIT
+    if choice == "explicit" or (choice == "auto" and fits):
         return "explicit", problem
     return "ida", None
 
@@ -52,7 +59,7 @@ class Simulation:
         self.scales = self.parameters.scales
         self.law, self.permeability = case.materials()
         self.integrator, _ = integrator_for(case.numerics.integrator, self.law,
-                                            self.parameters.beta)
+                                            self.parameters.beta, case.numerics.stretching)
 
     @cached_property
     def rates(self) -> list[float]:
@@ -154,7 +161,7 @@ class Simulation:
                                  self.scales,
                                  [p.name for p in self.parameters.phases],
                                  [p.rate for p in self.parameters.phases], stats, completed,
-                                 self.case.as_yaml())
+                                 self.case.as_yaml(), [p.control for p in self.parameters.phases])
         from . import results
 
         return results.read(sink.finish(completed, stats), lazy=True)[0]

@@ -103,18 +103,21 @@ class Solution:
     start of the new one, at the same time), since stresses jump there.
     ``phase_rates`` is each phase's injection rate as the case gives it
     (m^3/s, or alpha in a dimensionless case), or for a phase that holds a
-    pressure that pressure as given (so > 0 means injecting); ``phases`` records each phase
-    that ran and why it ended; ``case`` is the case as YAML.
+    pressure that pressure as given (so > 0 means injecting), and
+    ``phase_controls`` says which ("rate" or "pressure"); ``phases`` records
+    each phase that ran and why it ended; ``case`` is the case as YAML.
     """
 
     def __init__(self, scalars: dict[str, np.ndarray], history: History | None,
                  kinematics: Kinematics | None, scales: Scales, phase, phase_names,
-                 phase_rates=(), phases=(), stats=None, completed=True, case: str = ""):
+                 phase_rates=(), phases=(), stats=None, completed=True, case: str = "",
+                 phase_controls=None):
         self.scales, self.history, self.kinematics = scales, history, kinematics
         self.case = case  # the case as YAML, for a run that continues this one
         self._scalars = {name: np.asarray(values) for name, values in scalars.items()}
         self.phase = np.asarray(phase, dtype=int)
         self.phase_names, self.phase_rates = list(phase_names), list(phase_rates)
+        self.phase_controls = list(phase_controls or ["rate"] * len(self.phase_names))
         self.phases = list(phases)
         self.stats, self.completed = dict(stats or {}), completed
         self._cache = {}
@@ -262,7 +265,7 @@ class Recording:
         self.phases.append(record)
 
     def solution(self, kinematics: Kinematics, scales: Scales, phase_names, phase_rates,
-                 stats, completed, case: str = "") -> Solution:
+                 stats, completed, case: str = "", phase_controls=None) -> Solution:
         """The outputs as a :class:`Solution`."""
         n = kinematics.size
         history = History(np.array(self.y).reshape(-1, n), np.array(self.area_rate, float),
@@ -277,7 +280,7 @@ class Recording:
         records = [PhaseRecord(p.name, p.start * time_factor, p.end * time_factor, p.reason)
                    for p in self.phases]
         return Solution(scalars, history, kinematics, scales, self.phase, phase_names,
-                        phase_rates, records, stats, completed, case)
+                        phase_rates, records, stats, completed, case, phase_controls)
 
 
 def replay(solution: Solution, sink, records, names=None) -> None:

@@ -380,7 +380,8 @@ def integrate(sim, sink: Sink, progress=None, resume: Resume | None = None, stop
     stats = {"solve_time_s": clock.perf_counter() - started, "steps": rec.steps,
              "residual_calls": rec.residual_calls,
              "jacobian_evaluations": integrator.jacobian_evaluations,
-             "switches": rec.switches, "cells": integrator.disc.grid.cells}
+             "switches": rec.switches, "cells": integrator.disc.grid.cells,
+             "integrator": sim.integrator}
     if failure is None:
         return stats
     time, message, reason = failure
