@@ -321,3 +321,12 @@ def test_a_spherical_cell_plots_the_cavity_volume_and_the_port_volume():
     assert port == [f"port volume $\\frac{{4}}{{3}}\\pi a_0^3$ = {expected:.3g} mL"]
     curve = max(ax.get_lines(), key=lambda line: len(line.get_ydata()))
     np.testing.assert_allclose(curve.get_ydata(), sol["cavity volume"] * 1e6, rtol=1e-14)
+
+
+def test_a_planar_cell_is_plotted_against_position_on_a_linear_axis():
+    sol, steady = solved(load_case(CASES / "planar.yaml", ["numerics.cells=100"]))
+    ax = plots.spacetime_figure(sol).axes[0]
+    assert ax.get_yscale() == "linear" and ax.get_ylabel() == "position x [mm]"
+    profiles = plots.profiles_figure(sol, steady).axes
+    assert profiles[0].get_ylabel() == "displacement $u$ [mm]"
+    assert profiles[-1].get_xlabel() == "position x [mm]"

@@ -79,6 +79,11 @@ class Geometry:
         the paper's cell, its volume otherwise."""
         return "cavity area" if self.dimension == 2 else "cavity volume"
 
+    @property
+    def coordinate(self) -> str:
+        """What r is called: the radius, or in a planar cell the position x."""
+        return "position x" if self.dimension == 1 else "radius r"
+
     def size_formula(self, radius: str = "a") -> str:
         """The cavity's measure as a formula in ``radius`` (TeX, for plot labels)."""
         return {1: f"A {radius}", 2: rf"\pi {radius}^2",

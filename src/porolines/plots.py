@@ -212,7 +212,8 @@ def profiles_figure(sol: Solution, steady: dict) -> Figure:
     kr, r_label = _shown(sol, "r")
     ks, s_label = _shown(sol, "stress")
     porosity = "porosity" in sol and "porosity" in steady
-    panels = [("displacement", "displacement", kr, f"radial displacement $u_r$ [{r_label}]"),
+    moved = "radial displacement $u_r$" if sol.kinematics.geometry.dimension > 1 else "displacement $u$"
+    panels = [("displacement", "displacement", kr, f"{moved} [{r_label}]"),
               ("porosity" if porosity else "porosity_change",
                "porosity" if porosity else "porosity change", 1.0,
                "porosity $\\phi_f$" if porosity else "porosity change $\\phi$"),
@@ -232,7 +233,7 @@ def profiles_figure(sol: Solution, steady: dict) -> Figure:
                                           else "transient, end of the first phase of each rate"))
         ax.set_ylabel(ylabel)
     for ax in axes[2:]:
-        ax.set_xlabel(f"radius r [{r_label}]")
+        ax.set_xlabel(f"{sol.kinematics.geometry.coordinate} [{r_label}]")
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=8,
                frameon=False)
@@ -288,8 +289,9 @@ def spacetime_figure(sol: Solution, times: int = 600, cells: int = 400) -> Figur
     ax.fill_between(t, port, wall, color=CAVITY, lw=0, zorder=0.5, label="cavity")
     ax.plot(t, wall, "k", lw=1, label="cavity wall")
     ax.set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
-    ax.set_ylabel(f"radius r [{r_label}]")
-    _log_radius(ax)
+    ax.set_ylabel(f"{sol.kinematics.geometry.coordinate} [{r_label}]")
+    if sol.kinematics.geometry.dimension > 1:  # the steep wall layer of a radial cell
+        _log_radius(ax)
     ax.set_ylim(port, faces.max())
     ax.legend(loc="lower right", fontsize=8)  # over the cavity, clear of the map
     return fig
