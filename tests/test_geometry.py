@@ -82,10 +82,14 @@ def test_solid_volume_is_conserved_to_round_off_in_every_geometry(geometry, inte
     assert np.ptp(solid) < 1e-15
 
 
-@pytest.mark.parametrize("geometry", ["planar", "spherical"])
-def test_long_injection_reaches_the_semi_analytic_steady_state(geometry):
+@pytest.mark.parametrize("geometry, permeability", [
+    ("planar", "constant"), ("spherical", "constant"), ("spherical", "kozeny-carman"),
+    ("planar", "kozeny-carman")])
+def test_long_injection_reaches_the_semi_analytic_steady_state(geometry, permeability):
+    """Hertz, beta = 0, until steady; with k(phi) the steady state comes from
+    the steady ODE d(sigma)/dr = -alpha / (r^(d-1) k/k0)."""
     case = case_in(geometry, [dict(until=["steady"])], beta=0.0, law="hertz",
-                   events={"steady_tolerance": 1e-9})
+                   events={"steady_tolerance": 1e-9}, permeability=permeability, porosity=0.51)
     sol = porolines.solve(case)
     steady = porolines.Simulation(case).steady_states[0]
     assert sol.phases[0].reason == "steady"
