@@ -38,3 +38,27 @@ def run(capsys, *args):
     status = cli.main([str(a) for a in args])
     out, err = capsys.readouterr()
     return status, out, err
+
+
+def errors_against_lagrangian(phases, times, a0, case_for, cells=(100, 200), d=2, beta=5.0):
+    """porolines' largest relative error in a(t) at ``times`` against
+    tests/lagrangian.py (Kelvin-Voigt on Hertz, ``phases`` as it takes them,
+    in d dimensions), Richardson-extrapolated from 400 and 800 nodes, for
+    each grid of ``cells``; ``case_for(cells)`` makes porolines' case. The
+    reference itself must be converging (its two grids agree to 1e-5)."""
+    import lagrangian
+    import numpy as np
+    import porolines
+
+    law = porolines.create_law("kelvin-voigt", beta=beta)
+    coarse, fine = (lagrangian.cavity_radius(m, a0, law.elastic, beta, phases, times, d)
+                    for m in (400, 800))
+    assert np.max(np.abs(coarse / fine - 1)) < 1e-5
+    reference = (4 * fine - coarse) / 3  # both second order
+    errors = []
+    for n in cells:
+        sol = porolines.solve(case_for(n))
+        keep = sol.distinct  # one value per time
+        a = np.interp(times, sol["time"][keep], sol["cavity radius"][keep])
+        errors.append(np.max(np.abs(a / reference - 1)))
+    return errors

@@ -14,7 +14,7 @@ from porolines import results
 from porolines.casefile import load_case
 from porolines.geometry import GEOMETRIES
 
-from helpers import ALPHA, dimensionless_case, run
+from helpers import ALPHA, dimensionless_case, errors_against_lagrangian, run
 
 GEOMETRY_NAMES = ("planar", "cylindrical", "spherical")
 # a0, alpha per geometry: compactions of a few percent, as in the paper's cell
@@ -106,24 +106,12 @@ def test_transient_converges_to_the_independent_lagrangian_solver(geometry):
     d dimensions, Richardson-extrapolated from 400 and 800 nodes; porolines'
     error falls at second order. Measured (N = 100 / 200): planar 4.1e-6 /
     1.0e-6, spherical 4.3e-6 / 1.1e-6."""
-    import lagrangian
-
     a0, alpha = SETTINGS[geometry]
-    d = GEOMETRIES[geometry].dimension
-    phases, times = [(alpha, 60.0), (0.0, 40.0)], [5.0, 20.0, 60.0, 70.0, 100.0]
-    law = porolines.create_law("kelvin-voigt", beta=5.0)
-    coarse, fine = (lagrangian.cavity_radius(m, a0, law.elastic, 5.0, phases, times, d)
-                    for m in (400, 800))
-    assert np.max(np.abs(coarse / fine - 1)) < 1e-5
-    reference = (4 * fine - coarse) / 3
-    errors = []
-    for cells in (100, 200):
-        case = case_in(geometry, [dict(duration=60.0), dict(rate_factor=0.0, duration=40.0)],
-                       beta=5.0, cells=cells, rtol=1e-9, atol=1e-12, output_interval=5.0)
-        sol = porolines.solve(case)
-        keep = sol.distinct
-        a = np.interp(times, sol["time"][keep], sol["cavity radius"][keep])
-        errors.append(np.max(np.abs(a / reference - 1)))
+    errors = errors_against_lagrangian(
+        [(alpha, 60.0), (0.0, 40.0)], [5.0, 20.0, 60.0, 70.0, 100.0], a0,
+        lambda cells: case_in(geometry, [dict(duration=60.0), dict(rate_factor=0.0, duration=40.0)],
+                              beta=5.0, cells=cells, rtol=1e-9, atol=1e-12, output_interval=5.0),
+        d=GEOMETRIES[geometry].dimension)
     assert errors[1] < 2e-6, errors
     assert 1.8 < math.log2(errors[0] / errors[1]) < 2.3, errors
 

@@ -14,7 +14,7 @@ import porolines
 from porolines.casefile import load_case
 from porolines.geometry import GEOMETRIES
 
-from helpers import A0, dimensionless_case, run
+from helpers import A0, dimensionless_case, errors_against_lagrangian, run
 
 P = 0.02  # P/K: compaction of a few percent, as at 16 mL/min
 
@@ -59,24 +59,12 @@ def test_pressure_controlled_transient_converges_to_the_lagrangian_solver(geomet
     with the same rim condition (sigma(1) = -P, v_s(1) = 0), Richardson-
     extrapolated from 400 and 800 nodes: second order. Measured (N = 100 /
     200): cylindrical 2.1e-6 / 5.2e-7, spherical 5.8e-7 / 1.4e-7."""
-    import lagrangian
-
-    d, a0 = GEOMETRIES[geometry].dimension, 0.05
-    phases, times = [("pressure", P, 40.0), (0.0, 30.0)], [2.0, 10.0, 40.0, 45.0, 70.0]
-    law = porolines.create_law("kelvin-voigt", beta=5.0)
-    coarse, fine = (lagrangian.cavity_radius(m, a0, law.elastic, 5.0, phases, times, d)
-                    for m in (400, 800))
-    assert np.max(np.abs(coarse / fine - 1)) < 1e-5
-    reference = (4 * fine - coarse) / 3
-    errors = []
-    for cells in (100, 200):
-        case = dimensionless_case([dict(pressure=P, duration=40.0), dict(rate=0.0, duration=30.0)],
-                                  beta=5.0, geometry=geometry, a0=a0, cells=cells, rtol=1e-9,
-                                  atol=1e-12, output_interval=1.0)
-        sol = porolines.solve(case)
-        keep = sol.distinct
-        a = np.interp(times, sol["time"][keep], sol["cavity radius"][keep])
-        errors.append(np.max(np.abs(a / reference - 1)))
+    errors = errors_against_lagrangian(
+        [("pressure", P, 40.0), (0.0, 30.0)], [2.0, 10.0, 40.0, 45.0, 70.0], 0.05,
+        lambda cells: dimensionless_case(
+            [dict(pressure=P, duration=40.0), dict(rate=0.0, duration=30.0)], beta=5.0,
+            geometry=geometry, a0=0.05, cells=cells, rtol=1e-9, atol=1e-12, output_interval=1.0),
+        d=GEOMETRIES[geometry].dimension)
     assert errors[1] < 2e-6, errors
     assert 1.8 < math.log2(errors[0] / errors[1]) < 2.3, errors
 

@@ -9,7 +9,7 @@ import pytest
 
 import porolines
 
-from helpers import A0, ALPHA, dimensionless_case, q16_phases
+from helpers import A0, ALPHA, dimensionless_case, errors_against_lagrangian, q16_phases
 
 STEADY_CASES = [
     ("hertz", 0.0, None),
@@ -190,23 +190,13 @@ def test_transient_converges_to_an_independent_lagrangian_solution(integrator):
     and 800 cells; porolines' error must fall at second order to it.
     Measured: 2.9e-6 (N = 200), 7.3e-7 (400), 1.8e-7 (800), with either
     integrator (IDA on the DAE, DOP853 on the reduced ODE)."""
-    import lagrangian
-
-    phases, times = [(ALPHA, 90.0), (0.0, 40.0)], [10.0, 30.0, 90.0, 120.0, 130.0]
-    law = porolines.create_law("kelvin-voigt", beta=5.0)
-    coarse, fine = (lagrangian.cavity_radius(m, A0, law.elastic, 5.0, phases, times)
-                    for m in (400, 800))
-    assert np.max(np.abs(coarse / fine - 1)) < 1e-5  # the reference itself is converging
-    reference = (4 * fine - coarse) / 3  # both second order
-    errors = []
-    for cells in (200, 400):
-        case = dimensionless_case([dict(rate=a, duration=d) for a, d in phases], beta=5.0,
-                                  output_interval=10.0, cells=cells, rtol=1e-9, atol=1e-12,
-                                  integrator=integrator)
-        sol = porolines.solve(case)
-        t, a = sol["time"], sol["cavity radius"]
-        keep = sol.distinct  # one value per time
-        errors.append(np.max(np.abs(np.interp(times, t[keep], a[keep]) / reference - 1)))
+    phases = [(ALPHA, 90.0), (0.0, 40.0)]
+    errors = errors_against_lagrangian(
+        phases, [10.0, 30.0, 90.0, 120.0, 130.0], A0,
+        lambda cells: dimensionless_case([dict(rate=a, duration=d) for a, d in phases], beta=5.0,
+                                         output_interval=10.0, cells=cells, rtol=1e-9,
+                                         atol=1e-12, integrator=integrator),
+        cells=(200, 400))
     assert errors[1] < 1e-6
     assert 1.8 < math.log2(errors[0] / errors[1]) < 2.2
 
