@@ -5,20 +5,63 @@ Solves the radial injection model of MacMinn, Dufresne & Wettlaufer
 SUNDIALS IDA. Start with :func:`solve` and :func:`steady_state`.
 """
 
-__version__ = "0.2.0"  # the one place; pyproject.toml reads it; first, for the modules below
+from __future__ import annotations
 
-from .case import Case  # noqa: E402
-from .errors import LawError, PluginError, PorolinesError, SolverError  # noqa: E402
-from .laws import PermeabilityLaw, StressLaw  # noqa: E402
-from .plugins import create_law, create_permeability, hookimpl, laws, permeabilities  # noqa: E402
-from .simulation import Simulation  # noqa: E402
-from .solution import Solution  # noqa: E402
-from .steady import SteadyState, steady_cavity  # noqa: E402
+__version__ = "0.2.0"  # the one place; pyproject.toml reads it
+
+import importlib
+import sys
+import types
+
+# The public names, each from the module that defines it, imported when first
+# used (PEP 562): ``porolines --version`` and ``import porolines`` stay cheap,
+# and pint, scipy, h5py and matplotlib load only where a command needs them.
+_SOURCES = {
+    "Case": "case", "LawError": "errors", "PluginError": "errors", "PorolinesError": "errors",
+    "SolverError": "errors", "PermeabilityLaw": "laws", "StressLaw": "laws",
+    "create_law": "plugins", "create_permeability": "plugins", "hookimpl": "plugins",
+    "permeabilities": "plugins", "Simulation": "simulation",
+    "Solution": "solution", "SteadyState": "steady", "steady_cavity": "steady",
+}
+
+
+def __getattr__(name: str):
+    """A public name of :data:`_SOURCES`, imported from its module on first use."""
+    if name not in _SOURCES:
+        raise AttributeError(f"module 'porolines' has no attribute '{name}'")
+    value = getattr(importlib.import_module(f".{_SOURCES[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_SOURCES))
+
+
+def laws() -> dict:
+    """Every stress law the plugins register, by name (see :func:`porolines.plugins.laws`)."""
+    from .plugins import laws as registered
+
+    return registered()
+
+
+class _Package(types.ModuleType):
+    """The package's module: importing the submodule ``porolines.laws`` (the
+    law base classes) leaves the function :func:`laws` in its place."""
+
+    def __setattr__(self, name, value):
+        if not (name == "laws" and isinstance(value, types.ModuleType)):
+            super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 def solve(case: Case, progress=None, restart=None) -> Solution:
     """Run the case's schedule, or continue ``restart`` (a Solution or a
     result file's path) with it; see :meth:`Simulation.solve`."""
+    from .simulation import Simulation
+
     return Simulation(case).solve(progress, restart)
 
 
@@ -26,6 +69,7 @@ def steady_state(case: Case, rate) -> SteadyState:
     """The semi-analytic steady state of ``case`` at injection ``rate``: a
     quantity ('16 mL/min', or a pint quantity) or a number in m^3/s for a
     physical case; alpha for a dimensionless one."""
+    from .simulation import Simulation
     from .units import rate_value
 
     return Simulation(case).steady_state(rate_value(rate, case.physical))
@@ -34,6 +78,8 @@ def steady_state(case: Case, rate) -> SteadyState:
 def steady_states(case: Case) -> list[SteadyState]:
     """The semi-analytic steady state for each distinct injection rate of
     the case's schedule, in the order they first appear."""
+    from .simulation import Simulation
+
     return Simulation(case).steady_states
 
 

@@ -10,15 +10,7 @@ import yaml
 from pydantic import ValidationError
 
 from .case import Case
-from .errors import LawError, PorolinesError
-
-
-class CaseError(PorolinesError):
-    """A case file is malformed or invalid; ``problems`` holds one line each."""
-
-    def __init__(self, problems: list[str]):
-        self.problems = problems
-        super().__init__("\n".join(problems))
+from .errors import CaseError, LawError
 
 
 def _location(loc) -> str:

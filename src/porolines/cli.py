@@ -1,6 +1,12 @@
 """The ``porolines`` command: it parses arguments and prints; the work is
 done by :mod:`porolines.simulation`, :mod:`porolines.results`,
-:mod:`porolines.studies`, :mod:`porolines.fit` and :mod:`porolines.plots`."""
+:mod:`porolines.studies`, :mod:`porolines.fit` and :mod:`porolines.plots`.
+
+Each command imports what it needs (pint, scipy, h5py and matplotlib take
+most of a command's start-up), so ``--version`` and ``validate`` answer at once.
+"""
+
+from __future__ import annotations
 
 import argparse
 import json
@@ -9,15 +15,16 @@ import signal
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import porolines
 
-from . import results
-from .casefile import CaseError, load_case
-from .errors import PorolinesError, RestartError, SolverError, SteadyStateError
-from .limits import steady_warnings
+from .errors import (CaseError, PorolinesError, RestartError, ResultFileError, SolverError,
+                     SteadyStateError)
 from .scales import display
-from .simulation import Simulation
+
+if TYPE_CHECKING:
+    from .simulation import Simulation
 
 EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 1, 2, 130
 
@@ -37,6 +44,8 @@ def _describe(sim: Simulation) -> str:
 
 def _warn_limits(sim: Simulation) -> None:
     """Say before solving which rates the steady state shows to be too much."""
+    from .limits import steady_warnings
+
     for message in steady_warnings(sim):
         print(f"porolines: warning: {message}", file=sys.stderr)
 
@@ -92,6 +101,10 @@ def _raise_interrupt(signum, frame):
 
 
 def cmd_run(args) -> int:
+    from . import results
+    from .casefile import load_case
+    from .simulation import Simulation
+
     case = load_case(args.case, args.set)
     given = str(args.output or case.output.path or "")
     out = results.output_path(Path(args.case), case, args.output)
@@ -151,6 +164,9 @@ def cmd_run(args) -> int:
 
 def _simulation(args) -> Simulation:
     """The case of ``args``, validated and built, with its limit warnings said."""
+    from .casefile import load_case
+    from .simulation import Simulation
+
     sim = Simulation(load_case(args.case, args.set))
     _warn_limits(sim)
     return sim
@@ -165,6 +181,8 @@ def cmd_validate(args) -> int:
 
 
 def cmd_steady(args) -> int:
+    from . import results
+
     sim = _simulation(args)
     if not sim.rates:
         print("porolines: warning: no phase injects: there is no steady cavity to report",
@@ -181,7 +199,7 @@ def cmd_steady(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from . import plots
+    from . import plots, results
 
     solution, attrs = results.read(Path(args.result))
     made = plots.all_plots(solution, attrs["steady"], Path(args.result).with_suffix(""))
@@ -278,7 +296,8 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_fit(args) -> int:
-    from . import fit, plots
+    from . import fit, plots, results
+    from .casefile import load_case
     from .executor import Executor
 
     times, areas = fit.read_data(Path(args.data))
@@ -394,7 +413,7 @@ def main(argv=None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.func(args)
-    except (CaseError, results.ResultFileError, RestartError) as exc:
+    except (CaseError, ResultFileError, RestartError) as exc:
         if args.traceback:
             raise
         return _fail(str(exc), EXIT_INPUT)

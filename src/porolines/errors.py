@@ -5,6 +5,18 @@ class PorolinesError(Exception):
     """Base class of every error porolines raises on purpose."""
 
 
+class CaseError(PorolinesError):
+    """A case file is malformed or invalid; ``problems`` holds one line each."""
+
+    def __init__(self, problems: list[str]):
+        self.problems = problems
+        super().__init__("\n".join(problems))
+
+
+class ResultFileError(PorolinesError):
+    """A result file is missing, truncated or not a porolines result."""
+
+
 class LawError(PorolinesError):
     """A constitutive law is unknown, misconfigured or returned bad values."""
 

@@ -47,7 +47,7 @@ import h5py
 import numpy as np
 
 from . import __version__
-from .errors import PorolinesError
+from .errors import ResultFileError
 from .grid import Grid
 from .residual import Kinematics
 from .scales import Scales
@@ -61,10 +61,6 @@ COMPRESSION = dict(compression="gzip", compression_opts=4, shuffle=True)
 CHUNK_BYTES = 256 * 1024
 FLUSH_SECONDS = 2.0
 BUFFER_BYTES = 8 * 1024 * 1024  # of buffered states, before they are written
-
-
-class ResultFileError(PorolinesError):
-    """A result file is missing, truncated or not a porolines result."""
 
 
 def partial_path(path: Path) -> Path:

@@ -20,7 +20,21 @@ from typing import Annotated
 import pint
 from pydantic import BeforeValidator, ValidationInfo
 
-UNITS = pint.UnitRegistry()
+
+
+def _registry() -> pint.UnitRegistry:
+    """pint's unit registry, its parsed definition files kept in pint's disk
+    cache (the user's cache folder): building it then takes about 0.04 s
+    instead of 0.2 s, most of a ``porolines validate``. Where the cache cannot
+    be read or written (no such folder, a file another process is writing),
+    the registry is built from the definitions, as without a cache."""
+    try:
+        return pint.UnitRegistry(cache_folder=":auto:")
+    except Exception:  # OSError, or any error unpickling a damaged cache file
+        return pint.UnitRegistry()
+
+
+UNITS = _registry()
 # a quantity string starts with one plain decimal number; pint alone would
 # read "1,44 mm" as 144 mm and "1 000 mL/min" as 0 mL/min
 NUMBER = re.compile(r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\s*")
