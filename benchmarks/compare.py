@@ -1,56 +1,65 @@
-"""porolines against the solvers a user would otherwise pick, at equal error.
+"""porolines against what a user would otherwise run, at equal error (issue 12).
 
-    python benchmarks/compare.py [--cells 400] [--scaling-largest 12800] [--quick]
-                                 [--write benchmarks/RESULTS.md]
+    python benchmarks/compare.py [--quick] [--write [PATH]]
 
-Two problems, each solved by every method on the same semi-discretisation
-(porolines' finite volumes at the same N):
+Problems:
 
-- q16: the schedule of the paper's experiment (alpha = 0.004, beta = 5,
-  Kelvin-Voigt on Hertz, three cycles of 90 T_pe injection and 90 T_pe
-  relaxation);
-- elastic: linear elasticity without viscosity (beta = 0), the first 0.5 T_pe
-  of injection at N = 40, where the semi-discrete system is stiff (the Hertzian
-  law would do too, but its zero stiffness at rest leaves a(t) at the trivial
-  sqrt(a0^2 + 2 alpha t) for a while, which every method gets exactly).
+- q16: the paper's schedule (alpha = 0.004, beta = 5, Kelvin-Voigt on
+  Hertz, three cycles of 90 T_pe injection and 90 T_pe relaxation), outputs
+  every 5 T_pe;
+- elastic: linear elasticity without viscosity (beta = 0), the first
+  0.5 T_pe of injection at N = 40, where the semi-discrete system is stiff.
 
-Methods:
+Error: max |a(t) / a_ref(t) - 1| over the outputs. For q16, a_ref is the
+extrapolated fine solution: porolines (IDA, rtol 1e-10) at N and 2N for the
+two finest grids, Richardson-extrapolated for its second order; its own
+error is estimated from the extrapolation one grid coarser, and it is
+checked against the hand-written Lagrangian solver extrapolated the same
+way (a different discretisation of the same model). Target: TARGET_ERROR,
+just above the error of the shipped cases/q16.yaml (N = 400, rtol 1e-6).
+For the elastic case, a_ref is porolines at the same N with rtol 1e-10
+(only the time integration is compared, as there is no viscosity to make
+the fine-grid run affordable for the stiff methods).
 
-- porolines: IDA on the DAE residual, sparse exact-pattern Newton;
-- scipy solve_ivp BDF and Radau on the ODE for (x, A), the stresses
-  eliminated in each right-hand side by one banded solve (the stress
-  equations are linear in sigma for these laws), with ``jac_sparsity``
-  given: the exact pattern (dense, since the banded solve couples every cell)
-  and the banded pattern of the local terms (an inexact Newton);
-- an explicit scheme with an adaptive step (scipy RK23: Bogacki-Shampine
-  with error control, which holds the step at the stability limit where
-  that binds), as the paper's finite-volume explicit integration, on the
-  same reduced ODE.
+Tables (every method, porolines included, runs at rtol = 1e-4, 10^-4.5, ...,
+1e-9, loosest first; its entry is the first run that reaches the target;
+it is timed five times under 1 s, three times under REPEAT_BELOW s, and the
+fastest counts):
 
-Equal error: the error of a run is max |a(t) / a_ref(t) - 1| over the
-outputs, a_ref from porolines at the same N with rtol 1e-10 (only the time
-integration is compared). Every method, porolines included, runs at rtol =
-1e-4, 10^-4.5, ..., 1e-8 from loose to tight, and its entry is the first
-(cheapest) run whose error is at most TARGET_ERROR.
+1. q16 at N = 400 on one semi-discretisation: porolines (auto, which is
+   DOP853 on the stress-eliminated ODE, and IDA on the DAE) against every
+   scipy solve_ivp method (RK45, RK23, DOP853, LSODA, BDF, Radau; BDF and
+   Radau with the banded pattern of the local terms as ``jac_sparsity``)
+   on two right-hand sides of the same ODE: porolines' own
+   (porolines.reduced.ReducedModel), and the one a user would write from
+   porolines' DAE residual (:class:`ResidualODE`: the residual at zero
+   stresses, a banded solve for them, the residual again for the rates).
+2. q16, each method picking the grid and tolerance that reach the target at
+   least cost: porolines against the hand-written Lagrangian code
+   (tests/lagrangian.py: nodes that move with the solid, a banded stress
+   solve, nothing shared with porolines' discretisation; the Hertz law
+   written out below) with DOP853, RK45 and LSODA.
+3. elastic: porolines (IDA) against scipy BDF, Radau (banded pattern) and
+   LSODA on the same semi-discretisation.
+4. fine grids: q16 at rtol 1e-6 for N = 400 ... 6400 with both integrators,
+   steps and time per step; with the grid convergence order from the
+   reference runs.
 
 Stiffness: the eigenvalues of the reduced ODE's Jacobian (dense, by central
-differences, at the state part-way through the first injection) give RK23's
-stable step h_s, the largest h with |R(h lambda)| <= 1 for all of them
-(R(z) = 1 + z + z^2/2 + z^3/6); a median RK23 step well below h_s is set by
-accuracy, not stability, and no implicit method can take many fewer steps.
+differences, part-way through the first injection) give RK23's stable step;
+a median RK23 step well below it is set by accuracy, not stability.
 """
 
 import argparse
 import os
-import platform
+import sys
 import time
-import timeit
 from dataclasses import dataclass
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-import scipy  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 from scipy.linalg import solve_banded  # noqa: E402
@@ -58,13 +67,23 @@ from scipy.linalg import solve_banded  # noqa: E402
 import porolines  # noqa: E402
 from porolines.case import Case  # noqa: E402
 from porolines.grid import Grid  # noqa: E402
+from porolines.reduced import ReducedModel  # noqa: E402
 from porolines.residual import Discretisation  # noqa: E402
-from porolines.solver import Integrator  # noqa: E402
 
-A0, ALPHA = 1.25 / 105.25, 0.004
-TARGET_ERROR = 1e-6
-RTOLS = tuple(10.0 ** -np.arange(4.0, 8.01, 0.5))
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "tests"))
+import lagrangian  # noqa: E402
+import report  # noqa: E402
+
+A0, ALPHA, STRETCHING = 1.25 / 105.25, 0.004, 1.5
+TARGET_ERROR = 2e-6  # --quick: QUICK_TARGET, above the error of its coarse grids
+QUICK_TARGET = 1e-3
+RTOLS = tuple(10.0 ** -np.arange(4.0, 9.01, 0.5))
 REPEAT_BELOW = 5.0  # seconds
+SECTIONS = ("q16 at equal error, one semi-discretisation", "q16 at equal error, each method "
+            "its own grid", "Elastic case at equal error", "Fine grids")
+OLD_SECTIONS = ("q16 at N =", "elastic at N =", "Scaling:")  # their titles before issue 12
 
 
 @dataclass(frozen=True)
@@ -79,13 +98,13 @@ class Problem:
     interval: float
     cells: int
 
-    def case(self, rtol: float) -> Case:
+    def case(self, rtol: float, integrator: str = "auto", cells: int | None = None) -> Case:
         return Case(
             dimensionless=dict(a0=A0, beta=self.beta),
             law=dict(name=self.law),
             schedule=dict(phases=[dict(rate=a, duration=d) for a, d in self.phases]),
-            numerics=dict(cells=self.cells, rtol=rtol, atol=rtol * 1e-3,
-                          output_interval=self.interval),
+            numerics=dict(cells=cells or self.cells, stretching=STRETCHING, rtol=rtol,
+                          atol=rtol * 1e-3, output_interval=self.interval, integrator=integrator),
         )
 
     def output_times(self) -> np.ndarray:
@@ -101,26 +120,93 @@ def elastic(cells: int, duration: float) -> Problem:
     return Problem("elastic", "linear", 0.0, ((ALPHA, duration),), duration / 20, cells)
 
 
-def porolines_run(problem: Problem, rtol: float) -> dict:
+# -- porolines ---------------------------------------------------------------
+
+def porolines_run(problem: Problem, rtol: float, integrator="auto", cells=None) -> dict:
+    """a(t) at the outputs, wall time, steps and right-hand side or residual calls."""
     started = time.perf_counter()
-    sol = porolines.solve(problem.case(rtol))
+    sol = porolines.solve(problem.case(rtol, integrator, cells))
     wall = time.perf_counter() - started
     t, a = sol["time"], sol["cavity radius"]
     keep = np.concatenate([np.diff(t) > 0, [True]])  # one value per time (end of phase)
     values = np.interp(problem.output_times(), t[keep], a[keep])
-    s = sol.stats
-    return dict(a=values, wall=wall, steps=s["steps"], calls=s["residual_calls"],
-                jacobians=s["jacobian_evaluations"])
+    return dict(a=values, wall=wall, steps=sol.stats["steps"], calls=sol.stats["residual_calls"],
+                cells=cells or problem.cells)
 
 
-class ReducedODE:
-    """The same semi-discretisation as an ODE in z = (x, A): the stresses
-    are eliminated by a banded solve, the rates follow explicitly."""
+# -- right-hand sides for scipy -------------------------------------------------
 
-    def __init__(self, problem: Problem):
+class SemiDiscrete:
+    """porolines' semi-discretisation at ``cells`` as an ODE in z = (x, A)
+    (cell volumes and the area, the stresses eliminated)."""
+
+    def __init__(self, problem: Problem, cells: int):
         law = porolines.create_law(problem.law, beta=problem.beta)
-        self.disc = Discretisation(Grid.graded(problem.cells, 1.5), law, A0)
-        self.n = problem.cells
+        self.disc = Discretisation(Grid.graded(cells, STRETCHING), law, A0)
+        self.n = cells
+
+    def phase(self, alpha: float) -> None:
+        """Start a phase at injection rate alpha."""
+        self.disc.alpha = alpha
+
+    def initial(self):
+        y = self.disc.initial_state()[0]
+        return np.append(y[0:-1:2], y[-1])
+
+    def radius(self, z):
+        return A0 * np.sqrt(z[-1])
+
+    def sparsity(self):
+        """The banded pattern of the local terms (the stresses couple every
+        cell, so it makes an inexact Newton; the exact, dense pattern costs
+        N + 1 calls per Jacobian and took 80-135x porolines' time)."""
+        n = self.n + 1
+        band = sp.diags([np.ones(n - abs(k)) for k in range(-2, 3)], range(-2, 3), format="lil")
+        band[:, -1] = 1
+        band[-1, :3] = 1
+        return band.tocsc()
+
+
+class PorolinesODE(SemiDiscrete):
+    """porolines' own reduced right-hand side (porolines.reduced)."""
+
+    label = "porolines' reduced RHS"
+
+    def __init__(self, problem: Problem, cells: int):
+        super().__init__(problem, cells)
+        self.model = ReducedModel(self.disc)
+
+    @property
+    def calls(self):
+        return self.model.calls
+
+    def phase(self, alpha: float) -> None:
+        """Start a phase at alpha with a new model: ReducedModel keeps its
+        last state keyed by z alone, and a phase starts where the last one
+        ended (its calls carry over)."""
+        calls = self.model.calls
+        super().phase(alpha)
+        self.model = ReducedModel(self.disc)
+        self.model.calls = calls
+
+    def __call__(self, t, z):
+        """z', or NaN where a trial stage left the physical domain (as
+        porolines' explicit integrator does): the solver then shrinks its step."""
+        if not (np.all(np.isfinite(z)) and z[-1] > 0):
+            self.model.calls += 1
+            return np.full_like(z, np.nan)
+        return self.model(t, z)
+
+
+class ResidualODE(SemiDiscrete):
+    """The right-hand side a user would write from porolines' DAE residual:
+    the residual at zero stresses gives the stress equations' right-hand
+    side, one banded solve the stresses, the residual again the rates."""
+
+    label = "a user's RHS from the DAE residual"
+
+    def __init__(self, problem: Problem, cells: int):
+        super().__init__(problem, cells)
         self.calls = 0
         self._res = np.empty(self.disc.size)
 
@@ -134,6 +220,8 @@ class ReducedODE:
 
     def __call__(self, t, z):
         self.calls += 1
+        if not (np.all(np.isfinite(z)) and z[-1] > 0):
+            return np.full_like(z, np.nan)
         y = self.full_state(z)
         yp = np.zeros_like(y)
         res = self._res
@@ -141,19 +229,6 @@ class ReducedODE:
         yp[-1] = -res[-1]
         self.disc.residual(t, y, yp, res)
         return np.concatenate([-res[0:-1:2], [yp[-1]]])
-
-    def sparsity(self, exact):
-        n = self.n + 1
-        if exact:
-            return np.ones((n, n))  # every cell couples to every other through the stresses
-        band = sp.diags([np.ones(n - abs(k)) for k in range(-2, 3)], range(-2, 3), format="lil")
-        band[:, -1] = 1
-        band[-1, :3] = 1
-        return band.tocsc()
-
-    def initial(self):
-        y, _ = self.disc.initial_state()
-        return np.concatenate([y[0:-1:2], [y[-1]]])
 
     def jacobian(self, t, z):
         """The dense Jacobian d(rhs)/dz by central differences, (N + 1, N + 1)."""
@@ -167,88 +242,242 @@ class ReducedODE:
         return np.column_stack(columns)
 
 
-def scipy_run(problem: Problem, method: str, rtol: float, exact=True) -> dict:
-    """solve_ivp phase by phase on the reduced ODE; steps from its dense output."""
-    ode = ReducedODE(problem)
-    z = ode.initial()
+def hertz(phi):
+    """The paper's elastic law f(phi) = phi |phi|^(1/2), as a user writes it."""
+    return phi * np.sqrt(np.abs(phi))
+
+
+class LagrangianODE:
+    """The hand-written alternative: tests/lagrangian.py's node ODE for
+    Kelvin-Voigt on Hertz, q_j = r_j^2 of nodes that move with the solid."""
+
+    label = "hand-written Lagrangian"
+
+    def __init__(self, problem: Problem, cells: int):
+        nodes = lagrangian.reference_nodes(cells, A0, STRETCHING)
+        self.initial_area, self.q0 = np.diff(nodes**2), nodes[:-1] ** 2
+        self.beta, self.calls, self.alpha = problem.beta, 0, 0.0
+
+    def phase(self, alpha: float) -> None:
+        self.alpha = alpha
+
+    def __call__(self, t, q):
+        self.calls += 1
+        return lagrangian.node_rates(t, q, self.initial_area, hertz, self.beta, self.alpha)
+
+    def initial(self):
+        return self.q0
+
+    def radius(self, q):
+        return np.sqrt(q[0])
+
+
+def scipy_run(system, problem: Problem, method: str, rtol: float) -> dict:
+    """solve_ivp phase by phase on ``system``; steps from its accepted steps."""
+    z = system.initial()
     times, t0, values, steps = problem.output_times(), 0.0, [], 0
     started = time.perf_counter()
     for alpha, duration in problem.phases:
-        ode.disc.alpha = alpha
+        system.phase(alpha)
         kwargs = dict(method=method, rtol=rtol, atol=rtol * 1e-3, dense_output=True)
-        if method != "RK23":
-            kwargs["jac_sparsity"] = ode.sparsity(exact)
-        sol = solve_ivp(ode, (t0, t0 + duration), z, **kwargs)
+        if method in ("BDF", "Radau"):
+            kwargs["jac_sparsity"] = system.sparsity()
+        sol = solve_ivp(system, (t0, t0 + duration), z, **kwargs)
         if not sol.success:
             raise RuntimeError(f"{method}: {sol.message}")
         inside = times[(times > t0 + 1e-9) & (times <= t0 + duration + 1e-9)]
-        values.extend(A0 * np.sqrt(sol.sol(inside)[-1]))
+        values.extend(system.radius(sol.sol(inside)))
         steps += sol.t.size - 1
         z, t0 = sol.y[:, -1], t0 + duration
     wall = time.perf_counter() - started
-    return dict(a=np.array(values), wall=wall, steps=steps, calls=ode.calls)
+    return dict(a=np.array(values), wall=wall, steps=steps, calls=system.calls)
 
 
-def error(run: dict, reference: dict) -> float:
-    return float(np.max(np.abs(run["a"] / reference["a"] - 1)))
+# -- equal error ---------------------------------------------------------------
+
+def error(run: dict, reference: np.ndarray) -> float:
+    return float(np.max(np.abs(run["a"] / reference - 1)))
 
 
 def retimed(run: dict, again) -> dict:
-    """``run`` with the fastest wall time of itself and two more calls of
-    ``again()`` if it took under REPEAT_BELOW seconds (the runs are
-    deterministic; this machine is shared, so the fastest is the cost)."""
-    if run["wall"] < REPEAT_BELOW:
-        run["wall"] = min([run["wall"]] + [again()["wall"] for _ in range(2)])
+    """``run`` with the fastest wall time of itself and more calls of
+    ``again()``: four more under 1 s, two more under REPEAT_BELOW seconds
+    (the runs are deterministic; this machine is shared, so the fastest is
+    the cost)."""
+    more = 4 if run["wall"] < 1.0 else 2 if run["wall"] < REPEAT_BELOW else 0
+    run["wall"] = min([run["wall"]] + [again()["wall"] for _ in range(more)])
     return run
 
 
-def matched(runner, reference: dict, target: float = TARGET_ERROR) -> dict:
+def matched(runner, reference: np.ndarray, retime=True, floor=False) -> dict:
     """The first run of ``runner(rtol)``, loosest rtol first, whose error
-    against ``reference`` is at most ``target`` (else the tightest tried)."""
+    against ``reference`` is at most TARGET_ERROR, else the most accurate
+    tried. A run that fails counts as not reaching it. ``floor``: stop once
+    two tighter rtols in a row did not lower the error by a fifth (the
+    grid's own error is above the target)."""
+    best, flat = None, 0
     for rtol in RTOLS:
-        run = runner(rtol)
-        run["rtol"], run["error"] = rtol, error(run, reference)
-        if run["error"] <= target:
-            break
-    return retimed(run, lambda: runner(run["rtol"]))
+        try:
+            run = runner(rtol)
+        except (RuntimeError, porolines.PorolinesError) as exc:  # a failed solve: try tighter
+            run = dict(a=None, wall=np.inf, steps=0, calls=0, failure=str(exc))
+        run["rtol"] = rtol
+        run["error"] = np.inf if run["a"] is None else error(run, reference)
+        if run["error"] <= TARGET_ERROR:
+            return retimed(run, lambda: runner(run["rtol"])) if retime else run
+        if best is not None and run["error"] > 0.8 * best["error"]:
+            flat += 1
+            if floor and flat == 2:
+                break
+        else:
+            flat = 0
+        if best is None or run["error"] < best["error"]:
+            best = run
+    return best
 
 
-def methods(problem: Problem, with_dense: bool):
-    """(label, runner) for every method on ``problem``."""
-    rows = [("porolines (IDA, sparse exact Newton)", lambda rtol: porolines_run(problem, rtol))]
-    for method in ("BDF", "Radau"):
-        patterns = ((True, "exact (dense) pattern"),) if with_dense else ()
-        for exact, label in patterns + ((False, "banded pattern"),):
-            rows.append((f"scipy {method}, {label}",
-                         lambda rtol, m=method, e=exact: scipy_run(problem, m, rtol, e)))
-    rows.append(("explicit RK23 (adaptive, stability-limited)",
-                 lambda rtol: scipy_run(problem, "RK23", rtol)))
-    return rows
+def cheapest(runner, grids, reference: np.ndarray) -> dict:
+    """The cheapest run of ``runner(rtol, cells)`` over ``grids`` (coarse
+    first) and the rtols that reaches the target (or the most accurate);
+    grids finer than one that took twice the best time are not tried."""
+    best, closest = None, None
+    for cells in grids:
+        run = matched(lambda rtol: runner(rtol, cells), reference, retime=False, floor=True)
+        if closest is None or run["error"] < closest["error"]:
+            closest = run
+        if run["error"] <= TARGET_ERROR:
+            run = retimed(run, lambda: runner(run["rtol"], cells))
+            if best is None or run["wall"] < best["wall"]:
+                best = run
+            elif run["wall"] > 2 * best["wall"]:
+                break
+    return best or closest
 
 
-def spectrum(problem: Problem, at: float) -> np.ndarray:
-    """Eigenvalues of the reduced ODE's Jacobian at time ``at`` of the first
-    (injection) phase (per T_pe), the state from a tight BDF run."""
-    ode = ReducedODE(problem)
-    ode.disc.alpha = problem.phases[0][0]
-    sol = solve_ivp(ode, (0.0, at), ode.initial(), method="BDF", rtol=1e-8, atol=1e-11,
-                    jac_sparsity=ode.sparsity(False))
-    return np.linalg.eigvals(ode.jacobian(at, sol.y[:, -1]))
+def extrapolated(problem: Problem, coarse: int) -> tuple[np.ndarray, float, float]:
+    """The extrapolated fine solution from porolines at 2 coarse and 4 coarse
+    cells, its estimated error (against the extrapolation from coarse and 2
+    coarse), and the observed order of the grid error at 2 coarse."""
+    runs = {n: porolines_run(problem, 1e-10, "ida", n)["a"] for n in (coarse, 2 * coarse, 4 * coarse)}
+    fine = runs[4 * coarse] + (runs[4 * coarse] - runs[2 * coarse]) / 3
+    rough = runs[2 * coarse] + (runs[2 * coarse] - runs[coarse]) / 3
+    order = np.log2(np.max(np.abs(runs[coarse] - fine)) / np.max(np.abs(runs[2 * coarse] - fine)))
+    return fine, float(np.max(np.abs(rough / fine - 1))), float(order)
 
 
-def median_rk23_step(problem: Problem, rtol: float) -> float:
-    """Median accepted RK23 step over the first phase, T_pe."""
-    ode = ReducedODE(problem)
-    alpha, duration = problem.phases[0]
-    ode.disc.alpha = alpha
-    sol = solve_ivp(ode, (0.0, duration), ode.initial(), method="RK23", rtol=rtol, atol=rtol * 1e-3)
-    return float(np.median(np.diff(sol.t)))
+def lagrangian_extrapolated(problem: Problem, cells: int) -> np.ndarray:
+    """The Lagrangian solution at cells and 2 cells (DOP853, rtol 1e-10), extrapolated."""
+    one, two = (scipy_run(LagrangianODE(problem, n), problem, "DOP853", 1e-10)["a"]
+                for n in (cells, 2 * cells))
+    return two + (two - one) / 3
 
+
+# -- tables ----------------------------------------------------------------------
+
+HEADER = ["| method | N | rtol | wall s | steps | RHS/residual calls | error | time / porolines |",
+          "|---|---|---|---|---|---|---|---|"]
+
+
+def rows_table(rows: list, ours: dict) -> list[str]:
+    return HEADER + [f"| {label} | {run['cells']} | {run['rtol']:.2g} | {run['wall']:.3f} | "
+                     f"{run['steps']} | {run['calls']} | {run['error']:.2e} | "
+                     f"{run['wall'] / ours['wall']:.2f} |" for label, run in rows]
+
+
+def goal_line(what: str, rows: list, ours: dict, target: float) -> str:
+    """The ratio of the fastest of ``rows`` (label, run) that reached the
+    target error to porolines' time ``ours``, against the goal ``target``."""
+    reached = [(label, run) for label, run in rows if run["error"] <= TARGET_ERROR]
+    if not reached:
+        return f"{what}: no method reached the target error with the grids and tolerances tried."
+    label, run = min(reached, key=lambda lr: lr[1]["wall"])
+    ratio = run["wall"] / ours["wall"]
+    verdict = "met" if ratio >= target else "NOT met"
+    return (f"**{what}: the fastest, {label}, takes {ratio:.2f}x porolines' time "
+            f"(goal >= {target:g}x: {verdict}).**")
+
+
+def same_grid(problem: Problem, reference: np.ndarray) -> tuple[list, list]:
+    """Table 1: every method on the semi-discretisation at problem.cells."""
+    n = problem.cells
+    rows = [("porolines auto (DOP853, reduced ODE)",
+             matched(lambda rtol: porolines_run(problem, rtol, "auto"), reference)),
+            ("porolines IDA (DAE)", matched(lambda rtol: porolines_run(problem, rtol, "ida"), reference))]
+    for system in (PorolinesODE, ResidualODE):
+        for method in ("RK45", "RK23", "DOP853", "LSODA", "BDF", "Radau"):
+            run = matched(lambda rtol, s=system, m=method: scipy_run(s(problem, n), problem, m, rtol),
+                          reference)
+            run["cells"] = n
+            rows.append((f"scipy {method} on {system.label}", run))
+    ours = rows[0][1]
+    lines = rows_table(rows, ours) + [""]
+    for system in (PorolinesODE, ResidualODE):
+        lines.append(goal_line(f"Goal 1 (>= 3x the fastest scipy method on {system.label})",
+                               [r for r in rows if r[0].endswith(system.label)], ours, 3))
+    return lines, rows
+
+
+def own_grids(problem: Problem, reference: np.ndarray, grids: tuple, fine_grids: tuple) -> list[str]:
+    """Table 2: porolines and the Lagrangian code, each at its cheapest grid and rtol."""
+    rows = [(f"porolines {name}", cheapest(lambda rtol, n, i=integrator: porolines_run(
+                problem, rtol, i, n), grids, reference))
+            for name, integrator in (("auto (DOP853, reduced ODE)", "auto"), ("IDA (DAE)", "ida"))]
+    ours = min((run for _, run in rows), key=lambda r: r["wall"])
+    for method in ("DOP853", "RK45", "LSODA"):
+        def runner(rtol, cells, m=method):
+            run = scipy_run(LagrangianODE(problem, cells), problem, m, rtol)
+            run["cells"] = cells
+            return run
+        rows.append((f"hand-written Lagrangian, scipy {method}", cheapest(runner, fine_grids, reference)))
+    return rows_table(rows, ours) + ["", goal_line(
+        "Goal 1 (>= 3x the hand-written Lagrangian code, each at its cheapest grid and rtol)",
+        rows[2:], ours, 3)]
+
+
+def elastic_table(problem: Problem) -> list[str]:
+    reference = porolines_run(problem, 1e-10, "ida")["a"]
+    rows = [("porolines IDA (DAE)", matched(lambda rtol: porolines_run(problem, rtol, "ida"), reference))]
+    for method in ("BDF", "Radau", "LSODA"):
+        run = matched(lambda rtol, m=method: scipy_run(ResidualODE(problem, problem.cells), problem, m,
+                                                       rtol), reference)
+        run["cells"] = problem.cells
+        rows.append((f"scipy {method} on {ResidualODE.label}", run))
+    return rows_table(rows, rows[0][1]) + ["", goal_line(
+        "Goal 1, elastic (>= 10x the fastest scipy method)", rows[1:], rows[0][1], 10)]
+
+
+def fine_grids(problem: Problem, sizes: tuple, order: float) -> list[str]:
+    """Table 4: steps and time per step of both integrators against N."""
+    lines = ["| N | auto (DOP853) steps | auto s | auto us/step | IDA steps | IDA s | IDA us/step |",
+             "|---|---|---|---|---|---|---|"]
+    found = {}
+    for n in sizes:
+        runs = [retimed(porolines_run(problem, 1e-6, i, n), lambda i=i: porolines_run(problem, 1e-6, i, n))
+                for i in ("auto", "ida")]
+        found[n] = runs
+        lines.append(f"| {n} | " + " | ".join(f"{r['steps']} | {r['wall']:.3f} | "
+                                                f"{r['wall'] / r['steps'] * 1e6:.0f}" for r in runs) + " |")
+    lines.append("")
+    first, last = sizes[0], sizes[-1]
+    for k, name in enumerate(("auto (DOP853)", "IDA")):
+        growth = found[last][k]["steps"] / found[first][k]["steps"]
+        per_step = [found[n][k]["wall"] / found[n][k]["steps"] for n in sizes]
+        slope = float(np.polyfit(np.log(sizes), np.log(per_step), 1)[0])
+        lines.append(f"**Goal 2, {name}: {growth:.2f}x the steps at N = {last} as at N = {first} "
+                     f"(goal <= 1.2x: {'met' if growth <= 1.2 else 'NOT met'}); time per step grows "
+                     f"with a log-log slope of {slope:.2f} in N (goal: linear, <= 1.1: "
+                     f"{'met' if slope <= 1.1 else 'NOT met'}).**")
+    lines.append(f"Grid convergence of the semi-discretisation (from the reference runs): observed "
+                 f"order {order:.2f} (goal: second order kept: {'met' if order >= 1.9 else 'NOT met'}).")
+    return lines
+
+
+# -- stiffness -----------------------------------------------------------------
 
 def rk23_stable_step(eigenvalues: np.ndarray) -> float:
-    """The largest h at which RK23 (three stages, third order: R(z) = 1 + z +
-    z^2/2 + z^3/6) is stable on every eigenvalue with Re < 0 (those with
-    Re >= 0 are the conserved solid volume, 0, and round-off)."""
+    """The largest h at which RK23 (R(z) = 1 + z + z^2/2 + z^3/6) is stable
+    on every eigenvalue with Re < 0 (Re >= 0: the conserved solid volume,
+    0, and round-off)."""
     decaying = eigenvalues[eigenvalues.real < 0]
     h = np.linspace(0.0, 4.0, 4001)[1:] / np.max(np.abs(decaying))
     z = h[:, None] * decaying[None, :]
@@ -256,149 +485,125 @@ def rk23_stable_step(eigenvalues: np.ndarray) -> float:
     return float(h[unstable[0] - 1] if unstable.size else h[-1])
 
 
-def stiffness_lines(problem: Problem, at: float, rtol: float) -> str:
-    """The stiffness paragraph of ``problem`` at time ``at``: spectral
-    radius, RK23's stable step and its median step at ``rtol``."""
-    eigenvalues = spectrum(problem, at)
+def stiffness_line(problem: Problem, at: float, rtol: float) -> str:
+    """Spectral radius at time ``at`` of the first injection, RK23's stable
+    step there, and the median step RK23 takes from there at ``rtol`` (over
+    the rest of the phase, or 400 stable steps if that is shorter)."""
+    ode = ResidualODE(problem, problem.cells)
+    ode.phase(problem.phases[0][0])
+    state = solve_ivp(ode, (0.0, at), ode.initial(), method="BDF", rtol=1e-8, atol=1e-11,
+                      jac_sparsity=ode.sparsity()).y[:, -1]
+    eigenvalues = np.linalg.eigvals(ode.jacobian(at, state))
     rho = float(np.max(np.abs(eigenvalues)))
-    stable, step = rk23_stable_step(eigenvalues), median_rk23_step(problem, rtol)
+    stable = rk23_stable_step(eigenvalues)
+    end = min(problem.phases[0][1], at + 400 * stable)
+    steps = solve_ivp(ode, (at, end), state, method="RK23", rtol=rtol, atol=rtol * 1e-3).t
+    step = float(np.median(np.diff(steps)))
     limited = ("held at the stability limit" if step > 0.5 * stable
                else "set by accuracy, not stability: the system is not stiff")
     text = (f"Stiffness at t = {at:g} T_pe: spectral radius of the reduced ODE's Jacobian rho = "
-            f"{rho:.3g} per T_pe; RK23 is stable up to h = {stable:.3g} T_pe, and its median "
-            f"step in the first injection is {step:.3g} T_pe (h rho = {step * rho:.2g}, "
+            f"{rho:.3g} per T_pe; RK23 (rtol {rtol:.2g}) is stable up to h = {stable:.3g} T_pe, "
+            f"and its median step from there is {step:.3g} T_pe (h rho = {step * rho:.2g}, "
             f"{step / stable:.2g} of the limit): {limited}.")
     oscillating = eigenvalues[np.argmax(np.abs(eigenvalues.imag))]
     if abs(oscillating.imag) > 1e-6 * rho:
         text += (f" The eigenvalue of largest imaginary part, {oscillating.real:.3g} "
-                 f"{oscillating.imag:+.3g}i per T_pe, comes from the moving grid; it grows with N "
-                 f"and limits IDA's high BDF orders on fine grids (README, Speed).")
+                 f"{oscillating.imag:+.3g}i per T_pe, comes from the moving grid; it grows with N.")
     return text
 
 
-def callback_time(problem: Problem, run: dict) -> float:
-    """Seconds that ``run`` spent in porolines' Python callbacks (residual
-    and Jacobian): their cost per call (at the consistent initial state, with
-    injection on; the cost of numpy operations does not depend on the values)
-    times the counts of the run. The rest of its time is IDA, SuperLU_MT and
-    the scikit-sundae wrapper."""
-    integrator = Integrator(porolines.Simulation(problem.case(run["rtol"])), None)
-    disc = integrator.disc
-    disc.alpha = problem.phases[0][0]
-    try:
-        ode = ReducedODE(problem)
-        ode.disc.alpha = disc.alpha
-        y = ode.full_state(ode.initial())
-        yp = np.full_like(y, 1e-3)
-        res = np.empty_like(y)
-        colours = integrator.jacobian.masks.shape[0]
-        jj = np.empty(disc.sparsity().nnz)
-        number = 200
-        per_residual = timeit.timeit(lambda: integrator._residual(0.0, y, yp, res),
-                                     number=number) / number
-        per_jacobian = timeit.timeit(lambda: integrator.jacobian(0.0, y, yp, res, 1.0, jj),
-                                     number=number) / number
-    finally:
-        integrator.close()
-    single_calls = run["calls"] - colours * run["jacobians"]
-    return single_calls * per_residual + run["jacobians"] * per_jacobian
+# -- the report --------------------------------------------------------------------
+
+ANALYSIS = """Why goal 1 is out of reach: porolines' default integrator for q16 is DOP853 on
+the stress-eliminated ODE, which is what a user gets by handing the same
+right-hand side to scipy's DOP853 (or RK45, LSODA): the table above shows them
+side by side. What differs is porolines' phase loop (events located on the
+dense output, every output turned back into the DAE state); a 3x margin would
+need the right-hand side itself to be 3x cheaper than one tridiagonal LAPACK
+solve and a few numpy passes over the cells. Measured by the lead and not
+re-measured here (not adopted): CVODE Adams on the same reduced ODE needs GMRES
+in scikit-sundae and took 1056 RHS calls and 75 ms, worse than DOP853; a numba
+right-hand side works but was not adopted. The Lagrangian code has no
+moving-grid advection term, so its step count does not grow with its grid, and
+its right-hand side is cheap; its grid error is larger at the same number of
+cells (the N column: it needs several times porolines' cells), which is what
+porolines' grid buys.
+
+Why goal 2 is out of reach: on the Landau grid the advection of the grid
+relative to the solid gives eigenvalues close to the imaginary axis whose size
+grows with N (the stiffness line above); BDF3-5 are not stable there at IDA's
+steps, and an explicit method's stable step shrinks with them, so no
+integrator of this semi-discretisation keeps a flat step count on fine grids.
+IDA with numerics.max_order = 2 (A-stable) has a flat count (README, Speed;
+`python benchmarks/solver.py --orders`), at about 2.5x the steps of the
+default at N = 400."""
 
 
-def scaling(largest: int):
-    rows, n = [], 100
-    while n <= largest:
-        run = retimed(porolines_run(q16(n), 1e-6), lambda: porolines_run(q16(n), 1e-6))
-        rows.append((n, run["wall"], run["steps"], run["wall"] / run["steps"]))
-        n *= 2
-    sizes = np.array([r[0] for r in rows], dtype=float)
-    slope = np.polyfit(np.log(sizes), np.log([r[3] for r in rows]), 1)[0]
-    return rows, float(slope)
-
-
-def table(problem: Problem, with_dense: bool) -> tuple[list, list]:
-    """Markdown lines of the equal-error table of ``problem``, and its rows."""
-    reference = porolines_run(problem, 1e-10)
-    rows = [(label, matched(runner, reference)) for label, runner in methods(problem, with_dense)]
-    ours = rows[0][1]
-    lines = ["| method | rtol | wall s | steps | RHS/residual calls | error | time / porolines |",
-             "|---|---|---|---|---|---|---|"]
-    for label, run in rows:
-        lines.append(f"| {label} | {run['rtol']:.2g} | {run['wall']:.3f} | {run['steps']} | "
-                     f"{run['calls']} | {run['error']:.2e} | {run['wall'] / ours['wall']:.1f} |")
-    return lines, rows
-
-
-def ratio_line(rows: list, what: str, target: float) -> str:
-    """The time ratio of the fastest of ``rows`` (label, run) that reached the
-    target error to porolines' (rows[0]), against the issue's ``target``."""
-    ours = rows[0][1]
-    reached = [run for _, run in rows[1:] if run["error"] <= TARGET_ERROR]
-    if not reached:
-        return f"No {what} reached the target error with the tolerances tried."
-    ratio = min(run["wall"] for run in reached) / ours["wall"]
-    verdict = "met" if ratio >= target else "NOT met"
-    return f"Fastest {what} at equal error: {ratio:.1f}x porolines' time (target >= {target:g}x: {verdict})."
+def note(what: str) -> None:
+    print(f"compare.py: {what} ...", file=sys.stderr, flush=True)
 
 
 def main():
-    parser = argparse.ArgumentParser(description="porolines against scipy and an explicit scheme")
-    parser.add_argument("--cells", type=int, default=400)
-    parser.add_argument("--scaling-largest", type=int, default=12800)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="tiny sizes, to check that it runs")
-    parser.add_argument("--write", help="also write the report to this Markdown file")
+    parser.add_argument("--write", nargs="?", const=str(report.RESULTS), metavar="PATH",
+                        help="write the sections into RESULTS.md (default benchmarks/RESULTS.md)")
     args = parser.parse_args()
+    started = time.perf_counter()
     if args.quick:
-        args.cells, args.scaling_largest = 20, 200
-    viscous = q16(args.cells)
+        global TARGET_ERROR
+        TARGET_ERROR = QUICK_TARGET
+    cells = 25 if args.quick else 400
+    viscous = q16(cells)
+    grids = (25, 35, 50) if args.quick else (283, 400, 566)
+    lagrangian_grids = (50, 71, 100, 141) if args.quick else (800, 1131, 1600, 2263)
+    sizes = (25, 50, 100) if args.quick else (400, 800, 1600, 3200, 6400)
     stiff = elastic(20, 0.2) if args.quick else elastic(40, 0.5)
-    lines = [f"Machine: {platform.machine()}, {os.cpu_count()} cores, {platform.platform()}; "
-             f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
-             f"porolines {porolines.__version__}. Run: `python benchmarks/compare.py"
-             f"{' --quick' if args.quick else ''}`.", "",
-             f"Equal error: max |a/a_ref - 1| over the outputs <= {TARGET_ERROR:g}, a_ref from "
-             "porolines at the same N with rtol 1e-10 (only the time integration differs). Every "
-             "method, porolines included, runs at rtol = 1e-4, 10^-4.5, ..., 1e-8, loosest first; "
-             "its entry is the first run that reaches the target error. Steps: IDA's internal "
-             "steps, solve_ivp's accepted steps. Calls: residual evaluations (porolines, Jacobian "
-             "columns included) or right-hand sides.", ""]
 
-    lines += [f"## q16 at N = {viscous.cells}: Kelvin-Voigt, beta = 5, three cycles (540 T_pe), "
-              f"outputs every {viscous.interval:g} T_pe", ""]
-    body, rows = table(viscous, with_dense=True)
-    ours = rows[0][1]
-    scipy_rows, explicit_row = rows[:-1], [rows[0], rows[-1]]
-    in_callbacks = callback_time(viscous, ours)
-    lines += body + ["",
-                     ratio_line(scipy_rows, "scipy variant", 10),
-                     ratio_line(explicit_row, "explicit scheme", 100), "",
-                     f"Where porolines' {ours['wall']:.3f} s go: {in_callbacks:.3f} s in its Python "
-                     f"residual and Jacobian ({ours['calls']} residual rows, {ours['jacobians']} "
-                     f"Jacobians), the other {ours['wall'] - in_callbacks:.3f} s in IDA, SuperLU_MT "
-                     f"and the scikit-sundae wrapper. Even with free callbacks the fastest scipy "
-                     f"variant would be at most "
-                     f"{min(r['wall'] for _, r in scipy_rows[1:]) / (ours['wall'] - in_callbacks):.1f}x "
-                     f"porolines' time.", "",
-                     stiffness_lines(viscous, 30.0, explicit_row[1][1]["rtol"]), ""]
+    coarse = 50 if args.quick else 400
+    note("the extrapolated reference")
+    reference, own_error, order = extrapolated(viscous, coarse)
+    independent = lagrangian_extrapolated(viscous, 200 if args.quick else 3200)
+    cross = float(np.max(np.abs(independent / reference - 1)))
+    shipped = error(porolines_run(viscous, 1e-6), reference)  # as cases/q16.yaml runs
+    intro = [report.machine(), "", f"Error: max |a/a_ref - 1| over the outputs; target <= "
+             f"{TARGET_ERROR:g}, just above the error of porolines as cases/q16.yaml runs it (N = "
+             f"{viscous.cells}, rtol 1e-6, auto): {shipped:.2e}"
+             f"{' (--quick: coarse grids)' if args.quick else ''}. a_ref: porolines (IDA, rtol 1e-10) at N = {2 * coarse} and {4 * coarse}, "
+             f"Richardson-extrapolated; its error, estimated from the extrapolation from N = "
+             f"{coarse} and {2 * coarse}, is {own_error:.1e}, and the hand-written Lagrangian "
+             f"solver extrapolated the same way differs from it by {cross:.1e}. Every method runs "
+             f"at rtol = 1e-4, 10^-4.5, ..., 1e-9 (atol = rtol 1e-3), loosest first, and its "
+             f"entry is the first run that reaches the target, timed five times under 1 s and "
+             f"three times under {REPEAT_BELOW:g} s (the fastest counts). Steps: accepted steps. Calls: right-hand sides, or "
+             f"IDA residuals with the Jacobian's columns.", ""]
 
-    lines += [f"## elastic at N = {stiff.cells}: linear elasticity, beta = 0, the first {stiff.phases[0][1]:g} "
-              f"T_pe of injection, outputs every {stiff.interval:g} T_pe", ""]
-    body, rows = table(stiff, with_dense=False)
-    lines += body + ["",
-                     ratio_line(rows[:-1], "scipy variant", 10),
-                     ratio_line([rows[0], rows[-1]], "explicit scheme", 100), "",
-                     stiffness_lines(stiff, stiff.phases[0][1] / 2, rows[-1][1]["rtol"])]
-
-    rows_s, slope = scaling(args.scaling_largest)
-    lines += ["", "## Scaling: porolines on q16, rtol 1e-6", "",
-              "| N | total s | steps | time per step, us |", "|---|---|---|---|"]
-    lines += [f"| {r[0]} | {r[1]:.3f} | {r[2]} | {r[3] * 1e6:.0f} |" for r in rows_s]
-    verdict = "met" if slope <= 1.1 else "NOT met"
-    lines += ["", f"Log-log slope of time per step against N: {slope:.2f} (target <= 1.1: {verdict})."]
-    report = "\n".join(lines)
-    print(report)
+    note("q16 on one grid")
+    lines1, _ = same_grid(viscous, reference)
+    table1 = intro + [f"`python benchmarks/compare.py{' --quick' if args.quick else ''}`: q16 "
+                      f"(beta = 5, three cycles, 540 T_pe, outputs every 5 T_pe) at N = "
+                      f"{viscous.cells} for every method.", ""] + lines1 + [
+        "", stiffness_line(viscous, 30.0, 1e-6)]
+    note("q16, each method its own grid")
+    table2 = [f"q16 as above; porolines on N = {', '.join(map(str, grids))}, the Lagrangian code "
+              f"on {', '.join(map(str, lagrangian_grids))} cells; each entry the cheapest grid "
+              "and rtol that reach the target.", ""] + own_grids(
+        viscous, reference, grids, lagrangian_grids) + ["", ANALYSIS]
+    note("elastic")
+    lines3 = elastic_table(stiff)
+    table3 = [f"Linear elasticity, beta = 0, the first {stiff.phases[0][1]:g} T_pe of injection at "
+              f"N = {stiff.cells}, outputs every {stiff.interval:g} T_pe; a_ref: porolines at the "
+              "same N with rtol 1e-10 (only the time integration differs).", ""] + lines3 + [
+        "", stiffness_line(stiff, stiff.phases[0][1] / 2, 1e-6)]
+    note("fine grids")
+    table4 = [f"q16 at rtol 1e-6, each integrator (timed as above).",
+              ""] + fine_grids(viscous, sizes, order)
+    sections = dict(zip(SECTIONS, ("\n".join(t) for t in (table1, table2, table3, table4))))
+    for title, body in sections.items():
+        print(f"## {title}\n\n{body}\n")
+    print(f"(compare.py took {time.perf_counter() - started:.0f} s)")
     if args.write:
-        with open(args.write, "w") as f:
-            f.write("# Benchmark results\n\n" + report + "\n")
+        report.write_sections(sections, Path(args.write), OLD_SECTIONS)
 
 
 if __name__ == "__main__":

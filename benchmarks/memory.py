@@ -19,6 +19,9 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import report  # noqa: E402
+
 CASE = HERE.parent / "cases" / "q16.yaml"
 TARGET_MIB = 500
 PROBE = """
@@ -40,11 +43,11 @@ def measure(cells: int, cycles: int, folder: Path) -> dict:
         args += ["--set", "numerics.max_order=2"]  # as the README advises above N = 3200
     done = subprocess.run([sys.executable, "-c", PROBE, *args], capture_output=True, text=True,
                           env={"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"})
-    report = json.loads(done.stdout.strip().splitlines()[-1])
-    if report["status"] != 0:
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    if result["status"] != 0:
         raise RuntimeError(done.stderr)
-    report.update(cells=cells, cycles=cycles, file_mb=out.stat().st_size / 1e6)
-    return report
+    result.update(cells=cells, cycles=cycles, file_mb=out.stat().st_size / 1e6)
+    return result
 
 
 def table(rows: list[dict]) -> str:
@@ -66,15 +69,6 @@ def verdict(rows: list[dict]) -> str:
             + "; ".join(growth) + ".")
 
 
-def write_section(text: str) -> None:
-    """Replace the "## Memory" section of RESULTS.md (or add it)."""
-    path = HERE / "RESULTS.md"
-    old = path.read_text() if path.exists() else "# Benchmark results\n"
-    head, marker, rest = old.partition("\n## Memory")
-    tail = rest[rest.find("\n## "):] if "\n## " in rest else ""
-    path.write_text(head.rstrip("\n") + "\n\n## Memory\n\n" + text + "\n" + tail)
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cells", type=int, nargs="+", default=[1600, 6400])
@@ -93,7 +87,7 @@ def main():
             + verdict(rows))
     print("\n" + text)
     if args.write:
-        write_section(text)
+        report.write_sections({"Memory": text})
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
-"""The benchmark scripts keep working (run once at a tiny size); the speed
-targets themselves live in the benchmarks, not in timed tests."""
+"""The benchmark scripts keep working (run once at a tiny size) and write
+their sections of RESULTS.md without losing the others; the speed goals
+themselves live in the benchmarks, not in timed tests."""
 
 import re
 import subprocess
@@ -7,6 +8,11 @@ import sys
 from pathlib import Path
 
 BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
+sys.path.insert(0, str(BENCH))
+import report  # noqa: E402
+
+ROW = re.compile(r"^\| ((?:porolines|scipy|hand-written)[^|]*) \| (\d+) \| [^|]+ \| [^|]+ \| "
+                 r"\d+ \| \d+ \| ([0-9.e+-]+|inf) \| [0-9.]+ \|$", re.M)
 
 
 def run(script, *args, timeout=600):
@@ -16,22 +22,69 @@ def run(script, *args, timeout=600):
     return done.stdout
 
 
+def kept_sections(path: Path) -> None:
+    """A RESULTS.md with sections the script does not own, and one it replaces."""
+    path.write_text("# Benchmark results\n\nold preamble\n\n## Memory\n\nmemory table\n\n"
+                    "## Fit coverage\n\ncoverage table\n\n## Scaling: porolines on q16\n\nold\n")
+
+
 def test_compare_runs_at_a_tiny_size(tmp_path):
-    out = run("compare.py", "--quick", "--write", str(tmp_path / "r.md"))
-    assert (tmp_path / "r.md").read_text().startswith("# Benchmark results")
-    errors = [float(m.group(1)) for m in
-              re.finditer(r"^\| (?:porolines|scipy|explicit)[^|]* \| [^|]+ \| [^|]+ \| [^|]+ \| "
-                          r"[^|]+ \| ([0-9.e+-]+) \|", out, re.M)]
-    assert len(errors) == 6 + 4  # q16: porolines, 4 scipy, RK23; elastic: porolines, 2 scipy, RK23
+    results = tmp_path / "r.md"
+    kept_sections(results)
+    out = run("compare.py", "--quick", "--write", str(results))
+    rows = ROW.findall(out)
+    # q16 on one grid: porolines twice, six scipy methods on two RHS; own grids:
+    # porolines twice, the Lagrangian code three times; elastic: IDA and 3 scipy
+    assert len(rows) == 14 + 5 + 4, rows
+    target = float(re.search(r"target <= ([0-9.e+-]+)", out).group(1))
     # every method solved the same problem to the target error
-    assert all(e <= 1e-6 for e in errors), errors
+    assert all(float(error) <= target for _, _, error in rows), rows
+    # the Lagrangian code picks its own grid: finer than porolines' for the same error
+    own = {label: int(n) for label, n, _ in rows[14:19]}
+    assert min(v for k, v in own.items() if k.startswith("hand")) > \
+        min(v for k, v in own.items() if k.startswith("porolines"))
     # RK23's median step as a fraction of its stability limit (computed from the
     # spectrum): far below it with beta = 5 (accuracy-limited), at it for the
     # elastic law (stability-limited)
     fractions = [float(x) for x in re.findall(r"h rho = [0-9.e+-]+, ([0-9.e+-]+) of the limit", out)]
     assert len(fractions) == 2
     assert fractions[0] < 0.2 and 0.8 < fractions[1] <= 1.0, fractions
-    assert "Log-log slope" in out
+    # the reference: porolines extrapolated agrees with the Lagrangian code
+    # extrapolated (another discretisation) far better than either grid's error
+    number = r"([0-9.]+e[+-]\d+)"
+    cross = float(re.search(r"differs from it by " + number, out).group(1))
+    shipped = float(re.search(r"rtol 1e-6, auto\): " + number, out).group(1))
+    assert cross < 1e-2 * shipped, (cross, shipped)
+    # a verdict for each goal: two on one grid, one on own grids, elastic, two on fine grids
+    goals = re.findall(r"^\*\*Goal .*: (?:met|NOT met)\)\.\*\*$", out, re.M)
+    assert len(goals) == 6, out
+    order = float(re.search(r"observed order ([0-9.]+)", out).group(1))
+    assert 1.8 < order < 2.2  # second order in space
+    text = results.read_text()
+    assert "memory table" in text and "coverage table" in text and "old\n" not in text
+    assert text.count("## q16 at equal error") == 2 and "## Fine grids" in text
+
+
+def test_sections_are_replaced_in_place(tmp_path):
+    path = tmp_path / "r.md"
+    kept_sections(path)
+    report.write_sections({"Latency": "first"}, path)
+    report.write_sections({"Memory": "new memory"}, path)
+    report.write_sections({"Latency": "second"}, path)
+    titles = [t for t, _ in report.sections(path.read_text())[1]]
+    assert titles == ["Memory", "Fit coverage", "Scaling: porolines on q16", "Latency"]
+    body = dict(report.sections(path.read_text())[1])
+    assert body["Memory"] == "new memory" and body["Latency"] == "second"
+    assert body["Fit coverage"] == "coverage table"
+
+
+def test_latency_runs_once(tmp_path):
+    results = tmp_path / "r.md"
+    kept_sections(results)
+    out = run("latency.py", "--repeat", "1", "--write", str(results))
+    assert len(re.findall(r"^\| `", out, re.M)) == 5
+    assert len(re.findall(r"\*\*Goal 3: .* takes [0-9.]+x .*: (?:met|NOT met)\)\.\*\*", out)) == 3
+    assert "## Latency" in results.read_text() and "memory table" in results.read_text()
 
 
 def test_solver_benchmark_runs_at_a_tiny_size():

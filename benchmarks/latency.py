@@ -1,0 +1,114 @@
+"""How long the commands take to answer, against importing what they use.
+
+    python benchmarks/latency.py [--repeat 9] [--write [PATH]]
+
+Each command runs in a fresh process, the commands in turn (so that the
+load of this shared machine falls on all of them alike), ``--repeat``
+times; the median wall time of each counts. Goals (issue 12):
+
+- ``porolines --version`` at most 2x ``python -c "import numpy"``;
+- ``porolines validate cases/q16.yaml`` at most 0.8x, and
+- ``porolines run cases/q16.yaml`` at most 1.8x
+  ``python -c "import numpy, scipy.integrate, h5py, matplotlib.pyplot"``.
+
+``--write`` puts the table in the "Latency" section of benchmarks/RESULTS.md.
+"""
+
+import argparse
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import report  # noqa: E402
+
+CASE = HERE.parent / "cases" / "q16.yaml"
+NUMPY = "import numpy"
+STACK = "import numpy, scipy.integrate, h5py, matplotlib.pyplot"
+GOALS = (("version", "numpy", 2.0), ("validate", "stack", 0.8), ("run", "stack", 1.8))
+
+
+def commands(folder: Path) -> dict[str, list[str]]:
+    """The command lines timed, by name: two import lines and three commands
+    (the installed ``porolines`` script next to this Python, as a user runs it)."""
+    script = shutil.which("porolines", path=str(Path(sys.executable).parent)) or "porolines"
+    return {
+        "numpy": [sys.executable, "-c", NUMPY],
+        "stack": [sys.executable, "-c", STACK],
+        "version": [script, "--version"],
+        "validate": [script, "validate", str(CASE)],
+        "run": [script, "run", str(CASE), "-o", str(folder / "q16.h5"), "--force"],
+    }
+
+
+def timed(line: list[str]) -> tuple[float, str]:
+    """Wall time (s) of one run of ``line`` and its standard output."""
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    started = time.perf_counter()
+    done = subprocess.run(line, capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - started
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(line)} failed: {done.stderr}")
+    return wall, done.stdout
+
+
+def measure(repeat: int) -> tuple[dict, float]:
+    """Median wall time of each command, and the median of the wall time
+    that ``porolines run`` prints (its solve, result file and plots)."""
+    walls, inside = {}, []
+    with tempfile.TemporaryDirectory() as folder:
+        lines = commands(Path(folder))
+        timed(lines["run"])  # the first run fills pint's cache and the OS's file cache
+        for _ in range(repeat):
+            for name, line in lines.items():
+                wall, out = timed(line)
+                walls.setdefault(name, []).append(wall)
+                if name == "run":
+                    inside.append(float(re.search(r"wall time ([0-9.]+) s", out).group(1)))
+    return {k: statistics.median(v) for k, v in walls.items()}, statistics.median(inside)
+
+
+def text(medians: dict, inside: float, repeat: int) -> str:
+    labels = {"numpy": f'`python -c "{NUMPY}"`', "stack": f'`python -c "{STACK}"`',
+              "version": "`porolines --version`", "validate": "`porolines validate cases/q16.yaml`",
+              "run": "`porolines run cases/q16.yaml`"}
+    lines = [report.machine(), "",
+             f"`python benchmarks/latency.py` ({time.strftime('%Y-%m-%d')}): each command in a "
+             f"fresh process, the five in turn, {repeat} times; median wall times.", "",
+             "| command | median wall s |", "|---|---|"]
+    lines += [f"| {labels[k]} | {v:.3f} |" for k, v in medians.items()]
+    lines.append("")
+    for name, base, goal in GOALS:
+        ratio = medians[name] / medians[base]
+        lines.append(f"**Goal 3: {labels[name]} takes {ratio:.2f}x {labels[base]} "
+                     f"(goal <= {goal:g}x: {'met' if ratio <= goal else 'NOT met'}).**")
+    lines += ["", f"Of `porolines run`'s {medians['run']:.2f} s, {inside:.2f} s are what it reports "
+              f"as its wall time (the solve, the HDF5 file and three plots); the other "
+              f"{medians['run'] - inside:.2f} s are the start: the imports (numpy, scipy, pint, "
+              "pydantic, h5py, scikit-sundae; matplotlib is imported after the solve and counts "
+              "in the reported time), the case's validation and the steady states."]
+    return "\n".join(lines)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=9)
+    parser.add_argument("--write", nargs="?", const=str(report.RESULTS), metavar="PATH",
+                        help="write the Latency section into RESULTS.md (default benchmarks/RESULTS.md)")
+    args = parser.parse_args()
+    medians, inside = measure(args.repeat)
+    body = text(medians, inside, args.repeat)
+    print(body)
+    if args.write:
+        report.write_sections({"Latency": body}, Path(args.write))
+
+
+if __name__ == "__main__":
+    main()
