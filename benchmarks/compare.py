@@ -30,7 +30,8 @@ fastest counts):
    DOP853 on the stress-eliminated ODE, and IDA on the DAE) against every
    scipy solve_ivp method (RK45, RK23, DOP853, LSODA, BDF, Radau; BDF and
    Radau with the banded pattern of the local terms as ``jac_sparsity``)
-   on two right-hand sides of the same ODE: porolines' own
+   on two right-hand sides of the same ODE, and SUNDIALS CVODE Adams on the
+   first: porolines' own
    (porolines.reduced.ReducedModel), and the one a user would write from
    porolines' DAE residual (:class:`ResidualODE`: the residual at zero
    stresses, a banded solve for them, the residual again for the rates).
@@ -293,6 +294,43 @@ def scipy_run(system, problem: Problem, method: str, rtol: float) -> dict:
     return dict(a=np.array(values), wall=wall, steps=steps, calls=system.calls)
 
 
+def cvode_run(system, problem: Problem, rtol: float) -> dict:
+    """SUNDIALS CVODE Adams (scikit-sundae; its Newton iteration needs a
+    linear solver, GMRES here: no Jacobian is formed) phase by phase on
+    ``system``, output at the output times; steps from a second, untimed
+    solve that returns every internal step (CVODE interpolates outputs, so
+    they do not change its steps)."""
+    from sksundae.cvode import CVODE
+
+    def rhs(t, z, zp):
+        zp[:] = system(t, z)
+
+    def solve(z, times):
+        solver = CVODE(rhs, method="Adams", linsolver="gmres", rtol=rtol, atol=rtol * 1e-3,
+                       max_num_steps=100000)
+        result = solver.solve(times, z)
+        if not result.success:
+            raise RuntimeError(f"CVODE: {result.message}")
+        return result
+
+    z, times, t0, values, starts = system.initial(), problem.output_times(), 0.0, [], []
+    started = time.perf_counter()
+    for alpha, duration in problem.phases:
+        system.phase(alpha)
+        inside = times[(times > t0 + 1e-9) & (times < t0 + duration - 1e-9)]
+        result = solve(z, np.concatenate([[t0], inside, [t0 + duration]]))
+        values.extend(system.radius(result.y[1:].T))
+        starts.append(z)
+        z, t0 = result.y[-1], t0 + duration
+    wall = time.perf_counter() - started
+    calls, steps, t0 = system.calls, 0, 0.0
+    for (alpha, duration), start in zip(problem.phases, starts):
+        system.phase(alpha)
+        steps += solve(start, np.array([t0, t0 + duration])).t.size - 1
+        t0 += duration
+    return dict(a=np.array(values), wall=wall, steps=steps, calls=calls)
+
+
 # -- equal error ---------------------------------------------------------------
 
 def error(run: dict, reference: np.ndarray) -> float:
@@ -409,10 +447,13 @@ def same_grid(problem: Problem, reference: np.ndarray) -> tuple[list, list]:
                           reference)
             run["cells"] = n
             rows.append((f"scipy {method} on {system.label}", run))
+    run = matched(lambda rtol: cvode_run(PorolinesODE(problem, n), problem, rtol), reference)
+    run["cells"] = n
+    rows.append((f"SUNDIALS CVODE Adams (GMRES) on {PorolinesODE.label}", run))
     ours = rows[0][1]
     lines = rows_table(rows, ours) + [""]
     for system in (PorolinesODE, ResidualODE):
-        lines.append(goal_line(f"Goal 1 (>= 3x the fastest scipy method on {system.label})",
+        lines.append(goal_line(f"Goal 1 (>= 3x the fastest method on {system.label})",
                                [r for r in rows if r[0].endswith(system.label)], ours, 3))
     return lines, rows
 
@@ -520,10 +561,10 @@ right-hand side to scipy's DOP853 (or RK45, LSODA): the table above shows them
 side by side. What differs is porolines' phase loop (events located on the
 dense output, every output turned back into the DAE state); a 3x margin would
 need the right-hand side itself to be 3x cheaper than one tridiagonal LAPACK
-solve and a few numpy passes over the cells. Measured by the lead and not
-re-measured here (not adopted): CVODE Adams on the same reduced ODE needs GMRES
-in scikit-sundae and took 1056 RHS calls and 75 ms, worse than DOP853; a numba
-right-hand side works but was not adopted. The Lagrangian code has no
+solve and a few numpy passes over the cells. SUNDIALS CVODE's Adams method
+(scikit-sundae, which needs a linear solver for it: GMRES) on the same
+right-hand side is in the table too. A numba right-hand side was tried by the
+lead and not adopted (not measured here). The Lagrangian code has no
 moving-grid advection term, so its step count does not grow with its grid, and
 its right-hand side is cheap; its grid error is larger at the same number of
 cells (the N column: it needs several times porolines' cells), which is what

@@ -11,7 +11,7 @@ BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
 sys.path.insert(0, str(BENCH))
 import report  # noqa: E402
 
-ROW = re.compile(r"^\| ((?:porolines|scipy|hand-written)[^|]*) \| (\d+) \| [^|]+ \| [^|]+ \| "
+ROW = re.compile(r"^\| ((?:porolines|scipy|hand-written|SUNDIALS)[^|]*) \| (\d+) \| [^|]+ \| [^|]+ \| "
                  r"\d+ \| \d+ \| ([0-9.e+-]+|inf) \| [0-9.]+ \|$", re.M)
 
 
@@ -33,14 +33,14 @@ def test_compare_runs_at_a_tiny_size(tmp_path):
     kept_sections(results)
     out = run("compare.py", "--quick", "--write", str(results))
     rows = ROW.findall(out)
-    # q16 on one grid: porolines twice, six scipy methods on two RHS; own grids:
+    # q16 on one grid: porolines twice, six scipy methods on two RHS, CVODE; own grids:
     # porolines twice, the Lagrangian code three times; elastic: IDA and 3 scipy
-    assert len(rows) == 14 + 5 + 4, rows
+    assert len(rows) == 15 + 5 + 4, rows
     target = float(re.search(r"target <= ([0-9.e+-]+)", out).group(1))
     # every method solved the same problem to the target error
     assert all(float(error) <= target for _, _, error in rows), rows
     # the Lagrangian code picks its own grid: finer than porolines' for the same error
-    own = {label: int(n) for label, n, _ in rows[14:19]}
+    own = {label: int(n) for label, n, _ in rows[15:20]}
     assert min(v for k, v in own.items() if k.startswith("hand")) > \
         min(v for k, v in own.items() if k.startswith("porolines"))
     # RK23's median step as a fraction of its stability limit (computed from the
