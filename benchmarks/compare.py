@@ -23,8 +23,8 @@ the fine-grid run affordable for the stiff methods).
 
 Tables (every method, porolines included, runs at rtol = 1e-4, 10^-4.5, ...,
 1e-9, loosest first; its entry is the first run that reaches the target;
-it is timed five times under 1 s, three times under REPEAT_BELOW s, and the
-fastest counts):
+the entries of a table are then timed in turn, ROUNDS rounds, and the
+fastest timing of each counts):
 
 1. q16 at N = 400 on one semi-discretisation: porolines (auto, which is
    DOP853 on the stress-eliminated ODE, and IDA on the DAE) against every
@@ -81,7 +81,8 @@ A0, ALPHA, STRETCHING = 1.25 / 105.25, 0.004, 1.5
 TARGET_ERROR = 2e-6  # --quick: QUICK_TARGET, above the error of its coarse grids
 QUICK_TARGET = 1e-3
 RTOLS = tuple(10.0 ** -np.arange(4.0, 9.01, 0.5))
-REPEAT_BELOW = 5.0  # seconds
+REPEAT_BELOW = 5.0  # seconds: runs shorter than this are timed ROUNDS times
+ROUNDS = 5
 SECTIONS = ("q16 at equal error, one semi-discretisation", "q16 at equal error, each method "
             "its own grid", "Elastic case at equal error", "Fine grids")
 OLD_SECTIONS = ("q16 at N =", "elastic at N =", "Scaling:")  # their titles before issue 12
@@ -338,31 +339,42 @@ def error(run: dict, reference: np.ndarray) -> float:
 
 
 def retimed(run: dict, again) -> dict:
-    """``run`` with the fastest wall time of itself and more calls of
-    ``again()``: four more under 1 s, two more under REPEAT_BELOW seconds
-    (the runs are deterministic; this machine is shared, so the fastest is
-    the cost)."""
-    more = 4 if run["wall"] < 1.0 else 2 if run["wall"] < REPEAT_BELOW else 0
-    run["wall"] = min([run["wall"]] + [again()["wall"] for _ in range(more)])
+    """``run`` with the fastest wall time of itself and two more calls of
+    ``again()`` if it took under REPEAT_BELOW seconds (the runs are
+    deterministic; this machine is shared, so the fastest is the cost):
+    for choosing between grids."""
+    if run["wall"] < REPEAT_BELOW:
+        run["wall"] = min([run["wall"]] + [again()["wall"] for _ in range(2)])
     return run
 
 
-def matched(runner, reference: np.ndarray, retime=True, floor=False) -> dict:
+def side_by_side(runs: list[dict]) -> None:
+    """Time the runs of a table in turn, ROUNDS - 1 more rounds (those that
+    took over REPEAT_BELOW s are not repeated); each one's wall time becomes
+    the fastest of its timings, so that a burst of load on this shared
+    machine falls on all the entries of a round alike."""
+    for _ in range(ROUNDS - 1):
+        for run in runs:
+            if run["wall"] < REPEAT_BELOW:
+                run["wall"] = min(run["wall"], run["again"]()["wall"])
+
+
+def matched(runner, reference: np.ndarray, floor=False) -> dict:
     """The first run of ``runner(rtol)``, loosest rtol first, whose error
     against ``reference`` is at most TARGET_ERROR, else the most accurate
-    tried. A run that fails counts as not reaching it. ``floor``: stop once
-    two tighter rtols in a row did not lower the error by a fifth (the
-    grid's own error is above the target)."""
+    tried; ``run["again"]()`` repeats it. A run that fails counts as not
+    reaching it. ``floor``: stop once two tighter rtols in a row did not
+    lower the error by a fifth (the grid's own error is above the target)."""
     best, flat = None, 0
     for rtol in RTOLS:
         try:
             run = runner(rtol)
         except (RuntimeError, porolines.PorolinesError) as exc:  # a failed solve: try tighter
             run = dict(a=None, wall=np.inf, steps=0, calls=0, failure=str(exc))
-        run["rtol"] = rtol
+        run["rtol"], run["again"] = rtol, lambda rtol=rtol: runner(rtol)
         run["error"] = np.inf if run["a"] is None else error(run, reference)
         if run["error"] <= TARGET_ERROR:
-            return retimed(run, lambda: runner(run["rtol"])) if retime else run
+            return run
         if best is not None and run["error"] > 0.8 * best["error"]:
             flat += 1
             if floor and flat == 2:
@@ -380,11 +392,11 @@ def cheapest(runner, grids, reference: np.ndarray) -> dict:
     grids finer than one that took twice the best time are not tried."""
     best, closest = None, None
     for cells in grids:
-        run = matched(lambda rtol: runner(rtol, cells), reference, retime=False, floor=True)
+        run = matched(lambda rtol: runner(rtol, cells), reference, floor=True)
         if closest is None or run["error"] < closest["error"]:
             closest = run
         if run["error"] <= TARGET_ERROR:
-            run = retimed(run, lambda: runner(run["rtol"], cells))
+            run = retimed(run, run["again"])
             if best is None or run["wall"] < best["wall"]:
                 best = run
             elif run["wall"] > 2 * best["wall"]:
@@ -450,6 +462,7 @@ def same_grid(problem: Problem, reference: np.ndarray) -> tuple[list, list]:
     run = matched(lambda rtol: cvode_run(PorolinesODE(problem, n), problem, rtol), reference)
     run["cells"] = n
     rows.append((f"SUNDIALS CVODE Adams (GMRES) on {PorolinesODE.label}", run))
+    side_by_side([run for _, run in rows])
     ours = rows[0][1]
     lines = rows_table(rows, ours) + [""]
     for system in (PorolinesODE, ResidualODE):
@@ -463,13 +476,14 @@ def own_grids(problem: Problem, reference: np.ndarray, grids: tuple, fine_grids:
     rows = [(f"porolines {name}", cheapest(lambda rtol, n, i=integrator: porolines_run(
                 problem, rtol, i, n), grids, reference))
             for name, integrator in (("auto (DOP853, reduced ODE)", "auto"), ("IDA (DAE)", "ida"))]
-    ours = min((run for _, run in rows), key=lambda r: r["wall"])
     for method in ("DOP853", "RK45", "LSODA"):
         def runner(rtol, cells, m=method):
             run = scipy_run(LagrangianODE(problem, cells), problem, m, rtol)
             run["cells"] = cells
             return run
         rows.append((f"hand-written Lagrangian, scipy {method}", cheapest(runner, fine_grids, reference)))
+    side_by_side([run for _, run in rows])
+    ours = min((run for _, run in rows[:2]), key=lambda r: r["wall"])
     return rows_table(rows, ours) + ["", goal_line(
         "Goal 1 (>= 3x the hand-written Lagrangian code, each at its cheapest grid and rtol)",
         rows[2:], ours, 3)]
@@ -483,6 +497,7 @@ def elastic_table(problem: Problem) -> list[str]:
                                                        rtol), reference)
         run["cells"] = problem.cells
         rows.append((f"scipy {method} on {ResidualODE.label}", run))
+    side_by_side([run for _, run in rows])
     return rows_table(rows, rows[0][1]) + ["", goal_line(
         "Goal 1, elastic (>= 10x the fastest scipy method)", rows[1:], rows[0][1], 10)]
 
@@ -493,9 +508,12 @@ def fine_grids(problem: Problem, sizes: tuple, order: float) -> list[str]:
              "|---|---|---|---|---|---|---|"]
     found = {}
     for n in sizes:
-        runs = [retimed(porolines_run(problem, 1e-6, i, n), lambda i=i: porolines_run(problem, 1e-6, i, n))
-                for i in ("auto", "ida")]
-        found[n] = runs
+        found[n] = [porolines_run(problem, 1e-6, i, n) for i in ("auto", "ida")]
+        for run, i in zip(found[n], ("auto", "ida")):
+            run["again"] = lambda i=i, n=n: porolines_run(problem, 1e-6, i, n)
+    side_by_side([run for n in sizes for run in found[n]])
+    for n in sizes:
+        runs = found[n]
         lines.append(f"| {n} | " + " | ".join(f"{r['steps']} | {r['wall']:.3f} | "
                                                 f"{r['wall'] / r['steps'] * 1e6:.0f}" for r in runs) + " |")
     lines.append("")
@@ -615,8 +633,9 @@ def main():
              f"{coarse} and {2 * coarse}, is {own_error:.1e}, and the hand-written Lagrangian "
              f"solver extrapolated the same way differs from it by {cross:.1e}. Every method runs "
              f"at rtol = 1e-4, 10^-4.5, ..., 1e-9 (atol = rtol 1e-3), loosest first, and its "
-             f"entry is the first run that reaches the target, timed five times under 1 s and "
-             f"three times under {REPEAT_BELOW:g} s (the fastest counts). Steps: accepted steps. Calls: right-hand sides, or "
+             f"entry is the first run that reaches the target. The entries of a table are then timed "
+             f"in turn, {ROUNDS} rounds (once if over {REPEAT_BELOW:g} s), and the fastest of each "
+             f"counts. Steps: accepted steps. Calls: right-hand sides, or "
              f"IDA residuals with the Jacobian's columns.", ""]
 
     note("q16 on one grid")
