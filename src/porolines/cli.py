@@ -3,7 +3,8 @@ done by :mod:`porolines.simulation`, :mod:`porolines.results`,
 :mod:`porolines.studies`, :mod:`porolines.fit` and :mod:`porolines.plots`.
 
 Each command imports what it needs (pint, scipy, h5py and matplotlib take
-most of a command's start-up), so ``--version`` and ``validate`` answer at once.
+most of a command's start-up): ``--version`` imports none of them, and
+``validate`` neither h5py nor matplotlib.
 """
 
 from __future__ import annotations
