@@ -17,6 +17,7 @@ times; the median wall time of each counts. Goals (issue 12):
 import argparse
 import os
 import re
+import resource
 import shutil
 import statistics
 import subprocess
@@ -33,6 +34,7 @@ CASE = HERE.parent / "cases" / "q16.yaml"
 NUMPY = "import numpy"
 STACK = "import numpy, scipy.integrate, h5py, matplotlib.pyplot"
 GOALS = (("version", "numpy", 2.0), ("validate", "stack", 0.8), ("run", "stack", 1.8))
+LOAD = os.getloadavg()[0]
 
 
 def commands(folder: Path) -> dict[str, list[str]]:
@@ -48,47 +50,59 @@ def commands(folder: Path) -> dict[str, list[str]]:
     }
 
 
-def timed(line: list[str]) -> tuple[float, str]:
-    """Wall time (s) of one run of ``line`` and its standard output."""
+def cpu_seconds() -> float:
+    """User and system CPU time of the finished child processes so far."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def timed(line: list[str]) -> tuple[float, float, str]:
+    """Wall and CPU time (s) of one run of ``line``, and its standard output."""
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    started = time.perf_counter()
+    cpu, started = cpu_seconds(), time.perf_counter()
     done = subprocess.run(line, capture_output=True, text=True, env=env)
-    wall = time.perf_counter() - started
+    wall, cpu = time.perf_counter() - started, cpu_seconds() - cpu
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(line)} failed: {done.stderr}")
-    return wall, done.stdout
+    return wall, cpu, done.stdout
 
 
-def measure(repeat: int) -> tuple[dict, float]:
-    """Median wall time of each command, and the median of the wall time
-    that ``porolines run`` prints (its solve, result file and plots)."""
-    walls, inside = {}, []
+def measure(repeat: int) -> tuple[dict, dict, float]:
+    """Median wall and CPU time of each command, and the median of the wall
+    time that ``porolines run`` prints (its solve, result file and plots)."""
+    walls, cpus, inside = {}, {}, []
     with tempfile.TemporaryDirectory() as folder:
         lines = commands(Path(folder))
         timed(lines["run"])  # the first run fills pint's cache and the OS's file cache
         for _ in range(repeat):
             for name, line in lines.items():
-                wall, out = timed(line)
+                wall, cpu, out = timed(line)
                 walls.setdefault(name, []).append(wall)
+                cpus.setdefault(name, []).append(cpu)
                 if name == "run":
                     inside.append(float(re.search(r"wall time ([0-9.]+) s", out).group(1)))
-    return {k: statistics.median(v) for k, v in walls.items()}, statistics.median(inside)
+    median = lambda found: {k: statistics.median(v) for k, v in found.items()}  # noqa: E731
+    return median(walls), median(cpus), statistics.median(inside)
 
 
-def text(medians: dict, inside: float, repeat: int) -> str:
+def text(medians: dict, cpus: dict, inside: float, repeat: int) -> str:
     labels = {"numpy": f'`python -c "{NUMPY}"`', "stack": f'`python -c "{STACK}"`',
               "version": "`porolines --version`", "validate": "`porolines validate cases/q16.yaml`",
               "run": "`porolines run cases/q16.yaml`"}
     lines = [report.machine(), "",
              f"`python benchmarks/latency.py` ({time.strftime('%Y-%m-%d')}): each command in a "
-             f"fresh process, the five in turn, {repeat} times; median wall times.", "",
-             "| command | median wall s |", "|---|---|"]
-    lines += [f"| {labels[k]} | {v:.3f} |" for k, v in medians.items()]
+             f"fresh process, the five in turn, {repeat} times; median wall times (the goals), "
+             f"and median CPU times (user + system), which the load of other jobs on this "
+             f"shared machine changes less. Load average at the start: {LOAD:.1f} on "
+             f"{os.cpu_count()} cores.", "",
+             "| command | median wall s | median CPU s |", "|---|---|---|"]
+    lines += [f"| {labels[k]} | {v:.3f} | {cpus[k]:.3f} |" for k, v in medians.items()]
     lines.append("")
     for name, base, goal in GOALS:
         ratio = medians[name] / medians[base]
         lines.append(f"**Goal 3: {labels[name]} takes {ratio:.2f}x {labels[base]} "
-                     f"(goal <= {goal:g}x: {'met' if ratio <= goal else 'NOT met'}).**")
+                     f"(goal <= {goal:g}x: {'met' if ratio <= goal else 'NOT met'}).** "
+                     f"CPU time: {cpus[name] / cpus[base]:.2f}x.")
     lines += ["", f"Of `porolines run`'s {medians['run']:.2f} s, {inside:.2f} s are what it reports "
               f"as its wall time (the solve, the HDF5 file and three plots); the other "
               f"{medians['run'] - inside:.2f} s are the start: the imports (numpy, scipy, pint, "
@@ -103,8 +117,8 @@ def main():
     parser.add_argument("--write", nargs="?", const=str(report.RESULTS), metavar="PATH",
                         help="write the Latency section into RESULTS.md (default benchmarks/RESULTS.md)")
     args = parser.parse_args()
-    medians, inside = measure(args.repeat)
-    body = text(medians, inside, args.repeat)
+    medians, cpus, inside = measure(args.repeat)
+    body = text(medians, cpus, inside, args.repeat)
     print(body)
     if args.write:
         report.write_sections({"Latency": body}, Path(args.write))
