@@ -56,10 +56,10 @@ def test_steady_state_of_a_physical_case_uses_its_alpha():
 
     b, mu = 0.10525, 0.012
     case = Case(
-        cell=dict(outer_radius=b, gap=1.44e-3, port_radius=1.25e-3),
-        fluid=dict(viscosity=mu),
-        packing=dict(porosity=0.51, Kk=mu * b**2 / 1.5, etak=5 * mu * b**2),
-        schedule=dict(phases=[dict(rate=16e-6 / 60, duration=135.0)]),
+        cell=dict(outer_radius="105.25 mm", gap="1.44 mm", port_radius="1.25 mm"),
+        fluid=dict(viscosity="0.012 Pa*s"),
+        packing=dict(porosity=0.51, Kk=f"{mu * b**2 / 1.5} Pa*m^2", etak=f"{5 * mu * b**2} Pa*s*m^2"),
+        schedule=dict(phases=[dict(rate="16 mL/min", duration="135 s")]),
     )
     assert case.alpha(16e-6 / 60) == pytest.approx(0.0039909, rel=1e-4)
     assert case.parameters().beta == pytest.approx(5.0)

@@ -17,7 +17,7 @@ from pydantic import (BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, 
 
 from .errors import LawError
 from .scales import Scales
-from .units import si
+from .units import context_of, si
 
 Length = si("m", "105.25 mm", PositiveFloat)
 
@@ -184,6 +184,11 @@ class Parameters:
 
 
 class Case(Strict):
+    """A case. Built in Python, ``Case(cell=dict(gap="1.44 mm", ...), ...)``
+    validates as a case file does: a physical case's dimensional fields take
+    quantity strings or pint quantities (a bare number other than 0 is
+    refused), a dimensionless case's plain numbers."""
+
     cell: Cell | None = None
     fluid: Fluid | None = None
     packing: Packing | None = None
@@ -197,6 +202,10 @@ class Case(Strict):
     output: Output = Output()
     _directory: Path = PrivateAttr(default_factory=Path)  # of the case file
     _text: str | None = PrivateAttr(default=None)  # the case file's text, if any
+
+    def __init__(self, **data):
+        self.__pydantic_validator__.validate_python(data, self_instance=self,
+                                                    context=context_of(data))
 
     @model_validator(mode="after")
     def _one_kind(self):

@@ -11,6 +11,7 @@ from pydantic import ValidationError
 
 from .case import Case
 from .errors import LawError, PorolinesError
+from .units import context_of
 
 
 class CaseError(PorolinesError):
@@ -58,9 +59,8 @@ def parse_case(data, source: str, directory: Path = Path(".")) -> Case:
     if not isinstance(data, dict):
         raise CaseError([f"{source}: expected a mapping of sections (cell, fluid, ...), "
                          f"got {type(data).__name__}"])
-    context = {"physical": "dimensionless" not in data}
     try:
-        case = Case.model_validate(data, context=context)
+        case = Case.model_validate(data, context=context_of(data))
     except ValidationError as exc:
         raise CaseError([f"{source}: {_location(e['loc'])}: {e['msg']}" for e in exc.errors()]) from None
     case._directory = directory

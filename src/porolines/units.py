@@ -1,16 +1,18 @@
 """Physical quantities in case files: parsed by pint, stored in SI.
 
 A dimensional field of a case takes a string with units (``"16 mL/min"``,
-``"105.25 mm"``, ``"0.012 Pa*s"``); its value is converted to SI. A case
-loaded from a file declares whether it is physical, and then:
+``"105.25 mm"``, ``"0.012 Pa*s"``) or, in Python, a pint quantity; its
+value is converted to SI. A case, from a file or built in Python
+(``Case(...)``), is physical unless it has a ``dimensionless`` section
+(validation context ``{"physical": ...}``, :func:`context_of`), and then:
 
 - in a physical case, a dimensional field needs units (a bare number other
   than 0 is an error, since "105.25" could mean metres or millimetres);
 - in a dimensionless case, the same fields (rates, durations, output
   intervals) take plain numbers in units of b, T_pe and alpha.
 
-Cases built in Python without that declaration accept both: strings with
-units, or numbers already in SI.
+Data validated without that context (a case stored with a result, in SI)
+takes both.
 """
 
 import math
@@ -26,12 +28,21 @@ UNITS = pint.UnitRegistry()
 NUMBER = re.compile(r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\s*")
 
 
+def context_of(data) -> dict:
+    """The validation context of case data: whether the case is physical."""
+    return {"physical": not (isinstance(data, dict) and "dimensionless" in data)}
+
+
 def quantity(unit: str, example: str) -> BeforeValidator:
     """A pydantic validator that turns a quantity string into SI ``unit``."""
     dimension = str(UNITS.Quantity(1, unit).dimensionality)
 
     def parse(value, info: ValidationInfo):
         physical = (info.context or {}).get("physical")
+        if isinstance(value, pint.Quantity):
+            if physical is False:
+                raise ValueError(f"a dimensionless case takes a plain number here, not {value:~}")
+            return _convert(value, f"{value:~}", unit, dimension, example)
         if isinstance(value, str) and physical is False:
             try:  # YAML reads 4e-3 (no dot) as a string
                 value = float(value)
@@ -64,6 +75,13 @@ def _parse(text: str, unit: str, dimension: str, example: str) -> float:
         q = UNITS.Quantity(text)
     except Exception:
         raise ValueError(f"'{text}' is not a quantity (expected e.g. '{example}')") from None
+    return _convert(q, text, unit, dimension, example)
+
+
+def _convert(q: pint.Quantity, text: str, unit: str, dimension: str, example: str) -> float:
+    """The value of quantity ``q`` (written ``text``) in SI ``unit``."""
+    if q._REGISTRY is not UNITS:  # pint's application registry, or the user's own
+        q = UNITS.Quantity(q.magnitude, str(q.units))
     try:
         value = float(q.to(unit).magnitude)
     except pint.DimensionalityError:
@@ -83,11 +101,11 @@ def rate_value(rate, physical: bool) -> float:
     """An injection rate given in Python as the case file would give it: in
     a physical case a quantity string ('16 mL/min'), a pint quantity, or a
     number in m^3/s; in a dimensionless case alpha, a number."""
-    if isinstance(rate, pint.Quantity):
-        rate = f"{rate:~}" if physical else rate.to("").magnitude
-    if isinstance(rate, str):
+    if isinstance(rate, (str, pint.Quantity)):
         if not physical:
             raise ValueError(f"a dimensionless case takes alpha, a number, not '{rate}'")
+        if isinstance(rate, pint.Quantity):
+            return _convert(rate, f"{rate:~}", "m^3/s", "[length] ** 3 / [time]", "16 mL/min")
         return _parse(rate, "m^3/s", "[length] ** 3 / [time]", "16 mL/min")
     if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate):
         raise ValueError(f"expected a rate such as '16 mL/min' or a number, not {rate!r}")
