@@ -294,3 +294,27 @@ def test_steady_warns_as_validate_does(workdir, capsys):
     assert status == 0 and "zero porosity" in err
     status, out, err = run(capsys, "steady", workdir / "q16.yaml", "--set", "schedule.phases.0.rate=0 mL/min")
     assert status == 0 and "no phase injects" in err and not out.strip()
+
+
+def test_misspelt_fields_get_a_suggestion_and_their_line(workdir, capsys):
+    """outer_raduis -> outer_radius, on the line it is written; the
+    'Field required' that only the misspelling causes is not repeated; a
+    misspelt law parameter and law name get a suggestion too."""
+    text = (workdir / "q16.yaml").read_text()
+    lines = text.splitlines()
+    line = next(k for k, s in enumerate(lines, 1) if "outer_radius" in s)
+    (workdir / "bad.yaml").write_text(text.replace("outer_radius", "outer_raduis")
+                                      .replace("rtol:", "rtoll:"))
+    status, out, err = run(capsys, "validate", workdir / "bad.yaml")
+    assert status == 2 and out == ""
+    rtol_line = next(k for k, s in enumerate(lines, 1) if "rtol:" in s)
+    assert err.splitlines() == [
+        f"porolines: {workdir / 'bad.yaml'}: line {line}: cell.outer_raduis: Extra inputs are "
+        "not permitted (did you mean 'outer_radius'?)",
+        f"porolines: {workdir / 'bad.yaml'}: line {rtol_line}: numerics.rtoll: Extra inputs are "
+        "not permitted (did you mean 'rtol'?)"]
+    status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set",
+                         "law.parameters.elastik=linear")
+    assert status == 2 and "elastik: Extra inputs are not permitted (did you mean 'elastic'?)" in err
+    status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set", "law.name=kelvin-vogt")
+    assert status == 2 and "unknown stress law 'kelvin-vogt' (did you mean 'kelvin-voigt'?)" in err

@@ -1,16 +1,18 @@
 """Reading case files (YAML) into a validated :class:`Case`.
 
-Every problem becomes one line naming the file and the field, collected in
-a :class:`CaseError`; nothing is run or written before a case validates.
+Every problem becomes one line naming the file, the line in it and the
+field (a misspelt field with the name it resembles), collected in a
+:class:`CaseError`; nothing is run or written before a case validates.
 """
 
 from pathlib import Path
+from typing import get_args
 
 import yaml
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from .case import Case
-from .errors import LawError, PorolinesError
+from .errors import LawError, PorolinesError, closest
 from .units import context_of
 
 
@@ -24,6 +26,74 @@ class CaseError(PorolinesError):
 
 def _location(loc) -> str:
     return ".".join(str(part) for part in loc) or "(top level)"
+
+
+def key_lines(text: str) -> dict[tuple, int]:
+    """The line (from 1) of every key and list item of a YAML text, by its
+    path: ``("cell", "gap")``, ``("schedule", "phases", 0)``."""
+    lines: dict[tuple, int] = {}
+
+    def walk(node, path):
+        if isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                here = (*path, key.value)
+                lines[here] = key.start_mark.line + 1
+                walk(value, here)
+        elif isinstance(node, yaml.SequenceNode):
+            for k, item in enumerate(node.value):
+                lines[(*path, k)] = item.start_mark.line + 1
+                walk(item, (*path, k))
+
+    try:
+        walk(yaml.compose(text), ())
+    except yaml.YAMLError:
+        pass
+    return lines
+
+
+def _model_in(annotation) -> type[BaseModel] | None:
+    """The pydantic model inside a field's annotation (``Phase | None``, ``list[Phase]``)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for inner in get_args(annotation):
+        found = _model_in(inner)
+        if found is not None:
+            return found
+    return None
+
+
+def _fields_at(loc) -> list[str]:
+    """The fields a case allows beside the last part of ``loc``."""
+    model = Case
+    for part in loc[:-1]:
+        if isinstance(part, int):
+            continue
+        info = model.model_fields.get(part)
+        model = _model_in(info.annotation) if info is not None else None
+        if model is None:
+            return []
+    return list(model.model_fields)
+
+
+def _problems(errors: list[dict], source: str, lines: dict[tuple, int]) -> list[str]:
+    """One line per validation error: where in the file, the field, what is
+    wrong; a misspelt field says which it resembles (and the 'Field
+    required' of that field, which only the misspelling causes, is dropped)."""
+    hints, meant = {}, set()
+    for e in errors:
+        close = closest(e["loc"][-1], _fields_at(e["loc"])) if e["type"] == "extra_forbidden" else None
+        if close is not None:
+            hints[tuple(e["loc"])] = f" (did you mean '{close}'?)"
+            meant.add((*e["loc"][:-1], close))
+    problems = []
+    for e in errors:
+        loc = tuple(e["loc"])
+        if e["type"] == "missing" and loc in meant:
+            continue
+        known = [loc[:n] for n in range(len(loc), 0, -1) if loc[:n] in lines]
+        where = f"line {lines[known[0]]}: " if known else ""
+        problems.append(f"{source}: {where}{_location(loc)}: {e['msg']}{hints.get(loc, '')}")
+    return problems
 
 
 def set_field(data: dict, dotted: str, text: str, source: str) -> None:
@@ -54,15 +124,16 @@ def set_field(data: dict, dotted: str, text: str, source: str) -> None:
         node[last] = value
 
 
-def parse_case(data, source: str, directory: Path = Path(".")) -> Case:
-    """Validate a case given as plain data (from YAML); raise :class:`CaseError`."""
+def parse_case(data, source: str, directory: Path = Path("."), lines=None) -> Case:
+    """Validate a case given as plain data (from YAML); raise :class:`CaseError`.
+    ``lines``: :func:`key_lines` of the file, to say where a problem is."""
     if not isinstance(data, dict):
         raise CaseError([f"{source}: expected a mapping of sections (cell, fluid, ...), "
                          f"got {type(data).__name__}"])
     try:
         case = Case.model_validate(data, context=context_of(data))
     except ValidationError as exc:
-        raise CaseError([f"{source}: {_location(e['loc'])}: {e['msg']}" for e in exc.errors()]) from None
+        raise CaseError(_problems(exc.errors(), source, lines or {})) from None
     case._directory = directory
     try:
         law, _ = case.materials()
@@ -102,7 +173,7 @@ def load_case(path: str | Path, overrides: list[str] = ()) -> Case:
         if not isinstance(data, dict):
             break
         set_field(data, key.strip(), value, str(path))
-    case = parse_case(data, str(path), path.parent)
+    case = parse_case(data, str(path), path.parent, key_lines(text))
     # the text kept with results: the file itself, or the data once overridden
     case._text = yaml.safe_dump(data, sort_keys=False) if overrides else text
     return case

@@ -1,4 +1,7 @@
-"""The exceptions porolines raises: one base class, so callers can catch all."""
+"""The exceptions porolines raises: one base class, so callers can catch
+all; and the hint added to a message about a misspelt name."""
+
+import difflib
 
 
 class PorolinesError(Exception):
@@ -49,3 +52,15 @@ class SolverError(PorolinesError):
             f"solve failed in phase '{phase}' at t = {time:.6g} T_pe "
             f"(law '{law}'): {cause}"
         )
+
+
+def closest(word: str, known) -> str | None:
+    """The name among ``known`` that ``word`` is a near miss of, or None."""
+    close = difflib.get_close_matches(str(word), [str(k) for k in known], n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
+def did_you_mean(word: str, known) -> str:
+    """' (did you mean 'outer_radius'?)' for a near miss among ``known``, or ''."""
+    close = closest(word, known)
+    return f" (did you mean '{close}'?)" if close else ""

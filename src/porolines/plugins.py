@@ -29,7 +29,7 @@ import pluggy
 from pydantic import ValidationError
 
 from . import hookspecs
-from .errors import LawError, PluginError
+from .errors import LawError, PluginError, did_you_mean
 from .laws import Law, PermeabilityLaw, SpringAndDashpot, StressLaw
 
 hookimpl = pluggy.HookimplMarker("porolines")
@@ -153,8 +153,11 @@ def _validated(entry: Registered, name: str, parameters: dict | None):
     try:
         return entry.cls.Parameters(**(parameters or {}))
     except ValidationError as exc:
+        known = entry.cls.Parameters.model_fields
         problems = "; ".join(
-            f"{'.'.join(map(str, e['loc'])) or 'parameters'}: {e['msg']}" for e in exc.errors()
+            f"{'.'.join(map(str, e['loc'])) or 'parameters'}: {e['msg']}"
+            f"{did_you_mean(e['loc'][-1], known) if e['type'] == 'extra_forbidden' else ''}"
+            for e in exc.errors()
         )
         raise LawError(f"law '{name}' ({entry.origin}): {problems}") from None
 
@@ -162,7 +165,7 @@ def _validated(entry: Registered, name: str, parameters: dict | None):
 def _lookup(available: dict, name: str, kind: str) -> Registered:
     if name not in available:
         known = ", ".join(sorted(available)) or "none"
-        raise LawError(f"unknown {kind} '{name}' (known: {known})")
+        raise LawError(f"unknown {kind} '{name}'{did_you_mean(name, available)} (known: {known})")
     return available[name]
 
 
