@@ -19,3 +19,13 @@ def workdir(tmp_path):
     for case in CASES.glob("*.yaml"):
         shutil.copy(case, tmp_path)
     return tmp_path
+
+
+@pytest.fixture
+def fresh_plugins():
+    """A plugin manager rebuilt from scratch, and again afterwards."""
+    from porolines.plugins import plugin_manager
+
+    plugin_manager.cache_clear()
+    yield
+    plugin_manager.cache_clear()

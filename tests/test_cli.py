@@ -1,6 +1,8 @@
 """The porolines command, case files and result files."""
 
 import json
+import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -102,9 +104,9 @@ def test_failed_run_keeps_partial_result_under_an_unmistakable_name(workdir, cap
         "    name = 'fragile'\n"
         "    rate_dependent = True\n"
         "    def elastic(self, phi):\n"
-        "        return np.where(phi < -0.01, np.inf, phi * np.sqrt(np.abs(phi)))\n"
+        "        return phi * np.sqrt(np.abs(phi))\n"
         "    def viscous(self, phi, rate):\n"
-        "        return self.beta * rate\n"
+        "        return np.where(phi < -0.01, np.inf, self.beta * rate)\n"
         "@porolines.hookimpl\n"
         "def porolines_register_laws(register):\n"
         "    register(Fragile)\n")
@@ -318,3 +320,38 @@ def test_misspelt_fields_get_a_suggestion_and_their_line(workdir, capsys):
     assert status == 2 and "elastik: Extra inputs are not permitted (did you mean 'elastic'?)" in err
     status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set", "law.name=kelvin-vogt")
     assert status == 2 and "unknown stress law 'kelvin-vogt' (did you mean 'kelvin-voigt'?)" in err
+
+
+def test_plugins_of_a_case_are_listed_with_their_file(workdir, capsys, fresh_plugins):
+    """porolines plugins CASE loads the case's single-file plugins (without
+    validating the rest of it) and lists their laws with the file they come from."""
+    docs = Path(__file__).resolve().parent.parent / "docs"
+    shutil.copy(docs / "capped_hertz.py", workdir)
+    (workdir / "capped.yaml").write_text("dimensionless: {a0: 0.01}\nplugins: [capped_hertz.py]\n"
+                                         "law: {name: capped-hertz, parameters: {cap: -1}}\n"
+                                         "schedule: {phases: [{rate: 0.004, duration: 1}]}\n")
+    status, out, _ = run(capsys, "plugins")
+    assert status == 0 and "capped-hertz" not in out
+    status, out, _ = run(capsys, "plugins", workdir / "capped.yaml")
+    file = workdir / "capped_hertz.py"
+    assert status == 0 and f"  capped-hertz  [file {file}]  f(phi) = c tanh" in out
+    assert out.splitlines()[-1] == f"{workdir / 'capped.yaml'} loads: {file}"
+    status, out, _ = run(capsys, "plugins", workdir / "q16.yaml")
+    assert status == 0 and out.endswith("q16.yaml loads: no single-file plugins\n")
+    (workdir / "missing.yaml").write_text("plugins: [nowhere.py]\n")
+    status, _, err = run(capsys, "plugins", workdir / "missing.yaml")
+    assert status == 2 and "missing.yaml: plugins: plugin file" in err and "does not exist" in err
+
+
+@pytest.mark.parametrize("command", [["plugins"], ["steady", "cases/q16.yaml"]])
+def test_a_closed_pipe_exits_quietly(command):
+    """Output to a pipe nobody reads (porolines plugins | head -1, with head
+    gone): no message, the status of a tool killed by SIGPIPE."""
+    read, write = os.pipe()
+    os.close(read)  # every write fails with EPIPE, however small the output
+    root = Path(__file__).resolve().parent.parent
+    done = subprocess.run([Path(sys.executable).parent / "porolines", *command], stdout=write,
+                          stderr=subprocess.PIPE, text=True, cwd=root, timeout=120,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
+    os.close(write)
+    assert done.returncode == 141 and done.stderr == ""

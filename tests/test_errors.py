@@ -8,7 +8,7 @@ import porolines
 from porolines import SolverError, StressLaw, hookimpl
 from porolines.builtin.hertz import Hertz
 from porolines.errors import LawError
-from porolines.plugins import plugin_manager
+from porolines.plugins import load_file, plugin_manager
 
 from helpers import ALPHA, dimensionless_case, q16_phases
 
@@ -66,10 +66,10 @@ class BrokenLaws:
 
 @pytest.fixture(scope="module", autouse=True)
 def broken_laws():
-    plugin = BrokenLaws()
-    plugin_manager().register(plugin, name="test-laws")
+    plugin, manager = BrokenLaws(), plugin_manager()
+    manager.register(plugin, name="test-laws")
     yield
-    plugin_manager().unregister(plugin)
+    manager.unregister(plugin)
 
 
 def test_nan_from_law_names_phase_time_law_and_keeps_partial_solution():
@@ -97,8 +97,8 @@ def test_exception_from_a_law_names_it_and_keeps_partial_solution():
     assert isinstance(info.value.__cause__.__cause__, ValueError)  # for --traceback
 
 
-def test_wrong_shape_from_law_is_an_error():
-    with pytest.raises(SolverError, match="shape"):
+def test_wrong_shape_from_law_is_an_error_before_the_run():
+    with pytest.raises(LawError, match="'test-wrong-shape' .* returned elastic of shape"):
         porolines.solve(dimensionless_case(q16_phases(), law="test-wrong-shape"))
 
 
@@ -183,3 +183,51 @@ def test_phase_without_an_end_is_rejected():
     with pytest.raises(ValueError, match="never closes"):  # it would run for ever
         dimensionless_case([dict(rate=ALPHA, until=["closed"])])
     dimensionless_case([dict(rate=0.0, until=["closed"]), dict(rate=ALPHA, until=["steady"])])
+
+
+SPRING_WITH_A_BUG = """
+import numpy as np
+import porolines
+
+class Spring(porolines.StressLaw):
+    '''Hertzian, with a bug that shows only in a long run: NaN past 1 %
+    compaction once it has been called 200 times.'''
+    name = "test-spring-with-a-bug"
+    calls = 0
+
+    def elastic(self, phi):
+        Spring.calls += 1
+        sigma = phi * np.sqrt(np.abs(phi))
+        return np.where((phi < -0.01) & (Spring.calls > 200), np.nan, sigma)
+
+    def elastic_inverse(self, sigma):
+        return np.sign(sigma) * np.abs(sigma) ** (2 / 3)
+
+@porolines.hookimpl
+def porolines_register_laws(register):
+    register(Spring)
+"""
+
+
+@pytest.fixture(scope="module")
+def spring_file(tmp_path_factory):
+    """The file of the spring with a bug (loaded once, then known by its path)."""
+    path = tmp_path_factory.mktemp("spring") / "spring.py"
+    path.write_text(SPRING_WITH_A_BUG)
+    return path
+
+
+@pytest.mark.parametrize("integrator", ["ida", "explicit"])
+def test_nan_from_the_spring_inside_kelvin_voigt_names_the_spring_and_its_file(
+        spring_file, integrator):
+    path = spring_file
+    case = dimensionless_case(q16_phases(), beta=5.0, integrator=integrator,
+                              law_parameters={"elastic": "test-spring-with-a-bug"})
+    case.plugins = [str(path)]
+    load_file(path)
+    porolines.laws()["test-spring-with-a-bug"].cls.calls = 0  # the bug waits again
+    with pytest.raises(SolverError) as info:
+        porolines.solve(case)
+    cause = info.value.cause
+    assert cause.startswith(f"law 'test-spring-with-a-bug' (file {path}) returned elastic = nan")
+    assert "kelvin-voigt" not in cause

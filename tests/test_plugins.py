@@ -20,14 +20,6 @@ from helpers import A0, ALPHA, dimensionless_case, q16_phases
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 
 
-@pytest.fixture
-def fresh_plugins():
-    """A plugin manager rebuilt from scratch, and again afterwards."""
-    plugin_manager.cache_clear()
-    yield
-    plugin_manager.cache_clear()
-
-
 def hook_names():
     return [name for name, f in inspect.getmembers(hookspecs, inspect.isfunction)
             if hasattr(f, "porolines_spec")]

@@ -229,7 +229,11 @@ class Case(Strict):
 
     def materials(self):
         """The stress law and permeability law of this case, created through
-        the plugins (single-file plugins relative to the case file)."""
+        the plugins (single-file plugins relative to the case file), the
+        stress law's elastic part checked over the range the case reaches
+        (:mod:`porolines.lawcheck`)."""
+        from .lawcheck import check_elastic
+        from .limits import reachable_stress
         from .plugins import create_law, create_permeability, load_file
 
         params = self.parameters()
@@ -239,6 +243,8 @@ class Case(Strict):
                 load_file(self._directory / path)
             section = "law"
             law = create_law(self.law.name, self.law.parameters, params.beta)
+            check_elastic(law, reachable_stress([p.alpha for p in params.phases], params.a0),
+                          params.scales.porosity)
             section = "permeability"
             permeability = create_permeability(self.permeability.name, self.permeability.parameters,
                                                params.scales.porosity)

@@ -148,15 +148,41 @@ def parse_case(data, source: str, directory: Path = Path("."), lines=None) -> Ca
     return case
 
 
-def load_case(path: str | Path, overrides: list[str] = ()) -> Case:
-    """Read, override (``key=value`` strings) and validate a case file."""
+def load_plugins(path: str | Path) -> list[Path]:
+    """Load the single-file plugins a case file names (``plugins:``,
+    relative to it), without validating the rest of the case; their paths."""
     path = Path(path)
+    data = _read(path)
+    files = data.get("plugins", []) if isinstance(data, dict) else []
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        raise CaseError([f"{path}: plugins: expected a list of file names"])
+    from .plugins import load_file
+
+    for name in files:
+        try:
+            load_file(path.parent / name)
+        except LawError as exc:
+            raise CaseError([f"{path}: plugins: {exc}"]) from None
+    return [(path.parent / name).resolve() for name in files]
+
+
+def _read(path: Path):
+    """The data of the YAML file ``path`` (not None); CaseError if unreadable."""
+    return _parse_yaml(path, _text(path))
+
+
+def _text(path: Path) -> str:
+    """The text of the case file ``path``; CaseError if it cannot be read."""
     try:
-        text = path.read_text()
+        return path.read_text()
     except OSError as exc:
         raise CaseError([f"{path}: cannot read: {exc.strerror}"]) from None
     except UnicodeDecodeError:
         raise CaseError([f"{path}: not a text (UTF-8) file"]) from None
+
+
+def _parse_yaml(path: Path, text: str):
+    """The data of YAML ``text`` from ``path`` (not None); CaseError if malformed."""
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -166,6 +192,14 @@ def load_case(path: str | Path, overrides: list[str] = ()) -> Case:
         raise CaseError([f"{path}: {where}malformed YAML: {problem}"]) from None
     if data is None:
         raise CaseError([f"{path}: the file is empty"])
+    return data
+
+
+def load_case(path: str | Path, overrides: list[str] = ()) -> Case:
+    """Read, override (``key=value`` strings) and validate a case file."""
+    path = Path(path)
+    text = _text(path)
+    data = _parse_yaml(path, text)
     for item in overrides:
         key, sep, value = item.partition("=")
         if not sep or not key:

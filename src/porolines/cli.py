@@ -19,7 +19,7 @@ from .limits import steady_warnings
 from .scales import display
 from .simulation import Simulation
 
-EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 1, 2, 130
+EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_PIPE = 1, 2, 130, 141  # 141: as killed by SIGPIPE
 
 
 def _fail(message: str, status: int) -> int:
@@ -304,8 +304,10 @@ def cmd_fit(args) -> int:
 
 
 def cmd_plugins(args) -> int:
+    from .casefile import load_plugins
     from .plugins import laws, permeabilities
 
+    files = load_plugins(args.case) if args.case else []
     for title, found in (("stress laws", laws()), ("permeability laws", permeabilities())):
         print(f"{title}:")
         for name, entry in sorted(found.items()):
@@ -315,6 +317,8 @@ def cmd_plugins(args) -> int:
                 default = "required" if info.is_required() else f"default {info.default!r}"
                 note = f"  {info.description}" if info.description else ""
                 print(f"      {field}: {default}{note}")
+    if args.case:
+        print(f"{args.case} loads: {', '.join(map(str, files)) or 'no single-file plugins'}")
     return 0
 
 
@@ -383,9 +387,11 @@ def parser() -> argparse.ArgumentParser:
                             help="local processes for the model runs of each Jacobian")
     fit_parser.add_argument("--scheduler", help="address of a Dask distributed scheduler")
     fit_parser.set_defaults(func=cmd_fit)
-    sub.add_parser("plugins", help="list every law, where it comes from, and its parameters",
-                   description="list every law, where it comes from, and its parameters"
-                   ).set_defaults(func=cmd_plugins)
+    plugins = sub.add_parser("plugins", help="list every law, where it comes from, and its "
+                             "parameters", description="list every law, where it comes from, "
+                             "and its parameters; with CASE, the single-file plugins it loads too")
+    plugins.add_argument("case", nargs="?", help="a case file whose plugins to load and list")
+    plugins.set_defaults(func=cmd_plugins)
     return p
 
 
@@ -393,7 +399,12 @@ def main(argv=None) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     args = parser().parse_args(argv)
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # here, where a closed pipe is caught
+        return status
+    except BrokenPipeError:  # the reader went away (porolines plugins | head -1): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_PIPE
     except (CaseError, results.ResultFileError, RestartError) as exc:
         if args.traceback:
             raise

@@ -101,6 +101,11 @@ class StressLaw(Law):
             return self.elastic(phi) + self.viscous(phi, rate)
         return self.elastic(phi) + self.viscous(phi, rate, branch)
 
+    def responsible(self, method: str, phi: np.ndarray) -> "StressLaw":
+        """The law whose code gave a bad value of ``method`` at ``phi`` (1-D),
+        to name in the message: this one."""
+        return self
+
     def elastic_inverse(self, sigma: np.ndarray) -> np.ndarray:
         """The phi with f(phi) = sigma, by vectorised bisection unless overridden.
 
@@ -151,6 +156,18 @@ class SpringAndDashpot(StressLaw):
 
     def elastic_inverse(self, sigma):
         return self.spring.elastic_inverse(sigma)
+
+    def responsible(self, method, phi):
+        """The spring (or the law inside it) for the elastic part, and for a
+        stress whose elastic part fails at ``phi``; else this law."""
+        if method == "stress":
+            try:
+                failed = not np.all(np.isfinite(self.spring.elastic(phi)))
+            except Exception:  # the spring's own bug
+                failed = True
+        if method in ("elastic", "elastic_inverse") or (method == "stress" and failed):
+            return self.spring.responsible("elastic", phi)
+        return self
 
 
 class PermeabilityLaw(Law):

@@ -22,6 +22,14 @@ def zero_porosity(porosity: float) -> float:
     return -porosity / (1 - porosity)
 
 
+def reachable_stress(alphas, a0: float) -> float:
+    """The largest compressive stress (units of K) a case's runs reach: that
+    of the fluid at the largest rate flowing from the port to the rim
+    through the undeformed packing, alpha ln(1/a0) (b units); a cavity that
+    opens, or a packing that has compacted, lowers it (1e-6 without a rate)."""
+    return max(max(alphas, default=0.0) * math.log(1 / a0), 1e-6)
+
+
 def _compacts_through(law, permeability, alpha, a0, phi_zero) -> bool:
     """Whether the steady state at alpha compacts the rim to zero porosity
     (or has no cavity inside the cell)."""

@@ -338,9 +338,11 @@ class Discretisation(Kinematics):
         except LawError:
             raise
         except Exception as exc:  # a plugin's bug: name the law, keep the run's partial result
+            law = law.responsible(method.__name__, args[0])
             raise LawError(f"law '{law.name}' ({law.origin}) raised {type(exc).__name__}: "
                            f"{exc}") from exc
         if getattr(values, "shape", None) != expected:
+            law = law.responsible(method.__name__, args[0])
             raise LawError(
                 f"law '{law.name}' ({law.origin}) returned {method.__name__} of shape "
                 f"{getattr(values, 'shape', type(values).__name__)}, expected {expected}"
@@ -349,8 +351,10 @@ class Discretisation(Kinematics):
             bad = int(np.flatnonzero(~np.isfinite(values))[0]) % phi.size
             inputs = ", ".join(f"{x.flat[bad]:.6g}" for x in (phi, *more))
             value = values.reshape(-1, phi.size)[:, bad]
+            culprit = law.responsible(method.__name__, phi.ravel()[bad:bad + 1])
+            what = method.__name__ if culprit is law else "elastic"
             raise LawError(
-                f"law '{law.name}' ({law.origin}) returned {method.__name__} = "
+                f"law '{culprit.name}' ({culprit.origin}) returned {what} = "
                 f"{value[0] if rows is None else value} in cell {bad % phi.shape[-1]} "
                 f"for (phi, ...) = ({inputs})"
             )
