@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -37,8 +38,12 @@ def test_every_shipped_case_validates_and_runs(workdir, capsys, name):
 
 
 def test_q16_run_writes_the_documented_layout(workdir, capsys):
+    before = set(workdir.iterdir())
     status, out, _ = run(capsys, "run", workdir / "q16.yaml")
     assert status == 0
+    wrote = out.splitlines()[-1]
+    assert wrote.startswith("  wrote ")  # every file the run made, by name
+    assert sorted(wrote[len("  wrote "):].split(", ")) == sorted(map(str, set(workdir.iterdir()) - before))
     assert "alpha = 0.003991" in out and "beta = 5" in out and "T_pe = 1.5 s" in out
     with h5py.File(workdir / "q16.h5") as f:
         T = f["time"].shape[0]
@@ -211,7 +216,8 @@ def test_interrupted_run_leaves_a_readable_partial_result(workdir, signame):
     proc.send_signal(getattr(signal, signame))
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    assert "interrupted" in err and "q16.partial.h5" in err and "Traceback" not in err
+    assert re.match(r"porolines: interrupted at t = [0-9.]+ s in phase '(injection|relaxation) [0-9]+'\n", err), err
+    assert "q16.partial.h5" in err and "Traceback" not in err and "failed" not in err
     assert not (workdir / "q16.h5").exists()
     sol, attrs = results.read(workdir / "q16.partial.h5")
     assert not attrs["completed"] and 0 < sol["time"][-1] < 30 * 270

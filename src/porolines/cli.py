@@ -42,19 +42,21 @@ def _warn_limits(sim: Simulation) -> None:
 
 
 class _Progress:
-    """One line per phase on a terminal (stderr); silent otherwise."""
+    """One line per phase on a terminal (stderr), in the case's time units,
+    with an estimate of the wall time left; silent otherwise."""
 
-    def __init__(self, stream):
+    def __init__(self, stream, sim: Simulation):
+        from .progress import Progress
+
         self.stream, self.live = stream, stream.isatty()
-        self.current = None
+        self.current, self.progress = None, Progress(sim.parameters)
 
     def __call__(self, index, phase, elapsed):
         if not self.live:
             return
-        total = f"/{phase.duration:.0f}" if phase.duration < float("inf") else ""
         end = "\n" if self.current not in (None, index) else ""
         self.current = index
-        self.stream.write(f"{end}\r  {phase.name}: t = {elapsed:.1f}{total} T_pe")
+        self.stream.write(f"{end}\r\033[K  {self.progress.line(index, elapsed)}")
         self.stream.flush()
 
     def close(self):
@@ -114,7 +116,7 @@ def cmd_run(args) -> int:
     except SteadyStateError as exc:
         print(f"porolines: warning: no semi-analytic steady state ({exc})", file=sys.stderr)
         steady = {}
-    progress = _Progress(sys.stderr)
+    progress = _Progress(sys.stderr, sim)
     started = time.perf_counter()
     stop = _Stop()
     try:
@@ -144,8 +146,8 @@ def cmd_run(args) -> int:
     for record in solution.phases:
         print(f"  {record.name}: {record.start:.4g} to {record.end:.4g} "
               f"{solution.units('time')}, ended by {record.reason}")
-    print(f"  wall time {time.perf_counter() - started:.2f} s "
-          f"({solution.stats['steps']} steps); wrote {out} and {len(made)} plots")
+    print(f"  wall time {time.perf_counter() - started:.2f} s ({solution.stats['steps']} steps)")
+    print("  wrote " + ", ".join(str(path) for path in (out, *made)))
     return 0
 
 

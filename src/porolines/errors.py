@@ -43,15 +43,19 @@ class SolverError(PorolinesError):
     reason : str
         How the phase ended, as its record says: "failed", "interrupted",
         or the physical limit reached ("limit: zero porosity", "limit: rim").
+    when : str
+        The time as people read it, in the case's units ("12.5 s"; default
+        in T_pe).
     """
 
-    def __init__(self, phase, time, law, cause, solution, reason="failed"):
+    def __init__(self, phase, time, law, cause, solution, reason="failed", when=None):
         self.phase, self.time, self.law, self.cause = phase, time, law, cause
         self.solution, self.reason = solution, reason
-        super().__init__(
-            f"solve failed in phase '{phase}' at t = {time:.6g} T_pe "
-            f"(law '{law}'): {cause}"
-        )
+        when = when or f"{time:.6g} T_pe"
+        if reason == "interrupted":
+            super().__init__(f"interrupted at t = {when} in phase '{phase}'")
+        else:
+            super().__init__(f"solve failed in phase '{phase}' at t = {when} (law '{law}'): {cause}")
 
 
 def closest(word: str, known) -> str | None:

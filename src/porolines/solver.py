@@ -140,6 +140,8 @@ class PhaseRunner:
             self.started = resume.start if within else t
             t, y, yp, reason = self._phase(index, phase, t, y, interval, within)
             self.sink.phase_ended(PhaseRecord(phase.name, self.started, t, reason))
+            if self.progress is not None:  # the phase's end, as far as it got
+                self.progress(index, phase, t - self.started)
             within = False
 
     def output(self, t, y, yp, index) -> None:
@@ -386,6 +388,7 @@ def integrate(sim, sink: Sink, progress=None, resume: Resume | None = None, stop
     index = getattr(integrator, "current", 0)
     phase = sim.parameters.phases[index].name
     sink.phase_ended(PhaseRecord(phase, getattr(integrator, "started", 0.0), time, reason))
-    error = SolverError(phase, time, sim.law.name, message, None, reason)
+    error = SolverError(phase, time, sim.law.name, message, None, reason,
+                        sim.scales.format("time", time, 6))
     error.stats = stats
     raise error from cause
