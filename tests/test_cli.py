@@ -176,7 +176,7 @@ def test_console_script_has_help_and_version():
     exe = Path(sys.executable).parent / "porolines"
     for args in (["--version"], ["run", "--help"], ["steady", "--help"], ["plot", "--help"],
                  ["validate", "--help"], ["plugins", "--help"], ["compare", "--help"],
-                 ["sweep", "--help"], ["fit", "--help"]):
+                 ["sweep", "--help"], ["fit", "--help"], ["export", "--help"]):
         done = subprocess.run([exe, *args], capture_output=True, text=True, timeout=60)
         assert done.returncode == 0 and done.stdout.strip(), args
 

@@ -15,6 +15,7 @@ import porolines
 from . import results
 from .casefile import CaseError, load_case
 from .errors import PorolinesError, RestartError, SolverError, SteadyStateError
+from .export import ExportError
 from .limits import steady_warnings
 from .scales import display
 from .simulation import Simulation
@@ -191,6 +192,24 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from . import export
+
+    result = Path(args.result)
+    out = Path(args.output) if args.output else result.with_suffix(".csv")
+    solution, _ = results.read(result, lazy=True)
+    times = export.parse_times(args.profiles, solution) if args.profiles else None
+    targets = [out] + ([out.with_name(out.stem + "_profiles.csv")] if times else [])
+    for target in targets:
+        problem = results.unwritable(target, (".csv",), args.force)
+        if problem:
+            return _fail(problem, EXIT_INPUT)
+    tables = [export.series(solution)] + ([export.profiles(solution, times)] if times else [])
+    written = [export.write(target, table) for target, table in zip(targets, tables)]
+    print("wrote " + ", ".join(map(str, written)))
+    return 0
+
+
 class _Bar:
     """One progress bar for a study, on a terminal only."""
 
@@ -356,6 +375,19 @@ def parser() -> argparse.ArgumentParser:
                           description="remake the plots of a result file")
     plot.add_argument("result", help="result file (HDF5)")
     plot.set_defaults(func=cmd_plot)
+    export = sub.add_parser("export", help="a result file as CSV: the time series, and the "
+                            "fields against r at chosen times",
+                            description="a result file as CSV, units in the headers: the time "
+                            "series (time, cavity radius and area, injection pressure, phase); "
+                            "with --profiles, the fields against r at those times in "
+                            "OUT_profiles.csv")
+    export.add_argument("result", help="result file (HDF5)")
+    export.add_argument("-o", "--output", help="CSV file (default: the result's name with .csv)")
+    export.add_argument("--profiles", metavar="T1,T2,...",
+                        help="output times for the fields against r, in the result's time "
+                             "units (s, or T_pe), or with units ('2 min')")
+    export.add_argument("--force", action="store_true", help="overwrite existing CSV files")
+    export.set_defaults(func=cmd_export)
 
     def study(name, help_text):
         s = sub.add_parser(name, help=help_text, description=help_text)
@@ -407,7 +439,7 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # the reader went away (porolines plugins | head -1): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_PIPE
-    except (CaseError, results.ResultFileError, RestartError) as exc:
+    except (CaseError, results.ResultFileError, RestartError, ExportError) as exc:
         if args.traceback:
             raise
         return _fail(str(exc), EXIT_INPUT)

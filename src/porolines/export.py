@@ -1,0 +1,110 @@
+"""A result as CSV tables for other tools: the time series (time, cavity
+radius and area, injection pressure, phase), and the fields against r at
+chosen times; units in the headers (``time [s]``, ``cavity_area [mm^2]``),
+the units people read (:mod:`porolines.scales`).
+
+Where a phase ends and the next starts there are two outputs at the same
+time (stresses jump there): the series has both rows, each with its phase;
+a profile at that time is the end of the phase before.
+"""
+
+import csv
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .errors import PorolinesError
+from .scales import display
+from .solution import FIELDS, Solution
+from .units import UNITS
+
+SERIES = ("time", "cavity radius", "cavity area", "injection pressure")
+
+
+class ExportError(PorolinesError):
+    """An export cannot be made as asked (times outside the run, ...)."""
+
+
+def header(sol: Solution, name: str) -> tuple[str, float]:
+    """The column header of variable ``name`` ('cavity_area [mm^2]') and the
+    factor from its values in the solution to the values in that column."""
+    factor, unit = display(sol.units(name), sol.quantity(name))
+    label = name.replace(" ", "_")
+    return (label if unit == "1" else f"{label} [{unit}]"), factor
+
+
+def series(sol: Solution) -> dict[str, list]:
+    """The time series, one column per header, one row per output (T,)."""
+    table = {}
+    for name in SERIES:
+        label, factor = header(sol, name)
+        table[label] = list(sol[name] * factor)
+    table["phase"] = [sol.phase_names[k] for k in sol.phase]
+    return table
+
+
+def parse_times(text: str, sol: Solution) -> list[float]:
+    """``t1,t2,...`` as times in the solution's own units: plain numbers in
+    the units the series shows (s, or T_pe), or quantities ('2 min')."""
+    factor, unit = display(sol.units("time"), "time")
+    times = []
+    for item in (part.strip() for part in text.split(",")):
+        try:
+            value = float(item)
+        except ValueError:
+            try:
+                value = UNITS.Quantity(item).to(unit).magnitude if unit != "T_pe" else None
+            except Exception:
+                value = None
+            if value is None:
+                raise ExportError(f"--profiles: '{item}' is not a time (give numbers in {unit}"
+                                  f"{', or quantities such as 2 min' if unit != 'T_pe' else ''})") \
+                    from None
+        times.append(float(value) / factor)
+    return times
+
+
+def profile_rows(sol: Solution, times: list[float]) -> np.ndarray:
+    """The output index of each time (the first output at it); ExportError
+    for a time that is not an output."""
+    t = sol["time"]
+    rows = []
+    for when in times:
+        k = int(np.argmin(np.abs(t - when)))
+        if abs(t[k] - when) > 1e-9 * max(abs(when), 1.0):
+            factor, unit = display(sol.units("time"), "time")
+            raise ExportError(f"--profiles: no output at t = {when * factor:.6g} {unit} (the run "
+                              f"has outputs from {t[0] * factor:.6g} to {t[-1] * factor:.6g} "
+                              f"{unit}; the nearest is {t[k] * factor:.6g} {unit})")
+        rows.append(k)
+    return np.array(rows)
+
+
+def profiles(sol: Solution, times: list[float]) -> dict[str, list]:
+    """The fields against r at ``times`` (the solution's time units): one
+    row per time and cell, a column per field (T N,)."""
+    rows, order = np.unique(profile_rows(sol, times), return_inverse=True)  # a file reads in order
+    names = [name for name in FIELDS if name in sol.names and name != "r faces"]
+    label, factor = header(sol, "time")
+    cells = sol.kinematics.grid.cells
+    table = {label: list(np.repeat(sol["time"][rows][order], cells) * factor)}
+    for name in names:
+        label, factor = header(sol, name)
+        table[label] = list(sol.field(name, rows)[order].ravel() * factor)
+    return table
+
+
+def write(path: Path, table: dict[str, list]) -> Path:
+    """``table`` as CSV at ``path``, through a temporary file renamed when
+    complete (a file there is replaced whole, or not at all)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(tmp, "w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(table)
+            writer.writerows(zip(*table.values()))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
