@@ -4,6 +4,9 @@
 # Each rate is held until the cavity is steady, then the next one starts.
 #   porolines steady cases/rates.yaml     (semi-analytic, instant)
 #   porolines run cases/rates.yaml        (transient staircase, then a rates plot)
+# Not for sweeps: --vary schedule.phases.0.rate on this case changes the first
+# step only, and every run still climbs the whole staircase. For one run per
+# rate, sweep cases/rate_sweep.yaml.
 cell: {outer_radius: 105.25 mm, gap: 1.44 mm, port_radius: 1.25 mm}
 fluid: {viscosity: 0.012 Pa*s}
 packing:

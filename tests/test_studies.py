@@ -178,7 +178,8 @@ def test_sweep_axis_is_in_the_units_of_the_first_value():
     from porolines.studies import sweep_axis as _sweep_axis
 
     x, unit = _sweep_axis("c.yaml", "rate", ["8 mL/min", "0.016 L/min", "5e-7 m^3/s"])
-    assert x == pytest.approx([8.0, 16.0, 30.0]) and unit == " [ml / min]"
+    assert x == pytest.approx([8.0, 16.0, 30.0]) and unit == " [mL/min]"
+    assert _sweep_axis("c.yaml", "gap", ["1.44mm", "2 mm"])[1] == " [mm]"
 
 
 def test_runs_whose_files_would_clash_get_labels_of_their_own(workdir):
@@ -226,3 +227,47 @@ def test_fit_on_a_dask_cluster_matches_the_local_pool(workdir, capsys):
                                   "--scheduler", cluster.scheduler_address)
     assert status == 0, err
     assert remote.splitlines()[:2] == local.splitlines()[:2]
+
+
+def test_a_rate_sweep_of_the_one_rate_case_reaches_each_steady_area(workdir, capsys):
+    """cases/rate_sweep.yaml (Fig. 2c): one run per rate, each held until
+    steady, ends within 0.1 % of the semi-analytic steady area (measured
+    0.06 % at 16 mL/min: the steady event stops at |da/dt| = 1e-6 b/T_pe);
+    the CSV has the swept rate in its units."""
+    status, out, err = run(capsys, "sweep", workdir / "rate_sweep.yaml", "--vary",
+                           "schedule.phases.0.rate=4 mL/min,16 mL/min,28 mL/min",
+                           "--set", "numerics.cells=100", "-o", workdir / "sw")
+    assert status == 0, err
+    rows = read_csv(workdir / "sw" / "sweep.csv")
+    assert [float(r["schedule.phases.0.rate [mL/min]"]) for r in rows] == [4.0, 16.0, 28.0]
+    steady = np.array([float(r["steady_area [mm^2]"]) for r in rows])
+    final = np.array([float(results.read(r["file"])[0]["cavity area"][-1]) * 1e6 for r in rows])
+    np.testing.assert_allclose(final, steady, rtol=1e-3)
+    assert np.all(final < steady)  # approached from below
+    assert all(r["note"] == "no injection followed by relaxation" for r in rows)
+    assert "nan" not in out and "nan" not in (workdir / "sw" / "sweep.csv").read_text()
+
+
+def test_times_not_reached_are_explained_not_nan(workdir, capsys):
+    """A relaxation too short to half close: empty cells, and a note with
+    the relaxation's length, in the table and on the screen."""
+    status, out, err = run(capsys, "compare", workdir / "q16.yaml", "--vary",
+                           "schedule.phases.1.duration=10 s,135 s", "--set", "schedule.cycles=1",
+                           "--set", "numerics.cells=100", "-o", workdir / "cmp")
+    assert status == 0, err
+    short, long = read_csv(workdir / "cmp" / "compare.csv")
+    assert short["half_time [s]"] == "" and short["closure_90_time [s]"] == ""
+    assert short["note"] == "not half-closed or 90 % closed within the 10 s of relaxation"
+    assert float(long["half_time [s]"]) > 0 and long["note"] in ("", "not 90 % closed within "
+                                                                 "the 135 s of relaxation")
+    assert "nan" not in out.lower() and "within the 10 s of relaxation" in out
+
+
+def test_an_invalid_vary_value_names_its_variant(workdir, capsys):
+    status, out, err = run(capsys, "compare", workdir / "q16.yaml", "--vary",
+                           "schedule.phases.0.rate=8 mL/min,fast,16 m", "-o", workdir / "bad")
+    lines = err.splitlines()
+    assert status == 2 and out == "" and len(lines) == 2
+    assert lines[0].endswith("(variant schedule.phases.0.rate=fast)") and "'fast' is not a quantity" in lines[0]
+    assert lines[1].endswith("(variant schedule.phases.0.rate=16 m)") and "has dimension" in lines[1]
+    assert not (workdir / "bad").exists()

@@ -291,7 +291,7 @@ def cmd_sweep(args) -> int:
     study = _prepare(args, "sweep")
     x, unit = sweep_axis(args.case[0], field, values)
     steady = study.steady_areas()
-    runs = _run_study(args, study, [{f"steady_area [{study.area_unit}]": a} for a in steady])
+    runs = _run_study(args, study, study.sweep_columns(field, x, unit))
     plots.sweep(x, steady, study.area_unit, f"{field}{unit}", study.plot_path,
                 study.largest_areas(runs))
     print(f"wrote {study.table_path}, {study.plot_path} and the result files")

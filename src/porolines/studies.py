@@ -103,7 +103,7 @@ def sweep_axis(source: str, field: str, values: list[str]) -> tuple[list[float],
     of one dimension."""
     import pint
 
-    from .units import UNITS
+    from .units import NUMBER, UNITS
 
     try:
         quantities = [UNITS.Quantity(v) for v in values]
@@ -113,7 +113,10 @@ def sweep_axis(source: str, field: str, values: list[str]) -> tuple[list[float],
         raise CaseError([f"{source}: --vary {field}: sweep takes numbers of one dimension "
                          f"(e.g. 8 mL/min,16 mL/min); to compare names use 'porolines compare "
                          f"--vary'"]) from None
-    return x, (f" [{first:~}]" if str(first) != "dimensionless" else "")
+    if str(first) == "dimensionless":
+        return x, ""
+    number = NUMBER.match(values[0])  # the unit as the user wrote it: mL/min, not ml / min
+    return x, f" [{values[0][number.end():].strip() if number else f'{first:~}'}]"
 
 
 @dataclass
@@ -265,6 +268,12 @@ class Study:
                 note = "no injection followed by relaxation" if len(sol) else "no outputs"
                 rows.append({**row, "note": note, "file": str(path), "completed": error is None})
         return rows
+
+    def sweep_columns(self, field: str, x: list[float], unit: str) -> list[dict]:
+        """The columns a sweep adds to each run's rows: the swept value (in
+        ``unit``, the first value's) and the semi-analytic steady area."""
+        return [{f"{field}{unit}": value, f"steady_area [{self.area_unit}]": area}
+                for value, area in zip(x, self.steady_areas())]
 
     def steady_areas(self) -> list[float | str]:
         """The semi-analytic steady area (in :attr:`area_unit`) of each
