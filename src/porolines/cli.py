@@ -14,8 +14,7 @@ import porolines
 
 from . import results
 from .casefile import CaseError, load_case
-from .errors import PorolinesError, RestartError, SolverError, SteadyStateError
-from .export import ExportError
+from .errors import ExportError, PorolinesError, RestartError, SolverError, SteadyStateError
 from .limits import steady_warnings
 from .scales import display
 from .simulation import Simulation
@@ -199,7 +198,7 @@ def cmd_export(args) -> int:
     out = Path(args.output) if args.output else result.with_suffix(".csv")
     solution, _ = results.read(result, lazy=True)
     times = export.parse_times(args.profiles, solution) if args.profiles else None
-    targets = [out] + ([out.with_name(out.stem + "_profiles.csv")] if times else [])
+    targets = [out] + ([export.profiles_path(out)] if times else [])
     for target in targets:
         problem = results.unwritable(target, (".csv",), args.force)
         if problem:

@@ -21,6 +21,10 @@ class RestartError(PorolinesError):
     schedule that does not begin with the phases the result ran."""
 
 
+class ExportError(PorolinesError):
+    """An export of a result cannot be made as asked (times that are no outputs)."""
+
+
 class SteadyStateError(PorolinesError):
     """The semi-analytic steady state does not exist or cannot be found."""
 

@@ -14,16 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import PorolinesError
+from .errors import ExportError
 from .scales import display
 from .solution import FIELDS, Solution
 from .units import UNITS
 
 SERIES = ("time", "cavity radius", "cavity area", "injection pressure")
-
-
-class ExportError(PorolinesError):
-    """An export cannot be made as asked (times outside the run, ...)."""
 
 
 def header(sol: Solution, name: str) -> tuple[str, float]:
@@ -48,21 +44,22 @@ def parse_times(text: str, sol: Solution) -> list[float]:
     """``t1,t2,...`` as times in the solution's own units: plain numbers in
     the units the series shows (s, or T_pe), or quantities ('2 min')."""
     factor, unit = display(sol.units("time"), "time")
-    times = []
-    for item in (part.strip() for part in text.split(",")):
+    return [_time(item.strip(), unit) / factor for item in text.split(",")]
+
+
+def _time(item: str, unit: str) -> float:
+    """One time of ``--profiles`` in ``unit`` (s, or T_pe: numbers only)."""
+    try:
+        return float(item)
+    except ValueError:
+        pass
+    if unit != "T_pe":
         try:
-            value = float(item)
-        except ValueError:
-            try:
-                value = UNITS.Quantity(item).to(unit).magnitude if unit != "T_pe" else None
-            except Exception:
-                value = None
-            if value is None:
-                raise ExportError(f"--profiles: '{item}' is not a time (give numbers in {unit}"
-                                  f"{', or quantities such as 2 min' if unit != 'T_pe' else ''})") \
-                    from None
-        times.append(float(value) / factor)
-    return times
+            return float(UNITS.Quantity(item).to(unit).magnitude)
+        except Exception:  # pint's parse and dimension errors
+            pass
+    quantities = ", or quantities such as 2 min" if unit != "T_pe" else ""
+    raise ExportError(f"--profiles: '{item}' is not a time (give numbers in {unit}{quantities})")
 
 
 def profile_rows(sol: Solution, times: list[float]) -> np.ndarray:
@@ -93,6 +90,11 @@ def profiles(sol: Solution, times: list[float]) -> dict[str, list]:
         label, factor = header(sol, name)
         table[label] = list(sol.field(name, rows)[order].ravel() * factor)
     return table
+
+
+def profiles_path(out: Path) -> Path:
+    """Where the profiles go beside the series ``out``: OUT_profiles.csv."""
+    return out.with_name(out.stem + "_profiles.csv")
 
 
 def write(path: Path, table: dict[str, list]) -> Path:

@@ -160,14 +160,17 @@ class SpringAndDashpot(StressLaw):
     def responsible(self, method, phi):
         """The spring (or the law inside it) for the elastic part, and for a
         stress whose elastic part fails at ``phi``; else this law."""
-        if method == "stress":
-            try:
-                failed = not np.all(np.isfinite(self.spring.elastic(phi)))
-            except Exception:  # the spring's own bug
-                failed = True
-        if method in ("elastic", "elastic_inverse") or (method == "stress" and failed):
+        if method in ("elastic", "elastic_inverse") or (method == "stress" and
+                                                          self._spring_fails(phi)):
             return self.spring.responsible("elastic", phi)
         return self
+
+    def _spring_fails(self, phi) -> bool:
+        """Whether the spring raises or gives a non-finite stress at ``phi``."""
+        try:
+            return not np.all(np.isfinite(self.spring.elastic(phi)))
+        except Exception:  # the spring's own bug
+            return True
 
 
 class PermeabilityLaw(Law):
