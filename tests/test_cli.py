@@ -361,3 +361,14 @@ def test_a_closed_pipe_exits_quietly(command):
                           env={**os.environ, "OMP_NUM_THREADS": "1"})
     os.close(write)
     assert done.returncode == 141 and done.stderr == ""
+
+
+def test_a_problem_from_an_override_names_the_override_not_a_line(workdir, capsys):
+    status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set", "packing.Kk=3 m",
+                         "--set", "numerics.cels=8")
+    assert status == 2
+    kk, cells = err.splitlines()
+    assert kk.startswith(f"porolines: {workdir / 'q16.yaml'}: --set packing.Kk: Value error, "
+                         "'3 m' has dimension")
+    assert cells == (f"porolines: {workdir / 'q16.yaml'}: --set numerics.cels: Extra inputs are "
+                     "not permitted (did you mean 'cells'?)")

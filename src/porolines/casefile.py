@@ -75,7 +75,19 @@ def _fields_at(loc) -> list[str]:
     return list(model.model_fields)
 
 
-def _problems(errors: list[dict], source: str, lines: dict[tuple, int]) -> list[str]:
+def origins(text: str, overrides: list[str]) -> dict[tuple, str]:
+    """Where each field of a case comes from, by path: 'line 5' of the
+    file, or '--set cell.gap' for an override (and everything under it)."""
+    found = {path: f"line {n}" for path, n in key_lines(text).items()}
+    for item in overrides:
+        key = item.partition("=")[0].strip()
+        path = tuple(int(p) if p.isdigit() else p for p in key.split("."))
+        found = {k: v for k, v in found.items() if k[:len(path)] != path}
+        found[path] = f"--set {key}"
+    return found
+
+
+def _problems(errors: list[dict], source: str, where: dict[tuple, str]) -> list[str]:
     """One line per validation error: where in the file, the field, what is
     wrong; a misspelt field says which it resembles (and the 'Field
     required' of that field, which only the misspelling causes, is dropped)."""
@@ -90,9 +102,10 @@ def _problems(errors: list[dict], source: str, lines: dict[tuple, int]) -> list[
         loc = tuple(e["loc"])
         if e["type"] == "missing" and loc in meant:
             continue
-        known = [loc[:n] for n in range(len(loc), 0, -1) if loc[:n] in lines]
-        where = f"line {lines[known[0]]}: " if known else ""
-        problems.append(f"{source}: {where}{_location(loc)}: {e['msg']}{hints.get(loc, '')}")
+        known = [where[loc[:n]] for n in range(len(loc), 0, -1) if loc[:n] in where]
+        field = _location(loc)
+        at = "" if not known else f"{known[0]}: " if known[0] != f"--set {field}" else "--set "
+        problems.append(f"{source}: {at}{field}: {e['msg']}{hints.get(loc, '')}")
     return problems
 
 
@@ -124,16 +137,16 @@ def set_field(data: dict, dotted: str, text: str, source: str) -> None:
         node[last] = value
 
 
-def parse_case(data, source: str, directory: Path = Path("."), lines=None) -> Case:
+def parse_case(data, source: str, directory: Path = Path("."), where=None) -> Case:
     """Validate a case given as plain data (from YAML); raise :class:`CaseError`.
-    ``lines``: :func:`key_lines` of the file, to say where a problem is."""
+    ``where``: :func:`origins` of its fields, to say where a problem is."""
     if not isinstance(data, dict):
         raise CaseError([f"{source}: expected a mapping of sections (cell, fluid, ...), "
                          f"got {type(data).__name__}"])
     try:
         case = Case.model_validate(data, context=context_of(data))
     except ValidationError as exc:
-        raise CaseError(_problems(exc.errors(), source, lines or {})) from None
+        raise CaseError(_problems(exc.errors(), source, where or {})) from None
     case._directory = directory
     try:
         law, _ = case.materials()
@@ -207,7 +220,7 @@ def load_case(path: str | Path, overrides: list[str] = ()) -> Case:
         if not isinstance(data, dict):
             break
         set_field(data, key.strip(), value, str(path))
-    case = parse_case(data, str(path), path.parent, key_lines(text))
+    case = parse_case(data, str(path), path.parent, origins(text, overrides))
     # the text kept with results: the file itself, or the data once overridden
     case._text = yaml.safe_dump(data, sort_keys=False) if overrides else text
     return case
