@@ -261,6 +261,13 @@ def test_times_not_reached_are_explained_not_nan(workdir, capsys):
     assert float(long["half_time [s]"]) > 0 and long["note"] in ("", "not 90 % closed within "
                                                                  "the 135 s of relaxation")
     assert "nan" not in out.lower() and "within the 10 s of relaxation" in out
+    folder = workdir / "cmp"
+    assert out.splitlines()[-1] == "wrote " + ", ".join(map(str, [
+        folder / "compare.csv", folder / "compare.png", folder / "schedule.phases.1.duration=10_s.h5",
+        folder / "schedule.phases.1.duration=135_s.h5"]))
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        ["compare.csv", "compare.png", "schedule.phases.1.duration=10_s.h5",
+         "schedule.phases.1.duration=135_s.h5"])
 
 
 def test_an_invalid_vary_value_names_its_variant(workdir, capsys):

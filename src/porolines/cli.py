@@ -236,7 +236,8 @@ def _prepare(args, name):
 
 def _run_study(args, study, extra=None):
     """The study's runs (a progress bar on a terminal), their result files,
-    and its table, written and printed; ``extra``: more columns per run."""
+    and its table, written and printed; ``extra``: more columns per run.
+    Returns the runs and the files written (the table, then the results)."""
     from .executor import Executor
 
     bar = _Bar(sys.stderr)
@@ -248,9 +249,9 @@ def _run_study(args, study, extra=None):
         if error is not None:
             print(f"porolines: run {item.label} failed: {error}", file=sys.stderr)
     rows = study.rows(runs, written, extra)
-    study.write_table(rows)
+    table = study.write_table(rows)
     _print_table(rows)
-    return runs
+    return runs, [table, *(path for path in written if path.exists())]
 
 
 def _print_table(rows: list[dict]) -> None:
@@ -270,13 +271,14 @@ def cmd_compare(args) -> int:
     from . import plots
 
     study = _prepare(args, "compare")
-    runs = _run_study(args, study)
+    runs, written = _run_study(args, study)
     finished = [(item.label, sol, [(c.start + c.half_time, c.half_area)
                                    for c in study.cycles(item, sol) if c.half_time is not None])
                 for item, (sol, _) in zip(study.items, runs) if len(sol)]
     if finished:
         plots.overlay(finished, study.plot_path)
-    print(f"wrote {study.table_path}, {study.plot_path} and {len(finished)} result files")
+        written.insert(1, study.plot_path)
+    print("wrote " + ", ".join(map(str, written)))
     return EXIT_FAILED if any(error for _, error in runs) else 0
 
 
@@ -290,10 +292,11 @@ def cmd_sweep(args) -> int:
     study = _prepare(args, "sweep")
     x, unit = sweep_axis(args.case[0], field, values)
     steady = study.steady_areas()
-    runs = _run_study(args, study, study.sweep_columns(field, x, unit))
+    runs, written = _run_study(args, study, study.sweep_columns(field, x, unit))
     plots.sweep(x, steady, study.area_unit, f"{field}{unit}", study.plot_path,
                 study.largest_areas(runs))
-    print(f"wrote {study.table_path}, {study.plot_path} and the result files")
+    written.insert(1, study.plot_path)
+    print("wrote " + ", ".join(map(str, written)))
     return EXIT_FAILED if any(error for _, error in runs) else 0
 
 
