@@ -1,6 +1,8 @@
 """Failures raise porolines errors that say where and why, and keep what was
 computed."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -186,6 +188,8 @@ def test_phase_without_an_end_is_rejected():
 
 
 SPRING_WITH_A_BUG = """
+import re
+
 import numpy as np
 import porolines
 
@@ -231,3 +235,25 @@ def test_nan_from_the_spring_inside_kelvin_voigt_names_the_spring_and_its_file(
     cause = info.value.cause
     assert cause.startswith(f"law 'test-spring-with-a-bug' (file {path}) returned elastic = nan")
     assert "kelvin-voigt" not in cause
+
+
+@pytest.mark.parametrize("integrator", ["ida", "explicit"])
+def test_an_interrupted_solve_says_when_in_the_case_units(integrator):
+    """Ctrl-C (here from the progress callback, 3 s into the run) is not a
+    failure: 'interrupted at t = ... s in phase ...', no law named."""
+    from porolines.casefile import load_case
+    from helpers import CASES
+
+    case = load_case(CASES / "q16.yaml", ["numerics.cells=100", f"numerics.integrator={integrator}"])
+    t_pe = case.scales().time
+
+    def progress(index, phase, elapsed):
+        if elapsed * t_pe >= 3.0:
+            raise KeyboardInterrupt
+
+    with pytest.raises(SolverError) as info:
+        porolines.solve(case, progress)
+    message = str(info.value)
+    assert re.fullmatch(r"interrupted at t = [0-9.]+ s in phase 'injection 1'", message), message
+    seconds = float(message.split("t = ")[1].split(" s")[0])
+    assert 3.0 <= seconds < 4.0 and seconds == pytest.approx(info.value.time * t_pe, rel=1e-5)

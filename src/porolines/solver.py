@@ -94,6 +94,7 @@ class _Counters:
     residual_calls: int = 0
     switches: int = 0  # branch changes of a law with kinks, located in time
     last_time: float = 0.0  # of the latest residual call
+    last_output: float = 0.0  # time of the latest output
 
 
 class Sink(Protocol):
@@ -152,6 +153,7 @@ class PhaseRunner:
             faces, rim = self.disc.kappa(f.phi_face, f.phi)
             kappa = np.append(faces, rim)
         self.sink.output(t, index, y, yp, self.disc.alpha, kappa, self.disc.branch)
+        self.recorder.last_output = t
 
     def _ended_at_start(self, t, y, yp) -> str | None:
         """The end event of the phase that holds at its start, if any (IDA
@@ -372,7 +374,8 @@ def integrate(sim, sink: Sink, progress=None, resume: Resume | None = None, stop
     except PorolinesError as exc:  # raised by the law inside the residual
         failure, cause = (rec.last_time, str(exc), "failed"), exc
     except KeyboardInterrupt:
-        failure = rec.last_time, INTERRUPTED, "interrupted"
+        # the time reached: an explicit step's stages can lie before its output
+        failure = max(rec.last_time, rec.last_output), INTERRUPTED, "interrupted"
     except Exception as exc:  # a bug (ours or a plugin's): still keep what was computed
         failure, cause = (rec.last_time, f"{type(exc).__name__}: {exc}", "failed"), exc
     # The exception's traceback holds frames that hold the IDA object; it is
