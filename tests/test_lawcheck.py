@@ -11,7 +11,7 @@ from porolines.case import Case
 from porolines.errors import LawError
 from porolines.lawcheck import check_elastic
 from porolines.limits import reachable_stress
-from porolines.plugins import create_law, load_file
+from porolines.plugins import create_law, create_permeability, load_file
 
 from helpers import A0, ALPHA, CASES, run
 
@@ -42,11 +42,12 @@ def plugin(folder, name, elastic, inverse=None):
     return path
 
 
-def case_with(path, name, porosity=0.51, **law):
+def case_with(path, name, permeability="constant"):
     """q16 in dimensionless form (its a0, alpha and beta = 5, porosity 0.51),
     with Kelvin-Voigt on the elastic law ``name`` of the file ``path``."""
-    return Case(plugins=[str(path)], dimensionless=dict(a0=A0, beta=5.0, porosity=porosity),
-                law=dict(name="kelvin-voigt", parameters=dict(elastic=name, **law)),
+    return Case(plugins=[str(path)], dimensionless=dict(a0=A0, beta=5.0, porosity=0.51),
+                law=dict(name="kelvin-voigt", parameters=dict(elastic=name)),
+                permeability=dict(name=permeability),
                 schedule=dict(phases=[dict(rate=ALPHA, duration=90.0)]))
 
 
@@ -99,6 +100,21 @@ def test_the_check_covers_the_range_the_case_reaches_and_no_more(tmp_path):
         case_with(shallow, "shallow").materials()
     load_file(DOCS / "capped_hertz.py")  # saturates at -0.01 < 0.0177: flat, never decreasing
     check_elastic(create_law("capped-hertz", {"cap": 0.01}), stress, None)
+
+
+def test_a_permeability_that_falls_with_compaction_widens_the_range(tmp_path):
+    """With Kozeny-Carman (phi_f0 = 0.51) the steady stress at the rim, the
+    cavity held at a0, is 0.0223 K (Hertz: phi = -0.0792) rather than
+    alpha ln(1/a0) = 0.0177 K (phi = -0.0680): a law that breaks below
+    phi = -0.075 passes with constant permeability, not with Kozeny-Carman."""
+    hertz = create_law("hertz")
+    kc = create_permeability("kozeny-carman", porosity=0.51)
+    assert reachable_stress([ALPHA], A0, hertz, kc) == pytest.approx(0.02227, rel=1e-3)
+    assert reachable_stress([ALPHA], A0, hertz, create_permeability()) == reachable_stress([ALPHA], A0)
+    path = plugin(tmp_path, "brittle", "np.where(phi < -0.075, np.nan, phi * np.sqrt(np.abs(phi)))")
+    case_with(path, "brittle").materials()
+    with pytest.raises(LawError, match=r"'brittle'.*f\(-0.075.*\) = nan.*phi from -0.075 to 0"):
+        case_with(path, "brittle", "kozeny-carman").materials()
 
 
 def test_validate_and_run_refuse_the_law_in_one_line(workdir, capsys):

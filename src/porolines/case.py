@@ -242,12 +242,15 @@ class Case(Strict):
             for path in self.plugins:
                 load_file(self._directory / path)
             section = "law"
+            alphas, porosity = [p.alpha for p in params.phases], params.scales.porosity
             law = create_law(self.law.name, self.law.parameters, params.beta)
-            check_elastic(law, reachable_stress([p.alpha for p in params.phases], params.a0),
-                          params.scales.porosity)
+            check_elastic(law, reachable_stress(alphas, params.a0), porosity)
             section = "permeability"
             permeability = create_permeability(self.permeability.name, self.permeability.parameters,
-                                               params.scales.porosity)
+                                               porosity)
+            if not permeability.constant:  # over the stresses a lower permeability adds
+                section = "law"
+                check_elastic(law, reachable_stress(alphas, params.a0, law, permeability), porosity)
         except LawError as exc:
             exc.section = section
             raise

@@ -44,13 +44,21 @@ def _checked(method, said: str):
 
 def phi_range(f, stress: float, porosity: float | None) -> float:
     """The most negative phi the case reaches: where f falls to -``stress``
-    (K units), by doubling from 1e-6; never below zero porosity (phi_f0
-    known) or -1."""
+    (K units), bracketed by doubling from 1e-6 and then bisected (or where f
+    stops being finite, if that comes first: the check then reports it);
+    never below zero porosity (phi_f0 known) or -1."""
     floor = -1.0 if porosity is None else zero_porosity(porosity)
     phi = -1e-6
     while phi > floor and f(np.array([phi]))[0] > -stress:
         phi *= 2
-    return max(phi, floor)
+    if phi <= floor:
+        return floor
+    low, high = phi, phi / 2  # f(low) <= -stress (or not finite) < f(high)
+    for _ in range(60):
+        middle = (low + high) / 2
+        reached = not f(np.array([middle]))[0] > -stress  # a NaN ends the range too
+        low, high = (middle, high) if reached else (low, middle)
+    return low
 
 
 def check_elastic(law: StressLaw, stress: float, porosity: float | None) -> None:

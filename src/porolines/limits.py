@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .errors import SteadyStateError
-from .steady import steady_cavity
+from .steady import steady_cavity, steady_profile
 
 RIM = 0.999  # a / b at which a run stops: the Landau map degenerates at a = b
 
@@ -22,12 +22,22 @@ def zero_porosity(porosity: float) -> float:
     return -porosity / (1 - porosity)
 
 
-def reachable_stress(alphas, a0: float) -> float:
+def reachable_stress(alphas, a0: float, law=None, permeability=None) -> float:
     """The largest compressive stress (units of K) a case's runs reach: that
     of the fluid at the largest rate flowing from the port to the rim
-    through the undeformed packing, alpha ln(1/a0) (b units); a cavity that
-    opens, or a packing that has compacted, lowers it (1e-6 without a rate)."""
-    return max(max(alphas, default=0.0) * math.log(1 / a0), 1e-6)
+    through the undeformed packing, alpha ln(1/a0) (b units), which a cavity
+    that opens lowers (1e-6 without a rate). With ``law`` and a
+    ``permeability`` that falls with compaction, the steady stress at the
+    rim with the cavity held at a0 where it is larger."""
+    alpha = max(alphas, default=0.0)
+    stress = max(alpha * math.log(1 / a0), 1e-6)
+    if law is None or permeability is None or permeability.constant or alpha == 0:
+        return stress
+    try:
+        rim = float(steady_profile(law, permeability, alpha, a0)(1.0)[0])
+    except SteadyStateError:  # k -> 0 on the way: the steady state warns of it
+        return stress
+    return max(stress, -rim)
 
 
 def _compacts_through(law, permeability, alpha, a0, phi_zero) -> bool:

@@ -77,7 +77,7 @@ def _integral(law: StressLaw, alpha: float, a: float, r: float) -> float:
     return value
 
 
-def _profile(law: StressLaw, permeability: PermeabilityLaw, alpha: float, a: float):
+def steady_profile(law: StressLaw, permeability: PermeabilityLaw, alpha: float, a: float):
     """sigma(r) and K(r) = integral_a^r s phi ds, so that I(r) = K(r) - K(1)."""
     def rhs(r, z):
         phi = law.elastic_inverse(np.array([z[0]]))
@@ -103,7 +103,7 @@ def steady_cavity(law: StressLaw, alpha: float, a0: float,
         if permeability is None:
             return a**2 - a0**2 - 2 * _integral(law, alpha, a, a)
         try:
-            return a**2 - a0**2 + 2 * _profile(law, permeability, alpha, a)(1.0)[1]
+            return a**2 - a0**2 + 2 * steady_profile(law, permeability, alpha, a)(1.0)[1]
         except SteadyStateError:  # k -> 0 before the rim: the packing collapses, I(a) -> inf
             return -1.0
 
@@ -111,5 +111,5 @@ def steady_cavity(law: StressLaw, alpha: float, a0: float,
     if not mismatch(upper) > 0:
         raise SteadyStateError(f"no steady cavity inside the cell at alpha = {alpha:g}")
     a_ss = brentq(mismatch, a0, upper, xtol=1e-15, rtol=4 * np.finfo(float).eps)
-    profile = None if permeability is None else _profile(law, permeability, alpha, a_ss)
+    profile = None if permeability is None else steady_profile(law, permeability, alpha, a_ss)
     return SteadyState(alpha, a_ss, law, permeability, profile)
