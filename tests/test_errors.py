@@ -207,9 +207,18 @@ class Spring(porolines.StressLaw):
     def elastic_inverse(self, sigma):
         return np.sign(sigma) * np.abs(sigma) ** (2 / 3)
 
+class Raiser(porolines.StressLaw):
+    name = "test-spring-that-raises"
+
+    def elastic(self, phi):
+        if phi.min() < -0.5:
+            raise ValueError("table lookup out of range")
+        return phi
+
 @porolines.hookimpl
 def porolines_register_laws(register):
     register(Spring)
+    register(Raiser)
 """
 
 
@@ -257,3 +266,18 @@ def test_an_interrupted_solve_says_when_in_the_case_units(integrator):
     assert re.fullmatch(r"interrupted at t = [0-9.]+ s in phase 'injection 1'", message), message
     seconds = float(message.split("t = ")[1].split(" s")[0])
     assert 3.0 <= seconds < 4.0 and seconds == pytest.approx(info.value.time * t_pe, rel=1e-5)
+
+
+def test_an_exception_in_the_spring_of_kelvin_voigt_names_the_spring(spring_file):
+    """Whichever of the law's methods the core calls (the stress, the
+    elastic part), the spring that raised is named, with its file."""
+    from porolines.laws import evaluate
+
+    load_file(spring_file)
+    law = porolines.create_law("kelvin-voigt", {"elastic": "test-spring-that-raises"}, beta=1.0)
+    phi, rate = np.array([-0.1, -0.6]), np.zeros(2)
+    for method, args in ((law.stress, (phi, rate)), (law.elastic, (phi,))):
+        with pytest.raises(LawError, match=f"law 'test-spring-that-raises' \\(file {spring_file}\\) "
+                                           "raised ValueError: table lookup"):
+            evaluate(method, *args, expected=(2,))
+    assert evaluate(law.stress, phi[:1], rate[:1], expected=(1,)) == pytest.approx([-0.1])

@@ -13,7 +13,7 @@ computes f (for a spring-and-dashpot law, the spring) and its origin.
 import numpy as np
 
 from .errors import LawError
-from .laws import SpringAndDashpot, StressLaw
+from .laws import SpringAndDashpot, StressLaw, evaluate
 from .limits import zero_porosity
 
 INVERSE_TOLERANCE = 1e-8  # |f(f^-1(sigma)) - sigma| / |sigma|
@@ -24,22 +24,6 @@ SAMPLES = 4001  # porosity changes checked, uniform on the range, and as many ne
 def elastic_law(law: StressLaw) -> StressLaw:
     """The law that computes ``law``'s elastic part: itself, or its spring."""
     return elastic_law(law.spring) if isinstance(law, SpringAndDashpot) else law
-
-
-def _checked(method, said: str):
-    """``method`` of a law as a function of a 1-D array that raises
-    :class:`LawError` for an exception or a result of the wrong shape."""
-    def call(x):
-        try:
-            values = np.asarray(method(x), dtype=float)
-        except Exception as exc:  # a plugin's bug
-            raise LawError(f"{said}: {method.__name__} raised {type(exc).__name__}: {exc}") from exc
-        if values.shape != x.shape:
-            raise LawError(f"{said} returned {method.__name__} of shape {values.shape}, "
-                           f"expected {x.shape}")
-        return values
-
-    return call
 
 
 def phi_range(f, stress: float, porosity: float | None) -> float:
@@ -69,7 +53,9 @@ def check_elastic(law: StressLaw, stress: float, porosity: float | None) -> None
     porosity (``porosity``: phi_f0, None if unknown)."""
     spring = elastic_law(law)
     said = f"elastic law '{spring.name}' ({spring.origin})"
-    f = _checked(spring.elastic, said)
+
+    def f(phi):
+        return evaluate(spring.elastic, phi, expected=phi.shape)
     at_zero = f(np.zeros(1))[0]
     if not abs(at_zero) <= ZERO_TOLERANCE:
         raise LawError(f"{said}: f(0) = {at_zero:.6g}, expected 0 (no stress without "
@@ -79,8 +65,8 @@ def check_elastic(law: StressLaw, stress: float, porosity: float | None) -> None
                                     low * np.geomspace(1e-9, 1.0, SAMPLES)]))
     sigma = f(phi)
     if not np.all(np.isfinite(sigma)):
-        bad = phi[~np.isfinite(sigma)][-1]
-        raise LawError(f"{said}: f({bad:.6g}) = {f(np.array([bad]))[0]}, within the range the "
+        bad = np.flatnonzero(~np.isfinite(sigma))[-1]  # the nearest to phi = 0
+        raise LawError(f"{said}: f({phi[bad]:.6g}) = {sigma[bad]}, within the range the "
                        f"case reaches (phi from {low:.4g} to 0)")
     falls = np.flatnonzero(np.diff(sigma) < -1e-14 * np.abs(sigma).max())
     if falls.size or not sigma[0] < 0:
@@ -90,7 +76,7 @@ def check_elastic(law: StressLaw, stress: float, porosity: float | None) -> None
                        "with f(0) = 0 (compaction, phi < 0, gives a stress sigma < 0)")
     if type(spring).elastic_inverse is StressLaw.elastic_inverse:
         return  # the bisection of the base class inverts f to round-off
-    back = f(_checked(spring.elastic_inverse, said)(sigma))
+    back = f(evaluate(spring.elastic_inverse, sigma, expected=sigma.shape))
     error = np.abs(back - sigma) / np.maximum(np.abs(sigma), ZERO_TOLERANCE)
     if not np.all(error <= INVERSE_TOLERANCE):
         k = int(np.nanargmax(np.where(np.isfinite(error), error, np.inf)))

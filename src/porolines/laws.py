@@ -16,6 +16,8 @@ from typing import ClassVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from .errors import LawError
+
 
 class NoParameters(BaseModel):
     """Parameters of a law that has none."""
@@ -125,6 +127,27 @@ class StressLaw(Law):
             if np.all(hi - lo <= 4 * np.finfo(float).eps * np.maximum(np.abs(mid), 1e-300)):
                 break
         return (lo + hi) / 2
+
+
+def evaluate(method, *args, expected: tuple) -> np.ndarray:
+    """``method(*args)``, a stress law's bound method, checked to be an
+    array of shape ``expected``: a :class:`LawError` naming the law
+    responsible (:meth:`StressLaw.responsible`) and its origin if it raises
+    or returns anything else."""
+    law = method.__self__
+    try:
+        values = method(*args)
+    except LawError:
+        raise
+    except Exception as exc:  # a plugin's bug: name the law
+        law = law.responsible(method.__name__, args[0])
+        raise LawError(f"law '{law.name}' ({law.origin}) raised {type(exc).__name__}: "
+                       f"{exc}") from exc
+    if getattr(values, "shape", None) != expected:
+        law = law.responsible(method.__name__, args[0])
+        raise LawError(f"law '{law.name}' ({law.origin}) returned {method.__name__} of shape "
+                       f"{getattr(values, 'shape', type(values).__name__)}, expected {expected}")
+    return values
 
 
 class SpringParameters(BaseModel):

@@ -35,7 +35,7 @@ import scipy.sparse as sp
 
 from .errors import LawError
 from .grid import Grid
-from .laws import PermeabilityLaw, StressLaw
+from .laws import PermeabilityLaw, StressLaw, evaluate
 
 
 @dataclass
@@ -325,32 +325,19 @@ class Discretisation(Kinematics):
 
         Batches are flattened: a law always sees 1-D arrays of cell values,
         and ``branch`` (switches, N) is repeated for every state of a batch."""
-        law = method.__self__
         args = [phi.ravel(), *(m.ravel() for m in more)]
         if branch is not None and phi.ndim > 1:  # the same branches for every state
             args.append(np.broadcast_to(branch[:, None, :], (branch.shape[0], *phi.shape))
                         .reshape(branch.shape[0], -1))
         elif branch is not None:
             args.append(branch)
-        expected = (phi.size,) if rows is None else (rows, phi.size)
-        try:
-            values = method(*args)
-        except LawError:
-            raise
-        except Exception as exc:  # a plugin's bug: name the law, keep the run's partial result
-            law = law.responsible(method.__name__, args[0])
-            raise LawError(f"law '{law.name}' ({law.origin}) raised {type(exc).__name__}: "
-                           f"{exc}") from exc
-        if getattr(values, "shape", None) != expected:
-            law = law.responsible(method.__name__, args[0])
-            raise LawError(
-                f"law '{law.name}' ({law.origin}) returned {method.__name__} of shape "
-                f"{getattr(values, 'shape', type(values).__name__)}, expected {expected}"
-            )
+        values = evaluate(method, *args,
+                          expected=(phi.size,) if rows is None else (rows, phi.size))
         if not math.isfinite(values.sum()) and not np.all(np.isfinite(values)):
             bad = int(np.flatnonzero(~np.isfinite(values))[0]) % phi.size
             inputs = ", ".join(f"{x.flat[bad]:.6g}" for x in (phi, *more))
             value = values.reshape(-1, phi.size)[:, bad]
+            law = method.__self__
             culprit = law.responsible(method.__name__, phi.ravel()[bad:bad + 1])
             what = method.__name__ if culprit is law else "elastic"
             raise LawError(
