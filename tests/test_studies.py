@@ -276,5 +276,6 @@ def test_an_invalid_vary_value_names_its_variant(workdir, capsys):
     lines = err.splitlines()
     assert status == 2 and out == "" and len(lines) == 2
     assert lines[0].endswith("(variant schedule.phases.0.rate=fast)") and "'fast' is not a quantity" in lines[0]
+    assert lines[0].startswith(f"porolines: {workdir / 'q16.yaml'}: --vary schedule.phases.0.rate: ")
     assert lines[1].endswith("(variant schedule.phases.0.rate=16 m)") and "has dimension" in lines[1]
     assert not (workdir / "bad").exists()

@@ -75,15 +75,16 @@ def _fields_at(loc) -> list[str]:
     return list(model.model_fields)
 
 
-def origins(text: str, overrides: list[str]) -> dict[tuple, str]:
+def origins(text: str, overrides: list[tuple[str, str]]) -> dict[tuple, str]:
     """Where each field of a case comes from, by path: 'line 5' of the
-    file, or '--set cell.gap' for an override (and everything under it)."""
+    file, or '--set cell.gap' for an override (``(flag, "key=value")``),
+    and everything under it."""
     found = {path: f"line {n}" for path, n in key_lines(text).items()}
-    for item in overrides:
+    for flag, item in overrides:
         key = item.partition("=")[0].strip()
         path = tuple(int(p) if p.isdigit() else p for p in key.split("."))
         found = {k: v for k, v in found.items() if k[:len(path)] != path}
-        found[path] = f"--set {key}"
+        found[path] = f"{flag} {key}"
     return found
 
 
@@ -103,35 +104,38 @@ def _problems(errors: list[dict], source: str, where: dict[tuple, str]) -> list[
         if e["type"] == "missing" and loc in meant:
             continue
         known = [where[loc[:n]] for n in range(len(loc), 0, -1) if loc[:n] in where]
-        field = _location(loc)
-        at = "" if not known else f"{known[0]}: " if known[0] != f"--set {field}" else "--set "
+        field, origin = _location(loc), (known[0] if known else "")
+        if origin.endswith(f" {field}"):  # '--set cell.gap: cell.gap: ...' said once
+            origin = origin[:-len(field) - 1]
+        at = f"{origin} " if origin.startswith("--") else f"{origin}: " if origin else ""
         problems.append(f"{source}: {at}{field}: {e['msg']}{hints.get(loc, '')}")
     return problems
 
 
-def set_field(data: dict, dotted: str, text: str, source: str) -> None:
-    """Apply ``--set dotted.path=value``: the value is read as YAML (so
-    numbers stay numbers, ``8 mL/min`` stays a string); list items by index."""
+def set_field(data: dict, dotted: str, text: str, source: str, flag: str = "--set") -> None:
+    """Apply ``--set dotted.path=value`` (or ``flag``, the option that gave
+    it): the value is read as YAML (so numbers stay numbers, ``8 mL/min``
+    stays a string); list items by index."""
     keys = dotted.split(".")
     node = data
     for depth, key in enumerate(keys[:-1]):
         if isinstance(node, list):
             if not key.isdigit() or int(key) >= len(node):
-                raise CaseError([f"{source}: --set {dotted}: no item {key} in "
+                raise CaseError([f"{source}: {flag} {dotted}: no item {key} in "
                                  f"{'.'.join(keys[:depth]) or 'the case'}"])
             node = node[int(key)]
         else:
             node = node.setdefault(key, {})
         if not isinstance(node, (dict, list)):
-            raise CaseError([f"{source}: --set {dotted}: {'.'.join(keys[:depth + 1])} is not a section"])
+            raise CaseError([f"{source}: {flag} {dotted}: {'.'.join(keys[:depth + 1])} is not a section"])
     try:
         value = yaml.safe_load(text) if text.strip() else text
     except yaml.YAMLError:
-        raise CaseError([f"{source}: --set {dotted}: '{text}' is not a valid value"]) from None
+        raise CaseError([f"{source}: {flag} {dotted}: '{text}' is not a valid value"]) from None
     last = keys[-1]
     if isinstance(node, list):
         if not last.isdigit() or int(last) >= len(node):
-            raise CaseError([f"{source}: --set {dotted}: no item {last}"])
+            raise CaseError([f"{source}: {flag} {dotted}: no item {last}"])
         node[int(last)] = value
     else:
         node[last] = value
@@ -208,19 +212,21 @@ def _parse_yaml(path: Path, text: str):
     return data
 
 
-def load_case(path: str | Path, overrides: list[str] = ()) -> Case:
-    """Read, override (``key=value`` strings) and validate a case file."""
+def load_case(path: str | Path, overrides: list[str] = (), varied: str | None = None) -> Case:
+    """Read, override (``key=value`` strings from --set, then ``varied``
+    from --vary) and validate a case file."""
     path = Path(path)
     text = _text(path)
     data = _parse_yaml(path, text)
-    for item in overrides:
+    given = [("--set", item) for item in overrides] + ([("--vary", varied)] if varied else [])
+    for flag, item in given:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise CaseError([f"{path}: --set {item}: expected key=value"])
+            raise CaseError([f"{path}: {flag} {item}: expected key=value"])
         if not isinstance(data, dict):
             break
-        set_field(data, key.strip(), value, str(path))
-    case = parse_case(data, str(path), path.parent, origins(text, overrides))
+        set_field(data, key.strip(), value, str(path), flag)
+    case = parse_case(data, str(path), path.parent, origins(text, given))
     # the text kept with results: the file itself, or the data once overridden
-    case._text = yaml.safe_dump(data, sort_keys=False) if overrides else text
+    case._text = yaml.safe_dump(data, sort_keys=False) if given else text
     return case

@@ -69,9 +69,10 @@ def variants(paths: list[Path], vary: str | None, overrides: list[str]) -> list[
     field, values = parse_vary(vary, str(paths[0]))
     found, problems = [], []
     for value in values:
-        extra = [*overrides, f"{field}={value}"]
+        varied = f"{field}={value}"
         try:
-            found.append(Variant(f"{field}={value}", paths[0], extra, load_case(paths[0], extra)))
+            found.append(Variant(varied, paths[0], [*overrides, varied],
+                                 load_case(paths[0], overrides, varied)))
         except CaseError as exc:
             problems += [f"{line} (variant {field}={value})" for line in exc.problems]
     if problems:
