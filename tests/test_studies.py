@@ -241,10 +241,13 @@ def test_a_rate_sweep_of_the_one_rate_case_reaches_each_steady_area(workdir, cap
     rows = read_csv(workdir / "sw" / "sweep.csv")
     assert [float(r["schedule.phases.0.rate [mL/min]"]) for r in rows] == [4.0, 16.0, 28.0]
     steady = np.array([float(r["steady_area [mm^2]"]) for r in rows])
-    final = np.array([float(results.read(r["file"])[0]["cavity area"][-1]) * 1e6 for r in rows])
+    final = np.array([float(r["final_area [mm^2]"]) for r in rows])
+    assert final == pytest.approx([results.read(r["file"])[0]["cavity area"][-1] * 1e6
+                                   for r in rows], rel=1e-12)
     np.testing.assert_allclose(final, steady, rtol=1e-3)
     assert np.all(final < steady)  # approached from below
-    assert all(r["note"] == "no injection followed by relaxation" for r in rows)
+    assert [float(r["largest_area [mm^2]"]) for r in rows] == pytest.approx(final, rel=1e-12)
+    assert all(r["note"] == "no injection followed by relaxation: no half-time" for r in rows)
     assert "nan" not in out and "nan" not in (workdir / "sw" / "sweep.csv").read_text()
 
 

@@ -265,9 +265,15 @@ class Study:
                              f"final_area [{area_unit}]": cycle.final_area * area,
                              "note": _note(cycle, time, time_unit), "file": str(path),
                              "completed": error is None})
-            if not cycles:
-                note = "no injection followed by relaxation" if len(sol) else "no outputs"
-                rows.append({**row, "note": note, "file": str(path), "completed": error is None})
+            if not cycles and len(sol):  # the whole run's areas, and why there is no half-time
+                area, area_unit = display(sol.units("cavity area"), "area")
+                rows.append({**row, f"largest_area [{area_unit}]": sol["cavity area"].max() * area,
+                             f"final_area [{area_unit}]": sol["cavity area"][-1] * area,
+                             "note": "no injection followed by relaxation: no half-time",
+                             "file": str(path), "completed": error is None})
+            elif not cycles:
+                rows.append({**row, "note": "no outputs", "file": str(path),
+                             "completed": error is None})
         return rows
 
     def sweep_columns(self, field: str, x: list[float], unit: str) -> list[dict]:
