@@ -1,6 +1,9 @@
 """The porolines command, case files and result files."""
 
 import json
+import os
+import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -37,8 +40,12 @@ def test_every_shipped_case_validates_and_runs(workdir, capsys, name):
 
 
 def test_q16_run_writes_the_documented_layout(workdir, capsys):
+    before = set(workdir.iterdir())
     status, out, _ = run(capsys, "run", workdir / "q16.yaml")
     assert status == 0
+    wrote = out.splitlines()[-1]
+    assert wrote.startswith("  wrote ")  # every file the run made, by name
+    assert sorted(wrote[len("  wrote "):].split(", ")) == sorted(map(str, set(workdir.iterdir()) - before))
     assert "alpha = 0.003991" in out and "beta = 5" in out and "T_pe = 1.5 s" in out
     with h5py.File(workdir / "q16.h5") as f:
         T = f["time"].shape[0]
@@ -104,9 +111,9 @@ def test_failed_run_keeps_partial_result_under_an_unmistakable_name(workdir, cap
         "    name = 'fragile'\n"
         "    rate_dependent = True\n"
         "    def elastic(self, phi):\n"
-        "        return np.where(phi < -0.01, np.inf, phi * np.sqrt(np.abs(phi)))\n"
+        "        return phi * np.sqrt(np.abs(phi))\n"
         "    def viscous(self, phi, rate):\n"
-        "        return self.beta * rate\n"
+        "        return np.where(phi < -0.01, np.inf, self.beta * rate)\n"
         "@porolines.hookimpl\n"
         "def porolines_register_laws(register):\n"
         "    register(Fragile)\n")
@@ -171,7 +178,7 @@ def test_console_script_has_help_and_version():
     exe = Path(sys.executable).parent / "porolines"
     for args in (["--version"], ["run", "--help"], ["steady", "--help"], ["plot", "--help"],
                  ["validate", "--help"], ["plugins", "--help"], ["compare", "--help"],
-                 ["sweep", "--help"], ["fit", "--help"]):
+                 ["sweep", "--help"], ["fit", "--help"], ["export", "--help"]):
         done = subprocess.run([exe, *args], capture_output=True, text=True, timeout=60)
         assert done.returncode == 0 and done.stdout.strip(), args
 
@@ -211,7 +218,8 @@ def test_interrupted_run_leaves_a_readable_partial_result(workdir, signame):
     proc.send_signal(getattr(signal, signame))
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    assert "interrupted" in err and "q16.partial.h5" in err and "Traceback" not in err
+    assert re.match(r"porolines: interrupted at t = [0-9.]+ s in phase '(injection|relaxation) [0-9]+'\n", err), err
+    assert "q16.partial.h5" in err and "Traceback" not in err and "failed" not in err
     assert not (workdir / "q16.h5").exists()
     sol, attrs = results.read(workdir / "q16.partial.h5")
     assert not attrs["completed"] and 0 < sol["time"][-1] < 30 * 270
@@ -296,3 +304,73 @@ def test_steady_warns_as_validate_does(workdir, capsys):
     assert status == 0 and "zero porosity" in err
     status, out, err = run(capsys, "steady", workdir / "q16.yaml", "--set", "schedule.phases.0.rate=0 mL/min")
     assert status == 0 and "no phase injects" in err and not out.strip()
+
+
+def test_misspelt_fields_get_a_suggestion_and_their_line(workdir, capsys):
+    """outer_raduis -> outer_radius, on the line it is written; the
+    'Field required' that only the misspelling causes is not repeated; a
+    misspelt law parameter and law name get a suggestion too."""
+    text = (workdir / "q16.yaml").read_text()
+    lines = text.splitlines()
+    line = next(k for k, s in enumerate(lines, 1) if "outer_radius" in s)
+    (workdir / "bad.yaml").write_text(text.replace("outer_radius", "outer_raduis")
+                                      .replace("rtol:", "rtoll:"))
+    status, out, err = run(capsys, "validate", workdir / "bad.yaml")
+    assert status == 2 and out == ""
+    rtol_line = next(k for k, s in enumerate(lines, 1) if "rtol:" in s)
+    assert err.splitlines() == [
+        f"porolines: {workdir / 'bad.yaml'}: line {line}: cell.outer_raduis: Extra inputs are "
+        "not permitted (did you mean 'outer_radius'?)",
+        f"porolines: {workdir / 'bad.yaml'}: line {rtol_line}: numerics.rtoll: Extra inputs are "
+        "not permitted (did you mean 'rtol'?)"]
+    status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set",
+                         "law.parameters.elastik=linear")
+    assert status == 2 and "elastik: Extra inputs are not permitted (did you mean 'elastic'?)" in err
+    status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set", "law.name=kelvin-vogt")
+    assert status == 2 and "unknown stress law 'kelvin-vogt' (did you mean 'kelvin-voigt'?)" in err
+
+
+def test_plugins_of_a_case_are_listed_with_their_file(workdir, capsys, fresh_plugins):
+    """porolines plugins CASE loads the case's single-file plugins (without
+    validating the rest of it) and lists their laws with the file they come from."""
+    docs = Path(__file__).resolve().parent.parent / "docs"
+    shutil.copy(docs / "capped_hertz.py", workdir)
+    (workdir / "capped.yaml").write_text("dimensionless: {a0: 0.01}\nplugins: [capped_hertz.py]\n"
+                                         "law: {name: capped-hertz, parameters: {cap: -1}}\n"
+                                         "schedule: {phases: [{rate: 0.004, duration: 1}]}\n")
+    status, out, _ = run(capsys, "plugins")
+    assert status == 0 and "capped-hertz" not in out
+    status, out, _ = run(capsys, "plugins", workdir / "capped.yaml")
+    file = workdir / "capped_hertz.py"
+    assert status == 0 and f"  capped-hertz  [file {file}]  f(phi) = c tanh" in out
+    assert out.splitlines()[-1] == f"{workdir / 'capped.yaml'} loads: {file}"
+    status, out, _ = run(capsys, "plugins", workdir / "q16.yaml")
+    assert status == 0 and out.endswith("q16.yaml loads: no single-file plugins\n")
+    (workdir / "missing.yaml").write_text("plugins: [nowhere.py]\n")
+    status, _, err = run(capsys, "plugins", workdir / "missing.yaml")
+    assert status == 2 and "missing.yaml: plugins: plugin file" in err and "does not exist" in err
+
+
+@pytest.mark.parametrize("command", [["plugins"], ["steady", "cases/q16.yaml"]])
+def test_a_closed_pipe_exits_quietly(command):
+    """Output to a pipe nobody reads (porolines plugins | head -1, with head
+    gone): no message, the status of a tool killed by SIGPIPE."""
+    read, write = os.pipe()
+    os.close(read)  # every write fails with EPIPE, however small the output
+    root = Path(__file__).resolve().parent.parent
+    done = subprocess.run([Path(sys.executable).parent / "porolines", *command], stdout=write,
+                          stderr=subprocess.PIPE, text=True, cwd=root, timeout=120,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
+    os.close(write)
+    assert done.returncode == 141 and done.stderr == ""
+
+
+def test_a_problem_from_an_override_names_the_override_not_a_line(workdir, capsys):
+    status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set", "packing.Kk=3 m",
+                         "--set", "numerics.cels=8")
+    assert status == 2
+    kk, cells = err.splitlines()
+    assert kk.startswith(f"porolines: {workdir / 'q16.yaml'}: --set packing.Kk: Value error, "
+                         "'3 m' has dimension")
+    assert cells == (f"porolines: {workdir / 'q16.yaml'}: --set numerics.cels: Extra inputs are "
+                     "not permitted (did you mean 'cells'?)")

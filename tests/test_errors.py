@@ -1,6 +1,8 @@
 """Failures raise porolines errors that say where and why, and keep what was
 computed."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -8,7 +10,7 @@ import porolines
 from porolines import SolverError, StressLaw, hookimpl
 from porolines.builtin.hertz import Hertz
 from porolines.errors import LawError
-from porolines.plugins import plugin_manager
+from porolines.plugins import load_file, plugin_manager
 
 from helpers import ALPHA, dimensionless_case, q16_phases
 
@@ -66,10 +68,10 @@ class BrokenLaws:
 
 @pytest.fixture(scope="module", autouse=True)
 def broken_laws():
-    plugin = BrokenLaws()
-    plugin_manager().register(plugin, name="test-laws")
+    plugin, manager = BrokenLaws(), plugin_manager()
+    manager.register(plugin, name="test-laws")
     yield
-    plugin_manager().unregister(plugin)
+    manager.unregister(plugin)
 
 
 def test_nan_from_law_names_phase_time_law_and_keeps_partial_solution():
@@ -97,8 +99,8 @@ def test_exception_from_a_law_names_it_and_keeps_partial_solution():
     assert isinstance(info.value.__cause__.__cause__, ValueError)  # for --traceback
 
 
-def test_wrong_shape_from_law_is_an_error():
-    with pytest.raises(SolverError, match="shape"):
+def test_wrong_shape_from_law_is_an_error_before_the_run():
+    with pytest.raises(LawError, match="'test-wrong-shape' .* returned elastic of shape"):
         porolines.solve(dimensionless_case(q16_phases(), law="test-wrong-shape"))
 
 
@@ -183,3 +185,99 @@ def test_phase_without_an_end_is_rejected():
     with pytest.raises(ValueError, match="never closes"):  # it would run for ever
         dimensionless_case([dict(rate=ALPHA, until=["closed"])])
     dimensionless_case([dict(rate=0.0, until=["closed"]), dict(rate=ALPHA, until=["steady"])])
+
+
+SPRING_WITH_A_BUG = """
+import re
+
+import numpy as np
+import porolines
+
+class Spring(porolines.StressLaw):
+    '''Hertzian, with a bug that shows only in a long run: NaN past 1 %
+    compaction once it has been called 200 times.'''
+    name = "test-spring-with-a-bug"
+    calls = 0
+
+    def elastic(self, phi):
+        Spring.calls += 1
+        sigma = phi * np.sqrt(np.abs(phi))
+        return np.where((phi < -0.01) & (Spring.calls > 200), np.nan, sigma)
+
+    def elastic_inverse(self, sigma):
+        return np.sign(sigma) * np.abs(sigma) ** (2 / 3)
+
+class Raiser(porolines.StressLaw):
+    name = "test-spring-that-raises"
+
+    def elastic(self, phi):
+        if phi.min() < -0.5:
+            raise ValueError("table lookup out of range")
+        return phi
+
+@porolines.hookimpl
+def porolines_register_laws(register):
+    register(Spring)
+    register(Raiser)
+"""
+
+
+@pytest.fixture(scope="module")
+def spring_file(tmp_path_factory):
+    """The file of the spring with a bug (loaded once, then known by its path)."""
+    path = tmp_path_factory.mktemp("spring") / "spring.py"
+    path.write_text(SPRING_WITH_A_BUG)
+    return path
+
+
+@pytest.mark.parametrize("integrator", ["ida", "explicit"])
+def test_nan_from_the_spring_inside_kelvin_voigt_names_the_spring_and_its_file(
+        spring_file, integrator):
+    path = spring_file
+    case = dimensionless_case(q16_phases(), beta=5.0, integrator=integrator,
+                              law_parameters={"elastic": "test-spring-with-a-bug"})
+    case.plugins = [str(path)]
+    load_file(path)
+    porolines.laws()["test-spring-with-a-bug"].cls.calls = 0  # the bug waits again
+    with pytest.raises(SolverError) as info:
+        porolines.solve(case)
+    cause = info.value.cause
+    assert cause.startswith(f"law 'test-spring-with-a-bug' (file {path}) returned elastic = nan")
+    assert "kelvin-voigt" not in cause
+
+
+@pytest.mark.parametrize("integrator", ["ida", "explicit"])
+def test_an_interrupted_solve_says_when_in_the_case_units(integrator):
+    """Ctrl-C (here from the progress callback, 3 s into the run) is not a
+    failure: 'interrupted at t = ... s in phase ...', no law named."""
+    from porolines.casefile import load_case
+    from helpers import CASES
+
+    case = load_case(CASES / "q16.yaml", ["numerics.cells=100", f"numerics.integrator={integrator}"])
+    t_pe = case.scales().time
+
+    def progress(index, phase, elapsed):
+        if elapsed * t_pe >= 3.0:
+            raise KeyboardInterrupt
+
+    with pytest.raises(SolverError) as info:
+        porolines.solve(case, progress)
+    message = str(info.value)
+    assert re.fullmatch(r"interrupted at t = [0-9.]+ s in phase 'injection 1'", message), message
+    seconds = float(message.split("t = ")[1].split(" s")[0])
+    assert 3.0 <= seconds < 4.0 and seconds == pytest.approx(info.value.time * t_pe, rel=1e-5)
+
+
+def test_an_exception_in_the_spring_of_kelvin_voigt_names_the_spring(spring_file):
+    """Whichever of the law's methods the core calls (the stress, the
+    elastic part), the spring that raised is named, with its file."""
+    from porolines.laws import evaluate
+
+    load_file(spring_file)
+    law = porolines.create_law("kelvin-voigt", {"elastic": "test-spring-that-raises"}, beta=1.0)
+    phi, rate = np.array([-0.1, -0.6]), np.zeros(2)
+    for method, args in ((law.stress, (phi, rate)), (law.elastic, (phi,))):
+        with pytest.raises(LawError, match=f"law 'test-spring-that-raises' \\(file {spring_file}\\) "
+                                           "raised ValueError: table lookup"):
+            evaluate(method, *args, expected=(2,))
+    assert evaluate(law.stress, phi[:1], rate[:1], expected=(1,)) == pytest.approx([-0.1])

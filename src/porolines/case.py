@@ -18,7 +18,7 @@ from pydantic import (BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, 
 from .errors import LawError
 from .geometry import GEOMETRIES, Geometry
 from .scales import Scales
-from .units import si
+from .units import context_of, si
 
 Length = si("m", "105.25 mm", PositiveFloat)
 
@@ -243,6 +243,11 @@ class Parameters:
 
 
 class Case(Strict):
+    """A case. Built in Python, ``Case(cell=dict(gap="1.44 mm", ...), ...)``
+    validates as a case file does: a physical case's dimensional fields take
+    quantity strings or pint quantities (a bare number other than 0 is
+    refused), a dimensionless case's plain numbers."""
+
     cell: Cell | None = None
     fluid: Fluid | None = None
     packing: Packing | None = None
@@ -256,6 +261,10 @@ class Case(Strict):
     output: Output = Output()
     _directory: Path = PrivateAttr(default_factory=Path)  # of the case file
     _text: str | None = PrivateAttr(default=None)  # the case file's text, if any
+
+    def __init__(self, **data):
+        self.__pydantic_validator__.validate_python(data, self_instance=self,
+                                                    context=context_of(data))
 
     @model_validator(mode="after")
     def _one_kind(self):
@@ -283,7 +292,11 @@ class Case(Strict):
 
     def materials(self):
         """The stress law and permeability law of this case, created through
-        the plugins (single-file plugins relative to the case file)."""
+        the plugins (single-file plugins relative to the case file), the
+        stress law's elastic part checked over the range the case reaches
+        (:mod:`porolines.lawcheck`)."""
+        from .lawcheck import check_elastic
+        from .limits import reachable_stress
         from .plugins import create_law, create_permeability, load_file
 
         params = self.parameters()
@@ -292,10 +305,15 @@ class Case(Strict):
             for path in self.plugins:
                 load_file(self._directory / path)
             section = "law"
+            porosity = params.scales.porosity
             law = create_law(self.law.name, self.law.parameters, params.beta)
+            check_elastic(law, reachable_stress(params), porosity)
             section = "permeability"
             permeability = create_permeability(self.permeability.name, self.permeability.parameters,
-                                               params.scales.porosity)
+                                               porosity)
+            if not permeability.constant:  # over the stresses a lower permeability adds
+                section = "law"
+                check_elastic(law, reachable_stress(params, law, permeability), porosity)
         except LawError as exc:
             exc.section = section
             raise

@@ -20,14 +20,14 @@ from typing import TYPE_CHECKING
 
 import porolines
 
-from .errors import (CaseError, PorolinesError, RestartError, ResultFileError, SolverError,
-                     SteadyStateError)
+from .errors import (CaseError, ExportError, PorolinesError, RestartError, ResultFileError,
+                     SolverError, SteadyStateError)
 from .scales import display
 
 if TYPE_CHECKING:
     from .simulation import Simulation
 
-EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 1, 2, 130
+EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_PIPE = 1, 2, 130, 141  # 141: as killed by SIGPIPE
 
 
 def _fail(message: str, status: int) -> int:
@@ -55,19 +55,21 @@ def _warn_limits(sim: Simulation) -> None:
 
 
 class _Progress:
-    """One line per phase on a terminal (stderr); silent otherwise."""
+    """One line per phase on a terminal (stderr), in the case's time units,
+    with an estimate of the wall time left; silent otherwise."""
 
-    def __init__(self, stream):
+    def __init__(self, stream, sim: Simulation):
+        from .progress import Progress
+
         self.stream, self.live = stream, stream.isatty()
-        self.current = None
+        self.current, self.progress = None, Progress(sim.parameters)
 
     def __call__(self, index, phase, elapsed):
         if not self.live:
             return
-        total = f"/{phase.duration:.0f}" if phase.duration < float("inf") else ""
         end = "\n" if self.current not in (None, index) else ""
         self.current = index
-        self.stream.write(f"{end}\r  {phase.name}: t = {elapsed:.1f}{total} T_pe")
+        self.stream.write(f"{end}\r\033[K  {self.progress.line(index, elapsed)}")
         self.stream.flush()
 
     def close(self):
@@ -131,7 +133,7 @@ def cmd_run(args) -> int:
     except SteadyStateError as exc:
         print(f"porolines: warning: no semi-analytic steady state ({exc})", file=sys.stderr)
         steady = {}
-    progress = _Progress(sys.stderr)
+    progress = _Progress(sys.stderr, sim)
     started = time.perf_counter()
     stop = _Stop()
     try:
@@ -162,8 +164,8 @@ def cmd_run(args) -> int:
     for record in solution.phases:
         print(f"  {record.name}: {record.start:.4g} to {record.end:.4g} "
               f"{solution.units('time')}, ended by {record.reason}")
-    print(f"  wall time {time.perf_counter() - started:.2f} s "
-          f"({solution.stats['steps']} steps); wrote {out} and {len(made)} plots")
+    print(f"  wall time {time.perf_counter() - started:.2f} s ({solution.stats['steps']} steps)")
+    print("  wrote " + ", ".join(str(path) for path in (out, *made)))
     return 0
 
 
@@ -216,6 +218,24 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from . import export, results
+
+    result = Path(args.result)
+    out = Path(args.output) if args.output else result.with_suffix(".csv")
+    solution, _ = results.read(result, lazy=True)
+    times = export.parse_times(args.profiles, solution) if args.profiles else None
+    targets = [out] + ([export.profiles_path(out)] if times else [])
+    for target in targets:
+        problem = results.unwritable(target, (".csv",), args.force)
+        if problem:
+            return _fail(problem, EXIT_INPUT)
+    tables = [export.series(solution)] + ([export.profiles(solution, times)] if times else [])
+    written = [export.write(target, table) for target, table in zip(targets, tables)]
+    print("wrote " + ", ".join(map(str, written)))
+    return 0
+
+
 class _Bar:
     """One progress bar for a study, on a terminal only."""
 
@@ -243,7 +263,8 @@ def _prepare(args, name):
 
 def _run_study(args, study, extra=None):
     """The study's runs (a progress bar on a terminal), their result files,
-    and its table, written and printed; ``extra``: more columns per run."""
+    and its table, written and printed; ``extra``: more columns per run.
+    Returns the runs and the files written (the table, then the results)."""
     from .executor import Executor
 
     bar = _Bar(sys.stderr)
@@ -255,9 +276,9 @@ def _run_study(args, study, extra=None):
         if error is not None:
             print(f"porolines: run {item.label} failed: {error}", file=sys.stderr)
     rows = study.rows(runs, written, extra)
-    study.write_table(rows)
+    table = study.write_table(rows)
     _print_table(rows)
-    return runs
+    return runs, [table, *(path for path in written if path.exists())]
 
 
 def _print_table(rows: list[dict]) -> None:
@@ -277,13 +298,14 @@ def cmd_compare(args) -> int:
     from . import plots
 
     study = _prepare(args, "compare")
-    runs = _run_study(args, study)
+    runs, written = _run_study(args, study)
     finished = [(item.label, sol, [(c.start + c.half_time, c.half_area)
                                    for c in study.cycles(item, sol) if c.half_time is not None])
                 for item, (sol, _) in zip(study.items, runs) if len(sol)]
     if finished:
         plots.overlay(finished, study.plot_path)
-    print(f"wrote {study.table_path}, {study.plot_path} and {len(finished)} result files")
+        written.insert(1, study.plot_path)
+    print("wrote " + ", ".join(map(str, written)))
     return EXIT_FAILED if any(error for _, error in runs) else 0
 
 
@@ -297,10 +319,11 @@ def cmd_sweep(args) -> int:
     study = _prepare(args, "sweep")
     x, unit = sweep_axis(args.case[0], field, values)
     steady = study.steady_areas()
-    runs = _run_study(args, study, [{f"steady_area [{study.area_unit}]": a} for a in steady])
+    runs, written = _run_study(args, study, study.sweep_columns(field, x, unit))
     plots.sweep(x, steady, study.area_unit, f"{field}{unit}", study.plot_path,
                 study.largest_areas(runs))
-    print(f"wrote {study.table_path}, {study.plot_path} and the result files")
+    written.insert(1, study.plot_path)
+    print("wrote " + ", ".join(map(str, written)))
     return EXIT_FAILED if any(error for _, error in runs) else 0
 
 
@@ -332,8 +355,10 @@ def cmd_fit(args) -> int:
 
 
 def cmd_plugins(args) -> int:
+    from .casefile import load_plugins
     from .plugins import laws, permeabilities
 
+    files = load_plugins(args.case) if args.case else []
     for title, found in (("stress laws", laws()), ("permeability laws", permeabilities())):
         print(f"{title}:")
         for name, entry in sorted(found.items()):
@@ -343,6 +368,8 @@ def cmd_plugins(args) -> int:
                 default = "required" if info.is_required() else f"default {info.default!r}"
                 note = f"  {info.description}" if info.description else ""
                 print(f"      {field}: {default}{note}")
+    if args.case:
+        print(f"{args.case} loads: {', '.join(map(str, files)) or 'no single-file plugins'}")
     return 0
 
 
@@ -380,6 +407,19 @@ def parser() -> argparse.ArgumentParser:
     plot.add_argument("--format", choices=("png", "pdf", "svg"), default="png",
                       help="file format of the plots (default: png)")
     plot.set_defaults(func=cmd_plot)
+    export = sub.add_parser("export", help="a result file as CSV: the time series, and the "
+                            "fields against r at chosen times",
+                            description="a result file as CSV, units in the headers: the time "
+                            "series (time, cavity radius and area, injection pressure, phase); "
+                            "with --profiles, the fields against r at those times in "
+                            "OUT_profiles.csv")
+    export.add_argument("result", help="result file (HDF5)")
+    export.add_argument("-o", "--output", help="CSV file (default: the result's name with .csv)")
+    export.add_argument("--profiles", metavar="T1,T2,...",
+                        help="output times for the fields against r, in the result's time "
+                             "units (s, or T_pe), or with units ('2 min')")
+    export.add_argument("--force", action="store_true", help="overwrite existing CSV files")
+    export.set_defaults(func=cmd_export)
 
     def study(name, help_text):
         s = sub.add_parser(name, help=help_text, description=help_text)
@@ -413,9 +453,11 @@ def parser() -> argparse.ArgumentParser:
                             help="local processes for the model runs of each Jacobian")
     fit_parser.add_argument("--scheduler", help="address of a Dask distributed scheduler")
     fit_parser.set_defaults(func=cmd_fit)
-    sub.add_parser("plugins", help="list every law, where it comes from, and its parameters",
-                   description="list every law, where it comes from, and its parameters"
-                   ).set_defaults(func=cmd_plugins)
+    plugins = sub.add_parser("plugins", help="list every law, where it comes from, and its "
+                             "parameters", description="list every law, where it comes from, "
+                             "and its parameters; with CASE, the single-file plugins it loads too")
+    plugins.add_argument("case", nargs="?", help="a case file whose plugins to load and list")
+    plugins.set_defaults(func=cmd_plugins)
     return p
 
 
@@ -423,8 +465,13 @@ def main(argv=None) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     args = parser().parse_args(argv)
     try:
-        return args.func(args)
-    except (CaseError, ResultFileError, RestartError) as exc:
+        status = args.func(args)
+        sys.stdout.flush()  # here, where a closed pipe is caught
+        return status
+    except BrokenPipeError:  # the reader went away (porolines plugins | head -1): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_PIPE
+    except (CaseError, ResultFileError, RestartError, ExportError) as exc:
         if args.traceback:
             raise
         return _fail(str(exc), EXIT_INPUT)

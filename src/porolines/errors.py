@@ -1,4 +1,7 @@
-"""The exceptions porolines raises: one base class, so callers can catch all."""
+"""The exceptions porolines raises: one base class, so callers can catch
+all; and the hint added to a message about a misspelt name."""
+
+import difflib
 
 
 class PorolinesError(Exception):
@@ -30,6 +33,10 @@ class RestartError(PorolinesError):
     schedule that does not begin with the phases the result ran."""
 
 
+class ExportError(PorolinesError):
+    """An export of a result cannot be made as asked (times that are no outputs)."""
+
+
 class SteadyStateError(PorolinesError):
     """The semi-analytic steady state does not exist or cannot be found."""
 
@@ -52,12 +59,28 @@ class SolverError(PorolinesError):
     reason : str
         How the phase ended, as its record says: "failed", "interrupted",
         or the physical limit reached ("limit: zero porosity", "limit: rim").
+    when : str
+        The time as people read it, in the case's units ("12.5 s"; default
+        in T_pe).
     """
 
-    def __init__(self, phase, time, law, cause, solution, reason="failed"):
+    def __init__(self, phase, time, law, cause, solution, reason="failed", when=None):
         self.phase, self.time, self.law, self.cause = phase, time, law, cause
         self.solution, self.reason = solution, reason
-        super().__init__(
-            f"solve failed in phase '{phase}' at t = {time:.6g} T_pe "
-            f"(law '{law}'): {cause}"
-        )
+        when = when or f"{time:.6g} T_pe"
+        if reason == "interrupted":
+            super().__init__(f"interrupted at t = {when} in phase '{phase}'")
+        else:
+            super().__init__(f"solve failed in phase '{phase}' at t = {when} (law '{law}'): {cause}")
+
+
+def closest(word: str, known) -> str | None:
+    """The name among ``known`` that ``word`` is a near miss of, or None."""
+    close = difflib.get_close_matches(str(word), [str(k) for k in known], n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
+def did_you_mean(word: str, known) -> str:
+    """' (did you mean 'outer_radius'?)' for a near miss among ``known``, or ''."""
+    close = closest(word, known)
+    return f" (did you mean '{close}'?)" if close else ""

@@ -16,6 +16,8 @@ from typing import ClassVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from .errors import LawError
+
 
 class NoParameters(BaseModel):
     """Parameters of a law that has none."""
@@ -101,6 +103,11 @@ class StressLaw(Law):
             return self.elastic(phi) + self.viscous(phi, rate)
         return self.elastic(phi) + self.viscous(phi, rate, branch)
 
+    def responsible(self, method: str, phi: np.ndarray) -> "StressLaw":
+        """The law whose code gave a bad value of ``method`` at ``phi`` (1-D),
+        to name in the message: this one."""
+        return self
+
     def elastic_inverse(self, sigma: np.ndarray) -> np.ndarray:
         """The phi with f(phi) = sigma, by vectorised bisection unless overridden.
 
@@ -120,6 +127,27 @@ class StressLaw(Law):
             if np.all(hi - lo <= 4 * np.finfo(float).eps * np.maximum(np.abs(mid), 1e-300)):
                 break
         return (lo + hi) / 2
+
+
+def evaluate(method, *args, expected: tuple) -> np.ndarray:
+    """``method(*args)``, a stress law's bound method, checked to be an
+    array of shape ``expected``: a :class:`LawError` naming the law
+    responsible (:meth:`StressLaw.responsible`) and its origin if it raises
+    or returns anything else."""
+    law = method.__self__
+    try:
+        values = method(*args)
+    except LawError:
+        raise
+    except Exception as exc:  # a plugin's bug: name the law
+        law = law.responsible(method.__name__, args[0])
+        raise LawError(f"law '{law.name}' ({law.origin}) raised {type(exc).__name__}: "
+                       f"{exc}") from exc
+    if getattr(values, "shape", None) != expected:
+        law = law.responsible(method.__name__, args[0])
+        raise LawError(f"law '{law.name}' ({law.origin}) returned {method.__name__} of shape "
+                       f"{getattr(values, 'shape', type(values).__name__)}, expected {expected}")
+    return values
 
 
 class SpringParameters(BaseModel):
@@ -151,6 +179,21 @@ class SpringAndDashpot(StressLaw):
 
     def elastic_inverse(self, sigma):
         return self.spring.elastic_inverse(sigma)
+
+    def responsible(self, method, phi):
+        """The spring (or the law inside it) for the elastic part, and for a
+        stress whose elastic part fails at ``phi``; else this law."""
+        if method in ("elastic", "elastic_inverse") or (method == "stress" and
+                                                          self._spring_fails(phi)):
+            return self.spring.responsible("elastic", phi)
+        return self
+
+    def _spring_fails(self, phi) -> bool:
+        """Whether the spring raises or gives a non-finite stress at ``phi``."""
+        try:
+            return not np.all(np.isfinite(self.spring.elastic(phi)))
+        except Exception:  # the spring's own bug
+            return True
 
 
 class PermeabilityLaw(Law):

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .errors import SteadyStateError
-from .steady import steady_cavity
+from .steady import steady_cavity, steady_profile
 
 RIM = 0.999  # a / b at which a run stops: the Landau map degenerates at a = b
 
@@ -20,6 +20,28 @@ RIM = 0.999  # a / b at which a run stops: the Landau map degenerates at a = b
 def zero_porosity(porosity: float) -> float:
     """The porosity change phi at which the porosity phi_f vanishes."""
     return -porosity / (1 - porosity)
+
+
+def reachable_stress(params, law=None, permeability=None) -> float:
+    """The largest compressive stress (units of K) the runs of a case's
+    :class:`porolines.case.Parameters` reach: that of the fluid at the
+    largest rate flowing from the port to the rim through the undeformed
+    packing, alpha g(1; a0) (alpha ln(1/a0) in the paper's cell), which a
+    cavity that opens lowers, or the largest pressure held (1e-6 without
+    either). With ``law`` and a ``permeability`` that falls with
+    compaction, the steady stress at the rim with the cavity held at a0
+    where it is larger."""
+    a0, geometry = params.a0, params.geometry
+    alpha = max((p.alpha for p in params.phases if p.pressure is None), default=0.0)
+    held = max((p.pressure for p in params.phases if p.pressure is not None), default=0.0)
+    stress = max(alpha * float(geometry.potential(1.0, a0)), held, 1e-6)
+    if law is None or permeability is None or permeability.constant or alpha == 0:
+        return stress
+    try:
+        rim = float(steady_profile(law, permeability, alpha, a0, geometry)(1.0)[0])
+    except SteadyStateError:  # k -> 0 on the way: the steady state warns of it
+        return stress
+    return max(stress, -rim)
 
 
 def _compacts_through(law, permeability, alpha, a0, phi_zero, geometry) -> bool:

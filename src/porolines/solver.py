@@ -94,6 +94,7 @@ class _Counters:
     residual_calls: int = 0
     switches: int = 0  # branch changes of a law with kinks, located in time
     last_time: float = 0.0  # of the latest residual call
+    last_output: float = 0.0  # time of the latest output
 
 
 class Sink(Protocol):
@@ -140,6 +141,8 @@ class PhaseRunner:
             self.started = resume.start if within else t
             t, y, yp, reason = self._phase(index, phase, t, y, interval, within)
             self.sink.phase_ended(PhaseRecord(phase.name, self.started, t, reason))
+            if self.progress is not None:  # the phase's end, as far as it got
+                self.progress(index, phase, t - self.started)
             within = False
 
     def output(self, t, y, yp, index) -> None:
@@ -151,6 +154,7 @@ class PhaseRunner:
             kappa = np.append(faces, rim)
         self.sink.output(t, index, y, yp, float(self.disc.injection_rate(y)), kappa,
                          self.disc.branch)
+        self.recorder.last_output = t
 
     def _ended_at_start(self, t, y, yp) -> str | None:
         """The end event of the phase that holds at its start, if any (IDA
@@ -371,7 +375,8 @@ def integrate(sim, sink: Sink, progress=None, resume: Resume | None = None, stop
     except PorolinesError as exc:  # raised by the law inside the residual
         failure, cause = (rec.last_time, str(exc), "failed"), exc
     except KeyboardInterrupt:
-        failure = rec.last_time, INTERRUPTED, "interrupted"
+        # the time reached: an explicit step's stages can lie before its output
+        failure = max(rec.last_time, rec.last_output), INTERRUPTED, "interrupted"
     except Exception as exc:  # a bug (ours or a plugin's): still keep what was computed
         failure, cause = (rec.last_time, f"{type(exc).__name__}: {exc}", "failed"), exc
     # The exception's traceback holds frames that hold the IDA object; it is
@@ -388,6 +393,7 @@ def integrate(sim, sink: Sink, progress=None, resume: Resume | None = None, stop
     index = getattr(integrator, "current", 0)
     phase = sim.parameters.phases[index].name
     sink.phase_ended(PhaseRecord(phase, getattr(integrator, "started", 0.0), time, reason))
-    error = SolverError(phase, time, sim.law.name, message, None, reason)
+    error = SolverError(phase, time, sim.law.name, message, None, reason,
+                        sim.scales.format("time", time, 6))
     error.stats = stats
     raise error from cause

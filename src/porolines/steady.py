@@ -96,7 +96,7 @@ def _integral(law: StressLaw, alpha: float, a: float, r: float,
     return value
 
 
-def _profile(law: StressLaw, permeability: PermeabilityLaw, alpha: float, a: float,
+def steady_profile(law: StressLaw, permeability: PermeabilityLaw, alpha: float, a: float,
              geometry: Geometry = CYLINDRICAL):
     """sigma(r) and K(r) = integral_a^r s^(d-1) phi ds, so that I(r) = K(r) - K(1)."""
     def rhs(r, z):
@@ -126,7 +126,7 @@ def steady_cavity(law: StressLaw, alpha: float, a0: float,
         if permeability is None:
             return a**d - a0**d - d * _integral(law, alpha, a, a, geometry)
         try:
-            return a**d - a0**d + d * _profile(law, permeability, alpha, a, geometry)(1.0)[1]
+            return a**d - a0**d + d * steady_profile(law, permeability, alpha, a, geometry)(1.0)[1]
         except SteadyStateError:  # k -> 0 before the rim: the packing collapses, I(a) -> inf
             return -1.0
 
@@ -134,7 +134,7 @@ def steady_cavity(law: StressLaw, alpha: float, a0: float,
     if not mismatch(upper) > 0:
         raise SteadyStateError(f"no steady cavity inside the cell at alpha = {alpha:g}")
     a_ss = brentq(mismatch, a0, upper, xtol=1e-15, rtol=4 * np.finfo(float).eps)
-    profile = None if permeability is None else _profile(law, permeability, alpha, a_ss, geometry)
+    profile = None if permeability is None else steady_profile(law, permeability, alpha, a_ss, geometry)
     return SteadyState(alpha, a_ss, law, permeability, geometry, profile)
 
 

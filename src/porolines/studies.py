@@ -69,9 +69,10 @@ def variants(paths: list[Path], vary: str | None, overrides: list[str]) -> list[
     field, values = parse_vary(vary, str(paths[0]))
     found, problems = [], []
     for value in values:
-        extra = [*overrides, f"{field}={value}"]
+        varied = f"{field}={value}"
         try:
-            found.append(Variant(f"{field}={value}", paths[0], extra, load_case(paths[0], extra)))
+            found.append(Variant(varied, paths[0], [*overrides, varied],
+                                 load_case(paths[0], overrides, varied)))
         except CaseError as exc:
             problems += [f"{line} (variant {field}={value})" for line in exc.problems]
     if problems:
@@ -103,7 +104,7 @@ def sweep_axis(source: str, field: str, values: list[str]) -> tuple[list[float],
     of one dimension."""
     import pint
 
-    from .units import UNITS
+    from .units import NUMBER, UNITS
 
     try:
         quantities = [UNITS.Quantity(v) for v in values]
@@ -113,7 +114,10 @@ def sweep_axis(source: str, field: str, values: list[str]) -> tuple[list[float],
         raise CaseError([f"{source}: --vary {field}: sweep takes numbers of one dimension "
                          f"(e.g. 8 mL/min,16 mL/min); to compare names use 'porolines compare "
                          f"--vary'"]) from None
-    return x, (f" [{first:~}]" if str(first) != "dimensionless" else "")
+    if str(first) == "dimensionless":
+        return x, ""
+    number = NUMBER.match(values[0])  # the unit as the user wrote it: mL/min, not ml / min
+    return x, f" [{values[0][number.end():].strip() if number else f'{first:~}'}]"
 
 
 @dataclass
@@ -261,10 +265,22 @@ class Study:
                              f"final_area [{area_unit}]": cycle.final_area * area,
                              "note": _note(cycle, time, time_unit), "file": str(path),
                              "completed": error is None})
-            if not cycles:
-                note = "no injection followed by relaxation" if len(sol) else "no outputs"
-                rows.append({**row, "note": note, "file": str(path), "completed": error is None})
+            if not cycles and len(sol):  # the whole run's areas, and why there is no half-time
+                area, area_unit = display(sol.units("cavity area"), "area")
+                rows.append({**row, f"largest_area [{area_unit}]": sol["cavity area"].max() * area,
+                             f"final_area [{area_unit}]": sol["cavity area"][-1] * area,
+                             "note": "no injection followed by relaxation: no half-time",
+                             "file": str(path), "completed": error is None})
+            elif not cycles:
+                rows.append({**row, "note": "no outputs", "file": str(path),
+                             "completed": error is None})
         return rows
+
+    def sweep_columns(self, field: str, x: list[float], unit: str) -> list[dict]:
+        """The columns a sweep adds to each run's rows: the swept value (in
+        ``unit``, the first value's) and the semi-analytic steady area."""
+        return [{f"{field}{unit}": value, f"steady_area [{self.area_unit}]": area}
+                for value, area in zip(x, self.steady_areas())]
 
     def steady_areas(self) -> list[float | str]:
         """The semi-analytic steady area (in :attr:`area_unit`) of each
