@@ -221,3 +221,24 @@ def test_explicit_cannot_be_asked_for_a_law_without_viscosity(workdir, capsys):
     status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set",
                          "numerics.integrator=explicit", "--set", "packing.etak=0 Pa*s*m^2")
     assert status == 2 and "numerics.integrator: explicit cannot be used" in err
+
+
+def test_the_reduced_model_answers_for_the_current_rate_and_branches():
+    """The reduced ODE keeps its last state; asked again at the same z after
+    the rate, the pressure or the branches changed, it must solve anew."""
+    from porolines.grid import Grid
+    from porolines.reduced import ReducedModel
+    from porolines.residual import Discretisation
+
+    law = porolines.create_law("hysteretic", {"unloading": 0.2}, beta=5.0)
+    disc = Discretisation(Grid.graded(20, 1.5), law, A0, ALPHA)
+    model = ReducedModel(disc)
+    z = model.z_of(disc.initial_state()[0])
+    injecting = model(0.0, z).copy()
+    disc.alpha = 0.0
+    assert np.all(model(0.0, z) == 0) and np.any(injecting != 0)
+    disc.alpha, disc.branch = ALPHA, ~disc.branch  # every cell on the unloading branch
+    np.testing.assert_array_equal(model(0.0, z), ReducedModel(disc)(0.0, z))
+    assert np.all(np.abs(model(0.0, z)) > np.abs(injecting))  # a fifth of the viscosity
+    disc.alpha, disc.pressure = float("nan"), 0.01
+    assert np.all(np.isfinite(model(0.0, z))) and model(0.0, z)[-1] > 0

@@ -34,7 +34,7 @@ class ReducedModel:
         self.disc = disc
         self.calls = 0
         self._zero = np.zeros(disc.size)
-        self._last = None  # (z, y, y') of the last solve
+        self._last = None  # (key, y, y') of the last solve
 
     @property
     def size(self) -> int:
@@ -49,8 +49,10 @@ class ReducedModel:
         """The DAE state y (2N + 1,) of z, its stresses solved for, and its
         rates y' (the cells' and the area's; the stresses' rates are left 0).
         The last one is kept: an integrator asks for the state where its
-        last stage left it (DOP853's last stage is its step's end)."""
-        if self._last is not None and np.array_equal(self._last[0], z):
+        last stage left it (DOP853's last stage is its step's end); it is
+        kept for the same z, rate, pressure and branches only."""
+        key = self._key(z)
+        if self._last is not None and self._same(self._last[0], key):
             return self._last[1], self._last[2]
         d = self.disc
         y = np.zeros(d.size)
@@ -81,8 +83,19 @@ class ReducedModel:
         yp = np.zeros(d.size)
         yp[0:-1:2] = d.volume_rates(f, f.rv[0] / d.geometry.area_factor(f.a))  # a' = v_s(a)
         yp[-1] = d.area_rate(f)
-        self._last = z.copy(), y, yp
+        self._last = key, y, yp
         return y, yp
+
+    def _key(self, z: np.ndarray) -> tuple:
+        """What the state of z depends on: z, and the discretisation's rate,
+        pressure and branches (a phase or a switch changes them)."""
+        d = self.disc
+        return (z.copy(), d.alpha, d.pressure, None if d.branch is None else d.branch.copy())
+
+    @staticmethod
+    def _same(a: tuple, b: tuple) -> bool:
+        return (np.array_equal(a[0], b[0]) and a[1] == b[1] and a[2] == b[2]
+                and (a[3] is None) == (b[3] is None) and (a[3] is None or np.array_equal(a[3], b[3])))
 
     def __call__(self, t: float, z: np.ndarray) -> np.ndarray:
         """z' = F(z), shape (N + 1,)."""
