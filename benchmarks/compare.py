@@ -11,10 +11,10 @@ Problems:
   0.5 T_pe of injection at N = 40, where the semi-discrete system is stiff.
 
 Error: max |a(t) / a_ref(t) - 1| over the outputs. For q16, a_ref is the
-extrapolated fine solution: porolines (IDA, rtol 1e-10) at N and 2N for the
-two finest grids, Richardson-extrapolated for its second order; its own
-error is estimated from the extrapolation one grid coarser, and it is
-checked against the hand-written Lagrangian solver extrapolated the same
+extrapolated fine solution: porolines (IDA, rtol 1e-10) at N = 800 and 1600,
+Richardson-extrapolated for its second order; its own error is estimated
+from the extrapolation from N = 400 and 800, and it is checked against the
+hand-written Lagrangian solver at 3200 and 6400 nodes extrapolated the same
 way (a different discretisation of the same model). Target: TARGET_ERROR,
 just above the error of the shipped cases/q16.yaml (N = 400, rtol 1e-6).
 For the elastic case, a_ref is porolines at the same N with rtol 1e-10
@@ -30,11 +30,11 @@ fastest timing of each counts):
    DOP853 on the stress-eliminated ODE, and IDA on the DAE) against every
    scipy solve_ivp method (RK45, RK23, DOP853, LSODA, BDF, Radau; BDF and
    Radau with the banded pattern of the local terms as ``jac_sparsity``)
-   on two right-hand sides of the same ODE, and SUNDIALS CVODE Adams on the
-   first: porolines' own
+   on two right-hand sides of the same ODE: porolines' own
    (porolines.reduced.ReducedModel), and the one a user would write from
    porolines' DAE residual (:class:`ResidualODE`: the residual at zero
-   stresses, a banded solve for them, the residual again for the rates).
+   stresses, a banded solve for them, the residual again for the rates);
+   and SUNDIALS CVODE Adams (scikit-sundae) on the first.
 2. q16, each method picking the grid and tolerance that reach the target at
    least cost: porolines against the hand-written Lagrangian code
    (tests/lagrangian.py: nodes that move with the solid, a banded stress
@@ -49,6 +49,9 @@ fastest timing of each counts):
 Stiffness: the eigenvalues of the reduced ODE's Jacobian (dense, by central
 differences, part-way through the first injection) give RK23's stable step;
 a median RK23 step well below it is set by accuracy, not stability.
+
+The default run takes about 4 minutes; --quick (tiny grids, a target to
+match, about 40 s) checks that it runs.
 """
 
 import argparse
@@ -575,22 +578,26 @@ def stiffness_line(problem: Problem, at: float, rtol: float) -> str:
 
 ANALYSIS = """Why goal 1 is out of reach: porolines' default integrator for q16 is DOP853 on
 the stress-eliminated ODE, which is what a user gets by handing the same
-right-hand side to scipy's DOP853 (or RK45, LSODA): the table above shows them
-side by side. What differs is porolines' phase loop (events located on the
-dense output, every output turned back into the DAE state); a 3x margin would
-need the right-hand side itself to be 3x cheaper than one tridiagonal LAPACK
-solve and a few numpy passes over the cells. SUNDIALS CVODE's Adams method
-(scikit-sundae, which needs a linear solver for it: GMRES) on the same
-right-hand side is in the table too. A numba right-hand side was tried by the
-lead and not adopted (not measured here). The Lagrangian code has no
-moving-grid advection term, so its step count does not grow with its grid, and
-its right-hand side is cheap; its grid error is larger at the same number of
-cells (the N column: it needs several times porolines' cells), which is what
-porolines' grid buys.
+right-hand side to scipy's DOP853 (or RK45, LSODA): the first section shows
+them side by side, at about the same number of right-hand sides. On the same
+right-hand side the ratio is about 1 by construction; 3x would need an
+integrator that reaches the error with a third of the evaluations, and for
+this non-stiff problem DOP853 already takes about 50 steps for six phases.
+What porolines adds is the phase loop (events located on the dense output,
+every output turned back into the DAE state). Against a user's right-hand side
+built from the DAE residual, porolines' gain is the cost of its right-hand side
+(one tridiagonal LAPACK solve instead of two residual calls and a banded
+solve). SUNDIALS CVODE's Adams method (scikit-sundae, which needs a linear
+solver for it: GMRES) on the same right-hand side is in the first section too.
+A numba right-hand side was tried by the lead and not adopted (not measured
+here). The Lagrangian code has no moving-grid advection term, so its step
+count does not grow with its grid, and its right-hand side is cheap; its grid
+error is larger at the same number of cells (the N column: it needs several
+times porolines' cells), which is what porolines' grid buys.
 
 Why goal 2 is out of reach: on the Landau grid the advection of the grid
 relative to the solid gives eigenvalues close to the imaginary axis whose size
-grows with N (the stiffness line above); BDF3-5 are not stable there at IDA's
+grows with N (the stiffness line of the first section); BDF3-5 are not stable there at IDA's
 steps, and an explicit method's stable step shrinks with them, so no
 integrator of this semi-discretisation keeps a flat step count on fine grids.
 IDA with numerics.max_order = 2 (A-stable) has a flat count (README, Speed;
