@@ -15,6 +15,7 @@ units, or numbers already in SI.
 
 import math
 import re
+from dataclasses import dataclass
 from typing import Annotated
 
 import pint
@@ -74,9 +75,17 @@ def _parse(text: str, unit: str, dimension: str, example: str) -> float:
     return value
 
 
+@dataclass(frozen=True)
+class SIUnit:
+    """The SI unit a dimensional field stores its value in (a marker in the
+    field's annotation, read by :mod:`porolines.fields`)."""
+
+    unit: str
+
+
 def si(unit: str, example: str, base=float):
-    """``Annotated[base, quantity(unit, example)]``: a dimensional field."""
-    return Annotated[base, quantity(unit, example)]
+    """``Annotated[base, quantity(unit, example), SIUnit(unit)]``: a dimensional field."""
+    return Annotated[base, quantity(unit, example), SIUnit(unit)]
 
 
 def rate_value(rate, physical: bool) -> float:
