@@ -74,82 +74,6 @@ def test_a_failing_run_is_reported_and_the_others_finish(workdir, capsys):
     assert (workdir / "sw" / "numerics.max_steps_per_output=5000.h5").exists()
 
 
-KK, ETAK = 8.862e-5, 6.646e-4  # the q16 values (T_pe = 1.5 s, beta = 5)
-FIT_SET = ["schedule.cycles=1", "numerics.cells=100"]
-
-
-def synthetic_data(path, noise_mm2=5.0, seed=3):
-    from porolines.fit import model_area
-
-    t = np.arange(1.0, 270.0, 2.0)
-    area = model_area(CASES / "q16.yaml", FIT_SET, KK, ETAK, t)
-    noisy = area + np.random.default_rng(seed).normal(0, noise_mm2 * 1e-6, t.size)
-    path.write_text("time [s], area [mm^2]\n" + "".join(f"{a}, {b * 1e6}\n" for a, b in zip(t, noisy)))
-
-
-@pytest.mark.parametrize("method", ["sequential", "joint"])
-def test_fit_recovers_known_parameters_within_stated_errors(workdir, capsys, method):
-    synthetic_data(workdir / "areas.csv")
-    start = ["--set", "packing.Kk=1.4e-4 Pa*m^2", "--set", "packing.etak=3e-4 Pa*s*m^2"]
-    args = ["fit", workdir / "q16.yaml", "--data", workdir / "areas.csv", "--method", method,
-            *[a for s in FIT_SET for a in ("--set", s)], *start, "-o", workdir / "fitted.yaml"]
-    status, out, err = run(capsys, *args)
-    assert status == 0, err
-    values = {}
-    for line in out.splitlines()[:2]:
-        name, rest = line.split("=")
-        value, error = rest.split("+-")
-        values[name.strip()] = (float(value), float(error.split()[0]))
-    for name, truth in (("K k", KK), ("eta k", ETAK)):
-        value, error = values[name]
-        assert abs(value - truth) <= 3 * error, (name, value, error)
-        assert error < 0.02 * truth
-    fitted = porolines_case(workdir / "fitted.yaml")
-    assert fitted.packing.Kk == pytest.approx(values["K k"][0], rel=1e-5)
-    assert fitted.schedule.cycles == 1 and fitted.numerics.cells == 100  # the --set it was fitted with
-    assert (workdir / "fitted.png").exists()
-
-
-def porolines_case(path):
-    from porolines.casefile import load_case
-
-    return load_case(path)
-
-
-@pytest.mark.parametrize("text, message", [
-    ("t [s], area [mm^2]\n1, 2\n2, 3\n3, 4\n", "missing column(s) time"),
-    ("time [s], area [mm^2]\n1, 2\n3, 3\n2, 4\n", "line 4: times must increase"),
-    ("time [s], area [mm^2]\n1, 2\n2, x\n3, 4\n", "line 3: 'area' is not a number"),
-    ("time [s], area [kg]\n1, 2\n2, 3\n3, 4\n", "unit 'kg' is not a m^2 unit"),
-])
-def test_bad_data_files_are_reported_before_any_run(workdir, capsys, text, message):
-    (workdir / "bad.csv").write_text(text)
-    status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "bad.csv")
-    assert status == 2 and message in err and "bad.csv" in err
-
-
-def test_fit_checks_data_against_the_case_before_fitting(workdir, capsys):
-    from porolines.fit import read_data
-
-    rows = "".join(f"{t}, {100 + t}\n" for t in range(1, 500, 10))
-    (workdir / "bom.csv").write_bytes("\ufefftime [s], area [mm^2]\n".encode() + rows.encode())
-    times, areas = read_data(workdir / "bom.csv")  # Excel's byte-order mark is not part of 'time'
-    assert times[0] == 1 and areas[0] == pytest.approx(101e-6)
-    one_cycle = ("--set", "schedule.cycles=1")  # 270 s, the data run to 491 s
-    status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "bom.csv", *one_cycle)
-    assert status == 2 and "schedule ends at 270 s" in err
-    (workdir / "m2.csv").write_text("time [s], area [m^2]\n" + rows)  # mm^2 values labelled m^2
-    status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "m2.csv",
-                         "--set", "schedule.cycles=2")
-    assert status == 1 and "no K k" in err and "Traceback" not in err
-    status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "m2.csv",
-                         "-o", workdir / "nowhere" / "f.yaml")
-    assert status == 2 and "no such folder" in err
-    status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "m2.csv",
-                         "-o", "/proc/f.yaml")
-    assert status == 2 and "cannot write there" in err
-
-
 def test_studies_keep_every_result_and_refuse_to_overwrite(workdir, capsys):
     fast = ("--set", "schedule.cycles=1", "--set", "numerics.cells=40")
     rates = "schedule.phases.0.rate=8 mL/min,0.016 L/min"
@@ -210,19 +134,3 @@ def test_sweep_on_a_dask_cluster_matches_the_local_pool(workdir, capsys):
         remote, _ = results.read(workdir / "dask" / name)
         np.testing.assert_array_equal(remote["cavity area"], local["cavity area"])
         np.testing.assert_array_equal(remote["porosity change"], local["porosity change"])
-
-
-def test_fit_on_a_dask_cluster_matches_the_local_pool(workdir, capsys):
-    from dask.distributed import LocalCluster
-
-    synthetic_data(workdir / "areas.csv")
-    args = ["fit", workdir / "q16.yaml", "--data", workdir / "areas.csv", "--method", "joint",
-            *[a for s in FIT_SET for a in ("--set", s)], "--set", "packing.Kk=1.2e-4 Pa*m^2"]
-    status, local, err = run(capsys, *args, "-o", workdir / "local.yaml", "--workers", "2")
-    assert status == 0, err
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
-        status, remote, err = run(capsys, *args, "-o", workdir / "remote.yaml",
-                                  "--scheduler", cluster.scheduler_address)
-    assert status == 0, err
-    assert remote.splitlines()[:2] == local.splitlines()[:2]

@@ -278,28 +278,28 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_fit(args) -> int:
-    from . import fit, plots
+    from . import fit
     from .executor import Executor
 
-    times, areas = fit.read_data(Path(args.data))
-    load_case(args.case, args.set)  # validate before fitting
-    out = Path(args.output) if args.output else Path(args.case).with_name(
-        Path(args.case).stem + "_fitted.yaml")
-    problem = results.unwritable(out, (".yaml", ".yml"), args.force)
-    if problem:
-        return _fail(problem, EXIT_INPUT)
+    fields = list(fit.DEFAULT_FIELDS) if args.fit is None else \
+        [f.strip() for f in args.fit.split(",") if f.strip()]
+    cases = [Path(c) for c in args.case]
+    problem = fit.problem(cases, [Path(d) for d in args.data], args.set, fields, args.method)
+    files, plot = fit.outputs(cases, args.output, args.force)
     with Executor(args.workers, args.scheduler) as executor:
-        result = fit.fit(args.case, args.set, times, areas, args.method, executor)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(fit.fitted_case_text(args.case, args.set, result))
-    tmp.replace(out)
-    plots.fit(result, out.with_suffix(".png"))
-    rms = float((result.residuals**2).mean() ** 0.5)
+        result = fit.fit(problem, args.method, args.intervals, executor)
+    for warning in result.warnings:
+        print(f"porolines: warning: {warning}", file=sys.stderr)
+    written = fit.write_outputs(result, files, plot)
+    if args.json:
+        print(json.dumps(fit.report(result)))
+        return 0
+    for line in fit.summary_lines(result):
+        print(line)
     area, area_unit = display("m^2", "area")
-    print(f"K k   = {result.Kk:.5g} +- {result.Kk_error:.2g} Pa m^2")
-    print(f"eta k = {result.etak:.5g} +- {result.etak_error:.2g} Pa s m^2")
-    print(f"rms residual {rms * area:.3g} {area_unit} over {times.size} points "
-          f"({result.method}); wrote {out} and {out.with_suffix('.png')}")
+    print(f"rms residual {result.rms * area:.3g} {area_unit} over {problem.data.size} points "
+          f"({result.method}, {result.model_runs} model runs); wrote "
+          + ", ".join(str(p) for p in written))
     return 0
 
 
@@ -372,15 +372,32 @@ def parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", help="address of a Dask distributed scheduler "
                        "(default: a local process pool)")
     sweep.set_defaults(func=cmd_sweep)
-    fit_parser = with_case("fit", "fit K k and eta k to a measured cavity area against time")
-    fit_parser.add_argument("--data", required=True,
-                            help="CSV with a header naming columns and units, e.g. 'time [s], area [mm^2]'")
-    fit_parser.add_argument("--method", choices=["sequential", "joint"], default="sequential",
-                            help="K k to the steady area then eta k (the paper's way), or both at once")
-    fit_parser.add_argument("-o", "--output", help="fitted case file (default: CASE_fitted.yaml)")
-    fit_parser.add_argument("--force", action="store_true", help="overwrite an existing fitted case")
+    fit_parser = sub.add_parser(
+        "fit", help="fit case fields to measured cavity areas",
+        description="fit any numeric case fields (by dotted path) to measured cavity areas "
+                    "against time: one or several experiments, each a case and a data file")
+    fit_parser.add_argument("case", nargs="+", help="case file(s) (YAML): one for all the data "
+                            "files, or one per data file, in the same order")
+    fit_parser.add_argument("--data", nargs="+", required=True, metavar="DATA",
+                            help="CSV file(s) with a header naming columns and units, "
+                                 "e.g. 'time [s], area [mm^2]'")
+    fit_parser.add_argument("--fit", metavar="FIELD[,FIELD...]",
+                            help="the fields to fit, by dotted path (default: "
+                                 "packing.Kk,packing.etak), e.g. law.parameters.unloading")
+    fit_parser.add_argument("--method", choices=["joint", "sequential"], default="joint",
+                            help="every field at once (default), or K k first from the "
+                                 "approach to steady state and then the rest (the paper's way)")
+    fit_parser.add_argument("--intervals", choices=["auto", "linearised", "profile"],
+                            default="auto", help="95 %% intervals: linearised, profile likelihood "
+                            "where the linearisation is poor (auto, default), or profile for all")
+    fit_parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    fit_parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                            help="override a case field in every case")
+    fit_parser.add_argument("-o", "--output", help="fitted case file (default: CASE_fitted.yaml); "
+                            "with several cases a folder (default: fitted)")
+    fit_parser.add_argument("--force", action="store_true", help="overwrite existing fitted cases")
     fit_parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                            help="local processes for the model runs of each Jacobian")
+                            help="local processes for the model runs (default: the machine's cores)")
     fit_parser.add_argument("--scheduler", help="address of a Dask distributed scheduler")
     fit_parser.set_defaults(func=cmd_fit)
     sub.add_parser("plugins", help="list every law, where it comes from, and its parameters",

@@ -207,18 +207,26 @@ def sweep(values, steady_areas, area_unit: str, xlabel: str, path: Path, reached
 
 
 def fit(result, path: Path) -> Path:
-    """Measured and fitted cavity area, and the residuals."""
+    """Measured and fitted cavity area of each experiment of a
+    :class:`porolines.fit.FitResult`, and the residuals; the fitted values
+    in the title."""
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True,
                                       gridspec_kw={"height_ratios": [3, 1]})
     k, unit = display("m^2", "area")
-    top.plot(result.times, result.data * k, ".", ms=3, color="0.4", label="data")
-    top.plot(result.times, result.model * k, "-", color="tab:red",
-             label=f"fit ({result.method}): K k = {result.Kk:.3g} Pa m$^2$, "
-                   f"$\\eta$ k = {result.etak:.3g} Pa s m$^2$")
+    pieces = zip(result.problem.experiments, result.split(result.model),
+                 result.split(result.residuals))
+    for index, (item, model, residual) in enumerate(pieces):
+        colour = f"C{index}"
+        top.plot(item.times, item.areas * k, ".", ms=3, color=colour, alpha=0.5,
+                 label=f"{item.data_path.name}")
+        top.plot(item.times, model * k, "-", lw=1.2, color=colour)
+        bottom.plot(item.times, residual * k, ".", ms=3, color=colour)
+    top.plot([], [], "-", color="0.3", label=f"model, fitted ({result.method})")
     top.set_ylabel(f"cavity area [{TEX[unit]}]")
     top.legend(fontsize=8)
-    bottom.plot(result.times, result.residuals * k, ".", ms=3, color="0.4")
+    top.set_title("\n".join(f"{e.path} = {e.value:.4g}{e.shown_unit}" for e in result.estimates),
+                  fontsize=8)
     bottom.axhline(0, color="k", lw=0.8)
-    bottom.set_ylabel(f"residual [{TEX[unit]}]")
+    bottom.set_ylabel(f"data - model [{TEX[unit]}]")
     bottom.set_xlabel("time [s]")
     return _save(fig, path)

@@ -1,0 +1,198 @@
+"""An experiment to fit: a case file and its measured cavity area against
+time, and the model's area at the measured times.
+
+Data files are CSV: lines starting with ``#`` are comments, then a header
+naming the columns and their units (``time [s], area [mm^2]``), then one
+row per measurement. Times count from the start of the case's schedule,
+which must consist of phases of fixed duration, so that every measured
+time falls in a known phase whatever the parameters.
+"""
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import CubicHermiteSpline
+
+from .casefile import CaseError, load_case
+from .errors import SolverError
+from .scales import DISPLAY
+from .units import UNITS
+
+
+def read_data(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Times (s, shape (M,)) and areas (m^2, shape (M,)) from a CSV file;
+    CaseError if it is malformed."""
+    path = Path(path)
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:  # -sig: Excel's byte-order mark
+            reader = csv.reader(f)
+            rows = [(reader.line_num, row) for row in reader if any(c.strip() for c in row)
+                    and not row[0].lstrip().startswith("#")]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise CaseError([f"{path}: cannot read the data ({exc})"]) from None
+    if len(rows) < 4:
+        raise CaseError([f"{path}: expected a header row and at least 3 data rows"])
+    header = rows[0][1]
+    columns = {}
+    for k, name in enumerate(header):
+        label, _, unit = name.strip().partition("[")
+        columns[label.strip().lower()] = (k, unit.rstrip("] ").strip() or "1")
+    missing = [c for c in ("time", "area") if c not in columns]
+    if missing:
+        raise CaseError([f"{path}: missing column(s) {', '.join(missing)} "
+                         f"(header: {', '.join(header)}; expected e.g. 'time [s], area [mm^2]')"])
+    values = {name: _column(path, rows[1:], name, *columns[name], target)
+              for name, target in (("time", "s"), ("area", "m^2"))}
+    t, area = values["time"], values["area"]
+    if not np.all(np.isfinite(t)) or not np.all(np.isfinite(area)):
+        raise CaseError([f"{path}: times and areas must be finite numbers"])
+    if np.any(np.diff(t) <= 0):
+        line = rows[1 + int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1][0]
+        raise CaseError([f"{path}: line {line}: times must increase"])
+    return t, area
+
+
+def _column(path, rows, name, k, unit, target) -> np.ndarray:
+    """Column ``k`` (``name`` in ``unit``) of the (line number, row) pairs
+    ``rows``, in ``target`` units."""
+    if unit == "1":
+        raise CaseError([f"{path}: column '{name}' has no unit; write it in the header, e.g. "
+                         f"'{name} [{target}]'"])
+    try:
+        factor = UNITS.Quantity(1, unit).to(target).magnitude
+    except Exception:
+        raise CaseError([f"{path}: column '{name}': unit '{unit}' is not a {target} unit"]) from None
+    numbers = []
+    for line, row in rows:
+        try:
+            numbers.append(float(row[k]))
+        except (ValueError, IndexError):
+            raise CaseError([f"{path}: line {line}: '{name}' is not a number"]) from None
+    return np.array(numbers) * factor
+
+
+def write_data(path: Path, times: np.ndarray, areas: np.ndarray, comments: list[str] = ()) -> Path:
+    """A data file that :func:`read_data` reads: ``comments`` (lines after
+    '# '), then times (s) and areas (m^2, written in display units), each
+    to full precision."""
+    factor, unit = DISPLAY["m^2"]
+    lines = [f"# {c}" for c in comments] + [f"time [s], area [{unit}]"]
+    lines += [f"{float(t)!r}, {float(a * factor)!r}" for t, a in zip(times, areas)]
+    Path(path).write_text("\n".join(lines) + "\n")
+    return Path(path)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A case (file and ``--set`` overrides) and the data measured in it:
+    ``times`` (s) and ``areas`` (m^2), shape (M,); ``injecting`` (M,) marks
+    the times inside an injection phase; ``port_area`` pi a0^2 (m^2)."""
+
+    case_path: Path
+    overrides: tuple[str, ...]
+    data_path: Path
+    times: np.ndarray
+    areas: np.ndarray
+    injecting: np.ndarray
+    port_area: float
+
+    @property
+    def label(self) -> str:
+        return self.data_path.stem
+
+
+def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experiment:
+    """The experiment of a case file and a data file, checked: a physical
+    case, phases of fixed duration, measured times inside the schedule.
+    Raises CaseError before anything runs."""
+    times, areas = read_data(data_path)
+    case = load_case(case_path, overrides)
+    if not case.physical:
+        raise CaseError([f"{case_path}: a fit needs a physical case (cell, fluid, packing), "
+                         "since the data are in physical units"])
+    for k, phase in enumerate(case.schedule.phases):
+        if phase.until or phase.duration is None:
+            raise CaseError([f"{case_path}: schedule.phases.{k}.until: a fit needs phases of fixed "
+                             "duration (the measured times must fall in known phases); give a "
+                             "duration and no 'until'"])
+    starts, rates = _phase_starts(case)
+    if times[0] < 0 or times[-1] > starts[-1] * (1 + 1e-9):
+        raise CaseError([f"{data_path}: the data run from t = {times[0]:.4g} s to "
+                         f"{times[-1]:.4g} s but the schedule of {case_path} runs from 0 to "
+                         f"{starts[-1]:.4g} s; the times must lie inside it"])
+    cell = np.pi * case.cell.outer_radius**2
+    if np.max(areas) >= cell:
+        factor, unit = DISPLAY["m^2"]
+        raise CaseError([f"{data_path}: column 'area': areas up to {np.max(areas) * factor:.4g} "
+                         f"{unit} exceed the cell of {case_path} ({cell * factor:.4g} {unit}); "
+                         "are the area's units right?"])
+    phase = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(rates) - 1)
+    port = np.pi * case.cell.port_radius**2
+    return Experiment(Path(case_path), tuple(overrides), Path(data_path), times, areas,
+                      np.asarray(rates)[phase] > 0, port)
+
+
+def _phase_starts(case) -> tuple[np.ndarray, list[float]]:
+    """The start time (s) of each phase of the whole schedule, then its end
+    (shape (P + 1,)); the rate of each phase (m^3/s)."""
+    phases = case.parameters().phases
+    durations = [p.duration * case.scales().time for p in phases]
+    return np.concatenate([[0.0], np.cumsum(durations)]), [p.rate for p in phases]
+
+
+def model_areas(experiment: Experiment, settings: list[str]) -> np.ndarray | str:
+    """The model's cavity area (m^2, shape (M,)) at the experiment's times,
+    with the fields ``settings`` (``--set`` texts) on top of its case; the
+    solver's message if the run fails."""
+    import porolines
+
+    case = load_case(experiment.case_path, [*experiment.overrides, *settings])
+    try:
+        solution = porolines.solve(case)
+    except SolverError as exc:
+        return str(exc)
+    return areas_at(solution, experiment.times)
+
+
+def areas_at(solution, times: np.ndarray) -> np.ndarray:
+    """The cavity area (m^2) of a physical solution at ``times`` (s, sorted):
+    in each phase, a cubic Hermite spline of the area pi a^2 through its
+    outputs with the output dA/dt = 2 pi a da/dt (fourth order in the output
+    interval where the solution is smooth on that interval; the area, the
+    cavity's volume over the gap, is nearly linear in t at an injection's
+    start, where the radius is not). A time at a phase switch belongs to
+    either phase (a is continuous). An output that repeats the time of the
+    one before is left out (the solver can put a regular output within
+    round-off of a phase's end)."""
+    out = np.full(times.size, np.nan)
+    time = solution["time"]
+    for k in range(len(solution.phase_names)):
+        rows = np.arange(time.size)[solution.phase_slice(k)]
+        rows = rows[np.concatenate([[True], np.diff(time[rows]) > 0])] if rows.size else rows
+        if rows.size < 2:
+            continue
+        t = time[rows]
+        radius, velocity = solution["cavity radius"][rows], solution["cavity velocity"][rows]
+        inside = (times >= t[0]) & (times <= t[-1])
+        spline = CubicHermiteSpline(t, np.pi * radius**2, 2 * np.pi * radius * velocity)
+        out[inside] = spline(times[inside])
+    return out
+
+
+EARLY_OUTPUTS = 2  # output intervals after a phase's start in which the spline is coarse
+
+
+def early_points(experiment: Experiment, case) -> int:
+    """How many of the experiment's times fall between outputs within
+    EARLY_OUTPUTS output intervals of a phase's start, where the model's
+    area changes faster than the spline of :func:`areas_at` resolves (in
+    q16 at 1 s outputs, up to 1.4e-2 of the area in the first interval,
+    1e-4 in the second, 1.4e-5 in the third; tests/test_fit.py)."""
+    starts, _ = _phase_starts(case)
+    step = case.numerics.output_interval
+    since = experiment.times - starts[np.searchsorted(starts, experiment.times, side="right") - 1]
+    outputs = since / step
+    between = np.abs(outputs - np.round(outputs)) > 1e-9 * np.maximum(outputs, 1)
+    return int(np.sum(between & (outputs < EARLY_OUTPUTS)))

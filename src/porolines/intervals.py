@@ -1,0 +1,141 @@
+"""Standard errors and 95 % intervals of fitted fields.
+
+Near the optimum an estimator is a linear map L (shape (P, M)) of the
+residuals: for the joint least-squares fit L = J^+ (the pseudo-inverse of
+the Jacobian J, shape (M, P)); for the sequential fit L is the composition
+of its two stages (:func:`sequential_map`). With s^2 = RSS / (M - P) the
+residual variance, the linearised covariance of x is s^2 L L^T, and the
+linearised 95 % interval of x_k is x_k +- t se_k, with t Student's
+quantile for M - P degrees of freedom, mapped to the value through the
+field's coordinate (a log-space interval is asymmetric in the value).
+
+The linearisation is checked: in a linear model the sum of squares rises
+by exactly t^2 s^2 at x + d_k, d_k = t C e_k / sqrt(C_kk) (the interval's
+end with the other fields at their conditional best). Where the model's
+rise there differs from t^2 s^2 by more than ``LINEAR_TOLERANCE`` in its
+square root (the interval's half-width would be off by about as much),
+the interval of x_k comes from the profile likelihood instead: the x_k at
+which the sum of squares minimised over the other fields has risen by
+t^2 s^2 (the likelihood-ratio interval, F(1, M - P) = t^2).
+"""
+
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+from scipy.stats import t as student
+
+from .executor import Executor
+from .leastsq import Model, Problem, minimise
+
+LEVEL = 0.95
+LINEAR_TOLERANCE = 0.1
+PROFILE_XTOL = 0.01  # of the linearised standard error: how closely a profile end is found
+EXPANSIONS = 6  # doublings of the search for a profile end before it is called unbounded
+
+
+def joint_map(jac: np.ndarray) -> np.ndarray:
+    """L of the joint fit: the pseudo-inverse of ``jac`` (M, P), shape (P, M)."""
+    return np.linalg.pinv(jac)
+
+
+def sequential_map(jac: np.ndarray, first_rows: np.ndarray, first: list[int],
+                   pinned: int) -> np.ndarray:
+    """L of a two-stage fit: stage one fits the fields ``first`` to the
+    residuals ``first_rows`` (mask (M,)) and keeps only field ``pinned``
+    (an index in ``first``'s fields); stage two fits every other field to
+    all residuals with ``pinned`` held. Shape (P, M)."""
+    m, p = jac.shape
+    stage_one = np.linalg.pinv(jac[first_rows][:, first])[first.index(pinned)]
+    a = np.zeros(m)
+    a[first_rows] = stage_one
+    rest = [j for j in range(p) if j != pinned]
+    L = np.zeros((p, m))
+    L[pinned] = a
+    if rest:
+        B = np.linalg.pinv(jac[:, rest])
+        L[rest] = B - np.outer(B @ jac[:, pinned], a)
+    return L
+
+
+def quantile(dof: int) -> float:
+    """Student's t for a two-sided ``LEVEL`` interval with ``dof`` degrees of freedom."""
+    return float(student.ppf(0.5 + LEVEL / 2, dof))
+
+
+def linearised(x: np.ndarray, cov: np.ndarray, t: float) -> list[tuple[float, float]]:
+    """The linearised intervals of x, one (low, high) per field."""
+    se = np.sqrt(np.diag(cov))
+    return [(float(v - t * s), float(v + t * s)) for v, s in zip(x, se)]
+
+
+def check_points(x: np.ndarray, cov: np.ndarray, t: float) -> list[np.ndarray]:
+    """x - d_k and x + d_k for each field k (2P points, in that order)."""
+    points = []
+    for k in range(x.size):
+        d = t * cov[:, k] / math.sqrt(cov[k, k])
+        points += [x - d, x + d]
+    return points
+
+
+def nonlinear(rises: np.ndarray, target: float, resolved: np.ndarray) -> list[bool]:
+    """Per field: whether the rises of the sum of squares at its two check
+    points (shape (2P,)) show the linearisation to be poor. Only fields
+    whose interval is ``resolved`` (P,) count: an interval narrower than the
+    difference step lies within the solver's noise, where no curvature of
+    the model can show, and stays linearised."""
+    ratio = np.sqrt(np.maximum(rises, 0) / target)
+    poor = ~np.isfinite(ratio) | (np.abs(ratio - 1) > LINEAR_TOLERANCE)
+    return [bool(resolved[k] and (poor[2 * k] or poor[2 * k + 1]))
+            for k in range(rises.size // 2)]
+
+
+def profile_job(job):
+    """One end of one profile interval, in a worker: (x_k there, model runs)."""
+    problem, x, cov, k, side, rss_min, t, s2 = job
+    model = Model(problem, Executor())
+    end = profile_end(model, x, cov, k, side, rss_min, t, s2)
+    return end, model.runs
+
+
+def profile_end(model: Model, x: np.ndarray, cov: np.ndarray, k: int, side: int,
+                rss_min: float, t: float, s2: float) -> float:
+    """The x_k on ``side`` (-1 or +1) of x[k] at which the profile sum of
+    squares has risen from ``rss_min`` by t^2 s2; the field's bound if it
+    stays below that up to the bound, -inf or inf if it does beyond
+    2^EXPANSIONS linearised half-widths."""
+    se = math.sqrt(cov[k, k])
+    lo, hi = model.problem.bounds
+    limit = float(lo[k] if side < 0 else hi[k])
+    known = {float(x[k]): -t**2 * s2}  # the optimum itself
+
+    def excess(theta):
+        if theta not in known:
+            known[theta] = _profile_rss(model, x, cov, k, theta) - rss_min - t**2 * s2
+        return known[theta]
+
+    inner, width = float(x[k]), t * se
+    for _ in range(EXPANSIONS):
+        outer = float(x[k] + side * width)
+        at_bound = (outer - limit) * side >= 0
+        if at_bound:
+            outer = limit
+        if excess(outer) > 0:
+            return float(brentq(excess, inner, outer, xtol=PROFILE_XTOL * se))
+        if at_bound:
+            return outer
+        inner, width = outer, 2 * width
+    return side * math.inf
+
+
+def _profile_rss(model: Model, x: np.ndarray, cov: np.ndarray, k: int, theta: float) -> float:
+    """The sum of squares minimised over every field but k, x_k = theta;
+    started from the linear prediction of the others."""
+    start = x + (theta - x[k]) * cov[:, k] / cov[k, k]
+    start[k] = theta
+    lo, hi = model.problem.bounds
+    start = np.clip(start, lo, hi)
+    others = [j for j in range(x.size) if j != k]
+    if others:
+        start, _ = minimise(model, start, others)
+    return float(model.rss([start])[0])

@@ -1,0 +1,184 @@
+"""Least squares on case fields: the model's residuals against measured
+areas, their finite-difference Jacobian, and scipy's ``least_squares`` on
+them.
+
+The parameters are the fitted fields in their fit coordinates x
+(:class:`porolines.fields.FitField`: log of a positive field, else the
+value). A residual is (model area - measured area) / the largest measured
+area, over every point of every experiment, in order. The runs of one
+Jacobian (and those of any batch of parameter vectors) go out together
+through :class:`porolines.executor.Executor`, so they run in parallel;
+porolines' solves are deterministic, so a parameter vector is run once.
+
+Forward differences in x with step ``step`` times the field's scale: the
+solver's error sets the noise of a difference quotient, so the step grows
+with the cases' rtol (:func:`difference_step`).
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .errors import PorolinesError
+from .executor import Executor
+from .experiments import Experiment, model_areas
+from .fields import FitField
+
+# scipy.optimize.least_squares tolerances: tight enough that a fit to
+# noise-free data stops at the solver's noise floor (tests/test_fit.py)
+XTOL, FTOL, GTOL = 1e-10, 1e-12, 1e-12
+MAX_EVALUATIONS = 60  # model evaluations of one least-squares fit
+
+
+def difference_step(rtol: float) -> float:
+    """The forward-difference step in x for a solver tolerance ``rtol``:
+    about the square root of the relative noise of a model area (taken as
+    rtol / 100), between 1e-5 and 1e-2. At rtol 1e-6 it is 1e-4, where the
+    difference quotients agree with central differences at rtol 1e-10 to
+    5e-5 (K k, eta k, unloading; measured for the hysteretic law at N = 200)."""
+    return float(np.clip(math.sqrt(rtol / 100), 1e-5, 1e-2))
+
+
+@dataclass(frozen=True)
+class Problem:
+    """The experiments to fit and the fields to fit; ``step`` is the
+    difference step (:func:`difference_step` of the loosest rtol)."""
+
+    experiments: tuple[Experiment, ...]
+    fields: tuple[FitField, ...]
+    step: float
+
+    @property
+    def data(self) -> np.ndarray:
+        """Every measured area (m^2), experiment after experiment, shape (M,)."""
+        return np.concatenate([e.areas for e in self.experiments])
+
+    @property
+    def injecting(self) -> np.ndarray:
+        """(M,) bool: the points measured during an injection."""
+        return np.concatenate([e.injecting for e in self.experiments])
+
+    @property
+    def area_scale(self) -> float:
+        """The unit of the residuals: the largest measured area (m^2)."""
+        return float(np.max(np.abs(self.data)))
+
+    @property
+    def start(self) -> np.ndarray:
+        """The fields' starting values in x, shape (P,)."""
+        return np.array([f.to_x(f.start) for f in self.fields])
+
+    @property
+    def scales(self) -> np.ndarray:
+        return np.array([f.scale for f in self.fields])
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = zip(*(f.x_bounds() for f in self.fields))
+        return np.array(lo), np.array(hi)
+
+    def values(self, x) -> list[float]:
+        """The fields' values (SI) at x."""
+        return [f.from_x(float(v)) for f, v in zip(self.fields, x)]
+
+    def settings(self, x) -> list[str]:
+        """The ``--set`` texts that give the fields their values at x."""
+        return [f.override(v) for f, v in zip(self.fields, self.values(x))]
+
+
+def _run(job):
+    """One model run in a worker: the areas of an experiment, or a message."""
+    return model_areas(*job)
+
+
+class Model:
+    """The model's areas for parameter vectors x (shape (P,)), every
+    experiment's run through ``executor``; ``runs`` counts the solves."""
+
+    def __init__(self, problem: Problem, executor: Executor | None = None):
+        self.problem, self.executor = problem, executor or Executor()
+        self.runs = 0
+        self._cache: dict[tuple, np.ndarray] = {}
+        self.failure: str | None = None  # the last solver message
+
+    def areas(self, xs: list[np.ndarray]) -> list[np.ndarray]:
+        """The model areas (m^2, shape (M,); NaN where a run failed) at each x."""
+        todo = list(dict.fromkeys(tuple(map(float, x)) for x in xs if self._key(x) not in self._cache))
+        experiments = self.problem.experiments
+        jobs = [(e, self.problem.settings(x)) for x in todo for e in experiments]
+        done = self.executor.map(_run, jobs)
+        self.runs += len(jobs)
+        for k, x in enumerate(todo):
+            parts = done[k * len(experiments):(k + 1) * len(experiments)]
+            for part in parts:
+                if isinstance(part, str):
+                    self.failure = part
+            self._cache[x] = np.concatenate([np.full(e.times.size, np.nan) if isinstance(p, str)
+                                             else p for e, p in zip(experiments, parts)])
+        return [self._cache[self._key(x)] for x in xs]
+
+    @staticmethod
+    def _key(x) -> tuple:
+        return tuple(map(float, x))
+
+    def residuals(self, x) -> np.ndarray:
+        """(model - data) / area_scale at x, shape (M,)."""
+        return (self.areas([x])[0] - self.problem.data) / self.problem.area_scale
+
+    def rss(self, xs: list[np.ndarray]) -> np.ndarray:
+        """The sum of squared residuals at each x (inf where a run failed)."""
+        sums = [float(np.sum(((a - self.problem.data) / self.problem.area_scale) ** 2))
+                for a in self.areas(xs)]
+        return np.array([s if math.isfinite(s) else math.inf for s in sums])
+
+    def jacobian(self, x, free) -> np.ndarray:
+        """d residuals / d x for the fields ``free`` (indices), shape
+        (M, len(free)), by forward differences (backward at an upper bound);
+        PorolinesError if a run fails or a field changes nothing."""
+        x = np.asarray(x, float)
+        _, hi = self.problem.bounds
+        steps = [self.problem.step * self.problem.scales[j] for j in free]
+        steps = [-h if x[j] + h > hi[j] else h for j, h in zip(free, steps)]
+        moved = [x + h * np.eye(x.size)[j] for j, h in zip(free, steps)]
+        base, *shifted = self.areas([x, *moved])
+        jac = np.column_stack([(m - base) / h for m, h in zip(shifted, steps)])
+        jac /= self.problem.area_scale
+        if not np.all(np.isfinite(jac)):
+            raise PorolinesError(f"a model run failed next to {self._describe(x)}: {self.failure}")
+        for column, j in zip(jac.T, free):
+            if not np.any(column):
+                raise PorolinesError(f"the model's areas at the measured times do not change with "
+                                     f"{self.problem.fields[j].path}: these data cannot determine it")
+        return jac
+
+    def _describe(self, x) -> str:
+        return ", ".join(f"{f.path} = {v:.4g}" for f, v in zip(self.problem.fields,
+                                                              self.problem.values(x)))
+
+
+def minimise(model: Model, x0: np.ndarray, free, rows=None):
+    """The least-squares fit of the fields ``free`` (indices) over the
+    residuals ``rows`` (a mask of shape (M,), all by default), the other
+    fields held at x0: (x at the optimum, shape (P,), scipy's result)."""
+    x0 = np.asarray(x0, float)
+    free = list(free)
+    rows = slice(None) if rows is None else rows
+
+    def full(z):
+        x = x0.copy()
+        x[free] = z
+        return x
+
+    first = model.residuals(x0)[rows]
+    if not np.all(np.isfinite(first)):
+        raise PorolinesError(f"the model run at the start ({model._describe(x0)}) failed: "
+                             f"{model.failure}")
+    lo, hi = model.problem.bounds
+    result = least_squares(lambda z: model.residuals(full(z))[rows], x0[free],
+                           jac=lambda z: model.jacobian(full(z), free)[rows],
+                           bounds=(lo[free], hi[free]), x_scale=model.problem.scales[free],
+                           method="trf", xtol=XTOL, ftol=FTOL, gtol=GTOL,
+                           max_nfev=MAX_EVALUATIONS)
+    return full(result.x), result
