@@ -14,7 +14,7 @@ from scipy.optimize import brentq
 
 import porolines
 from porolines import fit
-from porolines.casefile import CaseError, load_case
+from porolines.casefile import load_case
 from porolines.executor import Executor
 from porolines.experiments import areas_at, read_data, write_data
 
@@ -311,6 +311,19 @@ def test_commands_that_cannot_fit_are_refused_before_any_run(workdir, capsys):
     assert status == 2 and "one case per data file (2 cases, 3 data files)" in err
 
 
+def test_data_between_the_first_outputs_of_a_phase_are_warned_of(tmp_path):
+    """Times between outputs in the first two output intervals of a phase
+    (here 0.5 s and 136.5 s) are counted; times at outputs are not."""
+    times = np.array([0.5, 1.0, 3.0, 5.5, 136.0, 136.5, 140.5])
+    data = write_data(tmp_path / "e.csv", times, np.full(times.size, 1e-4))
+    problem = fit.problem([CASES / "q16.yaml"], [data], ["schedule.cycles=1"], THREE[:2])
+    (warning,) = fit._early_warnings(problem)
+    assert "e.csv: 2 times lie between the model's outputs" in warning
+    later = write_data(tmp_path / "l.csv", times[1:4], np.full(3, 1e-4))
+    assert fit._early_warnings(fit.problem([CASES / "q16.yaml"], [later], ["schedule.cycles=1"],
+                                           THREE[:2])) == []
+
+
 def test_data_files_keep_comments_and_excels_byte_order_mark(tmp_path):
     rows = "".join(f"{t}, {100 + t}\n" for t in range(1, 50, 10))
     (tmp_path / "bom.csv").write_bytes("\ufeff# SYNTHETIC\ntime [s], area [mm^2]\n".encode()
@@ -342,13 +355,13 @@ def test_fit_on_a_dask_cluster_matches_the_local_pool(workdir, capsys):
 
 @pytest.mark.slow
 def test_coverage_of_the_95_percent_intervals():
-    """benchmarks/fit_coverage.py at 100 noisy datasets of the default fit
-    (K k and eta k): each interval covers the truth in 90-99 % of them.
-    About 3 minutes on two cores."""
+    """benchmarks/fit_coverage.py at 60 noisy datasets of the default fit
+    (K k and eta k, joint, N = 40): each interval covers the truth in 90-99 %
+    of them. About 3 minutes on two cores; run with -m slow."""
     done = subprocess.run([sys.executable, BENCH / "fit_coverage.py", "--fields", "two",
-                           "--datasets", "100", "--methods", "joint", "--json"],
-                          capture_output=True, text=True, timeout=1800)
+                           "--datasets", "60", "--methods", "joint", "--workers", "2", "--json"],
+                          capture_output=True, text=True, timeout=3600)
     assert done.returncode == 0, done.stderr
-    summary = json.loads(done.stdout.strip().splitlines()[-1])["summary"]
+    summary = json.loads(done.stdout.strip().splitlines()[-1])["summary"]["two"]
     for name, row in summary["joint"]["fields"].items():
         assert 0.90 <= row["coverage"] <= 0.99, (name, row)

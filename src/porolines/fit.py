@@ -39,8 +39,6 @@ from .scales import display
 from .simulation import Simulation
 
 DEFAULT_FIELDS = ("packing.Kk", "packing.etak")
-METHODS = ("joint", "sequential")
-INTERVALS = ("auto", "linearised", "profile")
 APPROACH = 0.02  # of the opening (steady area - port area)
 FIRST_STAGE = ("packing.Kk", "packing.etak")  # the sequential fit's stage one
 
@@ -131,7 +129,7 @@ class FitResult:
 
 def fit(problem: Problem, method: str = "joint", intervals: str = "auto",
         executor: Executor | None = None) -> FitResult:
-    """Fit the problem's fields to its data by ``method`` (``METHODS``);
+    """Fit the problem's fields to its data by ``method`` (joint or sequential);
     ``intervals``: 'auto' (linearised, profiled where the check finds them
     poor), 'linearised' or 'profile' (every field). ``executor`` runs the
     model (serial by default)."""

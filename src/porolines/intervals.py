@@ -26,7 +26,7 @@ from scipy.optimize import brentq
 from scipy.stats import t as student
 
 from .executor import Executor
-from .leastsq import Model, Problem, minimise
+from .leastsq import Model, minimise
 
 LEVEL = 0.95
 LINEAR_TOLERANCE = 0.1

@@ -219,9 +219,9 @@ def fit(result, path: Path) -> Path:
         colour = f"C{index}"
         top.plot(item.times, item.areas * k, ".", ms=3, color=colour, alpha=0.5,
                  label=f"{item.data_path.name}")
-        top.plot(item.times, model * k, "-", lw=1.2, color=colour)
+        top.plot(item.times, model * k, "-", lw=1.2, color=colour,
+                 label=f"model fitted ({result.method}) to {item.data_path.name}")
         bottom.plot(item.times, residual * k, ".", ms=3, color=colour)
-    top.plot([], [], "-", color="0.3", label=f"model, fitted ({result.method})")
     top.set_ylabel(f"cavity area [{TEX[unit]}]")
     top.legend(fontsize=8)
     top.set_title("\n".join(f"{e.path} = {e.value:.4g}{e.shown_unit}" for e in result.estimates),
