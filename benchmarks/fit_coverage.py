@@ -145,7 +145,8 @@ def write_section(title: str, text: str) -> None:
     body, tail = (rest[:end], rest[end:]) if end >= 0 else (rest, "")
     before, found, after = body.partition(f"\n### {title}\n")
     after = after[after.find("\n### "):] if found and "\n### " in after else ""
-    body = before.rstrip("\n") + f"\n\n### {title}\n\n{text}\n" + after
+    kept = before.strip("\n")
+    body = (f"\n{kept}\n" if kept else "") + f"\n### {title}\n\n{text}\n" + after
     path.write_text(head.rstrip("\n") + f"\n\n## {SECTION}\n" + body.rstrip("\n") + "\n"
                     + tail)
 
