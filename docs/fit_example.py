@@ -27,13 +27,13 @@ TRUTH = ["schedule.cycles=1", "law.name=hysteretic", "packing.Kk=1.2e-4 Pa*m^2",
 NOISE, SEED = 0.01, 14  # of the largest area; the random generator's seed
 
 
-def main() -> Path:
-    """Write docs/fit_example.csv; its path."""
+def main(path: Path = HERE / "fit_example.csv") -> Path:
+    """Write the data to ``path`` (docs/fit_example.csv); the path."""
     solution = porolines.solve(load_case(CASE, TRUTH))
     keep = solution.distinct
     times, areas = solution["time"][keep][1::2], solution["cavity area"][keep][1::2]
     noisy = areas + np.random.default_rng(SEED).normal(0, NOISE * areas.max(), areas.size)
-    return write_data(HERE / "fit_example.csv", times, noisy, [
+    return write_data(path, times, noisy, [
         "SYNTHETIC data, not a measurement: made by python docs/fit_example.py",
         f"porolines {porolines.__version__} run of cases/q16.yaml with --set " + " --set ".join(TRUTH),
         f"at N = 400; area every 2 s plus Gaussian noise of {NOISE:g} of the largest area "

@@ -25,6 +25,7 @@ UNITS = {"packing.Kk": " Pa*m^2", "packing.etak": " Pa*s*m^2", "law.parameters.u
 START = {"packing.Kk": 1.6e-4, "packing.etak": 2.5e-4, "law.parameters.unloading": 0.7}
 THREE = ["packing.Kk", "packing.etak", "law.parameters.unloading"]
 BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
+DOCS = BENCH.parent / "docs"
 
 
 def given(values: dict) -> list[str]:
@@ -334,6 +335,20 @@ def test_data_files_keep_comments_and_excels_byte_order_mark(tmp_path):
     again = read_data(written)
     np.testing.assert_array_equal(again[0], times)
     np.testing.assert_allclose(again[1], areas, rtol=1e-15)
+
+
+def test_the_shipped_example_data_are_what_their_script_makes(tmp_path):
+    """docs/fit_example.csv, marked synthetic, is remade by docs/fit_example.py."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("fit_example", DOCS / "fit_example.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    made = read_data(script.main(tmp_path / "remade.csv"))
+    shipped = read_data(DOCS / "fit_example.csv")
+    assert (DOCS / "fit_example.csv").read_text().startswith("# SYNTHETIC data, not a measurement")
+    np.testing.assert_array_equal(made[0], shipped[0])
+    np.testing.assert_allclose(made[1], shipped[1], rtol=1e-6)
 
 
 def test_fit_on_a_dask_cluster_matches_the_local_pool(workdir, capsys):
