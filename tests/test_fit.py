@@ -233,6 +233,21 @@ def test_model_areas_between_outputs_are_fourth_order_accurate(hysteretic):
     assert np.max(error[late]) < 1e-6  # (the hysteretic law switches in the relaxation)
 
 
+def test_model_areas_reach_the_ends_of_the_phases():
+    """A measured time at the schedule's end has a model area even when the
+    solver's last output falls short of the end by round-off (here by
+    2.8e-14 s, which once made a fit's Jacobian NaN)."""
+    sets = one_cycle(40, True) + ["schedule.phases.1.duration=20 s",
+                                  "packing.Kk=0.00012067446644049651 Pa*m^2",
+                                  "packing.etak=0.0004054577042734599 Pa*s*m^2",
+                                  "law.parameters.unloading=0.3920739348617477"]
+    solution = porolines.solve(load_case(CASES / "q16.yaml", sets))
+    ends = np.array([135.0, 155.0])
+    areas = areas_at(solution, ends)
+    assert np.all(np.isfinite(areas))
+    np.testing.assert_allclose(areas, solution["cavity area"][[135, -1]], rtol=1e-12)
+
+
 def test_dotted_fields_take_units_bounds_and_coordinates_from_the_models():
     from porolines.fields import fit_field
 

@@ -21,6 +21,9 @@ from .scales import DISPLAY
 from .units import UNITS
 
 
+ROUND_OFF = 1e-9  # relative: how far a measured time may lie past the schedule's or a phase's end
+
+
 def read_data(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Times (s, shape (M,)) and areas (m^2, shape (M,)) from a CSV file;
     CaseError if it is malformed."""
@@ -118,7 +121,7 @@ def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experi
                              "duration (the measured times must fall in known phases); give a "
                              "duration and no 'until'"])
     starts, rates = _phase_starts(case)
-    if times[0] < 0 or times[-1] > starts[-1] * (1 + 1e-9):
+    if times[0] < 0 or times[-1] > starts[-1] * (1 + ROUND_OFF):
         raise CaseError([f"{data_path}: the data run from t = {times[0]:.4g} s to "
                          f"{times[-1]:.4g} s but the schedule of {case_path} runs from 0 to "
                          f"{starts[-1]:.4g} s; the times must lie inside it"])
@@ -163,8 +166,10 @@ def areas_at(solution, times: np.ndarray) -> np.ndarray:
     interval where the solution is smooth on that interval; the area, the
     cavity's volume over the gap, is nearly linear in t at an injection's
     start, where the radius is not). A time at a phase switch belongs to
-    either phase (a is continuous). An output that repeats the time of the
-    one before is left out (the solver can put a regular output within
+    either phase (a is continuous); the outputs of a phase cover its times
+    to ROUND_OFF (relative), as the solver's time at a phase's end can fall
+    short of it by round-off. An output that repeats the time of the one
+    before is left out (the solver can put a regular output within
     round-off of a phase's end)."""
     out = np.full(times.size, np.nan)
     time = solution["time"]
@@ -175,7 +180,8 @@ def areas_at(solution, times: np.ndarray) -> np.ndarray:
             continue
         t = time[rows]
         radius, velocity = solution["cavity radius"][rows], solution["cavity velocity"][rows]
-        inside = (times >= t[0]) & (times <= t[-1])
+        slack = ROUND_OFF * max(abs(t[-1]), 1.0)  # a phase's last output can fall short of its end
+        inside = (times >= t[0] - slack) & (times <= t[-1] + slack)
         spline = CubicHermiteSpline(t, np.pi * radius**2, 2 * np.pi * radius * velocity)
         out[inside] = spline(times[inside])
     return out

@@ -146,7 +146,8 @@ class Model:
         jac = np.column_stack([(m - base) / h for m, h in zip(shifted, steps)])
         jac /= self.problem.area_scale
         if not np.all(np.isfinite(jac)):
-            raise PorolinesError(f"a model run failed next to {self._describe(x)}: {self.failure}")
+            raise PorolinesError(f"a model run failed next to {self._describe(x)}: "
+                                 f"{self.failure or 'no model area at some measured times'}")
         for column, j in zip(jac.T, free):
             if not np.any(column):
                 raise PorolinesError(f"the model's areas at the measured times do not change with "
