@@ -26,12 +26,14 @@ def test_every_shipped_case_validates_and_runs(workdir, capsys, name):
     result = workdir / name.replace(".yaml", ".h5")
     sol, attrs = results.read(result)
     assert attrs["completed"] and attrs["case"] == (workdir / name).read_text()
-    assert sol.units("time") == "s" and sol.units("cavity area") == "m^2"
+    size = sol.size_name  # the cavity's area, or its volume in a spherical cell
+    assert sol.units("time") == "s" and sol.units(size) == ("m^2" if size == "cavity area" else "m^3")
     assert (workdir / name.replace(".yaml", "_area.png")).stat().st_size > 10_000
     # the run ends each injection near the semi-analytic steady area
     steady = attrs["steady"]
-    assert steady["cavity_area"].shape == steady["alpha"].shape
-    assert sol["cavity area"].max() <= steady["cavity_area"].max() * (1 + 1e-6)
+    key = size.replace(" ", "_")
+    assert steady[key].shape == steady["alpha"].shape
+    assert sol[size].max() <= steady[key].max() * (1 + 1e-6)
 
 
 def test_q16_run_writes_the_documented_layout(workdir, capsys):
@@ -122,7 +124,7 @@ def test_failed_run_keeps_partial_result_under_an_unmistakable_name(workdir, cap
 BAD_INPUT = [
     ("cell: [1, 2\n", "line 2", None),
     ("q16 with extra\n", "fluid.colour: Extra inputs are not permitted", ("fluid", "colour", "blue")),
-    ("missing gap\n", "cell.gap: Field required", ("cell", "gap", None)),
+    ("missing gap\n", "cell: Value error, a cylindrical cell needs 'gap'", ("cell", "gap", None)),
     ("wrong type\n", "numerics.cells", ("numerics", "cells", "many")),
     ("wrong unit\n", "fluid.viscosity: Value error, '0.012 m' has dimension", ("fluid", "viscosity", "0.012 m")),
     ("no unit\n", "cell.gap: Value error, give units", ("cell", "gap", 1.44)),

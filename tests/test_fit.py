@@ -315,6 +315,10 @@ def test_commands_that_cannot_fit_are_refused_before_any_run(workdir, capsys):
     for extra, message in (
             (["--method", "sequential", "--fit", "packing.etak"], "fits packing.Kk first"),
             (["--set", "schedule.phases.1.until=[closed]"], "a fit needs phases of fixed duration"),
+            (["--set", "cell.geometry=spherical", "--set", "cell.gap=null"],
+             "a fit needs a cylindrical cell"),
+            (["--set", "schedule.phases.0.rate=null", "--set", "schedule.phases.0.pressure=14 Pa",
+              "--set", "packing.bulk_modulus=2 kPa"], "a fit needs phases that hold a rate"),
             (["--fit", "packing.bulk_modulus"], "has no value in the case"),
             (["-o", workdir / "nowhere" / "f.yaml"], "no such folder"),
             (["-o", "/proc/f.yaml"], "cannot write there")):

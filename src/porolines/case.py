@@ -16,6 +16,7 @@ from pydantic import (BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, 
                       model_validator)
 
 from .errors import LawError
+from .geometry import GEOMETRIES, Geometry
 from .scales import Scales
 from .units import si
 
@@ -26,18 +27,53 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class Cell(Strict):
-    """The Hele-Shaw cell: outer radius b, gap h, injection port radius a0."""
+GeometryName = Literal["cylindrical", "spherical", "planar"]
+# the fields of a cell that only some geometries use
+USES = {"gap": ("cylindrical",), "area": ("planar",)}
 
+
+class Cell(Strict):
+    """The cell: its geometry, the rigid rim at r = b (``outer_radius``),
+    the injection port at r = a0 (``port_radius``; the inlet position in a
+    planar cell), and the gap h between the plates of the paper's
+    (cylindrical) Hele-Shaw cell or the cross-section A of a planar one."""
+
+    geometry: GeometryName = "cylindrical"
     outer_radius: Length
-    gap: Length
     port_radius: Length
+    gap: Length | None = None
+    area: si("m^2", "1 cm^2", PositiveFloat) | None = None
 
     @model_validator(mode="after")
-    def _port_inside(self):
+    def _fields_of_the_geometry(self):
+        for name, users in USES.items():
+            given = getattr(self, name) is not None
+            if given and self.geometry not in users:
+                raise ValueError(f"'{name}' is not used by a {self.geometry} cell "
+                                 f"(only by {' and '.join(users)}): remove it")
+            if not given and self.geometry in users:
+                raise ValueError(f"a {self.geometry} cell needs '{name}'")
         if self.port_radius >= self.outer_radius:
             raise ValueError("port_radius must be smaller than outer_radius")
         return self
+
+    @property
+    def shape(self) -> Geometry:
+        return GEOMETRIES[self.geometry]
+
+    def rate_scale(self, Kk: float, mu: float) -> float:
+        """The injection rate Q (m^3/s) of alpha = 1: 2 pi h K k / mu
+        (cylindrical), 4 pi b K k / mu (spherical), A K k / (mu b) (planar)."""
+        extent = {"cylindrical": self.gap, "spherical": self.outer_radius,
+                  "planar": self.area and self.area / self.outer_radius}[self.geometry]
+        return self.shape.flux_angle * extent * Kk / mu
+
+    @property
+    def volume_scale(self) -> float:
+        """The volume (m^3) of a unit of the model's volumes: h b^2, b^3, A b."""
+        b = self.outer_radius
+        return {"cylindrical": self.gap and self.gap * b**2, "spherical": b**3,
+                "planar": self.area and self.area * b}[self.geometry]
 
 
 class Fluid(Strict):
@@ -88,6 +124,7 @@ class Dimensionless(Strict):
     a0: float = Field(gt=0, lt=1)
     beta: float = Field(default=0.0, ge=0)
     porosity: float | None = Field(default=None, gt=0, lt=1)
+    geometry: GeometryName = "cylindrical"
 
 
 class LawChoice(Strict):
@@ -98,28 +135,44 @@ class LawChoice(Strict):
 
 
 class Phase(Strict):
-    """One step of the schedule: a rate held until a duration or an event.
+    """One step of the schedule: a rate or a pressure held until a duration
+    or an event.
 
-    ``rate`` is Q (physical case, e.g. ``16 mL/min``) or alpha (dimensionless);
-    ``duration`` a time (``135 s``) or a number of T_pe. ``until`` lists the
-    events that end the phase early: ``steady`` (|da/dt| below
-    ``events.steady_tolerance``) and ``closed`` (a within
-    ``events.closed_fraction`` of a0).
+    ``rate`` is Q (physical case, e.g. ``16 mL/min``) or alpha
+    (dimensionless); ``pressure``, instead of a rate, the injection pressure
+    p(a) - p(b) held (``2 kPa``, or in units of K in a dimensionless case),
+    the rate then following from it. ``duration`` a time (``135 s``) or a
+    number of T_pe. ``until`` lists the events that end the phase early:
+    ``steady`` (|da/dt| below ``events.steady_tolerance``) and ``closed``
+    (a within ``events.closed_fraction`` of a0).
     """
 
     name: str | None = None
-    rate: si("m^3/s", "16 mL/min", float) = Field(ge=0)
+    rate: si("m^3/s", "16 mL/min", float) | None = Field(default=None, ge=0)
+    pressure: si("Pa", "2 kPa", float) | None = Field(default=None, ge=0)
     duration: si("s", "135 s", PositiveFloat) | None = None
     until: list[Literal["steady", "closed"]] = []
 
     @model_validator(mode="after")
     def _ends(self):
+        if (self.rate is None) == (self.pressure is None):
+            raise ValueError("a phase needs exactly one of 'rate' and 'pressure'")
         if self.duration is None and not self.until:
             raise ValueError("a phase needs a duration or an end event ('until')")
-        if self.duration is None and self.rate > 0 and self.until == ["closed"]:
+        if self.duration is None and self.given > 0 and self.until == ["closed"]:
             raise ValueError("an injection phase never closes the cavity: give it a duration "
                              "or 'until: [steady]'")
         return self
+
+    @property
+    def control(self) -> str:
+        """What the phase holds: "rate" or "pressure"."""
+        return "rate" if self.rate is not None else "pressure"
+
+    @property
+    def given(self) -> float:
+        """The rate or pressure held, as given (SI, or dimensionless)."""
+        return self.rate if self.rate is not None else self.pressure
 
 
 class Schedule(Strict):
@@ -167,10 +220,15 @@ class PhaseSpec:
     """A phase in dimensionless form (what the solver runs)."""
 
     name: str
-    alpha: float
+    alpha: float  # NaN where the pressure is held
     duration: float  # T_pe; math.inf when only events end it
     until: tuple[str, ...]
-    rate: float  # as given: m^3/s (physical) or alpha
+    rate: float  # the rate or pressure held, as given: m^3/s or Pa (physical), or alpha or P/K
+    pressure: float | None = None  # P/K where the pressure is held
+
+    @property
+    def control(self) -> str:
+        return "rate" if self.pressure is None else "pressure"
 
 
 @dataclass(frozen=True)
@@ -181,6 +239,7 @@ class Parameters:
     beta: float
     phases: tuple[PhaseSpec, ...]
     scales: Scales
+    geometry: Geometry
 
 
 class Case(Strict):
@@ -206,6 +265,10 @@ class Case(Strict):
                 raise ValueError("give either 'dimensionless' or 'cell', 'fluid' and 'packing', not both")
         elif any(p is None for p in physical):
             raise ValueError("a physical case needs 'cell', 'fluid' and 'packing' (or give 'dimensionless')")
+        elif self.packing.bulk_modulus is None and any(
+                p.control == "pressure" for p in self.schedule.phases):
+            raise ValueError("packing.bulk_modulus: a phase that holds a pressure needs the bulk "
+                             "modulus K itself (give bulk_modulus and permeability, not Kk)")
         return self
 
     @property
@@ -239,37 +302,49 @@ class Case(Strict):
         return law, permeability
 
     def alpha(self, rate: float) -> float:
-        """The dimensionless rate alpha = mu Q / (2 pi h K k) of ``rate``
-        (Q in m^3/s; a dimensionless case's rates are alpha already)."""
+        """The dimensionless rate alpha of ``rate`` (Q in m^3/s; a
+        dimensionless case's rates are alpha already): mu Q / (2 pi h K k)
+        in the paper's cell, see :meth:`Cell.rate_scale`."""
         return rate / self.scales().rate if self.physical else rate
+
+    @property
+    def geometry(self) -> Geometry:
+        return self.cell.shape if self.physical else GEOMETRIES[self.dimensionless.geometry]
 
     def scales(self) -> Scales:
         """The units of the dimensionless model: b, T_pe = mu b^2 / (K k),
-        K, phi_f0, and the rate Q = 2 pi h K k / mu of alpha = 1."""
+        K, phi_f0, the rate Q of alpha = 1 and the unit of volumes."""
+        geometry = self.geometry.name
         if not self.physical:
-            return Scales(None, None, None, self.dimensionless.porosity)
+            return Scales(None, None, None, self.dimensionless.porosity, geometry=geometry)
         b, mu, Kk = self.cell.outer_radius, self.fluid.viscosity, self.packing.modulus_permeability
         return Scales(b, mu * b**2 / Kk, self.packing.bulk_modulus, self.packing.porosity,
-                      2 * math.pi * self.cell.gap * Kk / mu)
+                      self.cell.rate_scale(Kk, mu), self.cell.volume_scale, geometry)
 
     def parameters(self) -> Parameters:
         """The dimensionless parameters and the scales back to SI."""
         scales = self.scales()
         if not self.physical:
             d = self.dimensionless
-            return Parameters(d.a0, d.beta, self._phases(scales), scales)
+            return Parameters(d.a0, d.beta, self._phases(scales), scales, self.geometry)
         b, mu = self.cell.outer_radius, self.fluid.viscosity
         beta = self.packing.viscosity_permeability / (mu * b**2)
-        return Parameters(self.cell.port_radius / b, beta, self._phases(scales), scales)
+        return Parameters(self.cell.port_radius / b, beta, self._phases(scales), scales,
+                          self.geometry)
 
     def _phases(self, scales: Scales) -> tuple[PhaseSpec, ...]:
         specs = []
         for cycle in range(self.schedule.cycles):
             for p in self.schedule.phases:
-                name = p.name or ("injection" if p.rate > 0 else "relaxation")
+                name = p.name or ("injection" if p.given > 0 else "relaxation")
                 if self.schedule.cycles > 1:
                     name = f"{name} {cycle + 1}"
                 duration = math.inf if p.duration is None else p.duration / (scales.time or 1.0)
+                if p.control == "pressure":
+                    pressure = p.pressure / scales.stress if scales.stress else p.pressure
+                    specs.append(PhaseSpec(name, math.nan, duration, tuple(p.until), p.pressure,
+                                           pressure))
+                    continue
                 alpha = p.rate / scales.rate if scales.rate else p.rate
                 specs.append(PhaseSpec(name, alpha, duration, tuple(p.until), p.rate))
         return tuple(specs)

@@ -29,10 +29,13 @@ def _fail(message: str, status: int) -> int:
 
 
 def _describe(sim: Simulation) -> str:
-    """alpha of each rate, beta and T_pe, for a one-line summary."""
-    alphas = ", ".join(f"{a:.4g}" for a in dict.fromkeys(p.alpha for p in sim.parameters.phases))
+    """alpha of each rate (P/K of each pressure held), beta, T_pe and the
+    geometry, for a one-line summary."""
+    held = dict.fromkeys(f"alpha = {p.alpha:.4g}" if p.pressure is None else f"P = {p.pressure:.4g} K"
+                         for p in sim.parameters.phases)
     t_pe = sim.scales.format("time", 1.0) if sim.scales.time else "1 (dimensionless case)"
-    return f"alpha = {alphas}; beta = {sim.parameters.beta:.4g}; T_pe = {t_pe}"
+    return (f"{', '.join(held)}; beta = {sim.parameters.beta:.4g}; T_pe = {t_pe}; "
+            f"{sim.parameters.geometry.name} cell")
 
 
 def _warn_limits(sim: Simulation) -> None:
@@ -138,9 +141,10 @@ def cmd_run(args) -> int:
     except KeyboardInterrupt:
         return _fail(f"interrupted while plotting; {out} is complete "
                      f"(porolines plot {out} makes the plots)", EXIT_INTERRUPTED)
-    area = solution["cavity area"]
-    show = lambda value: sim.scales.format("area", value / sim.scales.unit("area")[0])  # noqa: E731
-    print(f"  largest cavity area {show(area.max())}, final {show(area[-1])}")
+    name = solution.size_name
+    size, quantity = solution[name], solution.quantity(name)
+    show = lambda value: sim.scales.format(quantity, value / sim.scales.unit(quantity)[0])  # noqa: E731
+    print(f"  largest {name} {show(size.max())}, final {show(size[-1])}")
     for record in solution.phases:
         print(f"  {record.name}: {record.start:.4g} to {record.end:.4g} "
               f"{solution.units('time')}, ended by {record.reason}")
@@ -166,7 +170,7 @@ def cmd_validate(args) -> int:
 
 def cmd_steady(args) -> int:
     sim = _simulation(args)
-    if not sim.rates:
+    if not sim.steady_states:
         print("porolines: warning: no phase injects: there is no steady cavity to report",
               file=sys.stderr)
     report = results.steady_report(sim)
@@ -174,9 +178,12 @@ def cmd_steady(args) -> int:
         print(json.dumps(report))
         return 0
     for entry, state in zip(report["phases"], sim.steady_states):
-        print(f"{sim.scales.format('rate', state.alpha)}: cavity radius "
+        held = "" if entry["control"] == "rate" else \
+            f"{sim.scales.format('stress', entry['pressure'])} held, "
+        print(f"{held}{sim.scales.format('rate', state.alpha)}: cavity radius "
               f"{sim.scales.format('length', state.cavity_radius)}, "
-              f"area {sim.scales.format('area', state.cavity_area)}")
+              f"{sim.parameters.geometry.size_name.split()[1]} "
+              f"{sim.scales.format(results.size_of(sim)[1], state.size)}")
     return 0
 
 
@@ -184,7 +191,8 @@ def cmd_plot(args) -> int:
     from . import plots
 
     solution, attrs = results.read(Path(args.result))
-    made = plots.all_plots(solution, attrs["steady"], Path(args.result).with_suffix(""))
+    made = plots.all_plots(solution, attrs["steady"], Path(args.result).with_suffix(""),
+                           args.format)
     print("wrote " + ", ".join(str(p) for p in made))
     return 0
 
@@ -349,6 +357,8 @@ def parser() -> argparse.ArgumentParser:
     plot = sub.add_parser("plot", help="remake the plots of a result file",
                           description="remake the plots of a result file")
     plot.add_argument("result", help="result file (HDF5)")
+    plot.add_argument("--format", choices=("png", "pdf", "svg"), default="png",
+                      help="file format of the plots (default: png)")
     plot.set_defaults(func=cmd_plot)
 
     def study(name, help_text):

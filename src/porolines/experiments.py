@@ -107,15 +107,23 @@ class Experiment:
 
 
 def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experiment:
-    """The experiment of a case file and a data file, checked: a physical
-    case, phases of fixed duration, measured times inside the schedule.
+    """The experiment of a case file and a data file, checked: a physical,
+    cylindrical case, phases of fixed duration that hold rates, measured
+    times inside the schedule.
     Raises CaseError before anything runs."""
     times, areas = read_data(data_path)
     case = load_case(case_path, overrides)
     if not case.physical:
         raise CaseError([f"{case_path}: a fit needs a physical case (cell, fluid, packing), "
                          "since the data are in physical units"])
+    if case.cell.geometry != "cylindrical":
+        raise CaseError([f"{case_path}: cell.geometry: a fit needs a cylindrical cell (the data "
+                         f"are cavity areas in a Hele-Shaw cell), not a {case.cell.geometry} one"])
     for k, phase in enumerate(case.schedule.phases):
+        if phase.control != "rate":
+            raise CaseError([f"{case_path}: schedule.phases.{k}.pressure: a fit needs phases "
+                             "that hold a rate (the sequential fit and the steady-state warning "
+                             "use the rate's steady state)"])
         if phase.until or phase.duration is None:
             raise CaseError([f"{case_path}: schedule.phases.{k}.until: a fit needs phases of fixed "
                              "duration (the measured times must fall in known phases); give a "

@@ -14,26 +14,33 @@ from .errors import SolverError
 from .grid import Grid
 from .residual import Discretisation, Kinematics
 from .solution import Recording, Solution, replay
-from .steady import SteadyState, steady_cavity
+from .steady import SteadyState, steady_cavity, steady_under_pressure
 
 
 BETA_EXPLICIT = 1e-2  # below it the reduced system is stiff (see the README, Speed)
+# above it the wall cells are so thin that IDA wins: at N = 467, alpha = 0.038,
+# beta = 1.85 (6.6 T_pe), explicit / IDA took 0.77 / 1.53 s at stretching 3.25,
+# 3.60 / 3.37 s at 3.5 and 59 / 15 s at 4 (15649 / 7167 steps)
+STRETCHING_EXPLICIT = 3.25
 
 
-def integrator_for(choice: str, law, beta: float) -> tuple[str, str | None]:
+def integrator_for(choice: str, law, beta: float, stretching: float = 1.5
+                   ) -> tuple[str, str | None]:
     """The integrator ``numerics.integrator`` names for ``law`` at viscosity
-    ``beta``, and why the explicit one cannot be used there (or None):
-    ``explicit`` (DOP853 on the reduced ODE, :mod:`porolines.explicit`)
-    needs a viscous stress linear in the rate and a viscosity, ``ida``
-    (the DAE, :mod:`porolines.solver`) takes every law; ``auto`` is the
-    explicit one where it applies and beta >= BETA_EXPLICIT."""
+    ``beta`` on a grid of ``stretching``, and why the explicit one cannot be
+    used there (or None): ``explicit`` (DOP853 on the reduced ODE,
+    :mod:`porolines.explicit`) needs a viscous stress linear in the rate and
+    a viscosity, ``ida`` (the DAE, :mod:`porolines.solver`) takes every law;
+    ``auto`` is the explicit one where it applies, beta >= BETA_EXPLICIT and
+    stretching <= STRETCHING_EXPLICIT."""
     if not (law.rate_dependent and law.linear_in_rate):
         problem = f"law '{law.name}' has no viscosity linear in the rate"
     elif beta <= 0:
         problem = "there is no viscosity (beta = 0): the system is stiff"
     else:
         problem = None
-    if choice == "explicit" or (choice == "auto" and problem is None and beta >= BETA_EXPLICIT):
+    fits = problem is None and beta >= BETA_EXPLICIT and stretching <= STRETCHING_EXPLICIT
+    if choice == "explicit" or (choice == "auto" and fits):
         return "explicit", problem
     return "ida", None
 
@@ -52,13 +59,21 @@ class Simulation:
         self.scales = self.parameters.scales
         self.law, self.permeability = case.materials()
         self.integrator, _ = integrator_for(case.numerics.integrator, self.law,
-                                            self.parameters.beta)
+                                            self.parameters.beta, case.numerics.stretching)
 
     @cached_property
     def rates(self) -> list[float]:
         """The distinct injection rates of the schedule (> 0), in the order
         they first appear, as given: m^3/s, or alpha in a dimensionless case."""
-        return list(dict.fromkeys(p.rate for p in self.case.schedule.phases if p.rate > 0))
+        return list(dict.fromkeys(p.rate for p in self.case.schedule.phases
+                                  if p.control == "rate" and p.rate > 0))
+
+    @cached_property
+    def pressures(self) -> list[float]:
+        """The distinct injection pressures (> 0) that phases hold, in the
+        order they first appear, as given: Pa, or P/K in a dimensionless case."""
+        return list(dict.fromkeys(p.pressure for p in self.case.schedule.phases
+                                  if p.control == "pressure" and p.pressure > 0))
 
     def alpha(self, rate: float) -> float:
         """The dimensionless rate of an injection rate given as the case gives them."""
@@ -66,12 +81,27 @@ class Simulation:
 
     def steady_state(self, rate: float) -> SteadyState:
         """The semi-analytic steady state at injection ``rate`` (as given)."""
-        return steady_cavity(self.law, self.alpha(rate), self.parameters.a0, self.permeability)
+        return steady_cavity(self.law, self.alpha(rate), self.parameters.a0, self.permeability,
+                             self.parameters.geometry)
+
+    def steady_under_pressure(self, pressure: float) -> SteadyState:
+        """The semi-analytic steady state at injection ``pressure`` (as given)."""
+        stress = self.scales.stress or 1.0
+        return steady_under_pressure(self.law, pressure / stress, self.parameters.a0,
+                                     self.permeability, self.parameters.geometry)
 
     @cached_property
     def steady_states(self) -> list[SteadyState]:
-        """The steady state of each of :attr:`rates`."""
-        return [self.steady_state(rate) for rate in self.rates]
+        """The steady state of each of :attr:`rates`, then of each of :attr:`pressures`."""
+        return ([self.steady_state(rate) for rate in self.rates]
+                + [self.steady_under_pressure(p) for p in self.pressures])
+
+    @property
+    def steady_rates(self) -> list[float]:
+        """The injection rate of each of :attr:`steady_states`, as the case
+        gives rates (m^3/s, or alpha): given, or found for a held pressure."""
+        found = [s.alpha * (self.scales.rate or 1.0) for s in self.steady_states[len(self.rates):]]
+        return self.rates + found
 
     @cached_property
     def grid(self) -> Grid:
@@ -82,7 +112,9 @@ class Simulation:
         """A new discretisation of the model on the case's grid (a solve
         changes its injection rate and branches as it goes)."""
         return Discretisation(self.grid, self.law, self.parameters.a0,
-                              permeability=self.permeability)
+                              permeability=self.permeability, geometry=self.parameters.geometry,
+                              pressure_control=any(p.pressure is not None
+                                                   for p in self.parameters.phases))
 
     def solve(self, progress=None, restart=None, output=None, steady=None,
               fields=(), stop=None) -> Solution:
@@ -125,10 +157,11 @@ class Simulation:
     def _finish(self, sink, stats: dict, completed: bool) -> Solution:
         """The solution a sink has gathered, its file finished if it has one."""
         if isinstance(sink, Recording):
-            return sink.solution(Kinematics(self.grid, self.parameters.a0), self.scales,
+            return sink.solution(Kinematics(self.grid, self.parameters.a0, self.parameters.geometry),
+                                 self.scales,
                                  [p.name for p in self.parameters.phases],
                                  [p.rate for p in self.parameters.phases], stats, completed,
-                                 self.case.as_yaml())
+                                 self.case.as_yaml(), [p.control for p in self.parameters.phases])
         from . import results
 
         return results.read(sink.finish(completed, stats), lazy=True)[0]

@@ -19,9 +19,11 @@ from .scales import Scales
 SCALARS = {
     "time": ("time", "time since the start of the run"),
     "cavity radius": ("length", "radius a of the cavity"),
-    "cavity area": ("area", "cavity area pi a^2"),
+    "cavity area": ("area", "cavity area pi a^2 (cylindrical cells)"),
+    "cavity volume": ("volume", "cavity volume: 4/3 pi a^3 (spherical), A a (planar)"),
     "cavity velocity": ("velocity", "da/dt"),
     "injection pressure": ("stress", "fluid pressure at the wall, p(a)"),
+    "injection rate": ("rate", "injection rate Q"),
 }
 FIELDS = {
     "r": ("length", "radius of the cell centres"),
@@ -100,18 +102,22 @@ class Solution:
     output k belongs to; a phase switch appears twice (end of the old phase,
     start of the new one, at the same time), since stresses jump there.
     ``phase_rates`` is each phase's injection rate as the case gives it
-    (m^3/s, or alpha in a dimensionless case); ``phases`` records each phase
-    that ran and why it ended; ``case`` is the case as YAML.
+    (m^3/s, or alpha in a dimensionless case), or for a phase that holds a
+    pressure that pressure as given (so > 0 means injecting), and
+    ``phase_controls`` says which ("rate" or "pressure"); ``phases`` records
+    each phase that ran and why it ended; ``case`` is the case as YAML.
     """
 
     def __init__(self, scalars: dict[str, np.ndarray], history: History | None,
                  kinematics: Kinematics | None, scales: Scales, phase, phase_names,
-                 phase_rates=(), phases=(), stats=None, completed=True, case: str = ""):
+                 phase_rates=(), phases=(), stats=None, completed=True, case: str = "",
+                 phase_controls=None):
         self.scales, self.history, self.kinematics = scales, history, kinematics
         self.case = case  # the case as YAML, for a run that continues this one
         self._scalars = {name: np.asarray(values) for name, values in scalars.items()}
         self.phase = np.asarray(phase, dtype=int)
         self.phase_names, self.phase_rates = list(phase_names), list(phase_rates)
+        self.phase_controls = list(phase_controls or ["rate"] * len(self.phase_names))
         self.phases = list(phases)
         self.stats, self.completed = dict(stats or {}), completed
         self._cache = {}
@@ -161,6 +167,12 @@ class Solution:
         return derived(state, name) * factor
 
     @property
+    def size_name(self) -> str:
+        """The cavity's measure that this geometry reports: "cavity area"
+        (the paper's cell) or "cavity volume"."""
+        return "cavity area" if "cavity area" in self._scalars else "cavity volume"
+
+    @property
     def distinct(self) -> np.ndarray:
         """Mask (T,) of one output per time: a phase's first output is left
         out where it repeats the time at which the phase before ended."""
@@ -173,10 +185,18 @@ class Solution:
         return slice(where[0], where[-1] + 1) if where.size else slice(0, 0)
 
 
+def scalar_names(geometry) -> list[str]:
+    """The scalar outputs of a run in a geometry (:mod:`porolines.geometry`)."""
+    return [name for name in SCALARS if name not in ("cavity area", "cavity volume")
+            or name == geometry.size_name]
+
+
 def scalars_of(state: State) -> dict[str, np.ndarray]:
     """The scalar outputs of a state (dimensionless), by name (all but time)."""
-    return {"cavity radius": state.a, "cavity area": np.pi * state.a**2,
-            "cavity velocity": state.da_dt, "injection pressure": -rim_stress(state)}
+    geometry = state.geometry
+    return {"cavity radius": state.a, geometry.size_name: geometry.size(state.a),
+            "cavity velocity": state.da_dt, "injection pressure": -rim_stress(state),
+            "injection rate": np.broadcast_to(state.alpha, state.a.shape)}
 
 
 def rim_stress(state: State) -> np.ndarray:
@@ -199,8 +219,7 @@ def derived(state: State, name: str) -> np.ndarray:
     if name == "pressure":
         return state.sigma - rim_stress(state)[..., None]
     if name == "displacement":
-        integral = _integral_at_centres(state)
-        return 2 * integral / (rho + np.sqrt(rho**2 - 2 * integral))
+        return state.geometry.displacement(rho, _integral_at_centres(state))
     if name == "solid velocity":
         v, r_f = state.velocity, state.r_faces
         w = (rho - r_f[..., :-1]) / (r_f[..., 1:] - r_f[..., :-1])
@@ -209,11 +228,12 @@ def derived(state: State, name: str) -> np.ndarray:
 
 
 def _integral_at_centres(f: State) -> np.ndarray:
-    """I(rho_i) = -integral_{rho_i}^1 s phi ds with phi piecewise constant."""
+    """I(rho_i) = -integral_{rho_i}^1 s^(d-1) phi ds with phi piecewise constant."""
     cell = f.phi * f.volumes
     beyond = np.concatenate([np.cumsum(cell[..., ::-1], axis=-1)[..., ::-1][..., 1:],
                              np.zeros(cell.shape[:-1] + (1,))], axis=-1)
-    return -(beyond + f.phi * (f.r_faces[..., 1:] ** 2 - f.r_centres**2) / 2)
+    measure = f.geometry.measure
+    return -(beyond + f.phi * (measure(f.r_faces[..., 1:]) - measure(f.r_centres)))
 
 
 @dataclass
@@ -245,7 +265,7 @@ class Recording:
         self.phases.append(record)
 
     def solution(self, kinematics: Kinematics, scales: Scales, phase_names, phase_rates,
-                 stats, completed, case: str = "") -> Solution:
+                 stats, completed, case: str = "", phase_controls=None) -> Solution:
         """The outputs as a :class:`Solution`."""
         n = kinematics.size
         history = History(np.array(self.y).reshape(-1, n), np.array(self.area_rate, float),
@@ -254,12 +274,13 @@ class Recording:
                           np.array(self.branch) if self.branch else None)
         state = history.state(kinematics, slice(None))
         values = {"time": np.array(self.times, float), **scalars_of(state)}
-        scalars = {name: values[name] * scales.unit(SCALARS[name][0])[0] for name in SCALARS}
+        scalars = {name: values[name] * scales.unit(SCALARS[name][0])[0] for name in SCALARS
+                   if name in values}
         time_factor = scales.unit("time")[0]
         records = [PhaseRecord(p.name, p.start * time_factor, p.end * time_factor, p.reason)
                    for p in self.phases]
         return Solution(scalars, history, kinematics, scales, self.phase, phase_names,
-                        phase_rates, records, stats, completed, case)
+                        phase_rates, records, stats, completed, case, phase_controls)
 
 
 def replay(solution: Solution, sink, records, names=None) -> None:

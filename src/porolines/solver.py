@@ -68,8 +68,8 @@ class _Events:
 
     def __call__(self, t, y, yp, events):
         a0 = self.disc.a0
-        a = a0 * math.sqrt(y[-1])
-        da_dt = a0**2 * yp[-1] / (2 * a)
+        a = float(self.disc.radius(y))
+        da_dt = float(self.disc.radius_rate(a, yp[-1]))
         events[0] = abs(da_dt) - self.tol if self.active[0] else 1.0
         events[1] = (a - a0) / a0 - self.frac if self.active[1] else 1.0
         events[2], events[3] = limit_events(self.disc, self.porosity, y)
@@ -149,7 +149,8 @@ class PhaseRunner:
             f = self.disc.state(y, yp)
             faces, rim = self.disc.kappa(f.phi_face, f.phi)
             kappa = np.append(faces, rim)
-        self.sink.output(t, index, y, yp, self.disc.alpha, kappa, self.disc.branch)
+        self.sink.output(t, index, y, yp, float(self.disc.injection_rate(y)), kappa,
+                         self.disc.branch)
 
     def _ended_at_start(self, t, y, yp) -> str | None:
         """The end event of the phase that holds at its start, if any (IDA
@@ -183,7 +184,7 @@ class PhaseRunner:
                within: bool = False):
         """Integrate phase ``index`` from (t0, y), its start, or (``within``)
         a time inside it already output; return its end state and why it ended."""
-        self.disc.alpha = phase.alpha
+        self.disc.alpha, self.disc.pressure = phase.alpha, phase.pressure
         self.events.active = tuple(name in phase.until for name in EVENTS)
         y, yp = self._consistent(t0, y, "at the start of the phase" if not within
                                  else "where the run continues")
@@ -223,7 +224,7 @@ class Integrator(PhaseRunner):
             exact=(disc.stress_jacobian, *disc.stress_block()),
         )
         self.atol = np.full(disc.size, self.numerics.atol)
-        self.atol[-1] = self.numerics.atol / self.params.a0**2
+        self.atol[-1] = self.numerics.atol / self.params.a0**self.disc.d
         self.pattern = disc.sparsity()
         self.ida, self.stepped = None, False
 
@@ -379,7 +380,8 @@ def integrate(sim, sink: Sink, progress=None, resume: Resume | None = None, stop
     stats = {"solve_time_s": clock.perf_counter() - started, "steps": rec.steps,
              "residual_calls": rec.residual_calls,
              "jacobian_evaluations": integrator.jacobian_evaluations,
-             "switches": rec.switches, "cells": integrator.disc.grid.cells}
+             "switches": rec.switches, "cells": integrator.disc.grid.cells,
+             "integrator": sim.integrator}
     if failure is None:
         return stats
     time, message, reason = failure
