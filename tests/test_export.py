@@ -35,7 +35,7 @@ def test_the_time_series_has_units_in_its_headers(q16_result, capsys, tmp_path):
     assert status == 0 and printed == f"wrote {out}\n", err
     head, rows = read_csv(out)
     assert head == ["time [s]", "cavity_radius [mm]", "cavity_area [mm^2]",
-                    "injection_pressure [K]", "phase"]
+                    "injection_pressure [K]", "injection_rate [mL/min]", "phase"]
     sol, _ = results.read(q16_result)
     assert len(rows) == len(sol)
     t, a, area, p = (np.array([float(r[k]) for r in rows]) for k in range(4))
@@ -43,7 +43,9 @@ def test_the_time_series_has_units_in_its_headers(q16_result, capsys, tmp_path):
     np.testing.assert_allclose(a, sol["cavity radius"] * 1e3, rtol=1e-15)
     assert a[0] == pytest.approx(1.25, rel=1e-15) and t[-1] == pytest.approx(270.0, rel=1e-12)
     assert np.all(np.diff(t) >= 0) and np.all(p[t < 135] > 0)
-    phases = [r[4] for r in rows]
+    rate = np.array([float(r[4]) for r in rows])
+    assert np.all(rate[t < 135] == pytest.approx(16.0, rel=1e-12)) and np.all(rate[t > 135] == 0)
+    phases = [r[5] for r in rows]
     assert phases[0] == "injection" and phases[-1] == "relaxation"
     assert phases.count("injection") == np.sum(t <= 135) - 1  # the switch has a row in each phase
 
@@ -93,6 +95,15 @@ def test_a_dimensionless_result_is_exported_in_model_units(workdir, capsys):
     assert run(capsys, "export", workdir / "d.h5", "--profiles", "5")[0] == 0
     head, rows = read_csv(workdir / "d.csv")
     assert head == ["time [T_pe]", "cavity_radius [b]", "cavity_area [b^2]",
-                    "injection_pressure [K]", "phase"]
+                    "injection_pressure [K]", "injection_rate [alpha]", "phase"]
     assert float(rows[0][1]) == pytest.approx(0.0119, rel=1e-14)
     assert read_csv(workdir / "d_profiles.csv")[0][:2] == ["time [T_pe]", "r [b]"]
+
+
+def test_a_spherical_result_exports_the_cavity_volume(workdir, capsys):
+    assert run(capsys, "run", workdir / "spherical.yaml", "--set", "numerics.cells=50")[0] == 0
+    assert run(capsys, "export", workdir / "spherical.h5")[0] == 0
+    head, rows = read_csv(workdir / "spherical.csv")
+    assert head[2] == "cavity_volume [mL]"
+    a, volume = (np.array([float(r[k]) for r in rows]) for k in (1, 2))
+    np.testing.assert_allclose(volume, 4 / 3 * np.pi * a**3 * 1e-3, rtol=1e-13)  # mL from mm

@@ -190,3 +190,26 @@ def test_an_invalid_vary_value_names_its_variant(workdir, capsys):
     assert lines[0].startswith(f"porolines: {workdir / 'q16.yaml'}: --vary schedule.phases.0.rate: ")
     assert lines[1].endswith("(variant schedule.phases.0.rate=16 m)") and "has dimension" in lines[1]
     assert not (workdir / "bad").exists()
+
+
+def test_compare_in_a_spherical_cell_reports_volumes_and_half_times(workdir, capsys):
+    """The relaxation table in a spherical cell: the cavity's volume, the
+    half-time at the volume half way back to the port's, found on a(t)
+    through V = 4/3 pi a^3 (checked here against the stored volumes)."""
+    status, out, err = run(capsys, "compare", workdir / "spherical.yaml", "--vary",
+                           "law.parameters.elastic=hertz,linear", "--set", "numerics.cells=100",
+                           "-o", workdir / "sph")
+    assert status == 0, err
+    rows = read_csv(workdir / "sph" / "compare.csv")
+    assert {"largest_volume [mL]", "final_volume [mL]", "half_time [s]"} <= set(rows[0])
+    for row in rows:
+        sol, _ = results.read(row["file"])
+        volume = sol["cavity volume"] * 1e6
+        relax = sol.phase == 1
+        t = sol["time"][relax]
+        port = 4 / 3 * np.pi * 2.5**3 * 1e-3  # mL
+        half = port + (volume[relax][0] - port) / 2
+        t_half = float(row["half_time [s]"]) + t[0]
+        i = np.searchsorted(t, t_half)  # the outputs on either side of the half-time
+        assert volume[relax][i - 1] > half >= volume[relax][i]
+        assert float(row["largest_volume [mL]"]) == pytest.approx(volume[sol.phase == 0].max())

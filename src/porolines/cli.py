@@ -321,7 +321,7 @@ def cmd_sweep(args) -> int:
     steady = study.steady_areas()
     runs, written = _run_study(args, study, study.sweep_columns(field, x, unit))
     plots.sweep(x, steady, study.area_unit, f"{field}{unit}", study.plot_path,
-                study.largest_areas(runs))
+                study.largest_areas(runs), study.measure)
     written.insert(1, study.plot_path)
     print("wrote " + ", ".join(map(str, written)))
     return EXIT_FAILED if any(error for _, error in runs) else 0

@@ -19,7 +19,7 @@ from .scales import display
 from .solution import FIELDS, Solution
 from .units import UNITS
 
-SERIES = ("time", "cavity radius", "cavity area", "injection pressure")
+SERIES = ("time", "cavity radius", "cavity area", "injection pressure", "injection rate")
 
 
 def header(sol: Solution, name: str) -> tuple[str, float]:
@@ -31,9 +31,14 @@ def header(sol: Solution, name: str) -> tuple[str, float]:
 
 
 def series(sol: Solution) -> dict[str, list]:
-    """The time series, one column per header, one row per output (T,)."""
+    """The time series, one column per header, one row per output (T,):
+    the cavity's volume in place of its area in a spherical or planar cell;
+    the injection rate where the result records it."""
     table = {}
     for name in SERIES:
+        name = sol.size_name if name == "cavity area" else name
+        if name not in sol:  # a result written before porolines recorded the rate
+            continue
         label, factor = header(sol, name)
         table[label] = list(sol[name] * factor)
     table["phase"] = [sol.phase_names[k] for k in sol.phase]

@@ -411,9 +411,11 @@ def overlay(runs: list[tuple[str, Solution, list]], path: Path) -> Path:
     return save(overlay_figure(runs), path)
 
 
-def sweep(values, steady_areas, area_unit: str, xlabel: str, path: Path, reached=None) -> Path:
-    """Steady cavity area against the swept value (and the largest area each
-    transient run reached), areas in ``area_unit`` ('' or None where unknown)."""
+def sweep(values, steady_areas, area_unit: str, xlabel: str, path: Path, reached=None,
+          measure: str = "area") -> Path:
+    """Steady cavity area (or ``measure``) against the swept value (and the
+    largest each transient run reached), in ``area_unit`` ('' or None where
+    unknown)."""
     def numbers(areas):
         return np.array([np.nan if a in ("", None) else a for a in areas], dtype=float)
 
@@ -421,9 +423,9 @@ def sweep(values, steady_areas, area_unit: str, xlabel: str, path: Path, reached
     ax = fig.subplots()
     ax.plot(values, numbers(steady_areas), "k-o", ms=4, label="semi-analytic steady state")
     if reached is not None:
-        ax.plot(values, numbers(reached), "x", color="tab:red", label="largest area of the run")
+        ax.plot(values, numbers(reached), "x", color="tab:red", label=f"largest {measure} of the run")
     ax.set_xlabel(xlabel)
-    ax.set_ylabel(f"steady cavity area [{TEX.get(area_unit, area_unit)}]")
+    ax.set_ylabel(f"steady cavity {measure} [{TEX.get(area_unit, area_unit)}]")
     ax.legend(fontsize=8)
     return save(fig, path)
 

@@ -15,7 +15,6 @@ that is not reached within the relaxation is left empty, with a note.
 """
 
 import csv
-import math
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -123,7 +122,9 @@ def sweep_axis(source: str, field: str, values: list[str]) -> tuple[list[float],
 @dataclass
 class Cycle:
     """What one injection and the relaxation after it did, in the
-    solution's units; a time is None when the relaxation ended before it."""
+    solution's units; a time is None when the relaxation ended before it.
+    Areas are the cavity's measure: its area, or its volume in a spherical
+    or planar cell."""
 
     index: int  # 1, 2, ...
     start: float  # of the relaxation
@@ -137,7 +138,8 @@ class Cycle:
 
 def relaxation_cycles(sol: Solution, port_area: float) -> list[Cycle]:
     """Every injection phase followed by a relaxation phase (rate 0), in
-    order; ``port_area`` is pi a0^2 in the solution's area units. Crossing times come from cubic Hermite
+    order; ``port_area`` is the port's measure (pi a0^2, or its volume) in
+    the solution's units. Crossing times come from cubic Hermite
     interpolation of a(t) with the output da/dt (fourth order in the output
     interval)."""
     cycles, phase_rates = [], sol.phase_rates
@@ -145,14 +147,15 @@ def relaxation_cycles(sol: Solution, port_area: float) -> list[Cycle]:
         inject, relax = sol.phase_slice(k), sol.phase_slice(k + 1)
         if not (phase_rates[k] > 0 and phase_rates[k + 1] == 0) or relax.stop - relax.start < 2:
             continue
-        t = sol["time"][relax]
+        t, size = sol["time"][relax], sol[sol.size_name]
         a, da_dt = sol["cavity radius"][relax], sol["cavity velocity"][relax]
-        scale = sol["cavity area"][relax][0] / a[0] ** 2  # area = scale a^2 (pi, in its units)
-        opened = scale * a[0] ** 2
+        d = sol.kinematics.geometry.dimension
+        scale = size[relax][0] / a[0] ** d  # size = scale a^d (pi a^2: pi, in its units)
+        opened = scale * a[0] ** d
         levels = [port_area + f * (opened - port_area) for f in (0.5, 0.1)]
-        times = [_crossing(t, a, da_dt, math.sqrt(level / scale)) for level in levels]
-        cycles.append(Cycle(len(cycles) + 1, float(t[0]), float(np.max(sol["cavity area"][inject])),
-                            times[0], levels[0], times[1], float(scale * a[-1] ** 2),
+        times = [_crossing(t, a, da_dt, (level / scale) ** (1 / d)) for level in levels]
+        cycles.append(Cycle(len(cycles) + 1, float(t[0]), float(np.max(size[inject])),
+                            times[0], levels[0], times[1], float(scale * a[-1] ** d),
                             float(t[-1] - t[0])))
     return cycles
 
@@ -228,13 +231,19 @@ class Study:
         return written
 
     @property
+    def measure(self) -> str:
+        """What the study reports of the cavity: "area", or "volume" in a
+        spherical or planar cell (also its quantity in porolines.scales)."""
+        return self.items[0].simulation.parameters.geometry.size_name.split()[1]
+
+    @property
     def area_unit(self) -> str:
-        """The unit in which the study shows areas (mm^2, or b^2)."""
-        return self.items[0].case.scales().display("area")[1]
+        """The unit in which the study shows areas (mm^2, or b^2; mL for volumes)."""
+        return self.items[0].case.scales().display(self.measure)[1]
 
     def largest_areas(self, runs) -> list[float | None]:
-        """The largest cavity area (in :attr:`area_unit`) of each run."""
-        return [sol["cavity area"].max() * display(sol.units("cavity area"), "area")[0]
+        """The largest cavity area (or volume; in :attr:`area_unit`) of each run."""
+        return [sol[sol.size_name].max() * display(sol.units(sol.size_name), self.measure)[0]
                 if len(sol) else None for sol, _ in runs]
 
     def cycles(self, item: Variant, sol: Solution) -> list[Cycle]:
@@ -242,7 +251,8 @@ class Study:
         if not len(sol):
             return []
         parameters = item.simulation.parameters
-        port = math.pi * parameters.a0**2 * parameters.scales.unit("area")[0]
+        port = float(parameters.geometry.size(parameters.a0)) * \
+            parameters.scales.unit(self.measure)[0]
         return relaxation_cycles(sol, port)
 
     def rows(self, runs, written, extra=None) -> list[dict]:
@@ -250,25 +260,27 @@ class Study:
         mm^2 and s, or b^2 and T_pe); a time not reached is empty, and the
         row's note says why. ``extra``: more columns for each run."""
         rows = []
+        word = quantity = self.measure
         for k, (item, (sol, error), path) in enumerate(zip(self.items, runs, written)):
             row = {"run": item.label, **(extra[k] if extra else {})}
             cycles = self.cycles(item, sol)
+            if len(sol):
+                area, area_unit = display(sol.units(sol.size_name), quantity)
             if cycles:
-                area, area_unit = display(sol.units("cavity area"), "area")
                 time, time_unit = display(sol.units("time"), "time")
             for cycle in cycles:
                 times = {f"{key} [{time_unit}]": "" if value is None else value * time
                          for key, value in (("half_time", cycle.half_time),
                                             ("closure_90_time", cycle.closure_90_time))}
                 rows.append({**row, "cycle": cycle.index,
-                             f"largest_area [{area_unit}]": cycle.largest_area * area, **times,
-                             f"final_area [{area_unit}]": cycle.final_area * area,
+                             f"largest_{word} [{area_unit}]": cycle.largest_area * area, **times,
+                             f"final_{word} [{area_unit}]": cycle.final_area * area,
                              "note": _note(cycle, time, time_unit), "file": str(path),
                              "completed": error is None})
             if not cycles and len(sol):  # the whole run's areas, and why there is no half-time
-                area, area_unit = display(sol.units("cavity area"), "area")
-                rows.append({**row, f"largest_area [{area_unit}]": sol["cavity area"].max() * area,
-                             f"final_area [{area_unit}]": sol["cavity area"][-1] * area,
+                size = sol[sol.size_name]
+                rows.append({**row, f"largest_{word} [{area_unit}]": size.max() * area,
+                             f"final_{word} [{area_unit}]": size[-1] * area,
                              "note": "no injection followed by relaxation: no half-time",
                              "file": str(path), "completed": error is None})
             elif not cycles:
@@ -279,12 +291,12 @@ class Study:
     def sweep_columns(self, field: str, x: list[float], unit: str) -> list[dict]:
         """The columns a sweep adds to each run's rows: the swept value (in
         ``unit``, the first value's) and the semi-analytic steady area."""
-        return [{f"{field}{unit}": value, f"steady_area [{self.area_unit}]": area}
+        return [{f"{field}{unit}": value, f"steady_{self.measure} [{self.area_unit}]": area}
                 for value, area in zip(x, self.steady_areas())]
 
     def steady_areas(self) -> list[float | str]:
-        """The semi-analytic steady area (in :attr:`area_unit`) of each
-        variant's first injection rate, '' where there is none."""
+        """The semi-analytic steady area (or volume; in :attr:`area_unit`)
+        of each variant's first injection rate, '' where there is none."""
         found = []
         for item in self.items:
             sim = item.simulation
@@ -292,7 +304,7 @@ class Study:
                 states = sim.steady_states
             except SteadyStateError:
                 states = []
-            found.append(states[0].cavity_area * sim.scales.display("area")[0] if states else "")
+            found.append(states[0].size * sim.scales.display(self.measure)[0] if states else "")
         return found
 
     def write_table(self, rows: list[dict]) -> Path:
