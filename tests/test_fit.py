@@ -40,12 +40,14 @@ def one_cycle(cells, hysteretic=False) -> list[str]:
 def synthetic(path, sets, noise=0.0, seed=0, case=CASES / "q16.yaml"):
     """Data from a porolines run of ``case`` with ``sets``: its outputs at
     odd seconds (exact outputs, no interpolation), plus Gaussian noise of
-    ``noise`` times the largest area."""
+    ``noise`` times the largest area (the cavity's volume in a spherical or
+    planar cell)."""
     sol = porolines.solve(load_case(case, sets))
     keep = sol.distinct
-    t, area = sol["time"][keep][1::2], sol["cavity area"][keep][1::2]
+    t, area = sol["time"][keep][1::2], sol[sol.size_name][keep][1::2]
     area = area + np.random.default_rng(seed).normal(0, noise * area.max(), area.size)
-    return write_data(path, t, area, ["SYNTHETIC data for tests/test_fit.py"])
+    return write_data(path, t, area, ["SYNTHETIC data for tests/test_fit.py"],
+                      sol.size_name.split()[1])
 
 
 def fitted(result) -> dict:
@@ -316,9 +318,8 @@ def test_commands_that_cannot_fit_are_refused_before_any_run(workdir, capsys):
             (["--method", "sequential", "--fit", "packing.etak"], "fits packing.Kk first"),
             (["--set", "schedule.phases.1.until=[closed]"], "a fit needs phases of fixed duration"),
             (["--set", "cell.geometry=spherical", "--set", "cell.gap=null"],
-             "a fit needs a cylindrical cell"),
-            (["--set", "schedule.phases.0.rate=null", "--set", "schedule.phases.0.pressure=14 Pa",
-              "--set", "packing.bulk_modulus=2 kPa"], "a fit needs phases that hold a rate"),
+             "the data give the cavity's area, but a spherical cell reports its volume: give a "
+             "column 'volume [mL]'"),
             (["--fit", "packing.bulk_modulus"], "has no value in the case"),
             (["-o", workdir / "nowhere" / "f.yaml"], "no such folder"),
             (["-o", "/proc/f.yaml"], "cannot write there")):
@@ -348,7 +349,7 @@ def test_data_files_keep_comments_and_excels_byte_order_mark(tmp_path):
     rows = "".join(f"{t}, {100 + t}\n" for t in range(1, 50, 10))
     (tmp_path / "bom.csv").write_bytes("\ufeff# SYNTHETIC\ntime [s], area [mm^2]\n".encode()
                                       + rows.encode())
-    times, areas = read_data(tmp_path / "bom.csv")
+    times, areas, _ = read_data(tmp_path / "bom.csv")
     assert times[0] == 1 and areas[0] == pytest.approx(101e-6)
     written = write_data(tmp_path / "w.csv", times, areas, ["SYNTHETIC"])
     again = read_data(written)
@@ -399,3 +400,30 @@ def test_coverage_of_the_95_percent_intervals():
     summary = json.loads(done.stdout.strip().splitlines()[-1])["summary"]["two"]
     for name, row in summary["joint"]["fields"].items():
         assert 0.90 <= row["coverage"] <= 0.99, (name, row)
+
+
+@pytest.mark.parametrize("case, fields, truth, start", [
+    ("spherical.yaml", ["packing.Kk", "packing.etak"], [8.862e-5, 1.5e-4], [1.1e-4, 1e-4]),
+    ("pressure.yaml", ["packing.permeability", "packing.etak"], [4.431e-8, 6.646e-4],
+     [5.5e-8, 5e-4]),
+])
+def test_noise_free_volumes_and_held_pressures_are_fitted_to_their_truth(tmp_path, case, fields,
+                                                                         truth, start):
+    """A spherical cell's cavity volumes, and the areas of a run that holds a
+    pressure (where the rate follows from k): the truth to 1e-4 at the
+    fit's own N, jointly and sequentially (the sequential fit's steady state
+    under the pressure held)."""
+    units = {"packing.Kk": " Pa*m^2", "packing.etak": " Pa*s*m^2", "packing.permeability": " m^2"}
+    sets = ["numerics.cells=40"]
+    data = synthetic(tmp_path / "d.csv", sets + [f"{f}={v!r}{units[f]}" for f, v in zip(fields, truth)],
+                     case=CASES / case)
+    for method in ("joint", "sequential"):
+        if method == "sequential" and "packing.Kk" not in fields:
+            continue
+        problem = fit.problem([CASES / case], [data], sets + [f"{f}={v!r}{units[f]}"
+                                                              for f, v in zip(fields, start)],
+                              fields, method)
+        with Executor(2) as executor:
+            result = fit.fit(problem, method, "linearised", executor)
+        for name, value in zip(fields, truth):
+            assert fitted(result)[name].value == pytest.approx(value, rel=1e-4), (method, name)

@@ -346,7 +346,8 @@ def cmd_fit(args) -> int:
         return 0
     for line in fit.summary_lines(result):
         print(line)
-    area, area_unit = display("m^2", "area")
+    measure, si_unit = problem.measure
+    area, area_unit = display(si_unit, measure)
     print(f"rms residual {result.rms * area:.3g} {area_unit} over {problem.data.size} points "
           f"({result.method}, {result.model_runs} model runs); wrote "
           + ", ".join(str(p) for p in written))

@@ -22,10 +22,14 @@ from .units import UNITS
 
 
 ROUND_OFF = 1e-9  # relative: how far a measured time may lie past the schedule's or a phase's end
+# what data may give of the cavity, and its SI unit: its area (the paper's
+# cell) or its volume (spherical and planar cells; porolines.geometry)
+MEASURES = {"area": "m^2", "volume": "m^3"}
 
 
-def read_data(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Times (s, shape (M,)) and areas (m^2, shape (M,)) from a CSV file;
+def read_data(path: Path) -> tuple[np.ndarray, np.ndarray, str]:
+    """Times (s, shape (M,)), the cavity's areas (m^2) or volumes (m^3)
+    (shape (M,)) from a CSV file, and which ("area" or "volume");
     CaseError if it is malformed."""
     path = Path(path)
     try:
@@ -42,19 +46,21 @@ def read_data(path: Path) -> tuple[np.ndarray, np.ndarray]:
     for k, name in enumerate(header):
         label, _, unit = name.strip().partition("[")
         columns[label.strip().lower()] = (k, unit.rstrip("] ").strip() or "1")
-    missing = [c for c in ("time", "area") if c not in columns]
+    measure = next((m for m in MEASURES if m in columns), "area")
+    missing = [c for c in ("time", measure) if c not in columns]
     if missing:
         raise CaseError([f"{path}: missing column(s) {', '.join(missing)} "
-                         f"(header: {', '.join(header)}; expected e.g. 'time [s], area [mm^2]')"])
+                         f"(header: {', '.join(header)}; expected e.g. 'time [s], area [mm^2]', "
+                         "or 'volume [mL]' in a spherical or planar cell)"])
     values = {name: _column(path, rows[1:], name, *columns[name], target)
-              for name, target in (("time", "s"), ("area", "m^2"))}
-    t, area = values["time"], values["area"]
+              for name, target in (("time", "s"), (measure, MEASURES[measure]))}
+    t, area = values["time"], values[measure]
     if not np.all(np.isfinite(t)) or not np.all(np.isfinite(area)):
         raise CaseError([f"{path}: times and areas must be finite numbers"])
     if np.any(np.diff(t) <= 0):
         line = rows[1 + int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1][0]
         raise CaseError([f"{path}: line {line}: times must increase"])
-    return t, area
+    return t, area, measure
 
 
 def _column(path, rows, name, k, unit, target) -> np.ndarray:
@@ -76,12 +82,13 @@ def _column(path, rows, name, k, unit, target) -> np.ndarray:
     return np.array(numbers) * factor
 
 
-def write_data(path: Path, times: np.ndarray, areas: np.ndarray, comments: list[str] = ()) -> Path:
+def write_data(path: Path, times: np.ndarray, areas: np.ndarray, comments: list[str] = (),
+               measure: str = "area") -> Path:
     """A data file that :func:`read_data` reads: ``comments`` (lines after
-    '# '), then times (s) and areas (m^2, written in display units), each
-    to full precision."""
-    factor, unit = DISPLAY["m^2"]
-    lines = [f"# {c}" for c in comments] + [f"time [s], area [{unit}]"]
+    '# '), then times (s) and areas (m^2; or volumes, m^3, for ``measure``
+    "volume"; written in display units), each to full precision."""
+    factor, unit = DISPLAY[MEASURES[measure]]
+    lines = [f"# {c}" for c in comments] + [f"time [s], {measure} [{unit}]"]
     lines += [f"{float(t)!r}, {float(a * factor)!r}" for t, a in zip(times, areas)]
     Path(path).write_text("\n".join(lines) + "\n")
     return Path(path)
@@ -90,8 +97,9 @@ def write_data(path: Path, times: np.ndarray, areas: np.ndarray, comments: list[
 @dataclass(frozen=True)
 class Experiment:
     """A case (file and ``--set`` overrides) and the data measured in it:
-    ``times`` (s) and ``areas`` (m^2), shape (M,); ``injecting`` (M,) marks
-    the times inside an injection phase; ``port_area`` pi a0^2 (m^2)."""
+    ``times`` (s) and ``areas`` (m^2; volumes, m^3, where ``measure`` is
+    "volume"), shape (M,); ``injecting`` (M,) marks the times inside an
+    injection phase; ``port_area`` the port's (pi a0^2, m^2, or its volume)."""
 
     case_path: Path
     overrides: tuple[str, ...]
@@ -100,6 +108,7 @@ class Experiment:
     areas: np.ndarray
     injecting: np.ndarray
     port_area: float
+    measure: str = "area"
 
     @property
     def label(self) -> str:
@@ -107,23 +116,23 @@ class Experiment:
 
 
 def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experiment:
-    """The experiment of a case file and a data file, checked: a physical,
-    cylindrical case, phases of fixed duration that hold rates, measured
-    times inside the schedule.
+    """The experiment of a case file and a data file, checked: a physical
+    case, phases of fixed duration, measured times inside the schedule, the
+    data giving what the cell's geometry reports (the cavity's area in the
+    paper's cell, its volume otherwise).
     Raises CaseError before anything runs."""
-    times, areas = read_data(data_path)
+    times, areas, measure = read_data(data_path)
     case = load_case(case_path, overrides)
     if not case.physical:
         raise CaseError([f"{case_path}: a fit needs a physical case (cell, fluid, packing), "
                          "since the data are in physical units"])
-    if case.cell.geometry != "cylindrical":
-        raise CaseError([f"{case_path}: cell.geometry: a fit needs a cylindrical cell (the data "
-                         f"are cavity areas in a Hele-Shaw cell), not a {case.cell.geometry} one"])
+    geometry = case.geometry
+    wanted = geometry.size_name.split()[1]
+    if measure != wanted:
+        raise CaseError([f"{data_path}: the data give the cavity's {measure}, but a "
+                         f"{geometry.name} cell reports its {wanted}: give a column "
+                         f"'{wanted} [{DISPLAY[MEASURES[wanted]][1]}]'"])
     for k, phase in enumerate(case.schedule.phases):
-        if phase.control != "rate":
-            raise CaseError([f"{case_path}: schedule.phases.{k}.pressure: a fit needs phases "
-                             "that hold a rate (the sequential fit and the steady-state warning "
-                             "use the rate's steady state)"])
         if phase.until or phase.duration is None:
             raise CaseError([f"{case_path}: schedule.phases.{k}.until: a fit needs phases of fixed "
                              "duration (the measured times must fall in known phases); give a "
@@ -133,21 +142,23 @@ def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experi
         raise CaseError([f"{data_path}: the data run from t = {times[0]:.4g} s to "
                          f"{times[-1]:.4g} s but the schedule of {case_path} runs from 0 to "
                          f"{starts[-1]:.4g} s; the times must lie inside it"])
-    cell = np.pi * case.cell.outer_radius**2
+    scale = case.scales().unit(measure)[0]  # m^2 or m^3 per unit of the model
+    cell = float(geometry.size(1.0)) * scale
     if np.max(areas) >= cell:
-        factor, unit = DISPLAY["m^2"]
-        raise CaseError([f"{data_path}: column 'area': areas up to {np.max(areas) * factor:.4g} "
-                         f"{unit} exceed the cell of {case_path} ({cell * factor:.4g} {unit}); "
-                         "are the area's units right?"])
+        factor, unit = DISPLAY[MEASURES[measure]]
+        raise CaseError([f"{data_path}: column '{measure}': {measure}s up to "
+                         f"{np.max(areas) * factor:.4g} {unit} exceed the cell of {case_path} "
+                         f"({cell * factor:.4g} {unit}); are the {measure}'s units right?"])
     phase = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(rates) - 1)
-    port = np.pi * case.cell.port_radius**2
+    port = float(geometry.size(case.parameters().a0)) * scale
     return Experiment(Path(case_path), tuple(overrides), Path(data_path), times, areas,
-                      np.asarray(rates)[phase] > 0, port)
+                      np.asarray(rates)[phase] > 0, port, measure)
 
 
 def _phase_starts(case) -> tuple[np.ndarray, list[float]]:
     """The start time (s) of each phase of the whole schedule, then its end
-    (shape (P + 1,)); the rate of each phase (m^3/s)."""
+    (shape (P + 1,)); the rate of each phase (m^3/s; the pressure held, Pa,
+    for a phase that holds one: > 0 while injecting)."""
     phases = case.parameters().phases
     durations = [p.duration * case.scales().time for p in phases]
     return np.concatenate([[0.0], np.cumsum(durations)]), [p.rate for p in phases]
@@ -168,9 +179,10 @@ def model_areas(experiment: Experiment, settings: list[str]) -> np.ndarray | str
 
 
 def areas_at(solution, times: np.ndarray) -> np.ndarray:
-    """The cavity area (m^2) of a physical solution at ``times`` (s, sorted):
-    in each phase, a cubic Hermite spline of the area pi a^2 through its
-    outputs with the output dA/dt = 2 pi a da/dt (fourth order in the output
+    """The cavity area (m^2; its volume, m^3, in a spherical or planar cell)
+    of a physical solution at ``times`` (s, sorted): in each phase, a cubic
+    Hermite spline of the area A = c a^d through its outputs with the output
+    dA/dt = d A a'/a (2 pi a da/dt in the paper's cell; fourth order in the output
     interval where the solution is smooth on that interval; the area, the
     cavity's volume over the gap, is nearly linear in t at an injection's
     start, where the radius is not). A time at a phase switch belongs to
@@ -188,9 +200,11 @@ def areas_at(solution, times: np.ndarray) -> np.ndarray:
             continue
         t = time[rows]
         radius, velocity = solution["cavity radius"][rows], solution["cavity velocity"][rows]
+        size = solution[solution.size_name][rows]
         slack = ROUND_OFF * max(abs(t[-1]), 1.0)  # a phase's last output can fall short of its end
         inside = (times >= t[0] - slack) & (times <= t[-1] + slack)
-        spline = CubicHermiteSpline(t, np.pi * radius**2, 2 * np.pi * radius * velocity)
+        d = solution.kinematics.geometry.dimension
+        spline = CubicHermiteSpline(t, size, d * size / radius * velocity)
         out[inside] = spline(times[inside])
     return out
 

@@ -54,6 +54,9 @@ def problem(cases: list[Path], data: list[Path], overrides: list[str], fields: l
     pairs = list(zip(cases * len(data) if len(cases) == 1 else cases, data))
     found = [experiment(case, overrides, path) for case, path in pairs]
     source = str(cases[0])
+    if len({e.measure for e in found}) > 1:
+        raise CaseError([f"{source}: the data files give the cavity's area in some cells and its "
+                         "volume in others: fit experiments of one geometry together"])
     if not fields:
         raise CaseError([f"{source}: --fit: no field given (expected e.g. --fit packing.Kk,packing.etak)"])
     repeated = sorted({f for f in fields if fields.count(f) > 1})
@@ -249,7 +252,7 @@ def _shortfall(item: Experiment, settings: list[str], areas: np.ndarray) -> floa
     injection phase) / (steady area - port area) over the experiment's
     injection phases; None without injection data or steady state."""
     sim = Simulation(load_case(item.case_path, [*item.overrides, *settings]))
-    area_unit = sim.scales.unit("area")[0]
+    area_unit = sim.scales.unit(item.measure)[0]
     ends = np.concatenate([[0.0], np.cumsum([p.duration * sim.scales.time
                                              for p in sim.parameters.phases])])
     best = None
@@ -258,7 +261,8 @@ def _shortfall(item: Experiment, settings: list[str], areas: np.ndarray) -> floa
         if phase.rate <= 0 or inside.size == 0:
             continue
         try:
-            steady = sim.steady_state(phase.rate).cavity_area * area_unit
+            steady = (sim.steady_state(phase.rate) if phase.pressure is None
+                      else sim.steady_under_pressure(phase.rate)).size * area_unit
         except SteadyStateError:
             continue
         short = (steady - areas[inside[-1]]) / (steady - item.port_area)
@@ -318,7 +322,8 @@ def report(result: FitResult) -> dict:
     standard_error, interval_95 (None for an unbounded end), interval),
     rms (display area units) and rms_units, model_runs, method, points,
     warnings."""
-    factor, unit = display("m^2", "area")
+    measure, si_unit = result.problem.measure
+    factor, unit = display(si_unit, measure)
     finite = lambda v: float(v) if np.isfinite(v) else None  # noqa: E731
     return {"parameters": [{"field": e.path, "units": e.unit, "value": e.value,
                             "standard_error": e.standard_error,
@@ -346,7 +351,8 @@ def fitted_case_text(result: FitResult, case: Path) -> str:
     for setting in result.settings():
         key, _, value = setting.partition("=")
         set_field(data, key, value, str(case))
-    factor, unit = display("m^2", "area")
+    measure, si_unit = result.problem.measure
+    factor, unit = display(si_unit, measure)
     files = ", ".join(str(e.data_path) for e in result.problem.experiments)
     header = [f"# fitted by porolines {porolines.__version__} ({result.method}) to {files}: "
               f"rms residual {result.rms * factor:.3g} {unit} over {result.problem.data.size} "

@@ -23,7 +23,7 @@ from scipy.optimize import least_squares
 
 from .errors import PorolinesError
 from .executor import Executor
-from .experiments import Experiment, model_areas
+from .experiments import MEASURES, Experiment, model_areas
 from .fields import FitField
 
 # scipy.optimize.least_squares tolerances: tight enough that a fit to
@@ -52,8 +52,16 @@ class Problem:
 
     @property
     def data(self) -> np.ndarray:
-        """Every measured area (m^2), experiment after experiment, shape (M,)."""
+        """Every measured area (m^2; or volume, m^3), experiment after
+        experiment, shape (M,)."""
         return np.concatenate([e.areas for e in self.experiments])
+
+    @property
+    def measure(self) -> tuple[str, str]:
+        """What the data give of the cavity ("area" or "volume"; the same
+        in every experiment) and its SI unit (m^2, m^3)."""
+        measure = self.experiments[0].measure
+        return measure, MEASURES[measure]
 
     @property
     def injecting(self) -> np.ndarray:

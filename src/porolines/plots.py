@@ -436,7 +436,8 @@ def fit(result, path: Path) -> Path:
     in the title."""
     fig = Figure(figsize=(7, 5.5), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
-    k, unit = display("m^2", "area")
+    measure, si_unit = result.problem.measure
+    k, unit = display(si_unit, measure)
     pieces = zip(result.problem.experiments, result.split(result.model),
                  result.split(result.residuals))
     for index, (item, model, residual) in enumerate(pieces):
@@ -446,11 +447,11 @@ def fit(result, path: Path) -> Path:
         top.plot(item.times, model * k, "-", lw=1.2, color=colour,
                  label=f"model fitted ({result.method}) to {item.data_path.name}")
         bottom.plot(item.times, residual * k, ".", ms=3, color=colour)
-    top.set_ylabel(f"cavity area [{TEX[unit]}]")
+    top.set_ylabel(f"cavity {measure} [{TEX.get(unit, unit)}]")
     top.legend(fontsize=8)
     top.set_title("\n".join(f"{e.path} = {e.value:.4g}{e.shown_unit}" for e in result.estimates),
                   fontsize=8)
     bottom.axhline(0, color="k", lw=0.8)
-    bottom.set_ylabel(f"data - model [{TEX[unit]}]")
+    bottom.set_ylabel(f"data - model [{TEX.get(unit, unit)}]")
     bottom.set_xlabel(f"time [{display('s', 'time')[1]}]")
     return save(fig, path)
