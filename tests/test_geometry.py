@@ -175,3 +175,23 @@ def test_a_spherical_run_writes_and_reads_back_its_cavity_volume(workdir, capsys
 
     report = json.loads(out)
     assert report["geometry"] == "spherical" and report["phases"][0]["cavity_volume_m3"] > 0
+
+
+@pytest.mark.parametrize("geometry", ["planar", "spherical"])
+def test_the_exact_switch_in_other_geometries_relaxes_faster_with_less_unloading_viscosity(geometry):
+    """The hysteretic law's switches are geometry-blind: with unloading 0.2
+    the cavity closes faster than with 1 (Kelvin-Voigt), the solid is
+    conserved to round-off, and every cell ends on the unloading branch."""
+    finals, d = [], GEOMETRIES[geometry].dimension
+    for unloading in (1.0, 0.2):
+        case = case_in(geometry, [dict(duration=60.0), dict(rate_factor=0.0, duration=30.0)],
+                       beta=5.0, law="hysteretic", law_parameters={"unloading": unloading},
+                       cells=100, output_interval=5.0)
+        sol = porolines.solve(case)
+        state = sol.history.state(sol.kinematics, slice(None))
+        solid = (1 - state.a**d) / d - np.sum(state.phi * state.volumes, axis=-1)
+        assert np.ptp(solid) < 1e-15
+        finals.append(sol["cavity radius"][-1])
+        branch = sol.history.branch  # None: unloading 1 has no kink
+        assert (branch is not None and bool(branch[-1].all())) == (unloading != 1.0)
+    assert finals[1] < finals[0]
