@@ -213,3 +213,28 @@ def test_compare_in_a_spherical_cell_reports_volumes_and_half_times(workdir, cap
         i = np.searchsorted(t, t_half)  # the outputs on either side of the half-time
         assert volume[relax][i - 1] > half >= volume[relax][i]
         assert float(row["largest_volume [mL]"]) == pytest.approx(volume[sol.phase == 0].max())
+
+
+def test_a_sweep_of_held_pressures_in_a_spherical_cell_reports_steady_volumes(workdir, capsys):
+    """A sweep over the pressure held in a spherical cell: the steady volume
+    column is the semi-analytic steady state under each pressure."""
+    import yaml
+
+    data = yaml.safe_load((workdir / "spherical.yaml").read_text())
+    data["packing"] = {"porosity": 0.51, "bulk_modulus": "2 kPa", "permeability": "4.431e-8 m^2",
+                       "etak": "1.5e-4 Pa*s*m^2"}
+    data["schedule"] = {"phases": [{"pressure": "20 Pa", "duration": "20 s"}]}
+    (workdir / "sp.yaml").write_text(yaml.safe_dump(data))
+    status, out, err = run(capsys, "sweep", workdir / "sp.yaml", "--vary",
+                           "schedule.phases.0.pressure=20 Pa,40 Pa", "--set", "numerics.cells=60",
+                           "-o", workdir / "spsw")
+    assert status == 0, err
+    rows = read_csv(workdir / "spsw" / "sweep.csv")
+    import porolines
+    from porolines.casefile import load_case
+
+    for row, pressure in zip(rows, ("20 Pa", "40 Pa")):
+        case = load_case(workdir / "sp.yaml", [f"schedule.phases.0.pressure={pressure}"])
+        expected = porolines.steady_states(case)[0].size * case.scales().volume * 1e6  # mL
+        assert float(row["steady_volume [mL]"]) == pytest.approx(expected, rel=1e-12)
+        assert float(row["final_volume [mL]"]) < float(row["steady_volume [mL]"])
