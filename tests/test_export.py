@@ -101,9 +101,9 @@ def test_a_dimensionless_result_is_exported_in_model_units(workdir, capsys):
 
 
 def test_a_spherical_result_exports_the_cavity_volume(workdir, capsys):
-    assert run(capsys, "run", workdir / "spherical.yaml", "--set", "numerics.cells=50")[0] == 0
-    assert run(capsys, "export", workdir / "spherical.h5")[0] == 0
-    head, rows = read_csv(workdir / "spherical.csv")
+    assert run(capsys, "run", workdir / "sphere.yaml", "--set", "numerics.cells=50")[0] == 0
+    assert run(capsys, "export", workdir / "sphere.h5")[0] == 0
+    head, rows = read_csv(workdir / "sphere.csv")
     assert head[2] == "cavity_volume [mL]"
     a, volume = (np.array([float(r[k]) for r in rows]) for k in (1, 2))
     np.testing.assert_allclose(volume, 4 / 3 * np.pi * a**3 * 1e-3, rtol=1e-13)  # mL from mm

@@ -403,7 +403,7 @@ def test_coverage_of_the_95_percent_intervals():
 
 
 @pytest.mark.parametrize("case, fields, truth, start", [
-    ("spherical.yaml", ["packing.Kk", "packing.etak"], [8.862e-5, 1.5e-4], [1.1e-4, 1e-4]),
+    ("sphere.yaml", ["packing.Kk", "packing.etak"], [8.862e-5, 1.5e-4], [1.1e-4, 1e-4]),
     ("pressure.yaml", ["packing.permeability", "packing.etak"], [4.431e-8, 6.646e-4],
      [5.5e-8, 5e-4]),
 ])

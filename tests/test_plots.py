@@ -313,7 +313,7 @@ def test_a_pressure_phase_is_keyed_by_its_pressure_and_marked_at_its_steady_area
 
 
 def test_a_spherical_cell_plots_the_cavity_volume_and_the_port_volume():
-    sol, steady = solved(load_case(CASES / "spherical.yaml", ["numerics.cells=100"]))
+    sol, steady = solved(load_case(CASES / "sphere.yaml", ["numerics.cells=100"]))
     ax = plots.area_figure(sol, steady).axes[0]
     assert ax.get_ylabel() == "cavity volume [mL]"
     port = [t for t in legend_texts(ax.get_legend()) if t.startswith("port volume")]
@@ -330,3 +330,19 @@ def test_a_planar_cell_is_plotted_against_position_on_a_linear_axis():
     profiles = plots.profiles_figure(sol, steady).axes
     assert profiles[0].get_ylabel() == "displacement $u$ [mm]"
     assert profiles[-1].get_xlabel() == "position x [mm]"
+
+
+def test_a_run_that_holds_a_pressure_plots_its_injection_rate():
+    """cases/pressure.yaml: the rate against time (it follows the pressure),
+    in mL/min, rising to the steady rate under 14 Pa, which is marked."""
+    sol, steady = solved(load_case(CASES / "pressure.yaml", ["numerics.cells=100"]))
+    assert "injection_rate" in dict(plots.figures(sol, steady))
+    ax = plots.rate_figure(sol, steady).axes[0]
+    assert ax.get_ylabel() == "injection rate Q [mL/min]"
+    curve = max(ax.get_lines(), key=lambda line: len(line.get_ydata()))
+    np.testing.assert_allclose(curve.get_ydata(), sol["injection rate"] * 6e7, rtol=1e-14)
+    (marked,) = [c for c in ax.collections if isinstance(c, LineCollection)]
+    assert marked.get_segments()[0][0][1] == pytest.approx(steady["rate"][0] * 6e7, rel=1e-12)
+    q16, q16_steady = solved(load_case(CASES / "q16.yaml", ["schedule.cycles=1",
+                                                            "numerics.cells=50"]))
+    assert "injection_rate" not in dict(plots.figures(q16, q16_steady))  # the rate is given

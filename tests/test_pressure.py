@@ -14,7 +14,7 @@ import porolines
 from porolines.casefile import load_case
 from porolines.geometry import GEOMETRIES
 
-from helpers import A0, dimensionless_case, errors_against_lagrangian, run
+from helpers import A0, ALPHA, dimensionless_case, errors_against_lagrangian, run
 
 P = 0.02  # P/K: compaction of a few percent, as at 16 mL/min
 
@@ -134,3 +134,25 @@ def test_a_pressure_case_runs_and_records_its_rate(workdir, capsys):
     np.testing.assert_allclose(sol["injection pressure"][held], 14.0, rtol=1e-10)
     rate = sol["injection rate"][held]
     assert np.all(np.diff(rate) > 0) and 0.99 * 15.86 < rate[-1] * 6e7 < 15.86
+
+
+@pytest.mark.parametrize("integrator", ["explicit", "ida"])
+def test_holding_the_pressure_a_rate_reached_continues_the_rate_and_the_state(integrator):
+    """A rate phase, then a phase holding the injection pressure it ended
+    at: the stresses re-solved under the pressure give back the same rate
+    and state at the switch (to the stresses' tolerance), and the rate then
+    moves on smoothly."""
+    first = dimensionless_case([dict(rate=ALPHA, duration=30.0)], beta=5.0,
+                               integrator=integrator, output_interval=1.0)
+    reached = porolines.solve(first)["injection pressure"][-1]
+    both = dimensionless_case([dict(rate=ALPHA, duration=30.0),
+                               dict(pressure=float(reached), duration=10.0)],
+                              beta=5.0, integrator=integrator, output_interval=1.0)
+    sol = porolines.solve(both)
+    end, start = np.flatnonzero(sol.phase == 0)[-1], np.flatnonzero(sol.phase == 1)[0]
+    assert sol["time"][end] == sol["time"][start] == pytest.approx(30.0)
+    assert sol["injection rate"][start] == pytest.approx(ALPHA, rel=1e-9)  # measured 5e-13
+    np.testing.assert_array_equal(sol["cavity radius"][start], sol["cavity radius"][end])
+    np.testing.assert_allclose(sol["stress"][start], sol["stress"][end], rtol=1e-6, atol=1e-12)
+    rates = sol["injection rate"][sol.phase == 1]
+    assert np.all(np.abs(np.diff(rates)) < 0.02 * ALPHA)  # no jump after the switch

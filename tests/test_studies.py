@@ -196,7 +196,7 @@ def test_compare_in_a_spherical_cell_reports_volumes_and_half_times(workdir, cap
     """The relaxation table in a spherical cell: the cavity's volume, the
     half-time at the volume half way back to the port's, found on a(t)
     through V = 4/3 pi a^3 (checked here against the stored volumes)."""
-    status, out, err = run(capsys, "compare", workdir / "spherical.yaml", "--vary",
+    status, out, err = run(capsys, "compare", workdir / "sphere.yaml", "--vary",
                            "law.parameters.elastic=hertz,linear", "--set", "numerics.cells=100",
                            "-o", workdir / "sph")
     assert status == 0, err
@@ -220,7 +220,7 @@ def test_a_sweep_of_held_pressures_in_a_spherical_cell_reports_steady_volumes(wo
     column is the semi-analytic steady state under each pressure."""
     import yaml
 
-    data = yaml.safe_load((workdir / "spherical.yaml").read_text())
+    data = yaml.safe_load((workdir / "sphere.yaml").read_text())
     data["packing"] = {"porosity": 0.51, "bulk_modulus": "2 kPa", "permeability": "4.431e-8 m^2",
                        "etak": "1.5e-4 Pa*s*m^2"}
     data["schedule"] = {"phases": [{"pressure": "20 Pa", "duration": "20 s"}]}

@@ -3,11 +3,14 @@ written by :func:`save` as PNG, PDF or SVG (``FORMATS``).
 
 Of a run (:func:`figures`, written by :func:`all_plots`):
 
-- ``area``: cavity area against time (as Fig. 2a), each phase shaded by its
-  injection rate, the semi-analytic steady area of each rate and the port
-  area pi a0^2 marked;
+- ``area``: cavity area against time (as Fig. 2a; its volume in a
+  spherical or planar cell), each phase shaded by its injection rate or
+  held pressure, the semi-analytic steady area of each and the port's
+  marked;
 - ``pressure``: the injection pressure p(a) against time, shaded alike,
   with the steady injection pressure of each rate;
+- ``injection_rate``: the injection rate against time, when phases hold a
+  pressure (the rate then follows), with the steady rate under each;
 - ``spacetime``: the porosity change against radius and time, the cavity
   drawn in grey;
 - ``profiles``: steady radial displacement and porosity (as Fig. 4),
@@ -205,6 +208,16 @@ def pressure_figure(sol: Solution, steady: dict) -> Figure:
     return _finish(fig, ax, sol, handles)
 
 
+def rate_figure(sol: Solution, steady: dict) -> Figure:
+    """The injection rate against time (of a run in which phases hold a
+    pressure, so that the rate follows), phases shaded by what they held,
+    with the steady rate under each pressure."""
+    label = _shown(sol, "injection rate")[1]
+    fig, ax, handles = _time_axes(sol, steady, "injection rate", list(steady.get("rate", [])),
+                                  f"injection rate Q [{label}]")
+    return _finish(fig, ax, sol, handles)
+
+
 def profiles_figure(sol: Solution, steady: dict) -> Figure:
     """Steady u_r, porosity, effective stress and fluid pressure against r
     (semi-analytic, one curve per rate), and the transient's profiles at the
@@ -358,6 +371,8 @@ def figures(sol: Solution, steady: dict):
     """(name, figure) of every plot of a run that applies, one at a time."""
     yield "area", area_figure(sol, steady)
     yield "pressure", pressure_figure(sol, steady)
+    if "pressure" in sol.phase_controls and "injection rate" in sol:
+        yield "injection_rate", rate_figure(sol, steady)
     yield "spacetime", spacetime_figure(sol)
     if len(steady.get("alpha", [])):
         yield "profiles", profiles_figure(sol, steady)

@@ -3,7 +3,7 @@
 # leaving through a permeable rigid shell at r = b. The packing and the
 # fluid are those of cases/q16.yaml; the rate gives alpha = mu Q / (4 pi b
 # K k) = 0.012, a compaction of a few percent as in the paper's cell.
-# Run it:  porolines run cases/spherical.yaml
+# Run it:  porolines run cases/sphere.yaml
 cell:
   geometry: spherical
   outer_radius: 50 mm       # b, the rigid permeable shell
