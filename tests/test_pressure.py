@@ -156,3 +156,46 @@ def test_holding_the_pressure_a_rate_reached_continues_the_rate_and_the_state(in
     np.testing.assert_allclose(sol["stress"][start], sol["stress"][end], rtol=1e-6, atol=1e-12)
     rates = sol["injection rate"][sol.phase == 1]
     assert np.all(np.abs(np.diff(rates)) < 0.02 * ALPHA)  # no jump after the switch
+
+
+def test_a_held_pressure_with_a_permeability_that_falls_finds_its_steady_state(workdir, capsys):
+    """Planar, Kozeny-Carman: the falling permeability raises the rim's
+    stress above alpha (1 - a0), so the rate's first guess is too high (it
+    once crashed steady and run); the steady state holds -sigma(1) = P, and
+    the run reaches it."""
+    case = dimensionless_case([dict(pressure=0.004, until=["steady"])], beta=5.0,
+                              geometry="planar", a0=0.05, permeability="kozeny-carman",
+                              porosity=0.51, events={"steady_tolerance": 1e-10})
+    steady = porolines.Simulation(case).steady_states[0]
+    assert -steady.stress(1.0) == pytest.approx(0.004, rel=1e-12)
+    assert steady.alpha < 0.004 / (1 - 0.05)  # below the constant-k guess
+    sol = porolines.solve(case)  # 4e-7 short (2e-6 when stopped at |da/dt| < 1e-9)
+    assert sol["cavity radius"][-1] == pytest.approx(steady.cavity_radius, rel=1e-6)
+    assert sol["injection rate"][-1] == pytest.approx(steady.alpha, rel=1e-4)
+
+
+def test_steady_json_keys_are_fixed_whatever_the_units(workdir, capsys):
+    """The SI keys are there, null, in a dimensionless case (cavity_area_m2;
+    cavity_volume_m3 in a spherical cell)."""
+    for geometry, key in (("cylindrical", "cavity_area_m2"), ("spherical", "cavity_volume_m3")):
+        (workdir / "d.yaml").write_text(f"dimensionless: {{a0: 0.05, beta: 5, geometry: {geometry}}}\n"
+                                        "schedule: {phases: [{rate: 0.004, duration: 10}]}\n")
+        status, out, err = run(capsys, "steady", workdir / "d.yaml", "--json")
+        assert status == 0, err
+        (phase,) = json.loads(out)["phases"]
+        assert key in phase and phase[key] is None and phase["rate_m3_s"] is None
+
+
+def test_the_reduced_model_keeps_its_last_state_under_a_held_pressure():
+    """Asked twice at the same z under a held pressure (alpha NaN), the
+    reduced model answers from its cache, as under a rate."""
+    from porolines.reduced import ReducedModel
+
+    case = dimensionless_case([dict(pressure=P, duration=1.0)], beta=5.0, cells=20)
+    sim = porolines.Simulation(case)
+    disc = sim.discretisation()
+    phase = sim.parameters.phases[0]
+    disc.alpha, disc.pressure = phase.alpha, phase.pressure
+    model = ReducedModel(disc)
+    z = model.z_of(disc.initial_state()[0])
+    assert model.solve(z)[0] is model.solve(z)[0]

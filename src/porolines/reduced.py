@@ -90,7 +90,8 @@ class ReducedModel:
         """What the state of z depends on: z, and the discretisation's rate,
         pressure and branches (a phase or a switch changes them)."""
         d = self.disc
-        return (z.copy(), d.alpha, d.pressure, None if d.branch is None else d.branch.copy())
+        alpha = None if d.pressure is not None else d.alpha  # NaN under a held pressure
+        return (z.copy(), alpha, d.pressure, None if d.branch is None else d.branch.copy())
 
     @staticmethod
     def _same(a: tuple, b: tuple) -> bool:

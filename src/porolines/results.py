@@ -56,7 +56,7 @@ from .errors import ResultFileError
 from .geometry import GEOMETRIES
 from .grid import Grid
 from .residual import Kinematics
-from .scales import Scales
+from .scales import SI, Scales
 from .solution import (FIELDS, SCALARS, History, PhaseRecord, Solution, derived, replay,
                        scalar_names, scalars_of)
 
@@ -193,7 +193,8 @@ def steady_report(sim) -> dict:
             "rate_m3_s": rate if sim.case.physical else None,
             "pressure_Pa": P * sim.scales.stress if sim.scales.stress else None,
             "cavity_radius_m": state.cavity_radius * L if L else None,
-            f"{size_name}_{unit.replace('^', '')}": state.size * A if unit != "1" else None})
+            f"{size_name}_{SI[size_quantity].replace('^', '')}": state.size * A if unit != "1"
+            else None})
     report["alpha"] = [p["alpha"] for p in report["phases"]]
     return report
 

@@ -151,14 +151,23 @@ def steady_under_pressure(law: StressLaw, pressure: float, a0: float,
     def mismatch(alpha):
         return -float(steady_cavity(law, alpha, a0, permeability, geometry).stress(1.0)) - pressure
 
-    # a_ss >= a0, so P(alpha) <= alpha g(1; a0): the rate is at least P / g(1; a0)
+    # a first guess: with constant k, a_ss >= a0 gives P(alpha) <= alpha g(1; a0);
+    # a permeability that falls with compaction raises P(alpha), so bracket both ways
     low = pressure / float(geometry.potential(1.0, a0))
-    high = 2 * low
     try:
-        while mismatch(high) < 0:
+        for _ in range(200):
+            if mismatch(low) <= 0:
+                break
+            low /= 2
+        high = 2 * low
+        for _ in range(200):
+            if mismatch(high) >= 0:
+                break
             low, high = high, 2 * high
     except SteadyStateError:
         raise SteadyStateError(f"no steady cavity inside the cell at pressure {pressure:g} K "
                                "(the cavity would reach the rim)") from None
+    if not mismatch(low) <= 0 <= mismatch(high):
+        raise SteadyStateError(f"no steady rate found for the pressure {pressure:g} K")
     alpha = brentq(mismatch, low, high, xtol=1e-15 * high, rtol=4 * np.finfo(float).eps)
     return steady_cavity(law, alpha, a0, permeability, geometry)
