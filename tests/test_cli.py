@@ -31,7 +31,8 @@ def test_every_shipped_case_validates_and_runs(workdir, capsys, name):
     assert attrs["completed"] and attrs["case"] == (workdir / name).read_text()
     size = sol.size_name  # the cavity's area, or its volume in a spherical cell
     assert sol.units("time") == "s" and sol.units(size) == ("m^2" if size == "cavity area" else "m^3")
-    assert (workdir / name.replace(".yaml", "_area.png")).stat().st_size > 10_000
+    plot = "_area.png" if size == "cavity area" else "_volume.png"
+    assert (workdir / name.replace(".yaml", plot)).stat().st_size > 10_000
     # the run ends each injection near the semi-analytic steady area
     steady = attrs["steady"]
     key = size.replace(" ", "_")

@@ -238,3 +238,23 @@ def test_a_sweep_of_held_pressures_in_a_spherical_cell_reports_steady_volumes(wo
         expected = porolines.steady_states(case)[0].size * case.scales().volume * 1e6  # mL
         assert float(row["steady_volume [mL]"]) == pytest.approx(expected, rel=1e-12)
         assert float(row["final_volume [mL]"]) < float(row["steady_volume [mL]"])
+
+
+def test_the_steady_column_is_that_of_the_first_injecting_phase(workdir, capsys):
+    """A schedule that holds a pressure first and injects at a rate later:
+    the sweep's steady area is the one under the pressure."""
+    import porolines
+    from porolines.casefile import load_case
+
+    sets = ["schedule.phases.0.rate=null", "schedule.phases.0.pressure=10 Pa",
+            "schedule.phases.1.rate=16 mL/min", "packing.Kk=null", "packing.bulk_modulus=2 kPa",
+            "packing.permeability=4.431e-8 m^2", "schedule.cycles=1",
+            "schedule.phases.0.duration=20 s", "schedule.phases.1.duration=20 s"]
+    args = [a for s in sets for a in ("--set", s)]
+    status, out, err = run(capsys, "sweep", workdir / "q16.yaml", "--vary", "numerics.cells=50,60",
+                           *args, "-o", workdir / "mix")
+    assert status == 0, err
+    case = load_case(workdir / "q16.yaml", sets)
+    held = porolines.Simulation(case).steady_under_pressure(10.0).size * case.scales().unit("area")[0]
+    for row in read_csv(workdir / "mix" / "sweep.csv"):
+        assert float(row["steady_area [mm^2]"]) == pytest.approx(held * 1e6, rel=1e-12)

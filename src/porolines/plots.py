@@ -369,7 +369,7 @@ def save(fig: Figure, path: Path) -> Path:
 
 def figures(sol: Solution, steady: dict):
     """(name, figure) of every plot of a run that applies, one at a time."""
-    yield "area", area_figure(sol, steady)
+    yield sol.size_name.split()[1], area_figure(sol, steady)  # area, or volume
     yield "pressure", pressure_figure(sol, steady)
     if "pressure" in sol.phase_controls and "injection rate" in sol:
         yield "injection_rate", rate_figure(sol, steady)

@@ -296,15 +296,18 @@ class Study:
 
     def steady_areas(self) -> list[float | str]:
         """The semi-analytic steady area (or volume; in :attr:`area_unit`)
-        of each variant's first injection rate, '' where there is none."""
+        of each variant's first injecting phase (at its rate or its held
+        pressure), '' where there is none."""
         found = []
         for item in self.items:
             sim = item.simulation
+            first = next((p for p in sim.case.schedule.phases if p.given > 0), None)
             try:
-                states = sim.steady_states
+                state = None if first is None else sim.steady_state(first.rate) \
+                    if first.control == "rate" else sim.steady_under_pressure(first.pressure)
             except SteadyStateError:
-                states = []
-            found.append(states[0].size * sim.scales.display(self.measure)[0] if states else "")
+                state = None
+            found.append(state.size * sim.scales.display(self.measure)[0] if state else "")
         return found
 
     def write_table(self, rows: list[dict]) -> Path:
