@@ -9,12 +9,12 @@ a profile at that time is the end of the phase before.
 """
 
 import csv
-import os
 from pathlib import Path
 
 import numpy as np
 
 from .errors import ExportError
+from .files import replacing
 from .scales import display
 from .solution import FIELDS, Solution
 from .units import UNITS
@@ -105,13 +105,8 @@ def profiles_path(out: Path) -> Path:
 def write(path: Path, table: dict[str, list]) -> Path:
     """``table`` as CSV at ``path``, through a temporary file renamed when
     complete (a file there is replaced whole, or not at all)."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        with open(tmp, "w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(table)
-            writer.writerows(zip(*table.values()))
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(table)
+        writer.writerows(zip(*table.values()))
     return path

@@ -32,6 +32,7 @@ from .errors import SteadyStateError
 from .executor import Executor
 from .experiments import EARLY_OUTPUTS, Experiment, early_points, experiment
 from .fields import fit_field
+from .files import replacing
 from .intervals import (check_points, joint_map, linearised, nonlinear, profile_job, quantile,
                         sequential_map)
 from .leastsq import Model, Problem, difference_step, minimise
@@ -310,9 +311,8 @@ def write_outputs(result: FitResult, files: dict, plot: Path) -> list[Path]:
 
     for case, path in files.items():
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(fitted_case_text(result, case))
-        tmp.replace(path)
+        with replacing(path) as tmp:
+            tmp.write_text(fitted_case_text(result, case))
     plots.fit(result, plot)
     return [*files.values(), plot]
 

@@ -23,7 +23,6 @@ Of a study: :func:`overlay_figure` (compare), :func:`sweep`, :func:`fit`.
 Every value is shown in the units :mod:`porolines.scales` gives people.
 """
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +33,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from .files import replacing
 from .scales import display
 from .solution import Solution
 
@@ -358,12 +358,8 @@ def save(fig: Figure, path: Path) -> Path:
     """Write ``fig`` to ``path``, in the format its suffix names, through a
     temporary file beside it: a plot there before is replaced whole or kept."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
+    with replacing(path) as tmp:
         fig.savefig(tmp, dpi=120, format=path.suffix[1:])
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path
 
 
