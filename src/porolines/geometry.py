@@ -44,8 +44,12 @@ class Geometry:
         return width * (outer * outer + outer * inner + inner * inner) / 3
 
     def area_factor(self, r):
-        """r^(d-1): the flux through radius r per unit of radial flux density."""
-        return np.asarray(r, dtype=float) ** (self.dimension - 1)
+        """r^(d-1): the flux through radius r per unit of radial flux density
+        (r itself in the paper's cell: the residual's hot path makes no copy)."""
+        r = np.asarray(r, dtype=float)
+        if self.dimension == 2:
+            return r
+        return r * r if self.dimension == 3 else np.ones_like(r)
 
     def potential(self, r, a):
         """g(r; a) with d g/dr = 1 / r^(d-1), g(a) = 0: the steady stress is
