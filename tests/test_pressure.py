@@ -158,14 +158,16 @@ def test_holding_the_pressure_a_rate_reached_continues_the_rate_and_the_state(in
     assert np.all(np.abs(np.diff(rates)) < 0.02 * ALPHA)  # no jump after the switch
 
 
-def test_a_held_pressure_with_a_permeability_that_falls_finds_its_steady_state(workdir, capsys):
+@pytest.mark.parametrize("integrator", ["explicit", "ida"])
+def test_a_held_pressure_with_a_permeability_that_falls_finds_its_steady_state(integrator):
     """Planar, Kozeny-Carman: the falling permeability raises the rim's
     stress above alpha (1 - a0), so the rate's first guess is too high (it
     once crashed steady and run); the steady state holds -sigma(1) = P, and
     the run reaches it."""
     case = dimensionless_case([dict(pressure=0.004, until=["steady"])], beta=5.0,
                               geometry="planar", a0=0.05, permeability="kozeny-carman",
-                              porosity=0.51, events={"steady_tolerance": 1e-10})
+                              porosity=0.51, events={"steady_tolerance": 1e-10},
+                              integrator=integrator)
     steady = porolines.Simulation(case).steady_states[0]
     assert -steady.stress(1.0) == pytest.approx(0.004, rel=1e-12)
     assert steady.alpha < 0.004 / (1 - 0.05)  # below the constant-k guess

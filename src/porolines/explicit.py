@@ -91,7 +91,7 @@ class ExplicitIntegrator(PhaseRunner):
             if hit is not None:
                 t_hit, fired, (values, y, yp) = hit
                 if not fired[:self.events.ENDS].any():  # switches of a law with kinks
-                    self._switch(fired[self.events.ENDS:])
+                    self._flip(fired[self.events.ENDS:])
                     z = self.model.z_of(y)
                     solver = self._solver(t_hit, z, t_bound)
                     before, *_ = self._events(t_hit, z)
@@ -104,11 +104,6 @@ class ExplicitIntegrator(PhaseRunner):
             if steps_since_output > self.numerics.max_steps_per_output:
                 raise _Failure(solver.t, f"more than {self.numerics.max_steps_per_output} "
                                          "steps without reaching the next output time")
-
-    def _end(self, index, t, y, yp, reason):
-        self.output(t, y, yp, index)
-        self._check_limits(t, y)
-        return t, y, yp, reason
 
     def _first_crossing(self, dense, t_old, t_new, before, after):
         """The earliest event that crossed zero in its direction during the
@@ -130,10 +125,3 @@ class ExplicitIntegrator(PhaseRunner):
         fired = np.zeros(direction.size, bool)
         fired[[k for k, root in zip(crossed, roots) if root <= t_hit + tolerance]] = True
         return t_hit, fired, at
-
-    def _switch(self, fired):
-        """Flip the branches of the cells in ``fired`` (the state carries
-        over: the stress is continuous across a switch)."""
-        fired = fired.reshape(self.disc.branch.shape)
-        self.disc.branch = self.disc.branch ^ fired
-        self.recorder.switches += int(fired.sum())

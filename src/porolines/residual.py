@@ -188,19 +188,22 @@ class Discretisation(Kinematics):
         docstring), shape (...,)."""
         if self.pressure is None:
             return self.alpha
-        return self.rim_mobility(y) * (self.pressure + y[..., -2])
-
-    def rim_mobility(self, y: np.ndarray):
-        """(k/k0) / (1 - rho_{N-1}) of states y: the rim's conductance from
-        the last cell's centre, shape (...,)."""
         a = self.radius(y)
+        phi_last = None
+        if self.permeability is not None:
+            a_ = np.asarray(a)[..., None]
+            last = self.geometry.volumes(a_ + (1 - a_) * self.grid.faces[-2:])[..., 0]
+            phi_last = self.v0[-1] * y[..., -3] / last
+        return self.rim_mobility(a, phi_last) * (self.pressure + y[..., -2])
+
+    def rim_mobility(self, a, phi_last=None):
+        """(k/k0) / (1 - rho_{N-1}): the rim's conductance from the last
+        cell's centre, for cavity radii a and the last cell's porosity
+        change phi_last (None for a constant permeability), shapes (...,)."""
         distance = (1 - a) * (1 - self.grid.centres[-1])
         if self.permeability is None:
             return 1 / distance
-        a_ = np.asarray(a)[..., None]
-        last = self.geometry.volumes(a_ + (1 - a_) * self.grid.faces[-2:])[..., 0]
-        phi = self.v0[-1] * y[..., -3] / last
-        return self._checked(self.permeability.relative, np.asarray(phi)[..., None])[..., 0] / distance
+        return self._checked(self.permeability.relative, np.asarray(phi_last)) / distance
 
     def kappa(self, phi_face: np.ndarray, phi: np.ndarray):
         """k/k0 of the permeability law at the interior faces and in the last cell."""
@@ -277,10 +280,7 @@ class Discretisation(Kinematics):
         if self.permeability is not None:
             m[1:-1] *= self._checked(self.permeability.relative, f.phi_face)
         if self.pressure is not None:  # alpha = m_N (P + sigma_{N-1}): a Dirichlet rim, sigma_N = -P
-            phi_last = f.phi[-1:]
-            kappa = 1.0 if self.permeability is None else \
-                self._checked(self.permeability.relative, phi_last)[0]
-            m[-1] = kappa / (gap * (1 - self.grid.centres[-1]))
+            m[-1] = self.rim_mobility(f.a, f.phi[-1])
         return self.geometry.area_factor(f.r_faces) * m, (1 - f.phi) / f.volumes
 
     def stress_jacobian(self, y: np.ndarray) -> np.ndarray:

@@ -208,6 +208,20 @@ class PhaseRunner:
         return its end state and why it ended."""
         raise NotImplementedError
 
+    def _end(self, index: int, t, y, yp, reason: str):
+        """A phase's end at (t, y, y'): its last output, the physical limits
+        checked; the end state and why the phase ended."""
+        self.output(t, y, yp, index)
+        self._check_limits(t, y)
+        return t, y, yp, reason
+
+    def _flip(self, fired) -> None:
+        """Flip the branches of the cells in ``fired`` (switching functions
+        that crossed zero, flat); the stress is continuous across a switch."""
+        fired = fired.reshape(self.disc.branch.shape)
+        self.disc.branch = self.disc.branch ^ fired
+        self.recorder.switches += int(fired.sum())
+
     def close(self):
         """Free what the integrator holds (nothing here)."""
 
@@ -312,9 +326,7 @@ class Integrator(PhaseRunner):
                     continue
                 reason = (*EVENTS, *LIMITS)[int(np.flatnonzero(fired[:self.events.ENDS])[0])]
             if reason is not None:
-                self.output(step.t, step.y, step.yp, index)
-                self._check_limits(step.t, step.y)
-                return step.t, step.y, step.yp, reason
+                return self._end(index, step.t, step.y, step.yp, reason)
             if steps_since_output > self.numerics.max_steps_per_output:
                 raise _Failure(step.t, f"more than {self.numerics.max_steps_per_output} steps "
                                        "without reaching the next output time")
@@ -335,9 +347,7 @@ class Integrator(PhaseRunner):
         in ``fired`` and restart IDA there. The stress is continuous across a
         switch, so the state carries over; IDA, which has stepped past the
         root, restarts from it, so that no step mixes two branches."""
-        fired = fired.reshape(self.disc.branch.shape)
-        self.disc.branch = self.disc.branch ^ fired
-        self.recorder.switches += int(fired.sum())
+        self._flip(fired)
         y, yp = self._consistent(step.t, step.y, "at a switch of the law's branches")
         self._start(step.t, y, yp)
 

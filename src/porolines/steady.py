@@ -155,19 +155,23 @@ def steady_under_pressure(law: StressLaw, pressure: float, a0: float,
     # a permeability that falls with compaction raises P(alpha), so bracket both ways
     low = pressure / float(geometry.potential(1.0, a0))
     try:
+        below = mismatch(low)
         for _ in range(200):
-            if mismatch(low) <= 0:
+            if below <= 0:
                 break
             low /= 2
+            below = mismatch(low)
         high = 2 * low
+        above = mismatch(high)
         for _ in range(200):
-            if mismatch(high) >= 0:
+            if above >= 0:
                 break
             low, high = high, 2 * high
+            below, above = above, mismatch(high)
     except SteadyStateError:
         raise SteadyStateError(f"no steady cavity inside the cell at pressure {pressure:g} K "
                                "(the cavity would reach the rim)") from None
-    if not mismatch(low) <= 0 <= mismatch(high):
+    if not below <= 0 <= above:
         raise SteadyStateError(f"no steady rate found for the pressure {pressure:g} K")
     alpha = brentq(mismatch, low, high, xtol=1e-15 * high, rtol=4 * np.finfo(float).eps)
     return steady_cavity(law, alpha, a0, permeability, geometry)
