@@ -35,6 +35,7 @@ def test_validate_loads_neither_h5py_nor_matplotlib():
     modules = loaded("validate", str(CASE))
     assert {"pint", "pydantic", "scipy"} <= modules  # it validates, and finds the steady state
     assert not modules & {"h5py", "matplotlib", "sksundae"}
+    assert "dask" not in modules  # hidden from pint where installed (0.09 s)
 
 
 def test_version_exits_before_loading_anything_heavy():

@@ -408,7 +408,7 @@ def parser() -> argparse.ArgumentParser:
     plot.add_argument("result", help="result file (HDF5)")
     plot.add_argument("--format", choices=("png", "pdf", "svg"), default="png",
                       help="file format of the plots (default: png)")
-    plot.set_defaults(func=cmd_plot)
+    plot.set_defaults(func=cmd_plot, units=False)
     export = sub.add_parser("export", help="a result file as CSV: the time series, and the "
                             "fields against r at chosen times",
                             description="a result file as CSV, units in the headers: the time "
@@ -480,9 +480,25 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _import_pint_without_dask() -> None:
+    """Import pint with dask hidden from it. pint imports dask.base when
+    dask is installed (0.09 s of a command's 0.7 s start), for quantities
+    of dask arrays, which no command makes. Only pint's own check sees dask
+    missing: a study that runs on Dask imports it as usual later."""
+    if "pint" in sys.modules or "dask" in sys.modules:
+        return
+    sys.modules["dask"] = None  # importlib.util.find_spec("dask") is then None
+    try:
+        import pint  # noqa: F401
+    finally:
+        del sys.modules["dask"]
+
+
 def main(argv=None) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     args = parser().parse_args(argv)
+    if getattr(args, "units", True):  # every command but plot reads quantities
+        _import_pint_without_dask()
     try:
         status = args.func(args)
         sys.stdout.flush()  # here, where a closed pipe is caught
