@@ -242,3 +242,32 @@ def test_the_reduced_model_answers_for_the_current_rate_and_branches():
     assert np.all(np.abs(model(0.0, z)) > np.abs(injecting))  # a fifth of the viscosity
     disc.alpha, disc.pressure = float("nan"), 0.01
     assert np.all(np.isfinite(model(0.0, z))) and model(0.0, z)[-1] > 0
+
+
+@pytest.mark.parametrize("control", ["rate", "pressure"])
+def test_the_reduced_model_solves_a_batch_as_each_state_alone(control):
+    """The outputs of a step are solved together (one tridiagonal solve of
+    K N unknowns): each state's stresses and rates are bit for bit those of
+    its own solve, with kinks on mixed branches, a permeability that falls
+    under compaction, and a held pressure."""
+    from porolines.grid import Grid
+    from porolines.reduced import ReducedModel
+    from porolines.residual import Discretisation
+
+    law = porolines.create_law("hysteretic", {"unloading": 0.2}, beta=5.0)
+    permeability = porolines.create_permeability("kozeny-carman", {}, porosity=0.51)
+    disc = Discretisation(Grid.graded(30, 1.5), law, A0, ALPHA, permeability=permeability,
+                          pressure_control=control == "pressure")
+    disc.branch[:, ::3] = True
+    if control == "pressure":
+        disc.alpha, disc.pressure = float("nan"), 0.01
+    rng = np.random.default_rng(7)
+    z = np.empty((5, 31))
+    z[:, :-1] = -0.02 * rng.random((5, 30))  # compacted cells
+    z[:, -1] = 1 + 10 * rng.random(5)
+    y, yp = ReducedModel(disc).solve_all(z)
+    for k in range(5):
+        alone = ReducedModel(disc).solve(z[k])
+        np.testing.assert_array_equal(y[k], alone[0])
+        np.testing.assert_array_equal(yp[k], alone[1])
+    assert np.all(y[:, 1:-1:2] != 0) and np.ptp(yp[:, -1]) > 0  # the states differ

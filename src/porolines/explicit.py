@@ -82,12 +82,17 @@ class ExplicitIntegrator(PhaseRunner):
             dense, t_old = solver.dense_output(), solver.t_old
             hit = self._first_crossing(dense, t_old, solver.t, before, after)
             t_stop = solver.t if hit is None else hit[0]
-            while k_out * interval < min(t_stop, t_end):
-                self.output(k_out * interval, *self.model.solve(dense(k_out * interval)), index)
-                if self.progress is not None:
-                    self.progress(index, phase, k_out * interval - self.started)
-                k_out += 1
-                steps_since_output = 0
+            k_next = k_out
+            while k_next * interval < min(t_stop, t_end):
+                k_next += 1
+            if k_next > k_out:  # the outputs in this step, their stresses in one solve
+                times = np.arange(k_out, k_next) * interval
+                states, rates = self.model.solve_all(np.atleast_2d(dense(times).T))
+                for t, y_out, yp_out in zip(times, states, rates):
+                    self.output(t, y_out, yp_out, index)
+                    if self.progress is not None:
+                        self.progress(index, phase, t - self.started)
+                k_out, steps_since_output = k_next, 0
             if hit is not None:
                 t_hit, fired, (values, y, yp) = hit
                 if not fired[:self.events.ENDS].any():  # switches of a law with kinks

@@ -174,6 +174,7 @@ def _finish(fig: Figure, ax, sol: Solution, handles) -> Figure:
                           fontsize=7, color="0.15"))
               for s in phase_spans(sol) if s.injecting]
     fig.draw_without_rendering()  # lays the figure out: the bands' final widths
+    fig.set_layout_engine("none")  # and keeps that layout: saving need not redo it
     for s, text in labels:
         (x0, _), (x1, _) = ax.transData.transform([(s.start, 0), (s.end, 0)])
         if text.get_window_extent().width > 0.95 * (x1 - x0):

@@ -271,16 +271,17 @@ class Discretisation(Kinematics):
         s_j = r_j^(d-1). Under a held pressure, alpha = rm_N (P +
         sigma_{N-1}) too (rm_N = 0 otherwise), so that the rates are R sigma
         + c with the same R whether the rate or the pressure is held.
-        rm includes the permeability (k/k0 = 1 at the wall)."""
-        gap = 1 - f.a
-        m = np.empty(f.r_faces.size)
-        m[0] = self._inv_wall / gap
-        m[1:-1] = self._inv_dxc / gap
-        m[-1] = 0.0
+        rm includes the permeability (k/k0 = 1 at the wall). Shapes (..., N +
+        1) and (..., N) for a batch of states f."""
+        gap = 1 - np.asarray(f.a)
+        m = np.empty(f.r_faces.shape)
+        m[..., 0] = self._inv_wall / gap
+        m[..., 1:-1] = self._inv_dxc / gap[..., None]
+        m[..., -1] = 0.0
         if self.permeability is not None:
-            m[1:-1] *= self._checked(self.permeability.relative, f.phi_face)
+            m[..., 1:-1] *= self._checked(self.permeability.relative, f.phi_face)
         if self.pressure is not None:  # alpha = m_N (P + sigma_{N-1}): a Dirichlet rim, sigma_N = -P
-            m[-1] = self.rim_mobility(f.a, f.phi[-1])
+            m[..., -1] = self.rim_mobility(f.a, f.phi[..., -1])
         return self.geometry.area_factor(f.r_faces) * m, (1 - f.phi) / f.volumes
 
     def stress_jacobian(self, y: np.ndarray) -> np.ndarray:
