@@ -14,7 +14,7 @@ are 1-D, one value per cell.
 from typing import ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 from .errors import LawError
 
@@ -150,15 +150,16 @@ def evaluate(method, *args, expected: tuple) -> np.ndarray:
     return values
 
 
+ELASTIC = "Name of the registered law that gives the elastic part f(phi)."
+
+
 class SpringParameters(BaseModel):
     """Parameters of a law built on another law's elastic part."""
 
-    model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True)
+    model_config = ConfigDict(extra="forbid")
 
-    elastic: str
-    """Name of the registered law that gives the elastic part f(phi)."""
-    elastic_parameters: dict = {}
-    """Parameters of that elastic law."""
+    elastic: str = Field(description=ELASTIC)
+    elastic_parameters: dict = Field(default={}, description="Parameters of that elastic law.")
 
 
 class SpringAndDashpot(StressLaw):

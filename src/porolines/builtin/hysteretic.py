@@ -19,14 +19,13 @@ import numpy as np
 from pydantic import Field
 
 from porolines import hookimpl
-from porolines.laws import SpringAndDashpot, SpringParameters
+from porolines.laws import ELASTIC, SpringAndDashpot, SpringParameters
 
 
 class HystereticParameters(SpringParameters):
-    elastic: str = "hertz"
-    """Name of the registered law that gives the elastic part f(phi)."""
-    unloading: float = Field(default=1.0, gt=0, allow_inf_nan=False)
-    """Unloading over loading viscosity, dimensionless (1: Kelvin-Voigt)."""
+    elastic: str = Field(default="hertz", description=ELASTIC)
+    unloading: float = Field(default=1.0, gt=0, allow_inf_nan=False, description=(
+        "Unloading over loading viscosity, dimensionless (1: Kelvin-Voigt)."))
 
 
 class Hysteretic(SpringAndDashpot):

@@ -1,14 +1,14 @@
 """Kelvin-Voigt: any elastic law plus a linear viscous stress beta Dphi/Dt."""
 
 import numpy as np
+from pydantic import Field
 
 from porolines import hookimpl
-from porolines.laws import SpringAndDashpot, SpringParameters
+from porolines.laws import ELASTIC, SpringAndDashpot, SpringParameters
 
 
 class KelvinVoigtParameters(SpringParameters):
-    elastic: str = "hertz"
-    """Name of the registered law that gives the elastic part f(phi)."""
+    elastic: str = Field(default="hertz", description=ELASTIC)
 
 
 class KelvinVoigt(SpringAndDashpot):

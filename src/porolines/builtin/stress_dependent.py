@@ -16,16 +16,15 @@ import numpy as np
 from pydantic import Field
 
 from porolines import hookimpl
-from porolines.laws import SpringAndDashpot, SpringParameters
+from porolines.laws import ELASTIC, SpringAndDashpot, SpringParameters
 
 
 class StressDependentParameters(SpringParameters):
-    elastic: str = "hertz"
-    """Name of the registered law that gives the elastic part f(phi)."""
-    sigma_ref: float = Field(default=1.0, gt=0, allow_inf_nan=False)
-    """Stress at which the viscosity has grown by 2^m, in units of the bulk modulus K."""
-    exponent: float = Field(default=1.0, allow_inf_nan=False)
-    """m: the viscosity is beta (1 + |f| / sigma_ref)^m (0: Kelvin-Voigt)."""
+    elastic: str = Field(default="hertz", description=ELASTIC)
+    sigma_ref: float = Field(default=1.0, gt=0, allow_inf_nan=False, description=(
+        "Stress at which the viscosity has grown by 2^m, in units of the bulk modulus K."))
+    exponent: float = Field(default=1.0, allow_inf_nan=False, description=(
+        "m: the viscosity is beta (1 + |f| / sigma_ref)^m (0: Kelvin-Voigt)."))
 
 
 class StressDependent(SpringAndDashpot):
