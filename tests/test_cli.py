@@ -375,3 +375,21 @@ def test_a_problem_from_an_override_names_the_override_not_a_line(workdir, capsy
                          "'3 m' has dimension")
     assert cells == (f"porolines: {workdir / 'q16.yaml'}: --set numerics.cels: Extra inputs are "
                      "not permitted (did you mean 'cells'?)")
+
+
+def test_run_summary_gives_phase_times_in_seconds_or_pe_times(workdir, capsys):
+    """Each phase's line reads '0 to 10 T_pe' in a dimensionless case (not
+    the stored unit '1') and in seconds in a physical one."""
+    case = workdir / "d.yaml"
+    case.write_text("dimensionless: {a0: 0.05, beta: 5}\nschedule: {phases: "
+                    "[{rate: 0.004, duration: 10}, {rate: 0, duration: 5}]}\n"
+                    "numerics: {cells: 30, output_interval: 1}\n")
+    status, out, err = run(capsys, "run", case)
+    assert status == 0, err
+    assert "  injection: 0 to 10 T_pe, ended by duration" in out
+    assert "  relaxation: 10 to 15 T_pe, ended by duration" in out
+    (workdir / "p.yaml").write_text((workdir / "q16.yaml").read_text()
+                                    .replace("cycles: 3", "cycles: 1").replace("cells: 400", "cells: 40"))
+    status, out, err = run(capsys, "run", workdir / "p.yaml")
+    assert status == 0, err
+    assert "  injection: 0 to 135 s, ended by duration" in out

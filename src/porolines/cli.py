@@ -163,9 +163,10 @@ def cmd_run(args) -> int:
     size, quantity = solution[name], solution.quantity(name)
     show = lambda value: sim.scales.format(quantity, value / sim.scales.unit(quantity)[0])  # noqa: E731
     print(f"  largest {name} {show(size.max())}, final {show(size[-1])}")
+    factor, label = display(solution.units("time"), "time")  # s, or T_pe
     for record in solution.phases:
-        print(f"  {record.name}: {record.start:.4g} to {record.end:.4g} "
-              f"{solution.units('time')}, ended by {record.reason}")
+        print(f"  {record.name}: {record.start * factor:.4g} to {record.end * factor:.4g} "
+              f"{label}, ended by {record.reason}")
     print(f"  wall time {time.perf_counter() - started:.2f} s ({solution.stats['steps']} steps)")
     print("  wrote " + ", ".join(str(path) for path in (out, *made)))
     return 0
