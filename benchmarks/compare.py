@@ -186,9 +186,7 @@ class PorolinesODE(SemiDiscrete):
         return self.model.calls
 
     def phase(self, alpha: float) -> None:
-        """Start a phase at alpha with a new model: ReducedModel keeps its
-        last state keyed by z alone, and a phase starts where the last one
-        ended (its calls carry over)."""
+        """Start a phase at alpha with a new model (its calls carry over)."""
         calls = self.model.calls
         super().phase(alpha)
         self.model = ReducedModel(self.disc)
@@ -505,20 +503,29 @@ def elastic_table(problem: Problem) -> list[str]:
         "Goal 1, elastic (>= 10x the fastest scipy method)", rows[1:], rows[0][1], 10)]
 
 
-def fine_grids(problem: Problem, sizes: tuple, order: float) -> list[str]:
-    """Table 4: steps and time per step of both integrators against N."""
-    lines = ["| N | auto (DOP853) steps | auto s | auto us/step | IDA steps | IDA s | IDA us/step |",
-             "|---|---|---|---|---|---|---|"]
+def fine_grids(problem: Problem, sizes: tuple, order: float, reference: np.ndarray) -> list[str]:
+    """Table 4: steps, time per step and error of both integrators against
+    N, and beside them the hand-written Lagrangian code (DOP853) on as many
+    cells: nodes that move with the solid have no advection relative to
+    their grid."""
+    lines = ["| N | auto (DOP853) steps | auto s | auto us/step | auto error | IDA steps | IDA s | "
+             "IDA us/step | IDA error | Lagrangian DOP853 steps | Lagrangian s | Lagrangian error |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     found = {}
     for n in sizes:
         found[n] = [porolines_run(problem, 1e-6, i, n) for i in ("auto", "ida")]
         for run, i in zip(found[n], ("auto", "ida")):
             run["again"] = lambda i=i, n=n: porolines_run(problem, 1e-6, i, n)
+        nodes = scipy_run(LagrangianODE(problem, n), problem, "DOP853", 1e-6)
+        nodes["again"] = lambda n=n: scipy_run(LagrangianODE(problem, n), problem, "DOP853", 1e-6)
+        found[n].append(nodes)
     side_by_side([run for n in sizes for run in found[n]])
     for n in sizes:
-        runs = found[n]
-        lines.append(f"| {n} | " + " | ".join(f"{r['steps']} | {r['wall']:.3f} | "
-                                                f"{r['wall'] / r['steps'] * 1e6:.0f}" for r in runs) + " |")
+        ours, nodes = found[n][:2], found[n][2]
+        lines.append(f"| {n} | " + " | ".join(
+            f"{r['steps']} | {r['wall']:.3f} | {r['wall'] / r['steps'] * 1e6:.0f} | "
+            f"{error(r, reference):.1e}" for r in ours)
+            + f" | {nodes['steps']} | {nodes['wall']:.3f} | {error(nodes, reference):.1e} |")
     lines.append("")
     first, last = sizes[0], sizes[-1]
     for k, name in enumerate(("auto (DOP853)", "IDA")):
@@ -529,9 +536,40 @@ def fine_grids(problem: Problem, sizes: tuple, order: float) -> list[str]:
                      f"(goal <= 1.2x: {'met' if growth <= 1.2 else 'NOT met'}); time per step grows "
                      f"with a log-log slope of {slope:.2f} in N (goal: linear, <= 1.1: "
                      f"{'met' if slope <= 1.1 else 'NOT met'}).**")
+    nodes_growth = found[last][2]["steps"] / found[first][2]["steps"]
+    lines.append(f"The Lagrangian code: {nodes_growth:.2f}x the steps at N = {last} as at N = "
+                 f"{first}. Errors: max |a/a_ref - 1| at rtol 1e-6 (a_ref's own error is about "
+                 f"1e-9: smaller entries are not resolved).")
     lines.append(f"Grid convergence of the semi-discretisation (from the reference runs): observed "
                  f"order {order:.2f} (goal: second order kept: {'met' if order >= 1.9 else 'NOT met'}).")
     return lines
+
+
+def advection_line(problem: Problem, sizes: tuple, at: float) -> str:
+    """Where the moving grid's advection is fastest at time ``at`` of the
+    first injection: the largest |v_s - w| / dr over the interior faces
+    (v_s the solid's velocity, w = a'(1 - xi) the face's, dr the smaller
+    neighbouring cell), per T_pe, for each N; the explicit method's stable
+    step is inversely proportional to it."""
+    parts = []
+    for n in sizes:
+        ode = PorolinesODE(problem, n)
+        ode.phase(problem.phases[0][0])
+        z = solve_ivp(ode, (0.0, at), ode.initial(), method="DOP853", rtol=1e-8, atol=1e-11).y[:, -1]
+        y, _ = ode.model.solve(z)
+        disc = ode.disc
+        f = disc.state(y, np.zeros_like(y))
+        w = f.rv[0] / disc.geometry.area_factor(f.a) * (1 - disc.grid.faces)
+        v, widths = f.velocity, np.diff(f.r_faces)
+        rate = np.abs(v[1:-1] - w[1:-1]) / np.minimum(widths[:-1], widths[1:])
+        j = int(np.argmax(rate)) + 1
+        parts.append(f"N = {n}: {rate.max():.3g} per T_pe at r = {f.r_faces[j] / f.a:.2g} a, where "
+                     f"v_s = {v[j] / w[j]:.2f} w")
+    return (f"Advection relative to the grid at t = {at:g} T_pe (a = {float(f.a):.3g}): the largest "
+            f"|v_s - w| / dr over the faces is " + "; ".join(parts) + ". It grows as N. A face of "
+            "any map r(xi, a) moves at a' times a function of xi; the solid at a given xi does not "
+            "(here at about half the face's speed, 1 at the wall): only faces that move with the "
+            "solid remove it.")
 
 
 # -- stiffness -----------------------------------------------------------------
@@ -595,14 +633,25 @@ count does not grow with its grid, and its right-hand side is cheap; its grid
 error is larger at the same number of cells (the N column: it needs several
 times porolines' cells), which is what porolines' grid buys.
 
-Why goal 2 is out of reach: on the Landau grid the advection of the grid
-relative to the solid gives eigenvalues close to the imaginary axis whose size
-grows with N (the stiffness line of the first section); BDF3-5 are not stable there at IDA's
-steps, and an explicit method's stable step shrinks with them, so no
-integrator of this semi-discretisation keeps a flat step count on fine grids.
-IDA with numerics.max_order = 2 (A-stable) has a flat count (README, Speed;
-`python benchmarks/solver.py --orders`), at about 2.5x the steps of the
-default at N = 400."""
+Why goal 2 is out of reach: on the Landau grid the solid moves relative to the
+faces (the advection line under the fine-grid table: fastest near the wall,
+where the solid moves at about half the faces' speed, and growing as N), which
+gives eigenvalues close to the imaginary axis, of size growing with N (the
+stiffness line of the first section). An explicit method's stable step shrinks
+with them; BDF3-5 are not stable there at IDA's steps. Measured by hand (a
+patched Kinematics.volume_rates, not kept): upwind-biased face values (kappa =
+1/3, third order) for the relative flux damp those modes and cut IDA's steps
+at N = 6400 from 4471 to 2807 (1.6x faster there), but the count still grows
+2.97x from N = 400, the wider Jacobian costs 25 % at N = 400, and DOP853's
+steps grow (431 -> 570 at N = 6400), so they were not adopted. IDA with
+numerics.max_order = 2 (A-stable) has a flat count (2387 / 2378 steps at N =
+400 / 6400, rtol 1e-6), but its time error there is 2e-5, ten times the
+target, so at equal error it takes more steps still. Faces that move with the
+solid (the Lagrangian columns) keep a flat count, but at the same N their
+error is about ten times porolines' (1.0e-5 against 1.1e-6 at N = 400), so
+they need about three times the cells for q16's target (the own-grid table),
+where they are about as fast as porolines (0.75-0.84x its time there); they
+would be another discretisation, not the Landau grid's."""
 
 
 def note(what: str) -> None:
@@ -664,7 +713,8 @@ def main():
         "", stiffness_line(stiff, stiff.phases[0][1] / 2, 1e-6)]
     note("fine grids")
     table4 = [f"q16 at rtol 1e-6, each integrator (timed as above).",
-              ""] + fine_grids(viscous, sizes, order)
+              ""] + fine_grids(viscous, sizes, order, reference) + [
+        "", advection_line(viscous, sizes[:3:2] if args.quick else (400, 1600), 5.0)]
     sections = dict(zip(SECTIONS, ("\n".join(t) for t in (table1, table2, table3, table4))))
     for title, body in sections.items():
         print(f"## {title}\n\n{body}\n")

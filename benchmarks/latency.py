@@ -104,7 +104,7 @@ def text(medians: dict, cpus: dict, inside: float, repeat: int) -> str:
                      f"(goal <= {goal:g}x: {'met' if ratio <= goal else 'NOT met'}).** "
                      f"CPU time: {cpus[name] / cpus[base]:.2f}x.")
     lines += ["", f"Of `porolines run`'s {medians['run']:.2f} s, {inside:.2f} s are what it reports "
-              f"as its wall time (the solve, the HDF5 file and three plots); the other "
+              f"as its wall time (the solve, the HDF5 file and the four plots); the other "
               f"{medians['run'] - inside:.2f} s are the start: the imports (numpy, scipy, pint, "
               "pydantic, h5py, scikit-sundae; matplotlib is imported after the solve and counts "
               "in the reported time), the case's validation and the steady states."]

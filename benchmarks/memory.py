@@ -39,8 +39,6 @@ def measure(cells: int, cycles: int, folder: Path) -> dict:
     out = folder / f"q16_{cells}_{cycles}.h5"
     args = ["run", str(CASE), "-o", str(out), "--force", "--set", f"numerics.cells={cells}",
             "--set", f"schedule.cycles={cycles}"]
-    if cells > 3200:
-        args += ["--set", "numerics.max_order=2"]  # as the README advises above N = 3200
     done = subprocess.run([sys.executable, "-c", PROBE, *args], capture_output=True, text=True,
                           env={"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"})
     result = json.loads(done.stdout.strip().splitlines()[-1])
@@ -83,7 +81,7 @@ def main():
                 print(table(rows[-1:]).splitlines()[-1], flush=True)
     text = (f"`python benchmarks/memory.py` ({time.strftime('%Y-%m-%d')}): `porolines run "
             "cases/q16.yaml` with outputs every 1 s, each in a fresh process (peak resident "
-            "memory from getrusage); N > 3200 with max_order 2.\n\n" + table(rows) + "\n\n"
+            "memory from getrusage).\n\n" + table(rows) + "\n\n"
             + verdict(rows))
     print("\n" + text)
     if args.write:

@@ -8,8 +8,9 @@ cycles of 90 T_pe injection then 90 T_pe relaxation, rtol 1e-6. Targets (issue
 2): at most 0.2 s of solve time at N = 400 on a 2-core machine, and cost per
 step growing at most linearly in N (log-log slope <= 1) from 100 to 6400.
 Timings are the best of ``--repeat`` runs, measured side by side in this run.
-``--orders`` adds IDA's step counts for max_order 2..5 at N = 1600..6400
-(BDF3-5 lose stability on fine grids; see the README).
+``--orders`` adds IDA's steps, solve times and time errors for max_order
+2..5 at N = 1600..6400 (BDF3-5 lose stability on fine grids, BDF2 keeps it
+but is less accurate; see the README).
 
 The switch (issue 11): q16 with the hysteretic law (unloading 0.2) against
 Kelvin-Voigt, solve times side by side (target: within 2x); and 20 phases
@@ -114,11 +115,33 @@ def main():
     tail = math.log(per_step[-1] / per_step[-2]) / math.log(sizes[-1] / sizes[-2])
     print(f"  slope over the last doubling: {tail:.2f}")
     if args.orders:
-        print("\nIDA steps against numerics.max_order")
-        print(f"  {'N':>6} " + " ".join(f"{k:>6}" for k in range(2, 6)))
-        for n in (1600, 3200, 6400):
-            steps = [porolines.solve(q16_case(n, max_order=k)).stats["steps"] for k in range(2, 6)]
-            print(f"  {n:6d} " + " ".join(f"{k:6d}" for k in steps))
+        order_table()
+
+
+def radii(sol) -> np.ndarray:
+    """The cavity radius at the outputs of the q16 schedule (every 5 T_pe)."""
+    t, a = sol["time"], sol["cavity radius"]
+    keep = np.concatenate([np.diff(t) > 0, [True]])  # one value per time (end of phase)
+    return np.interp(np.arange(5.0, 540.0 + 1e-9, 5.0), t[keep], a[keep])
+
+
+def order_table() -> None:
+    """IDA's steps, solve time and time error against numerics.max_order,
+    at rtol 1e-6; the error is max |a/a_ref - 1| over the outputs against
+    IDA at rtol 1e-10 on the same grid."""
+    print("\nIDA against numerics.max_order (rtol 1e-6): steps / solve s / time error")
+    print(f"  {'N':>6} " + " ".join(f"{k:>24}" for k in range(2, 6)))
+    for n in (1600, 3200, 6400):
+        exact = q16_case(n)
+        exact = exact.model_copy(update={"numerics": exact.numerics.model_copy(
+            update={"rtol": 1e-10, "atol": 1e-13, "max_steps_per_output": 10**6})})
+        reference = radii(porolines.solve(exact))
+        cells = []
+        for k in range(2, 6):
+            sol = porolines.solve(q16_case(n, max_order=k))
+            error = np.max(np.abs(radii(sol) / reference - 1))
+            cells.append(f"{sol.stats['steps']:6d} {sol.stats['solve_time_s']:7.2f} {error:9.1e}")
+        print(f"  {n:6d} " + " ".join(f"{c:>24}" for c in cells))
 
 
 if __name__ == "__main__":
