@@ -427,3 +427,12 @@ def test_noise_free_volumes_and_held_pressures_are_fitted_to_their_truth(tmp_pat
             result = fit.fit(problem, method, "linearised", executor)
         for name, value in zip(fields, truth):
             assert fitted(result)[name].value == pytest.approx(value, rel=1e-4), (method, name)
+
+
+def test_the_interval_quantile_is_students_t():
+    """The 97.5 % points of Student's t from the tables (Abramowitz and
+    Stegun 26.7; the normal's 1.959964 for infinitely many degrees of freedom)."""
+    from porolines.intervals import quantile
+
+    for dof, table in ((1, 12.706205), (3, 3.182446), (30, 2.042272), (10**9, 1.959964)):
+        assert quantile(dof) == pytest.approx(table, abs=1e-6)

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 from scipy.optimize import brentq
-from scipy.stats import t as student
+from scipy.special import stdtrit
 
 from .executor import Executor
 from .leastsq import Model, minimise
@@ -59,8 +59,11 @@ def sequential_map(jac: np.ndarray, first_rows: np.ndarray, first: list[int],
 
 
 def quantile(dof: int) -> float:
-    """Student's t for a two-sided ``LEVEL`` interval with ``dof`` degrees of freedom."""
-    return float(student.ppf(0.5 + LEVEL / 2, dof))
+    """Student's t for a two-sided ``LEVEL`` interval with ``dof`` degrees of
+    freedom: the inverse of its distribution function, from scipy.special
+    (scipy.stats.t.ppf calls the same function; importing scipy.stats costs
+    a fit 0.26 s)."""
+    return float(stdtrit(dof, 0.5 + LEVEL / 2))
 
 
 def linearised(x: np.ndarray, cov: np.ndarray, t: float) -> list[tuple[float, float]]:
