@@ -33,7 +33,6 @@ class ReducedModel:
             raise ValueError(f"law '{disc.law.name}' has no viscosity linear in the rate")
         self.disc = disc
         self.calls = 0
-        self._zero = np.zeros(disc.size)
         self._last = None  # (key, y, y') of the last solve
 
     @property
