@@ -116,6 +116,10 @@ def test_a_pressure_beyond_what_the_packing_bears_is_warned(workdir, capsys):
     assert status == 0
     assert "2000 Pa would compact the packing to zero porosity at the rim" in err
     assert f"bears is about {2000 * (2 / 3) ** 1.5:.4g} Pa" in err
+    status, out, err = run(capsys, "run", path)  # and a run stops there, saying what was held
+    assert status == 1
+    assert "zero porosity at r = " in err and "the pressure is more than it bears (as " \
+        "'porolines validate' warns: its steady state does too)" in err
 
 
 def test_a_pressure_case_runs_and_records_its_rate(workdir, capsys):

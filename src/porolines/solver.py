@@ -26,7 +26,7 @@ from .case import PhaseSpec  # noqa: E402
 from .consistent import InconsistentState, consistent_state  # noqa: E402
 from .errors import PorolinesError, SolverError  # noqa: E402
 from .jacobian import GroupedJacobian  # noqa: E402
-from .limits import limit_events  # noqa: E402
+from .limits import limit_events, steady_warnings  # noqa: E402
 from .residual import Discretisation  # noqa: E402
 from .restart import Resume  # noqa: E402
 from .solution import PhaseRecord  # noqa: E402
@@ -171,9 +171,11 @@ class PhaseRunner:
         if porosity_left <= 1e-9:
             f = self.disc.state(y, np.zeros_like(y))
             where = self.sim.scales.format("length", f.r_centres[int(np.argmin(f.phi))])
-            raise _Failure(t, f"the packing reached zero porosity at r = {where}: the rate is "
-                              "more than it bears (see the steady-state warning of 'porolines "
-                              "validate')", LIMITS[0])
+            held = "rate" if self.disc.pressure is None else "pressure"
+            foreseen = (" (as 'porolines validate' warns: its steady state does too)"
+                        if steady_warnings(self.sim) else "")
+            raise _Failure(t, f"the packing reached zero porosity at r = {where}: the {held} "
+                              f"is more than it bears{foreseen}", LIMITS[0])
         if rim_left <= 1e-9:
             raise _Failure(t, "the cavity reached the rim of the cell", LIMITS[1])
 
