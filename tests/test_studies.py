@@ -258,3 +258,17 @@ def test_the_steady_column_is_that_of_the_first_injecting_phase(workdir, capsys)
     held = porolines.Simulation(case).steady_under_pressure(10.0).size * case.scales().unit("area")[0]
     for row in read_csv(workdir / "mix" / "sweep.csv"):
         assert float(row["steady_area [mm^2]"]) == pytest.approx(held * 1e6, rel=1e-12)
+
+
+def test_a_bad_set_under_vary_is_said_once(workdir, capsys):
+    """A --set that no variant can take is one line, not one per variant;
+    the varied values that fail still name their variant."""
+    status, out, err = run(capsys, "sweep", workdir / "q16.yaml", "--vary",
+                           "packing.porosity=0.5,1.5,2", "--set", "numerics.cells=1",
+                           "-o", workdir / "bad")
+    lines = err.splitlines()
+    assert status == 2 and len(lines) == 3, err
+    assert lines[0].endswith("--set numerics.cells: Input should be greater than or equal to 8")
+    assert lines[1].endswith("Input should be less than 1 (variant packing.porosity=1.5)")
+    assert lines[2].endswith("Input should be less than 1 (variant packing.porosity=2)")
+    assert not (workdir / "bad").exists()

@@ -66,17 +66,31 @@ def variants(paths: list[Path], vary: str | None, overrides: list[str]) -> list[
     if len(paths) != 1:
         raise CaseError([f"{paths[0]}: --vary takes a single case file"])
     field, values = parse_vary(vary, str(paths[0]))
-    found, problems = [], []
+    found, failed = [], {}
     for value in values:
         varied = f"{field}={value}"
         try:
             found.append(Variant(varied, paths[0], [*overrides, varied],
                                  load_case(paths[0], overrides, varied)))
         except CaseError as exc:
-            problems += [f"{line} (variant {field}={value})" for line in exc.problems]
-    if problems:
-        raise CaseError(sorted(set(problems), key=problems.index))
+            failed[varied] = exc.problems
+    if failed:
+        raise CaseError(_variant_problems(failed, len(values)))
     return _unique_labels(found)
+
+
+def _variant_problems(failed: dict[str, list[str]], count: int) -> list[str]:
+    """The problems of the variants that failed (variant -> its lines), each
+    line once: a line that every one of the ``count`` variants has and that
+    is not about the varied value (the case's own, or a --set's) as it is,
+    the others naming their variant."""
+    lines = [line for problems in failed.values() for line in problems]
+    common = {line for line in lines if len(failed) == count and "--vary " not in line
+              and all(line in problems for problems in failed.values())}
+    said = [line for line in dict.fromkeys(lines) if line in common]
+    said += [f"{line} (variant {varied})" for varied, problems in failed.items()
+             for line in problems if line not in common]
+    return said
 
 
 def file_stem(label: str) -> str:
