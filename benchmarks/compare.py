@@ -133,7 +133,9 @@ def porolines_run(problem: Problem, rtol: float, integrator="auto", cells=None) 
     sol = porolines.solve(problem.case(rtol, integrator, cells))
     wall = time.perf_counter() - started
     t, a = sol["time"], sol["cavity radius"]
-    keep = np.concatenate([np.diff(t) > 0, [True]])  # one value per time (end of phase)
+    # one value per time: of a phase's last output and the next one's first at
+    # that time, the latter
+    keep = np.concatenate([np.diff(t) > 0, [True]])
     values = np.interp(problem.output_times(), t[keep], a[keep])
     return dict(a=values, wall=wall, steps=sol.stats["steps"], calls=sol.stats["residual_calls"],
                 cells=cells or problem.cells)

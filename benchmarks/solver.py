@@ -121,7 +121,9 @@ def main():
 def radii(sol) -> np.ndarray:
     """The cavity radius at the outputs of the q16 schedule (every 5 T_pe)."""
     t, a = sol["time"], sol["cavity radius"]
-    keep = np.concatenate([np.diff(t) > 0, [True]])  # one value per time (end of phase)
+    # one value per time: of a phase's last output and the next one's first at
+    # that time, the latter
+    keep = np.concatenate([np.diff(t) > 0, [True]])
     return np.interp(np.arange(5.0, 540.0 + 1e-9, 5.0), t[keep], a[keep])
 
 

@@ -266,8 +266,34 @@ def test_the_reduced_model_solves_a_batch_as_each_state_alone(control):
     z[:, :-1] = -0.02 * rng.random((5, 30))  # compacted cells
     z[:, -1] = 1 + 10 * rng.random(5)
     y, yp = ReducedModel(disc).solve_all(z)
+    res = np.empty(disc.size)
     for k in range(5):
         alone = ReducedModel(disc).solve(z[k])
         np.testing.assert_array_equal(y[k], alone[0])
         np.testing.assert_array_equal(yp[k], alone[1])
+        disc.residual(0.0, y[k], yp[k], res)  # the DAE's own rows: a state of the model
+        assert np.max(np.abs(res[1:-1:2])) <= 1e-10 * np.max(np.abs(y[k, 1:-1:2]))
+        assert np.max(np.abs(res[0:-1:2])) <= 1e-12 * np.max(np.abs(yp[k, 0:-1:2]))
+        assert abs(res[-1]) <= 1e-12 * abs(yp[k, -1])
     assert np.all(y[:, 1:-1:2] != 0) and np.ptp(yp[:, -1]) > 0  # the states differ
+
+
+def test_outputs_before_a_failing_one_are_kept():
+    """The explicit integrator solves a step's outputs together; if a law
+    fails at one of them, the outputs before it still come (one by one)
+    and the failing one raises, as when they were solved in turn."""
+    from porolines.explicit import ExplicitIntegrator
+    from porolines.solution import Recording
+
+    case = dimensionless_case([dict(rate=ALPHA, duration=1.0)], beta=5.0, cells=20)
+    sim = porolines.Simulation(case)
+    integrator = ExplicitIntegrator(sim, Recording())
+    z = integrator.model.z_of(integrator.disc.initial_state()[0])
+    states = {0.1: z, 0.2: z * 1.01, 0.3: np.full_like(z, np.nan)}
+    outputs = integrator._outputs(lambda t: np.array([states[s] for s in np.atleast_1d(t)]).T
+                                  if np.ndim(t) else states[float(t)], np.array(list(states)))
+    first, second = next(outputs), next(outputs)
+    np.testing.assert_array_equal(first[0], integrator.model.solve(z)[0])
+    assert first[0][-1] == 1 and second[0][-1] == pytest.approx(1.01)
+    with pytest.raises(porolines.LawError):
+        next(outputs)

@@ -484,8 +484,10 @@ def parser() -> argparse.ArgumentParser:
 def _import_pint_without_dask() -> None:
     """Import pint with dask hidden from it. pint imports dask.base when
     dask is installed (0.09 s of a command's 0.7 s start), for quantities
-    of dask arrays, which no command makes. Only pint's own check sees dask
-    missing: a study that runs on Dask imports it as usual later."""
+    of dask arrays. In a command's process pint then has no dask support: a
+    pint quantity handed to dask (dask.compute, dask.delayed) fails there.
+    No command hands it any (studies and fits send case files, texts and
+    numbers), and dask itself imports as usual."""
     if "pint" in sys.modules or "dask" in sys.modules:
         return
     sys.modules["dask"] = None  # importlib.util.find_spec("dask") is then None

@@ -17,6 +17,7 @@ from scipy.integrate import DOP853
 from scipy.optimize import brentq
 
 from .case import PhaseSpec
+from .errors import LawError
 from .reduced import ReducedModel
 from .solver import EVENTS, LIMITS, PhaseRunner, _Failure
 
@@ -85,10 +86,9 @@ class ExplicitIntegrator(PhaseRunner):
             k_next = k_out
             while k_next * interval < min(t_stop, t_end):
                 k_next += 1
-            if k_next > k_out:  # the outputs in this step, their stresses in one solve
+            if k_next > k_out:
                 times = np.arange(k_out, k_next) * interval
-                states, rates = self.model.solve_all(np.atleast_2d(dense(times).T))
-                for t, y_out, yp_out in zip(times, states, rates):
+                for t, (y_out, yp_out) in zip(times, self._outputs(dense, times)):
                     self.output(t, y_out, yp_out, index)
                     if self.progress is not None:
                         self.progress(index, phase, t - self.started)
@@ -109,6 +109,16 @@ class ExplicitIntegrator(PhaseRunner):
             if steps_since_output > self.numerics.max_steps_per_output:
                 raise _Failure(solver.t, f"more than {self.numerics.max_steps_per_output} "
                                          "steps without reaching the next output time")
+
+    def _outputs(self, dense, times: np.ndarray):
+        """The DAE states and rates at the output ``times`` of one step: their
+        stresses in one solve, or, if that fails (a law's error at one of
+        them), one by one, so that the outputs before the failing one are
+        kept."""
+        try:
+            return zip(*self.model.solve_all(dense(times).T))
+        except LawError:
+            return (self.model.solve(dense(t)) for t in times)
 
     def _first_crossing(self, dense, t_old, t_new, before, after):
         """The earliest event that crossed zero in its direction during the

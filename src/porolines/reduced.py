@@ -33,6 +33,7 @@ class ReducedModel:
             raise ValueError(f"law '{disc.law.name}' has no viscosity linear in the rate")
         self.disc = disc
         self.calls = 0
+        self._zero = np.zeros(disc.size)  # y' for one state's geometry
         self._last = None  # (key, y, y') of the last solve
 
     @property
@@ -53,21 +54,21 @@ class ReducedModel:
         key = self._key(z)
         if self._last is not None and self._same(self._last[0], key):
             return self._last[1], self._last[2]
-        (y,), (yp,) = self.solve_all(z[None])
+        y, yp = self.solve_all(z)
         self._last = key, y, yp
         return y, yp
 
     def solve_all(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`solve` for a batch of states z (K, N + 1): y and y', shapes
-        (K, 2N + 1), their stresses solved for by one tridiagonal solve of
-        K N unknowns (the systems of the states are blocks of it, coupled by
-        zeros; LAPACK's pivoting never crosses a zero, so each state's
-        stresses are those of its own solve). Not cached."""
+        """:meth:`solve` for states z of shape (..., N + 1), one or a batch:
+        y and y', shapes (..., 2N + 1). The stresses of a batch of K states
+        are solved for by one tridiagonal solve of K N unknowns, the systems
+        of the states its blocks, coupled by zeros: for finite values
+        LAPACK's pivoting never crosses a zero, so each state's stresses are
+        those of its own solve. Not cached."""
         d = self.disc
-        k, n = z.shape[0], d.grid.cells
-        y = np.zeros((k, d.size))
-        y[:, 0:-1:2], y[:, -1] = z[:, :-1], z[:, -1]
-        f = d.state(y, np.zeros_like(y))  # the geometry, and the rates at sigma = 0
+        y = np.zeros((*z.shape[:-1], d.size))
+        y[..., 0:-1:2], y[..., -1] = z[..., :-1], z[..., -1]
+        f = d.state(y, self._zero if z.ndim == 1 else np.zeros_like(y))  # the rates at sigma = 0
         rm, c = d.stencil(f)
         elastic = d._checked(d.law.elastic, f.phi)
         if d.branch is None:
@@ -76,27 +77,29 @@ class ReducedModel:
             viscosity = d._checked(d.law.viscosity, f.phi, branch=d.branch)
         # (I - B R) sigma = f + B rate(sigma = 0), R = c (diff of rm Delta sigma)
         bc = viscosity * c
-        diagonal = 1 + bc * (rm[:, 1:] + rm[:, :-1])
-        upper, lower = np.zeros((k, n)), np.zeros((k, n))
-        upper[:, :-1], lower[:, :-1] = -bc[:, :-1] * rm[:, 1:-1], -bc[:, 1:] * rm[:, 1:-1]
-        *_, sigma, info = dgtsv(lower.ravel()[:-1], diagonal.ravel(), upper.ravel()[:-1],
+        diagonal = 1 + bc * (rm[..., 1:] + rm[..., :-1])
+        upper, lower = -bc[..., :-1] * rm[..., 1:-1], -bc[..., 1:] * rm[..., 1:-1]
+        if z.ndim > 1:  # the blocks of one system, a zero between them
+            zero = np.zeros((*z.shape[:-1], 1))
+            upper, lower = (np.concatenate([b, zero], axis=-1).ravel()[:-1] for b in (upper, lower))
+        *_, sigma, info = dgtsv(lower, diagonal.ravel(), upper,
                                 (elastic + viscosity * d.material_rate(f)).ravel())
         if info != 0:
             raise LawError(f"law '{d.law.name}' ({d.law.origin}): the stresses cannot be "
                            "solved for here (a singular system)")
-        sigma = sigma.reshape(k, n)
-        y[:, 1:-1:2] = sigma
+        sigma = sigma.reshape(f.phi.shape)
+        y[..., 1:-1:2] = sigma
         jump = sigma.copy()
-        jump[:, 1:] -= sigma[:, :-1]  # sigma_j - sigma_{j-1}, sigma_{-1} = 0
-        alpha = (np.full(k, d.alpha) if d.pressure is None
-                 else rm[:, -1] * (d.pressure + sigma[:, -1]))
-        f.alpha = alpha
-        f.rv[:, :-1] = alpha[:, None] + rm[:, :-1] * jump
-        f.rv[:, -1] = 0.0
+        jump[..., 1:] -= sigma[..., :-1]  # sigma_j - sigma_{j-1}, sigma_{-1} = 0
+        f.alpha = d.alpha if d.pressure is None else rm[..., -1] * (d.pressure + sigma[..., -1])
+        alpha = f.alpha if z.ndim == 1 else np.asarray(f.alpha)[..., None]
+        f.rv[..., :-1] = alpha + rm[..., :-1] * jump
+        f.rv[..., -1] = 0.0
         f.sigma = sigma
         yp = np.zeros_like(y)
-        yp[:, 0:-1:2] = d.volume_rates(f, f.rv[:, 0] / d.geometry.area_factor(f.a))  # a' = v_s(a)
-        yp[:, -1] = d.area_rate(f)
+        wall_speed = f.rv[..., 0] / d.geometry.area_factor(f.a)  # a' = v_s(a)
+        yp[..., 0:-1:2] = d.volume_rates(f, wall_speed)
+        yp[..., -1] = d.area_rate(f)
         return y, yp
 
     def _key(self, z: np.ndarray) -> tuple:

@@ -265,14 +265,14 @@ class Discretisation(Kinematics):
 
     def stencil(self, f: State) -> tuple[np.ndarray, np.ndarray]:
         """The affine map from the stresses to the rates at the geometry of
-        one state f: ``rm`` (N + 1,) and ``c`` (N,) with s_j v_j = alpha +
-        rm_j (sigma_j - sigma_{j-1}) for j < N (sigma_{-1} = 0: the wall),
+        states f (one, or a batch): ``rm`` (..., N + 1) and ``c`` (..., N)
+        with s_j v_j = alpha + rm_j (sigma_j - sigma_{j-1}) for j < N
+        (sigma_{-1} = 0: the wall),
         s_N v_N = 0 (the rim), and rate_i = c_i (s_{i+1} v_{i+1} - s_i v_i),
         s_j = r_j^(d-1). Under a held pressure, alpha = rm_N (P +
         sigma_{N-1}) too (rm_N = 0 otherwise), so that the rates are R sigma
         + c with the same R whether the rate or the pressure is held.
-        rm includes the permeability (k/k0 = 1 at the wall). Shapes (..., N +
-        1) and (..., N) for a batch of states f."""
+        rm includes the permeability (k/k0 = 1 at the wall)."""
         gap = 1 - np.asarray(f.a)
         m = np.empty(f.r_faces.shape)
         m[..., 0] = self._inv_wall / gap
