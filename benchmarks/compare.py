@@ -652,7 +652,7 @@ target, so at equal error it takes more steps still. Faces that move with the
 solid (the Lagrangian columns) keep a flat count, but at the same N their
 error is about ten times porolines' (1.0e-5 against 1.1e-6 at N = 400), so
 they need about three times the cells for q16's target (the own-grid table),
-where they are about as fast as porolines (0.75-0.84x its time there); they
+where they are about as fast as porolines (0.75-0.95x its time over runs); they
 would be another discretisation, not the Landau grid's."""
 
 
