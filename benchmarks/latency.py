@@ -38,8 +38,9 @@ LOAD = os.getloadavg()[0]
 
 
 def commands(folder: Path) -> dict[str, list[str]]:
-    """The command lines timed, by name: two import lines and three commands
-    (the installed ``porolines`` script next to this Python, as a user runs it)."""
+    """The command lines timed, by name: two import lines and four commands
+    (the installed ``porolines`` script next to this Python, as a user runs it);
+    ``run --no-plots`` has no goal: it shows what the plots cost."""
     script = shutil.which("porolines", path=str(Path(sys.executable).parent)) or "porolines"
     return {
         "numpy": [sys.executable, "-c", NUMPY],
@@ -47,6 +48,7 @@ def commands(folder: Path) -> dict[str, list[str]]:
         "version": [script, "--version"],
         "validate": [script, "validate", str(CASE)],
         "run": [script, "run", str(CASE), "-o", str(folder / "q16.h5"), "--force"],
+        "result": [script, "run", str(CASE), "-o", str(folder / "q16.h5"), "--force", "--no-plots"],
     }
 
 
@@ -88,10 +90,11 @@ def measure(repeat: int) -> tuple[dict, dict, float]:
 def text(medians: dict, cpus: dict, inside: float, repeat: int) -> str:
     labels = {"numpy": f'`python -c "{NUMPY}"`', "stack": f'`python -c "{STACK}"`',
               "version": "`porolines --version`", "validate": "`porolines validate cases/q16.yaml`",
-              "run": "`porolines run cases/q16.yaml`"}
+              "run": "`porolines run cases/q16.yaml`",
+              "result": "`porolines run cases/q16.yaml --no-plots`"}
     lines = [report.machine(), "",
              f"`python benchmarks/latency.py` ({time.strftime('%Y-%m-%d')}): each command in a "
-             f"fresh process, the five in turn, {repeat} times; median wall times (the goals), "
+             f"fresh process, the six in turn, {repeat} times; median wall times (the goals), "
              f"and median CPU times (user + system), which the load of other jobs on this "
              f"shared machine changes less. Load average at the start: {LOAD:.1f} on "
              f"{os.cpu_count()} cores.", "",
@@ -107,7 +110,9 @@ def text(medians: dict, cpus: dict, inside: float, repeat: int) -> str:
               f"as its wall time (the solve, the HDF5 file and the four plots); the other "
               f"{medians['run'] - inside:.2f} s are the start: the imports (numpy, scipy, pint, "
               "pydantic, h5py, scikit-sundae; matplotlib is imported after the solve and counts "
-              "in the reported time), the case's validation and the steady states."]
+              "in the reported time), the case's validation and the steady states. Without its "
+              f"plots (`--no-plots`, no goal) the run takes {medians['result']:.2f} s, "
+              f"{medians['result'] / medians['stack']:.2f}x the import line."]
     return "\n".join(lines)
 
 

@@ -82,7 +82,7 @@ def test_latency_runs_once(tmp_path):
     results = tmp_path / "r.md"
     kept_sections(results)
     out = run("latency.py", "--repeat", "1", "--write", str(results))
-    assert len(re.findall(r"^\| `", out, re.M)) == 5
+    assert len(re.findall(r"^\| `", out, re.M)) == 6  # two import lines, four commands
     verdicts = re.findall(r"^\*\*Goal 3: .* takes [0-9.]+x .*: (?:met|NOT met)\)\.\*\* CPU time: "
                           r"[0-9.]+x\.$", out, re.M)
     assert len(verdicts) == 3, out

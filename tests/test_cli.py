@@ -393,3 +393,16 @@ def test_run_summary_gives_phase_times_in_seconds_or_pe_times(workdir, capsys):
     status, out, err = run(capsys, "run", workdir / "p.yaml")
     assert status == 0, err
     assert "  injection: 0 to 135 s, ended by duration" in out
+
+
+def test_run_without_plots_writes_the_result_only(workdir, capsys):
+    """--no-plots writes the HDF5 file alone (and never imports matplotlib's
+    plotting); porolines plot makes the plots from it afterwards."""
+    (workdir / "p.yaml").write_text((workdir / "q16.yaml").read_text()
+                                    .replace("cycles: 3", "cycles: 1").replace("cells: 400", "cells: 40"))
+    status, out, err = run(capsys, "run", workdir / "p.yaml", "--no-plots")
+    assert status == 0, err
+    assert out.strip().endswith(f"wrote {workdir / 'p.h5'}")
+    assert not list(workdir.glob("p_*.png"))
+    status, out, err = run(capsys, "plot", workdir / "p.h5")
+    assert status == 0 and (workdir / "p_area.png").exists(), err

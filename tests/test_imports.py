@@ -45,3 +45,10 @@ def test_version_exits_before_loading_anything_heavy():
                           check=True)
     assert "porolines" in done.stdout
     assert not set(done.stdout.split()) & set(HEAVY + ("numpy",))
+
+
+def test_a_run_without_plots_loads_no_matplotlib(tmp_path):
+    case = tmp_path / "q.yaml"
+    case.write_text(CASE.read_text().replace("cycles: 3", "cycles: 1").replace("cells: 400", "cells: 40"))
+    modules = loaded("run", str(case), "--no-plots")
+    assert "h5py" in modules and "matplotlib" not in modules

@@ -151,11 +151,8 @@ def cmd_run(args) -> int:
                      f"porolines run {args.case} --restart {partial} continues it)", status)
     stop.release()
     progress.close()
-    from . import plots
-
     try:
-        made = plots.all_plots(solution, {k: v for k, (v, _) in steady.items()},
-                               out.with_suffix(""))
+        made = [] if args.no_plots else _plots(solution, steady, out)
     except KeyboardInterrupt:
         return _fail(f"interrupted while plotting; {out} is complete "
                      f"(porolines plot {out} makes the plots)", EXIT_INTERRUPTED)
@@ -180,6 +177,13 @@ def _simulation(args) -> Simulation:
     sim = Simulation(load_case(args.case, args.set))
     _warn_limits(sim)
     return sim
+
+
+def _plots(solution, steady: dict, out: Path) -> list[Path]:
+    """The plots of a finished run beside its result file ``out``."""
+    from . import plots
+
+    return plots.all_plots(solution, {k: v for k, (v, _) in steady.items()}, out.with_suffix(""))
 
 
 def cmd_validate(args) -> int:
@@ -399,6 +403,8 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--restart", metavar="FROM.h5",
                      help="continue the run in a result file (complete or partial) of the same "
                           "physics, whose phases this case's schedule begins with")
+    run.add_argument("--no-plots", action="store_true",
+                     help="write the result file only (porolines plot RESULT makes the plots later)")
     run.set_defaults(func=cmd_run)
     with_case("validate", "check a case and print its dimensionless numbers").set_defaults(func=cmd_validate)
     steady = with_case("steady", "semi-analytic steady cavity for each injection rate")
