@@ -346,3 +346,18 @@ def test_a_run_that_holds_a_pressure_plots_its_injection_rate():
     q16, q16_steady = solved(load_case(CASES / "q16.yaml", ["schedule.cycles=1",
                                                             "numerics.cells=50"]))
     assert "injection_rate" not in dict(plots.figures(q16, q16_steady))  # the rate is given
+
+
+def test_a_held_pressure_of_zero_is_no_injection():
+    """cases/pressure.yaml with its relaxation holding 0 Pa at the port: the
+    state's injection pressure is 0 only to round-off (1e-21 K), but the band
+    is the relaxation's, not an injection at 1e-18 Pa; fluid leaves through
+    the port (a negative rate)."""
+    sol, steady = solved(load_case(CASES / "pressure.yaml", [
+        "numerics.cells=100", "schedule.phases.1.rate=null", "schedule.phases.1.pressure=0 Pa"]))
+    assert sol.phase_controls == ["pressure", "pressure"]
+    assert sol["injection rate"][sol.phase == 1].min() < 0
+    assert [s.held for s in plots.phase_spans(sol)] == [("pressure", 14 / 2000), ("pressure", 0.0)]
+    texts = legend_texts(plots.area_figure(sol, steady).axes[0].get_legend())
+    assert "injection at 14 Pa" in texts and "no injection (relaxation)" in texts
+    assert not [t for t in texts if t.startswith("injection at") and t != "injection at 14 Pa"]
