@@ -35,13 +35,13 @@ A0 = 1.25 / 105.25
 
 def q16_case(cells: int, output_interval: float = 5.0, max_order: int = 5,
              law: dict | None = None, phases: list | None = None, cycles: int = 3,
-             integrator: str = "ida") -> Case:
+             integrator: str = "ida", rtol: float = 1e-6) -> Case:
     return Case(
         dimensionless=dict(a0=A0, beta=5.0),
         law=law or dict(name="kelvin-voigt"),
         schedule=dict(phases=phases or [dict(rate=0.004, duration=90.0),
                                         dict(rate=0.0, duration=90.0)], cycles=cycles),
-        numerics=dict(cells=cells, rtol=1e-6, output_interval=output_interval,
+        numerics=dict(cells=cells, rtol=rtol, atol=rtol * 1e-3, output_interval=output_interval,
                       max_order=max_order, integrator=integrator),
     )
 
@@ -129,18 +129,20 @@ def radii(sol) -> np.ndarray:
 
 def order_table() -> None:
     """IDA's steps, solve time and time error against numerics.max_order,
-    at rtol 1e-6; the error is max |a/a_ref - 1| over the outputs against
-    IDA at rtol 1e-10 on the same grid."""
-    print("\nIDA against numerics.max_order (rtol 1e-6): steps / solve s / time error")
-    print(f"  {'N':>6} " + " ".join(f"{k:>24}" for k in range(2, 6)))
+    at rtol 1e-6, and BDF2 at rtol 1e-8 (about the default's error); the
+    error is max |a/a_ref - 1| over the outputs against IDA at rtol 1e-10
+    on the same grid."""
+    runs = [(k, 1e-6) for k in range(2, 6)] + [(2, 1e-8)]
+    print("\nIDA against numerics.max_order: steps / solve s / time error")
+    print(f"  {'N':>6} " + " ".join(f"{f'{k} at rtol {rtol:g}':>24}" for k, rtol in runs))
     for n in (1600, 3200, 6400):
         exact = q16_case(n)
         exact = exact.model_copy(update={"numerics": exact.numerics.model_copy(
             update={"rtol": 1e-10, "atol": 1e-13, "max_steps_per_output": 10**6})})
         reference = radii(porolines.solve(exact))
         cells = []
-        for k in range(2, 6):
-            sol = porolines.solve(q16_case(n, max_order=k))
+        for k, rtol in runs:
+            sol = porolines.solve(q16_case(n, max_order=k, rtol=rtol))
             error = np.max(np.abs(radii(sol) / reference - 1))
             cells.append(f"{sol.stats['steps']:6d} {sol.stats['solve_time_s']:7.2f} {error:9.1e}")
         print(f"  {n:6d} " + " ".join(f"{c:>24}" for c in cells))
