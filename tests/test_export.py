@@ -76,7 +76,8 @@ def test_export_refuses_times_that_are_no_output_and_keeps_existing_files(q16_re
     for times, message in (("45.5", "no output at t = 45.5 s (the run has outputs from 0 to 270 s;"
                                      " the nearest is 45 s)"),
                            ("300", "no output at t = 300 s"),
-                           ("soon", "'soon' is not a time")):
+                           ("soon", "'soon' is not a time"),
+                           ("1 000 s", "'1 000 s' is not a time")):  # pint alone reads 0 s
         status, _, err = run(capsys, "export", q16_result, "-o", out, "--profiles", times)
         assert status == 2 and message in err and len(err.splitlines()) == 1, err
         assert not out.exists()

@@ -39,9 +39,8 @@ def _fail(message: str, status: int) -> int:
 def _describe(sim: Simulation) -> str:
     """alpha of each rate (P/K of each pressure held), beta, T_pe and the
     geometry, for a one-line summary."""
-    unit = "" if sim.scales.stress else " K"
     held = dict.fromkeys(f"alpha = {p.alpha:.4g}" if p.pressure is None
-                         else f"P = {sim.scales.format('stress', p.pressure)}{unit}"
+                         else f"P = {sim.scales.format('stress', p.pressure)}"
                          for p in sim.parameters.phases)
     t_pe = sim.scales.format("time", 1.0) if sim.scales.time else "1 (dimensionless case)"
     return (f"{', '.join(held)}; beta = {sim.parameters.beta:.4g}; T_pe = {t_pe}; "

@@ -17,7 +17,7 @@ from .errors import ExportError
 from .files import replacing
 from .scales import display
 from .solution import FIELDS, Solution
-from .units import UNITS
+from .units import parse
 
 SERIES = ("time", "cavity radius", "cavity area", "injection pressure", "injection rate")
 
@@ -60,8 +60,8 @@ def _time(item: str, unit: str) -> float:
         pass
     if unit != "T_pe":
         try:
-            return float(UNITS.Quantity(item).to(unit).magnitude)
-        except Exception:  # pint's parse and dimension errors
+            return parse(item, unit, "[time]", "2 min")
+        except ValueError:  # not one plain number and units, or not a time
             pass
     quantities = ", or quantities such as 2 min" if unit != "T_pe" else ""
     raise ExportError(f"--profiles: '{item}' is not a time (give numbers in {unit}{quantities})")

@@ -10,7 +10,6 @@ none of them.
 
 from dataclasses import dataclass
 
-QUANTITIES = ("length", "area", "volume", "time", "velocity", "stress", "rate", "1")
 SI = {"length": "m", "area": "m^2", "volume": "m^3", "time": "s", "velocity": "m/s",
       "stress": "Pa", "rate": "m^3/s", "1": "1"}
 DIMENSIONLESS = {"length": "b", "area": "b^2", "volume": "b^3", "time": "T_pe",

@@ -52,7 +52,7 @@ def quantity(unit: str, example: str) -> BeforeValidator:
     """A pydantic validator that turns a quantity string into SI ``unit``."""
     dimension = str(UNITS.Quantity(1, unit).dimensionality)
 
-    def parse(value, info: ValidationInfo):
+    def validate(value, info: ValidationInfo):
         physical = (info.context or {}).get("physical")
         if isinstance(value, pint.Quantity):
             if physical is False:
@@ -65,7 +65,7 @@ def quantity(unit: str, example: str) -> BeforeValidator:
                 raise ValueError(f"a dimensionless case takes a plain number here, "
                                  f"not '{value}'") from None
         if isinstance(value, str):
-            return _parse(value, unit, dimension, example)
+            return parse(value, unit, dimension, example)
         if isinstance(value, bool):
             expected = "a number" if physical is False else f"a quantity such as '{example}'"
             raise ValueError(f"expected {expected}, not {value}")
@@ -75,10 +75,10 @@ def quantity(unit: str, example: str) -> BeforeValidator:
             raise ValueError(f"give units, e.g. '{example}' (a bare {value} is ambiguous)")
         return value
 
-    return BeforeValidator(parse)
+    return BeforeValidator(validate)
 
 
-def _parse(text: str, unit: str, dimension: str, example: str) -> float:
+def parse(text: str, unit: str, dimension: str, example: str) -> float:
     """The value of quantity string ``text`` in SI ``unit``; ValueError if it
     does not start with one plain finite number or has the wrong dimension."""
     number = NUMBER.match(text)
@@ -129,7 +129,7 @@ def rate_value(rate, physical: bool) -> float:
             raise ValueError(f"a dimensionless case takes alpha, a number, not '{rate}'")
         if isinstance(rate, pint.Quantity):
             return _convert(rate, f"{rate:~}", "m^3/s", "[length] ** 3 / [time]", "16 mL/min")
-        return _parse(rate, "m^3/s", "[length] ** 3 / [time]", "16 mL/min")
+        return parse(rate, "m^3/s", "[length] ** 3 / [time]", "16 mL/min")
     if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate):
         raise ValueError(f"expected a rate such as '16 mL/min' or a number, not {rate!r}")
     return float(rate)
