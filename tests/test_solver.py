@@ -221,6 +221,11 @@ def test_explicit_cannot_be_asked_for_a_law_without_viscosity(workdir, capsys):
     status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set",
                          "numerics.integrator=explicit", "--set", "packing.etak=0 Pa*s*m^2")
     assert status == 2 and "numerics.integrator: explicit cannot be used" in err
+    for law, beta in (("hertz", 0.0), ("kelvin-voigt", 0.0)):  # a case built in Python too
+        case = dimensionless_case(q16_phases(5.0, 5.0), beta=beta, law=law, cells=20,
+                                  integrator="explicit")
+        with pytest.raises(porolines.PorolinesError, match="numerics.integrator: explicit cannot be used"):
+            porolines.solve(case)
 
 
 def test_the_reduced_model_answers_for_the_current_rate_and_branches():

@@ -150,10 +150,10 @@ def parse_case(data, source: str, directory: Path = Path("."), where=None) -> Ca
         raise CaseError([f"{source}: {getattr(exc, 'section', 'law')}: {exc}"]) from None
     from .simulation import integrator_for
 
-    _, problem = integrator_for(case.numerics.integrator, law, case.parameters().beta)
-    if case.numerics.integrator == "explicit" and problem:
-        raise CaseError([f"{source}: numerics.integrator: explicit cannot be used: {problem} "
-                         "(use ida or auto)"])
+    try:
+        integrator_for(case.numerics.integrator, law, case.parameters().beta)
+    except ValueError as exc:
+        raise CaseError([f"{source}: numerics.integrator: {exc}"]) from None
     return case
 
 

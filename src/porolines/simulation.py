@@ -10,7 +10,7 @@ from functools import cached_property
 from pathlib import Path
 
 from .case import Case
-from .errors import SolverError
+from .errors import CaseError, SolverError
 from .grid import Grid
 from .residual import Discretisation, Kinematics
 from .solution import Recording, Solution, replay
@@ -24,25 +24,24 @@ BETA_EXPLICIT = 1e-2  # below it the reduced system is stiff (see the README, Sp
 STRETCHING_EXPLICIT = 3.25
 
 
-def integrator_for(choice: str, law, beta: float, stretching: float = 1.5
-                   ) -> tuple[str, str | None]:
+def integrator_for(choice: str, law, beta: float, stretching: float = 1.5) -> str:
     """The integrator ``numerics.integrator`` names for ``law`` at viscosity
-    ``beta`` on a grid of ``stretching``, and why the explicit one cannot be
-    used there (or None): ``explicit`` (DOP853 on the reduced ODE,
-    :mod:`porolines.explicit`) needs a viscous stress linear in the rate and
-    a viscosity, ``ida`` (the DAE, :mod:`porolines.solver`) takes every law;
-    ``auto`` is the explicit one where it applies, beta >= BETA_EXPLICIT and
-    stretching <= STRETCHING_EXPLICIT."""
+    ``beta`` on a grid of ``stretching``: ``explicit`` (DOP853 on the
+    reduced ODE, :mod:`porolines.explicit`) needs a viscous stress linear in
+    the rate and a viscosity, ``ida`` (the DAE, :mod:`porolines.solver`)
+    takes every law; ``auto`` is the explicit one where it applies, beta >=
+    BETA_EXPLICIT and stretching <= STRETCHING_EXPLICIT. ValueError if
+    ``explicit`` is asked for where it cannot be used, saying why."""
     if not (law.rate_dependent and law.linear_in_rate):
         problem = f"law '{law.name}' has no viscosity linear in the rate"
     elif beta <= 0:
         problem = "there is no viscosity (beta = 0): the system is stiff"
     else:
         problem = None
+    if choice == "explicit" and problem:
+        raise ValueError(f"explicit cannot be used: {problem} (use ida or auto)")
     fits = problem is None and beta >= BETA_EXPLICIT and stretching <= STRETCHING_EXPLICIT
-    if choice == "explicit" or (choice == "auto" and fits):
-        return "explicit", problem
-    return "ida", None
+    return "explicit" if choice == "explicit" or (choice == "auto" and fits) else "ida"
 
 
 class Simulation:
@@ -58,8 +57,11 @@ class Simulation:
         self.parameters = case.parameters()
         self.scales = self.parameters.scales
         self.law, self.permeability = case.materials()
-        self.integrator, _ = integrator_for(case.numerics.integrator, self.law,
-                                            self.parameters.beta, case.numerics.stretching)
+        try:
+            self.integrator = integrator_for(case.numerics.integrator, self.law,
+                                             self.parameters.beta, case.numerics.stretching)
+        except ValueError as exc:  # a case built in Python: a file's is checked on loading
+            raise CaseError([f"numerics.integrator: {exc}"]) from None
 
     @cached_property
     def rates(self) -> list[float]:
