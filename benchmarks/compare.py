@@ -640,20 +640,22 @@ faces (the advection line under the fine-grid table: fastest near the wall,
 where the solid moves at about half the faces' speed, and growing as N), which
 gives eigenvalues close to the imaginary axis, of size growing with N (the
 stiffness line of the first section). An explicit method's stable step shrinks
-with them; BDF3-5 are not stable there at IDA's steps. Measured by hand (a
-patched Kinematics.volume_rates, not kept): upwind-biased face values (kappa =
-1/3, third order) for the relative flux damp those modes and cut IDA's steps
-at N = 6400 from 4471 to 2807 (1.6x faster there), but the count still grows
-2.97x from N = 400, the wider Jacobian costs 25 % at N = 400, and DOP853's
-steps grow (431 -> 570 at N = 6400), so they were not adopted. IDA with
-numerics.max_order = 2 (A-stable) has a flat count (2387 / 2378 steps at N =
-400 / 6400, rtol 1e-6), but its time error there is 2e-5, ten times the
-target, so at equal error it takes more steps still. Faces that move with the
+with them; BDF3-5 are not stable there at IDA's steps. Measured by hand, not
+by this script (a patched Kinematics.volume_rates, not kept): upwind-biased
+face values (kappa = 1/3, third order) for the relative flux damp those modes
+and cut IDA's steps at N = 6400 to 2807 (4471-4651 with centred values, the
+table's column, over runs; 1.6x faster there), but the count still grows 2.97x
+from N = 400, the wider Jacobian costs 25 % at N = 400, and DOP853's steps
+grow (431 -> 570 at N = 6400), so they were not adopted. IDA with
+numerics.max_order = 2 (A-stable) has a flat count (2380 / 2378 steps at N =
+1600 / 6400, rtol 1e-6, `python benchmarks/solver.py --orders`), but its time
+error there is 2.2e-5, ten times the target, so at equal error it takes more
+steps still (rtol 1e-8: 10567 steps at N = 3200). Faces that move with the
 solid (the Lagrangian columns) keep a flat count, but at the same N their
 error is about ten times porolines' (1.0e-5 against 1.1e-6 at N = 400), so
 they need about three times the cells for q16's target (the own-grid table),
-where they are about as fast as porolines (0.75-0.95x its time over runs); they
-would be another discretisation, not the Landau grid's."""
+where they are about as fast as porolines (0.7-1.6x its time over runs of this
+script); they would be another discretisation, not the Landau grid's."""
 
 
 def note(what: str) -> None:

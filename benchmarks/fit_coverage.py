@@ -21,7 +21,7 @@ rms error of the estimates, relative to the truth.
 
 ``--speed`` times the README's fit of docs/fit_example.csv (K k, eta k and
 unloading, one hysteretic cycle at N = 200, `--workers` processes) and
-checks it: within 3 % of the truth, its intervals covering it.
+checks it: within 0.5 % of the truth (the README says so), its intervals covering it.
 
 ``--write`` puts each result in benchmarks/RESULTS.md as a subsection of
 "## Fit coverage" (others' sections are left as they are); ``--json`` ends
@@ -199,7 +199,7 @@ def speed(args) -> tuple[str, dict]:
         truth = EXAMPLE_TRUTH[entry["field"]]
         low, high = entry["interval_95"]
         covers, error = low <= truth <= high, entry["value"] / truth - 1
-        good &= covers and abs(error) <= 0.03
+        good &= covers and abs(error) <= 0.005  # the README's claim
         rows.append(f"| {entry['field']} | {truth:g} | {entry['value']:.5g} | {error:+.4f} | "
                     f"{low:.5g} to {high:.5g} | {'yes' if covers else 'NO'} |")
     text = (f"`{' '.join(command)}` ({time.strftime('%Y-%m-%d')}): {wall:.1f} s wall on "
@@ -207,8 +207,8 @@ def speed(args) -> tuple[str, dict]:
             f"{report['rms']:.3g} {report['rms_units']} over {report['points']} points "
             "(docs/fit_example.csv: synthetic, noise 1 % of the largest area, made at N = 400 "
             "by python docs/fit_example.py).\n\n" + "\n".join(rows) + "\n\n"
-            + ("Within 3 % of the truth and covering it: met." if good else
-               "Within 3 % of the truth and covering it: NOT met.")
+            + ("Within 0.5 % of the truth and covering it: met." if good else
+               "Within 0.5 % of the truth and covering it: NOT met.")
             + (" Speed target met." if wall <= 60 else " Speed target NOT met."))
     return text, {"wall": wall, **report}
 

@@ -283,3 +283,18 @@ def test_kozeny_carman_changes_the_steady_cavity_as_predicted():
     a_kc = porolines.steady_state(kc, ALPHA).cavity_radius
     assert a_kc / porolines.steady_state(const, ALPHA).cavity_radius - 1 == pytest.approx(0.0256, abs=5e-4)
     assert porolines.solve(kc)["cavity radius"][-1] == pytest.approx(a_kc, rel=1e-5)
+
+
+def test_kozeny_carman_is_its_formula():
+    """k/k0 = [phi_f^3 / (1 - phi_f)^2] / [phi_f0^3 / (1 - phi_f0)^2] with
+    phi_f = phi_f0 + (1 - phi_f0) phi, written out here, at values worked by
+    hand: phi_f0 = 0.5, phi = -0.2 gives phi_f = 0.4 and k/k0 = (0.064 / 0.36)
+    / (0.125 / 0.25) = 0.35556."""
+    law = porolines.create_permeability("kozeny-carman", porosity=0.5)
+    assert law.relative(np.array([-0.2]))[0] == pytest.approx(0.064 / 0.36 / 0.5, rel=1e-14)
+    assert 0.064 / 0.36 / 0.5 == pytest.approx(0.35556, abs=1e-5)
+    phi_f0, phi = 0.51, np.linspace(-0.3, 0.2, 11)
+    phi_f = phi_f0 + (1 - phi_f0) * phi
+    expected = (phi_f**3 / (1 - phi_f) ** 2) / (phi_f0**3 / (1 - phi_f0) ** 2)
+    np.testing.assert_allclose(porolines.create_permeability("kozeny-carman", porosity=phi_f0)
+                               .relative(phi), expected, rtol=1e-13)

@@ -110,10 +110,6 @@ class Experiment:
     port_area: float
     measure: str = "area"
 
-    @property
-    def label(self) -> str:
-        return self.data_path.stem
-
 
 def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experiment:
     """The experiment of a case file and a data file, checked: a physical

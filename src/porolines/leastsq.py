@@ -37,7 +37,8 @@ def difference_step(rtol: float) -> float:
     about the square root of the relative noise of a model area (taken as
     rtol / 100), between 1e-5 and 1e-2. At rtol 1e-6 it is 1e-4, where the
     difference quotients agree with central differences at rtol 1e-10 to
-    5e-5 (K k, eta k, unloading; measured for the hysteretic law at N = 200)."""
+    5e-5 (K k, eta k, unloading; measured for the hysteretic law at N = 200;
+    tests/test_fit.py asserts 2e-4)."""
     return float(np.clip(math.sqrt(rtol / 100), 1e-5, 1e-2))
 
 
