@@ -221,6 +221,7 @@ def test_interrupted_run_leaves_a_readable_partial_result(workdir, signame):
     assert proc.returncode == 130, err
     assert re.match(r"porolines: interrupted at t = [0-9.]+ s in phase '(injection|relaxation) [0-9]+'\n", err), err
     assert "q16.partial.h5" in err and "Traceback" not in err and "failed" not in err
+    assert "--set schedule.cycles=30 --set numerics.cells=800 -o " in err  # the restart hint
     assert not (workdir / "q16.h5").exists()
     sol, attrs = results.read(workdir / "q16.partial.h5")
     assert not attrs["completed"] and 0 < sol["time"][-1] < 30 * 270
@@ -406,3 +407,19 @@ def test_run_without_plots_writes_the_result_only(workdir, capsys):
     assert not list(workdir.glob("p_*.png"))
     status, out, err = run(capsys, "plot", workdir / "p.h5")
     assert status == 0 and (workdir / "p_area.png").exists(), err
+
+
+def test_the_restart_hint_repeats_the_run_it_continues():
+    """The command printed after an interrupt continues that run: the same
+    case, --set values (quoted), result file and --force."""
+    import shlex
+
+    from porolines import cli
+
+    args = cli.parser().parse_args(["run", "my case.yaml", "--set", "schedule.phases.0.rate=8 mL/min",
+                                    "--set", "numerics.cells=800", "-o", "out/r.h5", "--force"])
+    hint = cli._restart_command(args, Path("out/r.h5"), Path("out/r.partial.h5"))
+    again = cli.parser().parse_args(shlex.split(hint)[1:])
+    assert (again.case, again.set, again.output, again.force, again.restart) == (
+        "my case.yaml", ["schedule.phases.0.rate=8 mL/min", "numerics.cells=800"], "out/r.h5",
+        True, "out/r.partial.h5")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import signal
 import sys
 import time
@@ -146,8 +147,9 @@ def cmd_run(args) -> int:
         if args.traceback and exc.__cause__ is not None:
             raise  # a plugin's (or our) exception inside the solve, for its author
         status = EXIT_INTERRUPTED if exc.reason == "interrupted" else EXIT_FAILED
-        return _fail(f"{exc}\nwhat was computed is in {partial} (completed = false; "
-                     f"porolines run {args.case} --restart {partial} continues it)", status)
+        again = "" if exc.reason.startswith("limit") else \
+            f"; {_restart_command(args, out, partial)} continues it"  # a limit would stop it again
+        return _fail(f"{exc}\nwhat was computed is in {partial} (completed = false{again})", status)
     stop.release()
     progress.close()
     try:
@@ -183,6 +185,14 @@ def _plots(solution, steady: dict, out: Path) -> list[Path]:
     from . import plots
 
     return plots.all_plots(solution, {k: v for k, (v, _) in steady.items()}, out.with_suffix(""))
+
+
+def _restart_command(args, out: Path, partial: Path) -> str:
+    """The command that continues the run of ``args`` from ``partial``:
+    the same case, --set values, result file and --force."""
+    words = ["porolines", "run", str(args.case), *(w for item in args.set for w in ("--set", item)),
+             "-o", str(out), *(["--force"] if args.force else []), "--restart", str(partial)]
+    return " ".join(shlex.quote(w) for w in words)
 
 
 def cmd_validate(args) -> int:

@@ -26,6 +26,7 @@ from scipy.optimize import brentq
 from . import results
 from .casefile import CaseError, load_case
 from .errors import SolverError, SteadyStateError
+from .files import replacing
 from .scales import display
 from .simulation import Simulation
 from .solution import Solution
@@ -325,9 +326,9 @@ class Study:
         return found
 
     def write_table(self, rows: list[dict]) -> Path:
-        """The CSV table of ``rows``."""
+        """The CSV table of ``rows``, written whole or not at all."""
         fields = list(dict.fromkeys(key for row in rows for key in row))
-        with open(self.table_path, "w", newline="") as f:
+        with replacing(self.table_path) as tmp, open(tmp, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=fields)
             writer.writeheader()
             writer.writerows(rows)
