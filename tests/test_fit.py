@@ -436,3 +436,53 @@ def test_the_interval_quantile_is_students_t():
 
     for dof, table in ((1, 12.706205), (3, 3.182446), (30, 2.042272), (10**9, 1.959964)):
         assert quantile(dof) == pytest.approx(table, abs=1e-6)
+
+
+def test_the_sequential_fit_is_two_stages(tmp_path):
+    """Data of the hysteretic law (unloading 0.4, 1 % noise) fitted with
+    Kelvin-Voigt, which relaxes too slowly: the sequential K k is the one
+    that best fits the injection data alone with eta k free (found here by
+    scipy directly on the model's residuals), and differs from the joint
+    K k, which the misfit of the relaxation moves."""
+    from scipy.optimize import least_squares
+
+    from porolines.leastsq import Model
+
+    fields = THREE[:2]
+    data = synthetic(tmp_path / "d.csv", one_cycle(40, hysteretic=True) + given(TRUTH),
+                     noise=0.01, seed=3)
+    runs = {}
+    for method in ("joint", "sequential"):
+        problem = fit.problem([CASES / "q16.yaml"], [data], one_cycle(40) +
+                              given({k: START[k] for k in fields}), fields, method)
+        runs[method] = fitted(fit.fit(problem, method, "linearised"))["packing.Kk"].value
+    model = Model(problem)
+    rows = problem.injecting
+    alone = least_squares(lambda z: model.residuals(z)[rows], problem.start, xtol=1e-12,
+                          ftol=1e-12, gtol=1e-12, x_scale=problem.scales)
+    stage_one = problem.values(alone.x)[0]
+    assert runs["sequential"] == pytest.approx(stage_one, rel=2e-4)
+    assert abs(runs["joint"] / runs["sequential"] - 1) > 2e-3
+
+
+def test_sequential_intervals_follow_the_two_stage_estimator():
+    """On a linear model y = J x + e the two-stage estimator is linear, x =
+    L y: L built here column by column with numpy's lstsq is the map the
+    sequential intervals use."""
+    from porolines.intervals import sequential_map
+
+    rng = np.random.default_rng(5)
+    jac = rng.normal(size=(40, 3))
+    rows = np.arange(40) < 25
+    first, pinned = [0, 1], 0
+
+    def two_stage(y):
+        stage_one = np.linalg.lstsq(jac[rows][:, first], y[rows], rcond=None)[0]
+        x = np.empty(3)
+        x[pinned] = stage_one[first.index(pinned)]
+        rest = [1, 2]
+        x[rest] = np.linalg.lstsq(jac[:, rest], y - jac[:, pinned] * x[pinned], rcond=None)[0]
+        return x
+
+    expected = np.column_stack([two_stage(e) for e in np.eye(40)])
+    np.testing.assert_allclose(sequential_map(jac, rows, first, pinned), expected, atol=1e-12)
