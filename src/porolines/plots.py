@@ -78,19 +78,14 @@ class Span:
 
 def phase_spans(sol: Solution) -> list[Span]:
     """Every phase that has outputs, with the rate it injected at (read
-    from the solver's state, so independent of the phase's name), or the
-    pressure it held (P/K, as the case gives it: the state's injection
-    pressure equals it only to round-off, and a held 0 must not read as
-    an injection at 1e-18 Pa)."""
+    from the solver's state), and what it held (:meth:`Solution.held`)."""
     t, spans = sol["time"], []
     for index, name in enumerate(sol.phase_names):
         rows = np.flatnonzero(sol.phase == index)
         if rows.size:
             alpha = float(sol.history.alpha[rows[-1]])
-            held = ("rate", alpha) if sol.phase_controls[index] == "rate" else \
-                ("pressure", sol.phase_rates[index] / sol.scales.unit("stress")[0])
             spans.append(Span(float(t[rows[0]]), float(t[rows[-1]]), alpha, name,
-                              int(rows[-1]), held))
+                              int(rows[-1]), sol.held(index)))
     return spans
 
 

@@ -179,6 +179,15 @@ class Solution:
         t = self["time"]
         return np.concatenate([[True], np.diff(t) > 0]) if t.size else np.zeros(0, bool)
 
+    def held(self, index: int) -> tuple[str, float]:
+        """What phase ``index`` held, as the case gives it, dimensionless:
+        ("rate", alpha) or ("pressure", P/K); > 0 means it injected. (The
+        state's injection pressure equals P only to round-off: a held 0
+        must not read as an injection at 1e-18 Pa.)"""
+        control = self.phase_controls[index]
+        scale = self.scales.unit("rate" if control == "rate" else "stress")[0]
+        return control, self.phase_rates[index] / scale
+
     def phase_slice(self, index: int) -> slice:
         """The outputs of phase ``index`` (its start and end included)."""
         where = np.flatnonzero(self.phase == index)

@@ -157,10 +157,10 @@ def relaxation_cycles(sol: Solution, port_area: float) -> list[Cycle]:
     the solution's units. Crossing times come from cubic Hermite
     interpolation of a(t) with the output da/dt (fourth order in the output
     interval)."""
-    cycles, phase_rates = [], sol.phase_rates
-    for k in range(len(phase_rates) - 1):
+    cycles, held = [], [sol.held(k)[1] for k in range(len(sol.phase_names))]
+    for k in range(len(held) - 1):
         inject, relax = sol.phase_slice(k), sol.phase_slice(k + 1)
-        if not (phase_rates[k] > 0 and phase_rates[k + 1] == 0) or relax.stop - relax.start < 2:
+        if not (held[k] > 0 and held[k + 1] == 0) or relax.stop - relax.start < 2:
             continue
         t, size = sol["time"][relax], sol[sol.size_name]
         a, da_dt = sol["cavity radius"][relax], sol["cavity velocity"][relax]
