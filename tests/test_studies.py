@@ -27,12 +27,15 @@ def test_compare_unloading_viscosities(workdir, capsys):
     assert np.ptp(largest) < 1e-3 * largest[0]
     assert half[0] > half[1] > half[2] and half[2] < 0.5 * half[0]
     # each run's result equals a serial run of the same case, bit for bit
-    sol, _ = results.read(workdir / "cmp" / "relaxation_unloading_0.2.h5")
+    sol, attrs = results.read(workdir / "cmp" / "relaxation_unloading_0.2.h5")
     import porolines
     from porolines.casefile import load_case
 
     serial = porolines.solve(load_case(files[2]))
     np.testing.assert_array_equal(sol["cavity area"], serial["cavity area"])
+    # and it holds the steady block a run's file holds (for porolines plot's profiles)
+    ss = porolines.steady_states(load_case(files[2]))[0]
+    assert attrs["steady"]["cavity_radius"][0] == pytest.approx(ss.cavity_radius * 0.10525, rel=1e-12)
     assert (workdir / "cmp" / "compare.png").stat().st_size > 10_000
 
 

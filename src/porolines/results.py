@@ -52,7 +52,7 @@ import h5py
 import numpy as np
 
 from . import __version__
-from .errors import ResultFileError
+from .errors import ResultFileError, SteadyStateError
 from .geometry import GEOMETRIES
 from .grid import Grid
 from .residual import Kinematics
@@ -204,15 +204,23 @@ class ResultWriter:
     HDF5 file in single-writer mode; :meth:`finish` marks it completed and
     renames it to ``path``. The sink of :func:`porolines.solver.integrate`.
 
-    ``fields``: the field names to store explicitly too (``output.fields``).
+    ``steady``: the :func:`steady_block` to store (by default the case's,
+    none where it has no steady state); ``fields``: the field names to
+    store explicitly too (by default the case's ``output.fields``).
     Rows are buffered and written every ``FLUSH_SECONDS`` of wall time,
     when ``BUFFER_BYTES`` of states are waiting, and at every phase end, so
     that memory does not grow with the length of the run.
     """
 
-    def __init__(self, path: Path, sim, steady: dict | None = None, fields=(),
+    def __init__(self, path: Path, sim, steady: dict | None = None, fields=None,
                  partial: Path | None = None):
         self.path, self.sim = Path(path), sim
+        if steady is None:
+            try:
+                steady = steady_block(sim)
+            except SteadyStateError:
+                steady = {}
+        fields = sim.case.output.fields if fields is None else fields
         self.partial = partial or partial_path(self.path)
         self.kinematics = Kinematics(sim.grid, sim.parameters.a0, sim.parameters.geometry)
         self.scalars = {name: DATASETS[name] for name in scalar_names(sim.parameters.geometry)}
@@ -224,7 +232,7 @@ class ResultWriter:
         self._count, self._last_flush = 0, time.monotonic()
         try:
             self.file = h5py.File(self.partial, "w", libver="latest")
-            self._create(steady or {})
+            self._create(steady)
         except OSError as exc:
             raise ResultFileError(f"{self.partial}: cannot write the result ({exc})") from None
         self.file.swmr_mode = True
@@ -390,7 +398,7 @@ def _append(dataset: h5py.Dataset, rows: np.ndarray) -> None:
     dataset[n:] = rows
 
 
-def write(path: Path, solution: Solution, sim, steady: dict | None = None, fields=()) -> Path:
+def write(path: Path, solution: Solution, sim, steady: dict | None = None, fields=None) -> Path:
     """Write an in-memory ``solution`` of ``sim`` to ``path`` (through its
     partial file, renamed when complete; a solution that did not complete
     stays at the partial path, which is returned)."""

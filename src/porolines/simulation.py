@@ -119,7 +119,7 @@ class Simulation:
                                                    for p in self.parameters.phases))
 
     def solve(self, progress=None, restart=None, output=None, steady=None,
-              fields=(), stop=None) -> Solution:
+              fields=None, stop=None) -> Solution:
         """The transient run of the schedule (see :func:`porolines.solver.integrate`).
 
         ``restart``: a :class:`Solution` or the path of a result file (complete
