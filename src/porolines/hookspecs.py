@@ -1,9 +1,11 @@
 """The hooks a porolines plugin implements.
 
 A plugin is a module (or any object) whose functions are decorated with
-``porolines.hookimpl``. porolines finds plugins through the ``porolines``
-entry-point group, the path its own laws in ``plugins/`` take too, and loads
-single files named in a case (``plugins: [my_law.py]``).
+``porolines.hookimpl``. porolines' own laws are the modules of
+``porolines.builtin``, registered by import (``plugins.BUILTIN_PLUGINS``);
+an installed package's plugin is found through the ``porolines``
+entry-point group; and a single file named in a case (``plugins:
+[my_law.py]``) is loaded from its path (:mod:`porolines.plugins`).
 """
 
 import pluggy

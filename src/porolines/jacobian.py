@@ -24,9 +24,10 @@ class GroupedJacobian:
     groups : ndarray of int, shape (n,), colour of each column
     scale : ndarray, shape (n,), typical magnitude of each unknown (the
         increment is sqrt(eps) * max(|y|, scale))
-    exact : optional ``(block, rows, cols)``: ``block(y)`` returns a banded
-        array whose entries ``[band_row, band_col]`` replace the difference
-        quotients at ``rows, cols`` (for blocks known better than by DQ)
+    exact : optional ``(block, rows, cols, band_rows, band_cols)``:
+        ``block(y)`` returns a banded array whose entries ``[band_rows,
+        band_cols]`` replace the difference quotients at ``rows, cols`` (for
+        blocks known better than by DQ)
     """
 
     def __init__(self, residual, pattern: sp.csc_matrix, groups, scale, exact=None):
