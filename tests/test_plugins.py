@@ -215,26 +215,98 @@ def test_broken_package_plugins_are_named(tmp_path, fresh_plugins, body, message
         sys.modules.pop("porolines_broken", None)
 
 
-def add_law_plugin(name: str, registered) -> None:
-    """Add a plugin called ``name`` whose law hook registers ``registered``."""
+def add_law_plugin(name: str, registered, called=None, **marks) -> None:
+    """Add a plugin called ``name`` whose law hook (with pluggy's ``marks``)
+    registers ``registered``, and appends ``name`` to ``called``."""
     class Plugin:
-        @hookimpl
+        @hookimpl(**marks)
         def porolines_register_laws(self, register):
+            if called is not None:
+                called.append(name)
             register(registered)
 
     plugin_manager().add(Plugin(), name, "test object")
 
 
-def test_two_laws_with_one_name_are_an_error(fresh_plugins):
+@pytest.mark.parametrize("marks, first, second", [({}, "test object", "built-in"),
+                                                  ({"trylast": True}, "built-in", "test object")])
+def test_two_laws_with_one_name_are_an_error(fresh_plugins, marks, first, second):
+    """Both origins are named, the plugin pluggy calls first first: the one
+    added last, unless it is marked trylast."""
     class Impostor(StressLaw):
         name = "hertz"
 
         def elastic(self, phi):
             return phi
 
-    add_law_plugin("impostor", Impostor)
-    with pytest.raises(PluginError, match="two stress laws are named 'hertz'.*built-in.*test object"):
+    add_law_plugin("impostor", Impostor, **marks)
+    with pytest.raises(PluginError, match=f"two stress laws are named 'hertz': one from {first}, "
+                                          f"one from {second}$"):
         porolines.laws()
+
+
+def test_a_plugin_blocked_by_name_registers_nothing(fresh_plugins):
+    """pluggy's set_blocked: the blocked plugin's laws are gone and the
+    others stay; a plugin added under a blocked name is skipped."""
+    pm = plugin_manager()
+    assert "hertz" in porolines.laws()
+    pm.set_blocked("porolines.builtin.hertz")
+    found = porolines.laws()
+    assert "hertz" not in found and {"linear", "kelvin-voigt", "hysteretic"} <= found.keys()
+    with pytest.raises(porolines.LawError, match="unknown stress law 'hertz'"):
+        porolines.create_law("hertz")
+    pm.set_blocked("example")
+    pm.add(ExamplePlugin(), "example", "test object")
+    assert "test-doubled-linear" not in porolines.laws()
+    assert "test-exponential-permeability" not in porolines.permeabilities()
+
+
+def law_named(law_name: str) -> type[StressLaw]:
+    return type("Law", (Doubled,), {"name": law_name})
+
+
+def test_plugins_are_called_in_pluggys_order(fresh_plugins):
+    """Last added, first called (the built-ins from the last of
+    BUILTIN_PLUGINS to the first), unless tryfirst or trylast say otherwise;
+    laws() holds the laws in the order of the calls."""
+    from porolines.plugins import BUILTIN_PLUGINS
+
+    called = []
+    for name, marks in (("early", {"tryfirst": True}), ("late", {"trylast": True}), ("plain", {})):
+        add_law_plugin(name, law_named(f"test-{name}"), called, **marks)
+    found = list(porolines.laws())
+    assert called == ["early", "plain", "late"]
+    builtins = [porolines.laws()[law].plugin for law in found[2:-1]]
+    assert found[:2] == ["test-early", "test-plain"] and found[-1] == "test-late"
+    assert builtins == [m for m in reversed(BUILTIN_PLUGINS) if not m.endswith("permeability")]
+
+
+def test_wrappers_tracing_and_monitoring_see_each_plugins_call(fresh_plugins):
+    """A hook wrapper wraps, and tracing and hook-call monitoring see, the
+    call of each plugin: one implementation a call (so that the law is
+    attributed to it), each built-in's in turn."""
+    pm = plugin_manager()
+    wrapped, traced, monitored = [], [], []
+
+    class Wrapper:
+        @hookimpl(wrapper=True)
+        def porolines_register_laws(self, register):
+            wrapped.append(register)
+            return (yield)
+
+    pm.add(Wrapper(), "wrapper", "test object")
+    pm.trace.root.setwriter(traced.append)
+    undo = [pm.enable_tracing(), pm.add_hookcall_monitoring(
+        lambda hook, impls, kwargs: monitored.append([i.plugin_name for i in impls if not i.wrapper]),
+        lambda outcome, hook, impls, kwargs: None)]
+    try:
+        found = porolines.laws()
+    finally:
+        for u in undo:
+            u()
+    plugins = [[entry.plugin] for entry in found.values()]
+    assert len(wrapped) == len(found) == 5 and monitored == plugins
+    assert sum(line.startswith("  finish porolines_register_laws") for line in traced) == 5
 
 
 def test_registering_something_else_is_an_error(fresh_plugins):

@@ -9,11 +9,14 @@ implementing the hooks of :mod:`porolines.hookspecs`:
   ``POROLINES_DISABLE_PLUGIN_AUTOLOAD=1`` to load none of these);
 - a single Python file named in a case (``plugins: [my_law.py]``).
 
-The hooks are called one implementation at a time
-(``get_hookimpls()``) rather than through ``pm.hook``: each law is
-attributed to the plugin that registered it, and that origin is named in
-every message about the law; ``pm.hook`` returns results without saying
-which implementation gave them.
+The hooks are called through pluggy's hook callers, so that its call
+order (LIFO, ``tryfirst``/``trylast``), wrappers, tracing and blocking a
+plugin by name (``plugin_manager().set_blocked(name)``) all apply. Each
+law is attributed to the plugin that registered it, and that origin is
+named in every message about the law: the hook is called once per plugin,
+in pluggy's order, through ``pm.subset_hook_caller`` holding that plugin
+and every wrapper (so a wrapper wraps each plugin's call), with a
+``register`` that knows whose call it is.
 """
 
 import functools
@@ -62,7 +65,10 @@ class _Manager(pluggy.PluginManager):
         self.origins: dict[str, str] = {}
 
     def add(self, plugin, name: str, origin: str):
-        """Register ``plugin``; it must implement at least one porolines hook."""
+        """Register ``plugin``; it must implement at least one porolines hook.
+        A blocked name (:meth:`set_blocked`) is skipped."""
+        if self.is_blocked(name):
+            return
         try:
             self.register(plugin, name=name)
             self.check_pending()
@@ -116,11 +122,14 @@ def load_file(path: str | Path) -> None:
 
 
 def _collect(hook_name: str) -> dict[str, Registered]:
-    """Every law registered through ``hook_name``, by name."""
+    """Every law registered through ``hook_name``, by name, in the order
+    pluggy calls the plugins."""
     base, kind = KINDS[hook_name]
     pm = plugin_manager()
+    called = [impl for impl in getattr(pm.hook, hook_name).get_hookimpls()
+              if not (impl.wrapper or impl.hookwrapper)]
     found: dict[str, Registered] = {}
-    for impl in getattr(pm.hook, hook_name).get_hookimpls():
+    for impl in reversed(called):  # pluggy calls them from the last to the first
         origin = pm.origins.get(impl.plugin_name, impl.plugin_name)
 
         def register(law_class, origin=origin, plugin=impl.plugin_name):
@@ -135,7 +144,8 @@ def _collect(hook_name: str) -> dict[str, Registered]:
                                   f"{found[name].origin}, one from {origin}")
             found[name] = Registered(law_class, origin, plugin)
 
-        impl.function(register=register)
+        others = [other.plugin for other in called if other is not impl]
+        pm.subset_hook_caller(hook_name, remove_plugins=others)(register=register)
     return found
 
 
