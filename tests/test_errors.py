@@ -179,6 +179,22 @@ def test_unknown_law_and_bad_parameters_are_law_errors():
         porolines.create_law("hertz", beta=5.0)
 
 
+def test_errors_declare_the_attributes_set_on_them_later():
+    """LawError.section (set when a case's laws are built) and
+    SolverError.stats (set by the solver) exist from construction: None and
+    {} until they are set."""
+    from porolines.errors import PluginError
+
+    assert LawError("x").section is None and PluginError("x").section is None
+    assert LawError("x", section="law").section == "law" and str(LawError("x")) == "x"
+    error = SolverError("injection", 1.5, "hertz", "boom", None)
+    assert error.stats == {} and error.when == "1.5 T_pe"
+    assert SolverError("injection", 1.5, "hertz", "boom", None, stats={"steps": 3}).stats == {"steps": 3}
+    with pytest.raises(LawError) as info:
+        dimensionless_case(q16_phases(), law="nope").materials()
+    assert info.value.section == "law"
+
+
 def test_phase_without_an_end_is_rejected():
     with pytest.raises(ValueError, match="duration or an end event"):
         dimensionless_case([dict(rate=ALPHA)])

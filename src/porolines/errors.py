@@ -21,7 +21,19 @@ class ResultFileError(PorolinesError):
 
 
 class LawError(PorolinesError):
-    """A constitutive law is unknown, misconfigured or returned bad values."""
+    """A constitutive law is unknown, misconfigured or returned bad values.
+
+    Attributes
+    ----------
+    section : str or None
+        The case section the error belongs to ("plugins", "law",
+        "permeability"), set when a case's laws are built
+        (``Case.materials``); None for a law made outside a case.
+    """
+
+    def __init__(self, *args, section: str | None = None):
+        super().__init__(*args)
+        self.section = section
 
 
 class PluginError(LawError):
@@ -62,12 +74,17 @@ class SolverError(PorolinesError):
     when : str
         The time as people read it, in the case's units ("12.5 s"; default
         in T_pe).
+    stats : dict
+        The solver's statistics up to the failure (steps, residual calls,
+        ...; see ``Solution.stats``); empty until the solver gives them.
     """
 
-    def __init__(self, phase, time, law, cause, solution, reason="failed", when=None):
+    def __init__(self, phase, time, law, cause, solution, reason="failed", when=None,
+                 stats: dict | None = None):
         self.phase, self.time, self.law, self.cause = phase, time, law, cause
         self.solution, self.reason = solution, reason
-        when = when or f"{time:.6g} T_pe"
+        self.stats: dict = dict(stats or {})
+        self.when = when = when or f"{time:.6g} T_pe"
         if reason == "interrupted":
             super().__init__(f"interrupted at t = {when} in phase '{phase}'")
         else:
