@@ -423,3 +423,13 @@ def test_the_restart_hint_repeats_the_run_it_continues():
     assert (again.case, again.set, again.output, again.force, again.restart) == (
         "my case.yaml", ["schedule.phases.0.rate=8 mL/min", "numerics.cells=800"], "out/r.h5",
         True, "out/r.partial.h5")
+
+
+def test_every_command_returns_an_exit_code_the_readme_gives(workdir, capsys):
+    """main returns an ExitCode, never a bare int: the README's 0 done, 1
+    failed, 2 bad input, 130 interrupted, 141 reader gone."""
+    assert {code.name: int(code) for code in cli.ExitCode} == {
+        "OK": 0, "FAILED": 1, "BAD_INPUT": 2, "INTERRUPTED": 130, "BROKEN_PIPE": 141}
+    assert run(capsys, "validate", workdir / "q16.yaml")[0] is cli.ExitCode.OK
+    assert run(capsys, "validate", workdir / "q16.yaml", "--set", "law.name=nope")[0] \
+        is cli.ExitCode.BAD_INPUT

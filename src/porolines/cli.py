@@ -10,6 +10,7 @@ most of a command's start-up): ``--version`` imports none of them, and
 from __future__ import annotations
 
 import argparse
+import enum
 import json
 import os
 import shlex
@@ -28,10 +29,17 @@ from .scales import display
 if TYPE_CHECKING:
     from .simulation import Simulation
 
-EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_PIPE = 1, 2, 130, 141  # 141: as killed by SIGPIPE
+class ExitCode(enum.IntEnum):
+    """The exit status of a ``porolines`` command."""
+
+    OK = 0
+    FAILED = 1  # a solve (or a study's run) failed, or another porolines error
+    BAD_INPUT = 2  # a case, result file, restart or export asked for cannot be used (argparse's 2)
+    INTERRUPTED = 130  # Ctrl-C or kill, as a shell reports SIGINT
+    BROKEN_PIPE = 141  # the reader of stdout went away, as if killed by SIGPIPE
 
 
-def _fail(message: str, status: int) -> int:
+def _fail(message: str, status: ExitCode) -> ExitCode:
     for line in message.splitlines():
         print(f"porolines: {line}", file=sys.stderr)
     return status
@@ -108,7 +116,7 @@ def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def cmd_run(args) -> int:
+def cmd_run(args) -> ExitCode:
     from . import results
     from .casefile import load_case
     from .simulation import Simulation
@@ -119,7 +127,7 @@ def cmd_run(args) -> int:
     restart = Path(args.restart) if args.restart else None
     problem = results.unwritable_run(out, args.force, given.endswith(("/", os.sep)), restart)
     if problem:
-        return _fail(problem, EXIT_INPUT)
+        return _fail(problem, ExitCode.BAD_INPUT)
     partial = results.partial_path(out)
     sim = Simulation(case)
     previous = None
@@ -146,7 +154,7 @@ def cmd_run(args) -> int:
         progress.close()
         if args.traceback and exc.__cause__ is not None:
             raise  # a plugin's (or our) exception inside the solve, for its author
-        status = EXIT_INTERRUPTED if exc.reason == "interrupted" else EXIT_FAILED
+        status = ExitCode.INTERRUPTED if exc.reason == "interrupted" else ExitCode.FAILED
         again = "" if exc.reason.startswith("limit") else \
             f"; {_restart_command(args, out, partial)} continues it"  # a limit would stop it again
         return _fail(f"{exc}\nwhat was computed is in {partial} (completed = false{again})", status)
@@ -156,7 +164,7 @@ def cmd_run(args) -> int:
         made = [] if args.no_plots else _plots(solution, steady, out)
     except KeyboardInterrupt:
         return _fail(f"interrupted while plotting; {out} is complete "
-                     f"(porolines plot {out} makes the plots)", EXIT_INTERRUPTED)
+                     f"(porolines plot {out} makes the plots)", ExitCode.INTERRUPTED)
     name = solution.size_name
     size, quantity = solution[name], solution.quantity(name)
     show = lambda value: sim.scales.format(quantity, value / sim.scales.unit(quantity)[0])  # noqa: E731
@@ -167,7 +175,7 @@ def cmd_run(args) -> int:
               f"{label}, ended by {record.reason}")
     print(f"  wall time {time.perf_counter() - started:.2f} s ({solution.stats['steps']} steps)")
     print("  wrote " + ", ".join(str(path) for path in (out, *made)))
-    return 0
+    return ExitCode.OK
 
 
 def _simulation(args) -> Simulation:
@@ -195,15 +203,15 @@ def _restart_command(args, out: Path, partial: Path) -> str:
     return " ".join(shlex.quote(w) for w in words)
 
 
-def cmd_validate(args) -> int:
+def cmd_validate(args) -> ExitCode:
     sim = _simulation(args)
     print(f"{args.case}: valid ({'physical' if sim.case.physical else 'dimensionless'} case, "
           f"{len(sim.parameters.phases)} phases)")
     print(f"  {_describe(sim)}; a0 = {sim.parameters.a0:.5g} b")
-    return 0
+    return ExitCode.OK
 
 
-def cmd_steady(args) -> int:
+def cmd_steady(args) -> ExitCode:
     from . import results
 
     sim = _simulation(args)
@@ -213,7 +221,7 @@ def cmd_steady(args) -> int:
     report = results.steady_report(sim)
     if args.json:
         print(json.dumps(report))
-        return 0
+        return ExitCode.OK
     for entry, state in zip(report["phases"], sim.steady_states):
         held = "" if entry["control"] == "rate" else \
             f"{sim.scales.format('stress', entry['pressure'])} held, "
@@ -221,20 +229,20 @@ def cmd_steady(args) -> int:
               f"{sim.scales.format('length', state.cavity_radius)}, "
               f"{sim.parameters.geometry.size_name.split()[1]} "
               f"{sim.scales.format(results.size_of(sim)[1], state.size)}")
-    return 0
+    return ExitCode.OK
 
 
-def cmd_plot(args) -> int:
+def cmd_plot(args) -> ExitCode:
     from . import plots, results
 
     solution, attrs = results.read(Path(args.result))
     made = plots.all_plots(solution, attrs["steady"], Path(args.result).with_suffix(""),
                            args.format)
     print("wrote " + ", ".join(str(p) for p in made))
-    return 0
+    return ExitCode.OK
 
 
-def cmd_export(args) -> int:
+def cmd_export(args) -> ExitCode:
     from . import export, results
 
     result = Path(args.result)
@@ -245,11 +253,11 @@ def cmd_export(args) -> int:
     for target in targets:
         problem = results.unwritable(target, (".csv",), args.force)
         if problem:
-            return _fail(problem, EXIT_INPUT)
+            return _fail(problem, ExitCode.BAD_INPUT)
     tables = [export.series(solution)] + ([export.profiles(solution, times)] if times else [])
     written = [export.write(target, table) for target, table in zip(targets, tables)]
     print("wrote " + ", ".join(map(str, written)))
-    return 0
+    return ExitCode.OK
 
 
 class _Bar:
@@ -310,7 +318,7 @@ def _cell(value) -> str:
     return f"{value:.5g}" if isinstance(value, float) else str(value)
 
 
-def cmd_compare(args) -> int:
+def cmd_compare(args) -> ExitCode:
     from . import plots
 
     study = _prepare(args, "compare")
@@ -322,15 +330,15 @@ def cmd_compare(args) -> int:
         plots.overlay(finished, study.plot_path)
         written.insert(1, study.plot_path)
     print("wrote " + ", ".join(map(str, written)))
-    return EXIT_FAILED if any(error for _, error in runs) else 0
+    return ExitCode.FAILED if any(error for _, error in runs) else ExitCode.OK
 
 
-def cmd_sweep(args) -> int:
+def cmd_sweep(args) -> ExitCode:
     from . import plots
     from .studies import parse_vary, sweep_axis
 
     if args.vary is None:
-        return _fail("sweep needs --vary FIELD=v1,v2,...", EXIT_INPUT)
+        return _fail("sweep needs --vary FIELD=v1,v2,...", ExitCode.BAD_INPUT)
     field, values = parse_vary(args.vary, args.case[0])
     study = _prepare(args, "sweep")
     x, unit = sweep_axis(args.case[0], field, values)
@@ -340,10 +348,10 @@ def cmd_sweep(args) -> int:
                 study.largest_areas(runs), study.measure)
     written.insert(1, study.plot_path)
     print("wrote " + ", ".join(map(str, written)))
-    return EXIT_FAILED if any(error for _, error in runs) else 0
+    return ExitCode.FAILED if any(error for _, error in runs) else ExitCode.OK
 
 
-def cmd_fit(args) -> int:
+def cmd_fit(args) -> ExitCode:
     from . import fit
     from .executor import Executor
 
@@ -359,7 +367,7 @@ def cmd_fit(args) -> int:
     written = fit.write_outputs(result, files, plot)
     if args.json:
         print(json.dumps(fit.report(result)))
-        return 0
+        return ExitCode.OK
     for line in fit.summary_lines(result):
         print(line)
     measure, si_unit = problem.measure
@@ -367,10 +375,10 @@ def cmd_fit(args) -> int:
     print(f"rms residual {result.rms * area:.3g} {area_unit} over {problem.data.size} points "
           f"({result.method}, {result.model_runs} model runs); wrote "
           + ", ".join(str(p) for p in written))
-    return 0
+    return ExitCode.OK
 
 
-def cmd_plugins(args) -> int:
+def cmd_plugins(args) -> ExitCode:
     from .casefile import load_plugins
     from .plugins import laws, permeabilities
 
@@ -386,7 +394,7 @@ def cmd_plugins(args) -> int:
                 print(f"      {field}: {default}{note}")
     if args.case:
         print(f"{args.case} loads: {', '.join(map(str, files)) or 'no single-file plugins'}")
-    return 0
+    return ExitCode.OK
 
 
 def parser() -> argparse.ArgumentParser:
@@ -512,7 +520,7 @@ def _import_pint_without_dask() -> None:
         del sys.modules["dask"]
 
 
-def main(argv=None) -> int:
+def main(argv=None) -> ExitCode:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     args = parser().parse_args(argv)
     if getattr(args, "units", True):  # every command but plot reads quantities
@@ -523,22 +531,22 @@ def main(argv=None) -> int:
         return status
     except BrokenPipeError:  # the reader went away (porolines plugins | head -1): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return EXIT_PIPE
+        return ExitCode.BROKEN_PIPE
     except (CaseError, ResultFileError, RestartError, ExportError) as exc:
         if args.traceback:
             raise
-        return _fail(str(exc), EXIT_INPUT)
+        return _fail(str(exc), ExitCode.BAD_INPUT)
     except PorolinesError as exc:
         if args.traceback:
             raise
-        return _fail(str(exc), EXIT_FAILED)
+        return _fail(str(exc), ExitCode.FAILED)
     except KeyboardInterrupt:
-        return _fail("interrupted", EXIT_INTERRUPTED)
+        return _fail("interrupted", ExitCode.INTERRUPTED)
     except Exception as exc:  # a bug, ours or a plugin's: one line, the rest on request
         if args.traceback:
             raise
         return _fail(f"unexpected {type(exc).__name__}: {exc} (run with --traceback for "
-                     "details; if a plugin is involved, check it first)", EXIT_FAILED)
+                     "details; if a plugin is involved, check it first)", ExitCode.FAILED)
 
 
 if __name__ == "__main__":
