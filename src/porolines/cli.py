@@ -397,6 +397,13 @@ def cmd_plugins(args) -> ExitCode:
     return ExitCode.OK
 
 
+def _add_set(parser: argparse.ArgumentParser, where: str = "") -> None:
+    """The --set option (repeated: a list of KEY=VALUE, applied in order)."""
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help=f"override a case field{where} by its dotted path, e.g. "
+                             "schedule.phases.0.rate='8 mL/min'")
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="porolines", description="Fluid-driven deformation of a "
                                 "soft porous packing (MacMinn, Dufresne & Wettlaufer, PRX 2015).")
@@ -408,9 +415,7 @@ def parser() -> argparse.ArgumentParser:
     def with_case(name, help_text):
         s = sub.add_parser(name, help=help_text, description=help_text)
         s.add_argument("case", help="case file (YAML)")
-        s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                       help="override a case field by its dotted path, e.g. "
-                            "schedule.phases.0.rate='8 mL/min'")
+        _add_set(s)
         return s
 
     run = with_case("run", "validate and solve a case; write HDF5 results and plots")
@@ -452,8 +457,7 @@ def parser() -> argparse.ArgumentParser:
         s.add_argument("case", nargs="+", help="case file(s) (YAML)")
         s.add_argument("--vary", metavar="FIELD=V1,V2,...",
                        help="one run per value of a case field (dotted path, units allowed)")
-        s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                       help="override a case field in every run")
+        _add_set(s, " in every run")
         s.add_argument("-o", "--output", default="study", help="folder for the results (default: study)")
         s.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                        help="local processes (default: the machine's cores)")
@@ -487,8 +491,7 @@ def parser() -> argparse.ArgumentParser:
                             default="auto", help="95 %% intervals: linearised, profile likelihood "
                             "where the linearisation is poor (auto, default), or profile for all")
     fit_parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
-    fit_parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                            help="override a case field in every case")
+    _add_set(fit_parser, " in every case")
     fit_parser.add_argument("-o", "--output", help="fitted case file (default: CASE_fitted.yaml); "
                             "with several cases a folder (default: fitted)")
     fit_parser.add_argument("--force", action="store_true", help="overwrite existing fitted cases")
