@@ -75,7 +75,8 @@ def test_noise_free_data_are_fitted_to_their_truth(tmp_path, method, hysteretic)
         def short(kk):
             case = load_case(CASES / "q16.yaml", one_cycle(60, hysteretic) +
                              given({**{k: TRUTH[k] for k in fields}, "packing.Kk": kk}))
-            steady = porolines.steady_states(case)[0].cavity_area * case.cell.outer_radius**2
+            a_ss = porolines.steady_states(case)[0].cavity_radius * case.cell.outer_radius
+            steady = math.pi * a_ss**2  # the cavity's area in q16's cylindrical cell
             return steady - problem.data.max()
 
         old = brentq(short, 0.5 * TRUTH["packing.Kk"], 2 * TRUTH["packing.Kk"], xtol=1e-12)

@@ -74,11 +74,6 @@ class SteadyState:
         return self.geometry.displacement(r, self.integral(r))
 
     @property
-    def cavity_area(self) -> float:
-        """pi a^2: the cavity's area in the paper's (cylindrical) cell."""
-        return np.pi * self.cavity_radius**2
-
-    @property
     def size(self) -> float:
         """The cavity's measure in this geometry (:meth:`Geometry.size`)."""
         return float(self.geometry.size(self.cavity_radius))
