@@ -104,7 +104,7 @@ def test_three_parameter_fit_of_noisy_hysteretic_data(workdir, capsys):
         assert abs(entry["value"] / truth - 1) < 0.03, entry
         assert low <= truth <= high, entry
         assert 0 < entry["standard_error"] < 0.05 * truth
-        assert entry["units"] == UNITS[entry["field"]].strip() or entry["units"] == "1"
+        assert entry["units"] == (UNITS[entry["field"]].strip() or "1"), entry  # "1": a pure number
     case = load_case(workdir / "h_fitted.yaml")
     values = {e["field"]: e["value"] for e in report["parameters"]}
     assert case.packing.Kk == values["packing.Kk"]  # to the last digit
