@@ -209,7 +209,8 @@ def test_broken_package_plugins_are_named(tmp_path, fresh_plugins, body, message
     try:
         with pytest.raises(PluginError, match=message) as info:
             porolines.laws()
-        assert "porolines_broken" in str(info.value) or "example" in str(info.value)
+        # the plugin by its entry point's name, and the package it comes from
+        assert "plugin 'example' (package porolines_broken 1.2)" in str(info.value)
     finally:
         sys.path.remove(str(tmp_path))
         sys.modules.pop("porolines_broken", None)
