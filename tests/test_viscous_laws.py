@@ -26,11 +26,26 @@ def same_solution(a, b):
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
 
 
-def test_hysteretic_with_unloading_1_is_kelvin_voigt_bit_for_bit():
+def test_hysteretic_tends_to_kelvin_voigt_as_unloading_tends_to_1():
+    """At unloading = 1 the law skips its switch and is Kelvin-Voigt bit for
+    bit. Near 1 it switches (an unloading of 1 +- 1e-3 changes the stress by
+    more than the tolerance) and must still tend to Kelvin-Voigt: injection
+    identical, and the cavity in relaxation off by a change linear in
+    unloading - 1 (measured: the final radius is 0.464 to 0.467 (u - 1)
+    wider, relatively, at u - 1 = -1e-2, -1e-3, 1e-3, 1e-2)."""
     kv = porolines.solve(dimensionless_case(q16_phases(), beta=5.0))
-    hy = porolines.solve(dimensionless_case(q16_phases(), beta=5.0, law="hysteretic",
-                                            law_parameters={"unloading": 1.0}))
-    same_solution(hy, kv)
+
+    def hysteretic(unloading):
+        return porolines.solve(dimensionless_case(q16_phases(), beta=5.0, law="hysteretic",
+                                                  law_parameters={"unloading": unloading}))
+
+    same_solution(hysteretic(1.0), kv)
+    injection, slopes = kv.phase == 0, []
+    for change in (-1e-2, -1e-3, 1e-3, 1e-2):
+        hy = hysteretic(1 + change)
+        np.testing.assert_array_equal(hy["cavity radius"][injection], kv["cavity radius"][injection])
+        slopes.append((hy["cavity radius"][-1] / kv["cavity radius"][-1] - 1) / change)
+    assert 0.455 < min(slopes) and max(slopes) < 0.475, slopes
 
 
 def test_stress_dependent_viscosity_with_exponent_0_is_kelvin_voigt_bit_for_bit():
