@@ -163,11 +163,17 @@ def test_ida_failure_is_a_solver_error(monkeypatch):
 
 
 def test_no_consistent_start_is_a_solver_error():
-    """An impossible tolerance: the stresses cannot be made consistent."""
-    case = dimensionless_case(q16_phases(), beta=5.0, rtol=1e-17, atol=1e-30)
+    """An impossible tolerance: IDA's stresses cannot be made consistent by
+    Newton's method (the explicit integrator solves its linear system
+    exactly, and then fails for the step cap, as the next line shows)."""
+    case = dimensionless_case(q16_phases(), beta=5.0, rtol=1e-17, atol=1e-30, integrator="ida")
     with pytest.raises(SolverError, match="at the start of the phase") as info:
         porolines.solve(case)
     assert info.value.phase == "injection" and info.value.time == 0
+    explicit = case.model_copy(update={"numerics": case.numerics.model_copy(
+        update={"integrator": "explicit"})})
+    with pytest.raises(SolverError, match="steps without reaching the next output time"):
+        porolines.solve(explicit)
 
 
 def test_unknown_law_and_bad_parameters_are_law_errors():

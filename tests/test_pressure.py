@@ -204,4 +204,6 @@ def test_the_reduced_model_keeps_its_last_state_under_a_held_pressure():
     disc.alpha, disc.pressure = phase.alpha, phase.pressure
     model = ReducedModel(disc)
     z = model.z_of(disc.initial_state()[0])
-    assert model.solve(z)[0] is model.solve(z)[0]
+    first = model.solve(z)[0]
+    np.testing.assert_array_equal(first, model.solve(z)[0])
+    assert model.evaluations == 1

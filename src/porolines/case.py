@@ -17,6 +17,7 @@ from pydantic import (BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, 
 
 from .errors import LawError
 from .geometry import GEOMETRIES, Geometry
+from .integrators import CHOICES
 from .scales import Scales
 from .units import context_of, si
 
@@ -196,7 +197,7 @@ class Numerics(Strict):
     rtol: float = Field(default=1e-6, gt=0, lt=1)
     atol: float = Field(default=1e-9, gt=0)  # on phi and sigma
     max_order: int = Field(default=5, ge=1, le=5)  # of IDA's BDF; see README
-    integrator: Literal["auto", "ida", "explicit"] = "auto"  # see porolines.simulation
+    integrator: Literal[CHOICES] = "auto"  # see porolines.integrators
     output_interval: si("s", "1 s", PositiveFloat) = 1.0
     max_steps_per_output: PositiveInt = 5000
 

@@ -13,6 +13,7 @@ from pydantic import BaseModel, ValidationError
 
 from .case import Case
 from .errors import CaseError, LawError, closest
+from .integrators import choose
 from .units import context_of
 
 
@@ -148,10 +149,8 @@ def parse_case(data, source: str, directory: Path = Path("."), where=None) -> Ca
         law, _ = case.materials()
     except LawError as exc:
         raise CaseError([f"{source}: {getattr(exc, 'section', 'law')}: {exc}"]) from None
-    from .simulation import integrator_for
-
     try:
-        integrator_for(case.numerics.integrator, law, case.parameters().beta)
+        choose(case.numerics.integrator, law, case.parameters().beta, case.numerics.stretching)
     except ValueError as exc:
         raise CaseError([f"{source}: numerics.integrator: {exc}"]) from None
     return case

@@ -12,37 +12,45 @@ stresses solved for, so the sinks, readers and restarts see what they
 see from IDA. Numerics names the choice (``numerics.integrator``).
 """
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from scipy.integrate import DOP853
 from scipy.optimize import brentq
 
-from .case import PhaseSpec
 from .errors import LawError
 from .reduced import ReducedModel
-from .solver import EVENTS, LIMITS, PhaseRunner, _Failure
+from .phases import Events, Failure, PhaseRunner
+
+if TYPE_CHECKING:  # annotations only: the case imports the integrators' table
+    from .case import PhaseSpec
 
 
 class ExplicitIntegrator(PhaseRunner):
     """DOP853 on the reduced ODE, phase by phase (see :class:`PhaseRunner`)."""
 
+    name = "explicit"
+
     def __init__(self, sim, sink, progress=None, stop=None):
         super().__init__(sim, sink, progress, stop)
         self.model = ReducedModel(self.disc)
-        n = self.model.size
-        self.atol = np.full(n, self.numerics.atol)
-        self.atol[-1] = self.numerics.atol / self.params.a0**self.disc.d
+        self.atol = self.absolute_tolerance(self.model.size)
         self.first_step = None  # the last step taken, for the next start
         self._values = np.empty(self.events.count)
 
     def _rhs(self, t, z):
-        """The reduced ODE, or NaN where a trial stage of a step left the
-        physical domain (area <= 0, the cavity past the rim, non-finite),
-        which makes DOP853 reject the step and try a smaller one."""
+        """The reduced ODE (NaN outside the model's domain), counted."""
         self.recorder.last_time = t
         self.recorder.residual_calls += 1
-        if not (np.all(np.isfinite(z)) and 0 < z[-1] < 1 / self.params.a0**self.disc.d):
-            return np.full_like(z, np.nan)
         return self.model(t, z)
+
+    def _consistent(self, t, y, where: str):
+        """(y, y') with the stresses of y solved for: exactly, by the
+        reduced model's linear solve, unless the law has kinks, whose
+        branches are found with the stresses (:mod:`porolines.consistent`)."""
+        if self.disc.branch is not None:
+            return super()._consistent(t, y, where)
+        return self.model.solve(self.model.z_of(y))
 
     def _solver(self, t, z, t_bound):
         """DOP853 from (t, z), its first step the last one taken (a one-step
@@ -57,11 +65,10 @@ class ExplicitIntegrator(PhaseRunner):
         self.events(t, y, yp, self._values)
         return self._values.copy(), y, yp
 
-    def _march(self, index: int, phase: PhaseSpec, t0: float, y, yp, interval: float):
+    def _march(self, index: int, phase: "PhaseSpec", t0: float, y, yp, interval: float):
         """DOP853 through phase ``index`` from the consistent (t0, y, y'),
         its first step chosen afresh (a phase starts with a jump in the
         rates), so that a run continued at a phase start is the same run."""
-        rec = self.recorder
         self.first_step = None
         t_end = self.started + phase.duration
         t_bound = t_end if np.isfinite(t_end) else t0 + 1e12
@@ -69,46 +76,35 @@ class ExplicitIntegrator(PhaseRunner):
         z = self.model.z_of(y)
         solver = self._solver(t0, z, t_bound)
         before, *_ = self._events(t0, z)
-        steps_since_output = 0
         while True:
             solver.step()
             if solver.status == "failed":
-                raise _Failure(solver.t, f"DOP853 failed: {solver.message}")
-            if self.stop is not None and self.stop():
-                raise KeyboardInterrupt
-            rec.steps += 1
-            steps_since_output += 1
+                raise Failure(solver.t, f"DOP853 failed: {solver.message}")
+            self.stepped(solver.t)
+            self.recorder.steps += 1
             self.first_step = solver.step_size
             after, y, yp = self._events(solver.t, solver.y)  # before dense_output: a cached state
             dense, t_old = solver.dense_output(), solver.t_old
             hit = self._first_crossing(dense, t_old, solver.t, before, after)
-            t_stop = solver.t if hit is None else hit[0]
-            k_next = k_out
-            while k_next * interval < min(t_stop, t_end):
-                k_next += 1
+            k_next = self.due(k_out, solver.t if hit is None else hit[0], t_end, interval)
             if k_next > k_out:
                 times = np.arange(k_out, k_next) * interval
                 for t, (y_out, yp_out) in zip(times, self._outputs(dense, times)):
-                    self.output(t, y_out, yp_out, index)
-                    if self.progress is not None:
-                        self.progress(index, phase, t - self.started)
-                k_out, steps_since_output = k_next, 0
+                    self.emit(index, phase, t, y_out, yp_out)
+                k_out = k_next
             if hit is not None:
                 t_hit, fired, (values, y, yp) = hit
-                if not fired[:self.events.ENDS].any():  # switches of a law with kinks
-                    self._flip(fired[self.events.ENDS:])
+                reason = Events.reason(fired)
+                if reason is None:  # switches of a law with kinks
+                    self._flip(fired[Events.ENDS:])
                     z = self.model.z_of(y)
                     solver = self._solver(t_hit, z, t_bound)
                     before, *_ = self._events(t_hit, z)
                     continue
-                reason = (*EVENTS, *LIMITS)[int(np.flatnonzero(fired[:self.events.ENDS])[0])]
                 return self._end(index, t_hit, y, yp, reason)
             if solver.t >= t_end:
                 return self._end(index, solver.t, y, yp, "duration")
             before = after
-            if steps_since_output > self.numerics.max_steps_per_output:
-                raise _Failure(solver.t, f"more than {self.numerics.max_steps_per_output} "
-                                         "steps without reaching the next output time")
 
     def _outputs(self, dense, times: np.ndarray):
         """The DAE states and rates at the output ``times`` of one step: their

@@ -203,15 +203,15 @@ class Discretisation(Kinematics):
         distance = (1 - a) * (1 - self.grid.centres[-1])
         if self.permeability is None:
             return 1 / distance
-        return self._checked(self.permeability.relative, np.asarray(phi_last)) / distance
+        return self.checked(self.permeability.relative, np.asarray(phi_last)) / distance
 
     def kappa(self, phi_face: np.ndarray, phi: np.ndarray):
         """k/k0 of the permeability law at the interior faces and in the last cell."""
-        at_faces = self._checked(self.permeability.relative, phi_face)
+        at_faces = self.checked(self.permeability.relative, phi_face)
         if at_faces.min() <= 0:
             raise LawError(f"permeability law '{self.permeability.name}' returned "
                            f"k/k0 = {at_faces.min():.3g} <= 0")
-        return at_faces, self._checked(self.permeability.relative, phi[..., -1:])[..., 0]
+        return at_faces, self.checked(self.permeability.relative, phi[..., -1:])[..., 0]
 
     def porosity_change(self, y: np.ndarray) -> np.ndarray:
         """phi of the cells of state y (one state), shape (N,) (cheap)."""
@@ -279,7 +279,7 @@ class Discretisation(Kinematics):
         m[..., 1:-1] = self._inv_dxc / gap[..., None]
         m[..., -1] = 0.0
         if self.permeability is not None:
-            m[..., 1:-1] *= self._checked(self.permeability.relative, f.phi_face)
+            m[..., 1:-1] *= self.checked(self.permeability.relative, f.phi_face)
         if self.pressure is not None:  # alpha = m_N (P + sigma_{N-1}): a Dirichlet rim, sigma_N = -P
             m[..., -1] = self.rim_mobility(f.a, f.phi[..., -1])
         return self.geometry.area_factor(f.r_faces) * m, (1 - f.phi) / f.volumes
@@ -308,8 +308,8 @@ class Discretisation(Kinematics):
         """The law's stress (..., N), on ``branch`` (default: the current
         branches) if it has kinks."""
         if self.branch is None:
-            return self._checked(self.law.stress, phi, rate)
-        return self._checked(self.law.stress, phi, rate,
+            return self.checked(self.law.stress, phi, rate)
+        return self.checked(self.law.stress, phi, rate,
                              branch=self.branch if branch is None else branch)
 
     def branch_margins(self, y: np.ndarray, rtol: float, atol: float) -> np.ndarray:
@@ -322,7 +322,7 @@ class Discretisation(Kinematics):
         Continuous in y: IDA's root functions. The rate is the law's
         (:meth:`law_rate`)."""
         phi, rate, viscosity = self.law_rate(y)
-        values = self._checked(self.law.switching, phi, rate, rows=self.branch.shape[0])
+        values = self.checked(self.law.switching, phi, rate, rows=self.branch.shape[0])
         leaving = np.where(self.branch, -values, values)
         now = self.stress(phi, rate) if viscosity is None else None
         tolerance = rtol * np.abs(y[1:-1:2]) + atol
@@ -332,7 +332,7 @@ class Discretisation(Kinematics):
             if viscosity is None:
                 change = self.stress(phi, rate, other) - now
             else:  # linear in the rate: only the viscosity changes
-                change = (self._checked(self.law.viscosity, phi, branch=other) - viscosity) * rate
+                change = (self.checked(self.law.viscosity, phi, branch=other) - viscosity) * rate
             leaving[k] = np.minimum(leaving[k], np.abs(change) - tolerance)
         return leaving
 
@@ -350,11 +350,11 @@ class Discretisation(Kinematics):
         sigma = y[1:-1:2]
         if self.law.rate_dependent and self.law.linear_in_rate:
             phi = self.porosity_change(y)
-            elastic = self._checked(self.law.elastic, phi)
+            elastic = self.checked(self.law.elastic, phi)
             if self.branch is None:
-                viscosity = self._checked(self.law.viscosity, phi)
+                viscosity = self.checked(self.law.viscosity, phi)
             else:
-                viscosity = self._checked(self.law.viscosity, phi, branch=self.branch)
+                viscosity = self.checked(self.law.viscosity, phi, branch=self.branch)
             if np.all(viscosity > 0):
                 return phi, (sigma - elastic) / viscosity, viscosity
             # where the law has no viscosity, it does not know the rate
@@ -377,7 +377,7 @@ class Discretisation(Kinematics):
         return phi, rate, None
 
     @staticmethod
-    def _checked(method, phi, *more, branch=None, rows=None):
+    def checked(method, phi, *more, branch=None, rows=None):
         """``method(phi, *more[, branch])`` of a law, checked for shape and
         finiteness; ``rows``: the method returns that many values per cell.
 

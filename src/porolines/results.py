@@ -307,10 +307,11 @@ class ResultWriter:
         if self.kinks:
             h.branch[k] = branch
         scales = self.sim.scales
-        state = h.state(self.kinematics, slice(k, k + 1))  # a batch of one: as a solution does
         values["time"][k] = t * scales.unit("time")[0]
-        for name, value in scalars_of(state).items():
+        for name, value in scalars_of(h, self.kinematics, slice(k, k + 1)).items():
             values[name][k] = value[0] * scales.unit(SCALARS[name][0])[0]
+        if self.fields:  # a batch of one: as a solution does
+            state = h.state(self.kinematics, slice(k, k + 1))
         for name in self.fields:
             values[name][k] = (scales.porosity + (1 - scales.porosity) * state.phi
                                if name == "porosity"

@@ -12,36 +12,10 @@ from pathlib import Path
 from .case import Case
 from .errors import CaseError, SolverError
 from .grid import Grid
+from .integrators import choose, integrate
 from .residual import Discretisation, Kinematics
 from .solution import Recording, Solution, replay
 from .steady import SteadyState, steady_cavity, steady_under_pressure
-
-
-BETA_EXPLICIT = 1e-2  # below it the reduced system is stiff (see the README, Speed)
-# above it the wall cells are so thin that IDA wins: at N = 467, alpha = 0.038,
-# beta = 1.85 (6.6 T_pe), explicit / IDA took 0.77 / 1.53 s at stretching 3.25,
-# 3.60 / 3.37 s at 3.5 and 59 / 15 s at 4 (15649 / 7167 steps)
-STRETCHING_EXPLICIT = 3.25
-
-
-def integrator_for(choice: str, law, beta: float, stretching: float = 1.5) -> str:
-    """The integrator ``numerics.integrator`` names for ``law`` at viscosity
-    ``beta`` on a grid of ``stretching``: ``explicit`` (DOP853 on the
-    reduced ODE, :mod:`porolines.explicit`) needs a viscous stress linear in
-    the rate and a viscosity, ``ida`` (the DAE, :mod:`porolines.solver`)
-    takes every law; ``auto`` is the explicit one where it applies, beta >=
-    BETA_EXPLICIT and stretching <= STRETCHING_EXPLICIT. ValueError if
-    ``explicit`` is asked for where it cannot be used, saying why."""
-    if not (law.rate_dependent and law.linear_in_rate):
-        problem = f"law '{law.name}' has no viscosity linear in the rate"
-    elif beta <= 0:
-        problem = "there is no viscosity (beta = 0): the system is stiff"
-    else:
-        problem = None
-    if choice == "explicit" and problem:
-        raise ValueError(f"explicit cannot be used: {problem} (use ida or auto)")
-    fits = problem is None and beta >= BETA_EXPLICIT and stretching <= STRETCHING_EXPLICIT
-    return "explicit" if choice == "explicit" or (choice == "auto" and fits) else "ida"
 
 
 class Simulation:
@@ -58,7 +32,7 @@ class Simulation:
         self.scales = self.parameters.scales
         self.law, self.permeability = case.materials()
         try:
-            self.integrator = integrator_for(case.numerics.integrator, self.law,
+            self.integrator = choose(case.numerics.integrator, self.law,
                                              self.parameters.beta, case.numerics.stretching)
         except ValueError as exc:  # a case built in Python: a file's is checked on loading
             raise CaseError([f"numerics.integrator: {exc}"]) from None
@@ -120,7 +94,7 @@ class Simulation:
 
     def solve(self, progress=None, restart=None, output=None, steady=None,
               fields=None, stop=None) -> Solution:
-        """The transient run of the schedule (see :func:`porolines.solver.integrate`).
+        """The transient run of the schedule (see :func:`porolines.integrators.integrate`).
 
         ``restart``: a :class:`Solution` or the path of a result file (complete
         or partial) of the same physics whose schedule this case's begins
@@ -135,7 +109,6 @@ class Simulation:
         """
         from . import results
         from .restart import resume_point
-        from .solver import integrate  # imports SUNDIALS: only when solving
 
         resume, previous, kept = None, None, []
         if restart is not None:

@@ -200,18 +200,29 @@ def scalar_names(geometry) -> list[str]:
             or name == geometry.size_name]
 
 
-def scalars_of(state: State) -> dict[str, np.ndarray]:
-    """The scalar outputs of a state (dimensionless), by name (all but time)."""
-    geometry = state.geometry
-    return {"cavity radius": state.a, geometry.size_name: geometry.size(state.a),
-            "cavity velocity": state.da_dt, "injection pressure": -rim_stress(state),
-            "injection rate": np.broadcast_to(state.alpha, state.a.shape)}
+def scalars_of(history: History, kinematics: Kinematics, rows=slice(None)) -> dict[str, np.ndarray]:
+    """The scalar outputs (all but time) of outputs ``rows`` (a slice) of a
+    history, dimensionless, by name, shapes (rows,): from the area, its
+    rate, the injection rate and the last cell's stress alone (no field is
+    derived)."""
+    last = np.asarray(history.y[rows, -2:])  # sigma_{N-1}, A
+    a = kinematics.radius(last)
+    alpha = np.asarray(history.alpha[rows], dtype=float)
+    rim_gradient = -alpha if history.kappa is None else -alpha / np.asarray(history.kappa[rows, -1])
+    geometry = kinematics.geometry
+    r_last = a + (1 - a) * kinematics.grid.centres[-1]
+    return {"cavity radius": a, geometry.size_name: geometry.size(a),
+            "cavity velocity": kinematics.radius_rate(a, np.asarray(history.area_rate[rows])),
+            "injection pressure": -rim_stress(last[:, 0], rim_gradient, r_last),
+            "injection rate": alpha}
 
 
-def rim_stress(state: State) -> np.ndarray:
-    """sigma at the rim, extrapolated from the last cell with the rim
-    gradient: the injection pressure is p(a) = 0 - sigma(1) (p(1) = 0)."""
-    return state.sigma[..., -1] + state.gradient[..., -1] * (1 - state.r_centres[..., -1])
+def rim_stress(sigma_last, rim_gradient, r_last):
+    """sigma at the rim, extrapolated from the last cell (stress
+    ``sigma_last`` at radius ``r_last``) with the rim gradient
+    d(sigma)/dr = -alpha / (k/k0): the injection pressure is p(a) = 0 -
+    sigma(1) (p(1) = 0). Shapes broadcast."""
+    return sigma_last + rim_gradient * (1 - r_last)
 
 
 def derived(state: State, name: str) -> np.ndarray:
@@ -226,7 +237,8 @@ def derived(state: State, name: str) -> np.ndarray:
     if name == "stress":
         return state.sigma
     if name == "pressure":
-        return state.sigma - rim_stress(state)[..., None]
+        rim = rim_stress(state.sigma[..., -1], state.gradient[..., -1], rho[..., -1])
+        return state.sigma - rim[..., None]
     if name == "displacement":
         return state.geometry.displacement(rho, _integral_at_centres(state))
     if name == "solid velocity":
@@ -281,8 +293,7 @@ class Recording:
                           np.array(self.alpha, float),
                           np.array(self.kappa) if self.kappa else None,
                           np.array(self.branch) if self.branch else None)
-        state = history.state(kinematics, slice(None))
-        values = {"time": np.array(self.times, float), **scalars_of(state)}
+        values = {"time": np.array(self.times, float), **scalars_of(history, kinematics)}
         scalars = {name: values[name] * scales.unit(SCALARS[name][0])[0] for name in SCALARS
                    if name in values}
         time_factor = scales.unit("time")[0]

@@ -1,0 +1,162 @@
+"""The compiled arithmetic of the reduced model (:mod:`porolines.reduced`).
+
+Two numba kernels bracket the law's Python calls in every right-hand side:
+
+1. :func:`porosity` turns states z = (x_1 .. x_N, A) into the cavity
+   radius, the face radii, the cell volumes and the porosity changes at
+   the cells and the interior faces, which the law needs;
+2. the law gives f(phi) and its viscosity B(phi) (and a permeability law
+   k/k0), as Python/numpy plugins, once per call, with arrays;
+3. :func:`rates` builds the tridiagonal system (I - diag(B) R) sigma =
+   f + B c of the stresses, solves it, and gives the rates of x and A from
+   the cell balances and the wall condition.
+
+The equations are those of :mod:`porolines.residual` (its module docstring
+and :meth:`Discretisation.stencil`, :meth:`Discretisation.volume_rates`,
+:meth:`Discretisation.area_rate`), written out cell by cell: tests compare
+the two to round-off. States come in batches of K, shape (K, N + 1): one
+state is a batch of one.
+
+The system is solved without pivoting (the Thomas algorithm): with B >= 0
+it is strictly diagonally dominant by rows (its diagonal is 1 plus the sum
+of the off-diagonal magnitudes), so elimination is stable. A non-finite or
+zero pivot, or a law value that is not finite, is reported through the
+status returned, and the caller names the culprit.
+
+Compiled with ``cache=True``: only the first run after an install compiles
+(a few seconds); later processes load the machine code from __pycache__.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+OK = -1  # status: every value finite
+
+
+@njit(cache=True, error_model="numpy")
+def porosity(z, a0, d, faces, v0, face_weight):
+    """The geometry and porosity of K states z (K, N + 1).
+
+    Returns a (K,), the face radii r_f (K, N + 1), the cell volumes
+    (r_{i+1}^d - r_i^d) / d (K, N), phi = v0 x / V (K, N) and phi at the
+    interior faces, interpolated linearly in xi (K, N - 1)."""
+    k_states, n = z.shape[0], z.shape[1] - 1
+    a = np.empty(k_states)
+    r_f = np.empty((k_states, n + 1))
+    volumes = np.empty((k_states, n))
+    phi = np.empty((k_states, n))
+    phi_face = np.empty((k_states, n - 1))
+    for k in range(k_states):
+        measure = z[k, n]
+        if d == 2:
+            ak = a0 * math.sqrt(measure)
+        else:
+            ak = a0 * measure ** (1.0 / d)
+        a[k] = ak
+        for j in range(n + 1):
+            r_f[k, j] = faces[j] + ak * (1.0 - faces[j])
+        for i in range(n):
+            outer, inner = r_f[k, i + 1], r_f[k, i]
+            width = outer - inner
+            if d == 1:
+                v = width
+            elif d == 2:
+                v = width * (outer + inner) / 2
+            else:
+                v = width * (outer * outer + outer * inner + inner * inner) / 3
+            volumes[k, i] = v
+            phi[k, i] = v0[i] * z[k, i] / v
+        for j in range(n - 1):
+            phi_face[k, j] = phi[k, j] + face_weight[j] * (phi[k, j + 1] - phi[k, j])
+    return a, r_f, volumes, phi, phi_face
+
+
+@njit(cache=True, error_model="numpy")
+def _area_factor(r, d):
+    """r^(d-1)."""
+    if d == 1:
+        return 1.0
+    if d == 2:
+        return r
+    return r * r
+
+
+@njit(cache=True, error_model="numpy")
+def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, alpha,
+          pressure, d, a0, one_minus_xi, inv_wall, inv_dxc, rim_distance, v0):
+    """The stresses and the rates of K states.
+
+    Inputs: the outputs of :func:`porosity`; the law's ``elastic`` f(phi)
+    and ``viscosity`` B(phi) (K, N); k/k0 at the interior faces (K, N - 1)
+    and in the last cell (K,) (ones for a constant permeability); the
+    injection rate ``alpha``, or the held pressure P/K (``pressure``, NaN
+    when the rate is held: then ``alpha`` counts); the grid's constants:
+    1 - xi_j (N + 1), (1 - a) / (rho_0 - a), 1 / (xc_{i+1} - xc_i) (N - 1),
+    1 - xc_{N-1}, and the cell volumes at a0 (N).
+
+    Returns sigma (K, N), z' (K, N + 1), the injection rate of each state
+    (K,), and a status: OK, or the index of the first state whose law
+    values or stresses are not finite (or whose system is singular).
+    The elimination is a chain of N dependent divisions (about 4 us at N =
+    400): most of the cost."""
+    k_states, n = phi.shape
+    sigma = np.empty((k_states, n))
+    zdot = np.empty((k_states, n + 1))
+    injection = np.empty(k_states)
+    s_f = np.empty(n + 1)  # r^(d-1) at the faces
+    rm = np.empty(n + 1)
+    bc = np.empty(n)
+    inv_diag = np.empty(n)
+    rhs = np.empty(n)
+    held_pressure = not math.isnan(pressure)
+    for k in range(k_states):
+        inv_gap = 1.0 / (1.0 - a[k])
+        for j in range(n + 1):
+            s_f[j] = _area_factor(r_f[k, j], d)
+        # rm_j: s_j v_j = alpha + rm_j (sigma_j - sigma_{j-1}) (Discretisation.stencil)
+        rm[0] = s_f[0] * inv_wall * inv_gap
+        for j in range(1, n):
+            rm[j] = s_f[j] * inv_dxc[j - 1] * inv_gap * k_faces[k, j - 1]
+        rm[n] = k_rim[k] * inv_gap / rim_distance if held_pressure else 0.0
+        start = rm[n] * pressure if held_pressure else alpha  # alpha at sigma = 0
+        total = 0.0  # not finite if any law value or stress is not
+        for i in range(n):
+            b = viscosity[k, i]
+            total += elastic[k, i] + b
+            bc[i] = b * (1.0 - phi[k, i]) / volumes[k, i]
+            rhs[i] = elastic[k, i]
+        rhs[n - 1] -= bc[n - 1] * start  # B c times the rate at sigma = 0
+        # Thomas elimination: row i has -bc_i rm_i in column i - 1, -bc_i rm_{i+1} in i + 1
+        inv_diag[0] = 1.0 / (1.0 + bc[0] * (rm[1] + rm[0]))
+        for i in range(1, n):
+            m = bc[i] * rm[i] * inv_diag[i - 1]
+            inv_diag[i] = 1.0 / (1.0 + bc[i] * (rm[i + 1] + rm[i]) - m * bc[i - 1] * rm[i])
+            rhs[i] += m * rhs[i - 1]
+        s = rhs[n - 1] * inv_diag[n - 1]
+        sigma[k, n - 1] = s
+        total += s
+        for i in range(n - 2, -1, -1):
+            s = (rhs[i] + bc[i] * rm[i + 1] * s) * inv_diag[i]
+            sigma[k, i] = s
+            total += s
+        if not math.isfinite(total):
+            return sigma, zdot, injection, k
+        rate = rm[n] * (pressure + sigma[k, n - 1]) if held_pressure else alpha
+        injection[k] = rate
+        # the volume h_j face j sweeps plus the solid through it (Discretisation.volume_rates)
+        rv_wall = rate + rm[0] * sigma[k, 0]
+        wall_speed = rv_wall / s_f[0]
+        h_before = rv_wall  # h_0
+        for j in range(1, n + 1):
+            if j < n:
+                sweep = s_f[j] * wall_speed * one_minus_xi[j]
+                rv = rate + rm[j] * (sigma[k, j] - sigma[k, j - 1])
+                h = sweep + (1.0 - phi_face[k, j - 1]) * (rv - sweep)
+            else:
+                h = 0.0  # the rim neither moves nor lets solid through
+            zdot[k, j - 1] = (h - h_before) / v0[j - 1]
+            h_before = h
+        zdot[k, n] = d * rv_wall / a0**d
+    return sigma, zdot, injection, OK
