@@ -249,12 +249,15 @@ def test_the_reduced_model_answers_for_the_current_rate_and_branches():
     assert np.all(np.isfinite(model(0.0, z))) and model(0.0, z)[-1] > 0
 
 
-@pytest.mark.parametrize("control", ["rate", "pressure"])
-def test_the_reduced_model_solves_a_batch_as_each_state_alone(control):
-    """The outputs of a step are solved together (one tridiagonal solve of
-    K N unknowns): each state's stresses and rates are bit for bit those of
-    its own solve, with kinks on mixed branches, a permeability that falls
-    under compaction, and a held pressure."""
+@pytest.mark.parametrize("control, geometry", [("rate", "cylindrical"), ("pressure", "cylindrical"),
+                                               ("rate", "planar"), ("pressure", "spherical")])
+def test_the_reduced_model_solves_a_batch_as_each_state_alone(control, geometry):
+    """The outputs of a step are solved together (one call of the compiled
+    kernel): each state's stresses and rates are bit for bit those of its
+    own solve, with kinks on mixed branches, a permeability that falls
+    under compaction, and a held pressure; and they satisfy the DAE's own
+    rows, written in numpy (porolines.residual), to round-off."""
+    from porolines.geometry import GEOMETRIES
     from porolines.grid import Grid
     from porolines.reduced import ReducedModel
     from porolines.residual import Discretisation
@@ -262,7 +265,7 @@ def test_the_reduced_model_solves_a_batch_as_each_state_alone(control):
     law = porolines.create_law("hysteretic", {"unloading": 0.2}, beta=5.0)
     permeability = porolines.create_permeability("kozeny-carman", {}, porosity=0.51)
     disc = Discretisation(Grid.graded(30, 1.5), law, A0, ALPHA, permeability=permeability,
-                          pressure_control=control == "pressure")
+                          pressure_control=control == "pressure", geometry=GEOMETRIES[geometry])
     disc.branch[:, ::3] = True
     if control == "pressure":
         disc.alpha, disc.pressure = float("nan"), 0.01
