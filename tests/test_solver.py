@@ -289,7 +289,8 @@ def test_the_reduced_model_solves_a_batch_as_each_state_alone(control, geometry)
 def test_outputs_before_a_failing_one_are_kept():
     """The explicit integrator solves a step's outputs together; if a law
     fails at one of them, the outputs before it still come (one by one)
-    and the failing one raises, as when they were solved in turn."""
+    and the failing one raises, as when they were solved in turn (here a
+    state that is not finite: outside the model's domain)."""
     from porolines.explicit import ExplicitIntegrator
     from porolines.solution import Recording
 
@@ -303,5 +304,46 @@ def test_outputs_before_a_failing_one_are_kept():
     first, second = next(outputs), next(outputs)
     np.testing.assert_array_equal(first[0], integrator.model.solve(z)[0])
     assert first[0][-1] == 1 and second[0][-1] == pytest.approx(1.01)
-    with pytest.raises(porolines.LawError):
+    with pytest.raises(porolines.PorolinesError, match="outside the model's domain"):
         next(outputs)
+
+
+@pytest.mark.parametrize("law, parameters, permeability", [
+    ("kelvin-voigt", None, "constant"), ("hysteretic", {"unloading": 0.2}, "kozeny-carman")])
+def test_outputs_made_on_demand_are_those_made_during_the_run(law, parameters, permeability):
+    """porolines.solve keeps only (x, A) at each output of the explicit
+    integrator and solves for the stresses and rates when first asked; a
+    sink that takes complete outputs gets them during the run. The two
+    solutions agree bit for bit in every variable, and a solution pickled
+    (as a study sends it) carries its outputs complete."""
+    import pickle
+
+    from porolines.integrators import integrate
+    from porolines.solution import Recording
+
+    class Eager:  # a sink with no defer: every output complete
+        def __init__(self):
+            self.recording = Recording()
+
+        def output(self, *args):
+            self.recording.output(*args)
+
+        def phase_ended(self, record):
+            self.recording.phase_ended(record)
+
+    case = dimensionless_case(q16_phases(20.0, 20.0), beta=5.0, law=law, law_parameters=parameters,
+                              permeability=permeability, porosity=0.51, cells=40,
+                              output_interval=0.5, integrator="explicit")
+    sim = porolines.Simulation(case)
+    lazy = sim.solve()
+    assert lazy.history._pending is not None  # nothing solved yet
+    sink = Eager()
+    stats = integrate(sim, sink)
+    eager = sim._finish(sink.recording, stats, True)
+    assert lazy.history._pending is not None and eager.history._pending is None
+    again = pickle.loads(pickle.dumps(lazy))
+    for name in eager.names:
+        np.testing.assert_array_equal(lazy[name], eager[name], err_msg=name)
+        np.testing.assert_array_equal(again[name], eager[name], err_msg=name)
+    if law == "hysteretic":  # the outputs are on both branches
+        assert lazy.history.branch.any() and not lazy.history.branch.all()

@@ -148,7 +148,7 @@ def parse_case(data, source: str, directory: Path = Path("."), where=None) -> Ca
     try:
         law, _ = case.materials()
     except LawError as exc:
-        raise CaseError([f"{source}: {getattr(exc, 'section', 'law')}: {exc}"]) from None
+        raise CaseError([f"{source}: {exc.section or 'law'}: {exc}"]) from None
     try:
         choose(case.numerics.integrator, law, case.parameters().beta, case.numerics.stretching)
     except ValueError as exc:

@@ -16,9 +16,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.integrate import DOP853
+
+METHOD = DOP853
 from scipy.optimize import brentq
 
-from .errors import LawError
+from .errors import PorolinesError
 from .reduced import ReducedModel
 from .phases import Events, Failure, PhaseRunner
 
@@ -56,7 +58,7 @@ class ExplicitIntegrator(PhaseRunner):
         """DOP853 from (t, z), its first step the last one taken (a one-step
         method restarts at full speed), within the time left."""
         first = None if self.first_step is None else min(self.first_step, t_bound - t)
-        return DOP853(self._rhs, t, z, t_bound, rtol=self.numerics.rtol, atol=self.atol,
+        return METHOD(self._rhs, t, z, t_bound, rtol=self.numerics.rtol, atol=self.atol,
                       first_step=first)
 
     def _events(self, t, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -88,9 +90,7 @@ class ExplicitIntegrator(PhaseRunner):
             hit = self._first_crossing(dense, t_old, solver.t, before, after)
             k_next = self.due(k_out, solver.t if hit is None else hit[0], t_end, interval)
             if k_next > k_out:
-                times = np.arange(k_out, k_next) * interval
-                for t, (y_out, yp_out) in zip(times, self._outputs(dense, times)):
-                    self.emit(index, phase, t, y_out, yp_out)
+                self._emit_all(index, phase, np.arange(k_out, k_next) * interval, dense)
                 k_out = k_next
             if hit is not None:
                 t_hit, fired, (values, y, yp) = hit
@@ -106,14 +106,62 @@ class ExplicitIntegrator(PhaseRunner):
                 return self._end(index, solver.t, y, yp, "duration")
             before = after
 
-    def _outputs(self, dense, times: np.ndarray):
+    def _emit_all(self, index: int, phase: "PhaseSpec", times: np.ndarray, dense) -> None:
+        """The outputs at ``times`` inside one step, from its dense output:
+        on demand where the sink takes them so (:meth:`resolve` completes
+        them later, all at once), else each state with its stresses
+        solved for."""
+        if not hasattr(self.sink, "defer"):
+            for t, (y, yp) in zip(times, self._outputs(dense, times)):
+                self.emit(index, phase, t, y, yp)
+            return
+        for t, z in zip(times, dense(times).T):
+            self.sink.defer(t, index, z, self.disc.branch, self.resolve)
+            self.recorder.last_output = t
+            if self.progress is not None:
+                self.progress(index, phase, t - self.started)
+        self.recorder.since_output = 0
+
+    def resolve(self, z: np.ndarray, phases: np.ndarray, branches: np.ndarray | None):
+        """Outputs made on demand: for states z (K, N + 1) in phases
+        ``phases`` (K,) on ``branches`` (K, switches, N) (or None), their DAE
+        states y (K, 2N + 1), area rates and injection rates (K,), and k/k0
+        (K, N) (None for a constant permeability), solved for in one batch
+        per run of outputs with the same phase and branches."""
+        disc, count = self.disc, z.shape[0]
+        y, area_rate, alpha = np.empty((count, disc.size)), np.empty(count), np.empty(count)
+        kappa = None if disc.permeability is None else np.empty((count, disc.grid.cells))
+        saved = disc.alpha, disc.pressure, disc.branch
+        try:
+            start = 0
+            while start < count:
+                stop = start + 1
+                while stop < count and phases[stop] == phases[start] and (
+                        branches is None or np.array_equal(branches[stop], branches[start])):
+                    stop += 1
+                held = self.params.phases[phases[start]]
+                disc.alpha, disc.pressure = held.alpha, held.pressure
+                disc.branch = None if branches is None else np.array(branches[start], bool)
+                rows = slice(start, stop)
+                y[rows], yp = self.model.solve_all(z[rows])
+                area_rate[rows], alpha[rows] = yp[:, -1], disc.injection_rate(y[rows])
+                if kappa is not None:
+                    f = disc.state(y[rows], yp)
+                    faces, rim = disc.kappa(f.phi_face, f.phi)
+                    kappa[rows] = np.concatenate([faces, rim[:, None]], axis=1)
+                start = stop
+        finally:
+            disc.alpha, disc.pressure, disc.branch = saved
+        return y, area_rate, alpha, kappa
+
+    def _outputs(self, dense, times):
         """The DAE states and rates at the output ``times`` of one step: their
         stresses in one solve, or, if that fails (a law's error at one of
         them), one by one, so that the outputs before the failing one are
         kept."""
         try:
             return zip(*self.model.solve_all(dense(times).T))
-        except LawError:
+        except PorolinesError:
             return (self.model.solve(dense(t)) for t in times)
 
     def _first_crossing(self, dense, t_old, t_new, before, after):

@@ -1,6 +1,8 @@
 """The compiled arithmetic of the reduced model (:mod:`porolines.reduced`).
 
-Two numba kernels bracket the law's Python calls in every right-hand side:
+Two numba kernels bracket the law's Python calls in every right-hand side
+(they fill arrays the caller gives: allocating and returning arrays costs
+more than the arithmetic on small grids):
 
 1. :func:`porosity` turns states z = (x_1 .. x_N, A) into the cavity
    radius, the face radii, the cell volumes and the porosity changes at
@@ -36,25 +38,24 @@ OK = -1  # status: every value finite
 
 
 @njit(cache=True, error_model="numpy")
-def porosity(z, a0, d, faces, v0, face_weight):
-    """The geometry and porosity of K states z (K, N + 1).
-
-    Returns a (K,), the face radii r_f (K, N + 1), the cell volumes
-    (r_{i+1}^d - r_i^d) / d (K, N), phi = v0 x / V (K, N) and phi at the
-    interior faces, interpolated linearly in xi (K, N - 1)."""
+def porosity(z, a0, d, faces, v0, face_weight, a, r_f, volumes, phi, phi_face):
+    """The geometry and porosity of K states z (K, N + 1), filled into
+    a (K,), the face radii r_f (K, N + 1), the cell volumes (r_{i+1}^d -
+    r_i^d) / d (K, N), phi = v0 x / V (K, N) and phi at the interior faces,
+    interpolated linearly in xi (K, N - 1). Returns OK, or the index of a
+    state outside the model's domain: not finite, the cavity closed (A <=
+    0) or at the rim (a >= 1)."""
     k_states, n = z.shape[0], z.shape[1] - 1
-    a = np.empty(k_states)
-    r_f = np.empty((k_states, n + 1))
-    volumes = np.empty((k_states, n))
-    phi = np.empty((k_states, n))
-    phi_face = np.empty((k_states, n - 1))
     for k in range(k_states):
         measure = z[k, n]
         if d == 2:
-            ak = a0 * math.sqrt(measure)
+            ak = a0 * math.sqrt(measure) if measure > 0 else 0.0
         else:
-            ak = a0 * measure ** (1.0 / d)
+            ak = a0 * measure ** (1.0 / d) if measure > 0 else 0.0
+        if not (0.0 < ak < 1.0):
+            return k
         a[k] = ak
+        total = 0.0
         for j in range(n + 1):
             r_f[k, j] = faces[j] + ak * (1.0 - faces[j])
         for i in range(n):
@@ -68,9 +69,12 @@ def porosity(z, a0, d, faces, v0, face_weight):
                 v = width * (outer * outer + outer * inner + inner * inner) / 3
             volumes[k, i] = v
             phi[k, i] = v0[i] * z[k, i] / v
+            total += z[k, i]
+        if not math.isfinite(total):
+            return k
         for j in range(n - 1):
             phi_face[k, j] = phi[k, j] + face_weight[j] * (phi[k, j + 1] - phi[k, j])
-    return a, r_f, volumes, phi, phi_face
+    return OK
 
 
 @njit(cache=True, error_model="numpy")
@@ -85,7 +89,8 @@ def _area_factor(r, d):
 
 @njit(cache=True, error_model="numpy")
 def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, alpha,
-          pressure, d, a0, one_minus_xi, inv_wall, inv_dxc, rim_distance, v0):
+          pressure, d, a0, one_minus_xi, inv_wall, inv_dxc, rim_distance, v0,
+          sigma, zdot, injection):
     """The stresses and the rates of K states.
 
     Inputs: the outputs of :func:`porosity`; the law's ``elastic`` f(phi)
@@ -96,15 +101,12 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
     1 - xi_j (N + 1), (1 - a) / (rho_0 - a), 1 / (xc_{i+1} - xc_i) (N - 1),
     1 - xc_{N-1}, and the cell volumes at a0 (N).
 
-    Returns sigma (K, N), z' (K, N + 1), the injection rate of each state
-    (K,), and a status: OK, or the index of the first state whose law
-    values or stresses are not finite (or whose system is singular).
+    Fills sigma (K, N), z' (K, N + 1) and the injection rate of each state
+    (K,); returns OK, or the index of the first state whose law values or
+    stresses are not finite (or whose system is singular).
     The elimination is a chain of N dependent divisions (about 4 us at N =
     400): most of the cost."""
     k_states, n = phi.shape
-    sigma = np.empty((k_states, n))
-    zdot = np.empty((k_states, n + 1))
-    injection = np.empty(k_states)
     s_f = np.empty(n + 1)  # r^(d-1) at the faces
     rm = np.empty(n + 1)
     bc = np.empty(n)
@@ -142,7 +144,7 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
             sigma[k, i] = s
             total += s
         if not math.isfinite(total):
-            return sigma, zdot, injection, k
+            return k
         rate = rm[n] * (pressure + sigma[k, n - 1]) if held_pressure else alpha
         injection[k] = rate
         # the volume h_j face j sweeps plus the solid through it (Discretisation.volume_rates)
@@ -159,4 +161,4 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
             zdot[k, j - 1] = (h - h_before) / v0[j - 1]
             h_before = h
         zdot[k, n] = d * rv_wall / a0**d
-    return sigma, zdot, injection, OK
+    return OK

@@ -18,12 +18,10 @@ for q16), which is what an explicit integrator needs
 (:mod:`porolines.explicit`).
 """
 
-import math
-
 import numpy as np
 
 from . import kernel
-from .errors import LawError
+from .errors import LawError, PorolinesError
 from .laws import evaluate
 from .residual import Discretisation
 
@@ -42,8 +40,7 @@ class ReducedModel:
         grid = disc.grid
         self._grid = (disc.d, disc.a0, disc._one_minus_xi, disc._inv_wall, disc._inv_dxc,
                       1.0 - grid.centres[-1], disc.v0)
-        self._rim_measure = 1 / disc.a0**disc.d  # A at a = 1
-        self._uniform = np.ones((1, grid.cells - 1)), np.ones(1)  # k/k0 of one state, constant k
+        self._one = _Arrays(1, grid.cells + 1)  # the work arrays of one state
         self._last = None  # (z, rate, pressure, branch, sigma, z', alpha) of the last state
 
     @property
@@ -57,30 +54,31 @@ class ReducedModel:
         z[..., :-1], z[..., -1] = y[..., 0:-1:2], y[..., -1]
         return z
 
-    def derivatives(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def derivatives(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The stresses (K, N), z' (K, N + 1) and injection rates (K,) of K
         states z (K, N + 1), at the discretisation's current rate or held
-        pressure and branches. Raises :class:`LawError` naming the law if
-        a law value or a stress is not finite."""
+        pressure and branches; None if a state is outside the model's
+        domain (:func:`porolines.kernel.porosity`). For one state the
+        arrays are the model's own, overwritten by the next call. Raises
+        :class:`LawError` naming the law if a law value or a stress is not
+        finite."""
         d = self.disc
         self.evaluations += 1
         z = np.ascontiguousarray(z, dtype=float)
-        a, r_f, volumes, phi, phi_face = kernel.porosity(z, d.a0, d.d, d.grid.faces, d.v0,
-                                                         d._face_weight)
-        elastic, viscosity = self._law(phi)
-        if d.permeability is None:
-            k_faces, k_rim = self._uniform if z.shape[0] == 1 else (
-                np.ones_like(phi_face), np.ones(z.shape[0]))
-        else:
-            k_faces, k_rim = d.kappa(phi_face, phi)
+        w = self._one if z.shape[0] == 1 else _Arrays(*z.shape)
+        if kernel.porosity(z, d.a0, d.d, d.grid.faces, d.v0, d._face_weight,
+                           w.a, w.r_f, w.volumes, w.phi, w.phi_face) != kernel.OK:
+            return None
+        elastic, viscosity = self._law(w.phi)
+        k_faces, k_rim = (w.k_faces, w.k_rim) if d.permeability is None else \
+            d.kappa(w.phi_face, w.phi)
         pressure = np.nan if d.pressure is None else d.pressure
         alpha = 0.0 if d.pressure is not None else d.alpha
-        sigma, zdot, injection, status = kernel.rates(
-            a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, alpha,
-            pressure, *self._grid)
-        if status != kernel.OK:
-            self._raise(phi)
-        return sigma, zdot, injection
+        if kernel.rates(w.a, w.r_f, w.volumes, w.phi, w.phi_face, elastic, viscosity, k_faces,
+                        k_rim, alpha, pressure, *self._grid,
+                        w.sigma, w.zdot, w.injection) != kernel.OK:
+            self._raise(w.phi)
+        return w.sigma, w.zdot, w.injection
 
     def _law(self, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """f(phi) and B(phi), shapes of ``phi`` (K, N): the law called once
@@ -111,8 +109,7 @@ class ReducedModel:
         a batch: shapes (..., 2N + 1). Each state of a batch is solved as
         it would be alone. Not cached."""
         batch = np.reshape(z, (-1, z.shape[-1]))
-        sigma, zdot, _ = self.derivatives(batch)
-        return self._dae(batch, sigma, zdot, z.shape[:-1])
+        return self._dae(batch, *self._derived(batch)[:2], z.shape[:-1])
 
     @staticmethod
     def _dae(z, sigma, zdot, shape) -> tuple[np.ndarray, np.ndarray]:
@@ -139,24 +136,42 @@ class ReducedModel:
         if (last is not None and last[2] == d.pressure and last[3] is d.branch
                 and (d.pressure is not None or last[1] == d.alpha) and np.array_equal(last[0], z)):
             return last[4], last[5]
-        sigma, zdot, _ = self.derivatives(z[None, :])
-        self._last = (np.array(z), d.alpha, d.pressure, d.branch, sigma, zdot)
-        return sigma, zdot
+        sigma, zdot, _ = self._derived(z[None, :])
+        self._last = (np.array(z), d.alpha, d.pressure, d.branch, sigma.copy(), zdot.copy())
+        return self._last[4], self._last[5]
 
-    def inside(self, z: np.ndarray) -> bool:
-        """Whether z (N + 1,) is a state of the model's domain: finite, the
-        cavity open (A > 0) and inside the rim (a < 1)."""
-        measure = z[-1]
-        return 0 < measure < self._rim_measure and math.isfinite(z.sum())
+    def _derived(self, z: np.ndarray):
+        """:meth:`derivatives`, or an error for a state outside the domain."""
+        found = self.derivatives(z)
+        if found is None:
+            raise PorolinesError("a state outside the model's domain (not finite, the "
+                                 "cavity closed or at the rim)")
+        return found
 
     def __call__(self, t: float, z: np.ndarray) -> np.ndarray:
-        """z' = F(z), shape (N + 1,), or NaN outside the domain (:meth:`inside`),
+        """z' = F(z), shape (N + 1,), or NaN outside the domain (not finite,
+        the cavity closed or at the rim),
         which makes an adaptive integrator reject its step and try a smaller one.
         The state is kept for :meth:`solve`."""
         self.calls += 1
-        if not self.inside(z):
+        found = self.derivatives(z[None, :])
+        if found is None:
             return np.full_like(z, np.nan)
-        sigma, zdot, _ = self.derivatives(z[None, :])
+        sigma, zdot, _ = found
         d = self.disc
-        self._last = (np.array(z), d.alpha, d.pressure, d.branch, sigma, zdot)
-        return zdot[0]
+        self._last = (np.array(z), d.alpha, d.pressure, d.branch, sigma.copy(), zdot.copy())
+        return self._last[5][0]
+
+
+class _Arrays:
+    """The work arrays of the kernels for K states of N cells (shapes as
+    :func:`porolines.kernel.porosity` and :func:`porolines.kernel.rates` fill
+    them); k/k0 ones, for a constant permeability."""
+
+    def __init__(self, states: int, size: int):
+        n = size - 1
+        self.a, self.injection = np.empty(states), np.empty(states)
+        self.r_f, self.zdot = np.empty((states, n + 1)), np.empty((states, n + 1))
+        self.volumes, self.phi, self.sigma = (np.empty((states, n)) for _ in range(3))
+        self.phi_face = np.empty((states, n - 1))
+        self.k_faces, self.k_rim = np.ones((states, n - 1)), np.ones(states)

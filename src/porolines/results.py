@@ -58,7 +58,7 @@ from .grid import Grid
 from .residual import Kinematics
 from .scales import SI, Scales
 from .solution import (FIELDS, SCALARS, History, PhaseRecord, Solution, derived, replay,
-                       scalar_names, scalars_of)
+                       scalar_names, scalar_of)
 
 STRINGS = h5py.string_dtype()
 SCALE_KEYS = ("length", "time", "stress", "porosity", "rate", "volume")  # of Scales
@@ -308,8 +308,9 @@ class ResultWriter:
             h.branch[k] = branch
         scales = self.sim.scales
         values["time"][k] = t * scales.unit("time")[0]
-        for name, value in scalars_of(h, self.kinematics, slice(k, k + 1)).items():
-            values[name][k] = value[0] * scales.unit(SCALARS[name][0])[0]
+        for name in (n for n in self.scalars if n != "time"):
+            values[name][k] = scalar_of(h, self.kinematics, name, slice(k, k + 1))[0] * \
+                scales.unit(SCALARS[name][0])[0]
         if self.fields:  # a batch of one: as a solution does
             state = h.state(self.kinematics, slice(k, k + 1))
         for name in self.fields:

@@ -8,6 +8,7 @@ stress, displacement, ...) from it when asked, through
 gives the very numbers the solver gave.
 """
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -62,7 +63,6 @@ class PhaseRecord:
     reason: str
 
 
-@dataclass
 class History:
     """The solver's state at each of T outputs, dimensionless: all a
     solution's fields derive from it, and a run can restart from any of it.
@@ -72,13 +72,35 @@ class History:
     the N - 1 interior faces and in the last cell, or None for a constant
     permeability; ``branch`` (T, switches, N): the branches of a law with
     kinks, or None. Arrays, or datasets of an open result file.
+
+    Outputs made on demand: ``pending()``, if given, returns (y,
+    area_rate, alpha, kappa) complete, where ``y`` was given with its
+    porosity volumes and areas only (:attr:`measure` needs no more); it is
+    called the first time anything else is read.
     """
 
-    y: np.ndarray
-    area_rate: np.ndarray
-    alpha: np.ndarray
-    kappa: np.ndarray | None = None
-    branch: np.ndarray | None = None
+    def __init__(self, y, area_rate, alpha, kappa=None, branch=None, pending=None):
+        self._y, self._area_rate, self._alpha, self._kappa = y, area_rate, alpha, kappa
+        self.branch, self._pending = branch, pending
+
+    def _resolved(self) -> "History":
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            self._y, self._area_rate, self._alpha, self._kappa = pending()
+        return self
+
+    def __getstate__(self) -> dict:
+        """Pickled complete (a study sends solutions between processes)."""
+        return dict(self._resolved().__dict__)
+
+    y = property(lambda self: self._resolved()._y)
+    area_rate = property(lambda self: self._resolved()._area_rate)
+    alpha = property(lambda self: self._resolved()._alpha)
+    kappa = property(lambda self: self._resolved()._kappa)
+
+    def measure(self, rows=slice(None)) -> np.ndarray:
+        """The cavity measure A = (a/a0)^d of outputs ``rows`` (a slice), shape (rows,)."""
+        return np.asarray(self._y[rows, -1])
 
     def state(self, kinematics: Kinematics, rows) -> State:
         """The discrete fields of outputs ``rows`` (an index array or slice)."""
@@ -115,6 +137,9 @@ class Solution:
         self.scales, self.history, self.kinematics = scales, history, kinematics
         self.case = case  # the case as YAML, for a run that continues this one
         self._scalars = {name: np.asarray(values) for name, values in scalars.items()}
+        # scalars the history gives, derived when first asked for
+        self._derivable = [] if history is None else [
+            name for name in scalar_names(kinematics.geometry) if name not in self._scalars]
         self.phase = np.asarray(phase, dtype=int)
         self.phase_names, self.phase_rates = list(phase_names), list(phase_rates)
         self.phase_controls = list(phase_controls or ["rate"] * len(self.phase_names))
@@ -126,7 +151,7 @@ class Solution:
     def names(self) -> list[str]:
         """The variables this solution has."""
         fields = [name for name in FIELDS if name != "porosity" or self.scales.porosity is not None]
-        return [*self._scalars, *(fields if self.history is not None else [])]
+        return [*self._scalars, *self._derivable, *(fields if self.history is not None else [])]
 
     def __contains__(self, name: str) -> bool:
         return name in self.names
@@ -137,6 +162,11 @@ class Solution:
     def __getitem__(self, name: str) -> np.ndarray:
         if name in self._scalars:
             return self._scalars[name]
+        if name in self._derivable:
+            value = scalar_of(self.history, self.kinematics, name) * \
+                self.scales.unit(SCALARS[name][0])[0]
+            self._scalars[name] = value
+            return value
         if name not in self.names:
             raise KeyError(f"no variable '{name}' (known: {', '.join(self.names)})")
         if name not in self._cache:
@@ -170,7 +200,7 @@ class Solution:
     def size_name(self) -> str:
         """The cavity's measure that this geometry reports: "cavity area"
         (the paper's cell) or "cavity volume"."""
-        return "cavity area" if "cavity area" in self._scalars else "cavity volume"
+        return "cavity area" if "cavity area" in self.names else "cavity volume"
 
     @property
     def distinct(self) -> np.ndarray:
@@ -200,21 +230,29 @@ def scalar_names(geometry) -> list[str]:
             or name == geometry.size_name]
 
 
-def scalars_of(history: History, kinematics: Kinematics, rows=slice(None)) -> dict[str, np.ndarray]:
-    """The scalar outputs (all but time) of outputs ``rows`` (a slice) of a
-    history, dimensionless, by name, shapes (rows,): from the area, its
-    rate, the injection rate and the last cell's stress alone (no field is
+def scalar_of(history: History, kinematics: Kinematics, name: str, rows=slice(None)
+              ) -> np.ndarray:
+    """Scalar output ``name`` (not time) of outputs ``rows`` (a slice) of a
+    history, dimensionless, shape (rows,): the cavity's radius and measure
+    from its area alone; its velocity, the injection rate and pressure from
+    the area's rate, the rate and the last cell's stress (no field is
     derived)."""
+    geometry = kinematics.geometry
+    if name in ("cavity radius", geometry.size_name):
+        a = kinematics.radius(history.measure(rows)[:, None])
+        return a if name == "cavity radius" else geometry.size(a)
+    alpha = np.asarray(history.alpha[rows], dtype=float)
+    if name == "injection rate":
+        return alpha
     last = np.asarray(history.y[rows, -2:])  # sigma_{N-1}, A
     a = kinematics.radius(last)
-    alpha = np.asarray(history.alpha[rows], dtype=float)
-    rim_gradient = -alpha if history.kappa is None else -alpha / np.asarray(history.kappa[rows, -1])
-    geometry = kinematics.geometry
-    r_last = a + (1 - a) * kinematics.grid.centres[-1]
-    return {"cavity radius": a, geometry.size_name: geometry.size(a),
-            "cavity velocity": kinematics.radius_rate(a, np.asarray(history.area_rate[rows])),
-            "injection pressure": -rim_stress(last[:, 0], rim_gradient, r_last),
-            "injection rate": alpha}
+    if name == "cavity velocity":
+        return kinematics.radius_rate(a, np.asarray(history.area_rate[rows]))
+    if name == "injection pressure":
+        rim_gradient = -alpha if history.kappa is None else \
+            -alpha / np.asarray(history.kappa[rows, -1])
+        return -rim_stress(last[:, 0], rim_gradient, a + (1 - a) * kinematics.grid.centres[-1])
+    raise KeyError(name)
 
 
 def rim_stress(sigma_last, rim_gradient, r_last):
@@ -260,46 +298,91 @@ def _integral_at_centres(f: State) -> np.ndarray:
 @dataclass
 class Recording:
     """Outputs gathered in memory while a run goes on (the sink of
-    :func:`porolines.solver.integrate` for ``porolines.solve``)."""
+    :func:`porolines.integrators.integrate` for ``porolines.solve``).
+
+    An integrator that can make its outputs on demand gives them through
+    :meth:`defer`: only their porosity volumes and areas, and a
+    ``resolve`` that solves for the rest of all of them at once when the
+    solution first needs it (a stress, a rate, a field)."""
 
     times: list = field(default_factory=list)
     phase: list = field(default_factory=list)
-    y: list = field(default_factory=list)
+    y: list = field(default_factory=list)  # the state, or (x, A) of a deferred output
     area_rate: list = field(default_factory=list)
     alpha: list = field(default_factory=list)
-    kappa: list = field(default_factory=list)
+    kappa: list = field(default_factory=list)  # None where not known (yet)
     branch: list = field(default_factory=list)
     phases: list = field(default_factory=list)  # PhaseRecord, times in T_pe
+    deferred: list = field(default_factory=list)  # rows given by defer
+    resolve: object = None
 
     def output(self, t, index, y, yp, alpha, kappa, branch) -> None:
+        self._append(t, index, np.array(y), yp[-1], alpha, kappa, branch)
+
+    def defer(self, t, index, z, branch, resolve) -> None:
+        """An output of which only z = (x_1 .. x_N, A) is known yet.
+        ``resolve(z (K, N + 1), phase indices (K,), branches (K, switches,
+        N) or None)`` returns the outputs' (y, area_rate, alpha, kappa or
+        None) when the solution first needs them."""
+        self.deferred.append(len(self.times))
+        self.resolve = resolve
+        self._append(t, index, np.array(z), math.nan, math.nan, None, branch)
+
+    def _append(self, t, index, y, area_rate, alpha, kappa, branch) -> None:
         self.times.append(t)
         self.phase.append(index)
-        self.y.append(np.array(y))
-        self.area_rate.append(yp[-1])
+        self.y.append(y)
+        self.area_rate.append(area_rate)
         self.alpha.append(alpha)
-        if kappa is not None:
-            self.kappa.append(kappa)
+        self.kappa.append(kappa)
         if branch is not None:
             self.branch.append(branch.copy())
 
     def phase_ended(self, record: PhaseRecord) -> None:
         self.phases.append(record)
 
+    def history(self, kinematics: Kinematics) -> History:
+        """The outputs as a :class:`History`, deferred ones made when first needed."""
+        count, n = len(self.times), kinematics.size
+        deferred = np.array(self.deferred, int)
+        y = np.full((count, n), math.nan)
+        eager = np.setdiff1d(np.arange(count), deferred)
+        if eager.size:
+            y[eager] = np.array([self.y[k] for k in eager])
+        if deferred.size:
+            z = np.array([self.y[k] for k in deferred])
+            y[deferred, 0:-1:2], y[deferred, -1] = z[:, :-1], z[:, -1]
+        area_rate, alpha = np.array(self.area_rate, float), np.array(self.alpha, float)
+        known = [k for k in self.kappa if k is not None]
+        kappa = None
+        if known:
+            kappa = np.full((count, known[0].size), math.nan)
+            kappa[[k for k, v in enumerate(self.kappa) if v is not None]] = known
+        branch = np.array(self.branch) if self.branch else None
+        if not deferred.size:
+            return History(y, area_rate, alpha, kappa, branch)
+
+        def pending():
+            made = self.resolve(z,
+                                np.array(self.phase)[deferred],
+                                None if branch is None else branch[deferred])
+            y[deferred], area_rate[deferred], alpha[deferred] = made[:3]
+            if made[3] is not None:
+                full = kappa if kappa is not None else np.full((count, made[3].shape[1]), math.nan)
+                full[deferred] = made[3]
+                return y, area_rate, alpha, full
+            return y, area_rate, alpha, kappa
+
+        return History(y, area_rate, alpha, kappa, branch, pending)
+
     def solution(self, kinematics: Kinematics, scales: Scales, phase_names, phase_rates,
                  stats, completed, case: str = "", phase_controls=None) -> Solution:
-        """The outputs as a :class:`Solution`."""
-        n = kinematics.size
-        history = History(np.array(self.y).reshape(-1, n), np.array(self.area_rate, float),
-                          np.array(self.alpha, float),
-                          np.array(self.kappa) if self.kappa else None,
-                          np.array(self.branch) if self.branch else None)
-        values = {"time": np.array(self.times, float), **scalars_of(history, kinematics)}
-        scalars = {name: values[name] * scales.unit(SCALARS[name][0])[0] for name in SCALARS
-                   if name in values}
+        """The outputs as a :class:`Solution` (its scalars derived when asked for)."""
         time_factor = scales.unit("time")[0]
         records = [PhaseRecord(p.name, p.start * time_factor, p.end * time_factor, p.reason)
                    for p in self.phases]
-        return Solution(scalars, history, kinematics, scales, self.phase, phase_names,
+        return Solution({"time": np.array(self.times, float) * time_factor},
+                        self.history(kinematics), kinematics, scales, self.phase, phase_names,
                         phase_rates, records, stats, completed, case, phase_controls)
 
 
