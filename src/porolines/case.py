@@ -198,8 +198,18 @@ class Numerics(Strict):
     atol: float = Field(default=1e-9, gt=0)  # on phi and sigma
     max_order: int = Field(default=5, ge=1, le=5)  # of IDA's BDF; see README
     integrator: Literal[CHOICES] = "auto"  # see porolines.integrators
+    # the error of the cavity radius to reach instead of cells and rtol (porolines.accuracy)
+    accuracy: float | None = Field(default=None, gt=0, lt=0.1)
     output_interval: si("s", "1 s", PositiveFloat) = 1.0
     max_steps_per_output: PositiveInt = 5000
+
+    @model_validator(mode="after")
+    def _accuracy_or_grid(self):
+        given = sorted({"cells", "rtol"} & self.model_fields_set)
+        if self.accuracy is not None and given:
+            raise ValueError(f"'accuracy' chooses cells and rtol: remove {' and '.join(given)}, "
+                             "or the accuracy")
+        return self
 
 
 FIELDS = ("r", "r_faces", "porosity_change", "porosity", "stress", "pressure", "displacement",

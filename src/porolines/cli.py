@@ -174,8 +174,18 @@ def cmd_run(args) -> ExitCode:
         print(f"  {record.name}: {record.start * factor:.4g} to {record.end * factor:.4g} "
               f"{label}, ended by {record.reason}")
     print(f"  wall time {time.perf_counter() - started:.2f} s ({solution.stats['steps']} steps)")
+    if "estimated_error" in solution.stats:
+        print(accuracy_line(solution.stats))
     print("  wrote " + ", ".join(str(path) for path in (out, *made)))
     return ExitCode.OK
+
+
+def accuracy_line(stats: dict) -> str:
+    """What a run with numerics.accuracy reached, in one line."""
+    half, cells = stats["accuracy_half_cells"], stats["cells"]
+    met = "met" if stats["accuracy_met"] else "NOT met"
+    return (f"  accuracy {stats['accuracy']:.1e} {met}: estimated error of a(t) "
+            f"{stats['estimated_error']:.2e} on {cells} cells (against {half})")
 
 
 def _simulation(args) -> Simulation:

@@ -15,9 +15,7 @@ see from IDA. Numerics names the choice (``numerics.integrator``).
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.integrate import DOP853
-
-METHOD = DOP853
+from scipy.integrate import DOP853, RK45
 from scipy.optimize import brentq
 
 from .errors import PorolinesError
@@ -29,9 +27,12 @@ if TYPE_CHECKING:  # annotations only: the case imports the integrators' table
 
 
 class ExplicitIntegrator(PhaseRunner):
-    """DOP853 on the reduced ODE, phase by phase (see :class:`PhaseRunner`)."""
+    """DOP853 on the reduced ODE, phase by phase (see :class:`PhaseRunner`).
+    ``method``: the scipy.integrate one-step method (an ``OdeSolver`` with
+    dense output)."""
 
     name = "explicit"
+    method = DOP853
 
     def __init__(self, sim, sink, progress=None, stop=None):
         super().__init__(sim, sink, progress, stop)
@@ -58,7 +59,7 @@ class ExplicitIntegrator(PhaseRunner):
         """DOP853 from (t, z), its first step the last one taken (a one-step
         method restarts at full speed), within the time left."""
         first = None if self.first_step is None else min(self.first_step, t_bound - t)
-        return METHOD(self._rhs, t, z, t_bound, rtol=self.numerics.rtol, atol=self.atol,
+        return self.method(self._rhs, t, z, t_bound, rtol=self.numerics.rtol, atol=self.atol,
                       first_step=first)
 
     def _events(self, t, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -81,7 +82,7 @@ class ExplicitIntegrator(PhaseRunner):
         while True:
             solver.step()
             if solver.status == "failed":
-                raise Failure(solver.t, f"DOP853 failed: {solver.message}")
+                raise Failure(solver.t, f"{self.method.__name__} failed: {solver.message}")
             self.stepped(solver.t)
             self.recorder.steps += 1
             self.first_step = solver.step_size
@@ -184,3 +185,14 @@ class ExplicitIntegrator(PhaseRunner):
         fired = np.zeros(direction.size, bool)
         fired[[k for k, root in zip(crossed, roots) if root <= t_hit + tolerance]] = True
         return t_hit, fired, at
+
+
+class RK45Integrator(ExplicitIntegrator):
+    """Dormand-Prince 5(4) (scipy's RK45: 6 evaluations a step and a free
+    4th-order dense output) on the same reduced ODE. On q16 at N = 400 it
+    reaches the grid's error with about 25 % fewer evaluations than DOP853
+    at rtol 1e-6; its time error at a given rtol is larger (about rtol
+    against 0.4 rtol), so it wants a tighter rtol for the same accuracy."""
+
+    name = "rk45"
+    method = RK45

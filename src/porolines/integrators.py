@@ -59,6 +59,9 @@ INTEGRATORS = {
                       _explicit_problem,
                       lambda beta, stretching: beta >= BETA_EXPLICIT
                       and stretching <= STRETCHING_EXPLICIT),
+    "rk45": Entry(".explicit", "RK45Integrator",
+                  "RK45 on the reduced ODE (as explicit; not chosen by auto)",
+                  _explicit_problem, lambda beta, stretching: False),
     "ida": Entry(".ida", "IDAIntegrator", "SUNDIALS IDA on the DAE (every law)"),
 }
 CHOICES = ("auto", *INTEGRATORS)

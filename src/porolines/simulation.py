@@ -107,6 +107,13 @@ class Simulation:
         before every step whether to stop as if interrupted. Raises
         :class:`SolverError` carrying the solution up to the failure.
         """
+        if self.case.numerics.accuracy is not None:
+            if restart is not None:
+                raise CaseError(["numerics.accuracy: a run that continues another keeps its "
+                                 "grid: give cells and rtol instead"])
+            from .accuracy import solve_to_accuracy
+
+            return solve_to_accuracy(self, progress, output, steady, fields, stop)
         from . import results
         from .restart import resume_point
 
