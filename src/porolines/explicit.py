@@ -116,10 +116,10 @@ class ExplicitIntegrator(PhaseRunner):
             for t, (y, yp) in zip(times, self._outputs(dense, times)):
                 self.emit(index, phase, t, y, yp)
             return
-        for t, z in zip(times, dense(times).T):
-            self.sink.defer(t, index, z, self.disc.branch, self.resolve)
-            self.recorder.last_output = t
-            if self.progress is not None:
+        self.sink.defer(times, index, dense(times).T, self.disc.branch, self.resolve)
+        self.recorder.last_output = times[-1]
+        if self.progress is not None:
+            for t in times:
                 self.progress(index, phase, t - self.started)
         self.recorder.since_output = 0
 

@@ -74,14 +74,15 @@ class History:
     kinks, or None. Arrays, or datasets of an open result file.
 
     Outputs made on demand: ``pending()``, if given, returns (y,
-    area_rate, alpha, kappa) complete, where ``y`` was given with its
-    porosity volumes and areas only (:attr:`measure` needs no more); it is
-    called the first time anything else is read.
+    area_rate, alpha, kappa), all complete; it is called the first time
+    any is read. Until then ``measure`` (T,) gives the cavity measure of
+    each output (:meth:`measure` needs no more).
     """
 
-    def __init__(self, y, area_rate, alpha, kappa=None, branch=None, pending=None):
+    def __init__(self, y, area_rate, alpha, kappa=None, branch=None, pending=None,
+                 measure=None):
         self._y, self._area_rate, self._alpha, self._kappa = y, area_rate, alpha, kappa
-        self.branch, self._pending = branch, pending
+        self.branch, self._pending, self._measure = branch, pending, measure
 
     def _resolved(self) -> "History":
         if self._pending is not None:
@@ -100,6 +101,8 @@ class History:
 
     def measure(self, rows=slice(None)) -> np.ndarray:
         """The cavity measure A = (a/a0)^d of outputs ``rows`` (a slice), shape (rows,)."""
+        if self._pending is not None:
+            return np.asarray(self._measure[rows])
         return np.asarray(self._y[rows, -1])
 
     def state(self, kinematics: Kinematics, rows) -> State:
@@ -319,14 +322,23 @@ class Recording:
     def output(self, t, index, y, yp, alpha, kappa, branch) -> None:
         self._append(t, index, np.array(y), yp[-1], alpha, kappa, branch)
 
-    def defer(self, t, index, z, branch, resolve) -> None:
-        """An output of which only z = (x_1 .. x_N, A) is known yet.
+    def defer(self, times, index, z, branch, resolve) -> None:
+        """Outputs at ``times`` (K,) of phase ``index`` of which only z =
+        (x_1 .. x_N, A) (K, N + 1) is known yet, on ``branch`` (or None).
         ``resolve(z (K, N + 1), phase indices (K,), branches (K, switches,
         N) or None)`` returns the outputs' (y, area_rate, alpha, kappa or
         None) when the solution first needs them."""
-        self.deferred.append(len(self.times))
+        first = len(self.times)
+        self.deferred.extend(range(first, first + len(times)))
         self.resolve = resolve
-        self._append(t, index, np.array(z), math.nan, math.nan, None, branch)
+        self.times.extend(times)
+        self.phase.extend([index] * len(times))
+        self.y.extend(np.array(z))
+        self.area_rate.extend([math.nan] * len(times))
+        self.alpha.extend([math.nan] * len(times))
+        self.kappa.extend([None] * len(times))
+        if branch is not None:
+            self.branch.extend([branch.copy()] * len(times))
 
     def _append(self, t, index, y, area_rate, alpha, kappa, branch) -> None:
         self.times.append(t)
@@ -343,37 +355,44 @@ class Recording:
 
     def history(self, kinematics: Kinematics) -> History:
         """The outputs as a :class:`History`, deferred ones made when first needed."""
-        count, n = len(self.times), kinematics.size
-        deferred = np.array(self.deferred, int)
+        if not self.deferred:
+            return History(*self._arrays(kinematics.size))
+        measure = np.array([y[-1] for y in self.y])
+
+        def pending():
+            y, area_rate, alpha, kappa, branch = self._arrays(kinematics.size)
+            rows = np.array(self.deferred)
+            made = self.resolve(np.array([self.y[k] for k in rows]), np.array(self.phase)[rows],
+                                None if branch is None else branch[rows])
+            y[rows], area_rate[rows], alpha[rows] = made[:3]
+            if made[3] is not None:
+                if kappa is None:
+                    kappa = np.full((y.shape[0], made[3].shape[1]), math.nan)
+                kappa[rows] = made[3]
+            return y, area_rate, alpha, kappa
+
+        branch = np.array(self.branch) if self.branch else None
+        return History(None, None, None, None, branch, pending, measure)
+
+    def _arrays(self, n: int) -> tuple:
+        """y (T, n), area rates, alpha, kappa (or None) and branches (or
+        None) as recorded; deferred outputs have their (x, A) in y and NaN
+        elsewhere."""
+        count = len(self.times)
         y = np.full((count, n), math.nan)
-        eager = np.setdiff1d(np.arange(count), deferred)
+        eager = np.setdiff1d(np.arange(count), self.deferred)
         if eager.size:
             y[eager] = np.array([self.y[k] for k in eager])
-        if deferred.size:
-            z = np.array([self.y[k] for k in deferred])
-            y[deferred, 0:-1:2], y[deferred, -1] = z[:, :-1], z[:, -1]
-        area_rate, alpha = np.array(self.area_rate, float), np.array(self.alpha, float)
+        if self.deferred:
+            z = np.array([self.y[k] for k in self.deferred])
+            y[self.deferred, 0:-1:2], y[self.deferred, -1] = z[:, :-1], z[:, -1]
         known = [k for k in self.kappa if k is not None]
         kappa = None
         if known:
             kappa = np.full((count, known[0].size), math.nan)
             kappa[[k for k, v in enumerate(self.kappa) if v is not None]] = known
-        branch = np.array(self.branch) if self.branch else None
-        if not deferred.size:
-            return History(y, area_rate, alpha, kappa, branch)
-
-        def pending():
-            made = self.resolve(z,
-                                np.array(self.phase)[deferred],
-                                None if branch is None else branch[deferred])
-            y[deferred], area_rate[deferred], alpha[deferred] = made[:3]
-            if made[3] is not None:
-                full = kappa if kappa is not None else np.full((count, made[3].shape[1]), math.nan)
-                full[deferred] = made[3]
-                return y, area_rate, alpha, full
-            return y, area_rate, alpha, kappa
-
-        return History(y, area_rate, alpha, kappa, branch, pending)
+        return (y, np.array(self.area_rate, float), np.array(self.alpha, float), kappa,
+                np.array(self.branch) if self.branch else None)
 
     def solution(self, kinematics: Kinematics, scales: Scales, phase_names, phase_rates,
                  stats, completed, case: str = "", phase_controls=None) -> Solution:
