@@ -368,12 +368,12 @@ class Case(Strict):
                 name = p.name or ("injection" if p.given > 0 else "relaxation")
                 if self.schedule.cycles > 1:
                     name = f"{name} {cycle + 1}"
-                duration = math.inf if p.duration is None else p.duration / (scales.time or 1.0)
+                duration = math.inf if p.duration is None else scales.to_model("time", p.duration)
                 if p.control == "pressure":
-                    pressure = p.pressure / scales.stress if scales.stress else p.pressure
+                    pressure = scales.to_model("stress", p.pressure)
                     specs.append(PhaseSpec(name, math.nan, duration, tuple(p.until), p.pressure,
                                            pressure))
                     continue
-                alpha = p.rate / scales.rate if scales.rate else p.rate
+                alpha = scales.to_model("rate", p.rate)
                 specs.append(PhaseSpec(name, alpha, duration, tuple(p.until), p.rate))
         return tuple(specs)

@@ -237,7 +237,7 @@ def cmd_steady(args) -> ExitCode:
             f"{sim.scales.format('stress', entry['pressure'])} held, "
         print(f"{held}{sim.scales.format('rate', state.alpha)}: cavity radius "
               f"{sim.scales.format('length', state.cavity_radius)}, "
-              f"{sim.parameters.geometry.size_name.split()[1]} "
+              f"{sim.parameters.geometry.measure} "
               f"{sim.scales.format(results.size_of(sim)[1], state.size)}")
     return ExitCode.OK
 

@@ -123,7 +123,7 @@ def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experi
         raise CaseError([f"{case_path}: a fit needs a physical case (cell, fluid, packing), "
                          "since the data are in physical units"])
     geometry = case.geometry
-    wanted = geometry.size_name.split()[1]
+    wanted = geometry.measure
     if measure != wanted:
         raise CaseError([f"{data_path}: the data give the cavity's {measure}, but a "
                          f"{geometry.name} cell reports its {wanted}: give a column "

@@ -27,7 +27,7 @@ class Geometry:
     name: str
     dimension: int
 
-    def measure(self, r):
+    def inner_volume(self, r):
         """r^d / d, the volume inside radius r (per unit solid angle etc.), any shape."""
         return np.asarray(r, dtype=float) ** self.dimension / self.dimension
 
@@ -78,10 +78,16 @@ class Geometry:
         return 3 * integral / (r * r + r * q + q * q)
 
     @property
+    def measure(self) -> str:
+        """The measure of the cavity people read: its "area" in the plane of
+        the paper's cell, its "volume" otherwise (also its quantity in
+        :mod:`porolines.scales`)."""
+        return "area" if self.dimension == 2 else "volume"
+
+    @property
     def size_name(self) -> str:
-        """The measure of the cavity people read: its area in the plane of
-        the paper's cell, its volume otherwise."""
-        return "cavity area" if self.dimension == 2 else "cavity volume"
+        """The name of the cavity's measure as an output: "cavity area" or "cavity volume"."""
+        return f"cavity {self.measure}"
 
     @property
     def coordinate(self) -> str:

@@ -104,7 +104,7 @@ def integrate(sim, sink, progress=None, resume: "Resume | None" = None, stop=Non
     from .solution import PhaseRecord
 
     integrator = INTEGRATORS[sim.integrator].load()(sim, sink, progress, stop)
-    interval = sim.case.numerics.output_interval / (sim.scales.time or 1.0)
+    interval = sim.scales.to_model("time", sim.case.numerics.output_interval)
     started = clock.perf_counter()
     failure = cause = None
     rec = integrator.recorder

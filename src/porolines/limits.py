@@ -101,11 +101,11 @@ def _pressure_warnings(sim, phi_zero: float) -> list[str]:
     if not math.isfinite(phi_zero) or not sim.pressures:
         return []
     bearable = -float(sim.law.elastic(np.array([phi_zero]))[0])
-    stress = sim.scales.stress or 1.0
-    return [f"{sim.scales.format('stress', p / stress)} would compact the packing to zero "
+    held = (sim.scales.to_model("stress", p) for p in sim.pressures)
+    return [f"{sim.scales.format('stress', p)} would compact the packing to zero "
             f"porosity at the rim; the largest pressure this packing bears is about "
             f"{sim.scales.format('stress', bearable)}"
-            for p in sim.pressures if p / stress >= bearable]
+            for p in held if p >= bearable]
 
 
 def limit_events(disc, porosity: float | None, y) -> tuple[float, float]:

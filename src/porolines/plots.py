@@ -191,7 +191,7 @@ def area_figure(sol: Solution, steady: dict) -> Figure:
     ax.axhline(port, color="tab:red", lw=1.2, ls="--")
     formula = geometry.size_formula("a_0")
     handles.append(Line2D([], [], color="tab:red", lw=1.2, ls="--",
-                          label=f"port {name.split()[1]} ${formula}$ = {port:.3g} {label}"))
+                          label=f"port {sol.measure} ${formula}$ = {port:.3g} {label}"))
     return _finish(fig, ax, sol, handles)
 
 
@@ -362,7 +362,7 @@ def save(fig: Figure, path: Path) -> Path:
 
 def figures(sol: Solution, steady: dict):
     """(name, figure) of every plot of a run that applies, one at a time."""
-    yield sol.size_name.split()[1], area_figure(sol, steady)  # area, or volume
+    yield sol.measure, area_figure(sol, steady)  # area, or volume
     yield "pressure", pressure_figure(sol, steady)
     if "pressure" in sol.phase_controls and "injection rate" in sol:
         yield "injection_rate", rate_figure(sol, steady)
@@ -404,7 +404,7 @@ def overlay_figure(runs: list[tuple[str, Solution, list]]) -> Figure:
         top.plot([], [], "o", ms=5, mfc="none", color="0.3", label="relaxation half-time")
     top.set_ylabel(f"{name} [{a_label}]")
     if normalised:
-        axes[1, 0].set_ylabel(f"{name.split()[1]} / largest {name.split()[1]}")
+        axes[1, 0].set_ylabel(f"{runs[0][1].measure} / largest {runs[0][1].measure}")
     sol = runs[0][1]
     axes[-1, 0].set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
     times = [s["time"] for _, s, _ in runs]

@@ -49,6 +49,15 @@ class Scales:
             return scale, SI[quantity]
         return 1.0, "K" if quantity == "stress" and self.physical else "1"
 
+    def to_model(self, quantity: str, value):
+        """``value`` of ``quantity`` as results and cases give it (SI where
+        the scale is known) in the model's units: the one conversion."""
+        return value / self.unit(quantity)[0]
+
+    def from_model(self, quantity: str, value):
+        """The inverse of :meth:`to_model`."""
+        return value * self.unit(quantity)[0]
+
     def display(self, quantity: str) -> tuple[float, str]:
         """The factor from the dimensionless value of ``quantity`` to the
         value people read, and its unit (mm^2 or b^2, mL/min or alpha)."""

@@ -62,8 +62,8 @@ class Simulation:
 
     def steady_under_pressure(self, pressure: float) -> SteadyState:
         """The semi-analytic steady state at injection ``pressure`` (as given)."""
-        stress = self.scales.stress or 1.0
-        return steady_under_pressure(self.law, pressure / stress, self.parameters.a0,
+        return steady_under_pressure(self.law, self.scales.to_model("stress", pressure),
+                                     self.parameters.a0,
                                      self.permeability, self.parameters.geometry)
 
     @cached_property
@@ -76,7 +76,8 @@ class Simulation:
     def steady_rates(self) -> list[float]:
         """The injection rate of each of :attr:`steady_states`, as the case
         gives rates (m^3/s, or alpha): given, or found for a held pressure."""
-        found = [s.alpha * (self.scales.rate or 1.0) for s in self.steady_states[len(self.rates):]]
+        found = [self.scales.from_model("rate", s.alpha)
+                 for s in self.steady_states[len(self.rates):]]
         return self.rates + found
 
     @cached_property

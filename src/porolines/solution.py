@@ -203,7 +203,12 @@ class Solution:
     def size_name(self) -> str:
         """The cavity's measure that this geometry reports: "cavity area"
         (the paper's cell) or "cavity volume"."""
-        return "cavity area" if "cavity area" in self.names else "cavity volume"
+        return f"cavity {self.measure}"
+
+    @property
+    def measure(self) -> str:
+        """"area" or "volume" (:attr:`porolines.geometry.Geometry.measure`)."""
+        return self.kinematics.geometry.measure
 
     @property
     def distinct(self) -> np.ndarray:
@@ -294,7 +299,7 @@ def _integral_at_centres(f: State) -> np.ndarray:
     cell = f.phi * f.volumes
     beyond = np.concatenate([np.cumsum(cell[..., ::-1], axis=-1)[..., ::-1][..., 1:],
                              np.zeros(cell.shape[:-1] + (1,))], axis=-1)
-    measure = f.geometry.measure
+    measure = f.geometry.inner_volume
     return -(beyond + f.phi * (measure(f.r_faces[..., 1:]) - measure(f.r_centres)))
 
 

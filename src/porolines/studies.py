@@ -249,7 +249,7 @@ class Study:
     def measure(self) -> str:
         """What the study reports of the cavity: "area", or "volume" in a
         spherical or planar cell (also its quantity in porolines.scales)."""
-        return self.items[0].simulation.parameters.geometry.size_name.split()[1]
+        return self.items[0].simulation.parameters.geometry.measure
 
     @property
     def area_unit(self) -> str:
