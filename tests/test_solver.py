@@ -318,7 +318,7 @@ def test_outputs_made_on_demand_are_those_made_during_the_run(law, parameters, p
     (as a study sends it) carries its outputs complete."""
     import pickle
 
-    from porolines.integrators import integrate
+    from porolines.phases import integrate
     from porolines.solution import Recording
 
     class Eager:  # a sink with no defer: every output complete

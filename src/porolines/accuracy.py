@@ -68,17 +68,15 @@ def cells_for(cells: int, error: float, accuracy: float) -> int:
     return int(min(MAX_CELLS, max(2 * math.ceil(wanted / 2), 2 * cells)))
 
 
-def solve_to_accuracy(sim, progress=None, output=None, steady=None, fields=None,
+def solve_to_accuracy(sim, simulation, progress=None, output=None, steady=None, fields=None,
                       stop=None) -> Solution:
     """Run the case of ``sim`` (a :class:`porolines.simulation.Simulation`
     whose ``numerics.accuracy`` is set) on grids chosen to meet it (see the
-    module docstring); the finest run is the result, in memory or written
+    module docstring), each run a new ``simulation(case)``; the finest run is the result, in memory or written
     to ``output`` (a result file, as :meth:`Simulation.solve` writes)
     once it is known. ``stats`` gains ``accuracy``, ``estimated_error``,
     ``accuracy_half_cells`` (the grid ``cells`` was compared with), ``accuracy_met`` and
     ``accuracy_solve_time_s`` (all runs)."""
-    from .simulation import Simulation
-
     accuracy = sim.case.numerics.accuracy
     rtol = accuracy * TIME_SHARE
     started = clock.perf_counter()
@@ -89,7 +87,7 @@ def solve_to_accuracy(sim, progress=None, output=None, steady=None, fields=None,
             numerics = sim.case.numerics.model_copy(update={
                 "cells": cells, "rtol": rtol, "atol": min(sim.case.numerics.atol, rtol * 1e-3),
                 "accuracy": None})
-            runs[cells] = Simulation(sim.case.model_copy(update={"numerics": numerics})), None
+            runs[cells] = simulation(sim.case.model_copy(update={"numerics": numerics})), None
             runs[cells] = runs[cells][0], runs[cells][0].solve(progress if shown else None,
                                                                stop=stop)
         return runs[cells][1]

@@ -1,4 +1,4 @@
-"""The integrators a run can use, in one table, and the run itself.
+"""The integrators a run can use, in one table.
 
 Each entry of :data:`INTEGRATORS` names the module and class of an
 integrator (a :class:`porolines.phases.PhaseRunner` that defines
@@ -6,19 +6,15 @@ integrator (a :class:`porolines.phases.PhaseRunner` that defines
 chooses one by name, or ``auto`` takes the first, in table order, whose
 rule prefers it. Adding an integrator is one module and one line here.
 
-The classes, and the phase loop, are imported only when a run starts:
-choosing and validating a case need neither SUNDIALS nor scipy.
+The classes are imported only when a run starts
+(:func:`porolines.phases.integrate`): choosing and validating a case need
+neither SUNDIALS nor scipy.
 """
 
 import importlib
-import time as clock
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable
+from typing import Callable
 
-from .errors import PorolinesError, SolverError
-
-if TYPE_CHECKING:  # annotations only: the case imports this table
-    from .restart import Resume
 
 # below it the reduced system is stiff (see the README, Speed)
 BETA_EXPLICIT = 1e-2
@@ -80,60 +76,3 @@ def choose(choice: str, law, beta: float, stretching: float = 1.5) -> str:
         return choice
     return next(name for name, entry in INTEGRATORS.items()
                 if entry.problem(law, beta) is None and entry.preferred(beta, stretching))
-
-
-def integrate(sim, sink, progress=None, resume: "Resume | None" = None, stop=None) -> dict:
-    """Run the schedule of a :class:`porolines.simulation.Simulation` with
-    its integrator (``sim.integrator``), sending its outputs and phase
-    records to ``sink``; return the solver's statistics.
-
-    ``progress(index, phase, elapsed)``, if given, is called at every output
-    with the phase's index, its :class:`PhaseSpec` and the time (T_pe) since
-    it started. ``resume`` continues a run from a point of an earlier one.
-    ``stop()``, if given, is asked after every step whether to stop as if
-    interrupted (a signal handler that sets a flag: safer than raising
-    KeyboardInterrupt from the handler, which can land where Python
-    ignores it, as in a garbage-collection callback).
-    Raises :class:`SolverError` (with the statistics in ``stats`` and the
-    phase that stopped recorded in the sink) if the law or the integrator
-    fails, if more than ``numerics.max_steps_per_output`` steps pass
-    between two outputs, if a physical limit is reached, or if the run is
-    interrupted (Ctrl-C).
-    """
-    from .phases import INTERRUPTED, Failure
-    from .solution import PhaseRecord
-
-    integrator = INTEGRATORS[sim.integrator].load()(sim, sink, progress, stop)
-    interval = sim.scales.to_model("time", sim.case.numerics.output_interval)
-    started = clock.perf_counter()
-    failure = cause = None
-    rec = integrator.recorder
-    try:
-        integrator.run(interval, resume)
-    except Failure as exc:
-        failure = exc.time, exc.cause, exc.reason
-    except PorolinesError as exc:  # raised by the law inside the residual
-        failure, cause = (rec.last_time, str(exc), "failed"), exc
-    except KeyboardInterrupt:
-        # the time reached: an explicit step's stages can lie before its output
-        failure = max(rec.last_time, rec.last_output), INTERRUPTED, "interrupted"
-    except Exception as exc:  # a bug (ours or a plugin's): still keep what was computed
-        failure, cause = (rec.last_time, f"{type(exc).__name__}: {exc}", "failed"), exc
-    # The exception's traceback holds frames that hold the IDA object; it is
-    # gone now, so closing frees IDA at once rather than in the collector.
-    integrator.close()
-    stats = {"solve_time_s": clock.perf_counter() - started, "steps": rec.steps,
-             "residual_calls": rec.residual_calls,
-             "jacobian_evaluations": integrator.jacobian_evaluations,
-             "switches": rec.switches, "cells": integrator.disc.grid.cells,
-             "integrator": sim.integrator}
-    if failure is None:
-        return stats
-    time, message, reason = failure
-    index = getattr(integrator, "current", 0)
-    phase = sim.parameters.phases[index].name
-    sink.phase_ended(PhaseRecord(phase, getattr(integrator, "started", 0.0), time, reason))
-    error = SolverError(phase, time, sim.law.name, message, None, reason,
-                        sim.scales.format("time", time, 6))
-    error.stats = stats
-    raise error from cause

@@ -40,7 +40,7 @@ class Resume:
 
 def resume_point(sim, previous: Solution, source: str):
     """Where the run of ``sim`` continues ``previous`` (the result in
-    ``source``): a :class:`porolines.solver.Resume` and the phase records
+    ``source``): a :class:`Resume` and the phase records
     of ``previous`` to keep. RestartError if it is not the same run."""
     if not len(previous) or previous.history is None:
         raise RestartError(f"{source}: holds no outputs to continue from")

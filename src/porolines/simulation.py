@@ -12,7 +12,8 @@ from pathlib import Path
 from .case import Case
 from .errors import CaseError, SolverError
 from .grid import Grid
-from .integrators import choose, integrate
+from .integrators import choose
+from .phases import integrate
 from .residual import Discretisation, Kinematics
 from .solution import Recording, Solution, replay
 from .steady import SteadyState, steady_cavity, steady_under_pressure
@@ -95,7 +96,7 @@ class Simulation:
 
     def solve(self, progress=None, restart=None, output=None, steady=None,
               fields=None, stop=None) -> Solution:
-        """The transient run of the schedule (see :func:`porolines.integrators.integrate`).
+        """The transient run of the schedule (see :func:`porolines.phases.integrate`).
 
         ``restart``: a :class:`Solution` or the path of a result file (complete
         or partial) of the same physics whose schedule this case's begins
@@ -114,7 +115,7 @@ class Simulation:
                                  "grid: give cells and rtol instead"])
             from .accuracy import solve_to_accuracy
 
-            return solve_to_accuracy(self, progress, output, steady, fields, stop)
+            return solve_to_accuracy(self, Simulation, progress, output, steady, fields, stop)
         from . import results
         from .restart import resume_point
 

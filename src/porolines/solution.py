@@ -306,7 +306,7 @@ def _integral_at_centres(f: State) -> np.ndarray:
 @dataclass
 class Recording:
     """Outputs gathered in memory while a run goes on (the sink of
-    :func:`porolines.integrators.integrate` for ``porolines.solve``).
+    :func:`porolines.phases.integrate` for ``porolines.solve``).
 
     An integrator that can make its outputs on demand gives them through
     :meth:`defer`: only their porosity volumes and areas, and a
@@ -412,7 +412,7 @@ class Recording:
 
 def replay(solution: Solution, sink, records, names=None) -> None:
     """Send the outputs of ``solution`` and its phase ``records`` to a sink
-    (porolines.solver.Sink), times back in T_pe: a run that continues
+    (porolines.phases.Sink), times back in T_pe: a run that continues
     ``solution`` starts with them. ``names``: the phase names of the run
     that continues it (a schedule of more cycles numbers its phases)."""
     h, factor = solution.history, solution.scales.unit("time")[0]
