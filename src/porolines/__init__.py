@@ -27,12 +27,18 @@ _SOURCES = {
 
 
 def __getattr__(name: str):
-    """A public name of :data:`_SOURCES`, imported from its module on first use."""
-    if name not in _SOURCES:
-        raise AttributeError(f"module 'porolines' has no attribute '{name}'")
-    value = getattr(importlib.import_module(f".{_SOURCES[name]}", __name__), name)
-    globals()[name] = value
-    return value
+    """A public name of :data:`_SOURCES`, imported from its module on first
+    use; or a submodule, imported on first use (``import porolines;
+    porolines.results.read(path)``, as after ``import porolines.results``)."""
+    if name in _SOURCES:
+        value = getattr(importlib.import_module(f".{_SOURCES[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    import importlib.util  # here: 3 ms that a plain import need not pay
+
+    if not name.startswith("_") and importlib.util.find_spec(f".{name}", __name__) is not None:
+        return importlib.import_module(f".{name}", __name__)  # which sets the attribute
+    raise AttributeError(f"module 'porolines' has no attribute '{name}'")
 
 
 def __dir__() -> list[str]:
