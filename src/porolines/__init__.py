@@ -34,9 +34,9 @@ def __getattr__(name: str):
         value = getattr(importlib.import_module(f".{_SOURCES[name]}", __name__), name)
         globals()[name] = value
         return value
-    import importlib.util  # here: 3 ms that a plain import need not pay
+    from importlib.util import find_spec  # here: 3 ms that a plain import need not pay
 
-    if not name.startswith("_") and importlib.util.find_spec(f".{name}", __name__) is not None:
+    if not name.startswith("_") and find_spec(f".{name}", __name__) is not None:
         return importlib.import_module(f".{name}", __name__)  # which sets the attribute
     raise AttributeError(f"module 'porolines' has no attribute '{name}'")
 
