@@ -1,15 +1,19 @@
-"""An explicit integrator for laws linear in the rate with beta > 0:
-scipy's DOP853 (Dormand-Prince, order 8 with a 5th/3rd-order error
-estimate and 7th-order dense output) on the reduced ODE of
-:mod:`porolines.reduced`.
+"""Explicit integrators for laws linear in the rate with beta > 0: scipy's
+one-step methods on the reduced ODE of :mod:`porolines.reduced`, DOP853
+(Dormand-Prince, order 8 with a 5th/3rd-order error estimate and
+7th-order dense output) by default, RK45 as ``rk45``.
 
 With a viscosity the reduced system is not stiff, and a high-order
 one-step method takes far fewer steps than IDA's BDF on the DAE (q16 at
 N = 400: about 60 against 930), restarts for free at phase switches and
 at the switches of a law with kinks (no history to rebuild), and locates
-events on its dense output. Every output is the DAE state with its
-stresses solved for, so the sinks, readers and restarts see what they
-see from IDA. Numerics names the choice (``numerics.integrator``).
+events on its dense output. Outputs come from the dense output: to a sink
+that takes them on demand (``defer``: porolines.solve's Recording) only
+as the ODE's state, their stresses solved for all at once when first
+needed (:meth:`ExplicitIntegrator.resolve`); to any other sink (a result
+file) as the DAE state with its stresses solved for, so that the readers
+and restarts see what they see from IDA. ``numerics.integrator`` names
+the choice (:mod:`porolines.integrators`).
 """
 
 from typing import TYPE_CHECKING
