@@ -93,3 +93,29 @@ def test_solver_benchmark_runs_at_a_tiny_size():
     out = run("solver.py", "--repeat", "1", "--largest", "200")
     assert re.search(r"steps\s+9\d\d", out), out
     assert "log-log slope" in out
+
+
+def test_the_peer_reaches_the_semi_analytic_steady_state_and_keeps_its_solid():
+    """benchmarks/peer.py, the independent code the work-precision benchmark
+    times porolines against, must itself be right: after a long injection
+    its cavity radius approaches porolines.steady_cavity's semi-analytic
+    a_ss at second order in its nodes (measured 6.4e-7 at 400, 1.6e-7 at
+    800), for Kelvin-Voigt and the hysteretic law, in a cylinder and a
+    sphere. (Its solid volume is conserved by construction, so not tested.)"""
+    import numpy as np
+
+    import peer
+    import porolines
+
+    for d, alpha, a0, unloading in ((2, 0.004, 1.25 / 105.25, None), (3, 0.0118, 0.05, None),
+                                    (2, 0.004, 1.25 / 105.25, 0.2)):
+        geometry = porolines.geometry.GEOMETRIES["cylindrical" if d == 2 else "spherical"]
+        exact = porolines.steady_cavity(porolines.create_law("hertz"), alpha, a0,
+                                        geometry=geometry).cavity_radius
+        errors = []
+        for nodes in (200, 400):
+            model = peer.Peer(nodes, a0, 5.0, d, unloading)
+            a, q = peer.solve(model, [(alpha, 3000.0)], [3000.0], "DOP853", 1e-9)
+            errors.append(abs(a[0] / exact - 1))
+        assert errors[1] < 2e-6
+        assert 3.3 < errors[0] / errors[1] < 4.8, errors
