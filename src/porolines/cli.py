@@ -24,6 +24,7 @@ import porolines
 
 from .errors import (CaseError, ExportError, PorolinesError, RestartError, ResultFileError,
                      SolverError, SteadyStateError)
+from .files import FileFault, fault
 from .scales import display
 
 if TYPE_CHECKING:
@@ -134,7 +135,7 @@ def cmd_run(args) -> ExitCode:
     if restart is not None:  # checked before anything is written
         from .restart import resume_point
 
-        previous = results.read(restart, lazy=True)[0]
+        previous = _read(restart, lazy=True)[0]
         resume_point(sim, previous, str(restart))
     _warn_limits(sim)
     print(f"porolines {porolines.__version__}: {args.case}: {_describe(sim)}", flush=True)
@@ -242,30 +243,46 @@ def cmd_steady(args) -> ExitCode:
     return ExitCode.OK
 
 
-def cmd_plot(args) -> ExitCode:
-    from . import plots, results
+def _read(path: Path, lazy: bool = False):
+    """The result file ``path`` (:func:`porolines.results.read`), once it is
+    known to be readable (FileFault naming it otherwise)."""
+    from . import files, results
 
-    solution, attrs = results.read(Path(args.result))
-    made = plots.all_plots(solution, attrs["steady"], Path(args.result).with_suffix(""),
-                           args.format)
+    files.readable(path)
+    return results.read(path, lazy=lazy)
+
+
+def cmd_plot(args) -> ExitCode:
+    from . import files, plots
+
+    result = Path(args.result)
+    solution, attrs = _read(result)
+    files.writable_folder(result.parent, f"the plots go beside {result}: copy it to a folder "
+                          "you can write in")
+    made = plots.all_plots(solution, attrs["steady"], result.with_suffix(""), args.format)
     print("wrote " + ", ".join(str(p) for p in made))
     return ExitCode.OK
 
 
 def cmd_export(args) -> ExitCode:
-    from . import export, results
+    from . import export, files, results
 
     result = Path(args.result)
     out = Path(args.output) if args.output else result.with_suffix(".csv")
-    solution, _ = results.read(result, lazy=True)
+    targets = [out] + ([export.profiles_path(out)] if args.profiles else [])
+    for target in targets:  # before anything is read: --force never replaces the result
+        if files.same_file(target, result):
+            same = "" if str(target) == str(result) else f" (the same file as {result})"
+            return _fail(f"{target} is the result being exported{same}: refused, it would "
+                         "be replaced by its own CSV; give -o another file", ExitCode.BAD_INPUT)
+    solution, _ = _read(result, lazy=True)
     times = export.parse_times(args.profiles, solution) if args.profiles else None
-    targets = [out] + ([export.profiles_path(out)] if times else [])
     for target in targets:
         problem = results.unwritable(target, (".csv",), args.force)
         if problem:
             return _fail(problem, ExitCode.BAD_INPUT)
     tables = [export.series(solution)] + ([export.profiles(solution, times)] if times else [])
-    written = [export.write(target, table) for target, table in zip(targets, tables)]
+    written = export.write_all(list(zip(targets, tables)))
     print("wrote " + ", ".join(map(str, written)))
     return ExitCode.OK
 
@@ -549,6 +566,10 @@ def main(argv=None) -> ExitCode:
         if args.traceback:
             raise
         return _fail(str(exc), ExitCode.BAD_INPUT)
+    except FileFault as exc:  # a file or folder that cannot be used, or a full disk
+        if args.traceback:
+            raise
+        return _fail(str(exc), ExitCode.FAILED if exc.full else ExitCode.BAD_INPUT)
     except PorolinesError as exc:
         if args.traceback:
             raise
@@ -558,6 +579,9 @@ def main(argv=None) -> ExitCode:
     except Exception as exc:  # a bug, ours or a plugin's: one line, the rest on request
         if args.traceback:
             raise
+        problem = fault(exc) if isinstance(exc, OSError) else None
+        if problem is not None:  # a file the checks before the work did not foresee
+            return _fail(str(problem), ExitCode.FAILED if problem.full else ExitCode.BAD_INPUT)
         return _fail(f"unexpected {type(exc).__name__}: {exc} (run with --traceback for "
                      "details; if a plugin is involved, check it first)", ExitCode.FAILED)
 

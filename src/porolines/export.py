@@ -9,12 +9,13 @@ a profile at that time is the end of the phase before.
 """
 
 import csv
+from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
 
 from .errors import ExportError
-from .files import replacing
+from .files import FileFault, replacing
 from .scales import display
 from .solution import FIELDS, Solution
 from .units import parse
@@ -105,8 +106,33 @@ def profiles_path(out: Path) -> Path:
 def write(path: Path, table: dict[str, list]) -> Path:
     """``table`` as CSV at ``path``, through a temporary file renamed when
     complete (a file there is replaced whole, or not at all)."""
-    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
+    with replacing(path) as tmp:
+        _write_csv(tmp, table)
+    return path
+
+
+def write_all(tables: list[tuple[Path, dict[str, list]]]) -> list[Path]:
+    """Each (path, table) as CSV, all or none: every table is written to its
+    temporary file before any is renamed, so that a failure (a full disk)
+    leaves the files that were there, none of them half-written."""
+    paths = [path for path, _ in tables]
+    try:
+        with ExitStack() as stack:
+            for path, table in tables:
+                _write_csv(stack.enter_context(replacing(path)), table)
+    except FileFault as exc:
+        if len(paths) == 1:
+            raise
+        message = str(exc)
+        for path in paths:  # replacing says the file it was writing is left as it was: all are
+            message = message.removesuffix(f"; {path} left as it was")
+        kept = " and ".join(map(str, paths))
+        raise FileFault(f"{message}; {kept} left as they were", exc.full) from exc.__cause__
+    return paths
+
+
+def _write_csv(path: Path, table: dict[str, list]) -> None:
+    with open(path, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(table)
         writer.writerows(zip(*table.values()))
-    return path

@@ -1,20 +1,124 @@
 """Files written whole or not at all: a temporary file beside the target,
 renamed onto it when complete, so that an interrupt or a failure leaves the
-file that was there (plots, CSV tables, fitted cases)."""
+file that was there (plots, CSV tables, fitted cases).
 
+And the faults of the file system said in one line that names the file:
+:class:`FileFault`, raised by the checks made before any work (an input
+that cannot be read, a folder that cannot be written, an output that is
+the input) and by :func:`replacing` when a write fails.
+"""
+
+import errno
 import os
-from contextlib import contextmanager
+import tempfile
+from contextlib import contextmanager, suppress
 from pathlib import Path
+
+from .errors import PorolinesError
+
+FULL = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT})  # the disk, a quota or ulimit -f
+
+
+class FileFault(PorolinesError):
+    """A file or folder cannot be read or written as asked; the message
+    names it. ``full``: the disk or a quota is full (the machine's fault,
+    not the input's)."""
+
+    def __init__(self, message: str, full: bool = False):
+        super().__init__(message)
+        self.full = full
+
+
+def fault(exc: OSError, path=None) -> FileFault | None:
+    """``exc``, an error of the file system about ``path`` (or the file it
+    names), as one line; None for an error that names no file and is no
+    full disk (not one of the file system's faults this can describe)."""
+    name = path if path is not None else exc.filename
+    reason = exc.strerror or str(exc)
+    if exc.errno in FULL:
+        where = f"writing {name}" if name is not None else "writing"
+        return FileFault(f"no space left {where}: the disk or a quota is full ({reason})",
+                         full=True)
+    if name is None:
+        return None
+    if isinstance(exc, PermissionError):
+        return FileFault(f"{name}: permission denied")
+    if isinstance(exc, FileExistsError):
+        return FileFault(f"{name} exists and is not a folder; give a folder, or a new name")
+    if isinstance(exc, IsADirectoryError):
+        return FileFault(f"{name} is a folder; give a file name")
+    if isinstance(exc, NotADirectoryError):
+        return FileFault(f"{name}: a part of the path is a file, not a folder")
+    if isinstance(exc, FileNotFoundError):
+        return FileFault(f"{name}: no such file or folder")
+    return FileFault(f"{name}: {reason}")
+
+
+def readable(path) -> None:
+    """FileFault if the file ``path`` is there but cannot be read (no
+    permission, a folder); a missing file is left to its reader to say."""
+    path = Path(path)
+    try:
+        open(path, "rb").close()
+    except FileNotFoundError:
+        return
+    except IsADirectoryError:
+        raise FileFault(f"{path} is a folder; give a file") from None
+    except PermissionError:
+        raise FileFault(f"{path}: cannot read it (permission denied)") from None
+    except OSError as exc:
+        raise (fault(exc, path) or exc) from None
+
+
+def writable_folder(folder, hint: str = "give a folder you can write in") -> None:
+    """FileFault unless files can be made in ``folder``, or ``folder`` can
+    be made (its nearest existing parent is a folder one can write in):
+    checked before any work, so that nothing computed is lost at the end.
+    Nothing is left behind. ``hint``: what to do instead, in the message."""
+    folder = Path(folder)
+    probe = folder
+    while not os.path.lexists(probe) and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        if probe == folder:
+            raise FileFault(f"{folder} exists and is not a folder; give a folder, or a new name")
+        raise FileFault(f"{folder}: {probe} is a file, not a folder")
+    try:
+        tempfile.TemporaryFile(dir=probe).close()
+    except OSError as exc:
+        where = f"{folder}: cannot write in it" if probe == folder else \
+            f"{folder}: cannot make it in {probe}"
+        raise FileFault(f"{where} ({exc.strerror or exc}); {hint}") from None
+
+
+def same_file(a, b) -> bool:
+    """Whether the paths ``a`` and ``b`` are one file (through symbolic or
+    hard links, ``./`` or ``..``)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them is not there (or cannot be looked at)
+        return Path(a).resolve() == Path(b).resolve()
 
 
 @contextmanager
 def replacing(path: Path):
     """A temporary path beside ``path`` to write to; renamed onto ``path``
-    when the block completes, removed if it fails."""
+    when the block completes, removed if it fails. A failed write of the
+    file system (no permission, a full disk) raises :class:`FileFault`
+    naming ``path``."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
     try:
         yield tmp
         os.replace(tmp, path)
+    except OSError as exc:
+        named = None if exc.filename is None or str(exc.filename) == str(tmp) else exc.filename
+        problem = fault(exc, path if named is None else named)
+        if problem is None:
+            raise
+        if problem.full:
+            problem = FileFault(f"{problem}; {path} left as it was", full=True)
+        raise problem from exc
     finally:
-        tmp.unlink(missing_ok=True)
+        with suppress(OSError):  # not there, or its folder not there: nothing to remove
+            tmp.unlink()

@@ -26,7 +26,7 @@ from scipy.optimize import brentq
 from . import results
 from .casefile import CaseError, load_case
 from .errors import SolverError, SteadyStateError
-from .files import replacing
+from .files import replacing, writable_folder
 from .scales import display
 from .simulation import Simulation
 from .solution import Solution
@@ -210,6 +210,7 @@ class Study:
 
     def __init__(self, name: str, items: list[Variant], folder: Path, force: bool = False):
         self.name, self.items, self.folder = name, items, Path(folder)
+        writable_folder(self.folder)  # before any run: a folder, or one that can be made
         mine = [self.table_path, self.plot_path]
         for item in items:
             mine += [self.result_path(item), results.partial_path(self.result_path(item))]
