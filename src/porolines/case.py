@@ -271,7 +271,8 @@ class Case(Strict):
     numerics: Numerics = Numerics()
     output: Output = Output()
     _directory: Path = PrivateAttr(default_factory=Path)  # of the case file
-    _text: str | None = PrivateAttr(default=None)  # the case file's text, if any
+    # the case file's text, if any, or a function that makes it (the data once overridden)
+    _text: object = PrivateAttr(default=None)
 
     def __init__(self, **data):
         self.__pydantic_validator__.validate_python(data, self_instance=self,
@@ -299,6 +300,8 @@ class Case(Strict):
         """The case as YAML: the file it came from, else its validated data."""
         import yaml
 
+        if callable(self._text):
+            self._text = self._text()
         return self._text or yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
 
     def materials(self):

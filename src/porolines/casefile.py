@@ -17,6 +17,16 @@ from .integrators import choose
 from .units import context_of
 
 
+# libyaml's loader where PyYAML has it (its wheels do): 5-10x faster than the
+# pure-Python one, the same data and the same error marks
+LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def read_yaml(text: str):
+    """The data of a YAML text (yaml.YAMLError if malformed)."""
+    return yaml.load(text, Loader=LOADER)
+
+
 def _location(loc) -> str:
     return ".".join(str(part) for part in loc) or "(top level)"
 
@@ -38,7 +48,7 @@ def key_lines(text: str) -> dict[tuple, int]:
                 walk(item, (*path, k))
 
     try:
-        walk(yaml.compose(text), ())
+        walk(yaml.compose(text, Loader=LOADER), ())
     except yaml.YAMLError:
         pass
     return lines
@@ -122,7 +132,7 @@ def set_field(data: dict, dotted: str, text: str, source: str, flag: str = "--se
         if not isinstance(node, (dict, list)):
             raise CaseError([f"{source}: {flag} {dotted}: {'.'.join(keys[:depth + 1])} is not a section"])
     try:
-        value = yaml.safe_load(text) if text.strip() else text
+        value = read_yaml(text) if text.strip() else text
     except yaml.YAMLError:
         raise CaseError([f"{source}: {flag} {dotted}: '{text}' is not a valid value"]) from None
     last = keys[-1]
@@ -136,13 +146,16 @@ def set_field(data: dict, dotted: str, text: str, source: str, flag: str = "--se
 
 def parse_case(data, source: str, directory: Path = Path("."), where=None) -> Case:
     """Validate a case given as plain data (from YAML); raise :class:`CaseError`.
-    ``where``: :func:`origins` of its fields, to say where a problem is."""
+    ``where``: :func:`origins` of its fields, to say where a problem is, or
+    a function that makes them (called only if there is a problem: finding
+    the lines parses the YAML again)."""
     if not isinstance(data, dict):
         raise CaseError([f"{source}: expected a mapping of sections (cell, fluid, ...), "
                          f"got {type(data).__name__}"])
     try:
         case = Case.model_validate(data, context=context_of(data))
     except ValidationError as exc:
+        where = where() if callable(where) else where
         raise CaseError(_problems(exc.errors(), source, where or {})) from None
     case._directory = directory
     try:
@@ -192,7 +205,7 @@ def _text(path: Path) -> str:
 def _parse_yaml(path: Path, text: str):
     """The data of YAML ``text`` from ``path`` (not None); CaseError if malformed."""
     try:
-        data = yaml.safe_load(text)
+        data = read_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
@@ -217,7 +230,7 @@ def load_case(path: str | Path, overrides: list[str] = (), varied: str | None = 
         if not isinstance(data, dict):
             break
         set_field(data, key.strip(), value, str(path), flag)
-    case = parse_case(data, str(path), path.parent, origins(text, given))
+    case = parse_case(data, str(path), path.parent, lambda: origins(text, given))
     # the text kept with results: the file itself, or the data once overridden
-    case._text = yaml.safe_dump(data, sort_keys=False) if given else text
+    case._text = (lambda: yaml.safe_dump(data, sort_keys=False)) if given else text
     return case

@@ -27,7 +27,7 @@ import numpy as np
 
 import porolines
 
-from .casefile import CaseError, load_case, set_field
+from .casefile import CaseError, load_case, read_yaml, set_field
 from .errors import SteadyStateError
 from .executor import Executor
 from .experiments import EARLY_OUTPUTS, Experiment, early_points, experiment
@@ -347,7 +347,7 @@ def fitted_case_text(result: FitResult, case: Path) -> str:
     import yaml
 
     item = next(e for e in result.problem.experiments if e.case_path == Path(case))
-    data = yaml.safe_load(load_case(item.case_path, list(item.overrides)).as_yaml())
+    data = read_yaml(load_case(item.case_path, list(item.overrides)).as_yaml())
     for setting in result.settings():
         key, _, value = setting.partition("=")
         set_field(data, key, value, str(case))

@@ -11,10 +11,11 @@ output, with IDA restarted there.
 from dataclasses import dataclass
 
 import numpy as np
-import yaml
 from pydantic import ValidationError
+from yaml import YAMLError
 
 from .case import Case
+from .casefile import read_yaml
 from .errors import RestartError
 from .solution import Solution
 
@@ -82,8 +83,8 @@ def _case_of(previous: Solution, source: str) -> Case:
     """The case that made ``previous``, from the YAML it carries (validated
     as data: its laws are not made)."""
     try:
-        return Case.model_validate(yaml.safe_load(previous.case))
-    except (yaml.YAMLError, ValidationError, TypeError):
+        return Case.model_validate(read_yaml(previous.case))
+    except (YAMLError, ValidationError, TypeError):
         raise RestartError(f"{source}: its case cannot be read back") from None
 
 
