@@ -624,16 +624,17 @@ right-hand side the ratio is about 1 by construction; 3x would need an
 integrator that reaches the error with a third of the evaluations, and for
 this non-stiff problem DOP853 already takes about 50 steps for six phases.
 What porolines adds is the phase loop (events located on the dense output,
-every output turned back into the DAE state). Against a user's right-hand side
-built from the DAE residual, porolines' gain is the cost of its right-hand side
-(one tridiagonal LAPACK solve instead of two residual calls and a banded
-solve). SUNDIALS CVODE's Adams method (scikit-sundae, which needs a linear
-solver for it: GMRES) on the same right-hand side is in the first section too.
-A numba right-hand side was tried by the lead and not adopted (not measured
-here). The Lagrangian code has no moving-grid advection term, so its step
-count does not grow with its grid, and its right-hand side is cheap; its grid
-error is larger at the same number of cells (the N column: it needs several
-times porolines' cells), which is what porolines' grid buys.
+outputs made on demand). Against a user's right-hand side built from the DAE
+residual, porolines' gain is the cost of its right-hand side (compiled: one
+Thomas solve instead of two residual calls and a banded solve). SUNDIALS
+CVODE's Adams method (scikit-sundae, which needs a linear solver for it:
+GMRES) on the same right-hand side is in the first section too. The
+Lagrangian code here (tests/lagrangian.py's discretisation) has no
+moving-grid advection term, so its step count does not grow with its grid;
+its grid error is larger at the same number of cells (the N column). The
+tuned peer of benchmarks/peer.py, whose flux quadrature is exact for the
+steady state, needs fewer cells than porolines: see "Work-precision against
+an independent peer".
 
 Why goal 2 is out of reach: on the Landau grid the solid moves relative to the
 faces (the advection line under the fine-grid table: fastest near the wall,
