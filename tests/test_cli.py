@@ -51,7 +51,7 @@ def test_q16_run_writes_the_documented_layout(workdir, capsys):
     with h5py.File(workdir / "q16.h5") as f:
         T = f["time"].shape[0]
         for name, units in [("time", "s"), ("cavity/radius", "m"), ("cavity/area", "m^2"),
-                            ("injection_pressure", "K"), ("phase", "1"), ("state/y", "1"),
+                            ("injection_pressure", "1"), ("phase", "1"), ("state/y", "1"),
                             ("state/area_rate", "1"), ("state/alpha", "1"),
                             ("steady/cavity_area", "m^2"), ("phases/start", "s")]:
             assert f[name].attrs["units"] == units, name

@@ -9,34 +9,50 @@ solver's state at each output, from which porolines derives every field;
 the fields named in the case's ``output.fields`` are stored as well, for
 other readers.
 
-Layout (every dataset has a ``units`` attribute, "1" when dimensionless):
+Layout (every dataset of numbers has ``units``, SI or "1", never a unit
+of the model such as "K", which unit parsers read as kelvin, and every
+dataset a ``long_name``; a value stored as "1" that is not a pure number
+says in its long_name what it is divided by: "injection pressure / bulk
+modulus K", "r / b", ...; text, ``/phases/name`` and ``reason``, has no
+units, as in CF, where units are for numbers only):
 
-    /time                      (T,)        s, or T_pe in a dimensionless case
-    /cavity/radius, velocity   (T,)        m, m/s
-    /cavity/area or volume     (T,)        m^2 (cylindrical) or m^3 (spherical, planar)
-    /injection_pressure        (T,)        Pa (or units of K)
-    /injection_rate            (T,)        m^3/s (or alpha): as held, or as found under a held pressure
-    /phase                     (T,)        index into the attributes ``names``, ``rates``
-                                           (the rate or pressure held, as given) and
+    /time                      (time)      s, or "1" (t / T_pe) in a dimensionless case
+    /cavity/radius, velocity   (time)      m, m/s
+    /cavity/area or volume     (time)      m^2 (cylindrical) or m^3 (spherical, planar)
+    /injection_pressure        (time)      Pa, or "1" (p / K) where the case has no K
+    /injection_rate            (time)      m^3/s (or "1": alpha): as held, or as found under
+                                           a held pressure
+    /phase                     (time)      index into the attributes ``names``, ``rates``
+                                           (the rate or pressure held, as given, in
+                                           ``rates_units``: m^3/s, Pa or "1") and
                                            ``controls`` ("rate" or "pressure")
-    /state/y                   (T, 2N+1)   the solver's unknowns (porolines.residual)
-    /state/area_rate           (T,)        dA/dt, A = (a/a0)^d
-    /state/alpha               (T,)        the injection rate, dimensionless
-    /state/kappa               (T, N)      k/k0 at the interior faces and the last cell
+    /state/y                   (time, unknown)  the solver's unknowns, 2N+1 (porolines.residual)
+    /state/area_rate           (time)      dA/dt, A = (a/a0)^d
+    /state/alpha               (time)      the injection rate, dimensionless
+    /state/kappa               (time, cell)  k/k0 at the interior faces and the last cell
                                            (a permeability law that is not constant)
-    /state/branch              (T, K, N)   branches of a law with kinks
-    /grid/xi_faces, xi_centres (N+1,), (N,) the Landau grid; attributes ``a0``, ``geometry``
-    /fields/<name>             (T, N)      the fields of ``output.fields``, if any
-    /phases/name, start, end, reason (P,)  each phase that ran and why it ended
-    /steady/rate, alpha, cavity_radius, cavity_area               (R,)
-    /steady/r, porosity_change, stress, pressure, displacement    (R, M)
+    /state/branch              (time, kink, cell)  branches of a law with kinks
+    /grid/xi_faces, xi_centres (face), (cell)  the Landau grid, "1"; attributes ``a0``, ``geometry``
+    /fields/<name>             (time, cell) or (time, face)  the fields of ``output.fields``
+    /phases/name, start, end, reason (record)  each phase that ran and why it ended
+    /steady/rate               (rate)      the steady states' injection rates (coordinate)
+    /steady/alpha, cavity_radius, cavity_area or cavity_volume      (rate)
+    /steady/r, porosity_change, stress, pressure, displacement    (rate, point)
+
+The dimensions are HDF5 dimension scales, as netCDF-4 writes them:
+``/time`` is the time coordinate; ``/cell``, ``/face``, ``/unknown``,
+``/kink``, ``/phases/record`` and ``/steady/point`` are dimensions that
+hold no data. So ``xarray.open_datatree(path, engine="h5netcdf")`` (or
+``open_dataset`` with ``group="cavity"``, ...) reads the file.
 
 Root attributes: ``porolines_version``, ``case`` (the case as YAML),
 ``alpha`` and ``rate`` (per phase), ``beta``, ``T_pe`` (s, NaN if
 dimensionless), the scales ``scale_length``, ``scale_time``,
 ``scale_stress``, ``scale_porosity``, ``scale_rate``, ``scale_volume`` (NaN
 where unknown), ``geometry``,
-``completed`` (bool), and the solver statistics under ``stats_*``.
+``completed`` (bool), and the solver statistics under ``stats_*``. Each
+attribute that is a number has its units beside it, in ``NAME_units``
+(``rate_units``: one per phase).
 A partial file left by a killed run opens with ``h5py.File(path, "r",
 swmr=True)`` (or :func:`read`).
 """
@@ -65,6 +81,21 @@ SCALE_KEYS = ("length", "time", "stress", "porosity", "rate", "volume")  # of Sc
 DATASETS = {"time": "time", "cavity radius": "cavity/radius", "cavity area": "cavity/area",
             "cavity volume": "cavity/volume", "cavity velocity": "cavity/velocity",
             "injection pressure": "injection_pressure", "injection rate": "injection_rate"}
+# steady block name -> (quantity, long name), as porolines.solution.SCALARS
+STEADY = {"rate": ("rate", "injection rate Q (given, or found for a held pressure)"),
+          "alpha": ("1", "dimensionless injection rate alpha"),
+          "cavity_radius": ("length", "steady cavity radius a"),
+          "cavity_area": ("area", "steady cavity area pi a^2"),
+          "cavity_volume": ("volume", "steady cavity volume"),
+          "r": ("length", "radius r"),
+          "porosity_change": ("1", "porosity change phi = (phi_f - phi_f0)/(1 - phi_f0)"),
+          "porosity": ("1", "porosity phi_f"),
+          "stress": ("stress", "effective stress sigma'"),
+          "pressure": ("stress", "fluid pressure, 0 at the rim"),
+          "displacement": ("length", "radial solid displacement u_r")}
+# the units of the root attributes that are numbers (per phase: "rate")
+SCALE_UNITS = {"length": "m", "time": "s", "stress": "Pa", "porosity": "1", "rate": "m^3/s",
+               "volume": "m^3"}
 COMPRESSION = dict(compression="gzip", compression_opts=4, shuffle=True)
 CHUNK_BYTES = 256 * 1024
 FLUSH_SECONDS = 2.0
@@ -122,7 +153,8 @@ def unwritable_run(out: Path, force: bool, folder: bool, restart: Path | None) -
 
 def run_attributes(sim) -> dict:
     """The root attributes of a run's result file, from its
-    :class:`porolines.simulation.Simulation`."""
+    :class:`porolines.simulation.Simulation`; each number's units are in
+    ``NAME_units`` (see :func:`attribute_units`)."""
     phases, scales = sim.parameters.phases, sim.scales
     attrs = {"porolines_version": __version__, "case": sim.case.as_yaml(),
              "alpha": [p.alpha for p in phases], "beta": sim.parameters.beta,
@@ -131,38 +163,70 @@ def run_attributes(sim) -> dict:
         value = getattr(scales, key)
         attrs[f"scale_{key}"] = float("nan") if value is None else value
     attrs["geometry"] = scales.geometry
+    units = {"alpha": "1", "beta": "1", "T_pe": "s", "rate": held_units(sim),
+             **{f"scale_{key}": SCALE_UNITS[key] for key in SCALE_KEYS}}
+    attrs.update({f"{key}_units": value for key, value in units.items()})
     return attrs
+
+
+def held_units(sim) -> list[str]:
+    """The units of what each phase holds, as given (the root ``rate`` and
+    ``/phase``'s ``rates``): m^3/s or Pa, or "1" (alpha, or P/K)."""
+    return [sim.scales.unit("rate" if p.control == "rate" else "stress")[1]
+            for p in sim.parameters.phases]
+
+
+def attribute_units(key: str, value) -> str | None:
+    """The units of a solver statistic ``stats_KEY`` (seconds where the
+    key ends in ``_s``, else counts and relative errors: "1"); None for
+    what is not a number (text, flags)."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        return None
+    return "s" if key.endswith("_s") else "1"
+
+
+def describe(obj, units: str, long_name: str, description: str | None = None) -> None:
+    """The one place a result file's units are written: ``units`` (SI, or
+    "1"; never a unit of the model such as "K", which unit parsers read as
+    kelvin) and a ``long_name`` saying what a "1" is divided by (see
+    :meth:`porolines.scales.Scales.long_name`), as CF and xarray read them."""
+    obj.attrs["units"], obj.attrs["long_name"] = units, long_name
+    if description is not None:
+        obj.attrs["description"] = description
+
+
+def describe_quantity(obj, scales: Scales, quantity: str, name: str,
+                      description: str | None = None) -> None:
+    """:func:`describe` for a value of ``quantity`` (porolines.scales) as results hold it."""
+    describe(obj, scales.unit(quantity)[1], scales.long_name(quantity, name), description)
 
 
 def steady_block(sim, points: int = 200) -> dict:
     """The semi-analytic steady state of every injection rate of a
     :class:`porolines.simulation.Simulation`, for its result file: name ->
-    (array, units), profiles on radii graded toward the wall."""
+    (array, units), profiles on radii graded toward the wall (quantities
+    and names in :data:`STEADY`)."""
     states, scales = sim.steady_states, sim.scales
-    L, L_u = scales.unit("length")
-    size_name, size_quantity = size_of(sim)
-    A, A_u = scales.unit(size_quantity)
-    K, K_u = scales.unit("stress")
-    block = {
-        "rate": (np.array(sim.steady_rates), scales.unit("rate")[1]),
-        "alpha": (np.array([s.alpha for s in states]), "1"),
-        "cavity_radius": (np.array([s.cavity_radius for s in states]) * L, L_u),
-        size_name: (np.array([s.size for s in states]) * A, A_u),
+    size_name = size_of(sim)[0]
+    model = {  # name -> values in the model's units
+        "alpha": np.array([s.alpha for s in states]),
+        "cavity_radius": np.array([s.cavity_radius for s in states]),
+        size_name: np.array([s.size for s in states]),
     }
-    if not states:
-        return block
-    eta = np.linspace(0, 1, points) ** 2
-    r = np.array([s.cavity_radius + (1 - s.cavity_radius) * eta for s in states])
-    phi = np.array([s.phi(ri) for s, ri in zip(states, r)])
-    block.update({
-        "r": (r * L, L_u),
-        "porosity_change": (phi, "1"),
-        "stress": (np.array([s.stress(ri) for s, ri in zip(states, r)]) * K, K_u),
-        "pressure": (np.array([s.pressure(ri) for s, ri in zip(states, r)]) * K, K_u),
-        "displacement": (np.array([s.displacement(ri) for s, ri in zip(states, r)]) * L, L_u),
-    })
-    if scales.porosity is not None:
-        block["porosity"] = (scales.porosity + (1 - scales.porosity) * phi, "1")
+    if states:
+        eta = np.linspace(0, 1, points) ** 2
+        r = np.array([s.cavity_radius + (1 - s.cavity_radius) * eta for s in states])
+        model["r"] = r
+        for name, field in (("porosity_change", "phi"), ("stress", "stress"),
+                            ("pressure", "pressure"), ("displacement", "displacement")):
+            model[name] = np.array([getattr(s, field)(ri) for s, ri in zip(states, r)])
+    block = {"rate": (np.array(sim.steady_rates), scales.unit("rate")[1])}  # as given
+    for name, values in model.items():
+        factor, units = scales.unit(STEADY[name][0])
+        block[name] = (values * factor, units)
+    if states and scales.porosity is not None:
+        block["porosity"] = (scales.porosity + (1 - scales.porosity) * model["porosity_change"],
+                             "1")
     return block
 
 
@@ -239,49 +303,88 @@ class ResultWriter:
 
     def _create(self, steady: dict) -> None:
         f, sim, n = self.file, self.sim, self.kinematics.size
-        cells = self.kinematics.grid.cells
+        cells, scales = self.kinematics.grid.cells, sim.scales
         for key, value in {**run_attributes(sim), "completed": False}.items():
             f.attrs[key] = value
-        f.attrs["stats_cells"] = cells
+        f.attrs["stats_cells"], f.attrs["stats_cells_units"] = cells, "1"
+        # HDF5 dimension scales (netCDF-4's dimensions: xarray, h5netcdf, netCDF-C)
+        self.dims = {}
+        time = self._series("time", (), "time", SCALARS["time"][1])
+        time.make_scale("time")
+        dims = {"time": time, "cell": _dimension(f, "cell", cells),
+                "face": _dimension(f, "face", cells + 1), "unknown": _dimension(f, "unknown", n)}
+        if self.kinks:
+            dims["kink"] = _dimension(f, "kink", self.kinks)
+        self.dims = dims
         grid = f.create_group("grid")
-        grid.attrs["a0"] = sim.parameters.a0
-        grid.create_dataset("xi_faces", data=self.kinematics.grid.faces)
-        grid.create_dataset("xi_centres", data=self.kinematics.grid.centres)
+        grid.attrs["a0"], grid.attrs["a0_units"] = sim.parameters.a0, "1"
+        grid.attrs["a0_long_name"] = "port radius a0 / b"
+        for key, data, dim in (("xi_faces", self.kinematics.grid.faces, "face"),
+                               ("xi_centres", self.kinematics.grid.centres, "cell")):
+            d = grid.create_dataset(key, data=data)
+            describe(d, "1", f"Landau coordinate xi of the cell {key[3:]}",
+                     "xi = (r - a)/(1 - a), r and a in units of b")
+            _attach(d, dims, dim)
         grid.attrs["geometry"] = sim.parameters.geometry.name
         for name, dataset in self.scalars.items():
-            self._series(dataset, (), sim.scales.unit(SCALARS[name][0])[1], SCALARS[name][1])
-        phase = self._series("phase", (), "1", "index of the phase", dtype=int)
+            if name != "time":
+                self._series(dataset, (), SCALARS[name][0], SCALARS[name][1], name)
+        phase = self._series("phase", (), "1", "index of the phase", "phase", dtype=int)
         phase.attrs["names"] = np.array([p.name for p in sim.parameters.phases], dtype=STRINGS)
         phase.attrs["rates"] = np.array([p.rate for p in sim.parameters.phases], dtype=float)
+        phase.attrs["rates_units"] = np.array(held_units(sim), dtype=STRINGS)
         phase.attrs["controls"] = np.array([p.control for p in sim.parameters.phases],
                                            dtype=STRINGS)
-        self._series("state/y", (n,), "1", "the solver's unknowns")
+        self._series("state/y", ("unknown",), "1", "the solver's unknowns")
         self._series("state/area_rate", (), "1", "dA/dt, A = (a / a0)^d")
         self._series("state/alpha", (), "1", "dimensionless injection rate")
         if self.varying_k:
-            self._series("state/kappa", (cells,), "1", "k/k0 at the interior faces and last cell")
+            self._series("state/kappa", ("cell",), "1", "k/k0 at the interior faces and last cell")
         if self.kinks:
-            self._series("state/branch", (self.kinks, cells), "1", "branches", dtype=bool)
+            self._series("state/branch", ("kink", "cell"), "1", "branches", dtype=bool)
         for name in self.fields:
-            width = cells + 1 if name == "r faces" else cells
-            self._series(f"fields/{name.replace(' ', '_')}", (width,),
-                         sim.scales.unit(FIELDS[name][0])[1], FIELDS[name][1])
+            self._series(f"fields/{name.replace(' ', '_')}",
+                         ("face" if name == "r faces" else "cell",), FIELDS[name][0],
+                         FIELDS[name][1], name)
         phases = f.create_group("phases")
+        record = _dimension(phases, "record", None)
         for key, dtype in (("name", STRINGS), ("reason", STRINGS), ("start", float), ("end", float)):
             d = phases.create_dataset(key, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(64,))
+            d.dims[0].attach_scale(record)
             if key in ("start", "end"):
-                d.attrs["units"] = sim.scales.unit("time")[1]
+                describe_quantity(d, scales, "time", f"time at which each phase {key}ed")
+            else:  # text: no units, as CF has none for it
+                d.attrs["long_name"] = {"name": "name of each phase that ran",
+                                        "reason": "why each phase ended"}[key]
+        if steady:
+            group = f.create_group("steady")
+            points = steady["r"][0].shape[1] if "r" in steady else 0
+            scale = {"point": _dimension(group, "point", points) if points else None}
         for name, (values, units) in steady.items():
             d = f.create_dataset(f"steady/{name}", data=values)
-            d.attrs["units"] = units
+            quantity, long_name = STEADY[name]
+            describe(d, units, scales.long_name(quantity, long_name))
+            if name == "rate":
+                d.make_scale("rate")
+                scale["rate"] = d
+        for name in steady:
+            if name != "rate":
+                for axis, dim in enumerate(("rate", "point")[:f[f"steady/{name}"].ndim]):
+                    f[f"steady/{name}"].dims[axis].attach_scale(scale[dim])
 
-    def _series(self, name: str, shape: tuple, units: str, description: str, dtype=float):
-        """A resizable dataset of one row per output, chunked and compressed."""
-        row = max(1, int(np.prod(shape)) * np.dtype(dtype).itemsize)
-        chunk = (max(1, min(4096, CHUNK_BYTES // row)), *shape)
-        d = self.file.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape),
+    def _series(self, name: str, shape: tuple, quantity: str, description: str,
+                long_name: str | None = None, dtype=float):
+        """A resizable dataset of one row per output, chunked and compressed,
+        of ``quantity`` (porolines.scales); ``shape`` names the dimensions
+        after time."""
+        sizes = tuple(self.dims[dim].shape[0] for dim in shape)
+        row = max(1, int(np.prod(sizes)) * np.dtype(dtype).itemsize)
+        chunk = (max(1, min(4096, CHUNK_BYTES // row)), *sizes)
+        d = self.file.create_dataset(name, shape=(0, *sizes), maxshape=(None, *sizes),
                                      dtype=dtype, chunks=chunk, **COMPRESSION)
-        d.attrs["units"], d.attrs["description"] = units, description
+        describe_quantity(d, self.sim.scales, quantity, long_name or description, description)
+        if name != "time":
+            _attach(d, self.dims, "time", *shape)
         return d
 
     def _empty(self, rows: int) -> tuple:
@@ -359,6 +462,9 @@ class ResultWriter:
             f.attrs["completed"] = completed
             for key, value in stats.items():
                 f.attrs[f"stats_{key}"] = value
+                units = attribute_units(key, value)
+                if units is not None:
+                    f.attrs[f"stats_{key}_units"] = units
         if not completed:
             return self.partial
         os.replace(self.partial, self.path)
@@ -392,6 +498,22 @@ def set_aside(partial: Path | None):
             os.replace(aside, partial)
         raise
     aside.unlink()
+
+
+def _dimension(group: h5py.Group, name: str, size: int | None) -> h5py.Dataset:
+    """A netCDF-4 dimension without a coordinate variable (an HDF5
+    dimension scale of that name, which readers take for the dimension,
+    not for data); ``size`` None: unlimited, as long as what it measures."""
+    d = group.create_dataset(name, shape=(size or 0,), maxshape=(size,), dtype="f4",
+                             **({} if size else {"chunks": (64,)}))
+    d.make_scale(f"This is a netCDF dimension but not a netCDF variable.{size or 0:10}")
+    describe(d, "1", f"the dimension {name} (holds no data)")
+    return d
+
+
+def _attach(dataset: h5py.Dataset, dims: dict, *names: str) -> None:
+    for axis, name in enumerate(names):
+        dataset.dims[axis].attach_scale(dims[name])
 
 
 def _append(dataset: h5py.Dataset, rows: np.ndarray) -> None:
@@ -461,8 +583,8 @@ def read(path: Path, lazy: bool = False) -> tuple[Solution, dict]:
         rates = [float(q) for q in f["phase"].attrs.get("rates", [])]
         controls = [str(c) for c in f["phase"].attrs.get("controls", [])] or None
         phases = _read_phases(f)
-        stats = {k[6:]: v.item() if hasattr(v, "item") else v
-                 for k, v in attrs.items() if k.startswith("stats_")}
+        stats = {k[6:]: v.item() if hasattr(v, "item") else v for k, v in attrs.items()
+                 if k.startswith("stats_") and not k.endswith("_units")}
         attrs["steady"] = {k: f["steady"][k][()] for k in f["steady"]} if "steady" in f else {}
     except ResultFileError:
         f.close()

@@ -16,6 +16,12 @@ DIMENSIONLESS = {"length": "b", "area": "b^2", "volume": "b^3", "time": "T_pe",
                  "velocity": "b/T_pe", "stress": "K", "rate": "alpha", "1": "1"}
 # the model's unit of volume where it is not b^3 (the planar cell's is A b)
 VOLUME_UNIT = {"planar": "A b", "cylindrical": "h b^2"}
+# the model's unit of each quantity in words: a value stored with units "1"
+# says in its long_name what it is divided by ("injection pressure / bulk
+# modulus K"), since no unit string may say it ("K" parses as kelvin)
+IN_WORDS = {"length": "{} / b", "area": "{} / b^2", "volume": "{} / b^3", "time": "{} / T_pe",
+            "velocity": "{} / (b / T_pe)", "stress": "{} / bulk modulus K",
+            "rate": "{}, as alpha (dimensionless)", "1": "{}"}
 # SI unit -> (factor, unit) in which people read it
 DISPLAY = {"m": (1e3, "mm"), "m^2": (1e6, "mm^2"), "m^3": (1e6, "mL"), "m/s": (1e3, "mm/s"),
            "m^3/s": (6e7, "mL/min"), "s": (1.0, "s"), "Pa": (1.0, "Pa"), "1": (1.0, "1")}
@@ -40,14 +46,25 @@ class Scales:
     def unit(self, quantity: str) -> tuple[float, str]:
         """The factor from the dimensionless value of ``quantity`` to the
         value stored in results, and that value's unit: SI where the scale
-        is known, else "1" ("K" for stresses of a physical case without K)."""
+        is known, else "1" (a stress of a physical case without K too, in
+        units of K: see :meth:`long_name`; "K" would read as kelvin)."""
         scale = {"length": self.length, "time": self.time, "stress": self.stress,
                  "rate": self.rate, "1": 1.0, "volume": self.volume,
                  "area": self.length and self.length**2,
                  "velocity": self.length and self.time and self.length / self.time}[quantity]
         if scale is not None:
             return scale, SI[quantity]
-        return 1.0, "K" if quantity == "stress" and self.physical else "1"
+        return 1.0, "1"
+
+    def long_name(self, quantity: str, name: str) -> str:
+        """What a stored value of ``quantity`` named ``name`` is: the name,
+        and in which unit of the model, where it is stored as "1"."""
+        if self.unit(quantity)[1] != "1":
+            return name
+        words = IN_WORDS[quantity]
+        if quantity == "volume" and self.geometry in VOLUME_UNIT:
+            words = "{} / " + VOLUME_UNIT[self.geometry]
+        return words.format(name)
 
     def to_model(self, quantity: str, value):
         """``value`` of ``quantity`` as results and cases give it (SI where
@@ -81,6 +98,6 @@ def display(unit: str, quantity: str) -> tuple[float, str]:
     ``quantity`` is labelled in the model's units (b^2, T_pe, alpha)."""
     if unit in DISPLAY and unit != "1":
         return DISPLAY[unit]
-    if unit == "K":
+    if unit == "K":  # the units of stresses in K written before issue 26
         return 1.0, "K"
     return 1.0, DIMENSIONLESS[quantity]
