@@ -1,0 +1,229 @@
+"""Result files read by the rest of the ecosystem (issue 26): xarray through
+h5netcdf (HDF5 dimension scales), and units strings that unit parsers
+read as the right quantity (pint here; "K" for "in units of the bulk
+modulus" read as kelvin)."""
+
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pint
+import pytest
+
+from porolines import results
+from porolines.simulation import Simulation
+
+from helpers import CASES, dimensionless_case, q16_phases, run
+
+xr = pytest.importorskip("xarray")
+pytest.importorskip("h5netcdf")
+
+UREG = pint.UnitRegistry()
+FIELDS = ["r", "r faces", "porosity change", "stress", "pressure"]
+DIMENSIONS = {"cell", "face", "unknown", "kink", "record", "point"}  # scales that hold no data
+
+
+@pytest.fixture(scope="module")
+def q16(tmp_path_factory):
+    """One q16 cycle on 40 cells, through the command line: a physical
+    case without K, so stresses are stored in units of K."""
+    from porolines import cli
+
+    out = tmp_path_factory.mktemp("q16") / "q16.h5"
+    status = cli.main(["run", str(CASES / "q16.yaml"), "-o", str(out), "--no-plots",
+                       "--set", "numerics.cells=40", "--set", "schedule.cycles=1"])
+    assert status == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def pressure(tmp_path_factory):
+    """A physical case that gives K (stresses in Pa) and holds a pressure."""
+    from porolines import cli
+
+    out = tmp_path_factory.mktemp("pressure") / "pressure.h5"
+    status = cli.main(["run", str(CASES / "pressure.yaml"), "-o", str(out), "--no-plots",
+                       "--set", "numerics.cells=40", "--set", "schedule.cycles=1"])
+    assert status == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def dimensionless(tmp_path_factory):
+    """A dimensionless hysteretic case (branches stored) with radial fields."""
+    case = dimensionless_case(q16_phases(5.0, 5.0), beta=5.0, law="hysteretic",
+                              law_parameters={"unloading": 0.2}, cells=20)
+    out = tmp_path_factory.mktemp("dimensionless") / "d.h5"
+    Simulation(case).solve(output=out, fields=FIELDS)
+    return out
+
+
+def units_in(path) -> dict:
+    """Every units string in the file: "dataset" or "object@attribute" -> units."""
+    units = {}
+    with h5py.File(path) as f:
+        def collect(name, obj):
+            for key, value in obj.attrs.items():
+                if key == "units":
+                    units[name] = str(value)
+                elif key.endswith("_units"):
+                    values = np.atleast_1d(value).astype(str)
+                    for k, v in enumerate(values):
+                        units[f"{name}@{key[:-6]}[{k}]"] = v
+        collect("/", f)
+        f.visititems(collect)
+    return units
+
+
+def quantity(units: str):
+    return UREG.Quantity(1.0, units)
+
+
+# --- import porolines; porolines.results.read(path)
+
+def test_results_read_after_a_plain_import(q16):
+    done = subprocess.run([sys.executable, "-c", "import porolines\n"
+                           f"sol, attrs = porolines.results.read({str(q16)!r})\nprint(len(sol))"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert int(done.stdout) > 100
+
+
+def test_an_unknown_attribute_is_still_an_attribute_error():
+    import porolines
+
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        porolines.nothing  # noqa: B018
+    assert callable(porolines.laws)  # the function, not the module porolines.laws
+
+
+# --- xarray
+
+@pytest.mark.parametrize("name", ["q16", "pressure", "dimensionless"])
+def test_every_group_opens_in_xarray(name, request):
+    path = request.getfixturevalue(name)
+    tree = xr.open_datatree(path, engine="h5netcdf")
+    for node in tree.subtree:
+        for variable in node.to_dataset().data_vars.values():
+            assert "units" in variable.attrs or variable.dtype.kind in "USO", (node.path,
+                                                                               variable.name)
+    tree.close()
+
+
+def test_the_cavity_series_in_xarray(q16):
+    with xr.open_dataset(q16, engine="h5netcdf") as ds:
+        assert dict(ds.sizes) == {"time": ds.time.size} and ds.time.size > 100
+        assert ds.time.attrs["units"] == "s" and ds.time[-1] == pytest.approx(270.0)
+        assert set(ds.data_vars) == {"injection_pressure", "injection_rate", "phase"}
+        assert ds.injection_rate.attrs["units"] == "m^3/s"
+        assert ds.injection_rate[0] * 6e7 == pytest.approx(16.0)
+        assert ds.injection_pressure.attrs == {
+            "units": "1", "long_name": "injection pressure / bulk modulus K",
+            "description": "fluid pressure at the wall, p(a)"}
+    with xr.open_datatree(q16, engine="h5netcdf") as tree:
+        cavity = tree["cavity"].to_dataset()
+        assert set(cavity.data_vars) == {"radius", "area", "velocity"}
+        assert cavity.radius.dims == ("time",) and "time" in cavity.coords  # inherited
+        assert [cavity[v].attrs["units"] for v in ("radius", "area", "velocity")] == \
+            ["m", "m^2", "m/s"]
+        assert cavity.radius[0] * 1e3 == pytest.approx(1.25)
+        assert tree["grid/xi_faces"].dims == ("face",) and tree["grid/xi_centres"].dims == ("cell",)
+        assert tree["state/y"].dims == ("time", "unknown") and tree["state/y"].shape[1] == 81
+        assert tree["phases/name"].values.tolist() == ["injection", "relaxation"]
+        assert tree["phases/end"].attrs["units"] == "s"
+        steady = tree["steady"].to_dataset()
+        assert steady.stress.dims == ("rate", "point") and steady.rate.attrs["units"] == "m^3/s"
+        assert steady.stress.attrs["units"] == "1"
+    with xr.open_dataset(q16, engine="h5netcdf", group="cavity") as cavity:
+        assert cavity.radius.dims == ("time",) and cavity.radius.attrs["units"] == "m"
+
+
+def test_fields_and_branches_in_xarray(dimensionless):
+    with xr.open_datatree(dimensionless, engine="h5netcdf") as tree:
+        fields = tree["fields"].to_dataset()
+        assert fields.stress.dims == ("time", "cell") and fields.r_faces.dims == ("time", "face")
+        assert fields.stress.shape == (tree.time.size, 20) and fields.r_faces.shape[1] == 21
+        assert fields.stress.attrs["long_name"] == "stress / bulk modulus K"
+        assert fields.r.attrs["long_name"] == "r / b"
+        assert tree["state/branch"].dims == ("time", "kink", "cell")
+        assert tree["time"].attrs == {"units": "1",
+                                      "long_name": "time since the start of the run / T_pe",
+                                      "description": "time since the start of the run"}
+
+
+# --- units
+
+@pytest.mark.parametrize("name", ["q16", "pressure", "dimensionless"])
+def test_every_units_string_parses_and_none_is_a_temperature(name, request):
+    path = request.getfixturevalue(name)
+    units = units_in(path)
+    assert units
+    for where, u in units.items():
+        q = quantity(u)
+        assert not q.check("[temperature]"), (where, u)
+    # a stress or pressure is a pressure where K is known, a pure number otherwise
+    stresses = [w for w in units
+                if w.split("/")[-1] in ("injection_pressure", "stress", "pressure")]
+    assert len(stresses) >= 3
+    physical = name == "pressure"
+    for where in stresses:
+        q = quantity(units[where])
+        assert q.check("[pressure]") if physical else q.dimensionless, (where, units[where])
+
+
+@pytest.mark.parametrize("name", ["q16", "pressure", "dimensionless"])
+def test_every_dataset_and_every_number_has_units(name, request):
+    path = request.getfixturevalue(name)
+    with h5py.File(path) as f:
+        def check(where, obj):
+            if isinstance(obj, h5py.Dataset):
+                text = obj.dtype.kind == "O"
+                assert "units" in obj.attrs or text, where  # text: no units
+                assert "long_name" in obj.attrs, where
+            for key, value in obj.attrs.items():
+                if key in ("DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME") or \
+                        key.endswith("_units"):
+                    continue
+                number = np.asarray(value).dtype.kind in "fiu"
+                if number and key != "units":
+                    assert f"{key}_units" in obj.attrs, (where, key)
+        check("/", f)
+        f.visititems(check)
+
+
+def test_the_units_of_the_numbers_given(q16, pressure):
+    with h5py.File(q16) as f:
+        assert f.attrs["T_pe_units"] == "s" and f.attrs["beta_units"] == "1"
+        assert list(f.attrs["rate_units"]) == ["m^3/s", "m^3/s"]
+        assert list(f["phase"].attrs["rates_units"]) == ["m^3/s", "m^3/s"]
+        assert f.attrs["scale_stress_units"] == "Pa" and np.isnan(f.attrs["scale_stress"])
+        assert f.attrs["stats_solve_time_s_units"] == "s" and f.attrs["stats_steps_units"] == "1"
+        assert f["grid/xi_faces"].attrs["units"] == "1"
+    with h5py.File(pressure) as f:
+        assert list(f.attrs["rate_units"]) == ["Pa", "m^3/s"]  # a held pressure, then a rate
+        assert f["injection_pressure"].attrs["units"] == "Pa"
+        assert f["injection_pressure"].attrs["long_name"] == "injection pressure"
+
+
+def test_stats_read_back_without_their_units(q16):
+    sol, attrs = results.read(q16)
+    assert not [k for k in sol.stats if k.endswith("_units")]
+    assert attrs["T_pe_units"] == "s"
+
+
+def test_a_file_with_the_old_units_still_reads(q16, tmp_path, capsys):
+    """Files written before issue 26 say "K" for stresses in units of K;
+    porolines takes its units from the scales, never from these strings."""
+    old = tmp_path / "old.h5"
+    old.write_bytes(q16.read_bytes())
+    with h5py.File(old, "r+") as f:
+        for name in ("injection_pressure", "steady/stress", "steady/pressure"):
+            f[name].attrs["units"] = "K"
+            del f[name].attrs["long_name"]
+    sol, _ = results.read(old)
+    new, _ = results.read(q16)
+    np.testing.assert_array_equal(sol["injection pressure"], new["injection pressure"])
+    status, out, err = run(capsys, "export", old, "-o", tmp_path / "old.csv")
+    assert status == 0, err
+    assert "injection_pressure [K]" in (tmp_path / "old.csv").read_text().splitlines()[0]
