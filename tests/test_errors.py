@@ -10,6 +10,7 @@ import porolines
 from porolines import SolverError, StressLaw, hookimpl
 from porolines.builtin.hertz import Hertz
 from porolines.errors import LawError
+from porolines.materials import materials
 from porolines.plugins import load_file, plugin_manager
 
 from helpers import ALPHA, dimensionless_case, q16_phases
@@ -197,7 +198,7 @@ def test_errors_declare_the_attributes_set_on_them_later():
     assert error.stats == {} and error.when == "1.5 T_pe"
     assert SolverError("injection", 1.5, "hertz", "boom", None, stats={"steps": 3}).stats == {"steps": 3}
     with pytest.raises(LawError) as info:
-        dimensionless_case(q16_phases(), law="nope").materials()
+        materials(dimensionless_case(q16_phases(), law="nope"))
     assert info.value.section == "law"
 
 

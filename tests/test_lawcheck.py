@@ -11,6 +11,7 @@ from porolines.case import Case
 from porolines.errors import LawError
 from porolines.lawcheck import check_elastic
 from porolines.limits import reachable_stress
+from porolines.materials import materials
 from porolines.plugins import create_law, create_permeability, load_file
 
 from helpers import A0, ALPHA, CASES, dimensionless_case, q16_phases, run
@@ -57,13 +58,13 @@ def test_a_decreasing_law_is_refused_naming_it_and_its_file(tmp_path):
     path = plugin(tmp_path, "wrong-sign", "-phi * np.sqrt(np.abs(phi))")
     with pytest.raises(LawError, match=rf"elastic law 'wrong-sign' \(file {path}\) is not "
                                        r"increasing: f\(-1.041\) = 1.062 >= f\(0\) = 0"):
-        case_with(path, "wrong-sign").materials()
+        materials(case_with(path, "wrong-sign"))
 
 
 def test_nonzero_stress_at_rest_is_refused(tmp_path):
     path = plugin(tmp_path, "offset", "phi + 1e-3")
     with pytest.raises(LawError, match=r"'offset' .*f\(0\) = 0.001, expected 0"):
-        case_with(path, "offset").materials()
+        materials(case_with(path, "offset"))
 
 
 @pytest.mark.parametrize("error, refused", [(1e-10, False), (1e-8, True)])
@@ -76,13 +77,13 @@ def test_an_inverse_is_checked_to_1e_8(tmp_path, error, refused):
                   f"np.sign(sigma) * np.abs(sigma) ** (2 / 3) * (1 + {error})")
     if refused:
         with pytest.raises(LawError, match=f"'{name}'.*elastic_inverse does not invert elastic"):
-            case_with(path, name).materials()
+            materials(case_with(path, name))
     else:
-        case_with(path, name).materials()
+        materials(case_with(path, name))
     path = plugin(tmp_path, "power", "phi * np.sqrt(np.abs(phi))",
                   "np.sign(sigma) * np.abs(sigma) ** 0.66")
     with pytest.raises(LawError, match="'power'.*elastic_inverse does not invert elastic"):
-        case_with(path, "power").materials()
+        materials(case_with(path, "power"))
 
 
 def test_the_check_covers_the_range_the_case_reaches_and_no_more(tmp_path):
@@ -94,10 +95,10 @@ def test_the_check_covers_the_range_the_case_reaches_and_no_more(tmp_path):
     assert stress == pytest.approx(ALPHA * np.log(1 / A0), rel=1e-15)
     assert -create_law("hertz").elastic_inverse(np.array([-stress]))[0] == pytest.approx(0.0680, abs=1e-4)
     deep = plugin(tmp_path, "deep", "np.where(phi < -0.3, np.nan, phi * np.sqrt(np.abs(phi)))")
-    case_with(deep, "deep").materials()
+    materials(case_with(deep, "deep"))
     shallow = plugin(tmp_path, "shallow", "np.where(phi < -0.05, np.nan, phi * np.sqrt(np.abs(phi)))")
     with pytest.raises(LawError, match=r"'shallow'.*f\(-0.05.*\) = nan"):
-        case_with(shallow, "shallow").materials()
+        materials(case_with(shallow, "shallow"))
     load_file(DOCS / "capped_hertz.py")  # saturates at -0.01 < 0.0177: flat, never decreasing
     check_elastic(create_law("capped-hertz", {"cap": 0.01}), stress, None)
 
@@ -113,9 +114,9 @@ def test_a_permeability_that_falls_with_compaction_widens_the_range(tmp_path):
     assert reachable_stress(params, hertz, kc) == pytest.approx(0.02227, rel=1e-3)
     assert reachable_stress(params, hertz, create_permeability()) == reachable_stress(params)
     path = plugin(tmp_path, "brittle", "np.where(phi < -0.075, np.nan, phi * np.sqrt(np.abs(phi)))")
-    case_with(path, "brittle").materials()
+    materials(case_with(path, "brittle"))
     with pytest.raises(LawError, match=r"'brittle'.*f\(-0.075.*\) = nan.*phi from -0.075 to 0"):
-        case_with(path, "brittle", "kozeny-carman").materials()
+        materials(case_with(path, "brittle", "kozeny-carman"))
 
 
 def test_validate_and_run_refuse_the_law_in_one_line(workdir, capsys):

@@ -15,7 +15,6 @@ from typing import Literal
 from pydantic import (BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, PrivateAttr,
                       model_validator)
 
-from .errors import LawError
 from .geometry import GEOMETRIES, Geometry
 from .integrators import CHOICES
 from .scales import Scales
@@ -303,35 +302,6 @@ class Case(Strict):
         if callable(self._text):
             self._text = self._text()
         return self._text or yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
-
-    def materials(self):
-        """The stress law and permeability law of this case, created through
-        the plugins (single-file plugins relative to the case file), the
-        stress law's elastic part checked over the range the case reaches
-        (:mod:`porolines.lawcheck`)."""
-        from .lawcheck import check_elastic
-        from .limits import reachable_stress
-        from .plugins import create_law, create_permeability, load_file
-
-        params = self.parameters()
-        section = "plugins"  # the case section a LawError belongs to
-        try:
-            for path in self.plugins:
-                load_file(self._directory / path)
-            section = "law"
-            porosity = params.scales.porosity
-            law = create_law(self.law.name, self.law.parameters, params.beta)
-            check_elastic(law, reachable_stress(params), porosity)
-            section = "permeability"
-            permeability = create_permeability(self.permeability.name, self.permeability.parameters,
-                                               porosity)
-            if not permeability.constant:  # over the stresses a lower permeability adds
-                section = "law"
-                check_elastic(law, reachable_stress(params, law, permeability), porosity)
-        except LawError as exc:
-            exc.section = section
-            raise
-        return law, permeability
 
     def alpha(self, rate: float) -> float:
         """The dimensionless rate alpha of ``rate`` (Q in m^3/s; a

@@ -14,6 +14,7 @@ from pydantic import BaseModel, ValidationError
 from .case import Case
 from .errors import CaseError, LawError, closest
 from .integrators import choose
+from .materials import materials
 from .units import context_of
 
 
@@ -159,7 +160,7 @@ def parse_case(data, source: str, directory: Path = Path("."), where=None) -> Ca
         raise CaseError(_problems(exc.errors(), source, where or {})) from None
     case._directory = directory
     try:
-        law, _ = case.materials()
+        law, _ = materials(case)
     except LawError as exc:
         raise CaseError([f"{source}: {exc.section or 'law'}: {exc}"]) from None
     try:

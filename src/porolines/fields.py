@@ -19,6 +19,7 @@ from annotated_types import Ge, Gt, Le, Lt
 from pydantic import BaseModel
 
 from .casefile import CaseError
+from .materials import materials
 from .units import SIUnit
 
 NOT_MODEL = ("numerics", "events", "output")  # sections of settings, not of the model
@@ -119,10 +120,10 @@ def _child(case, node, part: str, law, where: str, problem):
     if part not in fields:
         raise problem(f"no field '{part}' in {where} (fields: {', '.join(fields)})")
     if node is case.law and part == "parameters":  # the law's validated parameters
-        law = case.materials()[0]
+        law = materials(case)[0]
         return law.parameters, None, law
     if node is case.permeability and part == "parameters":
-        law = case.materials()[1]
+        law = materials(case)[1]
         return law.parameters, None, law
     if law is not None and part == "elastic_parameters" and hasattr(law, "spring"):
         return law.spring.parameters, None, law.spring

@@ -13,6 +13,7 @@ from .case import Case
 from .errors import CaseError, SolverError
 from .grid import Grid
 from .integrators import choose
+from .materials import materials
 from .phases import integrate
 from .residual import Discretisation, Kinematics
 from .solution import Recording, Solution, replay
@@ -31,7 +32,7 @@ class Simulation:
         self.case = case
         self.parameters = case.parameters()
         self.scales = self.parameters.scales
-        self.law, self.permeability = case.materials()
+        self.law, self.permeability = materials(case)
         try:
             self.integrator = choose(case.numerics.integrator, self.law,
                                              self.parameters.beta, case.numerics.stretching)
