@@ -266,7 +266,7 @@ def steady_report(sim) -> dict:
 class ResultWriter:
     """Streams the outputs of a run (or of a solution) to ``partial``, an
     HDF5 file in single-writer mode; :meth:`finish` marks it completed and
-    renames it to ``path``. The sink of :func:`porolines.solver.integrate`.
+    renames it to ``path``. The sink of :func:`porolines.phases.integrate`.
 
     ``steady``: the :func:`steady_block` to store (by default the case's,
     none where it has no steady state); ``fields``: the field names to
