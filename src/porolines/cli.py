@@ -118,14 +118,41 @@ def _raise_interrupt(signum, frame):
 
 
 def cmd_run(args) -> ExitCode:
-    from . import results
+    """One run at a time per output: the run holds its output's lock (the
+    result, its partial file and its plots) from before its checks to its
+    end, and the lock of the result it continues, shared (see
+    :func:`porolines.files.locked`); a second run is refused at once."""
+    from contextlib import ExitStack
+
+    from . import files, results
     from .casefile import load_case
-    from .simulation import Simulation
 
     case = load_case(args.case, args.set)
-    given = str(args.output or case.output.path or "")
     out = results.output_path(Path(args.case), case, args.output)
     restart = Path(args.restart) if args.restart else None
+    with ExitStack() as held:
+        held.enter_context(files.locked(out, busy="wait for it to end, or give -o another file"))
+        source = None if restart is None else _output_of(restart)
+        if source is not None and files.lock_path(source) != files.lock_path(out):
+            held.enter_context(files.locked(source, shared=True,
+                                            busy=f"continue from {restart} once it has ended"))
+        return _run(args, case, out, restart)
+
+
+def _output_of(result: Path) -> Path:
+    """The output a result file belongs to: ``q16.h5`` for ``q16.partial.h5``
+    (see :func:`porolines.results.partial_path`) and for ``q16.h5``."""
+    stem = result.stem
+    return result.with_name(stem.removesuffix(".partial") + result.suffix) \
+        if stem.endswith(".partial") else result
+
+
+def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
+    """The run of ``case`` to ``out``, its output locked (:func:`cmd_run`)."""
+    from . import results
+    from .simulation import Simulation
+
+    given = str(args.output or case.output.path or "")
     problem = results.unwritable_run(out, args.force, given.endswith(("/", os.sep)), restart)
     if problem:
         return _fail(problem, ExitCode.BAD_INPUT)

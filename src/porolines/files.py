@@ -6,6 +6,9 @@ And the faults of the file system said in one line that names the file:
 :class:`FileFault`, raised by the checks made before any work (an input
 that cannot be read, a folder that cannot be written, an output that is
 the input) and by :func:`replacing` when a write fails.
+
+And one writer per output: :func:`locked`, an OS lock on a file beside the
+output that a run holds for as long as it runs.
 """
 
 import errno
@@ -15,6 +18,11 @@ from contextlib import contextmanager, suppress
 from pathlib import Path
 
 from .errors import PorolinesError
+
+try:
+    import fcntl
+except ImportError:  # Windows: no flock, no lock (see locked)
+    fcntl = None
 
 FULL = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT})  # the disk, a quota or ulimit -f
 
@@ -122,3 +130,109 @@ def replacing(path: Path):
     finally:
         with suppress(OSError):  # not there, or its folder not there: nothing to remove
             tmp.unlink()
+
+
+class Busy(FileFault):
+    """Another process holds the lock of an output (see :func:`locked`)."""
+
+
+@contextmanager
+def locked(path, shared: bool = False, busy: str = "wait for it to end"):
+    """Hold the lock of the output ``path`` for the block: exclusive for the
+    run that writes it (and its partial file), ``shared`` for the runs that
+    only read it (to continue it elsewhere). Never waits: :class:`Busy`
+    (a FileFault: one line, exit 2) at once if another run holds it, naming
+    ``path``, the other run's pid if it writes, and ``busy``, what to do.
+
+    The lock is ``flock`` on ``.NAME.lock`` beside ``path`` (the folder
+    resolved, so that ``./a.h5`` and ``sub/../a.h5`` are one output). The
+    OS releases it when the process ends, however it ends (kill -9): the
+    file's existence means nothing, only its lock does. The writer records
+    its pid in it. The last holder removes it; a run killed leaves it, and
+    the next run to lock it removes it. Where the file cannot be made (no
+    such folder, no permission) nothing is locked: nothing can be written
+    there either, and the checks before the work say why. Not on Windows
+    (no flock): nothing is locked there."""
+    path = Path(path)
+    lock = lock_path(path)
+    fd = None if fcntl is None else _lock(lock, shared, path, busy)
+    try:
+        yield
+    finally:
+        if fd is not None:
+            _unlock(fd, lock)
+
+
+def lock_path(path) -> Path:
+    """The lock file of the output ``path`` (:func:`locked`): one for every
+    path to it (the folder resolved)."""
+    path = Path(path)
+    return Path(os.path.realpath(path.parent)) / f".{path.name}.lock"
+
+
+def _lock(lock: Path, shared: bool, path: Path, busy: str) -> int | None:
+    """The descriptor of ``lock``, locked; None if it cannot be opened."""
+    while True:
+        try:
+            fd = _open_lock(lock)
+        except OSError:
+            return None
+        try:
+            fcntl.flock(fd, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
+            held = True
+        except BlockingIOError:
+            held = False
+        if not _names(lock, fd):  # released and removed (or replaced) meanwhile: again
+            os.close(fd)
+            continue
+        if not held:
+            message = f"{path}: {_holder(fd)}; {busy}"
+            os.close(fd)
+            raise Busy(message)
+        if not shared:
+            with suppress(OSError):  # a lock file one cannot write: no pid recorded
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())
+        return fd
+
+
+def _open_lock(lock: Path) -> int:
+    try:
+        return os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    except PermissionError:  # there, but another user's: flock needs no write access
+        return os.open(lock, os.O_RDONLY)
+
+
+def _names(lock: Path, fd: int) -> bool:
+    """Whether the path ``lock`` is still the file open as ``fd``."""
+    try:
+        there, held = os.stat(lock), os.fstat(fd)
+    except OSError:
+        return False
+    return (there.st_dev, there.st_ino) == (held.st_dev, held.st_ino)
+
+
+def _holder(fd: int) -> str:
+    """Who holds the lock of ``fd``, which this process could not take."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return "another run is reading it (to continue it in another file)"
+    except BlockingIOError:  # a writer holds it: its pid is in the file
+        pass
+    with suppress(OSError, ValueError):
+        pid = int(os.pread(fd, 32, 0).split()[0])
+        return f"another run (pid {pid}) is writing it"
+    return "another run is writing it"
+
+
+def _unlock(fd: int, lock: Path) -> None:
+    """Release ``fd``; the last holder removes ``lock`` (only once it holds
+    it alone, so that no later run locks a file no longer there)."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        if _names(lock, fd):
+            lock.unlink()
+    except OSError:  # others hold it still (or it is gone): they remove it
+        pass
+    finally:
+        os.close(fd)
