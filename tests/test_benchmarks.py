@@ -89,6 +89,19 @@ def test_latency_runs_once(tmp_path):
     assert "## Latency" in results.read_text() and "memory table" in results.read_text()
 
 
+def test_solve_time_runs_once(tmp_path):
+    """benchmarks/solve_time.py: q16's solve beside scipy's stepper alone;
+    porolines does more than the floor (events, outputs, the solution), so
+    it cannot take less time than it."""
+    results = tmp_path / "r.md"
+    kept_sections(results)
+    out = run("solve_time.py", "--rounds", "1", "--write", str(results))
+    rows = re.findall(r"^\| (\d+) \| ([0-9.]+) \| \d+ \| \d+ \| ([0-9.]+) \| ([0-9.]+) \|$", out, re.M)
+    assert [int(r[0]) for r in rows] == [400, 50], out
+    assert len(re.findall(r"^\*\*Goal 3, N = \d+: .*(?:met|NOT met)\)", out, re.M)) == 2, out
+    assert "## Solve time of q16" in results.read_text() and "memory table" in results.read_text()
+
+
 def test_solver_benchmark_runs_at_a_tiny_size():
     out = run("solver.py", "--repeat", "1", "--largest", "200")
     assert re.search(r"steps\s+9\d\d", out), out
