@@ -50,21 +50,27 @@ def test_q16_run_writes_the_documented_layout(workdir, capsys):
     assert "alpha = 0.003991" in out and "beta = 5" in out and "T_pe = 1.5 s" in out
     with h5py.File(workdir / "q16.h5") as f:
         T = f["time"].shape[0]
-        for name, units in [("time", "s"), ("cavity/radius", "m"), ("cavity/area", "m^2"),
+        for name, units in [("time", "s"), ("cavity_radius", "m"), ("cavity_area", "m^2"),
                             ("injection_pressure", "1"), ("phase", "1"), ("state/y", "1"),
                             ("state/area_rate", "1"), ("state/alpha", "1"),
-                            ("steady/cavity_area", "m^2"), ("phases/start", "s")]:
+                            ("steady/cavity_area", "m^2"), ("phases/start", "s"),
+                            ("r", "m"), ("r_faces", "m"), ("porosity_change", "1"),
+                            ("porosity", "1"), ("stress", "1"), ("pressure", "1"),
+                            ("displacement", "m"), ("solid_velocity", "m/s")]:
             assert f[name].attrs["units"] == units, name
         assert f["state/y"].shape == (T, 801) and f["grid/xi_faces"].shape == (401,)
-        assert "fields" not in f and "state/kappa" not in f and "state/branch" not in f
+        assert f["stress"].shape == (T, 400) and f["r_faces"].shape == (T, 401)
+        assert f["stress"].dtype == np.float32 and f["stress"].compression == "gzip"
+        assert "cavity" not in f and "state/kappa" not in f and "state/branch" not in f
         assert f["state/y"].chunks is not None and f["state/y"].compression == "gzip"
         assert list(f["phase"].attrs["names"].astype(str))[:2] == ["injection 1", "relaxation 1"]
         assert f.attrs["T_pe"] == pytest.approx(1.5, rel=1e-4)
         assert f.attrs["beta"] == pytest.approx(5.0, rel=1e-4)
         assert f.attrs["stats_steps"] > 10 and f.attrs["porolines_version"] == porolines.__version__
         # 135 s of injection reaches the steady area to 0.5 %
-        assert f["cavity/area"][()].max() == pytest.approx(f["steady/cavity_area"][0], rel=5e-3)
-    assert (workdir / "q16.h5").stat().st_size <= 5e6  # measured 4.6 MB; 21 MB when it held the fields
+        assert f["cavity_area"][()].max() == pytest.approx(f["steady/cavity_area"][0], rel=5e-3)
+    # measured 13.0 MB: 4.6 MB of state, 8.4 MB of fields (float32; 15.1 MB as float64)
+    assert (workdir / "q16.h5").stat().st_size <= 14e6
 
 
 def test_result_file_round_trips_bit_for_bit(workdir, capsys):

@@ -20,7 +20,7 @@ xr = pytest.importorskip("xarray")
 pytest.importorskip("h5netcdf")
 
 UREG = pint.UnitRegistry()
-FIELDS = ["r", "r faces", "porosity change", "stress", "pressure"]
+FIELD_NAMES = ["r", "r_faces", "porosity_change", "stress", "pressure"]
 DIMENSIONS = {"cell", "face", "unknown", "kink", "record", "point"}  # scales that hold no data
 
 
@@ -51,11 +51,12 @@ def pressure(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def dimensionless(tmp_path_factory):
-    """A dimensionless hysteretic case (branches stored) with radial fields."""
+    """A dimensionless hysteretic case (branches stored), with the radial
+    fields stored by default (porosity not: no porosity is known)."""
     case = dimensionless_case(q16_phases(5.0, 5.0), beta=5.0, law="hysteretic",
                               law_parameters={"unloading": 0.2}, cells=20)
     out = tmp_path_factory.mktemp("dimensionless") / "d.h5"
-    Simulation(case).solve(output=out, fields=FIELDS)
+    Simulation(case).solve(output=out)
     return out
 
 
@@ -111,23 +112,33 @@ def test_every_group_opens_in_xarray(name, request):
     tree.close()
 
 
-def test_the_cavity_series_in_xarray(q16):
+ROOT_SERIES = {"cavity_radius", "cavity_area", "cavity_velocity", "injection_pressure",
+               "injection_rate", "phase"}
+ROOT_FIELDS = {"r", "r_faces", "porosity_change", "porosity", "stress", "pressure",
+               "displacement", "solid_velocity"}  # by default, all of output.fields' list
+
+
+def test_the_cavity_series_and_the_fields_in_a_plain_open_dataset(q16):
     with xr.open_dataset(q16, engine="h5netcdf") as ds:
-        assert dict(ds.sizes) == {"time": ds.time.size} and ds.time.size > 100
+        assert dict(ds.sizes) == {"time": ds.time.size, "cell": 40, "face": 41}
+        assert ds.time.size > 100 and list(ds.coords) == ["time"]
         assert ds.time.attrs["units"] == "s" and ds.time[-1] == pytest.approx(270.0)
-        assert set(ds.data_vars) == {"injection_pressure", "injection_rate", "phase"}
+        assert set(ds.data_vars) == ROOT_SERIES | ROOT_FIELDS
+        assert [ds[v].attrs["units"] for v in ("cavity_radius", "cavity_area",
+                                               "cavity_velocity")] == ["m", "m^2", "m/s"]
+        assert ds.cavity_radius.dims == ("time",) and ds.cavity_radius[0] * 1e3 == \
+            pytest.approx(1.25)
         assert ds.injection_rate.attrs["units"] == "m^3/s"
         assert ds.injection_rate[0] * 6e7 == pytest.approx(16.0)
         assert ds.injection_pressure.attrs == {
             "units": "1", "long_name": "injection pressure / bulk modulus K",
             "description": "fluid pressure at the wall, p(a)"}
+        assert ds.stress.dims == ("time", "cell") and ds.r_faces.dims == ("time", "face")
+        assert ds.r.attrs["units"] == "m" and ds.porosity.attrs["units"] == "1"
+        assert ds.stress.attrs["long_name"] == "stress / bulk modulus K"
+        # the wall moves with the cavity: the first face is at r = a
+        np.testing.assert_allclose(ds.r_faces[:, 0], ds.cavity_radius, rtol=1e-6)
     with xr.open_datatree(q16, engine="h5netcdf") as tree:
-        cavity = tree["cavity"].to_dataset()
-        assert set(cavity.data_vars) == {"radius", "area", "velocity"}
-        assert cavity.radius.dims == ("time",) and "time" in cavity.coords  # inherited
-        assert [cavity[v].attrs["units"] for v in ("radius", "area", "velocity")] == \
-            ["m", "m^2", "m/s"]
-        assert cavity.radius[0] * 1e3 == pytest.approx(1.25)
         assert tree["grid/xi_faces"].dims == ("face",) and tree["grid/xi_centres"].dims == ("cell",)
         assert tree["state/y"].dims == ("time", "unknown") and tree["state/y"].shape[1] == 81
         assert tree["phases/name"].values.tolist() == ["injection", "relaxation"]
@@ -135,13 +146,12 @@ def test_the_cavity_series_in_xarray(q16):
         steady = tree["steady"].to_dataset()
         assert steady.stress.dims == ("rate", "point") and steady.rate.attrs["units"] == "m^3/s"
         assert steady.stress.attrs["units"] == "1"
-    with xr.open_dataset(q16, engine="h5netcdf", group="cavity") as cavity:
-        assert cavity.radius.dims == ("time",) and cavity.radius.attrs["units"] == "m"
 
 
 def test_fields_and_branches_in_xarray(dimensionless):
     with xr.open_datatree(dimensionless, engine="h5netcdf") as tree:
-        fields = tree["fields"].to_dataset()
+        fields = tree.to_dataset()
+        assert set(FIELD_NAMES) <= set(fields.data_vars) and "porosity" not in fields
         assert fields.stress.dims == ("time", "cell") and fields.r_faces.dims == ("time", "face")
         assert fields.stress.shape == (tree.time.size, 20) and fields.r_faces.shape[1] == 21
         assert fields.stress.attrs["long_name"] == "stress / bulk modulus K"
@@ -150,6 +160,62 @@ def test_fields_and_branches_in_xarray(dimensionless):
         assert tree["time"].attrs == {"units": "1",
                                       "long_name": "time since the start of the run / T_pe",
                                       "description": "time since the start of the run"}
+
+
+# --- the radial fields: float32, by default, off with output.fields: []
+
+def test_the_stored_fields_are_the_solution_s_to_float32_rounding(q16):
+    """Each field as float32 is the field porolines derives (float64) to
+    half a unit in float32's last place, 2^-24 = 6e-8 relative, zeros exact."""
+    sol, _ = results.read(q16)
+    with h5py.File(q16) as f:
+        for name in sorted(ROOT_FIELDS):
+            stored = f[name]
+            assert stored.dtype == np.float32 and stored.compression == "gzip", name
+            exact = sol[name.replace("_", " ")]
+            np.testing.assert_array_equal(stored[()], exact.astype(np.float32), err_msg=name)
+            nonzero = exact != 0
+            error = np.abs(stored[()][nonzero] - exact[nonzero]) / np.abs(exact[nonzero])
+            assert error.max() <= 2.0 ** -24, name
+
+
+def test_no_fields_with_an_empty_list(tmp_path):
+    from porolines import cli
+
+    out = tmp_path / "bare.h5"
+    assert cli.main(["run", str(CASES / "q16.yaml"), "-o", str(out), "--no-plots",
+                     "--set", "numerics.cells=40", "--set", "schedule.cycles=1",
+                     "--set", "output.fields=[]"]) == 0
+    with xr.open_dataset(out, engine="h5netcdf") as ds:
+        assert set(ds.data_vars) == ROOT_SERIES
+    sol, _ = results.read(out)
+    assert sol["stress"].shape == (len(sol), 40)  # porolines derives them still
+
+
+def test_some_fields_only(tmp_path):
+    from porolines import cli
+
+    out = tmp_path / "some.h5"
+    assert cli.main(["run", str(CASES / "q16.yaml"), "-o", str(out), "--no-plots",
+                     "--set", "numerics.cells=40", "--set", "schedule.cycles=1",
+                     "--set", "output.fields=[r, porosity]"]) == 0
+    with xr.open_dataset(out, engine="h5netcdf") as ds:
+        assert set(ds.data_vars) == ROOT_SERIES | {"r", "porosity"}
+
+
+def test_a_file_with_the_cavity_in_its_old_group_still_reads(q16, tmp_path):
+    """Files written before issue 26 kept the cavity's series in /cavity."""
+    old = tmp_path / "old.h5"
+    old.write_bytes(q16.read_bytes())
+    with h5py.File(old, "r+") as f:
+        f.create_group("cavity")
+        for name in ("radius", "area", "velocity"):
+            f.move(f"cavity_{name}", f"cavity/{name}")
+    sol, _ = results.read(old)
+    new, _ = results.read(q16)
+    for name in ("cavity radius", "cavity area", "cavity velocity"):
+        np.testing.assert_array_equal(sol[name], new[name])
+    assert "cavity radius" in sol._scalars  # read, not derived
 
 
 # --- units

@@ -217,12 +217,14 @@ FIELDS = ("r", "r_faces", "porosity_change", "porosity", "stress", "pressure", "
 
 class Output(Strict):
     """Where results go: ``path`` relative to the case file (default: the
-    case's name with ``.h5``, beside it), and which fields to store in the
-    file as datasets of their own, for readers other than porolines (none
-    by default: porolines derives every field from the stored state)."""
+    case's name with ``.h5``, beside it), and which radial fields to store
+    in the file as datasets of their own (float32), for readers other than
+    porolines: by default all of them (``porosity`` only where the case
+    gives the packing's porosity); ``[]`` stores none, since porolines
+    itself derives every field from the stored state."""
 
     path: str | None = None
-    fields: list[Literal[FIELDS]] = []
+    fields: list[Literal[FIELDS]] = list(FIELDS)
 
 
 @dataclass(frozen=True)

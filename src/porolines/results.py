@@ -6,8 +6,12 @@ every phase end and every few seconds), so that a kill at any moment
 leaves a file holding every output up to the last flush; when the run
 ends it is marked completed and renamed to ``CASE.h5``. The file holds the
 solver's state at each output, from which porolines derives every field;
-the fields named in the case's ``output.fields`` are stored as well, for
-other readers.
+the radial fields named in the case's ``output.fields`` (by default all,
+``porosity`` where the porosity is known) are stored as well, for other
+readers, as float32: each value is the float64 field rounded to float32,
+a relative error of at most 2^-24 = 6e-8 (zeros exact), which no plot
+shows, at half the size of float64 once compressed (q16: 8.4 MB of fields
+against 15.1 MB as float64, beside 4.6 MB of state).
 
 Layout (every dataset of numbers has ``units``, SI or "1", never a unit
 of the model such as "K", which unit parsers read as kelvin, and every
@@ -17,8 +21,8 @@ modulus K", "r / b", ...; text, ``/phases/name`` and ``reason``, has no
 units, as in CF, where units are for numbers only):
 
     /time                      (time)      s, or "1" (t / T_pe) in a dimensionless case
-    /cavity/radius, velocity   (time)      m, m/s
-    /cavity/area or volume     (time)      m^2 (cylindrical) or m^3 (spherical, planar)
+    /cavity_radius, _velocity  (time)      m, m/s (files before issue 26: /cavity/radius, ...)
+    /cavity_area or _volume    (time)      m^2 (cylindrical) or m^3 (spherical, planar)
     /injection_pressure        (time)      Pa, or "1" (p / K) where the case has no K
     /injection_rate            (time)      m^3/s (or "1": alpha): as held, or as found under
                                            a held pressure
@@ -33,7 +37,9 @@ units, as in CF, where units are for numbers only):
                                            (a permeability law that is not constant)
     /state/branch              (time, kink, cell)  branches of a law with kinks
     /grid/xi_faces, xi_centres (face), (cell)  the Landau grid, "1"; attributes ``a0``, ``geometry``
-    /fields/<name>             (time, cell) or (time, face)  the fields of ``output.fields``
+    /r, porosity_change, porosity, stress, pressure, displacement, solid_velocity
+                               (time, cell)  float32: the fields of ``output.fields``
+    /r_faces                   (time, face)  float32, as the fields
     /phases/name, start, end, reason (record)  each phase that ran and why it ended
     /steady/rate               (rate)      the steady states' injection rates (coordinate)
     /steady/alpha, cavity_radius, cavity_area or cavity_volume      (rate)
@@ -42,8 +48,9 @@ units, as in CF, where units are for numbers only):
 The dimensions are HDF5 dimension scales, as netCDF-4 writes them:
 ``/time`` is the time coordinate; ``/cell``, ``/face``, ``/unknown``,
 ``/kink``, ``/phases/record`` and ``/steady/point`` are dimensions that
-hold no data. So ``xarray.open_datatree(path, engine="h5netcdf")`` (or
-``open_dataset`` with ``group="cavity"``, ...) reads the file.
+hold no data. So ``xarray.open_dataset(path, engine="h5netcdf")`` reads
+the root: the time coordinate, the cavity's series and the radial fields;
+``xarray.open_datatree(path, engine="h5netcdf")`` the whole file.
 
 Root attributes: ``porolines_version``, ``case`` (the case as YAML),
 ``alpha`` and ``rate`` (per phase), ``beta``, ``T_pe`` (s, NaN if
@@ -78,9 +85,12 @@ from .solution import (FIELDS, SCALARS, History, PhaseRecord, Solution, derived,
 
 STRINGS = h5py.string_dtype()
 SCALE_KEYS = ("length", "time", "stress", "porosity", "rate", "volume")  # of Scales
-DATASETS = {"time": "time", "cavity radius": "cavity/radius", "cavity area": "cavity/area",
-            "cavity volume": "cavity/volume", "cavity velocity": "cavity/velocity",
+DATASETS = {"time": "time", "cavity radius": "cavity_radius", "cavity area": "cavity_area",
+            "cavity volume": "cavity_volume", "cavity velocity": "cavity_velocity",
             "injection pressure": "injection_pressure", "injection rate": "injection_rate"}
+# where files written before issue 26 kept the cavity's series (read still)
+OLD_DATASETS = {"cavity radius": "cavity/radius", "cavity area": "cavity/area",
+                "cavity volume": "cavity/volume", "cavity velocity": "cavity/velocity"}
 # steady block name -> (quantity, long name), as porolines.solution.SCALARS
 STEADY = {"rate": ("rate", "injection rate Q (given, or found for a held pressure)"),
           "alpha": ("1", "dimensionless injection rate alpha"),
@@ -97,6 +107,7 @@ STEADY = {"rate": ("rate", "injection rate Q (given, or found for a held pressur
 SCALE_UNITS = {"length": "m", "time": "s", "stress": "Pa", "porosity": "1", "rate": "m^3/s",
                "volume": "m^3"}
 COMPRESSION = dict(compression="gzip", compression_opts=4, shuffle=True)
+FIELD_DTYPE = np.dtype(np.float32)  # the radial fields, for other readers (the module's doc)
 CHUNK_BYTES = 256 * 1024
 FLUSH_SECONDS = 2.0
 BUFFER_BYTES = 8 * 1024 * 1024  # of buffered states, before they are written
@@ -288,11 +299,15 @@ class ResultWriter:
         self.partial = partial or partial_path(self.path)
         self.kinematics = Kinematics(sim.grid, sim.parameters.a0, sim.parameters.geometry)
         self.scalars = {name: DATASETS[name] for name in scalar_names(sim.parameters.geometry)}
-        self.fields = [name for name in FIELDS if name.replace(" ", "_") in fields
-                       or name in fields]
+        self.fields = [name for name in FIELDS if (name.replace(" ", "_") in fields
+                                                   or name in fields)
+                       and (name != "porosity" or sim.scales.porosity is not None)]
         self.kinks = sim.law.switches if sim.law.rate_dependent else 0
         self.varying_k = sim.permeability is not None and not sim.permeability.constant
-        self._buffer = self._empty(max(1, BUFFER_BYTES // (8 * self.kinematics.size)))
+        cells = self.kinematics.grid.cells
+        row = 8 * (self.kinematics.size + cells * self.varying_k) + self.kinks * cells + \
+            FIELD_DTYPE.itemsize * sum(cells + (name == "r faces") for name in self.fields)
+        self._buffer = self._empty(max(1, BUFFER_BYTES // row))
         self._count, self._last_flush = 0, time.monotonic()
         try:
             self.file = h5py.File(self.partial, "w", libver="latest")
@@ -343,9 +358,8 @@ class ResultWriter:
         if self.kinks:
             self._series("state/branch", ("kink", "cell"), "1", "branches", dtype=bool)
         for name in self.fields:
-            self._series(f"fields/{name.replace(' ', '_')}",
-                         ("face" if name == "r faces" else "cell",), FIELDS[name][0],
-                         FIELDS[name][1], name)
+            self._series(name.replace(" ", "_"), ("face" if name == "r faces" else "cell",),
+                         FIELDS[name][0], FIELDS[name][1], name, dtype=FIELD_DTYPE)
         phases = f.create_group("phases")
         record = _dimension(phases, "record", None)
         for key, dtype in (("name", STRINGS), ("reason", STRINGS), ("start", float), ("end", float)):
@@ -397,7 +411,8 @@ class ResultWriter:
                           np.empty((rows, cells)) if self.varying_k else None,
                           np.empty((rows, self.kinks, cells), bool) if self.kinks else None)
         values = {name: np.empty(rows) for name in self.scalars}
-        values.update({name: np.empty((rows, cells + (name == "r faces"))) for name in self.fields})
+        values.update({name: np.empty((rows, cells + (name == "r faces")), FIELD_DTYPE)
+                       for name in self.fields})
         return values, np.empty(rows, int), history
 
     def output(self, t, index, y, yp, alpha, kappa, branch) -> None:
@@ -448,7 +463,7 @@ class ResultWriter:
             if self.kinks:
                 _append(self.file["state/branch"], h.branch[rows])
             for name in self.fields:
-                _append(self.file[f"fields/{name.replace(' ', '_')}"], values[name][rows])
+                _append(self.file[name.replace(" ", "_")], values[name][rows])
             self._count = 0
         self.file.flush()
         self._last_flush = time.monotonic()
@@ -578,6 +593,8 @@ def read(path: Path, lazy: bool = False) -> tuple[Solution, dict]:
                           pick(state["kappa"]) if "kappa" in state else None,
                           pick(state["branch"]) if "branch" in state else None)
         scalars = {name: f[dataset][()] for name, dataset in DATASETS.items() if dataset in f}
+        scalars.update({name: f[dataset][()] for name, dataset in OLD_DATASETS.items()
+                        if dataset in f and name not in scalars})
         phase = f["phase"][()]
         names = [str(n) for n in f["phase"].attrs["names"]]
         rates = [float(q) for q in f["phase"].attrs.get("rates", [])]
