@@ -69,8 +69,8 @@ def test_q16_run_writes_the_documented_layout(workdir, capsys):
         assert f.attrs["stats_steps"] > 10 and f.attrs["porolines_version"] == porolines.__version__
         # 135 s of injection reaches the steady area to 0.5 %
         assert f["cavity_area"][()].max() == pytest.approx(f["steady/cavity_area"][0], rel=5e-3)
-    # measured 13.0 MB: 4.6 MB of state, 8.4 MB of fields (float32; 15.1 MB as float64)
-    assert (workdir / "q16.h5").stat().st_size <= 14e6
+    # measured 11.5 MB: 4.6 MB without the fields (float32; 21.4 MB with them as float64)
+    assert (workdir / "q16.h5").stat().st_size <= 12e6
 
 
 def test_result_file_round_trips_bit_for_bit(workdir, capsys):

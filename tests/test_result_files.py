@@ -203,6 +203,27 @@ def test_some_fields_only(tmp_path):
         assert set(ds.data_vars) == ROOT_SERIES | {"r", "porosity"}
 
 
+def test_a_full_buffer_writes_whole_chunks_and_keeps_the_rest(tmp_path, monkeypatch):
+    """With a buffer of a few rows and chunks of fewer: every output is
+    written once, in order, whatever was kept back at each flush."""
+    from porolines.casefile import load_case
+
+    case = load_case(CASES / "q16.yaml", ["schedule.cycles=1", "numerics.cells=20"])
+    sol = Simulation(case).solve()
+    monkeypatch.setattr(results, "FIELD_CHUNK_BYTES", 3 * 4 * 21)  # 3 rows of a field
+    monkeypatch.setattr(results, "BUFFER_BYTES", 7 * (8 * 41 + 4 * (7 * 20 + 21)))  # 7 rows
+    monkeypatch.setattr(results, "FLUSH_SECONDS", 1e9)
+    path = results.write(tmp_path / "small.h5", sol, Simulation(case))
+    with h5py.File(path) as f:
+        assert f["stress"].chunks == (3, 20) and f["time"].shape == (len(sol),)
+        np.testing.assert_array_equal(f["state/y"][()], sol.history.y)
+        np.testing.assert_array_equal(f["r_faces"][()], sol["r faces"].astype(np.float32))
+    back, _ = results.read(path)
+    for name in ("time", "cavity area", "injection pressure"):
+        np.testing.assert_array_equal(back[name], sol[name])
+    np.testing.assert_array_equal(back.phase, sol.phase)
+
+
 def test_a_file_with_the_cavity_in_its_old_group_still_reads(q16, tmp_path):
     """Files written before issue 26 kept the cavity's series in /cavity."""
     old = tmp_path / "old.h5"

@@ -10,8 +10,9 @@ the radial fields named in the case's ``output.fields`` (by default all,
 ``porosity`` where the porosity is known) are stored as well, for other
 readers, as float32: each value is the float64 field rounded to float32,
 a relative error of at most 2^-24 = 6e-8 (zeros exact), which no plot
-shows, at half the size of float64 once compressed (q16: 8.4 MB of fields
-against 15.1 MB as float64, beside 4.6 MB of state).
+shows, at less than half the size of float64 once compressed (q16: 11.5
+MB, of which 6.9 MB of fields, against 21.4 MB with the fields as float64
+and 4.6 MB with ``output.fields: []``).
 
 Layout (every dataset of numbers has ``units``, SI or "1", never a unit
 of the model such as "K", which unit parsers read as kelvin, and every
@@ -109,6 +110,12 @@ SCALE_UNITS = {"length": "m", "time": "s", "stress": "Pa", "porosity": "1", "rat
 COMPRESSION = dict(compression="gzip", compression_opts=4, shuffle=True)
 FIELD_DTYPE = np.dtype(np.float32)  # the radial fields, for other readers (the module's doc)
 CHUNK_BYTES = 256 * 1024
+# the fields' chunks: a part-full chunk, written at a flush (at each phase
+# end, every FLUSH_SECONDS), is compressed and stored again as it fills,
+# and its old space is mostly lost; chunks of fewer rows compress a little
+# less well (q16, and 4 cycles at N = 3200: 10.9 and 97.6 MB with 64 KiB,
+# 11.5 and 95.2 with 128 KiB, 13.0 and 94.9 with 256 KiB)
+FIELD_CHUNK_BYTES = 128 * 1024
 FLUSH_SECONDS = 2.0
 BUFFER_BYTES = 8 * 1024 * 1024  # of buffered states, before they are written
 
@@ -315,6 +322,10 @@ class ResultWriter:
         except OSError as exc:
             raise ResultFileError(f"{self.partial}: cannot write the result ({exc})") from None
         self.file.swmr_mode = True
+        # a full buffer writes whole chunks of the fields (together larger
+        # than the state), else of the state: see flush
+        biggest = self.fields[0].replace(" ", "_") if self.fields else "state/y"
+        self._chunk_rows = self.file[biggest].chunks[0]
 
     def _create(self, steady: dict) -> None:
         f, sim, n = self.file, self.sim, self.kinematics.size
@@ -359,7 +370,8 @@ class ResultWriter:
             self._series("state/branch", ("kink", "cell"), "1", "branches", dtype=bool)
         for name in self.fields:
             self._series(name.replace(" ", "_"), ("face" if name == "r faces" else "cell",),
-                         FIELDS[name][0], FIELDS[name][1], name, dtype=FIELD_DTYPE)
+                         FIELDS[name][0], FIELDS[name][1], name, dtype=FIELD_DTYPE,
+                         chunk_bytes=FIELD_CHUNK_BYTES)
         phases = f.create_group("phases")
         record = _dimension(phases, "record", None)
         for key, dtype in (("name", STRINGS), ("reason", STRINGS), ("start", float), ("end", float)):
@@ -387,13 +399,13 @@ class ResultWriter:
                     f[f"steady/{name}"].dims[axis].attach_scale(scale[dim])
 
     def _series(self, name: str, shape: tuple, quantity: str, description: str,
-                long_name: str | None = None, dtype=float):
-        """A resizable dataset of one row per output, chunked and compressed,
-        of ``quantity`` (porolines.scales); ``shape`` names the dimensions
-        after time."""
+                long_name: str | None = None, dtype=float, chunk_bytes=None):
+        """A resizable dataset of one row per output, chunked (``chunk_bytes``
+        per chunk, CHUNK_BYTES by default) and compressed, of ``quantity``
+        (porolines.scales); ``shape`` names the dimensions after time."""
         sizes = tuple(self.dims[dim].shape[0] for dim in shape)
         row = max(1, int(np.prod(sizes)) * np.dtype(dtype).itemsize)
-        chunk = (max(1, min(4096, CHUNK_BYTES // row)), *sizes)
+        chunk = (max(1, min(4096, (chunk_bytes or CHUNK_BYTES) // row)), *sizes)
         d = self.file.create_dataset(name, shape=(0, *sizes), maxshape=(None, *sizes),
                                      dtype=dtype, chunks=chunk, **COMPRESSION)
         describe_quantity(d, self.sim.scales, quantity, long_name or description, description)
@@ -436,7 +448,9 @@ class ResultWriter:
                                if name == "porosity"
                                else derived(state, name) * scales.unit(FIELDS[name][0])[0])[0]
         self._count += 1
-        if self._count == phases.size or time.monotonic() - self._last_flush > FLUSH_SECONDS:
+        if self._count == phases.size:
+            self.flush(whole_chunks=True)
+        elif time.monotonic() - self._last_flush > FLUSH_SECONDS:
             self.flush()
 
     def phase_ended(self, record: PhaseRecord) -> None:
@@ -447,11 +461,20 @@ class ResultWriter:
             _append(group[key], np.array([value], dtype=group[key].dtype))
         self.flush()
 
-    def flush(self) -> None:
-        """Write the buffered rows and flush the file (readable after a kill)."""
+    def flush(self, whole_chunks: bool = False) -> None:
+        """Write the buffered rows and flush the file (readable after a kill).
+        ``whole_chunks`` (a full buffer): write the rows up to the end of the
+        last chunk they complete of the largest-chunked series and keep the
+        rest buffered, since a chunk written part full is compressed and
+        stored again when it fills, and the space it took is mostly lost
+        (20 cycles at N = 3200: 477 MB, against 516 MB writing every row)."""
         if self._count:
             values, phases, h = self._buffer
-            rows = slice(0, self._count)
+            count = self._count
+            if whole_chunks:
+                tail = (self.file["time"].shape[0] + count) % self._chunk_rows
+                count -= tail if tail < count else 0
+            rows = slice(0, count)
             for name, dataset in self.scalars.items():
                 _append(self.file[dataset], values[name][rows])
             _append(self.file["phase"], phases[rows])
@@ -464,7 +487,13 @@ class ResultWriter:
                 _append(self.file["state/branch"], h.branch[rows])
             for name in self.fields:
                 _append(self.file[name.replace(" ", "_")], values[name][rows])
-            self._count = 0
+            rest = self._count - count
+            if rest:  # to the buffer's start
+                for a in (*values.values(), phases, h.y, h.area_rate, h.alpha, h.kappa,
+                          h.branch):
+                    if a is not None:
+                        a[:rest] = a[count:self._count]
+            self._count = rest
         self.file.flush()
         self._last_flush = time.monotonic()
 
