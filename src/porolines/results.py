@@ -467,7 +467,8 @@ class ResultWriter:
         last chunk they complete of the largest-chunked series and keep the
         rest buffered, since a chunk written part full is compressed and
         stored again when it fills, and the space it took is mostly lost
-        (20 cycles at N = 3200: 477 MB, against 516 MB writing every row)."""
+        (20 cycles at N = 3200, chunks of 256 KiB: 477 MB, against 516 MB
+        writing every row)."""
         if self._count:
             values, phases, h = self._buffer
             count = self._count
