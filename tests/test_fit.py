@@ -293,6 +293,13 @@ BAD = {  # (--fit, data file text or None for good data, expected text in the on
                                  "line 4: 'area' is not a number"),
     "times going back": (None, "time [s], area [mm^2]\n1, 2\n3, 3\n2, 4\n",
                          "line 4: times must increase"),
+    "areas below the port's": (None, "time [s], area [mm^2]\n1, 2\n2, 4\n3, 6\n",
+                               "line 2: column 'area': 2 mm^2 (and 1 more) is at or below the "
+                               "port's area of"),
+    "a negative area": (None, "time [s], area [mm^2]\n1, 20\n2, -4\n3, 60\n",
+                        "line 3: column 'area': -4 mm^2 is not positive"),
+    "a zero area": (None, "time [s], area [mm^2]\n1, 20\n2, 40\n3, 0\n",
+                    "line 4: column 'area': 0 mm^2 is not positive"),
 }
 
 

@@ -30,7 +30,14 @@ MEASURES = {"area": "m^2", "volume": "m^3"}
 def read_data(path: Path) -> tuple[np.ndarray, np.ndarray, str]:
     """Times (s, shape (M,)), the cavity's areas (m^2) or volumes (m^3)
     (shape (M,)) from a CSV file, and which ("area" or "volume");
-    CaseError if it is malformed."""
+    CaseError if it is malformed, or if an area or volume is zero or
+    negative (naming its line)."""
+    return _read(path)[:3]
+
+
+def _read(path: Path):
+    """:func:`read_data`, and the file's line number of each row and the
+    header's unit of the areas: (times, areas, measure, lines, unit)."""
     path = Path(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:  # -sig: Excel's byte-order mark
@@ -60,7 +67,13 @@ def read_data(path: Path) -> tuple[np.ndarray, np.ndarray, str]:
     if np.any(np.diff(t) <= 0):
         line = rows[1 + int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1][0]
         raise CaseError([f"{path}: line {line}: times must increase"])
-    return t, area, measure
+    lines = np.array([line for line, _ in rows[1:]])
+    unit = columns[measure][1]
+    if np.any(area <= 0):
+        k = int(np.flatnonzero(area <= 0)[0])
+        raise CaseError([f"{path}: line {lines[k]}: column '{measure}': {rows[1 + k][1][columns[measure][0]].strip()} "
+                         f"{unit} is not positive: a cavity's {measure} is more than zero"])
+    return t, area, measure, lines, unit
 
 
 def _column(path, rows, name, k, unit, target) -> np.ndarray:
@@ -117,7 +130,7 @@ def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experi
     data giving what the cell's geometry reports (the cavity's area in the
     paper's cell, its volume otherwise).
     Raises CaseError before anything runs."""
-    times, areas, measure = read_data(data_path)
+    times, areas, measure, lines, unit = _read(data_path)
     case = load_case(case_path, overrides)
     if not case.physical:
         raise CaseError([f"{case_path}: a fit needs a physical case (cell, fluid, packing), "
@@ -147,6 +160,14 @@ def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experi
                          f"({cell * factor:.4g} {unit}); are the {measure}'s units right?"])
     phase = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(rates) - 1)
     port = float(geometry.size(case.parameters().a0)) * scale
+    if np.min(areas) <= port * (1 + ROUND_OFF):
+        below = np.flatnonzero(areas <= port * (1 + ROUND_OFF))
+        factor = UNITS.Quantity(1, MEASURES[measure]).to(unit).magnitude
+        others = f" (and {below.size - 1} more)" if below.size > 1 else ""
+        raise CaseError([f"{data_path}: line {lines[below[0]]}: column '{measure}': "
+                         f"{areas[below[0]] * factor:.4g} {unit}{others} is at or below the port's "
+                         f"{measure} of {case_path} ({port * factor:.4g} {unit}, the cavity's "
+                         f"smallest): are the {measure}'s units right?"])
     return Experiment(Path(case_path), tuple(overrides), Path(data_path), times, areas,
                       np.asarray(rates)[phase] > 0, port, measure)
 
@@ -220,3 +241,48 @@ def early_points(experiment: Experiment, case) -> int:
     outputs = since / step
     between = np.abs(outputs - np.round(outputs)) > 1e-9 * np.maximum(outputs, 1)
     return int(np.sum(between & (outputs < EARLY_OUTPUTS)))
+
+
+MAD_TO_SIGMA = 1.4826  # the standard deviation of a normal over its median absolute deviation
+
+
+def pseudo_residuals(experiment: Experiment) -> np.ndarray:
+    """The pseudo-residuals of Gasser, Sroka & Jennen-Steinmetz (Biometrika
+    73, 625, 1986) of the experiment's data, within each phase (never across
+    a phase's switch, where the area has a kink): for three successive
+    points, e_i = (a_i y_{i-1} + b_i y_{i+1} - y_i) / sqrt(a_i^2 + b_i^2 + 1),
+    a_i = (t_{i+1} - t_i) / (t_{i+1} - t_{i-1}), b_i = 1 - a_i: the distance
+    of the middle point from the chord through its neighbours, scaled so
+    that independent noise of standard deviation sigma gives e_i of that
+    standard deviation whatever the spacing. A smooth area contributes only
+    its curvature over two spacings."""
+    case = load_case(experiment.case_path, list(experiment.overrides))
+    starts, _ = _phase_starts(case)
+    phase = np.searchsorted(starts, experiment.times, side="left")  # a time at a switch: the phase it ends
+    found = []
+    for k in np.unique(phase):
+        t, y = experiment.times[phase == k], experiment.areas[phase == k]
+        if t.size < 3:
+            continue
+        a = (t[2:] - t[1:-1]) / (t[2:] - t[:-2])
+        b = 1 - a
+        found.append((a * y[:-2] + b * y[2:] - y[1:-1]) / np.sqrt(a**2 + b**2 + 1))
+    return np.concatenate(found) if found else np.zeros(0)
+
+
+def noise_level(experiments) -> tuple[float | None, int]:
+    """The noise of the measured areas (m^2; volumes, m^3), estimated from
+    the data alone: MAD_TO_SIGMA times the median absolute pseudo-residual
+    (:func:`pseudo_residuals`) of every experiment (the median, not the
+    mean square, so that the few points where the area curves sharply, at
+    an injection's start, do not count: on noise-free q16 data at 2 s
+    spacing the estimate is 0.1 mm^2, and on 1 % noise of 8.76 mm^2 it is
+    8.6); and how many pseudo-residuals it rests on (None under
+    NOISE_POINTS)."""
+    e = np.concatenate([pseudo_residuals(item) for item in experiments])
+    if e.size < NOISE_POINTS:
+        return None, int(e.size)
+    return float(MAD_TO_SIGMA * np.median(np.abs(e))), int(e.size)
+
+
+NOISE_POINTS = 10  # the fewest pseudo-residuals a noise estimate rests on

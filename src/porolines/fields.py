@@ -19,11 +19,16 @@ from annotated_types import Ge, Gt, Le, Lt
 from pydantic import BaseModel
 
 from .casefile import CaseError
+from .errors import PorolinesError
 from .materials import materials
 from .units import SIUnit
 
 NOT_MODEL = ("numerics", "events", "output")  # sections of settings, not of the model
 OPEN_MARGIN = 1e-9  # how far inside an open bound (relative, in the fitted coordinate) a fit stays
+
+
+class FieldOverflow(PorolinesError):
+    """A fitted field's coordinate beyond what its value can hold."""
 
 
 @dataclass(frozen=True)
@@ -51,7 +56,20 @@ class FitField:
         return math.log(value) if self.log else value
 
     def from_x(self, x: float) -> float:
-        return math.exp(x) if self.log else x
+        """The value at x; :class:`FieldOverflow` (a PorolinesError) where
+        exp(x) is beyond the largest float (x > 709.78) or x is not a number:
+        a fit whose parameter runs off there has failed."""
+        if not self.log:
+            return x
+        try:
+            value = math.exp(x)
+        except OverflowError:
+            value = math.inf
+        if not math.isfinite(value):
+            unit = "" if self.unit == "1" else f" {self.unit}"
+            raise FieldOverflow(f"the fit failed: {self.path} ran off to exp({x:.4g}){unit}, "
+                                f"beyond the largest number: these data do not determine it")
+        return value
 
     @property
     def scale(self) -> float:
