@@ -17,8 +17,32 @@ each); one value of each field serves every experiment. Two methods:
 Both report standard errors and 95 % intervals (:mod:`porolines.intervals`).
 A fit warns when the injections end more than ``APPROACH`` short of the
 fitted model's steady area: K k then rests on the dynamics, not on a plateau.
+
+What a fit says of itself (issue 25):
+
+- Before it runs (:func:`preflight`): a warning when the data cannot
+  constrain a field: no data during injection with K k fitted, or fewer
+  points than fields + 2.
+- Its work is capped: at most ``leastsq.MAX_RUNS`` (200) model runs per
+  experiment for the fit itself, and ``intervals.PROFILE_RUNS`` (100) for each
+  end of a profile interval; beyond them it stops (RunLimit, exit 1).
+- Identifiability (:func:`identification`): a field whose 95 % interval spans
+  more than a factor ``DECADE`` (10; for a field fitted as itself, more than
+  10 times its size), that ends at a bound of the field, or that ends more
+  than a factor ``FAR`` (1000) from its start, is reported as not identified
+  by these data, not as a result.
+- Lack of fit (:func:`lack_of_fit`): the rms residual against the noise
+  estimated from the data alone (the median absolute pseudo-residual of
+  Gasser, Sroka & Jennen-Steinmetz 1986, :func:`porolines.experiments.noise_level`),
+  and the lag-1 autocorrelation of the residuals. The fit is flagged when the
+  rms exceeds ``RMS_RATIO`` (2) times the noise, or when the autocorrelation
+  exceeds ``LAG1_LIMIT`` (0.5) and 3 / sqrt(n) (three standard errors of a
+  white residual's, n the number of pairs): on the shipped hysteretic
+  example fitted with Kelvin-Voigt, 3.7 and 0.94; on Kelvin-Voigt data with
+  1 % noise, 1.1 and -0.10.
 """
 
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,18 +54,26 @@ import porolines
 from .casefile import CaseError, load_case, read_yaml, set_field
 from .errors import SteadyStateError
 from .executor import Executor
-from .experiments import EARLY_OUTPUTS, Experiment, early_points, experiment
-from .fields import fit_field
+from .experiments import EARLY_OUTPUTS, Experiment, early_points, experiment, noise_level
+from .fields import FieldOverflow, fit_field
 from .files import replacing
-from .intervals import (check_points, joint_map, linearised, nonlinear, profile_job, quantile,
-                        sequential_map)
-from .leastsq import Model, Problem, difference_step, minimise
+from .intervals import (check_points, joint_map, linearised, nonlinear,
+                        profile_job, quantile, sequential_map)
+from . import leastsq
+from .leastsq import Model, Problem, RunLimit, difference_step, minimise
 from .scales import display
 from .simulation import Simulation
 
 DEFAULT_FIELDS = ("packing.Kk", "packing.etak")
 APPROACH = 0.02  # of the opening (steady area - port area)
 FIRST_STAGE = ("packing.Kk", "packing.etak")  # the sequential fit's stage one
+DECADE = 10.0  # an interval wider than this factor leaves its field not identified
+FAR = 1000.0  # nor is a field this factor or more from its start
+RMS_RATIO = 2.0  # lack of fit: the rms residual over the noise estimated from the data
+LAG1_LIMIT = 0.5  # lack of fit: the residuals' lag-1 autocorrelation (and 3 / sqrt(n))
+CHECK_POINTS = 10  # the fewest points on which the lack of fit is tested
+NOISE_ESTIMATOR = ("1.4826 x the median absolute pseudo-residual (Gasser, Sroka & "
+                   "Jennen-Steinmetz 1986) within each phase")
 
 
 def problem(cases: list[Path], data: list[Path], overrides: list[str], fields: list[str],
@@ -90,6 +122,8 @@ class Estimate:
     standard_error: float
     interval: tuple[float, float]
     interval_method: str
+    identified: bool = True
+    why: str = ""  # why it is not identified
 
     @property
     def shown_unit(self) -> str:
@@ -110,6 +144,12 @@ class FitResult:
     model: np.ndarray
     model_runs: int
     warnings: list[str]
+    check: dict | None = None  # the lack-of-fit test (:func:`lack_of_fit`)
+
+    @property
+    def lack_of_fit(self) -> bool:
+        """Whether the model fails to describe the data (:func:`lack_of_fit`)."""
+        return bool(self.check and self.check["lack_of_fit"])
 
     @property
     def residuals(self) -> np.ndarray:
@@ -131,14 +171,64 @@ class FitResult:
         return self.problem.settings(self.x)
 
 
+def preflight(problem: Problem) -> list[str]:
+    """Warnings, before anything runs, of fields the data cannot constrain:
+    K k without data during injection; every field with fewer points than
+    fields + 2."""
+    files = ", ".join(str(e.data_path) for e in problem.experiments)
+    fields = [f.path for f in problem.fields]
+    warnings = []
+    if "packing.Kk" in fields and not problem.injecting.any():
+        warnings.append(f"{files}: no data during injection: packing.Kk is not determined "
+                        "(it sets the approach to steady state while injecting), expect it "
+                        "not to be identified")
+    points, p = problem.data.size, len(fields)
+    if points < p + 2:
+        warnings.append(f"{files}: {points} points for {p} fields (fewer than fields + 2 = "
+                        f"{p + 2}): {', '.join(fields)} are barely determined, and neither the "
+                        "noise nor the fit can be checked")
+    return warnings
+
+
 def fit(problem: Problem, method: str = "joint", intervals: str = "auto",
-        executor: Executor | None = None) -> FitResult:
+        executor: Executor | None = None, on_warning=None, noise: float | None = None,
+        max_runs: int | None = None) -> FitResult:
     """Fit the problem's fields to its data by ``method`` (joint or sequential);
     ``intervals``: 'auto' (linearised, profiled where the check finds them
     poor), 'linearised' or 'profile' (every field). ``executor`` runs the
-    model (serial by default)."""
+    model (serial by default). ``on_warning`` (a function of one line), if
+    given, gets each warning as soon as it is known (those of
+    :func:`preflight` before the fit runs); all are in the result's warnings.
+    ``noise`` (m^2, or m^3): the data's noise if known, else estimated from
+    them. At most ``max_runs`` model runs per experiment for the fit (and
+    ``intervals.PROFILE_RUNS`` for each profile end; ``max_runs`` defaults
+    to ``leastsq.MAX_RUNS``): RunLimit beyond."""
+    early = preflight(problem)
+    for line in early:
+        if on_warning:
+            on_warning(line)
     executor = executor or Executor()
-    model = Model(problem, executor)
+    limit = (leastsq.MAX_RUNS if max_runs is None else max_runs) * len(problem.experiments)
+    model = Model(problem, executor, limit)
+    try:
+        result = _fit(model, method, intervals)
+    except RunLimit as exc:  # one line: why the fit could not converge, if known
+        raise RunLimit("; ".join([str(exc), *early])) from None
+    result.warnings[:0] = early
+    result.check = lack_of_fit(result, noise)
+    late = [f"{e.path} is not identified by these data: {e.why}" for e in result.estimates
+            if not e.identified]
+    if result.check["lack_of_fit"]:
+        late.append(_lack_of_fit_line(result))
+    for line in result.warnings[len(early):] + late:
+        if on_warning:
+            on_warning(line)
+    result.warnings += late
+    return result
+
+
+def _fit(model: Model, method: str, intervals: str) -> FitResult:
+    problem = model.problem
     p = len(problem.fields)
     if method == "joint":
         x, result = minimise(model, problem.start, range(p))
@@ -160,13 +250,31 @@ def fit(problem: Problem, method: str = "joint", intervals: str = "auto",
     t = quantile(dof)
     ends = linearised(x, cov, t)
     kinds = ["linearised"] * p
-    if method == "joint" and intervals != "linearised":
+    # a field whose linearised interval spans a factor DECADE^2 (or runs FAR
+    # from its start) is not identified, whatever a profile would say: no
+    # profile then, whose runs far out are slow and many (issue 25)
+    hopeless = [_hopeless(f, x[k], ends[k]) for k, f in enumerate(problem.fields)]
+    if method == "joint" and intervals != "linearised" and not any(hopeless):
         ends, kinds = _profiled(model, x, cov, t, s2, intervals == "profile", ends, kinds)
-    estimates = [_estimate(f, x[k], cov[k, k], ends[k], kinds[k])
+    estimates = [identification(_estimate(f, x[k], cov[k, k], ends[k], kinds[k]), f)
                  for k, f in enumerate(problem.fields)]
     fitted = model.areas([x])[0]
     warnings += _approach_warnings(problem, x, fitted) + _early_warnings(problem)
     return FitResult(problem, method, x, estimates, fitted, model.runs, warnings)
+
+
+def _hopeless(field, x: float, ends) -> bool:
+    """Whether the linearised interval ``ends`` (in x) of a field spans more
+    than a factor DECADE^2 (a field fitted as itself: DECADE^2 times its
+    size), is not finite, or x lies a factor FAR or more from the start."""
+    low, high = ends
+    if not (math.isfinite(low) and math.isfinite(high)):
+        return True
+    if field.log:
+        start = field.to_x(field.start)
+        return high - low > 2 * math.log(DECADE) or abs(x - start) >= math.log(FAR)
+    size = max(abs(x), abs(field.start), 1e-300)
+    return high - low > DECADE**2 * size or abs(x - field.start) >= FAR * size
 
 
 def _sequential(model: Model):
@@ -198,9 +306,12 @@ def _profiled(model, x, cov, t, s2, every, ends, kinds):
     jobs = [(model.problem, x, cov, k, side, rss_min, t, s2)
             for k in range(x.size) if poor[k] for side in (-1, 1)]
     done = model.executor.map(profile_job, jobs)
-    model.runs += sum(runs for _, runs in done)
+    model.runs += sum(runs for _, runs, _ in done)
+    stopped = [message for _, _, message in done if message]
+    if stopped:
+        raise RunLimit(f"the fit stopped after {model.runs} model runs: {stopped[0]}")
     ends, kinds = list(ends), list(kinds)
-    for (_, _, _, k, side, *_), (end, _) in zip(jobs, done):
+    for (_, _, _, k, side, *_), (end, _, _) in zip(jobs, done):
         low, high = ends[k]
         ends[k] = (end, high) if side < 0 else (low, end)
         kinds[k] = "profile"
@@ -211,9 +322,96 @@ def _estimate(field, x, variance, ends, kind) -> Estimate:
     """A field's estimate from x, its variance in x and its interval in x."""
     value = field.from_x(float(x))
     slope = value if field.log else 1.0  # d value / d x
-    low, high = (min(max(field.from_x(e), field.lower), field.upper) for e in ends)
+    low, high = (min(max(_value(field, e), field.lower), field.upper) for e in ends)
     return Estimate(field.path, field.unit, value, abs(slope) * float(np.sqrt(variance)),
                     (low, high), kind)
+
+
+def _value(field, x: float) -> float:
+    """The field's value at x, inf beyond the largest number (an interval's end)."""
+    try:
+        return field.from_x(float(x))
+    except FieldOverflow:
+        return math.inf if not x < 0 else -math.inf
+
+
+def identification(estimate: Estimate, field) -> Estimate:
+    """The estimate, marked not identified (with why) when its interval is
+    not finite, spans more than a factor DECADE (for a field fitted as
+    itself: is wider than DECADE times its size), ends at a bound of the
+    field, or when the value or an end lies a factor FAR or more from the
+    start (for a field fitted as itself: FAR times its size away)."""
+    low, high = estimate.interval
+    value, start = estimate.value, field.start
+    unit = estimate.shown_unit
+    reasons = []
+    if not (math.isfinite(low) and math.isfinite(high) and math.isfinite(estimate.standard_error)):
+        reasons.append("its 95 % interval is unbounded")
+    elif field.log and (low <= 0 or high / low > DECADE):
+        reasons.append(f"its 95 % interval {low:.3g} to {high:.3g}{unit} spans more than a "
+                       f"factor {DECADE:g}")
+    elif not field.log and high - low > DECADE * max(abs(value), abs(start), 1e-300):
+        reasons.append(f"its 95 % interval {low:.3g} to {high:.3g}{unit} is more than "
+                       f"{DECADE:g} times as wide as its value")
+    bounds = [b for b in (field.lower, field.upper) if math.isfinite(b) and b != 0]
+    touched = [b for b in bounds if any(abs(e - b) <= 1e-6 * max(abs(b), 1e-300)
+                                        for e in (low, high, value))]
+    if touched:
+        reasons.append(f"it runs to its bound {touched[0]:g}{unit}")
+    if field.log and start > 0 and value > 0:
+        factor = max(value / start, start / value)
+        if factor >= FAR:
+            reasons.append(f"it ran to {value:.3g}{unit}, {factor:.3g} times "
+                           f"{'above' if value > start else 'below'} its start {start:.3g}")
+    elif not field.log and abs(value - start) >= FAR * max(abs(start), 1e-300):
+        reasons.append(f"it ran to {value:.3g}{unit}, far from its start {start:.3g}")
+    if not reasons:
+        return estimate
+    return Estimate(estimate.path, estimate.unit, value, estimate.standard_error,
+                    estimate.interval, estimate.interval_method, False, "; ".join(reasons))
+
+
+def lack_of_fit(result: FitResult, noise: float | None = None) -> dict:
+    """Whether the fit explains its data: the rms residual over the noise
+    (``noise``, or estimated from the data by NOISE_ESTIMATOR), and the lag-1
+    autocorrelation r1 of the residuals (over successive points of each
+    experiment). Lack of fit when the rms exceeds RMS_RATIO times the noise,
+    or r1 exceeds both LAG1_LIMIT and 3 / sqrt(n) (n pairs); untested (no
+    lack of fit) under CHECK_POINTS points. A dict of these numbers (the
+    noise and rms in the display unit of the areas)."""
+    measure, si_unit = result.problem.measure
+    factor, unit = display(si_unit, measure)
+    estimated, _ = noise_level(result.problem.experiments)
+    sigma = noise if noise is not None else estimated
+    pieces = result.split(result.residuals)
+    pairs = sum(max(r.size - 1, 0) for r in pieces)
+    across = sum(float(np.sum(r[1:] * r[:-1])) for r in pieces)
+    squares = float(np.sum(result.residuals**2))
+    r1 = across / squares if squares > 0 and pairs else None
+    ratio = result.rms / sigma if sigma else None
+    tested = result.problem.data.size >= CHECK_POINTS
+    too_large = bool(tested and ratio is not None and ratio > RMS_RATIO)
+    structured = bool(tested and r1 is not None and r1 > max(LAG1_LIMIT, 3 / math.sqrt(pairs)))
+    return {"lack_of_fit": too_large or structured, "tested": tested,
+            "rms": result.rms * factor, "noise": None if sigma is None else sigma * factor,
+            "units": unit, "noise_estimator": "given" if noise is not None else NOISE_ESTIMATOR,
+            "rms_over_noise": ratio, "rms_over_noise_limit": RMS_RATIO,
+            "lag1_autocorrelation": r1, "lag1_limit": max(LAG1_LIMIT, 3 / math.sqrt(max(pairs, 1))),
+            "rms_too_large": too_large, "residuals_structured": structured}
+
+
+def _lack_of_fit_line(result: FitResult) -> str:
+    c = result.check
+    source = "given" if c["noise_estimator"] == "given" else "estimated from the data"
+    parts = []
+    if c["rms_over_noise"] is not None:
+        parts.append(f"the rms residual, {c['rms']:.3g} {c['units']}, is {c['rms_over_noise']:.2g} "
+                     f"times the noise {source}, {c['noise']:.3g} {c['units']} (limit {RMS_RATIO:g})")
+    if c["lag1_autocorrelation"] is not None:
+        parts.append(f"the residuals' lag-1 autocorrelation is {c['lag1_autocorrelation']:.2f} "
+                     f"(limit {c['lag1_limit']:.2f})")
+    return ("lack of fit: the model does not describe these data: " + ", and ".join(parts) +
+            "; its values and intervals are not to be trusted")
 
 
 def _approach_warnings(problem: Problem, x, fitted: np.ndarray) -> list[str]:
@@ -223,6 +421,8 @@ def _approach_warnings(problem: Problem, x, fitted: np.ndarray) -> list[str]:
     for item in problem.experiments:
         areas = fitted[start:start + item.times.size]
         start += item.times.size
+        if not item.injecting.any():  # no data while injecting: preflight says so
+            continue
         shortfall = _shortfall(item, problem.settings(x), areas)
         if shortfall is not None and shortfall > APPROACH:
             warnings.append(f"{item.data_path}: the data never approach steady state: the "
@@ -321,23 +521,30 @@ def report(result: FitResult) -> dict:
     """The fit as a JSON-ready dict: parameters (field, value, units,
     standard_error, interval_95 (None for an unbounded end), interval),
     rms (display area units) and rms_units, model_runs, method, points,
-    warnings."""
+    warnings; per parameter whether it is identified (and why not); and
+    lack_of_fit (true or false) with the numbers of its test, fit_check
+    (:func:`lack_of_fit`)."""
     measure, si_unit = result.problem.measure
     factor, unit = display(si_unit, measure)
     finite = lambda v: float(v) if np.isfinite(v) else None  # noqa: E731
     return {"parameters": [{"field": e.path, "units": e.unit, "value": e.value,
                             "standard_error": e.standard_error,
                             "interval_95": [finite(e.interval[0]), finite(e.interval[1])],
-                            "interval": e.interval_method} for e in result.estimates],
+                            "interval": e.interval_method, "identified": e.identified,
+                            "not_identified_because": e.why or None}
+                           for e in result.estimates],
             "rms": result.rms * factor, "rms_units": unit, "model_runs": result.model_runs,
             "method": result.method, "points": int(result.problem.data.size),
-            "warnings": result.warnings}
+            "warnings": result.warnings, "lack_of_fit": result.lack_of_fit,
+            "fit_check": result.check}
 
 
 def summary_lines(result: FitResult) -> list[str]:
-    """One line per fitted field: value +- standard error, 95 % interval."""
+    """One line per fitted field: value +- standard error, 95 % interval; a
+    field not identified says so and why instead."""
     return [f"{e.path} = {e.value:.6g} +- {e.standard_error:.2g}{e.shown_unit} (95 %: "
-            f"{e.interval[0]:.5g} to {e.interval[1]:.5g}, {e.interval_method})"
+            f"{e.interval[0]:.5g} to {e.interval[1]:.5g}, {e.interval_method})" if e.identified
+            else f"{e.path}: not identified by these data ({e.why})"
             for e in result.estimates]
 
 

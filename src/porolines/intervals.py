@@ -25,13 +25,16 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.special import stdtrit
 
+from .errors import PorolinesError
 from .executor import Executor
-from .leastsq import Model, minimise
+from .fields import FieldOverflow
+from .leastsq import Model, RunLimit, minimise
 
 LEVEL = 0.95
 LINEAR_TOLERANCE = 0.1
 PROFILE_XTOL = 0.01  # of the linearised standard error: how closely a profile end is found
 EXPANSIONS = 6  # doublings of the search for a profile end before it is called unbounded
+PROFILE_RUNS = 100  # model runs (per experiment) that one end of a profile interval may take
 
 
 def joint_map(jac: np.ndarray) -> np.ndarray:
@@ -94,11 +97,21 @@ def nonlinear(rises: np.ndarray, target: float, resolved: np.ndarray) -> list[bo
 
 
 def profile_job(job):
-    """One end of one profile interval, in a worker: (x_k there, model runs)."""
+    """One end of one profile interval, in a worker: (x_k there, model runs,
+    None), or (None, model runs, the message) if it reached its limit of
+    PROFILE_RUNS model runs per experiment. An end beyond which the model
+    fails (a run, or a field beyond the largest number) before the sum of
+    squares has risen enough is unbounded."""
     problem, x, cov, k, side, rss_min, t, s2 = job
-    model = Model(problem, Executor())
-    end = profile_end(model, x, cov, k, side, rss_min, t, s2)
-    return end, model.runs
+    model = Model(problem, Executor(), PROFILE_RUNS * len(problem.experiments))
+    try:
+        end = profile_end(model, x, cov, k, side, rss_min, t, s2)
+    except RunLimit:
+        return None, model.runs, (f"the profile interval of {problem.fields[k].path} did not "
+                                  f"close within its limit of {model.limit} model runs")
+    except PorolinesError:  # the model fails out there before the sum of squares has risen
+        return side * math.inf, model.runs, None
+    return end, model.runs, None
 
 
 def profile_end(model: Model, x: np.ndarray, cov: np.ndarray, k: int, side: int,
@@ -117,9 +130,18 @@ def profile_end(model: Model, x: np.ndarray, cov: np.ndarray, k: int, side: int,
             known[theta] = _profile_rss(model, x, cov, k, theta) - rss_min - t**2 * s2
         return known[theta]
 
-    inner, width = float(x[k]), t * se
+    try:
+        return _search(excess, x[k], side, t * se, limit, se)
+    except FieldOverflow:  # a field ran off beyond the largest number: no end there
+        return side * math.inf
+
+
+def _search(excess, start: float, side: int, width: float, limit: float, se: float) -> float:
+    """The root of ``excess`` on ``side`` of ``start``, found by doubling
+    ``width`` up to EXPANSIONS times (see :func:`profile_end`)."""
+    inner = float(start)
     for _ in range(EXPANSIONS):
-        outer = float(x[k] + side * width)
+        outer = float(start + side * width)
         at_bound = (outer - limit) * side >= 0
         if at_bound:
             outer = limit

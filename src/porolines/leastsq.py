@@ -29,7 +29,16 @@ from .fields import FitField
 # scipy.optimize.least_squares tolerances: tight enough that a fit to
 # noise-free data stops at the solver's noise floor (tests/test_fit.py)
 XTOL, FTOL, GTOL = 1e-10, 1e-12, 1e-12
-MAX_EVALUATIONS = 60  # model evaluations of one least-squares fit
+MAX_EVALUATIONS = 60  # residual evaluations of one least-squares fit (each Jacobian: P runs more)
+# model runs (solves, one per experiment and parameter vector) of a whole fit,
+# its intervals included: a well-posed fit of two or three fields takes 20 to
+# 120 (tests/test_fit_faults.py), the ill-posed ones of issue 25 took 639 and
+# 805 before they stopped. A fit that would exceed it stops (RunLimit).
+MAX_RUNS = 200
+
+
+class RunLimit(PorolinesError):
+    """A fit reached its limit of model runs."""
 
 
 def difference_step(rtol: float) -> float:
@@ -106,9 +115,12 @@ class Model:
     """The model's areas for parameter vectors x (shape (P,)), every
     experiment's run through ``executor``; ``runs`` counts the solves."""
 
-    def __init__(self, problem: Problem, executor: Executor | None = None):
+    def __init__(self, problem: Problem, executor: Executor | None = None,
+                 limit: int | None = None):
         self.problem, self.executor = problem, executor or Executor()
         self.runs = 0
+        self.limit = limit  # the most runs it may make (RunLimit beyond); None: no limit
+        self._own = 0
         self._cache: dict[tuple, np.ndarray] = {}
         self.failure: str | None = None  # the last solver message
 
@@ -117,8 +129,14 @@ class Model:
         todo = list(dict.fromkeys(tuple(map(float, x)) for x in xs if self._key(x) not in self._cache))
         experiments = self.problem.experiments
         jobs = [(e, self.problem.settings(x)) for x in todo for e in experiments]
+        if jobs and self.limit is not None and self._own + len(jobs) > self.limit:
+            raise RunLimit(f"the fit stopped at its limit of {self.limit} model runs without "
+                           f"converging (last at {self._describe(np.array(todo[0]))}): these data "
+                           "do not determine the fields well; fit fewer fields, or give data "
+                           "that constrain them")
         done = self.executor.map(_run, jobs)
         self.runs += len(jobs)
+        self._own += len(jobs)  # runs may also count others' (a profile's, in workers)
         for k, x in enumerate(todo):
             parts = done[k * len(experiments):(k + 1) * len(experiments)]
             for part in parts:
