@@ -30,10 +30,11 @@ from .fields import FitField
 # noise-free data stops at the solver's noise floor (tests/test_fit.py)
 XTOL, FTOL, GTOL = 1e-10, 1e-12, 1e-12
 MAX_EVALUATIONS = 60  # residual evaluations of one least-squares fit (each Jacobian: P runs more)
-# model runs (solves, one per experiment and parameter vector) of a whole fit,
-# its intervals included: a well-posed fit of two or three fields takes 20 to
-# 120 (tests/test_fit_faults.py), the ill-posed ones of issue 25 took 639 and
-# 805 before they stopped. A fit that would exceed it stops (RunLimit).
+# model runs (solves) per experiment of a whole fit,
+# but for its profile intervals (intervals.PROFILE_RUNS for each end): a
+# well-posed fit of two or three fields to one q16 cycle takes 28 to 37 (a
+# profile end 25 to 55 more); the ill-posed ones of issue 25 took 639 and 805
+# in all before they stopped. A fit that would exceed it stops (RunLimit).
 MAX_RUNS = 200
 
 
