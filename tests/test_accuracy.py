@@ -53,6 +53,24 @@ def test_the_requested_accuracy_is_met_and_the_estimate_is_honest(law, d):
     assert stats["cells"] == 2 * stats["accuracy_half_cells"]
 
 
+def test_an_accuracy_run_records_the_grid_it_ran_on(tmp_path):
+    """The result's case text is that of the run that became the result
+    (its cells and rtol), so that a run continued from it is the same run."""
+    import yaml
+
+    from helpers import CASES
+    from porolines.casefile import load_case
+
+    text = (CASES / "q16.yaml").read_text().replace("  cells: 400\n", "").replace(
+        "  rtol: 1.0e-6\n", "  accuracy: 1.0e-3\n").replace("cycles: 3", "cycles: 1")
+    path = tmp_path / "q.yaml"
+    path.write_text(text)
+    sol = porolines.solve(load_case(path))
+    numerics = yaml.safe_load(sol.case)["numerics"]
+    assert numerics["cells"] == sol.stats["cells"] == sol.kinematics.grid.cells
+    assert numerics["rtol"] == pytest.approx(1e-3 / 20) and numerics["accuracy"] is None
+
+
 def test_accuracy_replaces_cells_and_rtol(workdir, capsys):
     """A case gives the accuracy or the grid, not both: a one-line error."""
     from helpers import run as cli

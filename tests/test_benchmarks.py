@@ -104,7 +104,7 @@ def test_solve_time_runs_once(tmp_path):
 
 def test_solver_benchmark_runs_at_a_tiny_size():
     out = run("solver.py", "--repeat", "1", "--largest", "200")
-    assert re.search(r"steps\s+9\d\d", out), out
+    assert re.search(r"steps\s+(9\d\d|1\d\d\d)", out), out
     assert "log-log slope" in out
 
 

@@ -58,6 +58,16 @@ class WrongShape(StressLaw):
         return phi[:-1]
 
 
+class NegativeViscosity(Hertz):
+    """Kelvin-Voigt whose viscosity turns negative past 0.5 % compaction."""
+
+    name = "test-negative-viscosity"
+    rate_dependent = True
+
+    def viscosity(self, phi):
+        return np.where(phi < -0.005, -1.0, self.beta)
+
+
 class BrokenLaws:
     @hookimpl
     def porolines_register_laws(self, register):
@@ -65,6 +75,7 @@ class BrokenLaws:
         register(Softening)
         register(RaisesUnderLoad)
         register(WrongShape)
+        register(NegativeViscosity)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -98,6 +109,16 @@ def test_exception_from_a_law_names_it_and_keeps_partial_solution():
     assert info.value.law == "test-raises-under-load" and 0 < info.value.time <= 90.0
     assert len(info.value.solution) > 1
     assert isinstance(info.value.__cause__.__cause__, ValueError)  # for --traceback
+
+
+def test_a_negative_viscosity_is_an_error_naming_the_law_and_the_cell():
+    """The explicit integrator's elimination assumes a viscosity >= 0 (and a
+    negative one is anti-damping): it is refused where it first appears."""
+    case = dimensionless_case(q16_phases(), beta=5.0, law="test-negative-viscosity",
+                              integrator="explicit", cells=40)
+    with pytest.raises(SolverError, match=r"returned viscosity = -1 < 0 in cell \d+") as info:
+        porolines.solve(case)
+    assert info.value.law == "test-negative-viscosity" and len(info.value.solution) > 1
 
 
 def test_wrong_shape_from_law_is_an_error_before_the_run():

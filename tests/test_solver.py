@@ -221,6 +221,7 @@ def test_explicit_cannot_be_asked_for_a_law_without_viscosity(workdir, capsys):
     status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set",
                          "numerics.integrator=explicit", "--set", "packing.etak=0 Pa*s*m^2")
     assert status == 2 and "numerics.integrator: explicit cannot be used" in err
+    assert "(use auto or ida)" in err  # only the integrators that can run it
     for law, beta in (("hertz", 0.0), ("kelvin-voigt", 0.0)):  # a case built in Python too
         case = dimensionless_case(q16_phases(5.0, 5.0), beta=beta, law=law, cells=20,
                                   integrator="explicit")
@@ -347,3 +348,33 @@ def test_outputs_made_on_demand_are_those_made_during_the_run(law, parameters, p
         np.testing.assert_array_equal(again[name], eager[name], err_msg=name)
     if law == "hysteretic":  # the outputs are on both branches
         assert lazy.history.branch.any() and not lazy.history.branch.all()
+
+
+def test_a_history_whose_outputs_fail_to_resolve_says_so_every_time():
+    """Outputs made on demand are solved when first asked for; if that
+    fails (a law's error at an output state), asking again fails the same
+    way, and the cavity's measure, which needs no solve, still answers."""
+    from porolines.solution import History
+
+    calls = []
+
+    def pending():
+        calls.append(1)
+        raise porolines.LawError("law 'x': returned elastic = nan")
+
+    h = History(None, None, None, None, None, pending, np.array([1.0, 2.0]))
+    for _ in range(2):
+        with pytest.raises(porolines.LawError, match="returned elastic"):
+            h.y
+    assert len(calls) == 2 and np.array_equal(h.measure(), [1.0, 2.0])
+
+
+def test_a_case_with_overrides_pickles_with_its_text():
+    import pickle
+
+    from helpers import CASES
+    from porolines.casefile import load_case
+
+    case = load_case(CASES / "q16.yaml", ["numerics.cells=40"])
+    again = pickle.loads(pickle.dumps(case))
+    assert "cells: 40" in again.as_yaml() and again.numerics.cells == 40

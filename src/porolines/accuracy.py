@@ -14,9 +14,9 @@ The error is that of the cavity radius, max over the outputs of
   sphere, in every phase;
 - the integrator's: not seen by that difference (it is nearly the same
   on both grids), so the tolerance is set far below the target, rtol =
-  accuracy / 20, and an allowance of TIME_ERROR rtol is added (DOP853's
-  time error measured 0.4 - 0.6 rtol on q16 and the hysteretic case, 0.1
-  rtol on a sphere).
+  accuracy / 20, and an allowance of the integrator's time error per unit
+  of rtol times rtol is added (:data:`porolines.integrators.INTEGRATORS`:
+  DOP853's measured 0.05 - 0.6 rtol, IDA's 0.5 - 1.8).
 
 A pilot pair on PILOT and 2 PILOT cells gives the grid's constant; the
 grid is then chosen to aim at SAFETY times the target, run with its half,
@@ -34,12 +34,12 @@ import time as clock
 import numpy as np
 
 from .errors import CaseError
+from .integrators import INTEGRATORS
 from .solution import Solution, replay
 
 PILOT = 32  # cells of the coarser pilot run
 SAFETY = 0.6  # aim the estimated error at this fraction of the target
 TIME_SHARE = 1 / 20  # rtol = accuracy * TIME_SHARE
-TIME_ERROR = 0.5  # the integrator's error allowance, per unit of rtol
 ATTEMPTS = 3  # grids tried after the pilot
 MAX_CELLS = 12800
 
@@ -87,14 +87,16 @@ def solve_to_accuracy(sim, simulation, progress=None, output=None, steady=None, 
             numerics = sim.case.numerics.model_copy(update={
                 "cells": cells, "rtol": rtol, "atol": min(sim.case.numerics.atol, rtol * 1e-3),
                 "accuracy": None})
-            runs[cells] = simulation(sim.case.model_copy(update={"numerics": numerics})), None
+            case = sim.case.model_copy(update={"numerics": numerics})
+            case._text = None  # its text is its own (the grid and tolerance it ran on)
+            runs[cells] = simulation(case), None
             runs[cells] = runs[cells][0], runs[cells][0].solve(progress if shown else None,
                                                                stop=stop)
         return runs[cells][1]
 
     half, cells = PILOT, 2 * PILOT
     error = grid_error(run(half, False), run(cells, False))
-    allowance = TIME_ERROR * rtol
+    allowance = INTEGRATORS[sim.integrator].time_error * rtol
     for _ in range(ATTEMPTS):
         if error + allowance <= accuracy or cells >= MAX_CELLS:
             break

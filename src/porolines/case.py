@@ -186,10 +186,14 @@ class Events(Strict):
 
 
 class Numerics(Strict):
-    """Grid, tolerances and output. The defaults come from the convergence
-    study (``benchmarks/convergence.py``, README): at N = 400 and stretching
-    1.5 the cavity radius is within 3e-7 of the converged one and within
-    1e-7 of the semi-analytic steady state."""
+    """Grid, tolerances and output. The defaults: at N = 400 and stretching
+    1.5 the cavity radius of q16 is within 2.7e-6 of the converged one at its
+    worst output (t = 1 s, as the cavity opens; 2e-7 in the later phases)
+    and within 1e-7 of the semi-analytic steady state. Stretching 2 halves
+    that worst error for 10 % more explicit steps, but costs the elastic
+    case on IDA 40 % more steps at rtol 1e-6 and 5x at 1e-10, and makes a
+    fit's difference Jacobian noisier, hence not the default (README,
+    Convergence)."""
 
     cells: int = Field(default=400, ge=8)
     stretching: float = Field(default=1.5, ge=1, le=4)
@@ -296,6 +300,11 @@ class Case(Strict):
     @property
     def physical(self) -> bool:
         return self.dimensionless is None
+
+    def __getstate__(self) -> dict:
+        """Pickled with its text made (a study or a fit may send a case)."""
+        self.as_yaml()
+        return super().__getstate__()
 
     def as_yaml(self) -> str:
         """The case as YAML: the file it came from, else its validated data."""

@@ -87,7 +87,7 @@ class ExplicitIntegrator(PhaseRunner):
             solver.step()
             if solver.status == "failed":
                 raise Failure(solver.t, f"{self.method.__name__} failed: {solver.message}")
-            self.stepped(solver.t)
+            self.stepped()
             self.recorder.steps += 1
             self.first_step = solver.step_size
             after, y, yp = self._events(solver.t, solver.y)  # before dense_output: a cached state
@@ -110,6 +110,7 @@ class ExplicitIntegrator(PhaseRunner):
             if solver.t >= t_end:
                 return self._end(index, solver.t, y, yp, "duration")
             before = after
+            self.check_stalled(solver.t)
 
     def _emit_all(self, index: int, phase: "PhaseSpec", times: np.ndarray, dense) -> None:
         """The outputs at ``times`` inside one step, from its dense output:

@@ -106,7 +106,7 @@ class IDAIntegrator(PhaseRunner):
             step = self._step(horizon, "onestep", t_end if math.isfinite(t_end) else None)
             # here, after a step, where it is safe to stop (never before an
             # IDA's first step: freeing one that never stepped crashes)
-            self.stepped(step.t)
+            self.stepped()
             if step.t > reached:  # else IDA returned its last step after an output
                 self.recorder.steps += 1
                 reached = step.t
@@ -123,6 +123,7 @@ class IDAIntegrator(PhaseRunner):
                     continue
             if reason is not None:
                 return self._end(index, step.t, step.y, step.yp, reason)
+            self.check_stalled(step.t)
 
     @staticmethod
     def _fired(step) -> np.ndarray:

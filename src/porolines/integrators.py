@@ -35,13 +35,15 @@ def _explicit_problem(law, beta: float) -> str | None:
 
 @dataclass(frozen=True)
 class Entry:
-    """One integrator: where its class lives, why it cannot run a case
-    (``problem(law, beta)`` -> a reason, or None), and whether ``auto``
-    prefers it for a case it can run (``preferred(beta, stretching)``)."""
+    """One integrator: where its class lives, its time error per unit of
+    rtol (measured on the paper's cases: what numerics.accuracy allows for
+    it, porolines.accuracy), why it cannot run a case (``problem(law,
+    beta)`` -> a reason, or None), and whether ``auto`` prefers it for a
+    case it can run (``preferred(beta, stretching)``)."""
 
     module: str
     cls: str
-    summary: str
+    time_error: float
     problem: Callable = lambda law, beta: None
     preferred: Callable = lambda beta, stretching: True
 
@@ -50,20 +52,22 @@ class Entry:
 
 
 INTEGRATORS = {
-    "explicit": Entry(".explicit", "ExplicitIntegrator",
-                      "DOP853 on the reduced ODE (a viscosity linear in the rate, beta > 0)",
-                      _explicit_problem,
+    # DOP853 on the reduced ODE (a viscosity linear in the rate, beta > 0);
+    # time error 0.05-0.6 rtol (q16, hysteretic, sphere, N = 64-800)
+    "explicit": Entry(".explicit", "ExplicitIntegrator", 0.6, _explicit_problem,
                       lambda beta, stretching: beta >= BETA_EXPLICIT
                       and stretching <= STRETCHING_EXPLICIT),
-    "rk45": Entry(".explicit", "RK45Integrator",
-                  "RK45 on the reduced ODE (as explicit; not chosen by auto)",
-                  _explicit_problem, lambda beta, stretching: False),
-    "ida": Entry(".ida", "IDAIntegrator", "SUNDIALS IDA on the DAE (every law)"),
+    # RK45 on the same ODE (not chosen by auto); its time error is about rtol
+    "rk45": Entry(".explicit", "RK45Integrator", 2.0, _explicit_problem,
+                  lambda beta, stretching: False),
+    # SUNDIALS IDA on the DAE (every law); time error 0.5-1.8 rtol (Kelvin-Voigt,
+    # Hertz, a held pressure; N = 64)
+    "ida": Entry(".ida", "IDAIntegrator", 2.0),
 }
 CHOICES = ("auto", *INTEGRATORS)
 
 
-def choose(choice: str, law, beta: float, stretching: float = 1.5) -> str:
+def choose(choice: str, law, beta: float, stretching: float) -> str:
     """The integrator ``numerics.integrator`` names for ``law`` at
     viscosity ``beta`` on a grid of ``stretching``: ``choice`` itself, or
     for ``auto`` the first entry of :data:`INTEGRATORS` that can run it and
@@ -71,8 +75,9 @@ def choose(choice: str, law, beta: float, stretching: float = 1.5) -> str:
     if choice != "auto":
         problem = INTEGRATORS[choice].problem(law, beta)
         if problem:
-            others = " or ".join(name for name in CHOICES if name != choice)
-            raise ValueError(f"{choice} cannot be used: {problem} (use {others})")
+            able = ["auto"] + [name for name, entry in INTEGRATORS.items()
+                               if name != choice and entry.problem(law, beta) is None]
+            raise ValueError(f"{choice} cannot be used: {problem} (use {' or '.join(able)})")
         return choice
     return next(name for name, entry in INTEGRATORS.items()
                 if entry.problem(law, beta) is None and entry.preferred(beta, stretching))

@@ -103,7 +103,8 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
 
     Fills sigma (K, N), z' (K, N + 1) and the injection rate of each state
     (K,); returns OK, or the index of the first state whose law values or
-    stresses are not finite (or whose system is singular).
+    stresses are not finite (or whose system is singular), or whose
+    viscosity is negative somewhere.
     The elimination is a chain of N dependent divisions (about 4 us at N =
     400): most of the cost."""
     k_states, n = phi.shape
@@ -126,6 +127,8 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
         total = 0.0  # not finite if any law value or stress is not
         for i in range(n):
             b = viscosity[k, i]
+            if b < 0.0:  # no viscosity is negative (and the elimination needs it so)
+                return k
             total += elastic[k, i] + b
             bc[i] = b * (1.0 - phi[k, i]) / volumes[k, i]
             rhs[i] = elastic[k, i]

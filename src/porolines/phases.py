@@ -93,7 +93,9 @@ class Counters:
 
 class Sink(Protocol):
     """Where the outputs of a run go (porolines.solution.Recording,
-    porolines.results.ResultWriter)."""
+    porolines.results.ResultWriter). A sink that also has ``defer(times,
+    index, z, branch, resolve)`` (the Recording) takes the explicit
+    integrators' outputs on demand (:meth:`porolines.explicit.ExplicitIntegrator.resolve`)."""
 
     def output(self, t, index, y, yp, alpha, kappa, branch) -> None: ...
 
@@ -176,15 +178,19 @@ class PhaseRunner:
             self.progress(index, phase, t - self.started)
         self.recorder.since_output = 0
 
-    def stepped(self, t: float) -> None:
-        """Count one call of the integrator's step (advancing or not) and
-        stop if asked to, or if too many pass without reaching an output
-        time (a stalled integrator must not loop forever)."""
+    def stepped(self) -> None:
+        """Count one call of the integrator's step (advancing or not), and
+        stop if asked to. Call :meth:`check_stalled` once the step's
+        outputs are made."""
         if self.stop is not None and self.stop():
             raise KeyboardInterrupt
-        rec = self.recorder
-        rec.since_output += 1
-        if rec.since_output > self.numerics.max_steps_per_output:
+        self.recorder.since_output += 1
+
+    def check_stalled(self, t: float) -> None:
+        """Fail if more steps than ``numerics.max_steps_per_output`` have
+        passed without an output (a stalled integrator must not loop
+        forever); the steps that made an output do not count."""
+        if self.recorder.since_output > self.numerics.max_steps_per_output:
             raise Failure(t, f"more than {self.numerics.max_steps_per_output} steps "
                              "without reaching the next output time")
 
@@ -241,7 +247,8 @@ class PhaseRunner:
     def _march(self, index: int, phase: "PhaseSpec", t0: float, y, yp, interval: float):
         """Integrate phase ``index`` in time from the consistent (t0, y, y'),
         with outputs at the multiples of ``interval`` (:meth:`emit`), every
-        step counted (:meth:`stepped`); return :meth:`_end` of its end."""
+        step counted (:meth:`stepped`, then :meth:`check_stalled`); return
+        :meth:`_end` of its end."""
         raise NotImplementedError
 
     def _end(self, index: int, t, y, yp, reason: str):

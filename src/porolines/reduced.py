@@ -30,7 +30,8 @@ class ReducedModel:
     """The ODE of a discretisation whose law is linear in the rate.
 
     ``calls`` counts the right-hand side's evaluations, ``evaluations``
-    the states evaluated (a repeated state is answered from the last)."""
+    the kernel's (one per state or batch of states; a repeated state is
+    answered from the last)."""
 
     def __init__(self, disc: Discretisation):
         if not (disc.law.rate_dependent and disc.law.linear_in_rate):
@@ -41,7 +42,9 @@ class ReducedModel:
         self._grid = (disc.d, disc.a0, disc._one_minus_xi, disc._inv_wall, disc._inv_dxc,
                       1.0 - grid.centres[-1], disc.v0)
         self._one = _Arrays(1, grid.cells + 1)  # the work arrays of one state
-        self._last = None  # (z, rate, pressure, branch, sigma, z', alpha) of the last state
+        # (z, rate, pressure, branches, sigma, z') of the last state; branches are
+        # compared by identity: every change of them assigns a new array
+        self._last = None
 
     @property
     def size(self) -> int:
@@ -94,12 +97,17 @@ class ReducedModel:
                 np.asarray(viscosity, float).reshape(phi.shape))
 
     def _raise(self, phi: np.ndarray):
-        """The error of a state whose law values or stresses are not finite:
-        the law's own check names the value and the cell; else the system
-        was singular."""
+        """The error of a state whose law values or stresses are not finite,
+        or whose viscosity is negative: the law's own check names the value
+        and the cell; else the system was singular."""
         d = self.disc
         d.checked(d.law.elastic, phi)
-        d.checked(d.law.viscosity, phi, branch=d.branch)
+        viscosity = d.checked(d.law.viscosity, phi, branch=d.branch)
+        if viscosity.min() < 0:
+            k, i = np.unravel_index(int(np.argmin(viscosity)), viscosity.shape)
+            raise LawError(f"law '{d.law.name}' ({d.law.origin}) returned viscosity = "
+                           f"{viscosity[k, i]:.6g} < 0 in cell {i} for phi = {phi[k, i]:.6g}: "
+                           "a viscosity is never negative")
         raise LawError(f"law '{d.law.name}' ({d.law.origin}): the stresses cannot be "
                        "solved for here (a singular system)")
 

@@ -48,6 +48,10 @@ def resume_point(sim, previous: Solution, source: str):
     differs = _differences(_case_of(previous, source), sim.case)
     if differs:
         raise RestartError(f"{source}: not the same physics as this case: {differs}")
+    if previous.kinematics.grid.cells != sim.grid.cells:  # the grid it ran on, whatever its text says
+        raise RestartError(f"{source}: ran on {previous.kinematics.grid.cells} cells, this case "
+                           f"has {sim.grid.cells}: give numerics.cells = "
+                           f"{previous.kinematics.grid.cells}")
     last = len(previous) - 1
     index = int(previous.phase[last])
     records = list(previous.phases)

@@ -107,7 +107,7 @@ class Simulation:
         ``fields`` as :class:`porolines.results.ResultWriter` takes them);
         the solution then reads its fields from that file as they are asked
         for. Without it, the solution is kept in memory. ``stop()``: asked
-        before every step whether to stop as if interrupted. Raises
+        after every step whether to stop as if interrupted. Raises
         :class:`SolverError` carrying the solution up to the failure.
         """
         if self.case.numerics.accuracy is not None:

@@ -85,9 +85,9 @@ class History:
         self.branch, self._pending, self._measure = branch, pending, measure
 
     def _resolved(self) -> "History":
-        if self._pending is not None:
-            pending, self._pending = self._pending, None
-            self._y, self._area_rate, self._alpha, self._kappa = pending()
+        if self._pending is not None:  # cleared only once made: a failure can be retried
+            self._y, self._area_rate, self._alpha, self._kappa = self._pending()
+            self._pending = None
         return self
 
     def __getstate__(self) -> dict:
