@@ -18,8 +18,8 @@ and checked against porolines' scales.
 Error: max |a / a_ref - 1| over all outputs. For each target (TARGETS) and
 each code, the cheapest settings that reach it: porolines (its default
 integrator, auto) over cells N on a geometric ladder (GRIDS, ratio sqrt 2)
-and rtol = 1e-3, 10^-3.5, ..., 1e-9 (atol = rtol 1e-3; its stretching 1.5,
-the shipped default); each peer method over nodes on the same ladder and the
+and rtol = 1e-3, 10^-3.5, ..., 1e-9 (atol = rtol 1e-3), for each stretching of
+STRETCHINGS, the cheapest of them; each peer method over nodes on the same ladder and the
 same rtols (atol = rtol 1e-3), on the peer's best grading for the case (the
 stretching p of the graded nodes with the smallest error at 400 nodes, from
 P_TRIED). Each grid is walked loosest rtol first until the target is reached
@@ -79,6 +79,7 @@ GRIDS = tuple(int(round(50 * 2 ** (k / 2))) for k in range(13))  # 50, 71, ..., 
 QUICK_GRIDS = (50, 100, 200, 400, 800, 1600)
 PEER_METHODS = ("RK45", "DOP853", "LSODA")
 P_TRIED = (1.0, 1.5, 2.0, 2.5)
+STRETCHINGS = (1.5, 2.0, 2.5)  # porolines' gradings tried (each its cheapest cells and rtol)
 ROUNDS = 5
 REFERENCE_PEER = (800, 1600, 3200)  # nodes, DOP853 at rtol 1e-12, stretching 2
 REFERENCE_POROLINES = (800, 1600, 3200)  # cells, IDA at rtol 1e-10
@@ -142,9 +143,11 @@ class Problem:
 
 # -- the runs --------------------------------------------------------------------
 
-def porolines_run(problem: Problem, cells: int, rtol: float, integrator: str = "auto") -> dict:
+def porolines_run(problem: Problem, cells: int, rtol: float, integrator: str = "auto",
+                  stretching: float | None = None) -> dict:
     numerics = problem.case.numerics.model_copy(update=dict(
-        cells=cells, rtol=rtol, atol=rtol * 1e-3, integrator=integrator))
+        cells=cells, rtol=rtol, atol=rtol * 1e-3, integrator=integrator,
+        stretching=problem.case.numerics.stretching if stretching is None else stretching))
     case = problem.case.model_copy(update=dict(numerics=numerics))
     started = time.perf_counter()
     sol = porolines.solve(case)
@@ -340,7 +343,9 @@ def one_case(problem: Problem, args) -> tuple[list[str], list[dict]]:
     problem.reference = a_ref
     note(f"{name}: the peer's grading")
     p, grading = best_grading(problem, a_ref)
-    codes = [Code("porolines", lambda n, r: porolines_run(problem, n, r), "N")]
+    gradings = [Code("porolines", lambda n, r, s=s: porolines_run(problem, n, r, stretching=s), "N",
+                 f", stretching {s:g}") for s in STRETCHINGS]
+    codes = []
     for method in PEER_METHODS:
         codes.append(Code(f"peer {method}", lambda n, r, m=method: peer_run(problem, n, m, r, p),
                           "n", f", p = {p:g}"))
@@ -359,6 +364,12 @@ def one_case(problem: Problem, args) -> tuple[list[str], list[dict]]:
     for target in TARGETS:
         note(f"{name}: the cheapest settings for {target:g}")
         winners = []
+        found_ours = [(code, cheapest(code, target, a_ref, grids, rtols)) for code in gradings]
+        found_ours = [(c, f) for c, f in found_ours if f is not None]
+        if found_ours:  # porolines at its cheapest grading, as the peer at its best one
+            winners.append(min(found_ours, key=lambda cf: cf[1]["wall"]))
+        else:
+            lines.append(f"| {target:g} | porolines | none of the ladder reached it | | | | | |")
         for code in codes:
             found = cheapest(code, target, a_ref, grids, rtols)
             if found is not None:
@@ -413,7 +424,7 @@ def main():
     body = [report.machine(), "",
             f"`python benchmarks/work_precision.py{' --quick' if args.quick else ''}`. Error: max "
             f"|a/a_ref - 1| over all outputs. Each code at the cheapest settings that reach the "
-            f"target: porolines (integrator auto, stretching 1.5) over N = {', '.join(map(str, grids))} "
+            f"target: porolines (integrator auto, stretching 1.5, 2 or 2.5) over N = {', '.join(map(str, grids))} "
             f"cells, the peer (benchmarks/peer.py: Lagrangian nodes, one dgtsv per right-hand "
             f"side, no code shared with porolines) with scipy {', '.join(PEER_METHODS)} over as many "
             f"nodes; rtol = {rtols[0]:.0e} ... {rtols[-1]:.0e} in "
