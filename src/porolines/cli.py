@@ -414,10 +414,9 @@ def cmd_fit(args) -> ExitCode:
     cases = [Path(c) for c in args.case]
     problem = fit.problem(cases, [Path(d) for d in args.data], args.set, fields, args.method)
     files, plot = fit.outputs(cases, args.output, args.force)
-    with Executor(args.workers, args.scheduler) as executor:
-        result = fit.fit(problem, args.method, args.intervals, executor)
-    for warning in result.warnings:
-        print(f"porolines: warning: {warning}", file=sys.stderr)
+    with Executor(args.workers, args.scheduler) as executor:  # warnings as soon as known
+        result = fit.fit(problem, args.method, args.intervals, executor,
+                         on_warning=lambda w: print(f"porolines: warning: {w}", file=sys.stderr))
     written = fit.write_outputs(result, files, plot)
     if args.json:
         print(json.dumps(fit.report(result)))
