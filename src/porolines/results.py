@@ -436,17 +436,7 @@ class ResultWriter:
             h.kappa[k] = kappa
         if self.kinks:
             h.branch[k] = branch
-        scales = self.sim.scales
-        values["time"][k] = t * scales.unit("time")[0]
-        for name in (n for n in self.scalars if n != "time"):
-            values[name][k] = scalar_of(h, self.kinematics, name, slice(k, k + 1))[0] * \
-                scales.unit(SCALARS[name][0])[0]
-        if self.fields:  # a batch of one: as a solution does
-            state = h.state(self.kinematics, slice(k, k + 1))
-        for name in self.fields:
-            values[name][k] = (scales.porosity + (1 - scales.porosity) * state.phi
-                               if name == "porosity"
-                               else derived(state, name) * scales.unit(FIELDS[name][0])[0])[0]
+        values["time"][k] = t * self.sim.scales.unit("time")[0]
         self._count += 1
         if self._count == phases.size:
             self.flush(whole_chunks=True)
@@ -476,6 +466,7 @@ class ResultWriter:
                 tail = (self.file["time"].shape[0] + count) % self._chunk_rows
                 count -= tail if tail < count else 0
             rows = slice(0, count)
+            self._derive(rows)
             for name, dataset in self.scalars.items():
                 _append(self.file[dataset], values[name][rows])
             _append(self.file["phase"], phases[rows])
@@ -497,6 +488,23 @@ class ResultWriter:
             self._count = rest
         self.file.flush()
         self._last_flush = time.monotonic()
+
+    def _derive(self, rows: slice) -> None:
+        """The scalars (but time) and the stored fields of the buffered
+        outputs ``rows``, in result units, from their states: all rows in
+        one batch, as a solution derives them."""
+        values, _, h = self._buffer
+        scales = self.sim.scales
+        for name in (n for n in self.scalars if n != "time"):
+            values[name][rows] = scalar_of(h, self.kinematics, name, rows) * \
+                scales.unit(SCALARS[name][0])[0]
+        if not self.fields:
+            return
+        state = h.state(self.kinematics, rows)
+        for name in self.fields:
+            values[name][rows] = (scales.porosity + (1 - scales.porosity) * state.phi
+                                  if name == "porosity"
+                                  else derived(state, name) * scales.unit(FIELDS[name][0])[0])
 
     def finish(self, completed: bool, stats: dict) -> Path:
         """Flush and close; mark the file completed (and rename it to
