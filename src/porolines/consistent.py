@@ -23,7 +23,7 @@ import numpy as np
 from scipy.linalg import solve_banded
 
 from .errors import PorolinesError
-from .residual import Discretisation
+from .residual import Discretisation, error_weights
 
 NEWTON_TOLERANCE = 1e-3  # of the error weights rtol |sigma| + atol
 
@@ -80,7 +80,7 @@ def _solve_stresses(disc: Discretisation, y: np.ndarray, rtol: float, atol: floa
     f = stress_residual(disc, y)
     for _ in range(max_iterations):
         step = solve_banded((1, 1), disc.stress_jacobian(y), -f)
-        weights = rtol * np.abs(y[1:-1:2] + step) + atol
+        weights = error_weights(y[1:-1:2] + step, rtol, atol)
         if np.sqrt(np.mean((step / weights) ** 2)) <= NEWTON_TOLERANCE:
             y[1:-1:2] += step
             break

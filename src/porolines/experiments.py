@@ -146,7 +146,7 @@ def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experi
             raise CaseError([f"{case_path}: schedule.phases.{k}.until: a fit needs phases of fixed "
                              "duration (the measured times must fall in known phases); give a "
                              "duration and no 'until'"])
-    starts, rates = _phase_starts(case)
+    starts, rates = phase_starts(case)
     if times[0] < 0 or times[-1] > starts[-1] * (1 + ROUND_OFF):
         raise CaseError([f"{data_path}: the data run from t = {times[0]:.4g} s to "
                          f"{times[-1]:.4g} s but the schedule of {case_path} runs from 0 to "
@@ -172,7 +172,7 @@ def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experi
                       np.asarray(rates)[phase] > 0, port, measure)
 
 
-def _phase_starts(case) -> tuple[np.ndarray, list[float]]:
+def phase_starts(case) -> tuple[np.ndarray, list[float]]:
     """The start time (s) of each phase of the whole schedule, then its end
     (shape (P + 1,)); the rate of each phase (m^3/s; the pressure held, Pa,
     for a phase that holds one: > 0 while injecting)."""
@@ -235,7 +235,7 @@ def early_points(experiment: Experiment, case) -> int:
     area changes faster than the spline of :func:`areas_at` resolves (in
     q16 at 1 s outputs, up to 1.4e-2 of the area in the first interval,
     1e-4 in the second, 1.4e-5 in the third; tests/test_fit.py)."""
-    starts, _ = _phase_starts(case)
+    starts, _ = phase_starts(case)
     step = case.numerics.output_interval
     since = experiment.times - starts[np.searchsorted(starts, experiment.times, side="right") - 1]
     outputs = since / step
@@ -257,7 +257,7 @@ def pseudo_residuals(experiment: Experiment) -> np.ndarray:
     standard deviation whatever the spacing. A smooth area contributes only
     its curvature over two spacings."""
     case = load_case(experiment.case_path, list(experiment.overrides))
-    starts, _ = _phase_starts(case)
+    starts, _ = phase_starts(case)
     phase = np.searchsorted(starts, experiment.times, side="left")  # a time at a switch: the phase it ends
     found = []
     for k in np.unique(phase):

@@ -54,7 +54,8 @@ import porolines
 from .casefile import CaseError, load_case, read_yaml, set_field
 from .errors import SteadyStateError
 from .executor import Executor
-from .experiments import EARLY_OUTPUTS, Experiment, early_points, experiment, noise_level
+from .experiments import (EARLY_OUTPUTS, Experiment, early_points, experiment, noise_level,
+                          phase_starts)
 from .fields import FieldOverflow, fit_field
 from .files import replacing
 from .intervals import (check_points, joint_map, linearised, nonlinear,
@@ -454,8 +455,7 @@ def _shortfall(item: Experiment, settings: list[str], areas: np.ndarray) -> floa
     injection phases; None without injection data or steady state."""
     sim = Simulation(load_case(item.case_path, [*item.overrides, *settings]))
     area_unit = sim.scales.unit(item.measure)[0]
-    ends = np.concatenate([[0.0], np.cumsum([p.duration * sim.scales.time
-                                             for p in sim.parameters.phases])])
+    ends, _ = phase_starts(sim.case)
     best = None
     for k, phase in enumerate(sim.parameters.phases):
         inside = np.flatnonzero((item.times >= ends[k]) & (item.times <= ends[k + 1]))

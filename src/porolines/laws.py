@@ -84,6 +84,12 @@ class StressLaw(Law):
         raise NotImplementedError(f"law '{self.name}' has no viscosity linear in the rate")
 
     @property
+    def active_switches(self) -> int:
+        """How many switching functions the core follows: ``switches`` for a
+        rate-dependent law, none for an elastic one."""
+        return self.switches if self.rate_dependent else 0
+
+    @property
     def linear_in_rate(self) -> bool:
         """Whether the viscous stress is :meth:`viscosity` times the rate."""
         return type(self).viscosity is not StressLaw.viscosity

@@ -49,6 +49,12 @@ from .grid import Grid
 from .laws import PermeabilityLaw, StressLaw, evaluate
 
 
+def error_weights(sigma: np.ndarray, rtol: float, atol: float) -> np.ndarray:
+    """rtol |sigma| + atol: how much of a stress is below the integration's
+    tolerance (the stresses' error weights, as IDA's), shape of ``sigma``."""
+    return rtol * np.abs(sigma) + atol
+
+
 @dataclass
 class State:
     """The discrete fields of a state (y, y'), all dimensionless, with any
@@ -163,7 +169,7 @@ class Discretisation(Kinematics):
         self.pressure, self.pressure_control = None, pressure_control
         # None: constant, k = k0
         self.permeability = None if permeability is None or permeability.constant else permeability
-        switches = law.switches if law.rate_dependent else 0
+        switches = law.active_switches
         self.branch = np.zeros((switches, grid.cells), bool) if switches else None
 
     @property
@@ -325,7 +331,7 @@ class Discretisation(Kinematics):
         values = self.checked(self.law.switching, phi, rate, rows=self.branch.shape[0])
         leaving = np.where(self.branch, -values, values)
         now = self.stress(phi, rate) if viscosity is None else None
-        tolerance = rtol * np.abs(y[1:-1:2]) + atol
+        tolerance = error_weights(y[1:-1:2], rtol, atol)
         for k in range(self.branch.shape[0]):
             other = self.branch.copy()
             other[k] = ~other[k]

@@ -243,8 +243,7 @@ def steady_block(sim, points: int = 200) -> dict:
         factor, units = scales.unit(STEADY[name][0])
         block[name] = (values * factor, units)
     if states and scales.porosity is not None:
-        block["porosity"] = (scales.porosity + (1 - scales.porosity) * model["porosity_change"],
-                             "1")
+        block["porosity"] = (scales.porosity_of(model["porosity_change"]), "1")
     return block
 
 
@@ -309,7 +308,7 @@ class ResultWriter:
         self.fields = [name for name in FIELDS if (name.replace(" ", "_") in fields
                                                    or name in fields)
                        and (name != "porosity" or sim.scales.porosity is not None)]
-        self.kinks = sim.law.switches if sim.law.rate_dependent else 0
+        self.kinks = sim.law.active_switches
         self.varying_k = sim.permeability is not None and not sim.permeability.constant
         cells = self.kinematics.grid.cells
         row = 8 * (self.kinematics.size + cells * self.varying_k) + self.kinks * cells + \
@@ -502,8 +501,7 @@ class ResultWriter:
             return
         state = h.state(self.kinematics, rows)
         for name in self.fields:
-            values[name][rows] = (scales.porosity + (1 - scales.porosity) * state.phi
-                                  if name == "porosity"
+            values[name][rows] = (scales.porosity_of(state.phi) if name == "porosity"
                                   else derived(state, name) * scales.unit(FIELDS[name][0])[0])
 
     def finish(self, completed: bool, stats: dict) -> Path:

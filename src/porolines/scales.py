@@ -66,6 +66,12 @@ class Scales:
             words = "{} / " + VOLUME_UNIT[self.geometry]
         return words.format(name)
 
+    def porosity_of(self, phi):
+        """The porosity phi_f = phi_f0 + (1 - phi_f0) phi of porosity changes
+        ``phi`` (any shape): the one place of the definition (MODEL.md).
+        Needs the relaxed porosity phi_f0 (``porosity``)."""
+        return self.porosity + (1 - self.porosity) * phi
+
     def to_model(self, quantity: str, value):
         """``value`` of ``quantity`` as results and cases give it (SI where
         the scale is known) in the model's units: the one conversion."""

@@ -195,8 +195,7 @@ class Solution:
         state = self.history.state(self.kinematics, rows)
         factor = self.scales.unit(FIELDS[name][0])[0]
         if name == "porosity":
-            phi0 = self.scales.porosity
-            return phi0 + (1 - phi0) * state.phi
+            return self.scales.porosity_of(state.phi)
         return derived(state, name) * factor
 
     @property
