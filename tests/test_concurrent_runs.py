@@ -217,3 +217,19 @@ def test_the_lock_itself(tmp_path):
     assert not (tmp_path / ".r.h5.lock").exists()
     with files.locked(tmp_path / "no such folder" / "r.h5"):
         pass
+
+
+def test_a_writer_that_has_not_yet_written_its_pid_is_still_named(tmp_path):
+    """The lock is taken before the pid is written: a second run that comes
+    in between finds the file empty and says so without the pid (it raised
+    IndexError, one race in three)."""
+    import fcntl
+
+    out = tmp_path / "r.h5"
+    lock = tmp_path / ".r.h5.lock"
+    lock.write_text("")
+    with open(lock, "r+") as held:
+        fcntl.flock(held.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(files.Busy, match=r"r\.h5: another run is writing it; "):
+            with files.locked(out):
+                pass

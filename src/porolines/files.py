@@ -219,7 +219,7 @@ def _holder(fd: int) -> str:
         return "another run is reading it (to continue it in another file)"
     except BlockingIOError:  # a writer holds it: its pid is in the file
         pass
-    with suppress(OSError, ValueError):
+    with suppress(OSError, ValueError, IndexError):  # empty while the writer has yet to write it
         pid = int(os.pread(fd, 32, 0).split()[0])
         return f"another run (pid {pid}) is writing it"
     return "another run is writing it"
