@@ -158,12 +158,9 @@ def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
         return _fail(problem, ExitCode.BAD_INPUT)
     partial = results.partial_path(out)
     sim = Simulation(case)
-    previous = None
+    plan = None
     if restart is not None:  # checked before anything is written
-        from .restart import resume_point
-
-        previous = _read(restart, lazy=True)[0]
-        resume_point(sim, previous, str(restart))
+        plan = sim.continuation(_read(restart, lazy=True)[0], str(restart))
     _warn_limits(sim)
     print(f"porolines {porolines.__version__}: {args.case}: {_describe(sim)}", flush=True)
     try:
@@ -175,8 +172,8 @@ def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
     started = time.perf_counter()
     stop = _Stop()
     try:
-        with results.set_aside(partial if previous is not None else None):
-            solution = sim.solve(progress, previous, out, steady, case.output.fields, stop)
+        with results.set_aside(partial if plan is not None else None):
+            solution = sim.solve(progress, plan, out, steady, case.output.fields, stop)
     except SolverError as exc:
         stop.release()
         progress.close()

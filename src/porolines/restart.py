@@ -39,6 +39,17 @@ class Resume:
     within: bool
 
 
+@dataclass
+class Continuation:
+    """A run that continues ``previous``: where it goes on (``resume``) and
+    the phase records of ``previous`` it keeps (``kept``), checked once
+    (:meth:`porolines.simulation.Simulation.continuation`)."""
+
+    previous: Solution
+    resume: Resume
+    kept: list
+
+
 def resume_point(sim, previous: Solution, source: str):
     """Where the run of ``sim`` continues ``previous`` (the result in
     ``source``): a :class:`Resume` and the phase records

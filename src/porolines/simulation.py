@@ -101,7 +101,8 @@ class Simulation:
 
         ``restart``: a :class:`Solution` or the path of a result file (complete
         or partial) of the same physics whose schedule this case's begins
-        with; the run continues it, and its outputs come first.
+        with, or a :meth:`continuation` of one already checked; the run
+        continues it, and its outputs come first.
         ``output``: a result file to stream the outputs to (through its
         partial file, renamed when the run completes; ``steady`` and
         ``fields`` as :class:`porolines.results.ResultWriter` takes them);
@@ -118,13 +119,12 @@ class Simulation:
 
             return solve_to_accuracy(self, Simulation, progress, output, steady, fields, stop)
         from . import results
-        from .restart import resume_point
+        from .restart import Continuation
 
         resume, previous, kept = None, None, []
         if restart is not None:
-            previous = restart if isinstance(restart, Solution) else \
-                results.read(Path(restart), lazy=True)[0]
-            resume, kept = resume_point(self, previous, str(restart))
+            plan = restart if isinstance(restart, Continuation) else self.continuation(restart)
+            previous, resume, kept = plan.previous, plan.resume, plan.kept
         sink = Recording() if output is None else results.ResultWriter(output, self, steady, fields)
         try:
             if previous is not None:
@@ -138,6 +138,22 @@ class Simulation:
                 sink.abandon()
             raise
         return self._finish(sink, stats, True)
+
+    def continuation(self, restart, source: str | None = None):
+        """How this case's run continues ``restart`` (a :class:`Solution`, or
+        the path of a result file, read lazily): a
+        :class:`porolines.restart.Continuation`, or RestartError saying why
+        it cannot (``source`` names it in the message: the path, or "the
+        solution" by default for a Solution)."""
+        from . import results
+        from .restart import Continuation, resume_point
+
+        if isinstance(restart, Solution):
+            previous, where = restart, source or "the solution"
+        else:
+            previous, where = results.read(Path(restart), lazy=True)[0], source or str(restart)
+        resume, kept = resume_point(self, previous, where)
+        return Continuation(previous, resume, kept)
 
     def _finish(self, sink, stats: dict, completed: bool) -> Solution:
         """The solution a sink has gathered, its file finished if it has one."""
