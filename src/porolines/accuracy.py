@@ -102,7 +102,7 @@ def solve_to_accuracy(sim, simulation, progress=None, output=None, steady=None, 
             break
         cells = cells_for(cells, error, accuracy)
         half = cells // 2
-        error = grid_error(run(half), run(cells))
+        error = grid_error(run(half, False), run(cells))  # progress shown: the finer run's
     final_sim, final = runs[cells]
     stats = {**final.stats, "accuracy": accuracy, "estimated_error": error + allowance,
              "accuracy_half_cells": half, "accuracy_met": error + allowance <= accuracy,
