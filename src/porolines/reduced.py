@@ -23,7 +23,7 @@ import numpy as np
 from . import kernel
 from .errors import LawError, PorolinesError
 from .laws import evaluate
-from .residual import Discretisation
+from .residual import Discretisation, law_arguments
 
 
 class ReducedModel:
@@ -87,12 +87,9 @@ class ReducedModel:
         """f(phi) and B(phi), shapes of ``phi`` (K, N): the law called once
         on the K N cells (the branches repeated for each state)."""
         d, law = self.disc, self.disc.law
-        flat = phi.reshape(-1)
-        branch = () if d.branch is None else (
-            d.branch if phi.shape[0] == 1 else
-            np.repeat(d.branch[:, None, :], phi.shape[0], axis=1).reshape(d.branch.shape[0], -1),)
-        elastic = evaluate(law.elastic, flat, expected=flat.shape)
-        viscosity = evaluate(law.viscosity, flat, *branch, expected=flat.shape)
+        args = law_arguments(phi, branch=d.branch)
+        elastic = evaluate(law.elastic, args[0], expected=args[0].shape)
+        viscosity = evaluate(law.viscosity, *args, expected=args[0].shape)
         return (np.asarray(elastic, float).reshape(phi.shape),
                 np.asarray(viscosity, float).reshape(phi.shape))
 
@@ -144,7 +141,12 @@ class ReducedModel:
         if (last is not None and last[2] == d.pressure and last[3] is d.branch
                 and (d.pressure is not None or last[1] == d.alpha) and np.array_equal(last[0], z)):
             return last[4], last[5]
-        sigma, zdot, _ = self._derived(z[None, :])
+        return self._remember(z, *self._derived(z[None, :])[:2])
+
+    def _remember(self, z: np.ndarray, sigma: np.ndarray, zdot: np.ndarray):
+        """Keep one state's stresses (1, N) and z' (1, N + 1), copied, with
+        what they depend on (:meth:`_evaluated`); return the copies."""
+        d = self.disc
         self._last = (np.array(z), d.alpha, d.pressure, d.branch, sigma.copy(), zdot.copy())
         return self._last[4], self._last[5]
 
@@ -165,10 +167,7 @@ class ReducedModel:
         found = self.derivatives(z[None, :])
         if found is None:
             return np.full_like(z, np.nan)
-        sigma, zdot, _ = found
-        d = self.disc
-        self._last = (np.array(z), d.alpha, d.pressure, d.branch, sigma.copy(), zdot.copy())
-        return self._last[5][0]
+        return self._remember(z, *found[:2])[1][0]
 
 
 class _Arrays:

@@ -49,6 +49,20 @@ from .grid import Grid
 from .laws import PermeabilityLaw, StressLaw, evaluate
 
 
+def law_arguments(phi: np.ndarray, *more: np.ndarray, branch: np.ndarray | None = None) -> list:
+    """The arguments a law's method gets for cells ``phi`` of one state or a
+    batch (..., N) and ``more`` arrays of their shape: all flattened, since a
+    law always sees 1-D arrays of cell values, then ``branch`` (switches, N)
+    if given, repeated for every state of a batch."""
+    args = [phi.ravel(), *(m.ravel() for m in more)]
+    if branch is not None and phi.ndim > 1:  # the same branches for every state
+        args.append(np.broadcast_to(branch[:, None, :], (branch.shape[0], *phi.shape))
+                    .reshape(branch.shape[0], -1))
+    elif branch is not None:
+        args.append(branch)
+    return args
+
+
 def error_weights(sigma: np.ndarray, rtol: float, atol: float) -> np.ndarray:
     """rtol |sigma| + atol: how much of a stress is below the integration's
     tolerance (the stresses' error weights, as IDA's), shape of ``sigma``."""
@@ -387,14 +401,8 @@ class Discretisation(Kinematics):
         """``method(phi, *more[, branch])`` of a law, checked for shape and
         finiteness; ``rows``: the method returns that many values per cell.
 
-        Batches are flattened: a law always sees 1-D arrays of cell values,
-        and ``branch`` (switches, N) is repeated for every state of a batch."""
-        args = [phi.ravel(), *(m.ravel() for m in more)]
-        if branch is not None and phi.ndim > 1:  # the same branches for every state
-            args.append(np.broadcast_to(branch[:, None, :], (branch.shape[0], *phi.shape))
-                        .reshape(branch.shape[0], -1))
-        elif branch is not None:
-            args.append(branch)
+        Batches are flattened (:func:`law_arguments`)."""
+        args = law_arguments(phi, *more, branch=branch)
         values = evaluate(method, *args,
                           expected=(phi.size,) if rows is None else (rows, phi.size))
         if not math.isfinite(values.sum()) and not np.all(np.isfinite(values)):
