@@ -8,7 +8,8 @@ integrator, its outputs made on demand, the solution built), and the same
 integrator method (scipy's DOP853, and RK45) stepping porolines' reduced
 right-hand side alone through the same phases, with no events, no outputs
 and no solution (the floor of this design: scipy's per-stage work and our
-right-hand side). Best of ``--rounds`` rounds, the runs of a round in turn.
+right-hand side); and the time of one right-hand side alone, at the state
+of q16 at the end of its first injection. Best of ``--rounds`` rounds, the runs of a round in turn.
 The goals: q16 at most 20 ms, N = 50 at most 5 ms.
 """
 
@@ -52,6 +53,25 @@ def floor(sim: Simulation, method) -> tuple[int, int]:
     return model.calls, steps
 
 
+def one_call(sim: Simulation, calls: int = 2000) -> float:
+    """The time (s) of one reduced right-hand side, at the state of q16 at the
+    end of its first injection (best of 5 batches of ``calls``)."""
+    solution = sim.solve()
+    end = sim.parameters.phases[0].duration
+    k = int(np.flatnonzero(solution["time"] / sim.scales.time <= end + 1e-9)[-1])
+    disc = sim.discretisation()
+    disc.alpha = sim.parameters.phases[0].alpha
+    model = ReducedModel(disc)
+    z = model.z_of(np.asarray(solution.history.y[k]))
+    best = np.inf
+    for _ in range(5):
+        started = time.perf_counter()
+        for _ in range(calls):
+            model(0.0, z)
+        best = min(best, (time.perf_counter() - started) / calls)
+    return best
+
+
 def measure(cells: int, rounds: int) -> dict:
     case = load_case(CASES / "q16.yaml", [f"numerics.cells={cells}"])
     sim = Simulation(case)
@@ -67,7 +87,7 @@ def measure(cells: int, rounds: int) -> dict:
             best[name] = min(best[name], time.perf_counter() - started)
     solution = sim.solve()
     return {"best": best, "steps": solution.stats["steps"],
-            "calls": solution.stats["residual_calls"]}
+            "calls": solution.stats["residual_calls"], "one call": one_call(sim)}
 
 
 def main():
@@ -83,14 +103,15 @@ def main():
              "cycles, 816 outputs at 1 s), `Simulation(case).solve()`, beside scipy's "
              "stepper on porolines' reduced right-hand side alone (no events, outputs or "
              "solution).", "",
-             "| cells | porolines s | steps | RHS | DOP853 floor s | RK45 floor s |",
-             "|---|---|---|---|---|---|"]
+             "| cells | porolines s | steps | RHS | one RHS us | DOP853 floor s | RK45 floor s |",
+             "|---|---|---|---|---|---|---|"]
     goals = []
     for cells in (400, 50):
         found = measure(cells, args.rounds)
         best = found["best"]
         lines.append(f"| {cells} | {best['porolines']:.4f} | {found['steps']} | {found['calls']} "
-                     f"| {best['DOP853 floor']:.4f} | {best['RK45 floor']:.4f} |")
+                     f"| {found['one call'] * 1e6:.1f} | {best['DOP853 floor']:.4f} | "
+                     f"{best['RK45 floor']:.4f} |")
         met = "met" if best["porolines"] <= GOALS[cells] else "NOT met"
         goals.append(f"**Goal 3, N = {cells}: {best['porolines'] * 1e3:.1f} ms (goal <= "
                      f"{GOALS[cells] * 1e3:.0f} ms: {met}); the DOP853 floor alone is "

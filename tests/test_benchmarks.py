@@ -96,7 +96,8 @@ def test_solve_time_runs_once(tmp_path):
     results = tmp_path / "r.md"
     kept_sections(results)
     out = run("solve_time.py", "--rounds", "1", "--write", str(results))
-    rows = re.findall(r"^\| (\d+) \| ([0-9.]+) \| \d+ \| \d+ \| ([0-9.]+) \| ([0-9.]+) \|$", out, re.M)
+    rows = re.findall(r"^\| (\d+) \| ([0-9.]+) \| \d+ \| \d+ \| [0-9.]+ \| ([0-9.]+) \| ([0-9.]+) \|$",
+                      out, re.M)
     assert [int(r[0]) for r in rows] == [400, 50], out
     assert len(re.findall(r"^\*\*Goal 3, N = \d+: .*(?:met|NOT met)\)", out, re.M)) == 2, out
     assert "## Solve time of q16" in results.read_text() and "memory table" in results.read_text()
