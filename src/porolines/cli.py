@@ -132,19 +132,11 @@ def cmd_run(args) -> ExitCode:
     restart = Path(args.restart) if args.restart else None
     with ExitStack() as held:
         held.enter_context(files.locked(out, busy="wait for it to end, or give -o another file"))
-        source = None if restart is None else _output_of(restart)
+        source = None if restart is None else results.output_of(restart)
         if source is not None and files.lock_path(source) != files.lock_path(out):
             held.enter_context(files.locked(source, shared=True,
                                             busy=f"continue from {restart} once it has ended"))
         return _run(args, case, out, restart)
-
-
-def _output_of(result: Path) -> Path:
-    """The output a result file belongs to: ``q16.h5`` for ``q16.partial.h5``
-    (see :func:`porolines.results.partial_path`) and for ``q16.h5``."""
-    stem = result.stem
-    return result.with_name(stem.removesuffix(".partial") + result.suffix) \
-        if stem.endswith(".partial") else result
 
 
 def _run(args, case, out: Path, restart: Path | None) -> ExitCode:

@@ -35,7 +35,6 @@ class ExplicitIntegrator(PhaseRunner):
     ``method``: the scipy.integrate one-step method (an ``OdeSolver`` with
     dense output)."""
 
-    name = "explicit"
     method = DOP853
 
     def __init__(self, sim, sink, progress=None, stop=None):
@@ -199,5 +198,4 @@ class RK45Integrator(ExplicitIntegrator):
     at rtol 1e-6; its time error at a given rtol is larger (about rtol
     against 0.4 rtol), so it wants a tighter rtol for the same accuracy."""
 
-    name = "rk45"
     method = RK45

@@ -36,8 +36,6 @@ class IDAIntegrator(PhaseRunner):
     """IDA on the discretisation of a :class:`porolines.simulation.Simulation`,
     run phase by phase."""
 
-    name = "ida"
-
     def __init__(self, sim, sink: Sink, progress=None, stop=None):
         super().__init__(sim, sink, progress, stop)
         disc = self.disc

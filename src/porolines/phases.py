@@ -106,10 +106,8 @@ class PhaseRunner:
     """What every integrator of the schedule does: phase by phase, from a
     consistent state, outputs and phase records to the sink, the events that
     end a phase, the physical limits. An integrator subclasses it and
-    defines :meth:`_march`; ``name`` is its key in
+    defines :meth:`_march`, and is listed by name in
     :data:`porolines.integrators.INTEGRATORS`."""
-
-    name = "?"
 
     def __init__(self, sim, sink: Sink, progress=None, stop=None):
         self.sim, self.params, self.sink = sim, sim.parameters, sink

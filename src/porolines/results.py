@@ -125,6 +125,14 @@ def partial_path(path: Path) -> Path:
     return path.with_name(path.stem + ".partial" + path.suffix)
 
 
+def output_of(result: Path) -> Path:
+    """The output a result file belongs to, the inverse of :func:`partial_path`:
+    ``q16.h5`` for ``q16.partial.h5`` and for ``q16.h5``."""
+    stem = result.stem
+    return result.with_name(stem.removesuffix(".partial") + result.suffix) \
+        if stem.endswith(".partial") else result
+
+
 def output_path(case_path: Path, case, option: str | None) -> Path:
     """Where a run's result goes: ``-o``, else the case's ``output.path``
     (relative to the case file), else the case file's name with .h5."""
