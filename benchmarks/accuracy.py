@@ -36,7 +36,7 @@ def one(problem, accuracy: float, a_ref) -> dict:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--write", nargs="?", const=str(report.RESULTS), metavar="PATH")
+    report.write_option(parser)
     parser.add_argument("--fresh", action="store_true", help="recompute the references")
     args = parser.parse_args()
     lines = [report.machine(), "",

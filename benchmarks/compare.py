@@ -666,8 +666,7 @@ def note(what: str) -> None:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="tiny sizes, to check that it runs")
-    parser.add_argument("--write", nargs="?", const=str(report.RESULTS), metavar="PATH",
-                        help="write the sections into RESULTS.md (default benchmarks/RESULTS.md)")
+    report.write_option(parser)
     args = parser.parse_args()
     started = time.perf_counter()
     if args.quick:

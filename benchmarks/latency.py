@@ -119,8 +119,7 @@ def text(medians: dict, cpus: dict, inside: float, repeat: int) -> str:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=9)
-    parser.add_argument("--write", nargs="?", const=str(report.RESULTS), metavar="PATH",
-                        help="write the Latency section into RESULTS.md (default benchmarks/RESULTS.md)")
+    report.write_option(parser)
     args = parser.parse_args()
     medians, cpus, inside = measure(args.repeat)
     body = text(medians, cpus, inside, args.repeat)

@@ -26,6 +26,13 @@ def machine() -> str:
             f"scipy {scipy.__version__}, porolines {porolines.__version__}.")
 
 
+def write_option(parser) -> None:
+    """The ``--write [PATH]`` option every script has: its sections into
+    RESULTS.md, or into PATH."""
+    parser.add_argument("--write", nargs="?", const=str(RESULTS), metavar="PATH",
+                        help="write this script's sections into RESULTS.md (or PATH)")
+
+
 def sections(text: str) -> tuple[str, list[tuple[str, str]]]:
     """The text before the first "## " heading, and (title, body) of each section."""
     head, *parts = ("\n" + text).split("\n## ")

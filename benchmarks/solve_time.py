@@ -93,8 +93,7 @@ def measure(cells: int, rounds: int) -> dict:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=10)
-    parser.add_argument("--write", nargs="?", const=str(report.RESULTS), metavar="PATH",
-                        help="write the section into RESULTS.md (or PATH)")
+    report.write_option(parser)
     args = parser.parse_args()
     load = os.getloadavg()[0]
     lines = [report.machine(), "",

@@ -410,8 +410,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a smaller ladder, 3 rounds")
     parser.add_argument("--fresh", action="store_true", help="recompute the cached references")
-    parser.add_argument("--write", nargs="?", const=str(report.RESULTS), metavar="PATH",
-                        help="write the section into RESULTS.md (default benchmarks/RESULTS.md)")
+    report.write_option(parser)
     parser.add_argument("--verbose", action="store_true", help="every run of the search to stderr")
     parser.add_argument("--cases", nargs="*", default=[s.name for s in SPECS],
                         choices=[s.name for s in SPECS])
