@@ -24,29 +24,28 @@ FIELD_NAMES = ["r", "r_faces", "porosity_change", "stress", "pressure"]
 DIMENSIONS = {"cell", "face", "unknown", "kink", "record", "point"}  # scales that hold no data
 
 
-@pytest.fixture(scope="module")
-def q16(tmp_path_factory):
-    """One q16 cycle on 40 cells, through the command line: a physical
-    case without K, so stresses are stored in units of K."""
+def small_run(tmp_path_factory, name: str):
+    """The result of ``cases/NAME.yaml`` run through the command line, one
+    cycle on 40 cells."""
     from porolines import cli
 
-    out = tmp_path_factory.mktemp("q16") / "q16.h5"
-    status = cli.main(["run", str(CASES / "q16.yaml"), "-o", str(out), "--no-plots",
+    out = tmp_path_factory.mktemp(name) / f"{name}.h5"
+    status = cli.main(["run", str(CASES / f"{name}.yaml"), "-o", str(out), "--no-plots",
                        "--set", "numerics.cells=40", "--set", "schedule.cycles=1"])
     assert status == 0
     return out
+
+
+@pytest.fixture(scope="module")
+def q16(tmp_path_factory):
+    """One q16 cycle: a physical case without K, so stresses are stored in units of K."""
+    return small_run(tmp_path_factory, "q16")
 
 
 @pytest.fixture(scope="module")
 def pressure(tmp_path_factory):
     """A physical case that gives K (stresses in Pa) and holds a pressure."""
-    from porolines import cli
-
-    out = tmp_path_factory.mktemp("pressure") / "pressure.h5"
-    status = cli.main(["run", str(CASES / "pressure.yaml"), "-o", str(out), "--no-plots",
-                       "--set", "numerics.cells=40", "--set", "schedule.cycles=1"])
-    assert status == 0
-    return out
+    return small_run(tmp_path_factory, "pressure")
 
 
 @pytest.fixture(scope="module")
