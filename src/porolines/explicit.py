@@ -193,9 +193,9 @@ class ExplicitIntegrator(PhaseRunner):
 
 class RK45Integrator(ExplicitIntegrator):
     """Dormand-Prince 5(4) (scipy's RK45: 6 evaluations a step and a free
-    4th-order dense output) on the same reduced ODE. On q16 at N = 400 it
-    reaches the grid's error with about 25 % fewer evaluations than DOP853
-    at rtol 1e-6; its time error at a given rtol is larger (about rtol
-    against 0.4 rtol), so it wants a tighter rtol for the same accuracy."""
+    4th-order dense output) on the same reduced ODE: cheaper steps than
+    DOP853 (benchmarks/solve_time.py: its floor on q16 is 15 ms against 20),
+    but a larger time error at a given rtol (about rtol against 0.05-0.6
+    rtol), so it wants a tighter rtol for the same accuracy."""
 
     method = RK45
