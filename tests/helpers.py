@@ -12,13 +12,14 @@ CASES = Path(__file__).resolve().parent.parent / "cases"
 
 def dimensionless_case(phases, beta=0.0, law="kelvin-voigt", law_parameters=None, cycles=1,
                        events=None, geometry="cylindrical", a0=None, permeability="constant",
-                       porosity=None, **numerics):
-    """A dimensionless case with the paper's a0 (or ``a0``); ``phases`` as dicts."""
+                       porosity=None, piston=None, **numerics):
+    """A dimensionless case with the paper's a0 (or ``a0``); ``phases`` as
+    dicts; ``piston`` at the wall (impermeable, drained) or None."""
     if law == "kelvin-voigt" and beta == 0.0 and law_parameters is None:
         law = "hertz"
     return Case(
         dimensionless=dict(a0=A0 if a0 is None else a0, beta=beta, geometry=geometry,
-                           porosity=porosity),
+                           porosity=porosity, piston=piston),
         permeability=dict(name=permeability),
         law=dict(name=law, parameters=law_parameters or {}),
         schedule=dict(phases=phases, cycles=cycles),

@@ -32,8 +32,10 @@ def test_every_shipped_case_validates_and_runs(workdir, capsys, name):
     size = sol.size_name  # the cavity's area, or its volume in a spherical cell
     assert sol.units("time") == "s" and sol.units(size) == ("m^2" if size == "cavity area" else "m^3")
     plot = "_area.png" if size == "cavity area" else "_volume.png"
+    if sol.kinematics.piston:  # its position, approaching its rest under each load
+        plot, size = "_position.png", "cavity radius"
     assert (workdir / name.replace(".yaml", plot)).stat().st_size > 10_000
-    # the run ends each injection near the semi-analytic steady area
+    # the run ends each injection (or load) near the semi-analytic steady area
     steady = attrs["steady"]
     key = size.replace(" ", "_")
     assert steady[key].shape == steady["alpha"].shape

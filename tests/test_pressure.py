@@ -95,7 +95,7 @@ def test_steady_json_gives_the_rate_and_cavity_of_a_pressure_phase(workdir, caps
 
 
 @pytest.mark.parametrize("packing, phase, message", [
-    ({"porosity": 0.4, "Kk": "8.86e-5 Pa*m^2"}, None, "packing.bulk_modulus: a phase that holds"),
+    ({"porosity": 0.4, "Kk": "8.86e-5 Pa*m^2"}, None, "packing.bulk_modulus: Value error, a phase that holds"),
     (None, {"pressure": "40 Pa", "rate": "16 mL/min", "duration": "60 s"},
      "exactly one of 'rate' and 'pressure'"),
     (None, {"duration": "60 s"}, "exactly one of 'rate' and 'pressure'"),

@@ -17,7 +17,7 @@ from pydantic import (BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, 
 
 from .geometry import GEOMETRIES, Geometry
 from .integrators import CHOICES
-from .scales import Scales
+from .scales import HELD, Scales
 from .units import context_of, si
 
 Length = si("m", "105.25 mm", PositiveFloat)
@@ -28,6 +28,9 @@ class Strict(BaseModel):
 
 
 GeometryName = Literal["cylindrical", "spherical", "planar"]
+# a rigid piston in place of the fluid-filled cavity (porolines.residual):
+# impermeable (no fluid crosses it) or drained (a porous platen, p = 0 there)
+PistonName = Literal["impermeable", "drained"]
 # the fields of a cell that only some geometries use
 USES = {"gap": ("cylindrical",), "area": ("planar",)}
 
@@ -36,9 +39,13 @@ class Cell(Strict):
     """The cell: its geometry, the rigid rim at r = b (``outer_radius``),
     the injection port at r = a0 (``port_radius``; the inlet position in a
     planar cell), and the gap h between the plates of the paper's
-    (cylindrical) Hele-Shaw cell or the cross-section A of a planar one."""
+    (cylindrical) Hele-Shaw cell or the cross-section A of a planar one.
+    ``piston``: a rigid piston at the wall instead of the fluid-filled
+    cavity, driven by a load or a velocity (phases with ``load`` or
+    ``wall_velocity``); none by default."""
 
     geometry: GeometryName = "cylindrical"
+    piston: PistonName | None = None
     outer_radius: Length
     port_radius: Length
     gap: Length | None = None
@@ -125,6 +132,7 @@ class Dimensionless(Strict):
     beta: float = Field(default=0.0, ge=0)
     porosity: float | None = Field(default=None, gt=0, lt=1)
     geometry: GeometryName = "cylindrical"
+    piston: PistonName | None = None
 
 
 class LawChoice(Strict):
@@ -134,45 +142,74 @@ class LawChoice(Strict):
     parameters: dict = {}
 
 
-class Phase(Strict):
-    """One step of the schedule: a rate or a pressure held until a duration
-    or an event.
+FLUID_CONTROLS, PISTON_CONTROLS = ("rate", "pressure"), ("load", "wall_velocity")
 
-    ``rate`` is Q (physical case, e.g. ``16 mL/min``) or alpha
-    (dimensionless); ``pressure``, instead of a rate, the injection pressure
-    p(a) - p(b) held (``2 kPa``, or in units of K in a dimensionless case),
-    the rate then following from it. ``duration`` a time (``135 s``) or a
-    number of T_pe. ``until`` lists the events that end the phase early:
-    ``steady`` (|da/dt| below ``events.steady_tolerance``) and ``closed``
-    (a within ``events.closed_fraction`` of a0).
+
+class Phase(Strict):
+    """One step of the schedule: one thing held until a duration or an
+    event.
+
+    Fluid-driven cells: ``rate`` is Q (physical case, e.g. ``16 mL/min``)
+    or alpha (dimensionless); ``pressure``, instead of a rate, the injection
+    pressure p(a) - p(b) held (``2 kPa``, or in units of K in a
+    dimensionless case), the rate then following from it. A piston
+    (``cell.piston``): ``load``, the total stress P = p(a) - sigma(a) on
+    the piston (``50 Pa``, or P/K), or ``wall_velocity``, its speed da/dt
+    (``0.01 mm/s``, or in b / T_pe; negative draws it back), the load then
+    following. ``duration`` a time (``135 s``) or a number of T_pe.
+    ``until`` lists the events that end the phase early: ``steady`` (|da/dt|
+    below ``events.steady_tolerance``) and ``closed`` (a within
+    ``events.closed_fraction`` of a0); a phase that holds the wall's
+    velocity ends on its duration only.
     """
 
     name: str | None = None
     rate: si("m^3/s", "16 mL/min", float) | None = Field(default=None, ge=0)
     pressure: si("Pa", "2 kPa", float) | None = Field(default=None, ge=0)
+    load: si("Pa", "50 Pa", float) | None = Field(default=None, ge=0)
+    wall_velocity: si("m/s", "0.01 mm/s", float) | None = None
     duration: si("s", "135 s", PositiveFloat) | None = None
     until: list[Literal["steady", "closed"]] = []
 
     @model_validator(mode="after")
     def _ends(self):
-        if (self.rate is None) == (self.pressure is None):
-            raise ValueError("a phase needs exactly one of 'rate' and 'pressure'")
+        held = [name for name in HELD if getattr(self, name) is not None]
+        if len(held) != 1:
+            raise ValueError("a phase needs exactly one of 'rate' and 'pressure' (or, with a "
+                             "piston, 'load' and 'wall_velocity')")
         if self.duration is None and not self.until:
             raise ValueError("a phase needs a duration or an end event ('until')")
+        if self.control == "wall_velocity" and self.until:
+            raise ValueError("a phase that holds the wall's velocity ends on its duration: "
+                             "remove 'until'")
         if self.duration is None and self.given > 0 and self.until == ["closed"]:
-            raise ValueError("an injection phase never closes the cavity: give it a duration "
-                             "or 'until: [steady]'")
+            raise ValueError("an injection or loading phase never closes the cavity: give it a "
+                             "duration or 'until: [steady]'")
         return self
 
     @property
     def control(self) -> str:
-        """What the phase holds: "rate" or "pressure"."""
-        return "rate" if self.rate is not None else "pressure"
+        """What the phase holds: "rate", "pressure", "load" or "wall_velocity"."""
+        return next(name for name in HELD if getattr(self, name) is not None)
 
     @property
     def given(self) -> float:
-        """The rate or pressure held, as given (SI, or dimensionless)."""
-        return self.rate if self.rate is not None else self.pressure
+        """The value held, as given (SI, or dimensionless)."""
+        return getattr(self, self.control)
+
+    @property
+    def quantity(self) -> str:
+        """The quantity of the value held (porolines.scales): rate, stress or velocity."""
+        return HELD[self.control]
+
+    @property
+    def default_name(self) -> str:
+        """The phase's name when the case gives none."""
+        if self.control in FLUID_CONTROLS:
+            return "injection" if self.given > 0 else "relaxation"
+        if self.control == "load":
+            return "loading" if self.given > 0 else "unloading"
+        return "compression" if self.given > 0 else "hold" if self.given == 0 else "retraction"
 
 
 class Schedule(Strict):
@@ -233,29 +270,32 @@ class Output(Strict):
 
 @dataclass(frozen=True)
 class PhaseSpec:
-    """A phase in dimensionless form (what the solver runs)."""
+    """A phase in dimensionless form (what the solver runs). The model
+    holds one of: a rate ``alpha``; a stress ``pressure`` P/K = -sigma(1),
+    the injection pressure of a fluid-driven cell or the load on a piston;
+    a wall ``velocity`` da/dt (b / T_pe) of a piston."""
 
     name: str
-    alpha: float  # NaN where the pressure is held
+    alpha: float  # NaN where something else is held
     duration: float  # T_pe; math.inf when only events end it
     until: tuple[str, ...]
-    rate: float  # the rate or pressure held, as given: m^3/s or Pa (physical), or alpha or P/K
-    pressure: float | None = None  # P/K where the pressure is held
-
-    @property
-    def control(self) -> str:
-        return "rate" if self.pressure is None else "pressure"
+    rate: float  # the value held, as given: m^3/s, Pa or m/s (physical), or dimensionless
+    pressure: float | None = None  # P/K where a pressure or a load is held
+    control: str = "rate"  # as Phase.control
+    velocity: float | None = None  # da/dt where the wall's velocity is held
 
 
 @dataclass(frozen=True)
 class Parameters:
-    """A case reduced to the dimensionless model."""
+    """A case reduced to the dimensionless model; ``piston`` None for the
+    fluid-filled cavity, else "impermeable" or "drained"."""
 
     a0: float
     beta: float
     phases: tuple[PhaseSpec, ...]
     scales: Scales
     geometry: Geometry
+    piston: str | None = None
 
 
 class Case(Strict):
@@ -292,10 +332,32 @@ class Case(Strict):
         elif any(p is None for p in physical):
             raise ValueError("a physical case needs 'cell', 'fluid' and 'packing' (or give 'dimensionless')")
         elif self.packing.bulk_modulus is None and any(
-                p.control == "pressure" for p in self.schedule.phases):
-            raise ValueError("packing.bulk_modulus: a phase that holds a pressure needs the bulk "
-                             "modulus K itself (give bulk_modulus and permeability, not Kk)")
+                p.quantity == "stress" for p in self.schedule.phases):
+            raise ValueError("packing.bulk_modulus: a phase that holds a pressure or a load needs "
+                             "the bulk modulus K itself (give bulk_modulus and permeability, not Kk)")
+        self._controls_of_the_wall()
         return self
+
+    def _controls_of_the_wall(self):
+        """A piston holds loads or velocities, a fluid cavity rates or pressures."""
+        piston = self.piston
+        allowed = PISTON_CONTROLS if piston else FLUID_CONTROLS
+        where = "cell" if self.physical else "dimensionless"
+        for k, p in enumerate(self.schedule.phases):
+            if p.control not in allowed:
+                wall = f"a {piston} piston" if piston else "a fluid-filled cavity (no piston)"
+                raise ValueError(f"schedule.phases.{k}: '{p.control}' does not drive {wall}: "
+                                 f"give {' or '.join(repr(c) for c in allowed)}"
+                                 + ("" if piston else f", or set {where}.piston"))
+        if piston == "drained" and self.permeability.name != "constant":
+            raise ValueError(f"permeability: a drained piston is modelled with a constant "
+                             f"permeability only (got '{self.permeability.name}'): the wall's "
+                             "porosity is not known before the run")
+
+    @property
+    def piston(self) -> str | None:
+        """The piston at the wall ("impermeable", "drained"), or None for a fluid cavity."""
+        return (self.cell if self.physical else self.dimensionless).piston
 
     @property
     def physical(self) -> bool:
@@ -339,25 +401,24 @@ class Case(Strict):
         scales = self.scales()
         if not self.physical:
             d = self.dimensionless
-            return Parameters(d.a0, d.beta, self._phases(scales), scales, self.geometry)
+            return Parameters(d.a0, d.beta, self._phases(scales), scales, self.geometry,
+                              self.piston)
         b, mu = self.cell.outer_radius, self.fluid.viscosity
         beta = self.packing.viscosity_permeability / (mu * b**2)
         return Parameters(self.cell.port_radius / b, beta, self._phases(scales), scales,
-                          self.geometry)
+                          self.geometry, self.piston)
 
     def _phases(self, scales: Scales) -> tuple[PhaseSpec, ...]:
         specs = []
         for cycle in range(self.schedule.cycles):
             for p in self.schedule.phases:
-                name = p.name or ("injection" if p.given > 0 else "relaxation")
+                name = p.name or p.default_name
                 if self.schedule.cycles > 1:
                     name = f"{name} {cycle + 1}"
                 duration = math.inf if p.duration is None else scales.to_model("time", p.duration)
-                if p.control == "pressure":
-                    pressure = scales.to_model("stress", p.pressure)
-                    specs.append(PhaseSpec(name, math.nan, duration, tuple(p.until), p.pressure,
-                                           pressure))
-                    continue
-                alpha = scales.to_model("rate", p.rate)
-                specs.append(PhaseSpec(name, alpha, duration, tuple(p.until), p.rate))
+                held = scales.to_model(p.quantity, p.given)
+                alpha = held if p.control == "rate" else math.nan
+                specs.append(PhaseSpec(name, alpha, duration, tuple(p.until), p.given,
+                                       held if p.quantity == "stress" else None, p.control,
+                                       held if p.control == "wall_velocity" else None))
         return tuple(specs)

@@ -109,10 +109,15 @@ def _problems(errors: list[dict], source: str, where: dict[tuple, str]) -> list[
             continue
         known = [where[loc[:n]] for n in range(len(loc), 0, -1) if loc[:n] in where]
         field, origin = _location(loc), (known[0] if known else "")
+        message = e["msg"]
+        if not loc:  # a check across sections names its field first ("schedule.phases.0: ...")
+            head, colon, rest = message.removeprefix("Value error, ").partition(": ")
+            if colon and " " not in head:
+                field, message = head, f"Value error, {rest}"
         if origin.endswith(f" {field}"):  # '--set cell.gap: cell.gap: ...' said once
             origin = origin[:-len(field) - 1]
         at = f"{origin} " if origin.startswith("--") else f"{origin}: " if origin else ""
-        problems.append(f"{source}: {at}{field}: {e['msg']}{hints.get(loc, '')}")
+        problems.append(f"{source}: {at}{field}: {message}{hints.get(loc, '')}")
     return problems
 
 
@@ -160,9 +165,16 @@ def parse_case(data, source: str, directory: Path = Path("."), where=None) -> Ca
         raise CaseError(_problems(exc.errors(), source, where or {})) from None
     case._directory = directory
     try:
-        law, _ = materials(case)
+        law, permeability = materials(case)
     except LawError as exc:
         raise CaseError([f"{source}: {exc.section or 'law'}: {exc}"]) from None
+    problems = []
+    if case.piston is not None:
+        from .limits import piston_errors  # scipy: only where a piston needs it
+
+        problems = piston_errors(case, law, permeability)
+    if problems:
+        raise CaseError([f"{source}: {problem}" for problem in problems])
     try:
         choose(case.numerics.integrator, law, case.parameters().beta, case.numerics.stretching)
     except ValueError as exc:

@@ -20,8 +20,6 @@ a unique solution, and the iteration settles in a few sweeps.
 """
 
 import numpy as np
-from scipy.linalg import solve_banded
-
 from .errors import PorolinesError
 from .residual import Discretisation, error_weights
 
@@ -79,7 +77,7 @@ def _solve_stresses(disc: Discretisation, y: np.ndarray, rtol: float, atol: floa
     is stiff (its Jacobian spans beta / dr^2 near the wall to 1)."""
     f = stress_residual(disc, y)
     for _ in range(max_iterations):
-        step = solve_banded((1, 1), disc.stress_jacobian(y), -f)
+        step = disc.stress_step(y, -f)
         weights = error_weights(y[1:-1:2] + step, rtol, atol)
         if np.sqrt(np.mean((step / weights) ** 2)) <= NEWTON_TOLERANCE:
             y[1:-1:2] += step

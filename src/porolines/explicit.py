@@ -136,7 +136,7 @@ class ExplicitIntegrator(PhaseRunner):
         disc, count = self.disc, z.shape[0]
         y, area_rate, alpha = np.empty((count, disc.size)), np.empty(count), np.empty(count)
         kappa = None if disc.permeability is None else np.empty((count, disc.grid.cells))
-        saved = disc.alpha, disc.pressure, disc.branch
+        saved = disc.held, disc.branch
         try:
             start = 0
             while start < count:
@@ -145,7 +145,7 @@ class ExplicitIntegrator(PhaseRunner):
                         branches is None or np.array_equal(branches[stop], branches[start])):
                     stop += 1
                 held = self.params.phases[phases[start]]
-                disc.alpha, disc.pressure = held.alpha, held.pressure
+                disc.hold(held)
                 disc.branch = None if branches is None else np.array(branches[start], bool)
                 rows = slice(start, stop)
                 y[rows], yp = self.model.solve_all(z[rows])
@@ -156,7 +156,7 @@ class ExplicitIntegrator(PhaseRunner):
                     kappa[rows] = np.concatenate([faces, rim[:, None]], axis=1)
                 start = stop
         finally:
-            disc.alpha, disc.pressure, disc.branch = saved
+            disc.held, disc.branch = saved
         return y, area_rate, alpha, kappa
 
     def _outputs(self, dense, times):

@@ -20,7 +20,8 @@ from .scales import display
 from .solution import FIELDS, Solution
 from .units import parse
 
-SERIES = ("time", "cavity radius", "cavity area", "injection pressure", "injection rate")
+SERIES = ("time", "cavity radius", "cavity area", "injection pressure", "injection rate",
+          "piston load", "drainage rate")  # those a result has, the pistons' in its place
 
 
 def header(sol: Solution, name: str) -> tuple[str, float]:
@@ -34,7 +35,8 @@ def header(sol: Solution, name: str) -> tuple[str, float]:
 def series(sol: Solution) -> dict[str, list]:
     """The time series, one column per header, one row per output (T,):
     the cavity's volume in place of its area in a spherical or planar cell;
-    the injection rate where the result records it."""
+    the injection rate where the result records it; a piston's load and
+    drainage in place of the injection's."""
     table = {}
     for name in SERIES:
         name = sol.size_name if name == "cavity area" else name

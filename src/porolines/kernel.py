@@ -89,31 +89,40 @@ def _area_factor(r, d):
 
 @njit(cache=True, error_model="numpy")
 def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, alpha,
-          pressure, d, a0, one_minus_xi, inv_wall, inv_dxc, rim_distance, v0,
+          pressure, velocity, wall, d, a0, one_minus_xi, inv_wall, inv_dxc, rim_distance, v0,
           sigma, zdot, injection):
     """The stresses and the rates of K states.
 
     Inputs: the outputs of :func:`porosity`; the law's ``elastic`` f(phi)
     and ``viscosity`` B(phi) (K, N); k/k0 at the interior faces (K, N - 1)
-    and in the last cell (K,) (ones for a constant permeability); the
-    injection rate ``alpha``, or the held pressure P/K (``pressure``, NaN
-    when the rate is held: then ``alpha`` counts); the grid's constants:
-    1 - xi_j (N + 1), (1 - a) / (rho_0 - a), 1 / (xc_{i+1} - xc_i) (N - 1),
-    1 - xc_{N-1}, and the cell volumes at a0 (N).
+    and in the last cell (K,) (ones for a constant permeability); what is
+    held: the injection rate ``alpha``, or the held pressure or load P/K
+    (``pressure``, NaN when not held), or a piston's velocity da/dt
+    (``velocity``, NaN when not held); the wall: 0 a fluid cavity
+    (sigma(a) = 0), 1 an impermeable piston (no conductance at the wall), 2
+    a drained piston (sigma(a) = -P); the grid's constants: 1 - xi_j (N +
+    1), the wall's conductance (1 - a) / (rho_0 - a) (0 at an impermeable
+    piston), 1 / (xc_{i+1} - xc_i) (N - 1), 1 - xc_{N-1}, and the cell
+    volumes at a0 (N).
 
     Fills sigma (K, N), z' (K, N + 1) and the injection rate of each state
     (K,); returns OK, or the index of the first state whose law values or
     stresses are not finite (or whose system is singular), or whose
     viscosity is negative somewhere.
     The elimination is a chain of N dependent divisions (about 4 us at N =
-    400): most of the cost."""
+    400): most of the cost. A drained piston moved at a held velocity
+    solves twice (the load P that moves it so is linear in the stresses)."""
     k_states, n = phi.shape
     s_f = np.empty(n + 1)  # r^(d-1) at the faces
     rm = np.empty(n + 1)
     bc = np.empty(n)
     inv_diag = np.empty(n)
     rhs = np.empty(n)
+    unit = np.empty(n)  # the stresses per unit load, at a drained piston moved at a velocity
     held_pressure = not math.isnan(pressure)
+    held_velocity = not math.isnan(velocity)
+    free_load = held_velocity and wall == 2  # P follows from the velocity
+    dirichlet_rim = held_pressure or free_load
     for k in range(k_states):
         inv_gap = 1.0 / (1.0 - a[k])
         for j in range(n + 1):
@@ -122,8 +131,14 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
         rm[0] = s_f[0] * inv_wall * inv_gap
         for j in range(1, n):
             rm[j] = s_f[j] * inv_dxc[j - 1] * inv_gap * k_faces[k, j - 1]
-        rm[n] = k_rim[k] * inv_gap / rim_distance if held_pressure else 0.0
-        start = rm[n] * pressure if held_pressure else alpha  # alpha at sigma = 0
+        rm[n] = k_rim[k] * inv_gap / rim_distance if dirichlet_rim else 0.0
+        load = pressure if held_pressure else 0.0
+        if held_pressure:
+            start = rm[n] * pressure  # alpha at sigma = 0
+        elif held_velocity:
+            start = 0.0 if free_load else s_f[0] * velocity
+        else:
+            start = alpha
         total = 0.0  # not finite if any law value or stress is not
         for i in range(n):
             b = viscosity[k, i]
@@ -132,26 +147,37 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
             total += elastic[k, i] + b
             bc[i] = b * (1.0 - phi[k, i]) / volumes[k, i]
             rhs[i] = elastic[k, i]
+            unit[i] = 0.0
         rhs[n - 1] -= bc[n - 1] * start  # B c times the rate at sigma = 0
+        if wall == 2:  # the wall's stress -P in the first cell's flux
+            rhs[0] -= bc[0] * rm[0] * load
+            unit[0] -= bc[0] * rm[0]
+        unit[n - 1] -= bc[n - 1] * rm[n]
         # Thomas elimination: row i has -bc_i rm_i in column i - 1, -bc_i rm_{i+1} in i + 1
         inv_diag[0] = 1.0 / (1.0 + bc[0] * (rm[1] + rm[0]))
         for i in range(1, n):
             m = bc[i] * rm[i] * inv_diag[i - 1]
             inv_diag[i] = 1.0 / (1.0 + bc[i] * (rm[i + 1] + rm[i]) - m * bc[i - 1] * rm[i])
             rhs[i] += m * rhs[i - 1]
-        s = rhs[n - 1] * inv_diag[n - 1]
-        sigma[k, n - 1] = s
-        total += s
-        for i in range(n - 2, -1, -1):
-            s = (rhs[i] + bc[i] * rm[i + 1] * s) * inv_diag[i]
-            sigma[k, i] = s
-            total += s
+            if free_load:
+                unit[i] += m * unit[i - 1]
+        _back_substitute(rhs, bc, rm, inv_diag, sigma[k])
+        if free_load:
+            _back_substitute(unit, bc, rm, inv_diag, unit)
+            # s(a) V = alpha + rm_0 (sigma_0 + P), alpha = rm_N (P + sigma_{N-1})
+            load = ((s_f[0] * velocity - rm[n] * sigma[k, n - 1] - rm[0] * sigma[k, 0])
+                    / (rm[n] * (1.0 + unit[n - 1]) + rm[0] * (1.0 + unit[0])))
+            for i in range(n):
+                sigma[k, i] += load * unit[i]
+        for i in range(n):
+            total += sigma[k, i]
         if not math.isfinite(total):
             return k
-        rate = rm[n] * (pressure + sigma[k, n - 1]) if held_pressure else alpha
+        rate = rm[n] * (load + sigma[k, n - 1]) if dirichlet_rim else start
         injection[k] = rate
         # the volume h_j face j sweeps plus the solid through it (Discretisation.volume_rates)
-        rv_wall = rate + rm[0] * sigma[k, 0]
+        wall_stress = -load if wall == 2 else 0.0
+        rv_wall = rate + rm[0] * (sigma[k, 0] - wall_stress)
         wall_speed = rv_wall / s_f[0]
         h_before = rv_wall  # h_0
         for j in range(1, n + 1):
@@ -165,3 +191,16 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
             h_before = h
         zdot[k, n] = d * rv_wall / a0**d
     return OK
+
+
+@njit(cache=True, error_model="numpy")
+def _back_substitute(rhs, bc, rm, inv_diag, out):
+    """The back substitution of the Thomas elimination of :func:`rates`:
+    ``out`` (N,) from the eliminated right-hand side ``rhs`` (N,) (may be
+    the same array)."""
+    n = rhs.size
+    s = rhs[n - 1] * inv_diag[n - 1]
+    out[n - 1] = s
+    for i in range(n - 2, -1, -1):
+        s = (rhs[i] + bc[i] * rm[i + 1] * s) * inv_diag[i]
+        out[i] = s

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .errors import SteadyStateError
-from .steady import steady_cavity, steady_profile
+from .steady import steady_cavity, steady_profile, steady_under_load
 
 RIM = 0.999  # a / b at which a run stops: the Landau map degenerates at a = b
 
@@ -106,6 +106,48 @@ def _pressure_warnings(sim, phi_zero: float) -> list[str]:
             f"porosity at the rim; the largest pressure this packing bears is about "
             f"{sim.scales.format('stress', bearable)}"
             for p in held if p >= bearable]
+
+
+def piston_errors(case, law, permeability=None) -> list[str]:
+    """What a piston's schedule asks that no packing gives, for a case and
+    its laws: a load beyond what the packing bears (at rest sigma = -P
+    everywhere, so -P must stay above f(phi_zero), and the rest state's
+    wall must lie inside the cell), or velocities that drive the piston
+    through the rim (or the port's centre): the wall's position is known
+    exactly through the phases that hold a velocity from the start, a =
+    a0 + sum V T. One line each, starting with the phase's field."""
+    params = case.parameters()
+    if params.piston is None:
+        return []
+    scales, count = params.scales, len(case.schedule.phases)
+    phi_zero = zero_porosity(scales.porosity) if scales.porosity is not None else -math.inf
+    bearable = -float(law.elastic(np.array([phi_zero]))[0]) if math.isfinite(phi_zero) \
+        else math.inf
+    messages, a = [], params.a0
+    for k, spec in enumerate(params.phases):
+        field = f"schedule.phases.{k % count}.{spec.control}"
+        if spec.control == "load":
+            a = None  # where a load takes the wall, the run finds
+            if spec.pressure >= bearable:
+                messages.append(f"{field}: {scales.format('stress', spec.pressure)} would "
+                                "compact the packing to zero porosity; the largest load it bears "
+                                f"is about {scales.format('stress', bearable)}")
+                continue
+            try:
+                steady_under_load(law, spec.pressure, params.a0, permeability, params.geometry)
+            except SteadyStateError as exc:
+                messages.append(f"{field}: {exc}")
+            continue
+        if a is None:
+            continue
+        a += spec.velocity * spec.duration
+        if not 0 < a < RIM:
+            where = "through the rim" if a >= RIM else "through the port's centre"
+            messages.append(f"{field}: the piston would be driven {where}: it would reach r = "
+                            f"{scales.format('length', a)} by the end of phase '{spec.name}' "
+                            f"(a run stops at {RIM} b)")
+            a = None
+    return list(dict.fromkeys(messages))
 
 
 def limit_events(disc, porosity: float | None, y) -> tuple[float, float]:

@@ -207,7 +207,9 @@ class PhaseRunner:
         if porosity_left <= 1e-9:
             f = self.disc.state(y, np.zeros_like(y))
             where = self.sim.scales.format("length", f.r_centres[int(np.argmin(f.phi))])
-            held = "rate" if self.disc.pressure is None else "pressure"
+            phase = self.params.phases[self.current]
+            held = {"rate": "rate", "pressure": "pressure", "load": "load",
+                    "wall_velocity": "piston's travel"}[phase.control]
             foreseen = (" (as 'porolines validate' warns: its steady state does too)"
                         if steady_warnings(self.sim) else "")
             raise Failure(t, f"the packing reached zero porosity at r = {where}: the {held} "
@@ -226,7 +228,7 @@ class PhaseRunner:
                within: bool = False):
         """Integrate phase ``index`` from (t0, y), its start, or (``within``)
         a time inside it already output; return its end state and why it ended."""
-        self.disc.alpha, self.disc.pressure = phase.alpha, phase.pressure
+        self.disc.hold(phase)
         self.events.active = tuple(name in phase.until for name in EVENTS)
         y, yp = self._consistent(t0, y, "at the start of the phase" if not within
                                  else "where the run continues")

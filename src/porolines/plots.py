@@ -12,12 +12,17 @@ Of a run (:func:`figures`, written by :func:`all_plots`):
 - ``injection_rate``: the injection rate against time, when phases hold a
   pressure (the rate then follows), with the steady rate under each;
 - ``spacetime``: the porosity change against radius and time, the cavity
-  drawn in grey;
+  (or the piston's travel) drawn in grey;
 - ``profiles``: steady radial displacement and porosity (as Fig. 4),
   effective stress and fluid pressure against r, semi-analytic, with the
   transient's profiles at the end of the first phase of each rate;
 - ``rates``: steady cavity area against injection rate (as Fig. 2c), when
   the case has several injection rates.
+
+Of a run driven by a piston, in place of ``area``, ``pressure`` and
+``profiles``: ``position``, the piston's position a(t), and ``load``, the
+load on it, each shaded by the load or the velocity held, with the rest
+position and load under each load marked.
 
 Of a study: :func:`overlay_figure` (compare), :func:`sweep`, :func:`fit`.
 Every value is shown in the units :mod:`porolines.scales` gives people.
@@ -34,7 +39,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from .files import replacing
-from .scales import display
+from .scales import HELD, display
 from .solution import Solution
 
 FORMATS = ("png", "pdf", "svg")
@@ -56,8 +61,8 @@ def _shown(sol: Solution, name: str) -> tuple[float, str]:
 class Span:
     """The outputs of one phase: first and last time (the solution's time
     units), its dimensionless injection rate alpha at its end, its name,
-    the index of its last output, and what it held: ``("rate", alpha)`` or
-    ``("pressure", P/K)``."""
+    the index of its last output, and what it held: ``("rate", alpha)``,
+    ``("pressure", P/K)``, ``("load", P/K)`` or ``("wall_velocity", V)``."""
 
     start: float
     end: float
@@ -68,12 +73,13 @@ class Span:
 
     @property
     def injecting(self) -> bool:
-        return self.held[1] > 0
+        """Whether the phase drives the packing: injects, loads or moves the piston."""
+        return self.held[1] != 0
 
     def label(self, sol: Solution) -> str:
         """What the phase held, in the case's units: '16 mL/min', '14 Pa'."""
         control, value = self.held
-        return sol.scales.format("rate" if control == "rate" else "stress", value, 3)
+        return sol.scales.format(HELD[control], value, 3)
 
 
 def phase_spans(sol: Solution) -> list[Span]:
@@ -89,23 +95,30 @@ def phase_spans(sol: Solution) -> list[Span]:
     return spans
 
 
+# what a phase holds -> the colour map of its bands, the colour of one, its label
+BANDS = {"rate": ("Blues", "tab:blue", "injection, {}"),
+         "pressure": ("Greens", "tab:green", "injection at {}"),
+         "load": ("Purples", "tab:purple", "load {}"),
+         "wall_velocity": ("Greens", "tab:green", "piston moving at {}")}
+
+
 def rate_key(sol: Solution, spans: list[Span]) -> dict[tuple, tuple[tuple, str]]:
     """What a phase held -> (band colour, legend label) for each of
-    ``spans``: relaxation orange, one injection rate (or pressure) blue,
-    several shades of blue darkening with the rate (pressures in shades of
-    green), each labelled in the case's units."""
+    ``spans``: relaxation (no injection, no load, the piston still) orange,
+    one injection rate (or pressure, load, velocity) blue (green, purple,
+    green), several in shades darkening with the value, each labelled in
+    the case's units."""
     key = {}
-    for control, colours, base in (("rate", "Blues", "tab:blue"),
-                                   ("pressure", "Greens", "tab:green")):
+    for control, (colours, base, words) in BANDS.items():
         held = sorted({s.held for s in spans if s.injecting and s.held[0] == control})
         for i, target in enumerate(held):
             colour = _light(base) if len(held) == 1 else \
                 colormaps[colours](0.1 + 0.45 * i / (len(held) - 1))[:3]  # the lighter half
-            shown = next(s for s in spans if s.held == target).label(sol)
-            key[target] = (colour, f"injection, {shown}" if control == "rate"
-                           else f"injection at {shown}")
+            key[target] = (colour, words.format(next(s for s in spans if s.held == target)
+                                                .label(sol)))
     if any(not s.injecting for s in spans):
-        key["relaxation"] = (_light(RELAXATION), "no injection (relaxation)")
+        key["relaxation"] = (_light(RELAXATION), "unloaded, or the piston still"
+                             if sol.kinematics.piston else "no injection (relaxation)")
     return key
 
 
@@ -133,13 +146,14 @@ def _time_axes(sol: Solution, steady: dict, variable: str, steady_values, ylabel
         ax.axvspan(s.start, s.end, color=key[_key_of(s)][0], lw=0)
     ax.plot(t, shown, color="k", lw=1.5)
     handles = [Patch(color=colour, label=label) for colour, label in key.values()]
-    targets = {"rate": list(steady.get("alpha", [])),
-               "pressure": [profile[0] / sol.scales.unit("stress")[0]
-                            for profile in steady.get("pressure", [])]}
+    held_stress = [-profile[-1] / sol.scales.unit("stress")[0]  # -sigma(b), the profile's end
+                   for profile in steady.get("stress", [])]
+    targets = {"rate": list(steady.get("alpha", [])), "pressure": held_stress,
+               "load": held_stress}
     marked = False
     for s in spans:
         control, value = s.held
-        match = [i for i, v in enumerate(targets[control])
+        match = [i for i, v in enumerate(targets.get(control, []))
                  if s.injecting and np.isclose(v, value, rtol=1e-9, atol=0)]
         if match:
             ax.hlines(steady_values[match[0]] * k, s.start, s.end, colors="0.25", lw=1,
@@ -192,6 +206,32 @@ def area_figure(sol: Solution, steady: dict) -> Figure:
     formula = geometry.size_formula("a_0")
     handles.append(Line2D([], [], color="tab:red", lw=1.2, ls="--",
                           label=f"port {sol.measure} ${formula}$ = {port:.3g} {label}"))
+    return _finish(fig, ax, sol, handles)
+
+
+def position_figure(sol: Solution, steady: dict) -> Figure:
+    """The piston's position a(t) against time, phases shaded by the load
+    or velocity held, the rest position under each load and the start a0
+    marked."""
+    k, label = _shown(sol, "cavity radius")
+    fig, ax, handles = _time_axes(sol, steady, "cavity radius", steady.get("cavity_radius", []),
+                                  f"piston position $a$ [{label}]")
+    start = sol.kinematics.a0 * sol.scales.unit("length")[0] * k
+    ax.axhline(start, color="tab:red", lw=1.2, ls="--")
+    handles.append(Line2D([], [], color="tab:red", lw=1.2, ls="--",
+                          label=f"start $a_0$ = {start:.3g} {label}"))
+    ax.set_ylim(0.95 * start, None)
+    return _finish(fig, ax, sol, handles)
+
+
+def load_figure(sol: Solution, steady: dict) -> Figure:
+    """The load on the piston P = p(a) - sigma(a) against time, phases
+    shaded by what they held, with each load held marked over its phases
+    (the packing at rest under it)."""
+    label = _shown(sol, "piston load")[1]
+    loads = [-profile[-1] for profile in steady.get("stress", [])]
+    fig, ax, handles = _time_axes(sol, steady, "piston load", loads,
+                                  f"load on the piston $P$ [{label}]")
     return _finish(fig, ax, sol, handles)
 
 
@@ -296,8 +336,10 @@ def spacetime_figure(sol: Solution, times: int = 600, cells: int = 400) -> Figur
     fig.colorbar(mesh, ax=ax, label="porosity change $\\phi$ (< 0: compaction)")
     wall = sol["cavity radius"][rows] * kr
     port = sol.kinematics.a0 * sol.scales.unit("length")[0] * kr
-    ax.fill_between(t, port, wall, color=CAVITY, lw=0, zorder=0.5, label="cavity")
-    ax.plot(t, wall, "k", lw=1, label="cavity wall")
+    piston = sol.kinematics.piston
+    ax.fill_between(t, port, wall, color=CAVITY, lw=0, zorder=0.5,
+                    label="the piston's travel" if piston else "cavity")
+    ax.plot(t, wall, "k", lw=1, label="piston" if piston else "cavity wall")
     ax.set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
     ax.set_ylabel(f"{sol.kinematics.geometry.coordinate} [{r_label}]")
     if sol.kinematics.geometry.dimension > 1:  # the steep wall layer of a radial cell
@@ -362,6 +404,11 @@ def save(fig: Figure, path: Path) -> Path:
 
 def figures(sol: Solution, steady: dict):
     """(name, figure) of every plot of a run that applies, one at a time."""
+    if sol.kinematics.piston:
+        yield "position", position_figure(sol, steady)
+        yield "load", load_figure(sol, steady)
+        yield "spacetime", spacetime_figure(sol)
+        return
     yield sol.measure, area_figure(sol, steady)  # area, or volume
     yield "pressure", pressure_figure(sol, steady)
     if "pressure" in sol.phase_controls and "injection rate" in sol:

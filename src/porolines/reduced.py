@@ -25,6 +25,8 @@ from .errors import LawError, PorolinesError
 from .laws import evaluate
 from .residual import Discretisation, law_arguments
 
+WALLS = (None, "impermeable", "drained")  # the kernel's code of each wall (Kinematics.piston)
+
 
 class ReducedModel:
     """The ODE of a discretisation whose law is linear in the rate.
@@ -39,10 +41,10 @@ class ReducedModel:
         self.disc = disc
         self.calls = self.evaluations = 0
         grid = disc.grid
-        self._grid = (disc.d, disc.a0, disc._one_minus_xi, disc._inv_wall, disc._inv_dxc,
-                      1.0 - grid.centres[-1], disc.v0)
+        self._grid = (WALLS.index(disc.piston), disc.d, disc.a0, disc._one_minus_xi,
+                      disc._inv_wall, disc._inv_dxc, 1.0 - grid.centres[-1], disc.v0)
         self._one = _Arrays(1, grid.cells + 1)  # the work arrays of one state
-        # (z, rate, pressure, branches, sigma, z') of the last state; branches are
+        # (z, what is held, branches, sigma, z') of the last state; branches are
         # compared by identity: every change of them assigns a new array
         self._last = None
 
@@ -75,11 +77,10 @@ class ReducedModel:
         elastic, viscosity = self._law(w.phi)
         k_faces, k_rim = (w.k_faces, w.k_rim) if d.permeability is None else \
             d.kappa(w.phi_face, w.phi)
-        pressure = np.nan if d.pressure is None else d.pressure
-        alpha = 0.0 if d.pressure is not None else d.alpha
+        alpha, pressure, velocity = (np.nan if v is None else v for v in d.held_key)
         if kernel.rates(w.a, w.r_f, w.volumes, w.phi, w.phi_face, elastic, viscosity, k_faces,
-                        k_rim, alpha, pressure, *self._grid,
-                        w.sigma, w.zdot, w.injection) != kernel.OK:
+                        k_rim, 0.0 if np.isnan(alpha) else alpha, pressure, velocity,
+                        *self._grid, w.sigma, w.zdot, w.injection) != kernel.OK:
             self._raise(w.phi)
         return w.sigma, w.zdot, w.injection
 
@@ -138,17 +139,17 @@ class ReducedModel:
         evaluation if it was of the same z at the same rate, pressure and
         branches (a phase or a switch changes them)."""
         d, last = self.disc, self._last
-        if (last is not None and last[2] == d.pressure and last[3] is d.branch
-                and (d.pressure is not None or last[1] == d.alpha) and np.array_equal(last[0], z)):
-            return last[4], last[5]
+        if (last is not None and last[1] == d.held_key and last[2] is d.branch
+                and np.array_equal(last[0], z)):
+            return last[3], last[4]
         return self._remember(z, *self._derived(z[None, :])[:2])
 
     def _remember(self, z: np.ndarray, sigma: np.ndarray, zdot: np.ndarray):
         """Keep one state's stresses (1, N) and z' (1, N + 1), copied, with
         what they depend on (:meth:`_evaluated`); return the copies."""
         d = self.disc
-        self._last = (np.array(z), d.alpha, d.pressure, d.branch, sigma.copy(), zdot.copy())
-        return self._last[4], self._last[5]
+        self._last = (np.array(z), d.held_key, d.branch, sigma.copy(), zdot.copy())
+        return self._last[3], self._last[4]
 
     def _derived(self, z: np.ndarray):
         """:meth:`derivatives`, or an error for a state outside the domain."""

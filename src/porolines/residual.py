@@ -29,9 +29,20 @@ Equations (dimensionless; r in units of b, t in units of T_pe):
   by which every run reports its injection pressure), so
   alpha = (k/k0) (P + sigma_{N-1}) / (1 - rho_{N-1}).
 
-Every term uses one discrete stress gradient g_j at the faces: g_0 = sigma_0
-/ (rho_0 - a) against sigma(a) = 0 at the wall, centred differences inside,
-and (k/k0) g_N = -alpha at the rim. Because the unknowns are cell volumes and the
+- a piston at the wall instead of the fluid cavity (MODEL.md, Mechanical
+  driving): the solid moves with it, v_s(a) = a'. An impermeable piston
+  lets no fluid through, so the relative Darcy flux vanishes there, g_0 =
+  0, and alpha = s(a) a' is the volume it sweeps; a drained one (a porous
+  platen) has p(a) = 0, so sigma(a) = -P. The load P on the piston is
+  -sigma(b), as the injection pressure is, so a held load is held as a
+  held pressure is; a held wall velocity V makes alpha = s(a) V
+  (impermeable), or (drained) P the function of the state at which the
+  wall moves at V.
+
+Every term uses one discrete stress gradient g_j at the faces: g_0 = (sigma_0
+- sigma(a)) / (rho_0 - a) against the wall's stress (0 at a fluid cavity,
+-P at a drained piston; g_0 = 0 at an impermeable one), centred differences
+inside, and (k/k0) g_N = -alpha at the rim. Because the unknowns are cell volumes and the
 area, the solid volume sum_i S_i = (1 - a^2)/2 - sum_i phi_i V_i is a linear
 function of y, and the cell rows sum to its rate exactly: BDF with Newton
 keeps it to round-off whatever the Newton tolerance.
@@ -42,6 +53,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import solve_banded
 
 from .errors import LawError
 from .geometry import CYLINDRICAL, Geometry
@@ -103,16 +115,24 @@ class Kinematics:
     and what a state (y, y') means on it, without any law: the one place
     that turns the unknowns into radii, volumes, porosity and the discrete
     stress gradient. The solver's :class:`Discretisation` and the readers
-    of result files both use it."""
+    of result files both use it. ``piston``: None for the fluid cavity,
+    "impermeable" or "drained" for a piston at the wall (its boundary
+    condition: the module docstring)."""
 
-    def __init__(self, grid: Grid, a0: float, geometry: Geometry = CYLINDRICAL):
-        self.grid, self.a0, self.geometry = grid, a0, geometry
+    def __init__(self, grid: Grid, a0: float, geometry: Geometry = CYLINDRICAL,
+                 piston: str | None = None):
+        if piston not in (None, "impermeable", "drained"):
+            raise ValueError(f"no piston '{piston}' (impermeable or drained)")
+        self.grid, self.a0, self.geometry, self.piston = grid, a0, geometry, piston
         self.d = geometry.dimension
         xi, xc = grid.faces, grid.centres
         self.v0 = grid.volumes(a0, geometry)
         self._one_minus_xi = 1 - xi
         self._inv_dxc = 1 / np.diff(xc)
-        self._inv_wall = 1 / xc[0]  # (1 - a) / (rho_0 - a)
+        # (1 - a) / (rho_0 - a) times k/k0 at the wall face, the factor of g_0: 0 at an
+        # impermeable piston (k = k0 at a fluid cavity, where phi = 0, and at a
+        # drained piston, whose permeability is constant)
+        self._inv_wall = 0.0 if piston == "impermeable" else 1 / xc[0]
         # linear interpolation weights from centres to interior faces (independent of a)
         self._face_weight = (xi[1:-1] - xc[:-1]) * self._inv_dxc
 
@@ -137,7 +157,7 @@ class Kinematics:
         sigma = y[..., 1:-1:2]
         phi_face = phi[..., :-1] + self._face_weight * (phi[..., 1:] - phi[..., :-1])
         g = np.empty(r_f.shape)
-        g[..., 0] = sigma[..., 0] * self._inv_wall
+        g[..., 0] = (sigma[..., 0] - self.wall_stress(sigma, alpha, a)) * self._inv_wall
         g[..., 1:-1] = (sigma[..., 1:] - sigma[..., :-1]) * self._inv_dxc
         g[..., :-1] /= gap
         g[..., -1] = -alpha  # rigid rim: k(phi) d(sigma)/dr = -alpha
@@ -151,6 +171,16 @@ class Kinematics:
         rv = alpha[..., None] + self.geometry.area_factor(r_f) * mobility  # exactly 0 at the rim
         return State(a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g, self.grid.centres,
                      self.geometry, alpha)
+
+    def wall_stress(self, sigma: np.ndarray, alpha, a):
+        """sigma(a), shape (...,), of states with stresses ``sigma`` (..., N)
+        at rates alpha (...,) and radii a: 0 at a fluid cavity; at a drained
+        piston -P, the rim's stress (sigma_{N-1} - alpha (1 - rho_{N-1})
+        with a constant permeability); an impermeable piston has none (0:
+        its face has no conductance, :meth:`wall_conductance`)."""
+        if self.piston != "drained":
+            return 0.0
+        return sigma[..., -1] - alpha * (1 - a) * (1 - self.grid.centres[-1])
 
     def radius(self, y: np.ndarray) -> np.ndarray:
         """The cavity radius a = a0 A^(1/d) of states y (..., 2N + 1), shape (...,)."""
@@ -168,23 +198,48 @@ class Discretisation(Kinematics):
     """The residual F(t, y, y') = 0 of the model on a grid, for one law.
 
     ``alpha`` (the dimensionless injection rate), or ``pressure`` (the
-    injection pressure P/K held instead, None otherwise), and, for a law
-    with kinks, ``branch`` (shape (switches, N), bool) change as a run goes
-    on; set them and restart the integrator. ``pressure_control``: whether
-    any phase will hold a pressure (the Jacobian's pattern then has the
-    last cell's columns dense, since alpha depends on them).
+    injection pressure or a piston's load P/K held instead, None
+    otherwise), or ``velocity`` (a piston's speed da/dt held, None
+    otherwise), and, for a law with kinks, ``branch`` (shape (switches,
+    N), bool) change as a run goes on; set them and restart the
+    integrator. ``pressure_control``: whether any phase will hold a
+    pressure, a load or (at a drained piston) a velocity: the Jacobian's
+    pattern then has the last cell's columns dense, since alpha depends on
+    them (and the first cell's stress, at a drained piston).
     """
 
     def __init__(self, grid: Grid, law: StressLaw, a0: float, alpha: float = 0.0,
                  permeability: PermeabilityLaw | None = None, geometry: Geometry = CYLINDRICAL,
-                 pressure_control: bool = False):
-        super().__init__(grid, a0, geometry)
+                 pressure_control: bool = False, piston: str | None = None):
+        super().__init__(grid, a0, geometry, piston)
         self.law, self.alpha = law, alpha
-        self.pressure, self.pressure_control = None, pressure_control
+        self.pressure, self.velocity, self.pressure_control = None, None, pressure_control
         # None: constant, k = k0
         self.permeability = None if permeability is None or permeability.constant else permeability
         switches = law.active_switches
         self.branch = np.zeros((switches, grid.cells), bool) if switches else None
+
+    @property
+    def held(self) -> tuple:
+        """What the model holds now, (alpha, pressure, velocity), to save and
+        restore (:meth:`hold` sets it from a phase); alpha only counts where
+        neither of the others is held (it is NaN then)."""
+        return self.alpha, self.pressure, self.velocity
+
+    @held.setter
+    def held(self, value: tuple) -> None:
+        self.alpha, self.pressure, self.velocity = value
+
+    def hold(self, phase) -> None:
+        """Hold what phase ``phase`` (a :class:`porolines.case.PhaseSpec`) holds."""
+        self.held = phase.alpha, phase.pressure, phase.velocity
+
+    @property
+    def held_key(self) -> tuple:
+        """:attr:`held` with alpha left out where it does not count: equal
+        keys give equal right-hand sides (NaN compares unequal)."""
+        counts = self.pressure is None and self.velocity is None
+        return self.alpha if counts else None, self.pressure, self.velocity
 
     @property
     def algebraic(self) -> np.ndarray:
@@ -203,9 +258,12 @@ class Discretisation(Kinematics):
                              None if self.permeability is None else self.kappa)
 
     def injection_rate(self, y: np.ndarray):
-        """alpha of states y (..., 2N + 1): the phase's rate, or under a held
-        pressure the rate at which the rim's stress is -P (see the module
-        docstring), shape (...,)."""
+        """alpha of states y (..., 2N + 1): the phase's rate; under a held
+        pressure or load the rate at which the rim's stress is -P (see the
+        module docstring); under a held wall velocity V the rate at which
+        the wall moves at V. Shape (...,)."""
+        if self.velocity is not None:
+            return self._velocity_rate(y)
         if self.pressure is None:
             return self.alpha
         a = self.radius(y)
@@ -215,6 +273,21 @@ class Discretisation(Kinematics):
             last = self.geometry.volumes(a_ + (1 - a_) * self.grid.faces[-2:])[..., 0]
             phi_last = self.v0[-1] * y[..., -3] / last
         return self.rim_mobility(a, phi_last) * (self.pressure + y[..., -2])
+
+    def _velocity_rate(self, y: np.ndarray):
+        """alpha at which a piston moves at the held velocity V, states y
+        (..., 2N + 1) -> (...,): s(a) V at an impermeable piston; at a
+        drained one the load P for which s(a) V = alpha + m_0 (sigma_0 + P)
+        with alpha = m_N (P + sigma_{N-1}) (m_0 = s(a) (1 - a)/(rho_0 - a) /
+        (1 - a), m_N = :meth:`rim_mobility`), then that alpha."""
+        a = self.radius(y)
+        swept = self.geometry.area_factor(a) * self.velocity
+        if self.piston != "drained":
+            return swept
+        m0 = self.geometry.area_factor(a) * self._inv_wall / (1 - a)
+        mn = self.rim_mobility(a)
+        load = (swept - mn * y[..., -2] - m0 * y[..., 1]) / (mn + m0)
+        return mn * (load + y[..., -2])
 
     def rim_mobility(self, a, phi_last=None):
         """(k/k0) / (1 - rho_{N-1}): the rim's conductance from the last
@@ -287,7 +360,8 @@ class Discretisation(Kinematics):
         """The affine map from the stresses to the rates at the geometry of
         states f (one, or a batch): ``rm`` (..., N + 1) and ``c`` (..., N)
         with s_j v_j = alpha + rm_j (sigma_j - sigma_{j-1}) for j < N
-        (sigma_{-1} = 0: the wall),
+        (sigma_{-1} = sigma(a), the wall's stress: 0 at a fluid cavity, -P
+        at a drained piston; rm_0 = 0 at an impermeable one),
         s_N v_N = 0 (the rim), and rate_i = c_i (s_{i+1} v_{i+1} - s_i v_i),
         s_j = r_j^(d-1). Under a held pressure, alpha = rm_N (P +
         sigma_{N-1}) too (rm_N = 0 otherwise), so that the rates are R sigma
@@ -300,12 +374,17 @@ class Discretisation(Kinematics):
         m[..., -1] = 0.0
         if self.permeability is not None:
             m[..., 1:-1] *= self.checked(self.permeability.relative, f.phi_face)
-        if self.pressure is not None:  # alpha = m_N (P + sigma_{N-1}): a Dirichlet rim, sigma_N = -P
+        if self.pressure is not None or (self.velocity is not None and self.piston == "drained"):
+            # alpha = m_N (P + sigma_{N-1}): a Dirichlet rim, sigma_N = -P (a drained
+            # piston's P moved by the wall's velocity is taken as fixed here)
             m[..., -1] = self.rim_mobility(f.a, f.phi[..., -1])
         return self.geometry.area_factor(f.r_faces) * m, (1 - f.phi) / f.volumes
 
     def stress_jacobian(self, y: np.ndarray) -> np.ndarray:
-        """d(stress rows)/d(sigma) at state y, banded storage (3, N).
+        """d(stress rows)/d(sigma) at state y, banded storage (3, N): exact
+        in the band (for :class:`porolines.jacobian.GroupedJacobian`; the
+        corners of a drained piston moved at a velocity lie in its dense
+        columns).
 
         F_i = sigma_i - S(phi_i, rate_i) with rate = R sigma + c: the stencil
         R is exact and only dS/d(rate) is a (central, pointwise) difference
@@ -313,6 +392,31 @@ class Discretisation(Kinematics):
         spans beta / dr^2 near the wall down to 1, so its smooth modes drown
         in round-off, and increments in sigma move the rate across any kink
         of the law (the hysteretic switch)."""
+        ab, low_rank = self._stress_parts(y)
+        if low_rank is not None:  # the part of p q^T in the band: its corners of the diagonal
+            p, q = low_rank
+            for i in (0, -1):
+                ab[1, i] -= p[i] * q[i]
+        return ab
+
+    def stress_step(self, y: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """The solution x (N,) of J x = rhs, J the stress rows' Jacobian
+        at state y (:meth:`stress_jacobian`, with its corners): banded, or
+        banded minus p q^T at a drained piston moved at a velocity (its load
+        depends on sigma_0 and sigma_{N-1}), by the Sherman-Morrison formula."""
+        ab, low_rank = self._stress_parts(y)
+        if low_rank is None:
+            return solve_banded((1, 1), ab, rhs)
+        p, q = low_rank
+        solved = solve_banded((1, 1), ab, np.column_stack([rhs, p]))
+        x, z = solved[:, 0], solved[:, 1]
+        return x + z * (q @ x) / (1 - q @ z)
+
+    def _stress_parts(self, y: np.ndarray):
+        """The stress rows' Jacobian at state y as a band (3, N) and, at a
+        drained piston moved at a velocity, vectors (p, q) (N,) with J =
+        band - p q^T (else None). The load P = q . sigma + ... moves the
+        rates of the first and last cells (rate = R sigma + c + u P)."""
         phi, rate, ab = self.rate_coupling(y)
         h = 1e-7 * np.abs(rate) + 1e-12  # laws must be smooth on rates of 1e-12 / T_pe
         ds = (self.stress(phi, rate + h) - self.stress(phi, rate - h)) / (2 * h)
@@ -321,7 +425,16 @@ class Discretisation(Kinematics):
         ab[0, 1:] *= ds[:-1]
         ab[2, :-1] *= ds[1:]
         ab[1] += 1.0
-        return ab
+        if not (self.piston == "drained" and self.velocity is not None):
+            return ab, None
+        a = float(self.radius(y))
+        m0 = float(self.geometry.area_factor(a)) * self._inv_wall / (1 - a)
+        mn = float(self.rim_mobility(a))
+        _, c = self.stencil(self.state(y, np.zeros_like(y)))
+        u, q = np.zeros(self.grid.cells), np.zeros(self.grid.cells)
+        u[0], u[-1] = -c[0] * m0, -c[-1] * mn  # d rate / dP
+        q[0], q[-1] = -m0 / (mn + m0), -mn / (mn + m0)  # dP / d sigma
+        return ab, (ds * u, q)
 
     def stress(self, phi: np.ndarray, rate: np.ndarray, branch: np.ndarray | None = None
                ) -> np.ndarray:
@@ -478,6 +591,10 @@ class Discretisation(Kinematics):
     @property
     def dense_columns(self) -> np.ndarray:
         """The columns every row may depend on: the area A, and under a held
-        pressure the last cell's x and sigma (through alpha)."""
+        pressure the last cell's x and sigma (through alpha); at a drained
+        piston the first cell's stress too (through the wall's stress)."""
         last = self.size - 1
-        return np.array([last - 2, last - 1, last]) if self.pressure_control else np.array([last])
+        if not self.pressure_control:
+            return np.array([last])
+        first = [1] if self.piston == "drained" else []
+        return np.array([*first, last - 2, last - 1, last])

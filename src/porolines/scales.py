@@ -22,6 +22,9 @@ VOLUME_UNIT = {"planar": "A b", "cylindrical": "h b^2"}
 IN_WORDS = {"length": "{} / b", "area": "{} / b^2", "volume": "{} / b^3", "time": "{} / T_pe",
             "velocity": "{} / (b / T_pe)", "stress": "{} / bulk modulus K",
             "rate": "{}, as alpha (dimensionless)", "1": "{}"}
+# what a phase may hold -> its quantity: a fluid-driven cell holds a rate or
+# a pressure, a piston a load or a velocity (porolines.case.Phase)
+HELD = {"rate": "rate", "pressure": "stress", "load": "stress", "wall_velocity": "velocity"}
 # SI unit -> (factor, unit) in which people read it
 DISPLAY = {"m": (1e3, "mm"), "m^2": (1e6, "mm^2"), "m^3": (1e6, "mL"), "m/s": (1e3, "mm/s"),
            "m^3/s": (6e7, "mL/min"), "s": (1.0, "s"), "Pa": (1.0, "Pa"), "1": (1.0, "1")}

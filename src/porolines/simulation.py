@@ -17,7 +17,7 @@ from .materials import materials
 from .phases import integrate
 from .residual import Discretisation, Kinematics
 from .solution import Recording, Solution, replay
-from .steady import SteadyState, steady_cavity, steady_under_pressure
+from .steady import SteadyState, steady_cavity, steady_under_load, steady_under_pressure
 
 
 class Simulation:
@@ -53,6 +53,13 @@ class Simulation:
         return list(dict.fromkeys(p.pressure for p in self.case.schedule.phases
                                   if p.control == "pressure" and p.pressure > 0))
 
+    @cached_property
+    def loads(self) -> list[float]:
+        """The distinct loads on a piston that phases hold (> 0), in the
+        order they first appear, as given: Pa, or P/K in a dimensionless case."""
+        return list(dict.fromkeys(p.load for p in self.case.schedule.phases
+                                  if p.control == "load" and p.load > 0))
+
     def alpha(self, rate: float) -> float:
         """The dimensionless rate of an injection rate given as the case gives them."""
         return self.case.alpha(rate)
@@ -68,11 +75,24 @@ class Simulation:
                                      self.parameters.a0,
                                      self.permeability, self.parameters.geometry)
 
+    def steady_under_load(self, load: float) -> SteadyState:
+        """The rest state of the piston under ``load`` (as given)."""
+        return steady_under_load(self.law, self.scales.to_model("stress", load),
+                                 self.parameters.a0, self.permeability, self.parameters.geometry)
+
     @cached_property
     def steady_states(self) -> list[SteadyState]:
-        """The steady state of each of :attr:`rates`, then of each of :attr:`pressures`."""
+        """The steady state of each of :attr:`rates`, then of each of
+        :attr:`pressures`, then of each of :attr:`loads`."""
         return ([self.steady_state(rate) for rate in self.rates]
-                + [self.steady_under_pressure(p) for p in self.pressures])
+                + [self.steady_under_pressure(p) for p in self.pressures]
+                + [self.steady_under_load(p) for p in self.loads])
+
+    @property
+    def steady_targets(self) -> list[tuple[str, float]]:
+        """What each of :attr:`steady_states` holds: (control, value as given)."""
+        return ([("rate", r) for r in self.rates] + [("pressure", p) for p in self.pressures]
+                + [("load", p) for p in self.loads])
 
     @property
     def steady_rates(self) -> list[float]:
@@ -90,10 +110,17 @@ class Simulation:
     def discretisation(self) -> Discretisation:
         """A new discretisation of the model on the case's grid (a solve
         changes its injection rate and branches as it goes)."""
-        return Discretisation(self.grid, self.law, self.parameters.a0,
-                              permeability=self.permeability, geometry=self.parameters.geometry,
-                              pressure_control=any(p.pressure is not None
-                                                   for p in self.parameters.phases))
+        params = self.parameters
+        drained = params.piston == "drained"
+        return Discretisation(self.grid, self.law, params.a0, permeability=self.permeability,
+                              geometry=params.geometry, piston=params.piston,
+                              pressure_control=any(p.pressure is not None or (
+                                  drained and p.velocity is not None) for p in params.phases))
+
+    def kinematics(self) -> Kinematics:
+        """What the states of this case's runs mean (:class:`Kinematics`)."""
+        params = self.parameters
+        return Kinematics(self.grid, params.a0, params.geometry, params.piston)
 
     def solve(self, progress=None, restart=None, output=None, steady=None,
               fields=None, stop=None) -> Solution:
@@ -158,8 +185,7 @@ class Simulation:
     def _finish(self, sink, stats: dict, completed: bool) -> Solution:
         """The solution a sink has gathered, its file finished if it has one."""
         if isinstance(sink, Recording):
-            return sink.solution(Kinematics(self.grid, self.parameters.a0, self.parameters.geometry),
-                                 self.scales,
+            return sink.solution(self.kinematics(), self.scales,
                                  [p.name for p in self.parameters.phases],
                                  [p.rate for p in self.parameters.phases], stats, completed,
                                  self.case.as_yaml(), [p.control for p in self.parameters.phases])

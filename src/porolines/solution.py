@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .residual import Kinematics, State
-from .scales import Scales
+from .scales import HELD, Scales
 
 # name -> (quantity, description); quantities as in porolines.scales
 SCALARS = {
@@ -25,7 +25,11 @@ SCALARS = {
     "cavity velocity": ("velocity", "da/dt"),
     "injection pressure": ("stress", "fluid pressure at the wall, p(a)"),
     "injection rate": ("rate", "injection rate Q"),
+    "piston load": ("stress", "load on the piston, P = p(a) - sigma(a) (total stress)"),
+    "drainage rate": ("rate", "fluid volume rate leaving the cell at the rim"),
 }
+# what a piston's run reports in place of the fluid cavity's injection
+PISTON_SCALARS = {"injection pressure": "piston load", "injection rate": "drainage rate"}
 FIELDS = {
     "r": ("length", "radius of the cell centres"),
     "r faces": ("length", "radius of the cell faces, shape (time, N + 1)"),
@@ -142,7 +146,8 @@ class Solution:
         self._scalars = {name: np.asarray(values) for name, values in scalars.items()}
         # scalars the history gives, derived when first asked for
         self._derivable = [] if history is None else [
-            name for name in scalar_names(kinematics.geometry) if name not in self._scalars]
+            name for name in scalar_names(kinematics.geometry, kinematics.piston)
+            if name not in self._scalars]
         self.phase = np.asarray(phase, dtype=int)
         self.phase_names, self.phase_rates = list(phase_names), list(phase_rates)
         self.phase_controls = list(phase_controls or ["rate"] * len(self.phase_names))
@@ -222,8 +227,7 @@ class Solution:
         state's injection pressure equals P only to round-off: a held 0
         must not read as an injection at 1e-18 Pa.)"""
         control = self.phase_controls[index]
-        scale = self.scales.unit("rate" if control == "rate" else "stress")[0]
-        return control, self.phase_rates[index] / scale
+        return control, self.scales.to_model(HELD[control], self.phase_rates[index])
 
     def phase_slice(self, index: int) -> slice:
         """The outputs of phase ``index`` (its start and end included)."""
@@ -231,10 +235,14 @@ class Solution:
         return slice(where[0], where[-1] + 1) if where.size else slice(0, 0)
 
 
-def scalar_names(geometry) -> list[str]:
-    """The scalar outputs of a run in a geometry (:mod:`porolines.geometry`)."""
-    return [name for name in SCALARS if name not in ("cavity area", "cavity volume")
-            or name == geometry.size_name]
+def scalar_names(geometry, piston: str | None = None) -> list[str]:
+    """The scalar outputs of a run in a geometry (:mod:`porolines.geometry`),
+    with a fluid cavity (``piston`` None) or a piston at the wall (its load
+    and the drainage in place of the injection's pressure and rate)."""
+    sizes, instead = ("cavity area", "cavity volume"), PISTON_SCALARS.values()
+    names = [name for name in SCALARS if name not in instead
+             and (name not in sizes or name == geometry.size_name)]
+    return [PISTON_SCALARS.get(name, name) for name in names] if piston else names
 
 
 def scalar_of(history: History, kinematics: Kinematics, name: str, rows=slice(None)
@@ -249,13 +257,13 @@ def scalar_of(history: History, kinematics: Kinematics, name: str, rows=slice(No
         a = kinematics.radius(history.measure(rows)[:, None])
         return a if name == "cavity radius" else geometry.size(a)
     alpha = np.asarray(history.alpha[rows], dtype=float)
-    if name == "injection rate":
+    if name in ("injection rate", "drainage rate"):
         return alpha
     last = np.asarray(history.y[rows, -2:])  # sigma_{N-1}, A
     a = kinematics.radius(last)
     if name == "cavity velocity":
         return kinematics.radius_rate(a, np.asarray(history.area_rate[rows]))
-    if name == "injection pressure":
+    if name in ("injection pressure", "piston load"):  # both -sigma(b)
         rim_gradient = -alpha if history.kappa is None else \
             -alpha / np.asarray(history.kappa[rows, -1])
         return -rim_stress(last[:, 0], rim_gradient, a + (1 - a) * kinematics.grid.centres[-1])

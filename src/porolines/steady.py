@@ -12,6 +12,14 @@ The cavity radius solves
 by Brent's method; I by adaptive quadrature (constant permeability: the
 (r - a)^(2/3) behaviour at the wall is integrable and handled by QUADPACK),
 or integrated with sigma by an adaptive Runge-Kutta method.
+
+A piston under a load P (MODEL.md, Mechanical driving) comes to rest with
+no flow, alpha = 0: the stress is uniform, sigma = -P, so is phi = phi_P =
+f^-1(-P), and solid volume gives the wall's position in closed form,
+
+    a_ss^d = (a0^d - phi_P) / (1 - phi_P)
+
+(:func:`steady_under_load`), whatever the permeability and the piston.
 """
 
 from dataclasses import dataclass, field
@@ -30,7 +38,8 @@ class SteadyState:
     """The steady solution for one injection rate (dimensionless).
 
     ``cavity_radius`` is a_ss; the methods take radii r in [a_ss, 1] (any
-    array shape) and return fields of the same shape.
+    array shape) and return fields of the same shape. ``load``: the load
+    P/K on a piston at rest (then alpha = 0 and sigma = -P).
     """
 
     alpha: float
@@ -39,11 +48,12 @@ class SteadyState:
     permeability: PermeabilityLaw | None = None
     geometry: Geometry = CYLINDRICAL
     _profile: object = field(default=None, repr=False)  # dense sigma(r), I(r)
+    load: float = 0.0
 
     def stress(self, r):
         r = np.asarray(r, dtype=float)
         if self._profile is None:
-            return -self.alpha * self.geometry.potential(r, self.cavity_radius)
+            return -self.load - self.alpha * self.geometry.potential(r, self.cavity_radius)
         return self._profile(r)[0]
 
     def phi(self, r):
@@ -63,7 +73,8 @@ class SteadyState:
         if self._profile is not None:
             return self._profile(r)[1] - self._profile(1.0)[1]
         points, where = np.unique(np.append(r.ravel(), 1.0), return_inverse=True)
-        pieces = [_integral(self.law, self.alpha, self.cavity_radius, lo, self.geometry, hi)
+        pieces = [_integral(self.law, self.alpha, self.cavity_radius, lo, self.geometry, hi,
+                            self.load)
                   for lo, hi in zip(points[:-1], points[1:])]
         beyond = np.append(np.cumsum(pieces[::-1])[::-1], 0.0)  # I at each point
         return beyond[where[:-1]].reshape(r.shape)
@@ -80,11 +91,11 @@ class SteadyState:
 
 
 def _integral(law: StressLaw, alpha: float, a: float, r: float,
-              geometry: Geometry = CYLINDRICAL, upper: float = 1.0) -> float:
+              geometry: Geometry = CYLINDRICAL, upper: float = 1.0, load: float = 0.0) -> float:
     """I(r) for constant permeability and cavity radius a (the integral to
-    ``upper`` instead of the rim, if given)."""
+    ``upper`` instead of the rim, if given; ``load``: a piston's, at rest)."""
     def integrand(s):
-        sigma = -alpha * geometry.potential(s, a)
+        sigma = -load - alpha * geometry.potential(s, a)
         return -geometry.area_factor(s) * float(law.elastic_inverse(np.array([sigma]))[0])
 
     value, _ = quad(integrand, r, upper, epsabs=1e-15, epsrel=1e-13, limit=200)
@@ -170,3 +181,22 @@ def steady_under_pressure(law: StressLaw, pressure: float, a0: float,
         raise SteadyStateError(f"no steady rate found for the pressure {pressure:g} K")
     alpha = brentq(mismatch, low, high, xtol=1e-15 * high, rtol=4 * np.finfo(float).eps)
     return steady_cavity(law, alpha, a0, permeability, geometry)
+
+
+def steady_under_load(law: StressLaw, load: float, a0: float,
+                      permeability: PermeabilityLaw | None = None,
+                      geometry: Geometry = CYLINDRICAL) -> SteadyState:
+    """The rest state of a piston under load P (units of K): sigma = -P
+    everywhere, phi_P = f^-1(-P), a_ss^d = (a0^d - phi_P) / (1 - phi_P)
+    (the module docstring). SteadyStateError if phi_P is not finite or the
+    wall would reach the rim."""
+    d = geometry.dimension
+    phi = float(law.elastic_inverse(np.array([-float(load)]))[0])
+    if not np.isfinite(phi) or phi <= -1:
+        raise SteadyStateError(f"law '{law.name}' gives no strain for the load {load:g} K")
+    measure = (a0**d - phi) / (1 - phi)
+    if not measure < 1:
+        raise SteadyStateError(f"under the load {load:g} K the piston would reach the rim")
+    if permeability is not None and permeability.constant:
+        permeability = None
+    return SteadyState(0.0, float(measure ** (1 / d)), law, permeability, geometry, load=float(load))
