@@ -18,6 +18,7 @@ import h5py
 import numpy as np
 import pytest
 
+import porolines
 from porolines import files, results
 
 from helpers import CASES, run
@@ -199,24 +200,148 @@ def same_datasets(a: Path, b: Path) -> None:
             np.testing.assert_array_equal(fa[name][()], fb[name][()], err_msg=name)
 
 
+class Holder:
+    """Another process that holds the lock of ``out`` (exclusive, or
+    ``shared``) until it is closed."""
+
+    def __init__(self, out: Path, shared: bool = False):
+        code = ("import sys\nfrom porolines import files\n"
+                f"try: k = files.acquire({str(out)!r}, shared={shared})\n"
+                "except files.Busy as e: print('busy', e, flush=True); sys.exit()\n"
+                "print('held', flush=True); sys.stdin.read(); files.release(k)")
+        self.proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True)
+        said = self.proc.stdout.readline().strip()
+        if said.startswith("busy"):
+            self.proc.wait()
+            raise files.Busy(said[5:])
+        assert said == "held", said
+        self.pid = self.proc.pid
+
+    def close(self):
+        self.proc.stdin.close()
+        assert self.proc.wait(timeout=60) == 0
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if exc[0] is None:
+            self.close()
+        else:
+            self.proc.kill()
+            self.proc.wait()
+
+
 def test_the_lock_itself(tmp_path):
     """flock on .NAME.lock: exclusive against all, shared against writers;
     removed by its last holder; nothing locked where it cannot be made."""
     out = tmp_path / "r.h5"
-    with files.locked(out):
-        assert (tmp_path / ".r.h5.lock").read_text().split() == [str(os.getpid())]
+    with Holder(out) as other:
+        assert (tmp_path / ".r.h5.lock").read_text().split() == [str(other.pid)]
         for shared in (False, True):
-            with pytest.raises(files.Busy, match=r"r\.h5: another run \(pid \d+\) is writing it"):
+            with pytest.raises(files.Busy, match=rf"r\.h5: another run \(pid {other.pid}\) "
+                                                 "is writing it"):
                 with files.locked(tmp_path / "sub" / ".." / "r.h5", shared=shared):
                     pass
     assert not (tmp_path / ".r.h5.lock").exists()
-    with files.locked(out, shared=True), files.locked(out, shared=True):
+    with Holder(out, shared=True), Holder(out, shared=True):
+        with files.locked(out, shared=True):  # readers together
+            pass
         with pytest.raises(files.Busy, match="another run is reading it"):
             with files.locked(out):
                 pass
     assert not (tmp_path / ".r.h5.lock").exists()
     with files.locked(tmp_path / "no such folder" / "r.h5"):
         pass
+
+
+def test_the_lock_is_held_once_per_process(tmp_path):
+    """The command line locks an output before its checks, and its result
+    writer locks it again: within one process the holds are counted; the
+    lock is the OS's until the last is released. A shared hold is made
+    exclusive when a writer comes, and shared again when it goes."""
+    out = tmp_path / "r.h5"
+    lock = tmp_path / ".r.h5.lock"
+    with files.locked(out):
+        with files.locked(out), files.locked(out, shared=True):
+            pass
+        with pytest.raises(files.Busy):  # another process is refused still
+            Holder(out)
+    assert not lock.exists()
+    with files.locked(out, shared=True):
+        with files.locked(out):  # upgraded: a writer
+            assert lock.read_text().split() == [str(os.getpid())]
+            with pytest.raises(files.Busy):
+                Holder(out, shared=True)
+        with Holder(out, shared=True):  # shared again
+            pass
+    assert not lock.exists()
+
+
+def _writer(out: Path):
+    from porolines.casefile import load_case
+    from porolines.simulation import Simulation
+
+    sim = Simulation(load_case(CASES / "q16.yaml", SHORT[1::2]))
+    return results.ResultWriter(out, sim)
+
+
+def test_a_second_writer_of_one_output_in_one_process_is_refused(tmp_path):
+    """The writer's own lock (not only the command line's): a second writer
+    of the same output is refused, in the same process too, and the first
+    one's file is untouched; once it is done the output is free again."""
+    out = tmp_path / "r.h5"
+    first = _writer(out)
+    with pytest.raises(files.Busy, match=r"r\.h5: another writer of this process is writing it"):
+        _writer(tmp_path / "." / "r.h5")
+    assert (tmp_path / "r.partial.h5").exists() and not (tmp_path / ".r.partial.h5.new").exists()
+    first.abandon()
+    assert not (tmp_path / ".r.h5.lock").exists()
+    _writer(out).abandon()
+
+
+def test_the_python_api_is_refused_while_a_run_writes_the_output(workdir):
+    """Simulation.solve with an output, while ``porolines run`` writes it:
+    refused at once, naming the other run's pid; nothing of the run's is
+    touched."""
+    from porolines.casefile import load_case
+
+    first = start(workdir, "s.h5", *LONG)
+    try:
+        paused(first, workdir / "s.partial.h5")
+        before = contents(workdir)
+        sim = porolines.Simulation(load_case(workdir / "q16.yaml", SHORT[1::2]))
+        begun = time.monotonic()
+        with pytest.raises(files.Busy, match=BUSY.format(pid=first.pid).replace("(", r"\(")
+                           .replace(")", r"\)")):
+            sim.solve(output=workdir / "s.h5")
+        assert time.monotonic() - begun < 30
+        assert contents(workdir) == before
+        status, _, err = finish(first)
+    finally:
+        stop(first)
+    assert status == 0, err
+    completed(workdir / "s.h5")
+
+
+@pytest.mark.parametrize("command", ["compare", "sweep"])
+def test_a_study_on_a_folder_another_writes_is_refused_before_any_run(tmp_path, capsys, command):
+    """compare and sweep lock their table and every run's result before the
+    runs: a second study (or any writer) on the same files is refused at
+    once, exit 2, one line naming the other's pid; nothing is written."""
+    folder = tmp_path / "study"
+    folder.mkdir()
+    for held in (folder / f"{command}.csv", folder / "numerics.cells=40.h5"):
+        with Holder(held) as other:
+            begun = time.monotonic()
+            status, _, err = run(capsys, command, CASES / "q16.yaml", "--vary",
+                                 "numerics.cells=40,50", "--set", "schedule.cycles=1",
+                                 "-o", folder, "--workers", "1")
+            assert time.monotonic() - begun < 30
+            assert status == 2 and err.count("\n") == 1, err
+            assert f"{held}: another run (pid {other.pid}) is writing it" in err, err
+            assert sorted(p.name for p in folder.iterdir()) == [f".{held.name}.lock"]
 
 
 def test_a_writer_that_has_not_yet_written_its_pid_is_still_named(tmp_path):

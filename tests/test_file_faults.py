@@ -303,3 +303,173 @@ def test_read_only_folders_and_mode_000_files_for_real(copy, tmp_path):
     finally:
         ro.chmod(0o755)
         sealed.chmod(0o644)
+
+
+# --- a full disk or quota during a run (the HDF5 writer) ----------------------------------
+
+Q16_CYCLE = ["--set", "schedule.cycles=1"]  # 271 outputs, 4 MB at N = 400
+
+
+def limited(limit: int, *args, timeout: float = 600) -> subprocess.CompletedProcess:
+    """``porolines ARGS`` under a file-size limit of ``limit`` bytes (as
+    ``ulimit -f`` or a quota: writes past it fail with EFBIG), SIGXFSZ
+    ignored as Python does."""
+    import resource
+    import signal
+
+    def limit_size():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return subprocess.run([os.path.join(os.path.dirname(sys.executable), "porolines"),
+                           *map(str, args)], preexec_fn=limit_size, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory):
+    """The run of Q16_CYCLE without a limit."""
+    from porolines import cli, results
+
+    path = tmp_path_factory.mktemp("whole") / "w.h5"
+    assert cli.main(["run", str(CASES / "q16.yaml"), "-o", str(path), "--no-plots",
+                     *Q16_CYCLE]) == 0
+    return results.read(path)[0]
+
+
+FULL_LINE = (r"porolines: no space left writing (\S+) at t = ([\d.]+) s: the result up to "
+             r"t = ([\d.]+) s is kept \(File too large\)")
+
+
+def kept_prefix(path, whole):
+    """The partial file ``path`` opens, is not completed, and its outputs
+    are the first ones of the run without a limit, bit for bit."""
+    import numpy as np
+
+    from porolines import results
+
+    sol, attrs = results.read(path)
+    assert not attrs["completed"] and 0 < len(sol) < len(whole)
+    for name in ("time", "cavity radius", "injection pressure", "stress", "porosity"):
+        np.testing.assert_array_equal(sol[name], whole[name][:len(sol)], err_msg=name)
+    np.testing.assert_array_equal(sol.history.y, whole.history.y[:len(sol)])
+    return sol
+
+
+@pytest.mark.parametrize("limit", [2_500_000, 3_500_000])
+def test_a_full_disk_during_a_run_stops_it_and_keeps_what_was_flushed(workdir, whole, limit):
+    """The issue's ``ulimit -f`` run (tracebacks, SIGSEGV, an unreadable
+    partial file): one line, exit 1, and the partial file opens, holding
+    the outputs up to the time it names, as the run without a limit has
+    them."""
+    import re
+
+    done = limited(limit, "run", workdir / "q16.yaml", "-o", workdir / "k.h5", "--no-plots",
+                   *Q16_CYCLE)
+    assert done.returncode == 1, done.stderr
+    line = one_line(done.stderr)
+    found = re.fullmatch(FULL_LINE, line)
+    assert found and found.group(1) == str(workdir / "k.partial.h5"), line
+    sol = kept_prefix(workdir / "k.partial.h5", whole)
+    assert float(found.group(3)) == pytest.approx(sol["time"][-1], abs=1e-6)
+    assert float(found.group(2)) >= float(found.group(3))
+    assert os.path.getsize(workdir / "k.partial.h5") <= limit
+    assert not (workdir / "k.h5").exists() and not list(workdir.glob(".k*"))
+
+
+def test_a_file_size_limit_below_the_first_write_keeps_nothing_and_says_so(workdir):
+    done = limited(300_000, "run", workdir / "q16.yaml", "-o", workdir / "k.h5", "--no-plots",
+                   *Q16_CYCLE)
+    assert done.returncode == 1, done.stderr
+    assert one_line(done.stderr) == (f"porolines: no space left writing {workdir / 'k.partial.h5'}"
+                                     " before the first output: no output is kept "
+                                     "(File too large)")
+    assert not list(workdir.glob("k*")) and not list(workdir.glob(".k*"))
+
+
+def test_a_restart_on_a_full_disk_leaves_its_source_as_it_was(workdir, whole):
+    """A continuation under the same limit cannot hold more than its
+    source: the source stays, byte for byte, and the line says what is
+    kept; with more room it continues, and the partial file holds more."""
+    import re
+
+    import numpy as np
+
+    from porolines import results
+
+    args = ["run", workdir / "q16.yaml", "-o", workdir / "k.h5", "--no-plots", *Q16_CYCLE]
+    assert limited(2_500_000, *args).returncode == 1
+    partial = workdir / "k.partial.h5"
+    source, first = partial.read_bytes(), kept_prefix(partial, whole)
+    done = limited(2_500_000, *args, "--restart", partial)
+    assert done.returncode == 1, done.stderr
+    found = re.fullmatch(FULL_LINE, one_line(done.stderr))
+    assert found and float(found.group(3)) == pytest.approx(first["time"][-1], abs=1e-6)
+    assert partial.read_bytes() == source and not list(workdir.glob(".k*"))
+    done = limited(3_500_000, *args, "--restart", partial)
+    assert done.returncode == 1, done.stderr
+    more = results.read(partial)[0]
+    assert len(first) < len(more) < len(whole) and not list(workdir.glob(".k*"))
+    for name in ("time", "cavity radius", "stress"):  # what it held, then the continuation
+        np.testing.assert_array_equal(more[name][:len(first)], first[name], err_msg=name)
+        np.testing.assert_allclose(more[name], whole[name][:len(more)], rtol=1e-5, atol=1e-9,
+                                   err_msg=name)
+
+
+@pytest.mark.parametrize("case, more", [
+    ("q16.yaml", []),
+    ("q16.yaml", ["--set", "numerics.cells=1600", "--set", "output.fields=[]"]),
+    ("relaxation_unloading_0.5.yaml", ["--set", "schedule.cycles=2"]),  # branches
+    ("q16.yaml", ["--set", "permeability.name=kozeny-carman"]),  # k/k0 stored
+], ids=["q16", "state only", "hysteretic", "kozeny-carman"])
+def test_each_flush_stays_within_the_room_reserved_for_it(workdir, monkeypatch, capsys,
+                                                          case, more):
+    """The guarantee rests on ResultWriter._room being an upper bound: what
+    HDF5 allocates in each flush (the file's end of allocation after it)
+    never passes the size reserved before it."""
+    from porolines import results
+
+    reserved, ends = [], []
+    reserve, trim = files.reserve, files.trim
+
+    def reserving(fd, size):
+        reserved.append(size)
+        reserve(fd, size)
+
+    def trimming(fd, size):
+        ends.append(size)
+        assert size <= reserved[-1], (size, reserved[-1])
+        trim(fd, size)
+
+    monkeypatch.setattr(results.files, "reserve", reserving)
+    monkeypatch.setattr(results.files, "trim", trimming)
+    status, _, err = run(capsys, "run", workdir / case, "-o", workdir / "r.h5", "--no-plots",
+                         *more)
+    assert status == 0, err
+    assert len(ends) > 3
+    ratio = max(e / r for e, r in zip(ends, reserved))
+    assert ratio < 1
+
+
+def test_a_full_tmpfs_for_real(tmp_path, whole):
+    """ENOSPC from a real file system: a 4 MiB tmpfs (where this may mount
+    one: root in a container that allows it)."""
+    import re
+
+    folder = tmp_path / "small"
+    folder.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(folder)],
+                             capture_output=True)
+    if mounted.returncode:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        shutil.copy(CASES / "q16.yaml", folder)
+        done = subprocess.run([os.path.join(os.path.dirname(sys.executable), "porolines"), "run",
+                               folder / "q16.yaml", "--no-plots", *Q16_CYCLE],
+                              capture_output=True, text=True, timeout=600)
+        assert done.returncode == 1, done.stderr
+        line = one_line(done.stderr)
+        assert re.fullmatch(FULL_LINE.replace("File too large", "No space left on device"), line)
+        kept_prefix(folder / "q16.partial.h5", whole)
+    finally:
+        subprocess.run(["umount", str(folder)], check=True)

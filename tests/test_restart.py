@@ -101,12 +101,91 @@ def test_a_run_killed_with_sigkill_leaves_its_outputs_and_continues(workdir):
     status = subprocess.run([EXE, "run", workdir / "q16.yaml", *args, "--restart", partial],
                             capture_output=True, text=True, timeout=600)
     assert status.returncode == 0, status.stderr
-    assert not partial.exists() and not list(workdir.glob(".*continued"))
+    assert not partial.exists() and not list(workdir.glob(".*.new"))
     done, attrs = results.read(workdir / "q16.h5")
     assert attrs["completed"] and done["time"][-1] == pytest.approx(810)
     whole = porolines.solve(load_case(workdir / "q16.yaml", [a for a in args if a != "--set"]))
     np.testing.assert_array_equal(done["time"], whole["time"])
     assert np.max(np.abs(done["cavity radius"] / whole["cavity radius"] - 1)) < 1e-5
+
+
+def test_kill_9_at_any_moment_of_a_restart_never_loses_an_output(workdir):
+    """A --restart killed with SIGKILL at moments from its start to well into
+    its own outputs (and again, continuing each killed continuation): the
+    partial file is always there and readable, holds at least the outputs
+    it held before, the same ones, and the last continuation completes the
+    run. (Before issue 24 the source was moved aside and a kill 0.05 s in
+    left a partial file with no outputs.)"""
+    args = ["--set", "schedule.cycles=3", "--set", "numerics.cells=800"]
+    partial = workdir / "q16.partial.h5"
+    proc = subprocess.Popen([EXE, "run", workdir / "q16.yaml", *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        wait_for_outputs(partial, 20)
+    finally:
+        proc.kill()
+        proc.wait()
+    before = results.read(partial)[0]
+    counts = [len(before)]
+    new = workdir / ".q16.partial.h5.new"
+    moments = {  # when to kill: after a delay, or as soon as the continuation has got so far
+        "at once": lambda inode, n: True,
+        "0.4 s in": lambda inode, n: time.monotonic() - begun > 0.4,
+        "its file made": lambda inode, n: new.exists(),
+        "just after it took the source's place": lambda inode, n: partial.stat().st_ino != inode,
+        "once it holds more": lambda inode, n: outputs(partial) > n}
+    for moment, reached in moments.items():
+        inode = partial.stat().st_ino
+        begun = time.monotonic()
+        proc = subprocess.Popen([EXE, "run", workdir / "q16.yaml", *args, "--restart", partial],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            while not reached(inode, len(before)):
+                assert proc.poll() is None, f"the continuation ended before {moment}"
+                assert time.monotonic() - begun < 120, moment
+                time.sleep(0.001)
+        finally:
+            proc.kill()
+            proc.wait()
+        now = results.read(partial)[0]
+        assert len(now) >= len(before), moment
+        for name in ("time", "cavity radius", "injection pressure"):
+            np.testing.assert_array_equal(now[name][:len(before)], before[name],
+                                          err_msg=f"{moment}: {name}")
+        before = now
+        counts.append(len(now))
+    assert counts[-1] > counts[0]  # the kills let some continuations write
+    done = subprocess.run([EXE, "run", workdir / "q16.yaml", *args, "--restart", partial],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert not partial.exists() and not list(workdir.glob(".*.new"))
+    assert results.read(workdir / "q16.h5")[1]["completed"]
+
+
+def outputs(path: Path) -> int:
+    try:
+        return len(results.read(path)[0])
+    except (results.ResultFileError, FileNotFoundError):
+        return 0
+
+
+def test_a_restart_interrupted_before_it_writes_keeps_the_source(workdir):
+    """Continuing a partial file in place writes beside it: a continuation
+    that ends (here: abandoned, as by an error) before it holds as many
+    outputs leaves the source as it was, byte for byte."""
+    case = load_case(workdir / "q16.yaml", fast(2))
+    partial = workdir / "r.partial.h5"
+    first = porolines.Simulation(case)
+    try:
+        first.solve(output=workdir / "r.h5", stop=lambda: True)
+    except porolines.SolverError:
+        pass
+    source = partial.read_bytes()
+    sim = porolines.Simulation(case)
+    writer = results.ResultWriter(workdir / "r.h5", sim)
+    assert (workdir / ".r.partial.h5.new").exists() and partial.read_bytes() == source
+    writer.abandon()
+    assert partial.read_bytes() == source and not (workdir / ".r.partial.h5.new").exists()
 
 
 def files(folder: Path) -> dict:

@@ -164,13 +164,14 @@ def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
     started = time.perf_counter()
     stop = _Stop()
     try:
-        with results.set_aside(partial if plan is not None else None):
-            solution = sim.solve(progress, plan, out, steady, case.output.fields, stop)
+        solution = sim.solve(progress, plan, out, steady, case.output.fields, stop)
     except SolverError as exc:
         stop.release()
         progress.close()
         if args.traceback and exc.__cause__ is not None:
             raise  # a plugin's (or our) exception inside the solve, for its author
+        if isinstance(exc.__cause__, FileFault):  # the result file could not be written
+            return _fail(str(exc.__cause__), ExitCode.FAILED)  # it says what is kept
         status = ExitCode.INTERRUPTED if exc.reason == "interrupted" else ExitCode.FAILED
         again = "" if exc.reason.startswith("limit") else \
             f"; {_restart_command(args, out, partial)} continues it"  # a limit would stop it again
@@ -328,6 +329,27 @@ def _prepare(args, name):
                  Path(args.output), args.force)
 
 
+def _lock_study(study):
+    """The locks of a study's table (and plot) and of every run's result
+    (:func:`porolines.files.locked`), held from before its runs to its end,
+    so that a second study, or any run, on the same files is refused at
+    once; its folder is made for them. An ExitStack to hold them with."""
+    from contextlib import ExitStack
+
+    from . import files
+
+    study.folder.mkdir(parents=True, exist_ok=True)
+    held = ExitStack()
+    try:
+        for path in (study.table_path, *(study.result_path(item) for item in study.items)):
+            held.enter_context(files.locked(path, busy="wait for it to end, or give -o "
+                                                        "another folder"))
+    except BaseException:
+        held.close()
+        raise
+    return held
+
+
 def _run_study(args, study, extra=None):
     """The study's runs (a progress bar on a terminal), their result files,
     and its table, written and printed; ``extra``: more columns per run.
@@ -362,9 +384,14 @@ def _cell(value) -> str:
 
 
 def cmd_compare(args) -> ExitCode:
+    study = _prepare(args, "compare")
+    with _lock_study(study):
+        return _compare(args, study)
+
+
+def _compare(args, study) -> ExitCode:
     from . import plots
 
-    study = _prepare(args, "compare")
     runs, written = _run_study(args, study)
     finished = [(item.label, sol, [(c.start + c.half_time, c.half_area)
                                    for c in study.cycles(item, sol) if c.half_time is not None])
@@ -377,7 +404,6 @@ def cmd_compare(args) -> ExitCode:
 
 
 def cmd_sweep(args) -> ExitCode:
-    from . import plots
     from .studies import parse_vary, sweep_axis
 
     if args.vary is None:
@@ -385,6 +411,13 @@ def cmd_sweep(args) -> ExitCode:
     field, values = parse_vary(args.vary, args.case[0])
     study = _prepare(args, "sweep")
     x, unit = sweep_axis(args.case[0], field, values)
+    with _lock_study(study):
+        return _sweep(args, study, field, x, unit)
+
+
+def _sweep(args, study, field, x, unit) -> ExitCode:
+    from . import plots
+
     steady = study.steady_areas()
     runs, written = _run_study(args, study, study.sweep_columns(field, x, unit))
     plots.sweep(x, steady, study.area_unit, f"{field}{unit}", study.plot_path,

@@ -7,8 +7,11 @@ And the faults of the file system said in one line that names the file:
 that cannot be read, a folder that cannot be written, an output that is
 the input) and by :func:`replacing` when a write fails.
 
-And one writer per output: :func:`locked`, an OS lock on a file beside the
-output that a run holds for as long as it runs.
+And one writer per output: :func:`acquire` (or :func:`locked`), an OS lock
+on a file beside the output that a run holds for as long as it runs.
+
+And room on the disk before a write that must not fail half way:
+:func:`reserve`.
 """
 
 import errno
@@ -138,29 +141,97 @@ class Busy(FileFault):
 
 @contextmanager
 def locked(path, shared: bool = False, busy: str = "wait for it to end"):
-    """Hold the lock of the output ``path`` for the block: exclusive for the
-    run that writes it (and its partial file), ``shared`` for the runs that
-    only read it (to continue it elsewhere). Never waits: :class:`Busy`
-    (a FileFault: one line, exit 2) at once if another run holds it, naming
-    ``path``, the other run's pid if it writes, and ``busy``, what to do.
+    """Hold the lock of the output ``path`` for the block (:func:`acquire`,
+    then :func:`release`)."""
+    key = acquire(path, shared, busy)
+    try:
+        yield
+    finally:
+        release(key)
+
+
+class _Hold:
+    """This process's hold of one lock file: its descriptor and how many
+    holders want it exclusive or shared (the lock is exclusive while any
+    does)."""
+
+    def __init__(self, fd: int, shared: bool):
+        self.fd, self.pid = fd, os.getpid()
+        self.exclusive, self.shared = int(not shared), int(shared)
+
+
+_HELD: dict[Path, _Hold] = {}  # lock file -> this process's hold of it
+
+
+def acquire(path, shared: bool = False, busy: str = "wait for it to end") -> tuple | None:
+    """Take the lock of the output ``path``: exclusive for the run that
+    writes it (and its partial file), ``shared`` for the runs that only
+    read it (to continue it elsewhere). Never waits: :class:`Busy` (a
+    FileFault: one line, exit 2) at once if another process holds it,
+    naming ``path``, the other run's pid if it writes, and ``busy``, what to
+    do. Returns the key to :func:`release` it with.
 
     The lock is ``flock`` on ``.NAME.lock`` beside ``path`` (the folder
     resolved, so that ``./a.h5`` and ``sub/../a.h5`` are one output). The
     OS releases it when the process ends, however it ends (kill -9): the
     file's existence means nothing, only its lock does. The writer records
     its pid in it. The last holder removes it; a run killed leaves it, and
-    the next run to lock it removes it. Where the file cannot be made (no
-    such folder, no permission) nothing is locked: nothing can be written
-    there either, and the checks before the work say why. Not on Windows
-    (no flock): nothing is locked there."""
+    the next run to lock it removes it.
+
+    Within one process the lock is held once and counted: the command
+    line takes it before its checks and the result writer takes it again
+    (:class:`porolines.results.ResultWriter`, which also refuses a second
+    writer of the same output in one process). A shared hold asked to be
+    exclusive too is upgraded, if no other process reads the file. Where
+    the file cannot be made (no such folder, no permission) nothing is
+    locked: nothing can be written there either, and the checks before the
+    work say why. Not on Windows (no flock): nothing is locked there."""
+    if fcntl is None:
+        return None
     path = Path(path)
     lock = lock_path(path)
-    fd = None if fcntl is None else _lock(lock, shared, path, busy)
+    hold = _HELD.get(lock)
+    if hold is not None and hold.pid == os.getpid():
+        if not shared and not hold.exclusive:
+            _upgrade(hold, lock, path, busy)
+        hold.exclusive += not shared
+        hold.shared += shared
+        return lock, shared
+    fd = _lock(lock, shared, path, busy)
+    if fd is None:
+        return None
+    _HELD[lock] = _Hold(fd, shared)
+    return lock, shared
+
+
+def release(key: tuple | None) -> None:
+    """Give back a hold that :func:`acquire` returned (None: nothing held)."""
+    if key is None:
+        return
+    lock, shared = key
+    hold = _HELD.get(lock)
+    if hold is None or hold.pid != os.getpid():
+        return
+    hold.exclusive -= not shared
+    hold.shared -= shared
+    if hold.exclusive or hold.shared:
+        if not hold.exclusive:  # readers only now
+            with suppress(OSError):
+                fcntl.flock(hold.fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        return
+    del _HELD[lock]
+    _unlock(hold.fd, lock)
+
+
+def _upgrade(hold: _Hold, lock: Path, path: Path, busy: str) -> None:
+    """Make this process's shared hold of ``lock`` exclusive (Busy if
+    another process holds it too)."""
     try:
-        yield
-    finally:
-        if fd is not None:
-            _unlock(fd, lock)
+        fcntl.flock(hold.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise Busy(f"{path}: another run is reading it (to continue it in another file); "
+                   f"{busy}") from None
+    _write_pid(hold.fd)
 
 
 def lock_path(path) -> Path:
@@ -190,10 +261,14 @@ def _lock(lock: Path, shared: bool, path: Path, busy: str) -> int | None:
             os.close(fd)
             raise Busy(message)
         if not shared:
-            with suppress(OSError):  # a lock file one cannot write: no pid recorded
-                os.ftruncate(fd, 0)
-                os.write(fd, f"{os.getpid()}\n".encode())
+            _write_pid(fd)
         return fd
+
+
+def _write_pid(fd: int) -> None:
+    with suppress(OSError):  # a lock file one cannot write: no pid recorded
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
 
 
 def _open_lock(lock: Path) -> int:
@@ -236,3 +311,23 @@ def _unlock(fd: int, lock: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+def reserve(fd: int, size: int) -> None:
+    """Make the file open as ``fd`` at least ``size`` bytes long, its blocks
+    allocated (``posix_fallocate``), so that writes below ``size`` need no
+    more room: OSError (EFBIG past a file-size limit, ENOSPC, EDQUOT) if
+    there is none, and nothing written. Used before each flush of a result
+    file, so that a full disk or quota stops the run between two flushes,
+    never inside one (:class:`porolines.results.ResultWriter`). Where the
+    system has no ``posix_fallocate``, nothing is reserved."""
+    if hasattr(os, "posix_fallocate"):
+        there = os.fstat(fd).st_size
+        if size > there:
+            os.posix_fallocate(fd, there, size - there)
+
+
+def trim(fd: int, size: int) -> None:
+    """Give back what :func:`reserve` added beyond ``size`` bytes."""
+    if os.fstat(fd).st_size > size:
+        os.ftruncate(fd, size)

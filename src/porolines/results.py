@@ -65,17 +65,19 @@ A partial file left by a killed run opens with ``h5py.File(path, "r",
 swmr=True)`` (or :func:`read`).
 """
 
-import contextlib
+import errno
 import math
 import os
+import re
 import tempfile
 import time
+from contextlib import suppress
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from . import __version__
+from . import __version__, files
 from .errors import ResultFileError, SteadyStateError
 from .geometry import GEOMETRIES
 from .grid import Grid
@@ -118,6 +120,13 @@ CHUNK_BYTES = 256 * 1024
 FIELD_CHUNK_BYTES = 128 * 1024
 FLUSH_SECONDS = 2.0
 BUFFER_BYTES = 8 * 1024 * 1024  # of buffered states, before they are written
+# Room reserved on the disk before each write to a result file (see
+# ResultWriter.flush), beyond the chunks it writes: for HDF5's metadata (the
+# chunk indexes, object headers, the aggregators' blocks), the phase records
+# and, when the file is created or finished, its attributes. Upper bounds:
+# tests/test_file_faults.py measures what each flush of a run adds.
+METADATA_ROOM = 1024 * 1024
+RECORD_ROOM = 64 * 1024
 
 
 def partial_path(path: Path) -> Path:
@@ -304,13 +313,22 @@ class ResultWriter:
     def __init__(self, path: Path, sim, steady: dict | None = None, fields=None,
                  partial: Path | None = None):
         self.path, self.sim = Path(path), sim
+        self.partial = partial or partial_path(self.path)
+        self._lock = _claim(self.path)  # before anything is read or written
+        try:
+            self._start(steady, fields)
+        except BaseException:
+            _unclaim(self.path, self._lock)
+            raise
+
+    def _start(self, steady: dict | None, fields) -> None:
+        sim = self.sim
         if steady is None:
             try:
                 steady = steady_block(sim)
             except SteadyStateError:
                 steady = {}
         fields = sim.case.output.fields if fields is None else fields
-        self.partial = partial or partial_path(self.path)
         self.kinematics = Kinematics(sim.grid, sim.parameters.a0, sim.parameters.geometry)
         self.scalars = {name: DATASETS[name] for name in scalar_names(sim.parameters.geometry)}
         self.fields = [name for name in FIELDS if (name.replace(" ", "_") in fields
@@ -323,16 +341,46 @@ class ResultWriter:
             FIELD_DTYPE.itemsize * sum(cells + (name == "r faces") for name in self.fields)
         self._buffer = self._empty(max(1, BUFFER_BYTES // row))
         self._count, self._last_flush = 0, time.monotonic()
+        self._records: list[PhaseRecord] = []  # waiting for the next flush
+        self._written = 0  # outputs in the file
+        self._last_t = self._kept_t = None  # the last output given, and written (T_pe)
+        self._fault: files.FileFault | None = None
+        # An earlier partial file is never truncated: this run writes beside
+        # it and takes its place once it holds as many outputs (see _commit)
+        self._replaces = _outputs_in(self.partial, sim) if os.path.lexists(self.partial) else None
+        self._writing = self.partial if self._replaces is None else \
+            self.partial.with_name(f".{self.partial.name}.new")
+        self.file, self._fd = None, None
         try:
-            self.file = h5py.File(self.partial, "w", libver="latest")
+            self.file = h5py.File(self._writing, "w", libver="latest")
+            self._fd = os.open(self._writing, os.O_RDWR)
+            text = sum(len(str(v)) for v in run_attributes(sim).values())
+            files.reserve(self._fd, METADATA_ROOM + 2 * text + 16 * self.kinematics.size +
+                          sum(np.asarray(v).nbytes for v, _ in steady.values()))
             self._create(steady)
-        except OSError as exc:
+            self.file.flush()
+            files.trim(self._fd, self.file.id.get_filesize())
+        except (OSError, RuntimeError) as exc:  # nothing is in it yet: it goes
+            self._close()
+            with suppress(OSError):
+                self._writing.unlink()
+            problem = self._failure(exc, "before the first output")
+            if problem.full:
+                raise problem from None
             raise ResultFileError(f"{self.partial}: cannot write the result ({exc})") from None
         self.file.swmr_mode = True
         # a full buffer writes whole chunks of the fields (together larger
         # than the state), else of the state: see flush
         biggest = self.fields[0].replace(" ", "_") if self.fields else "state/y"
         self._chunk_rows = self.file[biggest].chunks[0]
+        series = ["phase", "state/y", "state/area_rate", "state/alpha", *self.scalars.values(),
+                  *(["state/kappa"] if self.varying_k else []),
+                  *(["state/branch"] if self.kinks else []),
+                  *(name.replace(" ", "_") for name in self.fields)]
+        self._chunks = [(self.file[name].chunks[0],
+                         int(np.prod(self.file[name].chunks)) * self.file[name].dtype.itemsize)
+                        for name in series]  # rows and bytes of each series' chunks
+        self.dims = None  # no handles left open but the file's
 
     def _create(self, steady: dict) -> None:
         f, sim, n = self.file, self.sim, self.kinematics.size
@@ -436,6 +484,8 @@ class ResultWriter:
 
     def output(self, t, index, y, yp, alpha, kappa, branch) -> None:
         """One output: time (T_pe), phase index, state, rate, k/k0, branches."""
+        if self._fault is not None:  # the file cannot take more: the run stops
+            raise self._fault
         values, phases, h = self._buffer
         k = self._count
         phases[k], h.y[k], h.area_rate[k], h.alpha[k] = index, y, yp[-1], alpha
@@ -445,56 +495,182 @@ class ResultWriter:
             h.branch[k] = branch
         values["time"][k] = t * self.sim.scales.unit("time")[0]
         self._count += 1
+        self._last_t = t
         if self._count == phases.size:
             self.flush(whole_chunks=True)
         elif time.monotonic() - self._last_flush > FLUSH_SECONDS:
             self.flush()
 
     def phase_ended(self, record: PhaseRecord) -> None:
-        """A phase's record (times in T_pe); flushes everything so far."""
-        group, factor = self.file["phases"], self.sim.scales.unit("time")[0]
-        for key, value in (("name", record.name), ("reason", record.reason),
-                           ("start", record.start * factor), ("end", record.end * factor)):
-            _append(group[key], np.array([value], dtype=group[key].dtype))
+        """A phase's record (times in T_pe); flushes everything so far. After
+        a failed write (the run stops) it is dropped."""
+        if self._fault is not None:
+            return
+        self._records.append(record)
         self.flush()
 
     def flush(self, whole_chunks: bool = False) -> None:
-        """Write the buffered rows and flush the file (readable after a kill).
-        ``whole_chunks`` (a full buffer): write the rows up to the end of the
-        last chunk they complete of the largest-chunked series and keep the
-        rest buffered, since a chunk written part full is compressed and
-        stored again when it fills, and the space it took is mostly lost
-        (20 cycles at N = 3200, chunks of 256 KiB: 477 MB, against 516 MB
-        writing every row)."""
-        if self._count:
-            values, phases, h = self._buffer
-            count = self._count
-            if whole_chunks:
-                tail = (self.file["time"].shape[0] + count) % self._chunk_rows
-                count -= tail if tail < count else 0
-            rows = slice(0, count)
-            self._derive(rows)
-            for name, dataset in self.scalars.items():
-                _append(self.file[dataset], values[name][rows])
-            _append(self.file["phase"], phases[rows])
-            _append(self.file["state/y"], h.y[rows])
-            _append(self.file["state/area_rate"], h.area_rate[rows])
-            _append(self.file["state/alpha"], h.alpha[rows])
-            if self.varying_k:
-                _append(self.file["state/kappa"], h.kappa[rows])
-            if self.kinks:
-                _append(self.file["state/branch"], h.branch[rows])
-            for name in self.fields:
-                _append(self.file[name.replace(" ", "_")], values[name][rows])
-            rest = self._count - count
-            if rest:  # to the buffer's start
-                for a in (*values.values(), phases, h.y, h.area_rate, h.alpha, h.kappa,
-                          h.branch):
-                    if a is not None:
-                        a[:rest] = a[count:self._count]
-            self._count = rest
-        self.file.flush()
+        """Write the buffered rows and records and flush the file (readable
+        after a kill). ``whole_chunks`` (a full buffer): write the rows up to
+        the end of the last chunk they complete of the largest-chunked series
+        and keep the rest buffered, since a chunk written part full is
+        compressed and stored again when it fills, and the space it took is
+        mostly lost (20 cycles at N = 3200, chunks of 256 KiB: 477 MB,
+        against 516 MB writing every row).
+
+        Before it writes, it reserves on the disk the room the flush can take
+        at most (:meth:`_room`), so that a full disk or quota (ENOSPC, EDQUOT,
+        EFBIG past a file-size limit) stops the run before the flush, the
+        file as the last flush left it, readable up to it, rather than inside
+        HDF5, which leaves it truncated. Any failed write raises a
+        :class:`porolines.files.FileFault` saying where the run stopped and
+        what is kept; the writer writes nothing more."""
+        if self._fault is not None:
+            return
+        values, phases, h = self._buffer
+        count = self._count
+        if whole_chunks and count:
+            tail = (self._written + count) % self._chunk_rows
+            count -= tail if tail < count else 0
+        if count:
+            self._derive(slice(0, count))
+        done = 0
+        while True:
+            try:
+                self._write(done, count, records=True)
+                break
+            except _NoRoom as short:  # near full: as many of the rows as fit, in halves
+                part = (count - done) // 2
+                while part:
+                    try:
+                        self._write(done, done + part, records=False)
+                        done += part
+                        break
+                    except _NoRoom:
+                        part //= 2
+                if not part:
+                    self._commit()  # what fitted may be more than the file it replaces held
+                    raise self._failure(short.cause) from None
+        rest = self._count - count
+        if rest:  # to the buffer's start
+            for a in (*values.values(), phases, h.y, h.area_rate, h.alpha, h.kappa, h.branch):
+                if a is not None:
+                    a[:rest] = a[count:self._count]
+        self._count = rest
         self._last_flush = time.monotonic()
+        self._commit()
+
+    def _write(self, start: int, stop: int, records: bool) -> None:
+        """Write the buffered rows ``start`` to ``stop`` (and the records
+        waiting, if ``records``) and flush, once the room they can take is
+        reserved: _NoRoom, nothing written, if it cannot be."""
+        values, phases, h = self._buffer
+        try:
+            files.reserve(self._fd, self.file.id.get_filesize() +
+                          self._room(stop - start, len(self._records) if records else 0))
+        except OSError as exc:
+            if exc.errno in files.FULL:
+                raise _NoRoom(exc) from None
+            raise self._failure(exc) from None
+        rows = slice(start, stop)
+        try:
+            if stop > start:
+                for name, dataset in self.scalars.items():
+                    _append(self.file[dataset], values[name][rows])
+                _append(self.file["phase"], phases[rows])
+                _append(self.file["state/y"], h.y[rows])
+                _append(self.file["state/area_rate"], h.area_rate[rows])
+                _append(self.file["state/alpha"], h.alpha[rows])
+                if self.varying_k:
+                    _append(self.file["state/kappa"], h.kappa[rows])
+                if self.kinks:
+                    _append(self.file["state/branch"], h.branch[rows])
+                for name in self.fields:
+                    _append(self.file[name.replace(" ", "_")], values[name][rows])
+            if records:
+                self._write_records()
+            self.file.flush()
+            files.trim(self._fd, self.file.id.get_filesize())
+        except (OSError, RuntimeError) as exc:  # h5py raises either
+            raise self._failure(exc) from None
+        if stop > start:
+            self._kept_t = float(values["time"][stop - 1]) / self.sim.scales.unit("time")[0]
+            self._written += stop - start
+
+    def _write_records(self) -> None:
+        group, factor = self.file["phases"], self.sim.scales.unit("time")[0]
+        for record in self._records:
+            for key, value in (("name", record.name), ("reason", record.reason),
+                               ("start", record.start * factor), ("end", record.end * factor)):
+                _append(group[key], np.array([value], dtype=group[key].dtype))
+        self._records = []
+
+    def _room(self, count: int, records: int) -> int:
+        """At most what writing ``count`` rows and ``records`` phase records
+        adds to the file: METADATA_ROOM, and every chunk the rows touch,
+        stored again whole (a part-full chunk is compressed and stored anew,
+        not in place), at most its size as deflate can make it: 1.001 times
+        the rows it holds, and 3 % of its unwritten rest, which holds the
+        fill value, zeros (a run of 258 zeros takes at most 48 bits)."""
+        room = METADATA_ROOM + RECORD_ROOM * records
+        if not count:
+            return room
+        n, end = self._written, self._written + count
+        for rows, size in self._chunks:
+            per_row = size / rows
+            first, last = n // rows, (end - 1) // rows
+            room += max(0, last - first - 1) * (1.001 * size + 64)  # whole chunks between
+            for k in {first, last}:
+                held = min((k + 1) * rows, end) - k * rows
+                room += 1.001 * held * per_row + 0.03 * (rows - held) * per_row + 1024
+        return int(room)
+
+    def _commit(self) -> None:
+        """Once the file written beside an earlier partial file holds as many
+        outputs (a continuation: after the outputs it continues), flush it to
+        the disk and put it in the partial file's place: at any moment, the
+        partial path holds either the earlier file or this one, never fewer
+        outputs (a kill -9 of a --restart loses nothing)."""
+        if self._replaces is None or self._written < self._replaces[0]:
+            return
+        try:
+            os.fsync(self._fd)
+            os.replace(self._writing, self.partial)
+        except OSError as exc:
+            raise self._failure(exc) from None
+        self._writing, self._replaces = self.partial, None
+
+    def _failure(self, exc: Exception, when: str | None = None) -> files.FileFault:
+        """The fault of a failed write, said in one line: where the run
+        stopped and what is kept (the file as the last flush left it). The
+        writer is closed and writes nothing more."""
+        code = exc.errno if isinstance(exc, OSError) and exc.errno else _errno_of(str(exc))
+        full = code in files.FULL
+        reason = os.strerror(code) if code else str(exc)
+        if when is None:
+            when = "at t = " + (self.sim.scales.format("time", self._last_t)
+                                if self._last_t is not None else "0")
+        kept = self._kept_t if self._replaces is None else self._replaces[1]
+        what = f"the result up to t = {self.sim.scales.format('time', kept)} is kept" \
+            if kept is not None else "no output is kept"
+        fault = files.FileFault(f"{'no space left writing' if full else 'cannot write'} "
+                                f"{self.partial} {when}: {what} ({reason})", full=full)
+        self._fault = fault
+        self._close()
+        return fault
+
+    def _close(self) -> None:
+        """Close the file (quietly after a failed write: HDF5 would say the
+        same failure again) and the descriptor that reserves room."""
+        if self.file is not None and self.file.id.valid:
+            try:
+                self.file.close()
+            except (OSError, RuntimeError):
+                if self._fault is None:
+                    raise
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
 
     def _derive(self, rows: slice) -> None:
         """The scalars (but time) and the stored fields of the buffered
@@ -514,49 +690,117 @@ class ResultWriter:
 
     def finish(self, completed: bool, stats: dict) -> Path:
         """Flush and close; mark the file completed (and rename it to
-        ``path``) or leave it as the partial result. Returns its path."""
-        self.flush()
-        self.file.close()
-        with h5py.File(self.partial, "r+") as f:
-            f.attrs["completed"] = completed
-            for key, value in stats.items():
-                f.attrs[f"stats_{key}"] = value
-                units = attribute_units(key, value)
-                if units is not None:
-                    f.attrs[f"stats_{key}_units"] = units
-        if not completed:
+        ``path``) or leave it as the partial result. Returns its path. After
+        a failed write (:meth:`flush`) the partial file is left as the last
+        flush left it, ``completed`` false, and returned; the fault is raised
+        instead if the run was complete, or if nothing is kept."""
+        try:
+            return self._finish(completed, stats)
+        finally:
+            _unclaim(self.path, self._lock)
+
+    def _finish(self, completed: bool, stats: dict) -> Path:
+        if self._fault is None:
+            with suppress(files.FileFault):
+                self.flush()
+        if self._fault is None:
+            self._close()
+            try:  # the attributes: in place of the room reserved (closing gives back the rest)
+                with open(self._writing, "rb+") as handle:
+                    files.reserve(handle.fileno(), os.fstat(handle.fileno()).st_size +
+                                  METADATA_ROOM)
+                with h5py.File(self._writing, "r+") as f:
+                    f.attrs["completed"] = completed
+                    for key, value in stats.items():
+                        f.attrs[f"stats_{key}"] = value
+                        units = attribute_units(key, value)
+                        if units is not None:
+                            f.attrs[f"stats_{key}_units"] = units
+            except (OSError, RuntimeError) as exc:
+                self._failure(exc)
+        if self._fault is not None:
+            if self._replaces is not None:  # the earlier partial file holds more: it stays
+                with suppress(OSError):
+                    self._writing.unlink()
+            if self._written == 0 and self._replaces is None:  # it holds nothing: it goes
+                with suppress(OSError):
+                    self._writing.unlink()
+            if completed or not os.path.exists(self.partial):
+                raise self._fault
             return self.partial
-        os.replace(self.partial, self.path)
+        if not completed:
+            if self._writing != self.partial:  # it takes the earlier partial file's place
+                os.replace(self._writing, self.partial)
+            return self.partial
+        os.replace(self._writing, self.path)
+        if self._writing != self.partial:  # an earlier partial file, superseded
+            with suppress(OSError):
+                self.partial.unlink()
         return self.path
 
     def abandon(self) -> None:
-        """Close without finishing (the file stays a partial result)."""
-        if self.file.id.valid:
-            self.flush()
-            self.file.close()
+        """Close without finishing (the file stays a partial result; one
+        written beside an earlier partial file that holds more is removed)."""
+        try:
+            if self._fault is None:
+                with suppress(files.FileFault):
+                    self.flush()
+            self._close()
+            if self._replaces is not None:
+                with suppress(OSError):
+                    self._writing.unlink()
+        finally:
+            _unclaim(self.path, self._lock)
 
 
-@contextlib.contextmanager
-def set_aside(partial: Path | None):
-    """While a run continues the partial result it will write to again,
-    that file is moved aside (the run reads it through a handle kept open),
-    then removed once the run has ended or left a new partial file, which
-    holds all the old one held and more; if the run wrote nothing, it goes
-    back."""
-    if partial is None or not partial.exists():
-        yield
-        return
-    aside = partial.with_name(f".{partial.name}.continued")
-    os.replace(partial, aside)
+class _NoRoom(Exception):
+    """The disk or a quota has no room for a write (``cause``: the OSError)."""
+
+    def __init__(self, cause: OSError):
+        super().__init__(str(cause))
+        self.cause = cause
+
+
+_WRITERS: set = set()  # the outputs a writer of this process writes (their lock files)
+
+
+def _claim(path: Path):
+    """The lock of the output ``path`` for its writer
+    (:func:`porolines.files.acquire`), and the output marked as written by
+    this process: a second writer is refused, in this process or another."""
+    key = files.lock_path(path)
+    if key in _WRITERS:
+        raise files.Busy(f"{path}: another writer of this process is writing it; "
+                         "write to another file")
+    lock = files.acquire(path, busy="wait for it to end, or write to another file")
+    _WRITERS.add(key)
+    return lock
+
+
+def _unclaim(path: Path, lock) -> None:
+    if files.lock_path(path) in _WRITERS:
+        _WRITERS.discard(files.lock_path(path))
+        files.release(lock)
+
+
+def _outputs_in(partial: Path, sim) -> tuple[int, float | None]:
+    """How many outputs the partial file ``partial`` holds and its last
+    time (T_pe): (0, None) if it cannot be read."""
     try:
-        yield
-    except BaseException:
-        if partial.exists():
-            aside.unlink()
-        else:
-            os.replace(aside, partial)
-        raise
-    aside.unlink()
+        with _open(partial) as f:
+            n = f["time"].shape[0]
+            last = float(f["time"][n - 1]) if n else None
+    except (OSError, KeyError, ValueError, RuntimeError):
+        return 0, None
+    return n, None if last is None else last / sim.scales.unit("time")[0]
+
+
+def _errno_of(message: str) -> int | None:
+    """The errno in an HDF5 error's text (h5py gives it as text only)."""
+    found = re.search(r"errno = (\d+)", message)
+    if found:
+        return int(found.group(1))
+    return errno.ENOSPC if "No space left" in message else None
 
 
 def _dimension(group: h5py.Group, name: str, size: int | None) -> h5py.Dataset:
