@@ -49,12 +49,14 @@ def _fail(message: str, status: ExitCode) -> ExitCode:
 def _describe(sim: Simulation) -> str:
     """alpha of each rate (P/K of each pressure held), beta, T_pe and the
     geometry, for a one-line summary."""
-    held = dict.fromkeys(f"alpha = {p.alpha:.4g}" if p.pressure is None
-                         else f"P = {sim.scales.format('stress', p.pressure)}"
+    held = dict.fromkeys(f"P = {sim.scales.format('stress', p.pressure)}" if p.pressure is not None
+                         else f"V = {sim.scales.format('velocity', p.velocity)}"
+                         if p.velocity is not None else f"alpha = {p.alpha:.4g}"
                          for p in sim.parameters.phases)
     t_pe = sim.scales.format("time", 1.0) if sim.scales.time else "1 (dimensionless case)"
     return (f"{', '.join(held)}; beta = {sim.parameters.beta:.4g}; T_pe = {t_pe}; "
-            f"{sim.parameters.geometry.name} cell")
+            f"{sim.parameters.geometry.name} cell"
+            + (f", {sim.parameters.piston} piston" if sim.parameters.piston else ""))
 
 
 def _warn_limits(sim: Simulation) -> None:
@@ -183,10 +185,11 @@ def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
     except KeyboardInterrupt:
         return _fail(f"interrupted while plotting; {out} is complete "
                      f"(porolines plot {out} makes the plots)", ExitCode.INTERRUPTED)
-    name = solution.size_name
+    name = "cavity radius" if sim.parameters.piston else solution.size_name
     size, quantity = solution[name], solution.quantity(name)
     show = lambda value: sim.scales.format(quantity, value / sim.scales.unit(quantity)[0])  # noqa: E731
-    print(f"  largest {name} {show(size.max())}, final {show(size[-1])}")
+    said = "piston position" if sim.parameters.piston else name
+    print(f"  largest {said} {show(size.max())}, final {show(size[-1])}")
     factor, label = display(solution.units("time"), "time")  # s, or T_pe
     for record in solution.phases:
         print(f"  {record.name}: {record.start * factor:.4g} to {record.end * factor:.4g} "
@@ -244,13 +247,18 @@ def cmd_steady(args) -> ExitCode:
 
     sim = _simulation(args)
     if not sim.steady_states:
-        print("porolines: warning: no phase injects: there is no steady cavity to report",
+        print("porolines: warning: no phase injects or loads: there is no steady state to report",
               file=sys.stderr)
     report = results.steady_report(sim)
     if args.json:
         print(json.dumps(report))
         return ExitCode.OK
     for entry, state in zip(report["phases"], sim.steady_states):
+        if entry["control"] == "load":
+            print(f"load {sim.scales.format('stress', entry['pressure'])}: the piston at rest at "
+                  f"r = {sim.scales.format('length', state.cavity_radius)}, "
+                  f"porosity change {float(state.phi(1.0)):.6g} throughout")
+            continue
         held = "" if entry["control"] == "rate" else \
             f"{sim.scales.format('stress', entry['pressure'])} held, "
         print(f"{held}{sim.scales.format('rate', state.alpha)}: cavity radius "

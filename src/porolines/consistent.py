@@ -74,12 +74,15 @@ def _solve_stresses(disc: Discretisation, y: np.ndarray, rtol: float, atol: floa
     Newton stops when its step is below ``NEWTON_TOLERANCE`` of the error
     weights rtol |sigma| + atol in the RMS norm (IDA's own initial-condition
     test is 0.0033); the residual norm is no guide, since the stress system
-    is stiff (its Jacobian spans beta / dr^2 near the wall to 1)."""
+    is stiff (its Jacobian spans beta / dr^2 near the wall to 1). Where no
+    step lowers the residual any more, a step already within the weights
+    (RMS norm 1: a tolerance near round-off, rtol 1e-10) is taken as done."""
     f = stress_residual(disc, y)
     for _ in range(max_iterations):
         step = disc.stress_step(y, -f)
         weights = error_weights(y[1:-1:2] + step, rtol, atol)
-        if np.sqrt(np.mean((step / weights) ** 2)) <= NEWTON_TOLERANCE:
+        size = np.sqrt(np.mean((step / weights) ** 2))
+        if size <= NEWTON_TOLERANCE:
             y[1:-1:2] += step
             break
         norm = np.linalg.norm(f)
@@ -90,6 +93,9 @@ def _solve_stresses(disc: Discretisation, y: np.ndarray, rtol: float, atol: floa
             if np.linalg.norm(f_trial) < norm:
                 break
         else:
+            if size <= 1:  # at round-off (rtol near 1e-10): the step is within the tolerance
+                y[1:-1:2] += step
+                break
             raise InconsistentState("no stresses satisfy the stress law here "
                                     "(Newton's method stalled)")
         y, f = trial, f_trial

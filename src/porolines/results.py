@@ -82,7 +82,7 @@ from .errors import ResultFileError, SteadyStateError
 from .geometry import GEOMETRIES
 from .grid import Grid
 from .residual import Kinematics
-from .scales import SI, Scales
+from .scales import HELD, SI, Scales
 from .solution import (FIELDS, SCALARS, History, PhaseRecord, Solution, derived, replay,
                        scalar_names, scalar_of)
 
@@ -90,7 +90,8 @@ STRINGS = h5py.string_dtype()
 SCALE_KEYS = ("length", "time", "stress", "porosity", "rate", "volume")  # of Scales
 DATASETS = {"time": "time", "cavity radius": "cavity_radius", "cavity area": "cavity_area",
             "cavity volume": "cavity_volume", "cavity velocity": "cavity_velocity",
-            "injection pressure": "injection_pressure", "injection rate": "injection_rate"}
+            "injection pressure": "injection_pressure", "injection rate": "injection_rate",
+            "piston load": "piston_load", "drainage rate": "drainage_rate"}
 # where files written before issue 26 kept the cavity's series (read still)
 OLD_DATASETS = {"cavity radius": "cavity/radius", "cavity area": "cavity/area",
                 "cavity volume": "cavity/volume", "cavity velocity": "cavity/velocity"}
@@ -207,7 +208,7 @@ def run_attributes(sim) -> dict:
 def held_units(sim) -> list[str]:
     """The units of what each phase holds, as given (the root ``rate`` and
     ``/phase``'s ``rates``): m^3/s or Pa, or "1" (alpha, or P/K)."""
-    return [sim.scales.unit("rate" if p.control == "rate" else "stress")[1]
+    return [sim.scales.unit(HELD[p.control])[1]
             for p in sim.parameters.phases]
 
 
@@ -281,9 +282,8 @@ def steady_report(sim) -> dict:
               "beta": sim.parameters.beta, "T_pe_s": sim.scales.time, "phases": []}
     names = {}
     for p in sim.case.schedule.phases:
-        names.setdefault((p.control, p.given), p.name or "injection")
-    targets = [("rate", r) for r in sim.rates] + [("pressure", p) for p in sim.pressures]
-    for target, rate, state in zip(targets, sim.steady_rates, sim.steady_states):
+        names.setdefault((p.control, p.given), p.name or p.default_name)
+    for target, rate, state in zip(sim.steady_targets, sim.steady_rates, sim.steady_states):
         P = -float(state.stress(1.0))
         report["phases"].append({
             "name": names[target], "control": target[0], "alpha": state.alpha,
@@ -293,6 +293,8 @@ def steady_report(sim) -> dict:
             "cavity_radius_m": state.cavity_radius * L if L else None,
             f"{size_name}_{SI[size_quantity].replace('^', '')}": state.size * A if unit != "1"
             else None})
+        if target[0] == "load":  # the force per unit area on the piston at rest
+            report["phases"][-1].update(load=P, load_Pa=report["phases"][-1]["pressure_Pa"])
     report["alpha"] = [p["alpha"] for p in report["phases"]]
     return report
 
@@ -329,8 +331,9 @@ class ResultWriter:
             except SteadyStateError:
                 steady = {}
         fields = sim.case.output.fields if fields is None else fields
-        self.kinematics = Kinematics(sim.grid, sim.parameters.a0, sim.parameters.geometry)
-        self.scalars = {name: DATASETS[name] for name in scalar_names(sim.parameters.geometry)}
+        self.kinematics = sim.kinematics()
+        self.scalars = {name: DATASETS[name]
+                        for name in scalar_names(sim.parameters.geometry, sim.parameters.piston)}
         self.fields = [name for name in FIELDS if (name.replace(" ", "_") in fields
                                                    or name in fields)
                        and (name != "porosity" or sim.scales.porosity is not None)]
@@ -407,6 +410,7 @@ class ResultWriter:
                      "xi = (r - a)/(1 - a), r and a in units of b")
             _attach(d, dims, dim)
         grid.attrs["geometry"] = sim.parameters.geometry.name
+        grid.attrs["piston"] = sim.parameters.piston or "none"
         for name, dataset in self.scalars.items():
             if name != "time":
                 self._series(dataset, (), SCALARS[name][0], SCALARS[name][1], name)
@@ -874,7 +878,9 @@ def read(path: Path, lazy: bool = False) -> tuple[Solution, dict]:
                           (attrs.get(f"scale_{k}", math.nan) for k in SCALE_KEYS)),
                         geometry=geometry.name)
         grid = Grid(faces=f["grid/xi_faces"][()], centres=f["grid/xi_centres"][()])
-        kinematics = Kinematics(grid, float(f["grid"].attrs["a0"]), geometry)
+        piston = str(f["grid"].attrs.get("piston", "none"))
+        kinematics = Kinematics(grid, float(f["grid"].attrs["a0"]), geometry,
+                                None if piston == "none" else piston)
         state = f["state"]
         pick = (lambda d: d) if lazy else (lambda d: d[()])
         history = History(pick(state["y"]), state["area_rate"][()], state["alpha"][()],
