@@ -39,7 +39,8 @@ def test_every_shipped_case_validates_and_runs(workdir, capsys, name):
     steady = attrs["steady"]
     key = size.replace(" ", "_")
     assert steady[key].shape == steady["alpha"].shape
-    assert sol[size].max() <= steady[key].max() * (1 + 1e-6)
+    if steady[key].size:  # a piston moved at held velocities has no rest state to approach
+        assert sol[size].max() <= steady[key].max() * (1 + 1e-6)
 
 
 def test_q16_run_writes_the_documented_layout(workdir, capsys):
