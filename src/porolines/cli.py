@@ -439,9 +439,13 @@ def cmd_fit(args) -> ExitCode:
     from . import fit
     from .executor import Executor
 
-    fields = list(fit.DEFAULT_FIELDS) if args.fit is None else \
-        [f.strip() for f in args.fit.split(",") if f.strip()]
+    fields = list(fit.DEFAULT_FIELDS) if args.fit is None else _names(args.fit)
     cases = [Path(c) for c in args.case]
+    if args.compare_laws is not None:
+        return _compare_laws(args, cases, fields)
+    if args.fixed is not None:
+        raise CaseError([f"{cases[0]}: --fixed holds law parameters in a comparison: give "
+                         "--compare-laws too"])
     problem = fit.problem(cases, [Path(d) for d in args.data], args.set, fields, args.method)
     files, plot = fit.outputs(cases, args.output, args.force)
     with Executor(args.workers, args.scheduler) as executor:  # warnings as soon as known
@@ -458,6 +462,37 @@ def cmd_fit(args) -> ExitCode:
     print(f"rms residual {result.rms * area:.3g} {area_unit} over {problem.data.size} points "
           f"({result.method}, {result.model_runs} model runs); wrote "
           + ", ".join(str(p) for p in written))
+    return ExitCode.OK
+
+
+def _names(text: str) -> list[str]:
+    """The names in a comma-separated option value, stripped, empty ones dropped."""
+    return [name.strip() for name in text.split(",") if name.strip()]
+
+
+def _compare_laws(args, cases: list[Path], fields: list[str]) -> ExitCode:
+    """``fit --compare-laws``: each law fitted, the table and verdict printed
+    (or the JSON report), the table written as CSV."""
+    from . import selection
+    from .executor import Executor
+
+    problems = selection.problems(cases, [Path(d) for d in args.data], args.set, fields,
+                                  _names(args.compare_laws), _names(args.fixed or ""),
+                                  args.method)
+    table = selection.table_path(cases, args.output, args.force)
+    with Executor(args.workers, args.scheduler) as executor:
+        comparison = selection.compare(
+            problems, args.method, args.intervals, executor,
+            on_warning=lambda w: print(f"porolines: warning: {w}", file=sys.stderr))
+    if comparison.preferred is None:
+        return _fail(comparison.verdict, ExitCode.FAILED)
+    selection.write_table(comparison, table)
+    if args.json:
+        print(json.dumps(selection.report(comparison)))
+        return ExitCode.OK
+    for line in selection.lines(comparison):
+        print(line)
+    print(f"wrote {table}")
     return ExitCode.OK
 
 
@@ -573,10 +608,19 @@ def parser() -> argparse.ArgumentParser:
     fit_parser.add_argument("--intervals", choices=["auto", "linearised", "profile"],
                             default="auto", help="95 %% intervals: linearised, profile likelihood "
                             "where the linearisation is poor (auto, default), or profile for all")
+    fit_parser.add_argument("--compare-laws", metavar="LAW,LAW[,...]",
+                            help="fit each stress law (the --fit fields and the law's own "
+                                 "numeric parameters) and say which the data support, by "
+                                 "AICc and BIC; writes the table as CSV (-o, default "
+                                 "CASE_laws.csv), not fitted cases")
+    fit_parser.add_argument("--fixed", metavar="FIELD[,FIELD...]",
+                            help="with --compare-laws: law parameters held at their case (or "
+                                 "--set) values, e.g. law.parameters.sigma_ref")
     fit_parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     _add_set(fit_parser, " in every case")
     fit_parser.add_argument("-o", "--output", help="fitted case file (default: CASE_fitted.yaml); "
-                            "with several cases a folder (default: fitted)")
+                            "with several cases a folder (default: fitted); with "
+                            "--compare-laws the table (default: CASE_laws.csv)")
     fit_parser.add_argument("--force", action="store_true", help="overwrite existing fitted cases")
     fit_parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                             help="local processes for the model runs (default: the machine's cores)")
