@@ -78,6 +78,26 @@ def test_the_verdict_says_when_bic_disagrees_and_when_no_law_fits():
         comparison.verdict
     failed = selection.rank([selection.LawFit("a", None, "it broke")])
     assert failed.preferred is None and "a: it broke" in failed.verdict
+    some = selection.rank([_law("simple", 2, 100.0, 100.0), selection.LawFit("b", None, "no")])
+    assert some.preferred == "simple" and some.verdict.startswith("only simple could be compared")
+    assert some.verdict.endswith("; not fitted: b")
+
+
+def test_a_comparison_whose_every_fit_fails_is_one_line_exit_1(workdir, capsys, monkeypatch):
+    """Each law stops at its run limit (here lowered to 5 model runs): the
+    warnings name the law, then one line, exit 1, no table written."""
+    import porolines.leastsq
+
+    monkeypatch.setattr(porolines.leastsq, "MAX_RUNS", 5)
+    data = independent_data.write(workdir / "d.csv", independent_data.areas(1.2e-4, 4e-4), 0.01, 0)
+    before = set(workdir.iterdir())
+    status, out, err = run(capsys, "fit", workdir / "q16.yaml", "--data", data, "--compare-laws",
+                           LAWS, *[a for s in SETS for a in ("--set", s)])
+    assert status == 1 and out == "", err
+    assert "warning: kelvin-voigt: the fit failed: the fit stopped at its limit of 5" in err
+    assert err.strip().splitlines()[-1].startswith(
+        "porolines: no law could be compared: kelvin-voigt: the fit stopped at its limit"), err
+    assert set(workdir.iterdir()) == before
 
 
 def _compare(capsys, workdir, data, *extra):

@@ -162,7 +162,7 @@ def compare(problems: dict, method: str = "joint", intervals: str = "auto", exec
         told = (lambda line, law=law: on_warning(f"{law}: {line}")) if on_warning else None
         try:
             result = fitting.fit(problem, method, intervals, executor, told, noise, max_runs)
-        except CaseError:
+        except CaseError:  # bad input stays bad input (exit 2), whichever law meets it
             raise
         except PorolinesError as exc:
             if told:
