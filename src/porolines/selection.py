@@ -19,6 +19,10 @@ ln L = -n/2 (ln(2 pi RSS / n) + 1):
     AICc = AIC + 2 k (k + 1) / (n - k - 1)    (None when n <= k + 1)
     BIC  = -2 ln L + k ln n
 
+These assume the likelihood at its maximum, the joint fit's; a sequential
+fit does not minimise the RSS of all the data, so its criteria are upper
+bounds of the joint fit's.
+
 The Akaike weight of a law is exp(-D/2) / sum over laws of exp(-D/2), D
 its AICc above the smallest (Burnham & Anderson 2002, sec. 2.9); the BIC
 weight likewise.
