@@ -3,7 +3,8 @@ time, and the model's area at the measured times.
 
 Data files are CSV: lines starting with ``#`` are comments, then a header
 naming the columns and their units (``time [s], area [mm^2]``), then one
-row per measurement. Times count from the start of the case's schedule,
+row per measurement. A cell driven by a piston is fitted to the piston's
+position (``position [mm]``) or to the load on it (``load [Pa]``). Times count from the start of the case's schedule,
 which must consist of phases of fixed duration, so that every measured
 time falls in a known phase whatever the parameters.
 """
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline
+from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from .casefile import CaseError, load_case
 from .errors import SolverError
@@ -23,8 +24,12 @@ from .units import UNITS
 
 ROUND_OFF = 1e-9  # relative: how far a measured time may lie past the schedule's or a phase's end
 # what data may give of the cavity, and its SI unit: its area (the paper's
-# cell) or its volume (spherical and planar cells; porolines.geometry)
-MEASURES = {"area": "m^2", "volume": "m^3"}
+# cell) or its volume (spherical and planar cells; porolines.geometry); of a
+# piston, its position or the load on it
+MEASURES = {"area": "m^2", "volume": "m^3", "position": "m", "load": "Pa"}
+PISTON_MEASURES = ("position", "load")
+# the model's variable and quantity (porolines.scales) of each measure but the cavity's size
+VARIABLES = {"position": ("cavity radius", "length"), "load": ("piston load", "stress")}
 
 
 def read_data(path: Path) -> tuple[np.ndarray, np.ndarray, str]:
@@ -69,7 +74,7 @@ def _read(path: Path):
         raise CaseError([f"{path}: line {line}: times must increase"])
     lines = np.array([line for line, _ in rows[1:]])
     unit = columns[measure][1]
-    if np.any(area <= 0):
+    if measure != "load" and np.any(area <= 0):  # a piston's load may be 0
         k = int(np.flatnonzero(area <= 0)[0])
         raise CaseError([f"{path}: line {lines[k]}: column '{measure}': {rows[1 + k][1][columns[measure][0]].strip()} "
                          f"{unit} is not positive: a cavity's {measure} is more than zero"])
@@ -136,21 +141,14 @@ def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experi
         raise CaseError([f"{case_path}: a fit needs a physical case (cell, fluid, packing), "
                          "since the data are in physical units"])
     geometry = case.geometry
+    if case.piston is not None or measure in PISTON_MEASURES:
+        return _piston_experiment(case, case_path, overrides, data_path, times, areas, measure)
     wanted = geometry.measure
     if measure != wanted:
         raise CaseError([f"{data_path}: the data give the cavity's {measure}, but a "
                          f"{geometry.name} cell reports its {wanted}: give a column "
                          f"'{wanted} [{DISPLAY[MEASURES[wanted]][1]}]'"])
-    for k, phase in enumerate(case.schedule.phases):
-        if phase.until or phase.duration is None:
-            raise CaseError([f"{case_path}: schedule.phases.{k}.until: a fit needs phases of fixed "
-                             "duration (the measured times must fall in known phases); give a "
-                             "duration and no 'until'"])
-    starts, rates = phase_starts(case)
-    if times[0] < 0 or times[-1] > starts[-1] * (1 + ROUND_OFF):
-        raise CaseError([f"{data_path}: the data run from t = {times[0]:.4g} s to "
-                         f"{times[-1]:.4g} s but the schedule of {case_path} runs from 0 to "
-                         f"{starts[-1]:.4g} s; the times must lie inside it"])
+    starts, rates = _fixed_phases(case, case_path, data_path, times)
     scale = case.scales().unit(measure)[0]  # m^2 or m^3 per unit of the model
     cell = float(geometry.size(1.0)) * scale
     if np.max(areas) >= cell:
@@ -170,6 +168,45 @@ def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experi
                          f"smallest): are the {measure}'s units right?"])
     return Experiment(Path(case_path), tuple(overrides), Path(data_path), times, areas,
                       np.asarray(rates)[phase] > 0, port, measure)
+
+
+def _piston_experiment(case, case_path, overrides, data_path, times, values, measure):
+    """:func:`experiment` of data measured on a piston: its position
+    (inside the cell) or the load on it; ``port_area`` the start a0 (m), or
+    0 for loads."""
+    if case.piston is None or measure not in PISTON_MEASURES:
+        wanted = "'position [mm]' or 'load [Pa]'" if case.piston else \
+            f"'{case.geometry.measure} [{DISPLAY[MEASURES[case.geometry.measure]][1]}]'"
+        raise CaseError([f"{data_path}: the data give the {measure}, but the cell of "
+                         f"{case_path} {'has a piston' if case.piston else 'has no piston'}: give "
+                         f"a column {wanted}"])
+    starts, rates = _fixed_phases(case, case_path, data_path, times)
+    b = case.scales().length
+    if measure == "position" and np.max(values) >= b:
+        raise CaseError([f"{data_path}: column 'position': positions up to "
+                         f"{np.max(values) * 1e3:.4g} mm reach the rim of {case_path} "
+                         f"({b * 1e3:.4g} mm); are the units right?"])
+    phase = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(rates) - 1)
+    start = case.parameters().a0 * b if measure == "position" else 0.0
+    return Experiment(Path(case_path), tuple(overrides), Path(data_path), times, values,
+                      np.asarray(rates)[phase] != 0, start, measure)
+
+
+def _fixed_phases(case, case_path, data_path, times):
+    """The phase starts and what each holds (:func:`phase_starts`), once
+    every phase is known to have a fixed duration and the times to lie
+    inside the schedule (CaseError otherwise)."""
+    for k, phase in enumerate(case.schedule.phases):
+        if phase.until or phase.duration is None:
+            raise CaseError([f"{case_path}: schedule.phases.{k}.until: a fit needs phases of fixed "
+                             "duration (the measured times must fall in known phases); give a "
+                             "duration and no 'until'"])
+    starts, rates = phase_starts(case)
+    if times[0] < 0 or times[-1] > starts[-1] * (1 + ROUND_OFF):
+        raise CaseError([f"{data_path}: the data run from t = {times[0]:.4g} s to "
+                         f"{times[-1]:.4g} s but the schedule of {case_path} runs from 0 to "
+                         f"{starts[-1]:.4g} s; the times must lie inside it"])
+    return starts, rates
 
 
 def phase_starts(case) -> tuple[np.ndarray, list[float]]:
@@ -192,6 +229,8 @@ def model_areas(experiment: Experiment, settings: list[str]) -> np.ndarray | str
         solution = porolines.solve(case)
     except SolverError as exc:
         return str(exc)
+    if experiment.measure in PISTON_MEASURES:
+        return piston_values_at(solution, experiment.times, experiment.measure)
     return areas_at(solution, experiment.times)
 
 
@@ -210,20 +249,53 @@ def areas_at(solution, times: np.ndarray) -> np.ndarray:
     round-off of a phase's end)."""
     out = np.full(times.size, np.nan)
     time = solution["time"]
-    for k in range(len(solution.phase_names)):
-        rows = np.arange(time.size)[solution.phase_slice(k)]
-        rows = rows[np.concatenate([[True], np.diff(time[rows]) > 0])] if rows.size else rows
-        if rows.size < 2:
-            continue
+    for rows in _phase_rows(solution):
         t = time[rows]
         radius, velocity = solution["cavity radius"][rows], solution["cavity velocity"][rows]
         size = solution[solution.size_name][rows]
-        slack = ROUND_OFF * max(abs(t[-1]), 1.0)  # a phase's last output can fall short of its end
-        inside = (times >= t[0] - slack) & (times <= t[-1] + slack)
+        inside = _inside(times, t)
         d = solution.kinematics.geometry.dimension
         spline = CubicHermiteSpline(t, size, d * size / radius * velocity)
         out[inside] = spline(times[inside])
     return out
+
+
+def piston_values_at(solution, times: np.ndarray, measure: str) -> np.ndarray:
+    """The piston's position (m) or load (Pa) of a physical solution at
+    ``times`` (s, sorted), phase by phase (:func:`areas_at`'s rules of
+    phase ends and repeated times): the position by a cubic Hermite spline
+    with the output da/dt, the load by a cubic spline through the outputs
+    (not-a-knot; the outputs carry no rate of the load)."""
+    out = np.full(times.size, np.nan)
+    time, name = solution["time"], VARIABLES[measure][0]
+    for rows in _phase_rows(solution):
+        t, values = time[rows], solution[name][rows]
+        inside = _inside(times, t)
+        if measure == "position":
+            spline = CubicHermiteSpline(t, values, solution["cavity velocity"][rows])
+        else:
+            spline = CubicSpline(t, values) if t.size > 3 else \
+                (lambda x, t=t, v=values: np.interp(x, t, v))
+        out[inside] = spline(times[inside])
+    return out
+
+
+def _phase_rows(solution):
+    """The output rows of each phase with at least two outputs, an output
+    that repeats the time of the one before left out (:func:`areas_at`)."""
+    time = solution["time"]
+    for k in range(len(solution.phase_names)):
+        rows = np.arange(time.size)[solution.phase_slice(k)]
+        rows = rows[np.concatenate([[True], np.diff(time[rows]) > 0])] if rows.size else rows
+        if rows.size >= 2:
+            yield rows
+
+
+def _inside(times: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Which of ``times`` fall in the phase of outputs ``t``, within
+    ROUND_OFF of its ends (a phase's last output can fall short of its end)."""
+    slack = ROUND_OFF * max(abs(t[-1]), 1.0)
+    return (times >= t[0] - slack) & (times <= t[-1] + slack)
 
 
 EARLY_OUTPUTS = 2  # output intervals after a phase's start in which the spline is coarse

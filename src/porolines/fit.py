@@ -54,8 +54,8 @@ import porolines
 from .casefile import CaseError, load_case, read_yaml, set_field
 from .errors import SteadyStateError
 from .executor import Executor
-from .experiments import (EARLY_OUTPUTS, Experiment, early_points, experiment, noise_level,
-                          phase_starts)
+from .experiments import (EARLY_OUTPUTS, PISTON_MEASURES, Experiment, early_points, experiment,
+                          noise_level, phase_starts)
 from .fields import FieldOverflow, fit_field
 from .files import replacing
 from .intervals import (check_points, joint_map, linearised, nonlinear,
@@ -452,7 +452,10 @@ def _early_warnings(problem: Problem) -> list[str]:
 def _shortfall(item: Experiment, settings: list[str], areas: np.ndarray) -> float | None:
     """The smallest (steady area - model area at the last measured time of an
     injection phase) / (steady area - port area) over the experiment's
-    injection phases; None without injection data or steady state."""
+    injection phases; None without injection data or steady state (or
+    for a piston's data: its position and load approach no steady size)."""
+    if item.measure in PISTON_MEASURES:
+        return None
     sim = Simulation(load_case(item.case_path, [*item.overrides, *settings]))
     area_unit = sim.scales.unit(item.measure)[0]
     ends, _ = phase_starts(sim.case)
