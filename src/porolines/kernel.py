@@ -147,30 +147,37 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
             total += elastic[k, i] + b
             bc[i] = b * (1.0 - phi[k, i]) / volumes[k, i]
             rhs[i] = elastic[k, i]
-            unit[i] = 0.0
         rhs[n - 1] -= bc[n - 1] * start  # B c times the rate at sigma = 0
         if wall == 2:  # the wall's stress -P in the first cell's flux
             rhs[0] -= bc[0] * rm[0] * load
-            unit[0] -= bc[0] * rm[0]
-        unit[n - 1] -= bc[n - 1] * rm[n]
         # Thomas elimination: row i has -bc_i rm_i in column i - 1, -bc_i rm_{i+1} in i + 1
         inv_diag[0] = 1.0 / (1.0 + bc[0] * (rm[1] + rm[0]))
         for i in range(1, n):
             m = bc[i] * rm[i] * inv_diag[i - 1]
             inv_diag[i] = 1.0 / (1.0 + bc[i] * (rm[i + 1] + rm[i]) - m * bc[i - 1] * rm[i])
             rhs[i] += m * rhs[i - 1]
-            if free_load:
-                unit[i] += m * unit[i - 1]
-        _back_substitute(rhs, bc, rm, inv_diag, sigma[k])
-        if free_load:
-            _back_substitute(unit, bc, rm, inv_diag, unit)
+        s = rhs[n - 1] * inv_diag[n - 1]
+        sigma[k, n - 1] = s
+        total += s
+        for i in range(n - 2, -1, -1):
+            s = (rhs[i] + bc[i] * rm[i + 1] * s) * inv_diag[i]
+            sigma[k, i] = s
+            total += s
+        if free_load:  # the stresses per unit load, by the same elimination
+            unit[:] = 0.0
+            unit[0] = -bc[0] * rm[0]  # P in the wall's flux and at the rim
+            unit[n - 1] -= bc[n - 1] * rm[n]
+            for i in range(1, n):
+                unit[i] += bc[i] * rm[i] * inv_diag[i - 1] * unit[i - 1]
+            unit[n - 1] *= inv_diag[n - 1]
+            for i in range(n - 2, -1, -1):
+                unit[i] = (unit[i] + bc[i] * rm[i + 1] * unit[i + 1]) * inv_diag[i]
             # s(a) V = alpha + rm_0 (sigma_0 + P), alpha = rm_N (P + sigma_{N-1})
             load = ((s_f[0] * velocity - rm[n] * sigma[k, n - 1] - rm[0] * sigma[k, 0])
                     / (rm[n] * (1.0 + unit[n - 1]) + rm[0] * (1.0 + unit[0])))
             for i in range(n):
                 sigma[k, i] += load * unit[i]
-        for i in range(n):
-            total += sigma[k, i]
+                total += load * unit[i]
         if not math.isfinite(total):
             return k
         rate = rm[n] * (load + sigma[k, n - 1]) if dirichlet_rim else start
@@ -191,16 +198,3 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
             h_before = h
         zdot[k, n] = d * rv_wall / a0**d
     return OK
-
-
-@njit(cache=True, error_model="numpy")
-def _back_substitute(rhs, bc, rm, inv_diag, out):
-    """The back substitution of the Thomas elimination of :func:`rates`:
-    ``out`` (N,) from the eliminated right-hand side ``rhs`` (N,) (may be
-    the same array)."""
-    n = rhs.size
-    s = rhs[n - 1] * inv_diag[n - 1]
-    out[n - 1] = s
-    for i in range(n - 2, -1, -1):
-        s = (rhs[i] + bc[i] * rm[i + 1] * s) * inv_diag[i]
-        out[i] = s

@@ -77,10 +77,9 @@ class ReducedModel:
         elastic, viscosity = self._law(w.phi)
         k_faces, k_rim = (w.k_faces, w.k_rim) if d.permeability is None else \
             d.kappa(w.phi_face, w.phi)
-        alpha, pressure, velocity = (np.nan if v is None else v for v in d.held_key)
         if kernel.rates(w.a, w.r_f, w.volumes, w.phi, w.phi_face, elastic, viscosity, k_faces,
-                        k_rim, 0.0 if np.isnan(alpha) else alpha, pressure, velocity,
-                        *self._grid, w.sigma, w.zdot, w.injection) != kernel.OK:
+                        k_rim, *d.kernel_held, *self._grid,
+                        w.sigma, w.zdot, w.injection) != kernel.OK:
             self._raise(w.phi)
         return w.sigma, w.zdot, w.injection
 

@@ -212,8 +212,8 @@ class Discretisation(Kinematics):
                  permeability: PermeabilityLaw | None = None, geometry: Geometry = CYLINDRICAL,
                  pressure_control: bool = False, piston: str | None = None):
         super().__init__(grid, a0, geometry, piston)
-        self.law, self.alpha = law, alpha
-        self.pressure, self.velocity, self.pressure_control = None, None, pressure_control
+        self.law, self.pressure_control = law, pressure_control
+        self.held = alpha, None, None
         # None: constant, k = k0
         self.permeability = None if permeability is None or permeability.constant else permeability
         switches = law.active_switches
@@ -230,16 +230,25 @@ class Discretisation(Kinematics):
     def held(self, value: tuple) -> None:
         self.alpha, self.pressure, self.velocity = value
 
-    def hold(self, phase) -> None:
-        """Hold what phase ``phase`` (a :class:`porolines.case.PhaseSpec`) holds."""
-        self.held = phase.alpha, phase.pressure, phase.velocity
-
     @property
     def held_key(self) -> tuple:
         """:attr:`held` with alpha left out where it does not count: equal
         keys give equal right-hand sides (NaN compares unequal)."""
-        counts = self.pressure is None and self.velocity is None
-        return self.alpha if counts else None, self.pressure, self.velocity
+        pressure, velocity = self.pressure, self.velocity
+        return (self.alpha if pressure is None and velocity is None else None, pressure, velocity)
+
+    @property
+    def kernel_held(self) -> tuple:
+        """What :func:`porolines.kernel.rates` is given: (alpha, P, V), 0 or
+        NaN where not held."""
+        pressure, velocity = self.pressure, self.velocity
+        return (self.alpha if pressure is None and velocity is None else 0.0,
+                math.nan if pressure is None else pressure,
+                math.nan if velocity is None else velocity)
+
+    def hold(self, phase) -> None:
+        """Hold what phase ``phase`` (a :class:`porolines.case.PhaseSpec`) holds."""
+        self.held = phase.alpha, phase.pressure, phase.velocity
 
     @property
     def algebraic(self) -> np.ndarray:
