@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from matplotlib.collections import LineCollection, PolyCollection, QuadMesh
+from matplotlib import colormaps
 from matplotlib.colors import to_rgb
 
 import porolines
@@ -153,7 +154,28 @@ def test_injection_pressure_in_pascal_when_the_case_gives_the_modulus(tmp_path):
 def test_porosity_colours_are_one_sided_when_phi_has_one_sign():
     assert plots.porosity_colours(np.array([-0.02, 0.0])) == ("Reds_r", -0.02, 0.0)
     assert plots.porosity_colours(np.array([0.0, 0.03])) == ("Blues", 0.0, 0.03)
-    assert plots.porosity_colours(np.array([-0.01, 0.03])) == ("RdBu", -0.03, 0.03)
+
+
+def test_porosity_colours_span_the_data_white_at_zero_when_phi_has_both_signs():
+    cmap, low, high = plots.porosity_colours(np.array([-0.037, 0.0, 5.8e-6]))
+    assert (low, high) == (-0.037, 5.8e-6)  # no empty half of the bar for the dilation
+    full = colormaps["RdBu"]
+    assert np.allclose(cmap(0.0), full(0.0))  # the largest compaction: the darkest red
+    zero = -low / (high - low)  # where phi = 0 sits on the bar
+    assert np.allclose(cmap(zero)[:3], full(0.5)[:3], atol=0.01)  # white
+    assert np.allclose(cmap(1.0)[:3], full(0.5)[:3], atol=0.01)  # a tiny dilation: pale
+    cmap, low, high = plots.porosity_colours(np.array([-0.01, 0.03]))
+    assert (low, high) == (-0.01, 0.03)
+    assert np.allclose(cmap(1.0), full(1.0)) and np.allclose(cmap(0.0), full(1 / 3), atol=0.01)
+
+
+def test_spacetime_scale_of_a_run_with_a_trace_of_dilation_is_sized_to_it():
+    sol = porolines.solve(load_case(CASES / "relaxation_unloading_0.2.yaml"))
+    mesh = [c for c in plots.spacetime_figure(sol).axes[0].collections
+            if isinstance(c, QuadMesh)][0]
+    shown = mesh.get_array()
+    assert 0 < shown.max() < 1e-4 and shown.min() < -0.03  # dilation 6e-6 at 400 cells
+    assert (mesh.norm.vmin, mesh.norm.vmax) == (shown.min(), shown.max())
 
 
 def test_spacetime_map_has_one_sided_colours_a_grey_cavity_and_plain_log_ticks(q16):

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib import colormaps, ticker
-from matplotlib.colors import to_rgb
+from matplotlib.colors import ListedColormap, to_rgb
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
@@ -305,7 +305,7 @@ def spacetime_figure(sol: Solution, times: int = 600, cells: int = 400) -> Figur
     outputs by ``cells`` cells, about the figure's resolution (a long run's
     outputs are sampled, a fine grid's cells merged in groups, each group's
     mean shown), derived a block of outputs at a time so that memory stays
-    small. One-sided colours when phi has one sign; the cavity grey."""
+    small. Colours spanning the data (:func:`porosity_colours`); the cavity grey."""
     kr, r_label = _shown(sol, "r")
     rows = np.flatnonzero(sol.distinct)
     rows = rows[::max(1, -(-rows.size // times))]
@@ -349,13 +349,18 @@ def spacetime_figure(sol: Solution, times: int = 600, cells: int = 400) -> Figur
     return fig
 
 
-def porosity_colours(phi: np.ndarray) -> tuple[str, float, float]:
-    """Colour map and limits: red for compaction, blue for dilation, white
-    at phi = 0; one-sided when phi has one sign."""
-    limit = max(np.abs(phi).max(), 1e-12)
-    if phi.max() > 0 and phi.min() < 0:
-        return "RdBu", -limit, limit
-    if phi.max() > 0:
+def porosity_colours(phi: np.ndarray) -> tuple:
+    """Colour map and limits, the bar spanning the data: red for
+    compaction, blue for dilation, white at phi = 0; one-sided when phi has
+    one sign; when it has both, the part of the diverging map RdBu that the
+    data span, so that a dilation of 1e-5 beside a compaction of 0.04 is a
+    sliver of pale blue, not half the bar."""
+    low, high = min(phi.min(), 0.0), max(phi.max(), 0.0)
+    limit = max(-low, high, 1e-12)
+    if low < 0 < high:
+        span = np.linspace(0.5 * (1 + low / limit), 0.5 * (1 + high / limit), 256)
+        return ListedColormap(colormaps["RdBu"](span), name="RdBu, as spanned"), low, high
+    if high > 0:
         return "Blues", 0.0, limit
     return "Reds_r", -limit, 0.0
 
