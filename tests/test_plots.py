@@ -284,7 +284,10 @@ def test_compare_plot_marks_half_times_and_drops_a_repeated_panel():
     fig = plots.overlay_figure([("a", one, half_marks(one)), ("b", two, half_marks(two))])
     assert len(fig.axes) == 2 and fig.axes[1].get_ylabel() == "area / largest area"
     top = fig.axes[0]
-    assert legend_texts(top.get_legend()) == ["a", "b", "relaxation half-time"]
+    key, = fig.legends
+    assert legend_texts(key) == ["a", "b", "relaxation half-time"] and top.get_legend() is None
+    fig.draw_without_rendering()  # the key lies below the panels, over none of their curves
+    assert all(not key.get_window_extent().overlaps(ax.get_window_extent()) for ax in fig.axes)
     for curve, marker, sol in ((top.lines[0], top.lines[1], one), (top.lines[2], top.lines[3], two)):
         (t_half, area_half), = half_marks(sol)
         assert marker.get_marker() == "o" and marker.get_color() == curve.get_color()

@@ -437,7 +437,7 @@ def overlay_figure(runs: list[tuple[str, Solution, list]]) -> Figure:
     half-times)``, each half-time a point (time, area) marked on its curve;
     below, each run (and its half-times) normalised by its largest area,
     unless that would only repeat the panel above (all runs open to the same
-    area within 1 %)."""
+    area within 1 %). The key below the panels, clear of every curve."""
     name = runs[0][1].size_name
     largest = [sol[name].max() for _, sol, _ in runs]
     normalised = max(largest) > 1.01 * min(largest)
@@ -461,7 +461,8 @@ def overlay_figure(runs: list[tuple[str, Solution, list]]) -> Figure:
     axes[-1, 0].set_xlabel(f"time [{_shown(sol, 'time')[1]}]")
     times = [s["time"] for _, s, _ in runs]
     axes[-1, 0].set_xlim(min(t[0] for t in times), max(t[-1] for t in times))
-    top.legend(fontsize=8)
+    handles, labels = top.get_legend_handles_labels()  # below the axes: over no curve
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(3, len(labels)), fontsize=8)
     top.set_title("Comparison of runs")
     return fig
 
