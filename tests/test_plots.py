@@ -386,3 +386,31 @@ def test_a_held_pressure_of_zero_is_no_injection():
     texts = legend_texts(plots.area_figure(sol, steady).axes[0].get_legend())
     assert "injection at 14 Pa" in texts and "no injection (relaxation)" in texts
     assert not [t for t in texts if t.startswith("injection at") and t != "injection at 14 Pa"]
+
+
+def test_rates_are_shown_in_the_unit_the_case_gives_them_in(tmp_path, capsys):
+    """'3.3 L/min' stays 3.3 L/min (not 3.3e+03 mL/min) in plots, steady and export."""
+    given = ["--set", "schedule.phases.0.rate=3.3 L/min", "--set", "schedule.cycles=1",
+             "--set", "numerics.cells=40"]
+    status, out, _ = run(capsys, "steady", CASES / "q16.yaml", *given)
+    assert status == 0 and out.startswith("3.3 L/min: cavity radius")
+    assert run(capsys, "run", CASES / "q16.yaml", *given, "-o", tmp_path / "l.h5",
+               "--no-plots")[0] == 0
+    sol, attrs = results.read(tmp_path / "l.h5")
+    legend = plots.area_figure(sol, attrs["steady"]).axes[0].get_legend()
+    assert "injection, 3.3 L/min" in legend_texts(legend)
+    assert run(capsys, "export", tmp_path / "l.h5")[0] == 0
+    head, first = (tmp_path / "l.csv").read_text().splitlines()[:2]
+    column = head.split(",").index("injection_rate [L/min]")
+    assert float(first.split(",")[column]) == pytest.approx(3.3, rel=1e-12)
+
+
+def test_the_case_unit_of_rates_is_its_first_nonzero_rate_with_units():
+    base = load_case(CASES / "q16.yaml").scales()
+    text = "schedule:\n  phases:\n    - {rate: 0 L/min}\n    - {rate: 5 uL/s}\n    - {rate: 2 L/min}\n"
+    factor, unit = base.in_case_units(text, [0.0, 5e-9, 2 / 60e3], ["rate"] * 3).rate_unit
+    assert unit == "uL/s" and factor == pytest.approx(1e9)
+    assert base.in_case_units("schedule: {phases: [{rate: 0.004}]}", [0.004], ["rate"]) == base
+    assert base.in_case_units("", [], []) == base  # a case built in Python: mL/min
+    assert base.in_case_units(text, [0.0, 5e-9, 2 / 60e3], ["rate"] * 3).format(
+        "rate", 1e-9 / base.rate) == "1 uL/s"

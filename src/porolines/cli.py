@@ -253,18 +253,21 @@ def cmd_steady(args) -> ExitCode:
     if args.json:
         print(json.dumps(report))
         return ExitCode.OK
+    phases = sim.parameters.phases
+    scales = sim.scales.in_case_units(sim.case.as_yaml(), [p.rate for p in phases],
+                                      [p.control for p in phases])
     for entry, state in zip(report["phases"], sim.steady_states):
         if entry["control"] == "load":
-            print(f"load {sim.scales.format('stress', entry['pressure'])}: the piston at rest at "
-                  f"r = {sim.scales.format('length', state.cavity_radius)}, "
+            print(f"load {scales.format('stress', entry['pressure'])}: the piston at rest at "
+                  f"r = {scales.format('length', state.cavity_radius)}, "
                   f"porosity change {float(state.phi(1.0)):.6g} throughout")
             continue
         held = "" if entry["control"] == "rate" else \
-            f"{sim.scales.format('stress', entry['pressure'])} held, "
-        print(f"{held}{sim.scales.format('rate', state.alpha)}: cavity radius "
-              f"{sim.scales.format('length', state.cavity_radius)}, "
+            f"{scales.format('stress', entry['pressure'])} held, "
+        print(f"{held}{scales.format('rate', state.alpha)}: cavity radius "
+              f"{scales.format('length', state.cavity_radius)}, "
               f"{sim.parameters.geometry.measure} "
-              f"{sim.scales.format(results.size_of(sim)[1], state.size)}")
+              f"{scales.format(results.size_of(sim)[1], state.size)}")
     return ExitCode.OK
 
 

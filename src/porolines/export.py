@@ -27,7 +27,7 @@ SERIES = ("time", "cavity radius", "cavity area", "injection pressure", "injecti
 def header(sol: Solution, name: str) -> tuple[str, float]:
     """The column header of variable ``name`` ('cavity_area [mm^2]') and the
     factor from its values in the solution to the values in that column."""
-    factor, unit = display(sol.units(name), sol.quantity(name))
+    factor, unit = sol.scales.shown(sol.units(name), sol.quantity(name))
     label = name.replace(" ", "_")
     return (label if unit == "1" else f"{label} [{unit}]"), factor
 

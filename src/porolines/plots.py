@@ -53,7 +53,7 @@ SHADE = 0.3  # how much of a phase's colour its band shows (the rest white)
 def _shown(sol: Solution, name: str) -> tuple[float, str]:
     """The factor from a variable's stored values to display units, and the
     unit as an axis label."""
-    factor, unit = display(sol.units(name), sol.quantity(name))
+    factor, unit = sol.scales.shown(sol.units(name), sol.quantity(name))
     return factor, TEX.get(unit, unit)
 
 

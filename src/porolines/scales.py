@@ -8,7 +8,8 @@ unit alpha, and K if it gives the bulk modulus; a dimensionless case knows
 none of them.
 """
 
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, replace
 
 SI = {"length": "m", "area": "m^2", "volume": "m^3", "time": "s", "velocity": "m/s",
       "stress": "Pa", "rate": "m^3/s", "1": "1"}
@@ -28,6 +29,8 @@ HELD = {"rate": "rate", "pressure": "stress", "load": "stress", "wall_velocity":
 # SI unit -> (factor, unit) in which people read it
 DISPLAY = {"m": (1e3, "mm"), "m^2": (1e6, "mm^2"), "m^3": (1e6, "mL"), "m/s": (1e3, "mm/s"),
            "m^3/s": (6e7, "mL/min"), "s": (1.0, "s"), "Pa": (1.0, "Pa"), "1": (1.0, "1")}
+# a rate as a case gives it: a plain number, then its unit ('3.3 L/min')
+GIVEN_RATE = re.compile(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(\S.*?)\s*$")
 
 
 @dataclass(frozen=True)
@@ -41,6 +44,9 @@ class Scales:
     rate: float | None = None  # Q per unit alpha, m^3/s
     volume: float | None = None  # m^3 per unit of the model's volumes (b^3, A b, h b^2)
     geometry: str = "cylindrical"
+    # the case's unit of injection rates: (its factor from m^3/s, its name),
+    # e.g. (6e4, "L/min"); None: mL/min (:meth:`in_case_units`)
+    rate_unit: tuple[float, str] | None = None
 
     @property
     def physical(self) -> bool:
@@ -84,11 +90,39 @@ class Scales:
         """The inverse of :meth:`to_model`."""
         return value * self.unit(quantity)[0]
 
+    def in_case_units(self, case_text: str, rates, controls) -> "Scales":
+        """These scales with injection rates shown in the unit the case gives
+        them in ('3.3 L/min' shown in L/min, not as 3300 mL/min): the unit of
+        the first rate of ``case_text``'s schedule that is a nonzero number
+        with a unit, its factor from that phase's rate in m^3/s (``rates``,
+        one per phase, held as ``controls`` says; the schedule's phases come
+        first). Unchanged where no phase gives a rate so (a dimensionless
+        case, a case built in Python)."""
+        import yaml
+
+        try:
+            data = yaml.load(case_text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+            given = [phase.get("rate") for phase in data["schedule"]["phases"]]
+        except (yaml.YAMLError, TypeError, KeyError, AttributeError):
+            return self
+        for text, rate, control in zip(given, rates, controls):
+            match = GIVEN_RATE.match(text) if isinstance(text, str) else None
+            if match and control == "rate" and float(match[1]) != 0 and rate:
+                return replace(self, rate_unit=(float(match[1]) / rate, match[2]))
+        return self
+
+    def shown(self, unit: str, quantity: str) -> tuple[float, str]:
+        """The factor and unit in which people read a value stored in
+        ``unit`` (:func:`display`), rates in the case's unit."""
+        if unit == SI["rate"] and self.rate_unit is not None:
+            return self.rate_unit
+        return display(unit, quantity)
+
     def display(self, quantity: str) -> tuple[float, str]:
         """The factor from the dimensionless value of ``quantity`` to the
         value people read, and its unit (mm^2 or b^2, mL/min or alpha)."""
         factor, unit = self.unit(quantity)
-        shown, label = display(unit, quantity)
+        shown, label = self.shown(unit, quantity)
         if unit == "1" and quantity == "volume":
             label = VOLUME_UNIT.get(self.geometry, label)
         return factor * shown, label

@@ -134,14 +134,16 @@ class Solution:
     (m^3/s, or alpha in a dimensionless case), or for a phase that holds a
     pressure that pressure as given (so > 0 means injecting), and
     ``phase_controls`` says which ("rate" or "pressure"); ``phases`` records
-    each phase that ran and why it ended; ``case`` is the case as YAML.
+    each phase that ran and why it ended; ``case`` is the case as YAML;
+    ``scales`` show rates in the unit the case gives them in
+    (:meth:`porolines.scales.Scales.in_case_units`).
     """
 
     def __init__(self, scalars: dict[str, np.ndarray], history: History | None,
                  kinematics: Kinematics | None, scales: Scales, phase, phase_names,
                  phase_rates=(), phases=(), stats=None, completed=True, case: str = "",
                  phase_controls=None):
-        self.scales, self.history, self.kinematics = scales, history, kinematics
+        self.history, self.kinematics = history, kinematics
         self.case = case  # the case as YAML, for a run that continues this one
         self._scalars = {name: np.asarray(values) for name, values in scalars.items()}
         # scalars the history gives, derived when first asked for
@@ -151,6 +153,7 @@ class Solution:
         self.phase = np.asarray(phase, dtype=int)
         self.phase_names, self.phase_rates = list(phase_names), list(phase_rates)
         self.phase_controls = list(phase_controls or ["rate"] * len(self.phase_names))
+        self.scales = scales.in_case_units(case, self.phase_rates, self.phase_controls)
         self.phases = list(phases)
         self.stats, self.completed = dict(stats or {}), completed
         self._cache = {}
