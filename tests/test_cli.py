@@ -442,3 +442,11 @@ def test_every_command_returns_an_exit_code_the_readme_gives(workdir, capsys):
     assert run(capsys, "validate", workdir / "q16.yaml")[0] is cli.ExitCode.OK
     assert run(capsys, "validate", workdir / "q16.yaml", "--set", "law.name=nope")[0] \
         is cli.ExitCode.BAD_INPUT
+
+
+@pytest.mark.parametrize("words", [["compare", "--help"], ["--help"]])
+def test_help_says_90_percent_once(capsys, words):
+    with pytest.raises(SystemExit):
+        run(capsys, *words)
+    out = capsys.readouterr().out
+    assert "%%" not in out and "90 % closure" in " ".join(out.split())

@@ -574,7 +574,8 @@ def parser() -> argparse.ArgumentParser:
     export.set_defaults(func=cmd_export)
 
     def study(name, help_text):
-        s = sub.add_parser(name, help=help_text, description=help_text)
+        # help is %-formatted (in porolines --help), a description is not
+        s = sub.add_parser(name, help=help_text, description=help_text.replace("%%", "%"))
         s.add_argument("case", nargs="+", help="case file(s) (YAML)")
         s.add_argument("--vary", metavar="FIELD=V1,V2,...",
                        help="one run per value of a case field (dotted path, units allowed)")
