@@ -405,6 +405,24 @@ def test_run_summary_gives_phase_times_in_seconds_or_pe_times(workdir, capsys):
     assert "  injection: 0 to 135 s, ended by duration" in out
 
 
+def test_run_summary_says_each_symbol_once_and_tells_like_named_phases_apart(workdir, capsys):
+    """rates.yaml: seven unnamed phases, all 'injection', each with its rate;
+    'alpha = ' once; the wall time says what it covers."""
+    status, out, err = run(capsys, "run", workdir / "rates.yaml", "--set", "numerics.cells=40")
+    assert status == 0, err
+    first = out.splitlines()[0]
+    assert first.count("alpha = ") == 1 and "alpha = 0.0009977, 0.001995, 0.002993," in first
+    assert [line.split(":")[0] for line in out.splitlines() if "ended by" in line] == [
+        f"  injection at {q} mL/min" for q in (4, 8, 12, 16, 20, 24, 28)]
+    timing, = [line for line in out.splitlines() if "wall time" in line]
+    assert re.fullmatch(r"  wall time: solve and result file \d+\.\d\d s \(\d+ steps\), "
+                        r"plots \d+\.\d\d s; start-up and checks not counted", timing)
+    status, out, err = run(capsys, "run", workdir / "pressure.yaml", "--set",
+                           "numerics.cells=40", "--no-plots", "--force")
+    assert status == 0 and "P = 14 Pa; alpha = 0; beta" in out and "plots" not in out
+    assert "  injection: 0 to 135 s" in out  # a name no other phase has stands alone
+
+
 def test_run_without_plots_writes_the_result_only(workdir, capsys):
     """--no-plots writes the HDF5 file alone (and never imports matplotlib's
     plotting); porolines plot makes the plots from it afterwards."""

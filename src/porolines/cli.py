@@ -47,14 +47,18 @@ def _fail(message: str, status: ExitCode) -> ExitCode:
 
 
 def _describe(sim: Simulation) -> str:
-    """alpha of each rate (P/K of each pressure held), beta, T_pe and the
-    geometry, for a one-line summary."""
-    held = dict.fromkeys(f"P = {sim.scales.format('stress', p.pressure)}" if p.pressure is not None
-                         else f"V = {sim.scales.format('velocity', p.velocity)}"
-                         if p.velocity is not None else f"alpha = {p.alpha:.4g}"
-                         for p in sim.parameters.phases)
+    """The distinct alpha of the rates (P of the pressures or loads held, V
+    of the velocities), each symbol once, beta, T_pe and the geometry, for a
+    one-line summary."""
+    held = {}
+    for p in sim.parameters.phases:
+        symbol, value = ("P", sim.scales.format("stress", p.pressure)) if p.pressure is not None \
+            else ("V", sim.scales.format("velocity", p.velocity)) if p.velocity is not None \
+            else ("alpha", f"{p.alpha:.4g}")
+        held.setdefault(symbol, dict.fromkeys([]))[value] = None
     t_pe = sim.scales.format("time", 1.0) if sim.scales.time else "1 (dimensionless case)"
-    return (f"{', '.join(held)}; beta = {sim.parameters.beta:.4g}; T_pe = {t_pe}; "
+    said = "; ".join(f"{symbol} = {', '.join(values)}" for symbol, values in held.items())
+    return (f"{said}; beta = {sim.parameters.beta:.4g}; T_pe = {t_pe}; "
             f"{sim.parameters.geometry.name} cell"
             + (f", {sim.parameters.piston} piston" if sim.parameters.piston else ""))
 
@@ -167,6 +171,7 @@ def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
     stop = _Stop()
     try:
         solution = sim.solve(progress, plan, out, steady, case.output.fields, stop)
+        solved = time.perf_counter()
     except SolverError as exc:
         stop.release()
         progress.close()
@@ -190,15 +195,33 @@ def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
     show = lambda value: sim.scales.format(quantity, value / sim.scales.unit(quantity)[0])  # noqa: E731
     said = "piston position" if sim.parameters.piston else name
     print(f"  largest {said} {show(size.max())}, final {show(size[-1])}")
-    factor, label = display(solution.units("time"), "time")  # s, or T_pe
-    for record in solution.phases:
-        print(f"  {record.name}: {record.start * factor:.4g} to {record.end * factor:.4g} "
-              f"{label}, ended by {record.reason}")
-    print(f"  wall time {time.perf_counter() - started:.2f} s ({solution.stats['steps']} steps)")
+    for line in _phase_lines(solution):
+        print(line)
+    plotting = f", plots {time.perf_counter() - solved:.2f} s" if made else ""
+    print(f"  wall time: solve and result file {solved - started:.2f} s "
+          f"({solution.stats['steps']} steps){plotting}; start-up and checks not counted")
     if "estimated_error" in solution.stats:
         print(accuracy_line(solution.stats))
     print("  wrote " + ", ".join(str(path) for path in (out, *made)))
     return ExitCode.OK
+
+
+def _phase_lines(solution) -> list[str]:
+    """Each phase that ran, when and why it ended; a name that several
+    phases share (unnamed phases are all 'injection') followed by what
+    each held ('injection at 8 mL/min')."""
+    from .scales import HELD
+
+    factor, label = display(solution.units("time"), "time")  # s, or T_pe
+    names = [record.name for record in solution.phases]
+    lines = []
+    for index, record in enumerate(solution.phases):
+        control, value = solution.held(index)
+        at = f" at {solution.scales.format(HELD[control], value, 3)}" \
+            if names.count(record.name) > 1 else ""
+        lines.append(f"  {record.name}{at}: {record.start * factor:.4g} to "
+                     f"{record.end * factor:.4g} {label}, ended by {record.reason}")
+    return lines
 
 
 def accuracy_line(stats: dict) -> str:
