@@ -76,7 +76,9 @@ def test_an_inverse_is_checked_to_1e_8(tmp_path, error, refused):
     path = plugin(tmp_path, name, "phi * np.sqrt(np.abs(phi))",
                   f"np.sign(sigma) * np.abs(sigma) ** (2 / 3) * (1 + {error})")
     if refused:
-        with pytest.raises(LawError, match=f"'{name}'.*elastic_inverse does not invert elastic"):
+        with pytest.raises(LawError, match=f"'{name}'.*elastic_inverse does not invert elastic: "
+                           r"f\(f\^-1\(sigma\)\) is 1.5e-08 off sigma = -?[\d.e-]+ relatively "
+                           r"\(phi = -?[\d.e-]+; needed to 1e-08\)"):
             materials(case_with(path, name))
     else:
         materials(case_with(path, name))

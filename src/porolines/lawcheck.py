@@ -80,5 +80,6 @@ def check_elastic(law: StressLaw, stress: float, porosity: float | None) -> None
     error = np.abs(back - sigma) / np.maximum(np.abs(sigma), ZERO_TOLERANCE)
     if not np.all(error <= INVERSE_TOLERANCE):
         k = int(np.nanargmax(np.where(np.isfinite(error), error, np.inf)))
-        raise LawError(f"{said}: elastic_inverse does not invert elastic: f(f^-1({sigma[k]:.6g}))"
-                       f" = {back[k]:.6g} (phi = {phi[k]:.6g}; needed to {INVERSE_TOLERANCE:g})")
+        raise LawError(f"{said}: elastic_inverse does not invert elastic: f(f^-1(sigma)) is "
+                       f"{error[k]:.2g} off sigma = {sigma[k]:.6g} relatively (phi = "
+                       f"{phi[k]:.6g}; needed to {INVERSE_TOLERANCE:g})")
