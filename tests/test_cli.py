@@ -212,6 +212,11 @@ def test_plugins_lists_every_law_with_origin_and_parameters(capsys):
     assert "unloading: default 1.0  Unloading over loading viscosity" in out
     assert "elastic: default 'hertz'" in out
     assert "sigma_ref: default 1.0  Stress at which the viscosity has grown" in out
+    # a description is its docstring's whole first paragraph, on one line
+    assert ("  kozeny-carman  [built-in]  k / k0 = [phi_f^3 / (1 - phi_f)^2] / [phi_f0^3 / "
+            "(1 - phi_f0)^2], phi_f = phi_f0 + (1 - phi_f0) phi the porosity. Needs the "
+            "packing's porosity.\n") in out
+    assert not any(line.rstrip().endswith(",") for line in out.splitlines())
 
 
 @pytest.mark.parametrize("signame", ["SIGINT", "SIGTERM"])

@@ -530,7 +530,7 @@ def cmd_plugins(args) -> ExitCode:
     for title, found in (("stress laws", laws()), ("permeability laws", permeabilities())):
         print(f"{title}:")
         for name, entry in sorted(found.items()):
-            summary = (entry.cls.__doc__ or "").strip().split("\n")[0]
+            summary = " ".join((entry.cls.__doc__ or "").strip().split("\n\n")[0].split())
             print(f"  {name}  [{entry.origin}]  {summary}".rstrip())
             for field, info in entry.cls.Parameters.model_fields.items():
                 default = "required" if info.is_required() else f"default {info.default!r}"
