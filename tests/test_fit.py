@@ -372,11 +372,25 @@ def test_the_shipped_example_data_are_what_their_script_makes(tmp_path):
     spec = importlib.util.spec_from_file_location("fit_example", DOCS / "fit_example.py")
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
-    made = read_data(script.main(tmp_path / "remade.csv"))
-    shipped = read_data(DOCS / "fit_example.csv")
+    path, said = script.main(tmp_path / "remade.csv")
+    made, shipped = read_data(path), read_data(DOCS / "fit_example.csv")
+    assert said == f"wrote {path}"
     assert (DOCS / "fit_example.csv").read_text().startswith("# SYNTHETIC data, not a measurement")
     np.testing.assert_array_equal(made[0], shipped[0])
     np.testing.assert_allclose(made[1], shipped[1], rtol=1e-6)
+    # run again beside the shipped file (a copy): it is kept byte for byte; one
+    # area off by 1e-4 of the largest is rewritten
+    copy = tmp_path / "fit_example.csv"
+    copy.write_bytes((DOCS / "fit_example.csv").read_bytes())
+    path, said = script.main(copy)
+    assert said.startswith(f"kept {copy}: it agrees with this run to ")
+    assert copy.read_bytes() == (DOCS / "fit_example.csv").read_bytes()
+    lines = copy.read_text().splitlines()
+    time, area = lines[4].split(", ")
+    lines[4] = f"{time}, {float(area) + 1e-4 * 1e6 * float(shipped[1].max())!r}"
+    copy.write_text("\n".join(lines) + "\n")
+    assert script.main(copy)[1] == f"wrote {copy}"
+    np.testing.assert_allclose(read_data(copy)[1], made[1], rtol=1e-15)
 
 
 def test_fit_on_a_dask_cluster_matches_the_local_pool(workdir, capsys):

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import h5py
+import pytest
 
 from helpers import CASES
 
@@ -52,3 +53,18 @@ def test_a_broken_block_fails(tmp_path):
         "import porolines\n", "import porolines\nporolines.no_such_function()\n", 1)
     done = run_block(code, tmp_path)
     assert done.returncode != 0 and "no_such_function" in done.stderr
+
+
+def test_what_the_commands_write_beside_a_case_is_ignored_by_git(tmp_path):
+    """porolines run, plot --format and export write beside cases/q16.yaml:
+    all of it is in .gitignore, so that the README's commands leave a clone clean."""
+    root = README.parent
+    if not (root / ".git").exists():
+        pytest.skip("not a git checkout")
+    written = ["q16.h5", "q16.partial.h5", "q16.csv", "q16_profiles.csv",
+               *(f"q16_{plot}.{fmt}" for plot in ("area", "pressure", "spacetime", "profiles")
+                 for fmt in ("png", "pdf", "svg"))]
+    found = subprocess.run(["git", "check-ignore", "--no-index", *(f"cases/{n}" for n in written)],
+                           cwd=root, capture_output=True, text=True).stdout.split()
+    assert sorted(found) == sorted(f"cases/{n}" for n in written)
+    assert subprocess.run(["git", "check-ignore", "-q", "cases/q16.yaml"], cwd=root).returncode == 1
