@@ -465,8 +465,7 @@ def _shortfall(item: Experiment, settings: list[str], areas: np.ndarray) -> floa
         if phase.rate <= 0 or inside.size == 0:
             continue
         try:
-            steady = (sim.steady_state(phase.rate) if phase.pressure is None
-                      else sim.steady_under_pressure(phase.rate)).size * area_unit
+            steady = sim.steady_held(phase.control, phase.rate).size * area_unit
         except SteadyStateError:
             continue
         short = (steady - areas[inside[-1]]) / (steady - item.port_area)

@@ -80,13 +80,21 @@ class Simulation:
         return steady_under_load(self.law, self.scales.to_model("stress", load),
                                  self.parameters.a0, self.permeability, self.parameters.geometry)
 
+    def steady_held(self, control: str, value: float) -> SteadyState | None:
+        """The steady state under what a phase holds, ``control`` (as
+        :attr:`porolines.case.Phase.control`) at ``value`` (as given): the
+        one rule for it. None for a held wall velocity (the piston moves on,
+        or, held still, rests wherever it was stopped)."""
+        if control == "wall_velocity":
+            return None
+        return {"rate": self.steady_state, "pressure": self.steady_under_pressure,
+                "load": self.steady_under_load}[control](value)
+
     @cached_property
     def steady_states(self) -> list[SteadyState]:
         """The steady state of each of :attr:`rates`, then of each of
         :attr:`pressures`, then of each of :attr:`loads`."""
-        return ([self.steady_state(rate) for rate in self.rates]
-                + [self.steady_under_pressure(p) for p in self.pressures]
-                + [self.steady_under_load(p) for p in self.loads])
+        return [self.steady_held(*target) for target in self.steady_targets]
 
     @property
     def steady_targets(self) -> list[tuple[str, float]]:

@@ -319,8 +319,7 @@ class Study:
             sim = item.simulation
             first = next((p for p in sim.case.schedule.phases if p.given > 0), None)
             try:
-                state = None if first is None else sim.steady_state(first.rate) \
-                    if first.control == "rate" else sim.steady_under_pressure(first.pressure)
+                state = None if first is None else sim.steady_held(first.control, first.given)
             except SteadyStateError:
                 state = None
             found.append(state.size * sim.scales.display(self.measure)[0] if state else "")
