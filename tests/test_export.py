@@ -40,7 +40,7 @@ def test_the_time_series_has_units_in_its_headers(q16_result, capsys, tmp_path):
     assert len(rows) == len(sol)
     t, a, area, p = (np.array([float(r[k]) for r in rows]) for k in range(4))
     np.testing.assert_allclose(area, np.pi * a**2, rtol=1e-13)  # mm^2 from mm
-    np.testing.assert_allclose(a, sol["cavity radius"] * 1e3, rtol=1e-15)
+    np.testing.assert_allclose(a, sol["cavity radius"] * 1e3, rtol=5e-15)  # 15 digits
     assert a[0] == pytest.approx(1.25, rel=1e-15) and t[-1] == pytest.approx(270.0, rel=1e-12)
     assert np.all(np.diff(t) >= 0) and np.all(p[t < 135] > 0)
     rate = np.array([float(r[4]) for r in rows])
@@ -108,3 +108,20 @@ def test_a_spherical_result_exports_the_cavity_volume(workdir, capsys):
     assert head[2] == "cavity_volume [mL]"
     a, volume = (np.array([float(r[k]) for r in rows]) for k in (1, 2))
     np.testing.assert_allclose(volume, 4 / 3 * np.pi * a**3 * 1e-3, rtol=1e-13)  # mL from mm
+
+
+def test_numbers_are_written_to_15_significant_digits(q16_result, capsys, tmp_path):
+    """132 s and 16 mL/min, not 132.00000000000003 s and 16.000000000000004 mL/min."""
+    from porolines.export import cell
+
+    assert cell(132.00000000000003) == "132" and cell(np.float64(16.000000000000004)) == "16"
+    assert cell(1.2345678901234567e-9) == "1.23456789012346e-09" and cell("injection") == "injection"
+    out = tmp_path / "digits.csv"
+    assert run(capsys, "export", q16_result, "-o", out, "--profiles", "45")[0] == 0
+    for path in (out, tmp_path / "digits_profiles.csv"):
+        head, rows = read_csv(path)
+        numbers = [v for row in rows for v in row if v and v[0].isdigit() or v.startswith("-")]
+        assert numbers and all(len(v.lstrip("-").split("e")[0].replace(".", "")
+                                   .lstrip("0")) <= 15 for v in numbers)
+    times = [row[0] for row in read_csv(out)[1]]
+    assert "132" in times and "16" in [row[4] for row in read_csv(out)[1]]

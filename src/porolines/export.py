@@ -133,8 +133,18 @@ def write_all(tables: list[tuple[Path, dict[str, list]]]) -> list[Path]:
     return paths
 
 
+def cell(value):
+    """A value as a CSV cell: a number to 15 significant digits, far more
+    than any result's accuracy, and too few to show the round-off of its
+    conversion to display units (132 s, not 132.00000000000003); anything
+    else as it is."""
+    if isinstance(value, (float, np.floating)):
+        return f"{float(value):.15g}"
+    return value
+
+
 def _write_csv(path: Path, table: dict[str, list]) -> None:
     with open(path, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(table)
-        writer.writerows(zip(*table.values()))
+        writer.writerows([cell(v) for v in row] for row in zip(*table.values()))

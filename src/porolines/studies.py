@@ -26,6 +26,7 @@ from scipy.optimize import brentq
 from . import results
 from .casefile import CaseError, load_case
 from .errors import SolverError, SteadyStateError
+from .export import cell
 from .files import replacing, writable_folder
 from .scales import display
 from .simulation import Simulation
@@ -331,7 +332,7 @@ class Study:
         with replacing(self.table_path) as tmp, open(tmp, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=fields)
             writer.writeheader()
-            writer.writerows(rows)
+            writer.writerows({key: cell(value) for key, value in row.items()} for row in rows)
         return self.table_path
 
 
