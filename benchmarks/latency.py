@@ -82,9 +82,15 @@ def measure(repeat: int) -> tuple[dict, dict, float]:
                 walls.setdefault(name, []).append(wall)
                 cpus.setdefault(name, []).append(cpu)
                 if name == "run":
-                    inside.append(float(re.search(r"wall time ([0-9.]+) s", out).group(1)))
+                    inside.append(reported(out))
     median = lambda found: {k: statistics.median(v) for k, v in found.items()}  # noqa: E731
     return median(walls), median(cpus), statistics.median(inside)
+
+
+def reported(out: str) -> float:
+    """The time (s) a run's summary reports: its solve and result file, and its plots."""
+    found = re.search(r"solve and result file ([0-9.]+) s[^,;]*(?:, plots ([0-9.]+) s)?", out)
+    return float(found.group(1)) + float(found.group(2) or 0.0)
 
 
 def text(medians: dict, cpus: dict, inside: float, repeat: int) -> str:
