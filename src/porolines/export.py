@@ -17,18 +17,17 @@ import numpy as np
 from .errors import ExportError
 from .files import FileFault, replacing
 from .scales import display
-from .solution import FIELDS, Solution
+from .solution import FIELDS, Solution, scalar_names, stored_name
 from .units import parse
 
-SERIES = ("time", "cavity radius", "cavity area", "injection pressure", "injection rate",
-          "piston load", "drainage rate")  # those a result has, the pistons' in its place
+
 
 
 def header(sol: Solution, name: str) -> tuple[str, float]:
     """The column header of variable ``name`` ('cavity_area [mm^2]') and the
     factor from its values in the solution to the values in that column."""
     factor, unit = sol.scales.shown(sol.units(name), sol.quantity(name))
-    label = name.replace(" ", "_")
+    label = stored_name(name)
     return (label if unit == "1" else f"{label} [{unit}]"), factor
 
 
@@ -38,10 +37,9 @@ def series(sol: Solution) -> dict[str, list]:
     the injection rate where the result records it; a piston's load and
     drainage in place of the injection's."""
     table = {}
-    for name in SERIES:
-        name = sol.size_name if name == "cavity area" else name
-        if name not in sol:  # a result written before porolines recorded the rate
-            continue
+    for name in scalar_names(sol.kinematics.geometry, sol.kinematics.piston):
+        if name == "cavity velocity" or name not in sol:  # a result written before
+            continue  # porolines recorded the rate has none
         label, factor = header(sol, name)
         table[label] = list(sol[name] * factor)
     table["phase"] = [sol.phase_names[k] for k in sol.phase]

@@ -40,7 +40,7 @@ from matplotlib.patches import Patch
 
 from .files import replacing
 from .scales import HELD, display
-from .solution import Solution
+from .solution import Solution, stored_name
 
 FORMATS = ("png", "pdf", "svg")
 TEX = {"mm^2": "mm$^2$", "b^2": "$b^2$", "b": "$b$", "T_pe": "$T_{pe}$", "alpha": r"$\alpha$",
@@ -198,7 +198,7 @@ def area_figure(sol: Solution, steady: dict) -> Figure:
     and the port's in a spherical or planar cell)."""
     name = sol.size_name
     k, label = _shown(sol, name)
-    fig, ax, handles = _time_axes(sol, steady, name, steady.get(name.replace(" ", "_"), []),
+    fig, ax, handles = _time_axes(sol, steady, name, steady.get(stored_name(name), []),
                                   f"{name} [{label}]")
     geometry = sol.kinematics.geometry
     port = float(geometry.size(sol.kinematics.a0)) * sol.scales.unit(sol.quantity(name))[0] * k
@@ -385,7 +385,7 @@ def rates_figure(sol: Solution, steady: dict) -> Figure:
     fig = Figure(figsize=(6, 4), layout="constrained")
     ax = fig.subplots()
     order = np.argsort(rate)
-    ax.plot(rate[order], steady[name.replace(" ", "_")][order] * ka, "k-o", ms=4,
+    ax.plot(rate[order], steady[stored_name(name)][order] * ka, "k-o", ms=4,
             label="semi-analytic steady state")
     if ends:
         ax.plot(np.array([s.alpha for s in ends]) * per_alpha,

@@ -84,14 +84,11 @@ from .grid import Grid
 from .residual import Kinematics
 from .scales import HELD, SI, Scales
 from .solution import (FIELDS, SCALARS, History, PhaseRecord, Solution, derived, replay,
-                       scalar_names, scalar_of)
+                       scalar_names, scalar_of, stored_name)
 
 STRINGS = h5py.string_dtype()
 SCALE_KEYS = ("length", "time", "stress", "porosity", "rate", "volume")  # of Scales
-DATASETS = {"time": "time", "cavity radius": "cavity_radius", "cavity area": "cavity_area",
-            "cavity volume": "cavity_volume", "cavity velocity": "cavity_velocity",
-            "injection pressure": "injection_pressure", "injection rate": "injection_rate",
-            "piston load": "piston_load", "drainage rate": "drainage_rate"}
+DATASETS = {name: stored_name(name) for name in SCALARS}  # the series' datasets
 # where files written before issue 26 kept the cavity's series (read still)
 OLD_DATASETS = {"cavity radius": "cavity/radius", "cavity area": "cavity/area",
                 "cavity volume": "cavity/volume", "cavity velocity": "cavity/velocity"}
@@ -269,7 +266,7 @@ def size_of(sim) -> tuple[str, str]:
     """The name of the cavity's measure in a steady block or report
     (``cavity_area`` or ``cavity_volume``) and its quantity (area, volume)."""
     name = sim.parameters.geometry.size_name
-    return name.replace(" ", "_"), SCALARS[name][0]
+    return stored_name(name), SCALARS[name][0]
 
 
 def steady_report(sim) -> dict:
@@ -334,7 +331,7 @@ class ResultWriter:
         self.kinematics = sim.kinematics()
         self.scalars = {name: DATASETS[name]
                         for name in scalar_names(sim.parameters.geometry, sim.parameters.piston)}
-        self.fields = [name for name in FIELDS if (name.replace(" ", "_") in fields
+        self.fields = [name for name in FIELDS if (stored_name(name) in fields
                                                    or name in fields)
                        and (name != "porosity" or sim.scales.porosity is not None)]
         self.kinks = sim.law.active_switches
@@ -374,12 +371,12 @@ class ResultWriter:
         self.file.swmr_mode = True
         # a full buffer writes whole chunks of the fields (together larger
         # than the state), else of the state: see flush
-        biggest = self.fields[0].replace(" ", "_") if self.fields else "state/y"
+        biggest = stored_name(self.fields[0]) if self.fields else "state/y"
         self._chunk_rows = self.file[biggest].chunks[0]
         series = ["phase", "state/y", "state/area_rate", "state/alpha", *self.scalars.values(),
                   *(["state/kappa"] if self.varying_k else []),
                   *(["state/branch"] if self.kinks else []),
-                  *(name.replace(" ", "_") for name in self.fields)]
+                  *(stored_name(name) for name in self.fields)]
         self._chunks = [(self.file[name].chunks[0],
                          int(np.prod(self.file[name].chunks)) * self.file[name].dtype.itemsize)
                         for name in series]  # rows and bytes of each series' chunks
@@ -428,7 +425,7 @@ class ResultWriter:
         if self.kinks:
             self._series("state/branch", ("kink", "cell"), "1", "branches", dtype=bool)
         for name in self.fields:
-            self._series(name.replace(" ", "_"), ("face" if name == "r faces" else "cell",),
+            self._series(stored_name(name), ("face" if name == "r faces" else "cell",),
                          FIELDS[name][0], FIELDS[name][1], name, dtype=FIELD_DTYPE,
                          chunk_bytes=FIELD_CHUNK_BYTES)
         phases = f.create_group("phases")
@@ -590,7 +587,7 @@ class ResultWriter:
                 if self.kinks:
                     _append(self.file["state/branch"], h.branch[rows])
                 for name in self.fields:
-                    _append(self.file[name.replace(" ", "_")], values[name][rows])
+                    _append(self.file[stored_name(name)], values[name][rows])
             if records:
                 self._write_records()
             self.file.flush()

@@ -41,6 +41,12 @@ FIELDS = {
     "solid velocity": ("velocity", "radial solid velocity v_s"),
 }
 VARIABLES = {**SCALARS, **FIELDS}
+
+
+def stored_name(name: str) -> str:
+    """A variable's name in result files and CSV headers: "cavity radius"
+    -> "cavity_radius" (the one rule)."""
+    return name.replace(" ", "_")
 # why a phase ended
 REASONS = ("duration", "steady", "closed", "limit: zero porosity", "limit: rim",
            "interrupted", "failed")
