@@ -281,3 +281,35 @@ def test_a_fit_to_piston_positions_made_by_the_independent_solver(tmp_path, caps
     assert status == 2 and "reach the rim" in err and len(err.strip().splitlines()) == 1
     status, _, err = run(capsys, "fit", CASES / "planar.yaml", "--data", data)
     assert status == 2 and "has no piston" in err, err
+
+
+def test_a_fit_to_piston_loads_made_by_the_independent_solver(tmp_path, capsys):
+    """Goal 4, under displacement control: fit the skeleton's viscosity to
+    the load on the pressuremeter's probe (cases/pressuremeter.yaml), loads
+    made by tests/piston_reference.py at eta = 1e4 Pa s with noise of 0.5 %
+    of the largest: the 95 % interval holds the truth."""
+    import json
+
+    import piston_reference
+    from helpers import CASES
+
+    case = load_case(CASES / "pressuremeter.yaml", ["packing.skeleton_viscosity=1e4 Pa*s"])
+    params, scales = case.parameters(), case.scales()
+    times = np.concatenate([np.arange(0.5, 6.0, 0.5), np.arange(8.0, 300.0, 8.0)])  # s
+    elastic = lambda phi: phi * np.abs(phi) ** 0.5  # noqa: E731
+    phases = [("velocity", p.velocity, p.duration) for p in params.phases]
+    made = piston_reference.solve_piston_phases(2, params.a0, elastic, params.beta, phases,
+                                                times / scales.time, cells=200, richardson=True)
+    loads = made.load * scales.stress
+    noisy = loads + np.random.default_rng(8).normal(0, 5e-3 * loads.max(), times.size)
+    data = tmp_path / "loads.csv"
+    data.write_text("# made by tests/piston_reference.py\ntime [s], load [Pa]\n" +
+                    "".join(f"{float(t)!r}, {float(p)!r}\n" for t, p in zip(times, noisy)))
+    status, out, err = run(capsys, "fit", CASES / "pressuremeter.yaml", "--data", data,
+                           "--fit", "packing.skeleton_viscosity", "--set", "numerics.cells=100",
+                           "--intervals", "linearised", "--workers", 1, "--json",
+                           "-o", tmp_path / "fitted.yaml")
+    assert status == 0, err
+    (estimate,) = json.loads(out)["parameters"]
+    low, high = estimate["interval_95"]
+    assert low < 1e4 < high and high - low < 0.05 * 1e4
