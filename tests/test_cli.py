@@ -346,6 +346,32 @@ def test_misspelt_fields_get_a_suggestion_and_their_line(workdir, capsys):
     assert status == 2 and "unknown stress law 'kelvin-vogt' (did you mean 'kelvin-voigt'?)" in err
 
 
+
+def test_a_parameter_of_another_law_names_the_laws_that_have_it(workdir, capsys):
+    """Kelvin-Voigt has no 'unloading': the message names the law that has
+    it and the field that chooses it, from --set and from --vary alike; a
+    parameter no registered law (or, for the spring, no elastic law) has
+    gets no such suggestion."""
+    hint = "unloading: Extra inputs are not permitted (a parameter of law 'hysteretic': " \
+           "give law.name=hysteretic)"
+    status, out, err = run(capsys, "validate", workdir / "q16.yaml", "--set",
+                           "law.parameters.unloading=0.2")
+    assert status == 2 and out == "" and err.count("\n") == 1 and hint in err, err
+    status, _, err = run(capsys, "compare", workdir / "q16.yaml", "--vary",
+                         "law.parameters.unloading=0.2,0.5", "-o", workdir / "study")
+    assert status == 2 and hint in err and not (workdir / "study").exists(), err
+    status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set",
+                         "law.name=linear", "--set", "packing.etak=0 Pa*s*m^2",
+                         "--set", "law.parameters.elastic=hertz")
+    assert status == 2 and ("elastic: Extra inputs are not permitted (a parameter of the laws "
+                            "'hysteretic', 'kelvin-voigt', 'stress-dependent': give law.name "
+                            "one of them)") in err, err
+    for key in ("law.parameters.colour", "law.parameters.elastic_parameters.unloading"):
+        status, _, err = run(capsys, "validate", workdir / "q16.yaml", "--set", f"{key}=0.5")
+        name = key.rpartition(".")[2]  # a spring is elastic: no viscous law is suggested
+        assert status == 2 and err.rstrip().endswith(f"{name}: Extra inputs are not permitted"), err
+
+
 def test_plugins_of_a_case_are_listed_with_their_file(workdir, capsys, fresh_plugins):
     """porolines plugins CASE loads the case's single-file plugins (without
     validating the rest of it) and lists their laws with the file they come from."""

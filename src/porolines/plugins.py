@@ -159,17 +159,37 @@ def permeabilities() -> dict[str, Registered]:
     return _collect("porolines_register_permeabilities")
 
 
-def _validated(entry: Registered, name: str, parameters: dict | None):
+def _validated(entry: Registered, name: str, parameters: dict | None, candidates: dict,
+               chosen_by: str, context: dict | None = None):
+    """The parameters of law ``name`` validated by its model (with
+    ``context``, e.g. the case's bulk modulus); LawError naming each
+    problem, a parameter this law does not have with the laws among
+    ``candidates`` that do (chosen by the case field ``chosen_by``)."""
     try:
-        return entry.cls.Parameters(**(parameters or {}))
+        return entry.cls.Parameters.model_validate(parameters or {}, context=context)
     except ValidationError as exc:
         known = entry.cls.Parameters.model_fields
         problems = "; ".join(
             f"{'.'.join(map(str, e['loc'])) or 'parameters'}: {e['msg']}"
-            f"{did_you_mean(e['loc'][-1], known) if e['type'] == 'extra_forbidden' else ''}"
+            + (did_you_mean(e['loc'][-1], known) + _elsewhere(e['loc'][-1], name, candidates,
+                                                              chosen_by)
+               if e['type'] == 'extra_forbidden' else '')
             for e in exc.errors()
         )
         raise LawError(f"law '{name}' ({entry.origin}): {problems}") from None
+
+
+def _elsewhere(parameter, name: str, candidates: dict, chosen_by: str) -> str:
+    """' (a parameter of law 'hysteretic': give law.name=hysteretic)' for a
+    parameter that other laws among ``candidates`` have, or ''."""
+    having = sorted(other for other, entry in candidates.items()
+                    if other != name and parameter in entry.cls.Parameters.model_fields)
+    if not having:
+        return ""
+    if len(having) == 1:
+        return f" (a parameter of law '{having[0]}': give {chosen_by}={having[0]})"
+    return (f" (a parameter of the laws {', '.join(repr(h) for h in having)}: give "
+            f"{chosen_by} one of them)")
 
 
 def _lookup(available: dict, name: str, kind: str) -> Registered:
@@ -182,15 +202,25 @@ def _lookup(available: dict, name: str, kind: str) -> Registered:
 def create_law(name: str, parameters: dict | None = None, beta: float = 0.0) -> StressLaw:
     """An instance of the stress law ``name`` with validated ``parameters``
     (and, for a law on a spring, the named elastic law inside it)."""
-    entry = _lookup(laws(), name, "stress law")
+    return _create_law(name, parameters, beta, None, "law.name", laws())
+
+
+def _create_law(name: str, parameters: dict | None, beta: float, context: dict | None,
+                chosen_by: str, candidates: dict) -> StressLaw:
+    """:func:`create_law`, the law named by the case field ``chosen_by``,
+    which could name any of ``candidates`` instead."""
+    available = laws()
+    entry = _lookup(available, name, "stress law")
     if beta > 0 and not entry.cls.rate_dependent:
         raise LawError(
             f"law '{name}' is purely elastic but the case has a viscosity "
             f"(beta = {beta:g}); use a viscous law such as 'kelvin-voigt'"
         )
-    validated = _validated(entry, name, parameters)
+    validated = _validated(entry, name, parameters, candidates, chosen_by, context)
     if issubclass(entry.cls, SpringAndDashpot):
-        spring = create_law(validated.elastic, validated.elastic_parameters)
+        springs = {other: e for other, e in available.items() if not e.cls.rate_dependent}
+        spring = _create_law(validated.elastic, validated.elastic_parameters, 0.0, context,
+                             "law.parameters.elastic", springs)
         law = entry.cls(validated, beta, spring)
     else:
         law = entry.cls(validated, beta)
@@ -201,8 +231,9 @@ def create_law(name: str, parameters: dict | None = None, beta: float = 0.0) -> 
 def create_permeability(name: str = "constant", parameters: dict | None = None,
                         porosity: float | None = None) -> PermeabilityLaw:
     """An instance of the permeability law ``name`` with validated ``parameters``."""
-    entry = _lookup(permeabilities(), name, "permeability law")
-    law = entry.cls(_validated(entry, name, parameters), porosity)
+    available = permeabilities()
+    entry = _lookup(available, name, "permeability law")
+    law = entry.cls(_validated(entry, name, parameters, available, "permeability.name"), porosity)
     law.origin = entry.origin
     at_rest = float(law.relative(np.zeros(1))[0])
     if abs(at_rest - 1) > 1e-12:  # the wall condition uses k(0) = k0
