@@ -481,7 +481,7 @@ def cmd_fit(args) -> ExitCode:
     if args.json:
         print(json.dumps(fit.report(result)))
         return ExitCode.OK
-    for line in fit.summary_lines(result):
+    for line in [*fit.summary_lines(result), fit.identifiability_line(result)]:
         print(line)
     measure, si_unit = problem.measure
     area, area_unit = display(si_unit, measure)

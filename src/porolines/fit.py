@@ -40,6 +40,14 @@ What a fit says of itself (issue 25):
   white residual's, n the number of pairs): on the shipped hysteretic
   example fitted with Kelvin-Voigt, 3.7 and 0.94; on Kelvin-Voigt data with
   1 % noise, 1.1 and -0.10.
+- Degeneracy (:func:`degeneracy_warnings`): every fit reports the
+  correlation matrix of its fields (from the covariance of its intervals)
+  and the condition number of its Jacobian, columns scaled to unit length
+  (:func:`porolines.intervals.condition_number`); a pair of fields whose
+  correlation exceeds ``DEGENERATE`` (0.99) in size is warned of by name:
+  the data then determine a combination of the two, not each. Kelvin-Voigt
+  data of one q16 cycle give K k and eta k a correlation of 0.26 (condition
+  number 1.3); the late relaxation alone (t > 200 s), 0.9998 (117).
 """
 
 import math
@@ -58,8 +66,8 @@ from .experiments import (EARLY_OUTPUTS, PISTON_MEASURES, Experiment, early_poin
                           noise_level, phase_starts)
 from .fields import FieldOverflow, fit_field
 from .files import replacing
-from .intervals import (check_points, joint_map, linearised, nonlinear,
-                        profile_job, quantile, sequential_map)
+from .intervals import (check_points, condition_number, correlations, joint_map, linearised,
+                        nonlinear, profile_job, quantile, sequential_map)
 from . import leastsq
 from .leastsq import Model, Problem, RunLimit, difference_step, minimise
 from .scales import display
@@ -73,6 +81,7 @@ FAR = 1000.0  # nor is a field this factor or more from its start
 RMS_RATIO = 2.0  # lack of fit: the rms residual over the noise estimated from the data
 LAG1_LIMIT = 0.5  # lack of fit: the residuals' lag-1 autocorrelation (and 3 / sqrt(n))
 CHECK_POINTS = 10  # the fewest points on which the lack of fit is tested
+DEGENERATE = 0.99  # two fields whose correlation exceeds this in size are nearly degenerate
 NOISE_ESTIMATOR = ("1.4826 x the median absolute pseudo-residual (Gasser, Sroka & "
                    "Jennen-Steinmetz 1986) within each phase")
 
@@ -136,7 +145,9 @@ class Estimate:
 class FitResult:
     """The fitted fields, the model at the optimum (``model``, m^2, shape
     (M,), experiment after experiment), x (fit coordinates, shape (P,)),
-    the number of model runs (solves) and the warnings."""
+    the number of model runs (solves), the warnings, the fields'
+    correlation matrix (shape (P, P)) and the condition number of the
+    Jacobian (:func:`porolines.intervals.condition_number`)."""
 
     problem: Problem
     method: str
@@ -145,6 +156,8 @@ class FitResult:
     model: np.ndarray
     model_runs: int
     warnings: list[str]
+    correlations: np.ndarray
+    condition: float
     check: dict | None = None  # the lack-of-fit test (:func:`lack_of_fit`)
 
     @property
@@ -219,6 +232,7 @@ def fit(problem: Problem, method: str = "joint", intervals: str = "auto",
     result.check = lack_of_fit(result, noise)
     late = [f"{e.path} is not identified by these data: {e.why}" for e in result.estimates
             if not e.identified]
+    late += degeneracy_warnings(result)
     if result.check["lack_of_fit"]:
         late.append(_lack_of_fit_line(result))
     for line in result.warnings[len(early):] + late:
@@ -261,7 +275,8 @@ def _fit(model: Model, method: str, intervals: str) -> FitResult:
                  for k, f in enumerate(problem.fields)]
     fitted = model.areas([x])[0]
     warnings += _approach_warnings(problem, x, fitted) + _early_warnings(problem)
-    return FitResult(problem, method, x, estimates, fitted, model.runs, warnings)
+    return FitResult(problem, method, x, estimates, fitted, model.runs, warnings,
+                     correlations(cov), condition_number(jac))
 
 
 def _hopeless(field, x: float, ends) -> bool:
@@ -401,6 +416,34 @@ def lack_of_fit(result: FitResult, noise: float | None = None) -> dict:
             "rms_too_large": too_large, "residuals_structured": structured}
 
 
+def degenerate_pairs(result: FitResult) -> list[tuple[str, str, float]]:
+    """The pairs of fields (path, path, correlation) whose correlation
+    exceeds DEGENERATE in size, the strongest first."""
+    fields = [e.path for e in result.estimates]
+    pairs = [(fields[i], fields[j], float(result.correlations[i, j]))
+             for i in range(len(fields)) for j in range(i + 1, len(fields))
+             if abs(result.correlations[i, j]) > DEGENERATE]
+    return sorted(pairs, key=lambda pair: -abs(pair[2]))
+
+
+def degeneracy_warnings(result: FitResult) -> list[str]:
+    """One warning per nearly degenerate pair of fields (:func:`degenerate_pairs`)."""
+    return [f"{a} and {b} are nearly degenerate: their correlation is {r:.4g} (beyond "
+            f"+-{DEGENERATE:g}; condition number {result.condition:.3g}): these data determine a "
+            f"combination of the two, not each; hold one, or give data that tell them apart"
+            for a, b, r in degenerate_pairs(result)]
+
+
+def identifiability_line(result: FitResult) -> str:
+    """The correlation of each pair of fields and the condition number, one line."""
+    fields = [e.path for e in result.estimates]
+    pairs = [f"{fields[i]} with {fields[j]} {result.correlations[i, j]:.4g}"
+             for i in range(len(fields)) for j in range(i + 1, len(fields))]
+    text = f"correlations: {', '.join(pairs)}; " if pairs else ""
+    return text + (f"condition number {result.condition:.3g} (of the Jacobian, columns scaled "
+                   "to unit length)")
+
+
 def _lack_of_fit_line(result: FitResult) -> str:
     c = result.check
     source = "given" if c["noise_estimator"] == "given" else "estimated from the data"
@@ -525,10 +568,12 @@ def report(result: FitResult) -> dict:
     rms (display area units) and rms_units, model_runs, method, points,
     warnings; per parameter whether it is identified (and why not); and
     lack_of_fit (true or false) with the numbers of its test, fit_check
-    (:func:`lack_of_fit`)."""
+    (:func:`lack_of_fit`); correlations ({"fields", "matrix"}, None where
+    a variance is not finite) and condition_number (None if infinite)."""
     measure, si_unit = result.problem.measure
     factor, unit = display(si_unit, measure)
     finite = lambda v: float(v) if np.isfinite(v) else None  # noqa: E731
+    matrix = [[finite(v) for v in row] for row in result.correlations]
     return {"parameters": [{"field": e.path, "units": e.unit, "value": e.value,
                             "standard_error": e.standard_error,
                             "interval_95": [finite(e.interval[0]), finite(e.interval[1])],
@@ -538,7 +583,9 @@ def report(result: FitResult) -> dict:
             "rms": result.rms * factor, "rms_units": unit, "model_runs": result.model_runs,
             "method": result.method, "points": int(result.problem.data.size),
             "warnings": result.warnings, "lack_of_fit": result.lack_of_fit,
-            "fit_check": result.check}
+            "fit_check": result.check,
+            "correlations": {"fields": [e.path for e in result.estimates], "matrix": matrix},
+            "condition_number": finite(result.condition)}
 
 
 def summary_lines(result: FitResult) -> list[str]:
@@ -567,4 +614,5 @@ def fitted_case_text(result: FitResult, case: Path) -> str:
               f"rms residual {result.rms * factor:.3g} {unit} over {result.problem.data.size} "
               "points", "# value +- standard error (95 % interval):"]
     header += [f"#   {line}" for line in summary_lines(result)]
+    header.append(f"# {identifiability_line(result)}")
     return "\n".join(header) + "\n" + yaml.safe_dump(data, sort_keys=False)

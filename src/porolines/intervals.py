@@ -61,6 +61,32 @@ def sequential_map(jac: np.ndarray, first_rows: np.ndarray, first: list[int],
     return L
 
 
+def correlations(cov: np.ndarray) -> np.ndarray:
+    """The correlation matrix (P, P) of a covariance ``cov`` (P, P): cov_ij /
+    sqrt(cov_ii cov_jj); NaN in the rows and columns of a variance that is
+    zero or not finite."""
+    sd = np.sqrt(np.diag(cov))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        found = cov / np.outer(sd, sd)
+    bad = ~np.isfinite(sd) | (sd == 0)
+    found[bad, :] = np.nan
+    found[:, bad] = np.nan
+    return found
+
+
+def condition_number(jac: np.ndarray) -> float:
+    """The condition number of the Jacobian ``jac`` (M, P) with its columns
+    scaled to unit length: 1 for fields whose effects on the residuals are
+    orthogonal, large when a combination of fields hardly changes them. The
+    scaling makes it independent of the fields' units and coordinates; for
+    two fields it is sqrt((1 + |r|) / (1 - |r|)), r their correlation in a
+    joint fit. inf for a column of zeros."""
+    norms = np.linalg.norm(jac, axis=0)
+    if not np.all(norms > 0):
+        return math.inf
+    return float(np.linalg.cond(jac / norms))
+
+
 def quantile(dof: int) -> float:
     """Student's t for a two-sided ``LEVEL`` interval with ``dof`` degrees of
     freedom: the inverse of its distribution function, from scipy.special

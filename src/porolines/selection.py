@@ -250,7 +250,8 @@ def _ratio(gap: float) -> str:
 def report(comparison: Comparison) -> dict:
     """The comparison as a JSON-ready dict: ``laws``, one entry per law in
     the order asked (law; parameters, rms, rms_units, model_runs, warnings,
-    lack_of_fit and fit_check as :func:`porolines.fit.report` gives them;
+    lack_of_fit, fit_check, correlations and condition_number as
+    :func:`porolines.fit.report` gives them;
     estimated, its k; aic, aicc, bic, weight, bic_weight; failed, why it
     could not be fitted, else None), ``preferred`` (a law, or None) and
     ``verdict``."""
@@ -262,7 +263,7 @@ def report(comparison: Comparison) -> dict:
         if f.result is not None:
             entry |= {k: v for k, v in fitting.report(f.result).items()
                       if k in ("parameters", "rms", "rms_units", "model_runs", "warnings",
-                               "lack_of_fit", "fit_check")}
+                               "lack_of_fit", "fit_check", "correlations", "condition_number")}
             entry |= f.criteria
         laws.append(entry)
     return {"laws": laws, "preferred": comparison.preferred, "verdict": comparison.verdict}
@@ -295,8 +296,9 @@ def rows(comparison: Comparison) -> list[list[str]]:
 
 
 def lines(comparison: Comparison) -> list[str]:
-    """The comparison as text: the table, each law's fitted fields (as
-    :func:`porolines.fit.summary_lines`) or why it failed, the verdict."""
+    """The comparison as text: the table, each law's fitted fields and
+    their correlations (as :func:`porolines.fit.summary_lines` and
+    :func:`porolines.fit.identifiability_line`) or why it failed, the verdict."""
     table = [list(COLUMNS), *rows(comparison)]
     widths = [max(len(r[j]) for r in table) for j in range(len(COLUMNS))]
     out = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip() for r in table]
@@ -307,7 +309,8 @@ def lines(comparison: Comparison) -> list[str]:
     for f in comparison.fits:
         out.append(f"{f.law}:")
         out += [f"  {line}" for line in
-                (fitting.summary_lines(f.result) if f.result else [f"failed: {f.failure}"])]
+                ([*fitting.summary_lines(f.result), fitting.identifiability_line(f.result)]
+                 if f.result else [f"failed: {f.failure}"])]
     out.append(f"verdict: {comparison.verdict}")
     return out
 
