@@ -186,11 +186,40 @@ def test_bad_unloading_is_one_line_naming_the_field(workdir, capsys, field, valu
     assert field in err and message in err, err
 
 
-@pytest.mark.parametrize("value, message", [(0, "greater than 0"), (-1, "greater than 0"),
-                                            (".inf", "finite")])
+@pytest.mark.parametrize("value, message", [
+    (0, "greater than 0"), (-1, "greater than 0"), (".inf", "finite"),
+    ("20 Pa", "'20 Pa' is a pressure, but this case gives no bulk modulus (packing.bulk_modulus)"),
+    ("20 mm", "has dimension [length]"),
+])
 def test_bad_sigma_ref_is_one_line_naming_the_field(workdir, capsys, value, message):
+    """q16 gives K k, not K: sigma_ref is a number there, in units of K."""
     case = workdir / "q16.yaml"
     status, out, err = run(capsys, "validate", case, "--set", "law.name=stress-dependent",
                            "--set", f"law.parameters.sigma_ref={value}")
     assert status == 2 and not out
     assert err.count("\n") == 1 and "sigma_ref" in err and message in err, err
+
+
+@pytest.mark.parametrize("given", ["20 Pa", "0.02 kPa", "1e-2", 0.01])
+def test_sigma_ref_with_units_is_divided_by_the_bulk_modulus(workdir, given):
+    """cases/pressure.yaml gives K = 2 kPa: sigma_ref 20 Pa is 0.01 K, the
+    law made from it the same as from the bare number 0.01 (in units of K,
+    as YAML's string '1e-2' too); a pint quantity from Python as well; a
+    negative pressure is refused as a negative number would be."""
+    from porolines.casefile import load_case
+    from porolines.materials import materials
+    from porolines.units import UNITS
+
+    def law(value):
+        case = load_case(workdir / "pressure.yaml", ["law.name=stress-dependent"])
+        data = case.model_dump() | {"law": {"name": "stress-dependent",
+                                            "parameters": {"sigma_ref": value}}}
+        return materials(Case.model_validate(data, context={"physical": None}))[0]
+
+    assert law(given).parameters.sigma_ref == pytest.approx(0.01, rel=1e-15)
+    assert law(UNITS.Quantity(20, "Pa")).parameters.sigma_ref == pytest.approx(0.01, rel=1e-15)
+    phi = np.linspace(-0.05, 0, 7)
+    np.testing.assert_allclose(law(given).viscosity(phi), law(0.01).viscosity(phi), rtol=1e-15)
+    assert not np.allclose(law(given).viscosity(phi), law(20.0).viscosity(phi))
+    with pytest.raises(porolines.LawError, match="greater than 0"):
+        law("-20 Pa")

@@ -11,10 +11,10 @@ Dphi/Dt in 1/T_pe, stresses are in units of the bulk modulus K, and arrays
 are 1-D, one value per cell.
 """
 
-from typing import ClassVar
+from typing import Annotated, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo
 
 from .errors import LawError
 
@@ -155,6 +155,31 @@ def evaluate(method, *args, expected: tuple) -> np.ndarray:
                        f"{getattr(values, 'shape', type(values).__name__)}, expected {expected}")
     return values
 
+
+def _stress_in_bulk_modulus(value, info: ValidationInfo):
+    """A stress parameter as a number in units of K: a number as it is, a
+    pressure with units ('20 Pa') divided by the case's bulk modulus
+    (validation context ``bulk_modulus``, Pa); ValueError if the case has none."""
+    from .units import UNITS, to_si  # pint, only where a law is made
+
+    if isinstance(value, str):
+        try:  # YAML reads 1e-3 (no dot) as a string
+            return float(value)
+        except ValueError:
+            pass
+    elif not isinstance(value, UNITS.Quantity):
+        return value
+    pascals = to_si(value, "Pa", "20 Pa")
+    modulus = (info.context or {}).get("bulk_modulus")
+    if modulus is None:
+        raise ValueError(f"'{value}' is a pressure, but this case gives no bulk modulus "
+                         "(packing.bulk_modulus) to divide it by: give a number, in units of K")
+    return pascals / modulus
+
+
+# a law parameter that is a stress: a number in units of K, or a pressure
+# with units in a case that gives K (converted when the law is made)
+Stress = Annotated[float, BeforeValidator(_stress_in_bulk_modulus)]
 
 ELASTIC = "Name of the registered law that gives the elastic part f(phi)."
 

@@ -22,7 +22,8 @@ def materials(case):
             load_file(case._directory / path)
         section = "law"
         porosity = params.scales.porosity
-        law = create_law(case.law.name, case.law.parameters, params.beta)
+        law = create_law(case.law.name, case.law.parameters, params.beta,
+                         params.scales.stress)
         check_elastic(law, reachable_stress(params), porosity)
         section = "permeability"
         permeability = create_permeability(case.permeability.name, case.permeability.parameters,

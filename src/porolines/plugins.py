@@ -199,13 +199,18 @@ def _lookup(available: dict, name: str, kind: str) -> Registered:
     return available[name]
 
 
-def create_law(name: str, parameters: dict | None = None, beta: float = 0.0) -> StressLaw:
+def create_law(name: str, parameters: dict | None = None, beta: float = 0.0,
+               bulk_modulus: float | None = None) -> StressLaw:
     """An instance of the stress law ``name`` with validated ``parameters``
-    (and, for a law on a spring, the named elastic law inside it)."""
-    return _create_law(name, parameters, beta, None, "law.name", laws())
+    (and, for a law on a spring, the named elastic law inside it).
+    ``bulk_modulus``: the case's K in Pa, if it gives one; a stress
+    parameter (:data:`porolines.laws.Stress`) then takes a pressure with
+    units, divided by it."""
+    return _create_law(name, parameters, beta, {"bulk_modulus": bulk_modulus}, "law.name",
+                       laws())
 
 
-def _create_law(name: str, parameters: dict | None, beta: float, context: dict | None,
+def _create_law(name: str, parameters: dict | None, beta: float, context: dict,
                 chosen_by: str, candidates: dict) -> StressLaw:
     """:func:`create_law`, the law named by the case field ``chosen_by``,
     which could name any of ``candidates`` instead."""

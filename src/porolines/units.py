@@ -93,6 +93,15 @@ def parse(text: str, unit: str, dimension: str, example: str) -> float:
     return _convert(q, text, unit, dimension, example)
 
 
+def to_si(value, unit: str, example: str) -> float:
+    """The value of a quantity string or pint quantity in SI ``unit``;
+    ValueError if it is neither or has another dimension."""
+    dimension = str(UNITS.Quantity(1, unit).dimensionality)
+    if isinstance(value, pint.Quantity):
+        return _convert(value, f"{value:~}", unit, dimension, example)
+    return parse(value, unit, dimension, example)
+
+
 def _convert(q: pint.Quantity, text: str, unit: str, dimension: str, example: str) -> float:
     """The value of quantity ``q`` (written ``text``) in SI ``unit``."""
     if q._REGISTRY is not UNITS:  # pint's application registry, or the user's own

@@ -16,13 +16,14 @@ import numpy as np
 from pydantic import Field
 
 from porolines import hookimpl
-from porolines.laws import ELASTIC, SpringAndDashpot, SpringParameters
+from porolines.laws import ELASTIC, SpringAndDashpot, SpringParameters, Stress
 
 
 class StressDependentParameters(SpringParameters):
     elastic: str = Field(default="hertz", description=ELASTIC)
-    sigma_ref: float = Field(default=1.0, gt=0, allow_inf_nan=False, description=(
-        "Stress at which the viscosity has grown by 2^m, in units of the bulk modulus K."))
+    sigma_ref: Stress = Field(default=1.0, gt=0, allow_inf_nan=False, description=(
+        "Stress at which the viscosity has grown by 2^m: in units of the bulk modulus K, "
+        "or a pressure ('20 Pa') in a case that gives K."))
     exponent: float = Field(default=1.0, allow_inf_nan=False, description=(
         "m: the viscosity is beta (1 + |f| / sigma_ref)^m (0: Kelvin-Voigt)."))
 
