@@ -136,6 +136,7 @@ def test_hysteretic_data_choose_the_hysteretic_law(workdir, capsys, clean, seed)
     table = (workdir / f"h{seed}_laws.csv").read_text().splitlines()
     assert table[0].startswith("law,k,rms [mm^2],noise [mm^2]") and table[2].startswith("hysteretic,4,")
     assert table[-1] == f"# verdict: {report['verdict']}"
+    assert (workdir / f"h{seed}_laws.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.mark.parametrize("seed", [1, 2])
@@ -196,6 +197,19 @@ def test_bad_comparisons_are_one_line_exit_2_before_any_run(workdir, capsys, nam
                          "--set", "schedule.cycles=1", *extra)
     assert status == 2 and message in err and len(err.strip().splitlines()) == 1, err
     assert set(workdir.iterdir()) == before
+
+
+def test_a_plot_already_beside_the_table_is_kept_without_force(workdir, capsys):
+    """The comparison's plot goes beside its table (CASE_laws.png): one
+    there already is refused before any run, as the table would be."""
+    (workdir / "d.csv").write_text("time [s], area [mm^2]\n" +
+                                   "".join(f"{t}, {100 + t}\n" for t in range(1, 100, 7)))
+    (workdir / "q16_laws.png").write_text("an earlier plot")
+    status, _, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "d.csv",
+                         "--set", "schedule.cycles=1", "--compare-laws", LAWS)
+    assert status == 2 and len(err.strip().splitlines()) == 1, err
+    assert "q16_laws.png exists; use --force to overwrite it" in err
+    assert (workdir / "q16_laws.png").read_text() == "an earlier plot"
 
 
 @pytest.mark.slow

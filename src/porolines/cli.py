@@ -498,27 +498,27 @@ def _names(text: str) -> list[str]:
 
 def _compare_laws(args, cases: list[Path], fields: list[str]) -> ExitCode:
     """``fit --compare-laws``: each law fitted, the table and verdict printed
-    (or the JSON report), the table written as CSV."""
+    (or the JSON report), the table written as CSV and the fits plotted."""
     from . import selection
     from .executor import Executor
 
     problems = selection.problems(cases, [Path(d) for d in args.data], args.set, fields,
                                   _names(args.compare_laws), _names(args.fixed or ""),
                                   args.method)
-    table = selection.table_path(cases, args.output, args.force)
+    table, plot = selection.outputs(cases, args.output, args.force)
     with Executor(args.workers, args.scheduler) as executor:
         comparison = selection.compare(
             problems, args.method, args.intervals, executor,
             on_warning=lambda w: print(f"porolines: warning: {w}", file=sys.stderr))
     if comparison.preferred is None:
         return _fail(comparison.verdict, ExitCode.FAILED)
-    selection.write_table(comparison, table)
+    written = selection.write_outputs(comparison, table, plot)
     if args.json:
         print(json.dumps(selection.report(comparison)))
         return ExitCode.OK
     for line in selection.lines(comparison):
         print(line)
-    print(f"wrote {table}")
+    print("wrote " + ", ".join(map(str, written)))
     return ExitCode.OK
 
 
@@ -639,7 +639,8 @@ def parser() -> argparse.ArgumentParser:
                             help="fit each stress law (the --fit fields and the law's own "
                                  "numeric parameters) and say which the data support, by "
                                  "AICc and BIC; writes the table as CSV (-o, default "
-                                 "CASE_laws.csv), not fitted cases")
+                                 "CASE_laws.csv) and a plot of the fits beside it (.png), "
+                                 "not fitted cases")
     fit_parser.add_argument("--fixed", metavar="FIELD[,FIELD...]",
                             help="with --compare-laws: law parameters held at their case (or "
                                  "--set) values, e.g. law.parameters.sigma_ref")

@@ -24,7 +24,8 @@ Of a run driven by a piston, in place of ``area``, ``pressure`` and
 load on it, each shaded by the load or the velocity held, with the rest
 position and load under each load marked.
 
-Of a study: :func:`overlay_figure` (compare), :func:`sweep`, :func:`fit`.
+Of a study: :func:`overlay_figure` (compare), :func:`sweep`, :func:`fit`, :func:`laws`
+(a fit's comparison of laws).
 Every value is shown in the units :mod:`porolines.scales` gives people.
 """
 
@@ -513,6 +514,43 @@ def fit(result, path: Path) -> Path:
     top.set_title("\n".join(f"{e.path} = {e.value:.4g}{e.shown_unit}" for e in result.estimates),
                   fontsize=8)
     bottom.axhline(0, color="k", lw=0.8)
+    bottom.set_ylabel(f"data - model [{TEX.get(unit, unit)}]")
+    bottom.set_xlabel(f"time [{display('s', 'time')[1]}]")
+    return save(fig, path)
+
+
+def laws(comparison, path: Path) -> Path:
+    """The law comparison (:class:`porolines.selection.Comparison`): the
+    measured data (grey) with each fitted law's curve, and below each law's
+    residuals; a law's key gives its rms and Akaike weight, the preferred
+    law is drawn thickest. Laws that could not be fitted are left out."""
+    fits = [f for f in comparison.fits if f.result is not None]
+    fig = Figure(figsize=(7, 5.5), layout="constrained")
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1.4]})
+    measure, si_unit = fits[0].result.problem.measure
+    k, unit = display(si_unit, measure)
+    for index, item in enumerate(fits[0].result.problem.experiments):
+        top.plot(item.times, item.areas * k, ".", ms=3.5, color="0.45", zorder=3,
+                 label="measured" if index == 0 else None)
+    for index, f in enumerate(fits):
+        colour, preferred = f"C{index}", f.law == comparison.preferred
+        weight = "" if f.weight is None else f", weight {f.weight:.3g}"
+        label = (f"{f.law}{' (preferred)' if preferred else ''}: rms "
+                 f"{f.result.check['rms']:.3g} {TEX.get(unit, unit)}{weight}")
+        pieces = zip(f.result.problem.experiments, f.result.split(f.result.model),
+                     f.result.split(f.result.residuals))
+        for number, (item, model, residual) in enumerate(pieces):
+            top.plot(item.times, model * k, "-", lw=2.0 if preferred else 1.2, color=colour,
+                     label=label if number == 0 else None)
+            bottom.plot(item.times, residual * k, ".-", ms=3, lw=0.5, color=colour)
+    noise = fits[0].result.check["noise"]
+    if noise:
+        bottom.axhspan(-noise, noise, color="0.85", lw=0, label="+-1 noise estimated from the data")
+        bottom.legend(fontsize=7, loc="upper right")
+    bottom.axhline(0, color="k", lw=0.8)
+    top.set_ylabel(f"cavity {measure} [{TEX.get(unit, unit)}]")
+    top.legend(fontsize=8)
+    top.set_title(comparison.verdict.split(";")[0], fontsize=8, wrap=True)
     bottom.set_ylabel(f"data - model [{TEX.get(unit, unit)}]")
     bottom.set_xlabel(f"time [{display('s', 'time')[1]}]")
     return save(fig, path)

@@ -315,16 +315,26 @@ def lines(comparison: Comparison) -> list[str]:
     return out
 
 
-def table_path(cases: list[Path], output: str | None, force: bool) -> Path:
-    """Where the comparison's table goes: ``output``, or CASE_laws.csv
-    beside the first case; CaseError if it cannot be written there."""
+def outputs(cases: list[Path], output: str | None, force: bool) -> tuple[Path, Path]:
+    """Where the comparison goes: (the table: ``output``, or CASE_laws.csv
+    beside the first case; its plot: the same name with .png); CaseError if
+    either cannot be written there."""
     from .results import unwritable
 
-    path = Path(output) if output else cases[0].with_name(f"{cases[0].stem}_laws.csv")
-    problem = unwritable(path, (".csv",), force)
+    table = Path(output) if output else cases[0].with_name(f"{cases[0].stem}_laws.csv")
+    plot = table.with_suffix(".png")
+    problem = unwritable(table, (".csv",), force) or unwritable(plot, (".png",), force)
     if problem:
         raise CaseError([problem])
-    return path
+    return table, plot
+
+
+def write_outputs(comparison: Comparison, table: Path, plot: Path) -> list[Path]:
+    """The table (:func:`write_table`) and the plot of the fits and their
+    residuals (:func:`porolines.plots.laws`)."""
+    from . import plots
+
+    return [write_table(comparison, table), plots.laws(comparison, plot)]
 
 
 def write_table(comparison: Comparison, path: Path) -> Path:
