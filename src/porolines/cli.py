@@ -473,10 +473,12 @@ def cmd_fit(args) -> ExitCode:
         raise CaseError([f"{cases[0]}: --fixed holds law parameters in a comparison: give "
                          "--compare-laws too"])
     problem = fit.problem(cases, [Path(d) for d in args.data], args.set, fields, args.method)
+    noise, max_runs = _fit_limits(args, problem)
     files, plot = fit.outputs(cases, args.output, args.force)
     with Executor(args.workers, args.scheduler) as executor:  # warnings as soon as known
         result = fit.fit(problem, args.method, args.intervals, executor,
-                         on_warning=lambda w: print(f"porolines: warning: {w}", file=sys.stderr))
+                         on_warning=lambda w: print(f"porolines: warning: {w}", file=sys.stderr),
+                         noise=noise, max_runs=max_runs)
     written = fit.write_outputs(result, files, plot)
     if args.json:
         print(json.dumps(fit.report(result)))
@@ -489,6 +491,15 @@ def cmd_fit(args) -> ExitCode:
           f"({result.method}, {result.model_runs} model runs); wrote "
           + ", ".join(str(p) for p in written))
     return ExitCode.OK
+
+
+def _fit_limits(args, problem) -> tuple[float | None, int | None]:
+    """``--noise`` (SI) and ``--max-runs``, each None when not given."""
+    from . import fit
+
+    noise = None if args.noise is None else fit.given_noise(args.noise, problem)
+    runs = None if args.max_runs is None else fit.run_limit(args.max_runs, args.case[0])
+    return noise, runs
 
 
 def _names(text: str) -> list[str]:
@@ -505,11 +516,13 @@ def _compare_laws(args, cases: list[Path], fields: list[str]) -> ExitCode:
     problems = selection.problems(cases, [Path(d) for d in args.data], args.set, fields,
                                   _names(args.compare_laws), _names(args.fixed or ""),
                                   args.method)
+    noise, max_runs = _fit_limits(args, next(iter(problems.values())))
     table, plot = selection.outputs(cases, args.output, args.force)
     with Executor(args.workers, args.scheduler) as executor:
         comparison = selection.compare(
             problems, args.method, args.intervals, executor,
-            on_warning=lambda w: print(f"porolines: warning: {w}", file=sys.stderr))
+            on_warning=lambda w: print(f"porolines: warning: {w}", file=sys.stderr),
+            noise=noise, max_runs=max_runs)
     if comparison.preferred is None:
         return _fail(comparison.verdict, ExitCode.FAILED)
     written = selection.write_outputs(comparison, table, plot)
@@ -644,6 +657,13 @@ def parser() -> argparse.ArgumentParser:
     fit_parser.add_argument("--fixed", metavar="FIELD[,FIELD...]",
                             help="with --compare-laws: law parameters held at their case (or "
                                  "--set) values, e.g. law.parameters.sigma_ref")
+    fit_parser.add_argument("--noise", metavar="QUANTITY",
+                            help="the data's noise (one standard deviation, e.g. '3 mm^2'), "
+                                 "for the lack-of-fit test (default: estimated from the data)")
+    fit_parser.add_argument("--max-runs", metavar="N",
+                            help="the most model runs per experiment for the fit, its "
+                                 "profile intervals apart (default 200); beyond, it stops, "
+                                 "exit 1")
     fit_parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     _add_set(fit_parser, " in every case")
     fit_parser.add_argument("-o", "--output", help="fitted case file (default: CASE_fitted.yaml); "

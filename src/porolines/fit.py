@@ -185,6 +185,37 @@ class FitResult:
         return self.problem.settings(self.x)
 
 
+def given_noise(text: str, problem: Problem) -> float:
+    """The noise of the data given as ``--noise`` (``text``, a quantity in
+    units of the measured size, e.g. '3 mm^2'), in SI (m^2, m^3, ...);
+    CaseError, naming the first data file, unless it is positive."""
+    from .units import UNITS, parse
+
+    measure, si_unit = problem.measure
+    example = f"3 {display(si_unit, measure)[1]}"
+    source = problem.experiments[0].data_path
+    try:
+        value = parse(text, si_unit, str(UNITS.Quantity(1, si_unit).dimensionality), example)
+    except ValueError as exc:
+        raise CaseError([f"{source}: --noise: {exc}"]) from None
+    if not value > 0:
+        raise CaseError([f"{source}: --noise '{text}': the noise must be positive"])
+    return value
+
+
+def run_limit(text: str, source: str) -> int:
+    """``--max-runs`` (``text``): the most model runs per experiment a fit
+    may make, a whole number of 1 or more; CaseError naming ``source``."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise CaseError([f"{source}: --max-runs '{text}': give a whole number of model runs, "
+                         f"1 or more (default {leastsq.MAX_RUNS})"])
+    return value
+
+
 def preflight(problem: Problem) -> list[str]:
     """Warnings, before anything runs, of fields the data cannot constrain:
     K k without data during injection; every field with fewer points than
