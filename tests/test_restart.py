@@ -196,7 +196,9 @@ def files(folder: Path) -> dict:
     (["packing.Kk=1e-4 Pa*m^2"], "not the same physics as this case: packing.Kk"),
     (["numerics.cells=120"], "numerics.cells (here 120, there 100)"),
     (["law.name=hysteretic", "law.parameters.unloading=0.5"], "law.name"),
-    (["schedule.phases.0.duration=100 s"], "schedule does not begin with the 2 phase(s)"),
+    (["schedule.phases.0.duration=100 s"], "schedule does not begin with the 2 phase(s) that "),
+    (["schedule.phases.0.duration=100 s"], "phase 'injection 1' (schedule.phases.0) differs"),
+    (["schedule.phases.1.duration=100 s"], "phase 'relaxation 1' (schedule.phases.1) differs"),
     (["schedule.cycles=1"], "ran all 2 phases of this case already"),
 ])
 def test_restart_from_another_run_is_refused_with_one_line(workdir, capsys, change, message):
@@ -207,6 +209,51 @@ def test_restart_from_another_run_is_refused_with_one_line(workdir, capsys, chan
     status, out, err = run(capsys, "run", workdir / "q16.yaml", *overrides, "--restart", source)
     assert status == 2 and err.count("\n") == 1 and message in err, err
     assert files(workdir) == before  # nothing written or changed
+
+
+def test_a_continued_run_says_where_it_took_up_and_where_it_goes(workdir, capsys):
+    """Continuing q16.h5 into q16.h5 (the case's own output) is refused
+    with the way out (-o), nothing written; with -o the summary says the
+    time and the phase (its name, and its index as --set counts) where the
+    run took up the file: a phase that started there after a complete
+    result, one that went on there after an interrupted one. A source with
+    more phases than the case is told so, not that a phase differs."""
+    source = workdir / "q16.h5"
+    porolines.Simulation(load_case(workdir / "q16.yaml", fast(1))).solve(output=source)
+    more = [item for setting in fast(2) for item in ("--set", setting)]
+    before = files(workdir)
+    status, out, err = run(capsys, "run", workdir / "q16.yaml", *more, "--restart", source)
+    assert status == 2 and out == "" and err == (
+        f"porolines: {source} exists (the result this run continues); give -o OTHER.h5 for "
+        f"the continued run, or --force to overwrite {source}\n")
+    assert files(workdir) == before
+    two = workdir / "two.h5"
+    status, out, err = run(capsys, "run", workdir / "q16.yaml", *more, "--restart", source,
+                           "-o", two, "--no-plots")
+    assert status == 0, err
+    assert f"\n  continued from {source} at t = 270 s: phase 'injection 2' " \
+           "(schedule.phases.0) started there\n" in out, out
+    status, _, err = run(capsys, "run", workdir / "q16.yaml", *more, "--restart", source,
+                         "-o", two, "--no-plots")
+    assert status == 2 and f"{two} exists; give -o OTHER.h5" in err, err
+    fewer = [item for setting in fast(1) for item in ("--set", setting)]
+    status, _, err = run(capsys, "run", workdir / "q16.yaml", *fewer, "--restart", two,
+                         "-o", workdir / "three.h5")
+    assert status == 2 and "ran 4 phases, more than the 2 of this case's schedule" in err, err
+
+    outputs = []
+    with pytest.raises(porolines.SolverError):
+        porolines.Simulation(load_case(workdir / "q16.yaml", fast(2))).solve(
+            progress=lambda *args: outputs.append(args), stop=lambda: len(outputs) >= 20,
+            output=workdir / "cut.h5")
+    partial = workdir / "cut.partial.h5"
+    stopped = results.read(partial)[0]["time"][-1]
+    assert 0 < stopped < 135
+    status, out, err = run(capsys, "run", workdir / "q16.yaml", *more, "--restart", partial,
+                           "-o", workdir / "cut.h5", "--no-plots")
+    assert status == 0, err
+    assert f"  continued from {partial} at t = {stopped:.6g} s: phase 'injection 1' " \
+           "(schedule.phases.0) went on there\n" in out, out
 
 
 @pytest.mark.parametrize("kind", ["missing", "text", "other hdf5"])

@@ -194,6 +194,8 @@ def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
     size, quantity = solution[name], solution.quantity(name)
     show = lambda value: sim.scales.format(quantity, value / sim.scales.unit(quantity)[0])  # noqa: E731
     said = "piston position" if sim.parameters.piston else name
+    if plan is not None:
+        print(_continued_line(sim, plan.resume, restart))
     print(f"  largest {said} {show(size.max())}, final {show(size[-1])}")
     for line in _phase_lines(solution):
         print(line)
@@ -204,6 +206,17 @@ def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
         print(accuracy_line(solution.stats))
     print("  wrote " + ", ".join(str(path) for path in (out, *made)))
     return ExitCode.OK
+
+
+def _continued_line(sim: Simulation, resume, source: Path) -> str:
+    """Where a run took up the result ``source`` (a
+    :class:`porolines.restart.Resume`): the time, and the phase that went
+    on or started there, named as --set counts it."""
+    from .restart import phase_place
+
+    how = "went on" if resume.within else "started"
+    return (f"  continued from {source} at t = {sim.scales.format('time', resume.time, 6)}: "
+            f"phase {phase_place(sim.case, resume.index)} {how} there")
 
 
 def _phase_lines(solution) -> list[str]:

@@ -70,10 +70,14 @@ def resume_point(sim, previous: Solution, source: str):
     kept = records if ended else records[:index]
     ran = index + 1
     theirs, ours = _case_of(previous, source).parameters().phases, sim.parameters.phases
+    if ran > len(ours):
+        raise RestartError(f"{source}: ran {ran} phases, more than the {len(ours)} of this "
+                           "case's schedule: lengthen it (schedule.cycles) to continue it")
     for k in range(ran):
-        if k >= len(ours) or _spec(theirs[k]) != _spec(ours[k]):
+        if _spec(theirs[k]) != _spec(ours[k]):
             raise RestartError(f"{source}: this case's schedule does not begin with the "
-                               f"{ran} phase(s) that {source} ran (phase {k + 1} differs)")
+                               f"{ran} phase(s) that {source} ran: phase "
+                               f"{phase_place(sim.case, k)} differs")
     if ended and ran == len(ours):
         raise RestartError(f"{source}: ran all {ran} phases of this case already; "
                            "lengthen the schedule to continue it")
@@ -87,6 +91,13 @@ def resume_point(sim, previous: Solution, source: str):
     start = records[index].start / factor if len(records) > index \
         else float(previous["time"][first]) / factor
     return Resume(index, start, time, np.asarray(h.y[last]), branch, True), kept
+
+
+def phase_place(case: Case, index: int) -> str:
+    """Phase ``index`` of a run (from 0, over every cycle) by its name and
+    its place in the case, as --set counts: "'injection 2' (schedule.phases.0)"."""
+    name = case.parameters().phases[index].name
+    return f"'{name}' (schedule.phases.{index % len(case.schedule.phases)})"
 
 
 def _spec(phase) -> tuple:

@@ -170,12 +170,17 @@ def unwritable(out: Path, suffixes: tuple, force: bool, folder: bool = False) ->
 
 
 def unwritable_run(out: Path, force: bool, folder: bool, restart: Path | None) -> str | None:
-    """Why a run cannot write its result to ``out`` (see :func:`unwritable`),
-    or leave its partial file there: a partial file of an earlier run is
-    never overwritten, unless ``force``, or this run continues it."""
-    problem = unwritable(out, (".h5", ".hdf5"), force, folder)
+    """Why a run cannot write its result to ``out`` (see :func:`unwritable`;
+    a run that continues ``restart`` is told to give another -o), or leave
+    its partial file there: a partial file of an earlier run is never
+    overwritten, unless ``force``, or this run continues it."""
+    problem = unwritable(out, (".h5", ".hdf5"), force or restart is not None, folder)
     if problem:
         return problem
+    if restart is not None and out.exists() and not force:
+        continued = " (the result this run continues)" if out.resolve() == restart.resolve() else ""
+        return (f"{out} exists{continued}; give -o OTHER.h5 for the continued run, or --force "
+                f"to overwrite {out}")
     partial = partial_path(out)
     if partial.exists() and not force and (restart is None or
                                            partial.resolve() != restart.resolve()):
