@@ -39,6 +39,7 @@ def test_a_given_noise_replaces_the_estimate(workdir, capsys, data):
     assert check["rms_over_noise"] == pytest.approx(check["rms"] / 2.0, rel=1e-12)
     assert check["rms_too_large"] and 3.5 < check["rms_over_noise"] < 5.5
     assert "times the noise given, 2 mm^2" in err
+    assert "\r" not in err and "model runs, best rms" not in err  # no terminal: no progress
     status, out, err = _fit(capsys, workdir, data, "--json", "--force")
     assert status == 0 and json.loads(out)["lack_of_fit"] is False, err
 
@@ -78,3 +79,31 @@ def test_bad_noise_and_run_limits_are_one_line_exit_2(workdir, capsys, data, nam
     assert status == 2 and out == "" and len(err.strip().splitlines()) == 1, err
     assert message in err, err
     assert set(workdir.iterdir()) == before
+
+
+def test_the_progress_line_bounds_the_time_left():
+    """10 runs in 4 s of a limit of 200: at most 190 x 0.4 s = 76 s, said
+    '1 min'; 0.002 m^2 is 2000 mm^2."""
+    from types import SimpleNamespace
+
+    from porolines.fit import FitProgress
+
+    times = iter([100.0, 104.0])
+    problem = SimpleNamespace(measure=("area", "m^2"))
+    line = FitProgress(problem, clock=lambda: next(times)).line(10, 2e-3, 200)
+    assert line == "fit: 10 model runs, best rms 2e+03 mm^2; at most 1 min left (limit 200 runs)"
+
+
+def test_a_fit_reports_its_runs_and_best_rms_as_it_goes(workdir, data):
+    """The runs told rise to the fit's own count; the best rms never rises
+    and ends at the fitted rms; a terminal-less command line shows none."""
+    from porolines import fit
+
+    problem = fit.problem([workdir / "q16.yaml"], [data], SETS, list(fit.DEFAULT_FIELDS))
+    told = []
+    result = fit.fit(problem, intervals="linearised",
+                     on_progress=lambda runs, rms, limit: told.append((runs, rms, limit)))
+    runs, best, limits = zip(*told)
+    assert list(runs) == sorted(set(runs)) and runs[-1] == result.model_runs
+    assert all(b <= a for a, b in zip(best, best[1:])) and set(limits) == {200}
+    assert best[-1] == pytest.approx(result.rms, rel=1e-12)

@@ -488,10 +488,14 @@ def cmd_fit(args) -> ExitCode:
     problem = fit.problem(cases, [Path(d) for d in args.data], args.set, fields, args.method)
     noise, max_runs = _fit_limits(args, problem)
     files, plot = fit.outputs(cases, args.output, args.force)
+    progress = _FitLine(sys.stderr, fit.FitProgress(problem))
     with Executor(args.workers, args.scheduler) as executor:  # warnings as soon as known
-        result = fit.fit(problem, args.method, args.intervals, executor,
-                         on_warning=lambda w: print(f"porolines: warning: {w}", file=sys.stderr),
-                         noise=noise, max_runs=max_runs)
+        try:
+            result = fit.fit(problem, args.method, args.intervals, executor,
+                             on_warning=progress.warn, noise=noise, max_runs=max_runs,
+                             on_progress=progress)
+        finally:
+            progress.close()
     written = fit.write_outputs(result, files, plot)
     if args.json:
         print(json.dumps(fit.report(result)))
@@ -504,6 +508,31 @@ def cmd_fit(args) -> ExitCode:
           f"({result.method}, {result.model_runs} model runs); wrote "
           + ", ".join(str(p) for p in written))
     return ExitCode.OK
+
+
+class _FitLine:
+    """A fit's progress (:class:`porolines.fit.FitProgress`), one line kept
+    current on a terminal (stderr), silent otherwise; warnings go on lines
+    of their own."""
+
+    def __init__(self, stream, progress):
+        self.stream, self.progress = stream, progress
+        self.live, self.shown = stream.isatty(), False
+
+    def __call__(self, runs, rms, limit):
+        if self.live:
+            self.stream.write(f"\r\033[K  {self.progress.line(runs, rms, limit)}")
+            self.stream.flush()
+            self.shown = True
+
+    def warn(self, line: str):
+        self.close()
+        print(f"porolines: warning: {line}", file=self.stream)
+
+    def close(self):
+        if self.shown:
+            self.stream.write("\n")
+            self.shown = False
 
 
 def _fit_limits(args, problem) -> tuple[float | None, int | None]:

@@ -216,6 +216,32 @@ def run_limit(text: str, source: str) -> int:
     return value
 
 
+class FitProgress:
+    """The progress line of a fit: ``line(runs, rms, limit)`` (rms in m^2),
+    e.g. ``fit: 24 model runs, best rms 8.64 mm^2; at most 30 s left (limit
+    200 runs)``. The time left is a bound: the wall time per run so far
+    times the runs left to the limit (a fit that converges stops sooner)."""
+
+    def __init__(self, problem: Problem, clock=None):
+        import time
+
+        self.clock = clock or time.perf_counter
+        self.start = self.clock()
+        measure, si_unit = problem.measure
+        self.factor, self.unit = display(si_unit, measure)
+
+    def line(self, runs: int, rms: float, limit: int) -> str:
+        from .progress import wall_time
+
+        text = (f"fit: {runs} model run{'' if runs == 1 else 's'}, best rms "
+                f"{rms * self.factor:.3g} {self.unit}")
+        left = (self.clock() - self.start) / runs * max(limit - runs, 0) if runs else None
+        if left is None:
+            return text
+        bound = "less than 1 s" if left < 1 else f"at most {wall_time(left)}"
+        return f"{text}; {bound} left (limit {limit} runs)"
+
+
 def preflight(problem: Problem) -> list[str]:
     """Warnings, before anything runs, of fields the data cannot constrain:
     K k without data during injection; every field with fewer points than
@@ -237,7 +263,7 @@ def preflight(problem: Problem) -> list[str]:
 
 def fit(problem: Problem, method: str = "joint", intervals: str = "auto",
         executor: Executor | None = None, on_warning=None, noise: float | None = None,
-        max_runs: int | None = None) -> FitResult:
+        max_runs: int | None = None, on_progress=None) -> FitResult:
     """Fit the problem's fields to its data by ``method`` (joint or sequential);
     ``intervals``: 'auto' (linearised, profiled where the check finds them
     poor), 'linearised' or 'profile' (every field). ``executor`` runs the
@@ -247,14 +273,21 @@ def fit(problem: Problem, method: str = "joint", intervals: str = "auto",
     ``noise`` (m^2, or m^3): the data's noise if known, else estimated from
     them. At most ``max_runs`` model runs per experiment for the fit (and
     ``intervals.PROFILE_RUNS`` for each profile end; ``max_runs`` defaults
-    to ``leastsq.MAX_RUNS``): RunLimit beyond."""
+    to ``leastsq.MAX_RUNS``): RunLimit beyond. ``on_progress`` (if given)
+    gets (model runs, the smallest rms residual so far in m^2, the run
+    limit) after each batch of the fit's own runs (the profile intervals'
+    runs, in workers, are counted when they end)."""
     early = preflight(problem)
     for line in early:
         if on_warning:
             on_warning(line)
     executor = executor or Executor()
     limit = (leastsq.MAX_RUNS if max_runs is None else max_runs) * len(problem.experiments)
-    model = Model(problem, executor, limit)
+    told = None
+    if on_progress:
+        scale = problem.area_scale / math.sqrt(problem.data.size)
+        told = lambda runs, best: on_progress(runs, math.sqrt(best) * scale, limit)  # noqa: E731
+    model = Model(problem, executor, limit, told)
     try:
         result = _fit(model, method, intervals)
     except RunLimit as exc:  # one line: why the fit could not converge, if known

@@ -114,12 +114,15 @@ def _run(job):
 
 class Model:
     """The model's areas for parameter vectors x (shape (P,)), every
-    experiment's run through ``executor``; ``runs`` counts the solves."""
+    experiment's run through ``executor``; ``runs`` counts the solves,
+    ``best`` is the smallest sum of squared residuals met so far.
+    ``on_progress`` (if given) is called with (runs, best) after each batch."""
 
     def __init__(self, problem: Problem, executor: Executor | None = None,
-                 limit: int | None = None):
+                 limit: int | None = None, on_progress=None):
         self.problem, self.executor = problem, executor or Executor()
         self.runs = 0
+        self.best, self.on_progress = math.inf, on_progress
         self.limit = limit  # the most runs it may make (RunLimit beyond); None: no limit
         self._own = 0
         self._cache: dict[tuple, np.ndarray] = {}
@@ -145,6 +148,9 @@ class Model:
                     self.failure = part
             self._cache[x] = np.concatenate([np.full(e.times.size, np.nan) if isinstance(p, str)
                                              else p for e, p in zip(experiments, parts)])
+            self.best = min(self.best, self._rss(self._cache[x]))
+        if jobs and self.on_progress:
+            self.on_progress(self.runs, self.best)
         return [self._cache[self._key(x)] for x in xs]
 
     @staticmethod
@@ -157,9 +163,12 @@ class Model:
 
     def rss(self, xs: list[np.ndarray]) -> np.ndarray:
         """The sum of squared residuals at each x (inf where a run failed)."""
-        sums = [float(np.sum(((a - self.problem.data) / self.problem.area_scale) ** 2))
-                for a in self.areas(xs)]
-        return np.array([s if math.isfinite(s) else math.inf for s in sums])
+        return np.array([self._rss(a) for a in self.areas(xs)])
+
+    def _rss(self, areas: np.ndarray) -> float:
+        """The sum of squared residuals of model ``areas`` (M,), inf if a run failed."""
+        total = float(np.sum(((areas - self.problem.data) / self.problem.area_scale) ** 2))
+        return total if math.isfinite(total) else math.inf
 
     def jacobian(self, x, free) -> np.ndarray:
         """d residuals / d x for the fields ``free`` (indices), shape

@@ -27,7 +27,7 @@ class Progress:
         left = self.wall_left(index, elapsed)
         if left is None:
             return text
-        return f"{text}; {'less than 1 s' if left < 1 else 'about ' + _wall(left)} left"
+        return f"{text}; {'less than 1 s' if left < 1 else 'about ' + wall_time(left)} left"
 
     def wall_left(self, index: int, elapsed: float) -> float | None:
         """Wall seconds the run should still take (None while unknown)."""
@@ -48,7 +48,7 @@ class Progress:
         return None
 
 
-def _wall(seconds: float) -> str:
+def wall_time(seconds: float) -> str:
     """A wall time as people say it: '8 s', '3 min', '1 h 20 min'."""
     if seconds < 60:
         return f"{seconds:.0f} s"
