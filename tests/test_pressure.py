@@ -140,6 +140,31 @@ def test_a_pressure_case_runs_and_records_its_rate(workdir, capsys):
     assert np.all(np.diff(rate) > 0) and 0.99 * 15.86 < rate[-1] * 6e7 < 15.86
 
 
+def test_a_held_pressure_of_zero_draws_fluid_back_and_the_summary_says_so(workdir, capsys):
+    """cases/pressure.yaml relaxing at 0 Pa instead of 0 mL/min: the
+    cavity pushes fluid back out through the port, the injection rate is
+    negative throughout the relaxation, most so as it starts (measured:
+    -1.57 mL/min at N = 100), and the summary says so in one line under that
+    phase; the shipped case (a held rate of 0) has no such line."""
+    from porolines import results
+
+    path = workdir / "pressure.yaml"
+    status, out, err = run(capsys, "run", path, "--set", "numerics.cells=100", "--no-plots")
+    assert status == 0 and "negative" not in out, err
+    zero = "schedule.phases.1={name: relaxation, pressure: 0 Pa, duration: 135 s}"
+    status, out, err = run(capsys, "run", path, "--set", "numerics.cells=100", "--set", zero,
+                           "--no-plots", "--force")
+    assert status == 0, err
+    sol, _ = results.read(path.with_suffix(".h5"))
+    rate = sol["injection rate"][sol.phase_slice(1)] * 6e7  # mL/min
+    assert np.all(rate < 0) and np.argmin(rate) == 0 and -1.6 < rate[0] < -1.5
+    lines = out.splitlines()
+    where = lines.index("  relaxation: 135 to 270 s, ended by duration")
+    assert lines[where + 1] == (f"    injection rate negative, down to {rate[0]:.3g} mL/min at "
+                                "t = 135 s: fluid drawn back through the port")
+    assert sum("negative" in line for line in lines) == 1
+
+
 @pytest.mark.parametrize("integrator", ["explicit", "ida"])
 def test_holding_the_pressure_a_rate_reached_continues_the_rate_and_the_state(integrator):
     """A rate phase, then a phase holding the injection pressure it ended

@@ -222,7 +222,8 @@ def _continued_line(sim: Simulation, resume, source: Path) -> str:
 def _phase_lines(solution) -> list[str]:
     """Each phase that ran, when and why it ended; a name that several
     phases share (unnamed phases are all 'injection') followed by what
-    each held ('injection at 8 mL/min')."""
+    each held ('injection at 8 mL/min'); a line more where its injection
+    rate went negative (a held pressure of 0 Pa draws fluid back)."""
     from .scales import HELD
 
     factor, label = display(solution.units("time"), "time")  # s, or T_pe
@@ -234,6 +235,12 @@ def _phase_lines(solution) -> list[str]:
             if names.count(record.name) > 1 else ""
         lines.append(f"  {record.name}{at}: {record.start * factor:.4g} to "
                      f"{record.end * factor:.4g} {label}, ended by {record.reason}")
+        back = solution.drawn_back(index)
+        if back is not None:
+            rate = back[1] / solution.scales.unit("rate")[0]
+            lines.append(f"    injection rate negative, down to "
+                         f"{solution.scales.format('rate', rate, 3)} at t = "
+                         f"{back[0] * factor:.4g} {label}: fluid drawn back through the port")
     return lines
 
 

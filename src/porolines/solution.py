@@ -238,6 +238,21 @@ class Solution:
         control = self.phase_controls[index]
         return control, self.scales.to_model(HELD[control], self.phase_rates[index])
 
+    def drawn_back(self, index: int) -> tuple[float, float] | None:
+        """Where the injection rate of phase ``index`` is most negative
+        (fluid drawn back out through the port, as holding a pressure below
+        the cavity's does, 0 Pa say): (time, rate) in the solution's units;
+        None where it stays >= 0 (to 1e-9 of the run's largest rate) or the
+        run has no port (a piston)."""
+        here = self.phase_slice(index)
+        if "injection rate" not in self.names or here.stop == here.start:
+            return None
+        rate = self["injection rate"]
+        k = here.start + int(np.argmin(rate[here]))
+        if rate[k] >= -1e-9 * np.max(np.abs(rate)):
+            return None
+        return float(self["time"][k]), float(rate[k])
+
     def phase_slice(self, index: int) -> slice:
         """The outputs of phase ``index`` (its start and end included)."""
         where = np.flatnonzero(self.phase == index)
