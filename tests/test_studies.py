@@ -5,7 +5,7 @@ import csv
 import numpy as np
 import pytest
 
-from porolines import results
+from porolines import results, studies
 
 from helpers import run
 
@@ -101,6 +101,15 @@ def test_studies_keep_every_result_and_refuse_to_overwrite(workdir, capsys):
     assert status == 2 and "not both" in err
 
 
+def test_a_swept_field_is_named_as_people_name_it():
+    assert studies.field_name("schedule.phases.0.rate") == "injection rate Q"
+    assert studies.field_name("schedule.phases.2.pressure") == \
+        "injection pressure P of schedule.phases.2"
+    assert studies.field_name("packing.Kk") == "K k"
+    assert studies.field_name("law.parameters.unloading") == "unloading / loading viscosity"
+    assert studies.field_name("numerics.cells") == "numerics.cells"  # no other name
+
+
 def test_sweep_axis_is_in_the_units_of_the_first_value():
     from porolines.studies import sweep_axis as _sweep_axis
 
@@ -140,11 +149,18 @@ def test_sweep_on_a_dask_cluster_matches_the_local_pool(workdir, capsys):
         np.testing.assert_array_equal(remote["porosity change"], local["porosity change"])
 
 
-def test_a_rate_sweep_of_the_one_rate_case_reaches_each_steady_area(workdir, capsys):
+def test_a_rate_sweep_of_the_one_rate_case_reaches_each_steady_area(workdir, capsys,
+                                                                   monkeypatch):
     """cases/rate_sweep.yaml (Fig. 2c): one run per rate, each held until
     steady, ends within 0.1 % of the semi-analytic steady area (measured
     0.06 % at 16 mL/min: the steady event stops at |da/dt| = 1e-6 b/T_pe);
-    the CSV has the swept rate in its units."""
+    the CSV has the swept rate in its units, and no note (no half-time was
+    due: nothing relaxes); the plot names the rate and starts at area 0."""
+    from porolines import plots
+
+    figures = []
+    save = plots.save
+    monkeypatch.setattr(plots, "save", lambda fig, path: figures.append(fig) or save(fig, path))
     status, out, err = run(capsys, "sweep", workdir / "rate_sweep.yaml", "--vary",
                            "schedule.phases.0.rate=4 mL/min,16 mL/min,28 mL/min",
                            "--set", "numerics.cells=100", "-o", workdir / "sw")
@@ -158,7 +174,9 @@ def test_a_rate_sweep_of_the_one_rate_case_reaches_each_steady_area(workdir, cap
     np.testing.assert_allclose(final, steady, rtol=1e-3)
     assert np.all(final < steady)  # approached from below
     assert [float(r["largest_area [mm^2]"]) for r in rows] == pytest.approx(final, rel=1e-12)
-    assert all(r["note"] == "no injection followed by relaxation: no half-time" for r in rows)
+    assert all("note" not in r for r in rows) and "note" not in out
+    ax = figures[0].axes[0]
+    assert ax.get_xlabel() == "injection rate Q [mL/min]" and ax.get_ylim()[0] == 0
     assert "nan" not in out and "nan" not in (workdir / "sw" / "sweep.csv").read_text()
 
 

@@ -471,10 +471,11 @@ def cmd_sweep(args) -> ExitCode:
 
 def _sweep(args, study, field, x, unit) -> ExitCode:
     from . import plots
+    from .studies import field_name
 
     steady = study.steady_areas()
     runs, written = _run_study(args, study, study.sweep_columns(field, x, unit))
-    plots.sweep(x, steady, study.area_unit, f"{field}{unit}", study.plot_path,
+    plots.sweep(x, steady, study.area_unit, f"{field_name(field)}{unit}", study.plot_path,
                 study.largest_areas(runs), study.measure)
     written.insert(1, study.plot_path)
     print("wrote " + ", ".join(map(str, written)))

@@ -488,6 +488,7 @@ def sweep(values, steady_areas, area_unit: str, xlabel: str, path: Path, reached
         ax.plot(values, numbers(reached), "x", color="tab:red", label=f"largest {measure} of the run")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(f"steady cavity {measure} [{TEX.get(area_unit, area_unit)}]")
+    ax.set_ylim(bottom=0)  # as the rates plot: an area's size, not only its change
     ax.legend(fontsize=8)
     return save(fig, path)
 

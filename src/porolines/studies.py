@@ -135,6 +135,31 @@ def sweep_axis(source: str, field: str, values: list[str]) -> tuple[list[float],
     return x, f" [{values[0][number.end():].strip() if number else f'{first:~}'}]"
 
 
+# what people call the fields a sweep varies most, for its plot's axis
+FIELD_NAMES = {"rate": "injection rate Q", "pressure": "injection pressure P",
+               "load": "load P on the piston", "wall_velocity": "wall velocity",
+               "duration": "phase duration", "packing.Kk": "K k", "packing.etak": "eta k",
+               "packing.porosity": "porosity phi_f0", "packing.bulk_modulus": "bulk modulus K",
+               "packing.permeability": "permeability k",
+               "packing.skeleton_viscosity": "skeleton viscosity eta",
+               "fluid.viscosity": "fluid viscosity mu", "cell.outer_radius": "cell radius b",
+               "cell.port_radius": "port radius a0", "cell.gap": "gap h",
+               "dimensionless.beta": "beta", "dimensionless.a0": "port radius a0 / b",
+               "law.parameters.unloading": "unloading / loading viscosity",
+               "law.parameters.sigma_ref": "sigma_ref", "law.parameters.exponent": "exponent m"}
+
+
+def field_name(field: str) -> str:
+    """A swept field as people name it ('injection rate Q' for
+    schedule.phases.K.rate, with the phase when the sweep is not of the
+    first); the dotted path itself where it has no such name."""
+    parts = field.split(".")
+    if len(parts) == 4 and parts[:2] == ["schedule", "phases"] and parts[3] in FIELD_NAMES:
+        phase = "" if parts[2] == "0" else f" of schedule.phases.{parts[2]}"
+        return FIELD_NAMES[parts[3]] + phase
+    return FIELD_NAMES.get(field, field)
+
+
 @dataclass
 class Cycle:
     """What one injection and the relaxation after it did, in the
@@ -161,7 +186,7 @@ def relaxation_cycles(sol: Solution, port_area: float) -> list[Cycle]:
     cycles, held = [], [sol.held(k)[1] for k in range(len(sol.phase_names))]
     for k in range(len(held) - 1):
         inject, relax = sol.phase_slice(k), sol.phase_slice(k + 1)
-        if not (held[k] > 0 and held[k + 1] == 0) or relax.stop - relax.start < 2:
+        if not _is_cycle(held[k], held[k + 1]) or relax.stop - relax.start < 2:
             continue
         t, size = sol["time"][relax], sol[sol.size_name]
         a, da_dt = sol["cavity radius"][relax], sol["cavity velocity"][relax]
@@ -174,6 +199,18 @@ def relaxation_cycles(sol: Solution, port_area: float) -> list[Cycle]:
                             times[0], levels[0], times[1], float(scale * a[-1] ** d),
                             float(t[-1] - t[0])))
     return cycles
+
+
+def _is_cycle(before: float, after: float) -> bool:
+    """Whether a phase holding ``before`` and the next, holding ``after``,
+    are an injection and its relaxation (a cycle with a half-time)."""
+    return before > 0 and after == 0
+
+
+def asks_for_half_time(sim: Simulation) -> bool:
+    """Whether the schedule has an injection followed by a relaxation."""
+    phases = sim.parameters.phases
+    return any(_is_cycle(a.rate, b.rate) for a, b in zip(phases, phases[1:]))
 
 
 def relaxation_half_time(sol: Solution, port_area: float) -> float | None:
@@ -294,11 +331,12 @@ class Study:
                              f"final_{word} [{area_unit}]": cycle.final_area * area,
                              "note": _note(cycle, time, time_unit), "file": str(path),
                              "completed": error is None})
-            if not cycles and len(sol):  # the whole run's areas, and why there is no half-time
+            if not cycles and len(sol):  # the whole run's areas; why no half-time, if one was due
                 size = sol[sol.size_name]
+                note = {"note": "ended before a relaxation followed an injection: no half-time"}
                 rows.append({**row, f"largest_{word} [{area_unit}]": size.max() * area,
                              f"final_{word} [{area_unit}]": size[-1] * area,
-                             "note": "no injection followed by relaxation: no half-time",
+                             **(note if asks_for_half_time(item.simulation) else {}),
                              "file": str(path), "completed": error is None})
             elif not cycles:
                 rows.append({**row, "note": "no outputs", "file": str(path),
