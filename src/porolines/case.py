@@ -17,6 +17,7 @@ from pydantic import (BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, 
 
 from .geometry import GEOMETRIES, Geometry
 from .integrators import CHOICES
+from .outputs import FIELDS as OUTPUT_FIELDS, stored_name
 from .scales import HELD, Scales
 from .units import context_of, si
 
@@ -252,8 +253,7 @@ class Numerics(Strict):
         return self
 
 
-FIELDS = ("r", "r_faces", "porosity_change", "porosity", "stress", "pressure", "displacement",
-          "solid_velocity")
+FIELDS = tuple(stored_name(name) for name in OUTPUT_FIELDS)  # as output.fields names them
 
 
 class Output(Strict):

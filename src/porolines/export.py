@@ -17,7 +17,8 @@ import numpy as np
 from .errors import ExportError
 from .files import FileFault, replacing
 from .scales import display
-from .solution import FIELDS, Solution, scalar_names, stored_name
+from .outputs import FIELDS, scalar_names, stored_name
+from .solution import Solution
 from .units import parse
 
 

@@ -41,7 +41,8 @@ from matplotlib.patches import Patch
 
 from .files import replacing
 from .scales import HELD, display
-from .solution import Solution, stored_name
+from .outputs import stored_name
+from .solution import Solution
 
 FORMATS = ("png", "pdf", "svg")
 TEX = {"mm^2": "mm$^2$", "b^2": "$b^2$", "b": "$b$", "T_pe": "$T_{pe}$", "alpha": r"$\alpha$",

@@ -83,8 +83,8 @@ from .geometry import GEOMETRIES
 from .grid import Grid
 from .residual import Kinematics
 from .scales import HELD, SI, Scales
-from .solution import (FIELDS, SCALARS, History, PhaseRecord, Solution, derived, replay,
-                       scalar_names, scalar_of, stored_name)
+from .outputs import FIELDS, SCALARS, scalar_names, stored_name
+from .solution import History, PhaseRecord, Solution, derived, replay, scalar_of
 
 STRINGS = h5py.string_dtype()
 SCALE_KEYS = ("length", "time", "stress", "porosity", "rate", "volume")  # of Scales
@@ -92,7 +92,7 @@ DATASETS = {name: stored_name(name) for name in SCALARS}  # the series' datasets
 # where files written before issue 26 kept the cavity's series (read still)
 OLD_DATASETS = {"cavity radius": "cavity/radius", "cavity area": "cavity/area",
                 "cavity volume": "cavity/volume", "cavity velocity": "cavity/velocity"}
-# steady block name -> (quantity, long name), as porolines.solution.SCALARS
+# steady block name -> (quantity, long name), as porolines.outputs.SCALARS
 STEADY = {"rate": ("rate", "injection rate Q (given, or found for a held pressure)"),
           "alpha": ("1", "dimensionless injection rate alpha"),
           "cavity_radius": ("length", "steady cavity radius a"),

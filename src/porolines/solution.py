@@ -13,40 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .outputs import FIELDS, SCALARS, VARIABLES, scalar_names
 from .residual import Kinematics, State
 from .scales import HELD, Scales
 
-# name -> (quantity, description); quantities as in porolines.scales
-SCALARS = {
-    "time": ("time", "time since the start of the run"),
-    "cavity radius": ("length", "radius a of the cavity"),
-    "cavity area": ("area", "cavity area pi a^2 (cylindrical cells)"),
-    "cavity volume": ("volume", "cavity volume: 4/3 pi a^3 (spherical), A a (planar)"),
-    "cavity velocity": ("velocity", "da/dt"),
-    "injection pressure": ("stress", "fluid pressure at the wall, p(a)"),
-    "injection rate": ("rate", "injection rate Q"),
-    "piston load": ("stress", "load on the piston, P = p(a) - sigma(a) (total stress)"),
-    "drainage rate": ("rate", "fluid volume rate leaving the cell at the rim"),
-}
-# what a piston's run reports in place of the fluid cavity's injection
-PISTON_SCALARS = {"injection pressure": "piston load", "injection rate": "drainage rate"}
-FIELDS = {
-    "r": ("length", "radius of the cell centres"),
-    "r faces": ("length", "radius of the cell faces, shape (time, N + 1)"),
-    "porosity change": ("1", "phi = (phi_f - phi_f0)/(1 - phi_f0)"),
-    "porosity": ("1", "porosity phi_f"),
-    "stress": ("stress", "effective stress sigma'"),
-    "pressure": ("stress", "fluid pressure, 0 at the rim"),
-    "displacement": ("length", "radial solid displacement u_r"),
-    "solid velocity": ("velocity", "radial solid velocity v_s"),
-}
-VARIABLES = {**SCALARS, **FIELDS}
-
-
-def stored_name(name: str) -> str:
-    """A variable's name in result files and CSV headers: "cavity radius"
-    -> "cavity_radius" (the one rule)."""
-    return name.replace(" ", "_")
 # why a phase ended
 REASONS = ("duration", "steady", "closed", "limit: zero porosity", "limit: rim",
            "interrupted", "failed")
@@ -257,16 +227,6 @@ class Solution:
         """The outputs of phase ``index`` (its start and end included)."""
         where = np.flatnonzero(self.phase == index)
         return slice(where[0], where[-1] + 1) if where.size else slice(0, 0)
-
-
-def scalar_names(geometry, piston: str | None = None) -> list[str]:
-    """The scalar outputs of a run in a geometry (:mod:`porolines.geometry`),
-    with a fluid cavity (``piston`` None) or a piston at the wall (its load
-    and the drainage in place of the injection's pressure and rate)."""
-    sizes, instead = ("cavity area", "cavity volume"), PISTON_SCALARS.values()
-    names = [name for name in SCALARS if name not in instead
-             and (name not in sizes or name == geometry.size_name)]
-    return [PISTON_SCALARS.get(name, name) for name in names] if piston else names
 
 
 def scalar_of(history: History, kinematics: Kinematics, name: str, rows=slice(None)
