@@ -11,6 +11,7 @@ from typing import get_args
 import yaml
 from pydantic import BaseModel, ValidationError
 
+from .booleans import refuse_yes_no
 from .case import Case
 from .errors import CaseError, LawError, closest
 from .integrators import choose
@@ -23,9 +24,34 @@ from .units import context_of
 LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
-def read_yaml(text: str):
-    """The data of a YAML text (yaml.YAMLError if malformed)."""
-    return yaml.load(text, Loader=LOADER)
+class _UniqueKeys(LOADER):
+    """The loader, refusing a key given twice in one mapping (PyYAML keeps
+    the last silently: ``cell: {geometry: spherical, geometry: planar}``
+    would be a planar cell)."""
+
+    def construct_mapping(self, node, deep=False):
+        lines = {}  # the line of each key, from 1
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":  # '<<: *base' may repeat keys
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                again = key in lines
+            except TypeError:  # an unhashable key: the constructor below says so
+                continue
+            if again:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"'{key}' is given twice in one mapping (first on line "
+                    f"{lines[key]})", key_node.start_mark)
+            lines[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep)
+
+
+def read_yaml(text: str, unique_keys: bool = True):
+    """The data of a YAML text (yaml.YAMLError if malformed, or if a key is
+    given twice in a mapping, unless ``unique_keys`` is false: a case kept
+    in a result written before porolines refused them)."""
+    return yaml.load(text, Loader=_UniqueKeys if unique_keys else LOADER)
 
 
 def _location(loc) -> str:
@@ -159,6 +185,7 @@ def parse_case(data, source: str, directory: Path = Path("."), where=None) -> Ca
         raise CaseError([f"{source}: expected a mapping of sections (cell, fluid, ...), "
                          f"got {type(data).__name__}"])
     try:
+        refuse_yes_no(Case, data)
         case = Case.model_validate(data, context=context_of(data))
     except ValidationError as exc:
         where = where() if callable(where) else where

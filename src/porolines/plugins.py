@@ -32,6 +32,7 @@ import pluggy
 from pydantic import ValidationError
 
 from . import hookspecs
+from .booleans import refuse_yes_no
 from .errors import LawError, PluginError, did_you_mean
 from .laws import Law, PermeabilityLaw, SpringAndDashpot, StressLaw
 
@@ -166,6 +167,7 @@ def _validated(entry: Registered, name: str, parameters: dict | None, candidates
     problem, a parameter this law does not have with the laws among
     ``candidates`` that do (chosen by the case field ``chosen_by``)."""
     try:
+        refuse_yes_no(entry.cls.Parameters, parameters or {})
         return entry.cls.Parameters.model_validate(parameters or {}, context=context)
     except ValidationError as exc:
         known = entry.cls.Parameters.model_fields

@@ -109,7 +109,7 @@ def _case_of(previous: Solution, source: str) -> Case:
     """The case that made ``previous``, from the YAML it carries (validated
     as data: its laws are not made)."""
     try:
-        return Case.model_validate(read_yaml(previous.case))
+        return Case.model_validate(read_yaml(previous.case, unique_keys=False))
     except (YAMLError, ValidationError, TypeError):
         raise RestartError(f"{source}: its case cannot be read back") from None
 
