@@ -25,6 +25,33 @@ schedule:
 numerics: {output_interval: 1 s}
 """
 
+NAN_PERMEABILITY = """\
+import numpy as np
+from porolines import PermeabilityLaw, hookimpl
+
+class NanK(PermeabilityLaw):
+    name = "nan-k"
+
+    def relative(self, phi):
+        return np.where(phi == 0, 1.0, np.nan)
+
+@hookimpl
+def porolines_register_permeabilities(register):
+    register(NanK)
+"""
+
+RAISING_HOOK = """\
+from porolines import hookimpl
+
+@hookimpl
+def porolines_register_laws(register):
+    raise ValueError("no table")
+"""
+
+
+def with_plugin(name: str, case: str = PHYSICAL) -> str:
+    return f"plugins: [{name}]\n{case}"
+
 
 def porolines(args, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([Path(sys.executable).parent / "porolines", *args], cwd=cwd,
@@ -48,15 +75,49 @@ CORPUS = [
     pytest.param({"c.yaml": PHYSICAL}, ["run", "c.yaml", "--set", "schedule.cycles=yes"], 2,
                  r"c\.yaml: --set schedule\.cycles: expected a number, not a yes/no \(true\)",
                  ["c.h5", "c.partial.h5"], id="yes as the number of cycles"),
+    pytest.param({"c.yaml": with_plugin("quits.py"), "quits.py": "import sys\nsys.exit(3)\n"},
+                 ["validate", "c.yaml"], 2, r"c\.yaml: plugins: plugin file \S+quits\.py failed "
+                 r"to import: it called sys\.exit\(3\)", [], id="plugin calls sys.exit"),
+    pytest.param({"c.yaml": with_plugin("quits.py"), "quits.py": "import sys\nsys.exit(3)\n"},
+                 ["plugins", "c.yaml"], 2, r"c\.yaml: plugins: plugin file \S+quits\.py failed",
+                 [], id="plugin calls sys.exit, listed"),
+    pytest.param({"c.yaml": with_plugin("raises.py"), "raises.py": RAISING_HOOK},
+                 ["run", "c.yaml"], 2, r"c\.yaml: law: plugin 'file:\S+raises\.py' \(file \S+"
+                 r"raises\.py\): porolines_register_laws raised ValueError: no table",
+                 ["c.h5", "c.partial.h5"], id="law hook raises"),
+    pytest.param({"c.yaml": with_plugin("raises.py"), "raises.py": RAISING_HOOK},
+                 ["plugins", "c.yaml"], 2, r"plugin 'file:\S+raises\.py' \(file \S+raises\.py\):"
+                 r" porolines_register_laws raised ValueError", [], id="law hook raises, listed"),
+    pytest.param({"c.yaml": with_plugin("law.txt"), "law.txt": RAISING_HOOK},
+                 ["validate", "c.yaml"], 2, r"c\.yaml: plugins: plugin file \S+law\.txt is not a "
+                 r"Python file: give a \.py file", [], id="plugin not a .py file"),
+    pytest.param({"c.yaml": with_plugin("laws"), "laws/x.py": RAISING_HOOK},
+                 ["validate", "c.yaml"], 2, r"c\.yaml: plugins: plugin file \S+laws is a folder",
+                 [], id="plugin a folder"),
 ]
 
 
 @pytest.mark.parametrize("files, command, status, line, absent", CORPUS)
 def test_a_bad_input_is_one_line_naming_it(tmp_path, files, command, status, line, absent):
     for name, text in files.items():
+        (tmp_path / name).parent.mkdir(exist_ok=True)
         (tmp_path / name).write_text(text)
     done = porolines(command, tmp_path)
     assert done.returncode == status, done.stderr
     assert done.stderr.count("\n") == 1 and re.match(f"porolines: {line}", done.stderr), \
         done.stderr
     assert not [name for name in absent if (tmp_path / name).exists()]
+
+
+def test_a_permeability_returning_nan_is_named_with_its_file(tmp_path):
+    """A solve failure (exit 1, what was computed kept), the law and its file
+    named: porolines' own message, not an AttributeError from the way there."""
+    (tmp_path / "nan_k.py").write_text(NAN_PERMEABILITY)
+    (tmp_path / "c.yaml").write_text(with_plugin("nan_k.py") + "permeability: {name: nan-k}\n")
+    done = porolines(["run", "c.yaml", "--no-plots"], tmp_path)
+    assert done.returncode == 1
+    failed = [line for line in done.stderr.splitlines() if "solve failed" in line]
+    assert len(failed) == 1 and re.search(rf"law 'nan-k' \(file {re.escape(str(tmp_path))}\S*"
+                                          r"nan_k\.py\) returned relative = nan", failed[0])
+    assert "AttributeError" not in done.stderr
+    assert "what was computed is in c.partial.h5" in done.stderr

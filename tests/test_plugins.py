@@ -199,7 +199,11 @@ def test_single_file_plugin_from_the_guide_runs_end_to_end(fresh_plugins):
 
 
 @pytest.mark.parametrize("body, message", [
-    ("raise ImportError('no module named fancy')", "failed to import: no module named fancy"),
+    ("raise ImportError('no module named fancy')", "failed to import: ImportError: no module named fancy"),
+    ("import sys\nsys.exit(3)", r"failed to import: it called sys.exit\(3\)"),
+    ("import porolines\n@porolines.hookimpl\ndef porolines_register_laws(register):\n"
+     "    raise ValueError('no table')",
+     "porolines_register_laws raised ValueError: no table"),
     ("x = 1", "implements no porolines hook"),
     ("import porolines\n@porolines.hookimpl\ndef porolines_register_lawz(register): pass",
      "porolines_register_lawz"),

@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING
 
 import porolines
 
-from .errors import (CaseError, ExportError, PorolinesError, RestartError, ResultFileError,
-                     SolverError, SteadyStateError)
+from .errors import (CaseError, ExportError, PluginError, PorolinesError, RestartError,
+                     ResultFileError, SolverError, SteadyStateError)
 from .files import FileFault, fault
 from .scales import display
 
@@ -760,7 +760,7 @@ def main(argv=None) -> ExitCode:
     except BrokenPipeError:  # the reader went away (porolines plugins | head -1): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return ExitCode.BROKEN_PIPE
-    except (CaseError, ResultFileError, RestartError, ExportError) as exc:
+    except (CaseError, ResultFileError, RestartError, ExportError, PluginError) as exc:
         if args.traceback:
             raise
         return _fail(str(exc), ExitCode.BAD_INPUT)

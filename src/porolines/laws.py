@@ -35,6 +35,11 @@ class Law:
     Parameters: ClassVar[type[BaseModel]] = NoParameters
     origin: str = "unregistered"
 
+    def responsible(self, method: str, phi: np.ndarray) -> "Law":
+        """The law whose code gave a bad value of ``method`` at ``phi`` (1-D),
+        to name in the message: this one (a law built on another says which)."""
+        return self
+
 
 class StressLaw(Law):
     """Base class of stress laws: sigma = elastic(phi) + viscous(phi, rate).
@@ -108,11 +113,6 @@ class StressLaw(Law):
         if branch is None:
             return self.elastic(phi) + self.viscous(phi, rate)
         return self.elastic(phi) + self.viscous(phi, rate, branch)
-
-    def responsible(self, method: str, phi: np.ndarray) -> "StressLaw":
-        """The law whose code gave a bad value of ``method`` at ``phi`` (1-D),
-        to name in the message: this one."""
-        return self
 
     def elastic_inverse(self, sigma: np.ndarray) -> np.ndarray:
         """The phi with f(phi) = sigma, by vectorised bisection unless overridden.

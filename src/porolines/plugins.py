@@ -98,8 +98,9 @@ def plugin_manager() -> _Manager:
         origin = f"package {dist.name} {dist.version}" if dist else "entry point"
         try:
             plugin = ep.load()
-        except Exception as exc:  # any import failure of foreign code
-            raise PluginError(f"plugin '{ep.name}' ({origin}) failed to import: {exc}") from None
+        except (Exception, SystemExit) as exc:  # any import failure of foreign code
+            raise PluginError(f"plugin '{ep.name}' ({origin}) failed to import: "
+                              f"{_failure(exc)}") from None
         pm.add(plugin, ep.name, origin)
     return pm
 
@@ -111,15 +112,27 @@ def load_file(path: str | Path) -> None:
     pm = plugin_manager()
     if pm.has_plugin(name):
         return
+    if path.is_dir():
+        raise PluginError(f"plugin file {path} is a folder; give a Python file (.py)")
     if not path.is_file():
         raise PluginError(f"plugin file {path} does not exist")
+    if path.suffix != ".py":
+        raise PluginError(f"plugin file {path} is not a Python file: give a .py file")
     spec = importlib.util.spec_from_file_location(f"porolines_file_plugin_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(module)
-    except Exception as exc:
-        raise PluginError(f"plugin file {path} failed to import: {type(exc).__name__}: {exc}") from None
+    except (Exception, SystemExit) as exc:
+        raise PluginError(f"plugin file {path} failed to import: {_failure(exc)}") from None
     pm.add(module, name, f"file {path}")
+
+
+def _failure(exc: BaseException) -> str:
+    """What foreign code did instead of returning: 'ValueError: bad', or
+    'it called sys.exit(3)' (SystemExit, which would end porolines silently)."""
+    if isinstance(exc, SystemExit):
+        return f"it called sys.exit({exc.code!r})"
+    return f"{type(exc).__name__}: {exc}"
 
 
 def _collect(hook_name: str) -> dict[str, Registered]:
@@ -146,7 +159,13 @@ def _collect(hook_name: str) -> dict[str, Registered]:
             found[name] = Registered(law_class, origin, plugin)
 
         others = [other.plugin for other in called if other is not impl]
-        pm.subset_hook_caller(hook_name, remove_plugins=others)(register=register)
+        try:
+            pm.subset_hook_caller(hook_name, remove_plugins=others)(register=register)
+        except PluginError:
+            raise
+        except (Exception, SystemExit) as exc:  # the plugin's own bug
+            raise PluginError(f"plugin '{impl.plugin_name}' ({origin}): {hook_name} raised "
+                              f"{_failure(exc)}") from None
     return found
 
 
