@@ -25,6 +25,10 @@ schedule:
 numerics: {output_interval: 1 s}
 """
 
+# porolines with dask and dask.distributed not importable, as where they are not installed
+WITHOUT_DASK = ("import sys; sys.modules['dask'] = sys.modules['dask.distributed'] = None; "
+                "from porolines.cli import main; sys.exit(main(sys.argv[1:]))")
+
 NAN_PERMEABILITY = """\
 import numpy as np
 from porolines import PermeabilityLaw, hookimpl
@@ -53,9 +57,14 @@ def with_plugin(name: str, case: str = PHYSICAL) -> str:
     return f"plugins: [{name}]\n{case}"
 
 
-def porolines(args, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([Path(sys.executable).parent / "porolines", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
+def porolines(args, cwd: Path, hide_dask: bool = False) -> subprocess.CompletedProcess:
+    command = [sys.executable, "-c", WITHOUT_DASK] if hide_dask else \
+        [Path(sys.executable).parent / "porolines"]
+    return subprocess.run([*command, *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=120)
+
+
+RUN = "(a result, made by porolines run c.yaml)"  # in place of a file's text
 
 
 # files to write, the command, its exit status, a pattern its one line on
@@ -94,6 +103,12 @@ CORPUS = [
     pytest.param({"c.yaml": with_plugin("laws"), "laws/x.py": RAISING_HOOK},
                  ["validate", "c.yaml"], 2, r"c\.yaml: plugins: plugin file \S+laws is a folder",
                  [], id="plugin a folder"),
+    pytest.param({"c.yaml": PHYSICAL}, ["run", "c.yaml", "--restart", ""], 2,
+                 r"--restart '': give the result file to continue", ["c.h5", "c.partial.h5"],
+                 id="restart from an empty name"),
+    *(pytest.param({"c.yaml": PHYSICAL, "c.h5": RUN}, ["export", "c.h5", f"--profiles={t}"], 2,
+                   f"--profiles: '{re.escape(t)}' is not a time", ["c.csv", "c_profiles.csv"],
+                   id=f"profiles at {t}") for t in ("nan", "inf", "-inf", "inf s")),
 ]
 
 
@@ -101,7 +116,10 @@ CORPUS = [
 def test_a_bad_input_is_one_line_naming_it(tmp_path, files, command, status, line, absent):
     for name, text in files.items():
         (tmp_path / name).parent.mkdir(exist_ok=True)
-        (tmp_path / name).write_text(text)
+        if text is RUN:
+            assert porolines(["run", "c.yaml", "--no-plots", "-o", name], tmp_path).returncode == 0
+        else:
+            (tmp_path / name).write_text(text)
     done = porolines(command, tmp_path)
     assert done.returncode == status, done.stderr
     assert done.stderr.count("\n") == 1 and re.match(f"porolines: {line}", done.stderr), \
@@ -121,3 +139,26 @@ def test_a_permeability_returning_nan_is_named_with_its_file(tmp_path):
                                           r"nan_k\.py\) returned relative = nan", failed[0])
     assert "AttributeError" not in done.stderr
     assert "what was computed is in c.partial.h5" in done.stderr
+
+
+def test_a_scheduler_without_dask_is_one_line_before_any_run(tmp_path):
+    """The machine lacks dask: exit 1, what to install or do instead."""
+    (tmp_path / "c.yaml").write_text(PHYSICAL)
+    done = porolines(["sweep", "c.yaml", "--vary", "schedule.phases.0.rate=8 mL/min,16 mL/min",
+                      "--scheduler", "tcp://127.0.0.1:8786", "-o", "sw"], tmp_path, hide_dask=True)
+    assert done.returncode == 1
+    assert done.stderr == ("porolines: --scheduler tcp://127.0.0.1:8786: dask.distributed is not "
+                           "installed (pip install 'dask[distributed]'), or give --workers N for "
+                           "local processes\n")
+    assert not list((tmp_path / "sw").iterdir())
+
+
+@pytest.mark.slow
+def test_a_scheduler_that_does_not_answer_is_one_line(tmp_path):
+    """dask waits 30 s for it, then porolines says so: exit 1."""
+    (tmp_path / "c.yaml").write_text(PHYSICAL)
+    done = porolines(["sweep", "c.yaml", "--vary", "schedule.phases.0.rate=8 mL/min,16 mL/min",
+                      "--scheduler", "tcp://127.0.0.1:1", "-o", "sw"], tmp_path)
+    assert done.returncode == 1
+    assert re.fullmatch(r"porolines: --scheduler tcp://127\.0\.0\.1:1: Timed out trying to "
+                        r"connect to tcp://127\.0\.0\.1:1 after \d+ s\n", done.stderr), done.stderr

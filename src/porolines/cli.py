@@ -135,7 +135,9 @@ def cmd_run(args) -> ExitCode:
 
     case = load_case(args.case, args.set)
     out = results.output_path(Path(args.case), case, args.output)
-    restart = Path(args.restart) if args.restart else None
+    if args.restart == "":  # Path('') is the current folder
+        raise RestartError("--restart '': give the result file to continue (FROM.h5)")
+    restart = None if args.restart is None else Path(args.restart)
     with ExitStack() as held:
         held.enter_context(files.locked(out, busy="wait for it to end, or give -o another file"))
         source = None if restart is None else results.output_of(restart)

@@ -8,6 +8,8 @@ bit-identical to serial runs.
 
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
+from .errors import PorolinesError
+
 
 class Executor:
     """``map(function, jobs)`` over one of three back ends: a Dask cluster
@@ -21,9 +23,16 @@ class Executor:
 
     def __enter__(self):
         if self.scheduler is not None:
-            from dask.distributed import Client
-
-            self._client = Client(self.scheduler)
+            try:
+                from dask.distributed import Client
+            except ImportError:
+                raise PorolinesError(f"--scheduler {self.scheduler}: dask.distributed is not "
+                                     "installed (pip install 'dask[distributed]'), or give "
+                                     "--workers N for local processes") from None
+            try:
+                self._client = Client(self.scheduler)
+            except OSError as exc:  # no scheduler there: dask waits 30 s, then says so
+                raise PorolinesError(f"--scheduler {self.scheduler}: {exc}") from None
         elif self.workers > 1:
             self._pool = ProcessPoolExecutor(max_workers=self.workers)
         return self

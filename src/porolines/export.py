@@ -9,6 +9,7 @@ a profile at that time is the end of the phase before.
 """
 
 import csv
+import math
 from contextlib import ExitStack
 from pathlib import Path
 
@@ -55,16 +56,19 @@ def parse_times(text: str, sol: Solution) -> list[float]:
 
 
 def _time(item: str, unit: str) -> float:
-    """One time of ``--profiles`` in ``unit`` (s, or T_pe: numbers only)."""
+    """One time of ``--profiles`` in ``unit`` (s, or T_pe: numbers only),
+    finite (float() reads 'nan' and 'inf')."""
+    value = None
     try:
-        return float(item)
+        value = float(item)
     except ValueError:
-        pass
-    if unit != "T_pe":
-        try:
-            return parse(item, unit, "[time]", "2 min")
-        except ValueError:  # not one plain number and units, or not a time
-            pass
+        if unit != "T_pe":
+            try:
+                value = parse(item, unit, "[time]", "2 min")
+            except ValueError:  # not one plain number and units, or not a time
+                pass
+    if value is not None and math.isfinite(value):
+        return value
     quantities = ", or quantities such as 2 min" if unit != "T_pe" else ""
     raise ExportError(f"--profiles: '{item}' is not a time (give numbers in {unit}{quantities})")
 
