@@ -38,7 +38,25 @@ is the boundary itself, at distance c_0 - a and 1 - c_{M-1}:
 
 Controls: "load" holds P (a(t) is an unknown), "velocity" holds V = da/dt
 (w_0 = s(a) V; P is an output, the rim's -sigma(1) from the same discrete
-rim flux).
+rim flux). Under velocity control the piston's rate is set to s(a) V
+exactly rather than recomputed as alpha + m_0 (...): the recomputed value
+carries round-off that, differenced, puts noise in the Jacobian's first row
+and stalls BDF (a 100-fold slow-down, drained piston at rest).
+
+Nothing here stops the piston from pulling: P < 0 (velocity control,
+retracting faster than the packing relaxes) puts the contact in tension,
+which a cohesionless packing cannot carry; the model (and this solver) let
+the solid follow the piston regardless.
+
+Use:
+
+    from piston_reference import solve_piston, solve_piston_phases
+    hertz = lambda phi: phi * np.sqrt(np.abs(phi))
+    sol = solve_piston(2, 0.1, hertz, 5.0, 0.05, times)          # load 0.05 K
+    sol = solve_piston_phases(2, 0.1, hertz, 5.0,
+                              [("load", 0.05, 100.0), ("load", 0.0, 100.0)], times,
+                              piston="drained")
+    sol.a, sol.load, sol.phi                                      # (n,), (n,), (n, M)
 
 Law: Kelvin-Voigt, sigma = f(phi) + beta Dphi/Dt with the material rate
 Dphi/Dt = (1 - phi_i) (w_{i+1} - w_i) / V_i (exact for the Lagrangian cell);
@@ -95,6 +113,28 @@ def terzaghi_degree(Tv, terms: int | None = None):
     return out[()] if out.ndim == 0 else out
 
 
+def kelvin_voigt_degree(t, beta: float, length: float, terms: int = 20000):
+    """Terzaghi's degree of consolidation for a linear Kelvin-Voigt skeleton,
+    sigma = phi + beta phi_t (small strain, k = k0): U(t) = 1 - sum_m 2/M^2
+    exp(-lambda_m t), lambda_m = k^2 / (1 + beta k^2), k = M / length, M =
+    (2m+1) pi/2; the drainage ``length`` is 1 - a0 for one drained end, (1 -
+    a0) / 2 for two. (Each mode of sigma + P decays as exp(-lambda t); phi is
+    continuous at the step, phi(0+) = 0, so the modes of phi keep Terzaghi's
+    weights 2/M^2.) The weights sum to 1 and lambda -> 1/beta, so the series
+    is summed as exp(-t/beta) plus a remainder whose terms fall as M^-4 (the
+    tail past ``terms`` is below 1e-12 for t / beta^2 <~ 10 and the default).
+    beta = 0 is :func:`terzaghi_degree`. ``t`` a number or an array (T_pe)."""
+    t = np.asarray(t, dtype=float)
+    if beta == 0:
+        return terzaghi_degree(t / length**2)
+    M = (2 * np.arange(terms) + 1) * np.pi / 2
+    k2 = (M / length) ** 2
+    lam = k2 / (1 + beta * k2)
+    tt = t[..., None]
+    remainder = np.sum(2 / M**2 * (np.exp(-lam * tt) - np.exp(-tt / beta)), axis=-1)
+    return 1 - np.exp(-t / beta) - remainder
+
+
 def constant_rate_load(t, V: float, a0: float, terms: int | None = None):
     """The load P(t) (units of K) on an impermeable piston driven at the
     constant velocity V from rest, in the small-strain planar limit (d = 1,
@@ -130,12 +170,17 @@ def steady_strain(d: int, a0: float, a: float) -> float:
 
 # ---------------------------------------------------------------- discretisation
 
-def piston_nodes(cells: int, a0: float, stretching: float = 1.5) -> np.ndarray:
-    """Initial node radii R_0 = a0 ... R_M = 1, shape (cells + 1,): R_j = a0
-    + (1 - a0) (j / M)^stretching, fine at the piston for stretching > 1
-    (the grid of tests/lagrangian.py). stretching < 0 asks for a grid fine at
-    both ends, R_j = a0 + (1 - a0) (1 - cos(pi j / M)) / 2 blended with the
-    uniform grid by the weight |stretching| in (0, 1]."""
+def piston_nodes(cells: int, a0: float, stretching: float = -0.9) -> np.ndarray:
+    """Initial node radii R_0 = a0 ... R_M = 1, shape (cells + 1,), R_j = a0
+    + (1 - a0) x_j. stretching > 0: x_j = (j / M)^stretching, fine at the
+    piston for stretching > 1 (the grid of tests/lagrangian.py); stretching
+    < 0: fine at both ends, x_j = (1 - w) j / M + w (1 - cos(pi j / M)) / 2
+    with w = |stretching| <= 1 (the end cells are about (1 - w) / M + w
+    (pi / M)^2 / 4 wide). The default -0.9 suits the piston: the drained rim
+    (and a drained piston) carry the steep layers after a step in the load,
+    and its end cells stay wide enough (0.1 / M) for round-off not to limit
+    the time steps (at w = 1 and M = 800 it does). Grids at M and 2M are
+    nested for every stretching."""
     x = np.linspace(0.0, 1.0, cells + 1)
     if stretching < 0:
         w = min(-stretching, 1.0)
@@ -174,9 +219,9 @@ def piston_fields(y: np.ndarray, start: np.ndarray, elastic, viscosity, d: int,
                   piston: str, control: str, value: float, kappa=None) -> PistonFields:
     """The fields at node displacements y = r^d - R^d (M,) (nodes 0 .. M-1;
     the rim's, 0, is implied) from the initial positions ``start`` = R^d
-    (M + 1,), R_0 = a0, R_M = 1. ``elastic`` f(phi)
-    (M,) -> (M,); ``viscosity`` beta, a number, an array (M,) or a function
-    of phi (M,) -> (M,); ``piston`` "impermeable" or "drained"; ``control``
+    (M + 1,), R_0 = a0, R_M = 1. ``elastic`` f(phi) (M,) -> (M,);
+    ``viscosity`` beta, a number, an array (M,) or a function of phi (M,) ->
+    (M,); ``piston`` "impermeable" or "drained"; ``control``
     "load" (``value`` = P, in K) or "velocity" (``value`` = da/dt, b/T_pe);
     ``kappa`` None (k = k0), a number, or a function of phi (M,) -> (M,)."""
     if piston not in PISTONS:
@@ -197,10 +242,12 @@ def piston_fields(y: np.ndarray, start: np.ndarray, elastic, viscosity, d: int,
     if kappa is None:
         k_face = 1.0
     elif callable(kappa):
+        # the mean of the two cells at a face; at an end, linear from the two last cells
         k_cell = np.asarray(kappa(phi), dtype=float)
-        ends = [k_cell[0] + (k_cell[0] - k_cell[1]) * (centres[0] - r[0]) / (centres[1] - centres[0]),
-                k_cell[-1] + (k_cell[-1] - k_cell[-2]) * (1 - centres[-1]) / (centres[-1] - centres[-2])]
-        k_face = np.concatenate([[ends[0]], (k_cell[1:] + k_cell[:-1]) / 2, [ends[1]]])
+        slope = np.diff(k_cell[[0, 1, -2, -1]])[[0, 2]] / np.diff(centres[[0, 1, -2, -1]])[[0, 2]]
+        wall = k_cell[0] - slope[0] * (centres[0] - r[0])
+        rim = k_cell[-1] + slope[1] * (1 - centres[-1])
+        k_face = np.concatenate([[wall], (k_cell[1:] + k_cell[:-1]) / 2, [rim]])
     else:
         k_face = float(kappa)
     m = k_face * s / spacing  # (M + 1,), node j between cells j-1 and j
@@ -237,7 +284,8 @@ def piston_fields(y: np.ndarray, start: np.ndarray, elastic, viscosity, d: int,
     load = (A[0, 0] * b[1] - A[1, 0] * b[0]) / det
     sigma = S[:, 0] + alpha * S[:, 1] + load * S[:, 2]
     w = np.empty(M + 1)
-    w[0] = alpha + m0 * (sigma[0] + load)
+    # under velocity control w_0 = s(a) V holds by construction; set it exactly
+    w[0] = alpha + m0 * (sigma[0] + load) if control == "load" else s[0] * value
     w[1:-1] = alpha + m[1:-1] * np.diff(sigma)
     w[-1] = 0.0
     wall_stress = -load if piston == "drained" else sigma[0]
@@ -311,7 +359,7 @@ class PistonSolution(NamedTuple):
     (n, M) cell porosity changes; ``solid`` (n,) the solid-volume defect
     a^d - a0^d - d sum_i V_i (-phi_i) (round-off). At a time on the boundary
     between two phases the values are those at the end of the earlier phase
-    (P, alpha and the rates jump there; a and phi do not). ``steps`` the
+    (P, alpha and the rates may jump there; a and phi do not). ``evaluations`` the
     right-hand-side evaluations, summed over the phases."""
 
     times: np.ndarray
@@ -323,29 +371,47 @@ class PistonSolution(NamedTuple):
     r: np.ndarray
     phi: np.ndarray
     solid: np.ndarray
-    steps: int
+    evaluations: int
 
 
 def solve_piston_phases(d: int, a0: float, elastic, viscosity, phases, times, *,
-                        piston: str = "impermeable", cells: int = 200, stretching: float = -1.0,
+                        piston: str = "impermeable", cells: int = 200, stretching: float = -0.9,
                         nodes: np.ndarray | None = None, rtol: float = 1e-10,
-                        atol: float = 1e-14, kappa=None, method: str | None = None,
+                        atol: float = 1e-12, kappa=None, method: str | None = None,
                         richardson: bool = False) -> PistonSolution:
     """Integrate through ``phases`` [(control, value, duration), ...],
     control "load" (value P, K) or "velocity" (value da/dt, b/T_pe),
-    duration in T_pe, each phase continuing from the end of the previous one;
-    report at ``times`` (increasing, within [0, total duration]; 0 gives the
-    initial state). The packing starts at rest, phi = 0, with the piston at
-    a0. ``nodes`` (M + 1,) overrides ``cells`` and ``stretching``
-    (:func:`piston_nodes`). ``method`` any solve_ivp method; by default BDF
-    with a sparse Jacobian for viscosity 0, DOP853 otherwise. rtol and atol
-    apply to the displacements q_j - q_j(0) = r_j^d - R_j^d.
+    duration in T_pe, each phase continuing from the end of the previous one
+    (load then unload: [("load", P, T1), ("load", 0.0, T2)]); report at
+    ``times`` (increasing, within [0, total duration]; 0 gives the initial
+    state). The packing starts at rest, phi = 0, with the piston at a0.
+
+    ``elastic`` f(phi) and ``viscosity`` beta (a number, an array (cells,),
+    or a function of phi) as :func:`piston_fields`; ``kappa`` k/k0 (None =
+    1, a number or a function of phi). ``cells`` M and ``stretching`` make
+    the grid (:func:`piston_nodes`); ``nodes`` (M + 1,) gives it instead.
+
+    ``method`` any solve_ivp method. By default BDF with a sparse
+    finite-difference Jacobian (:func:`jacobian_structure`) when the
+    viscosity is the number 0 (stiff), DOP853 otherwise. rtol and atol apply
+    to the displacements r_j^d - R_j^d; atol much below 1e-12 meets the
+    round-off of the stiff rates (a node perturbed by one ulp moves its
+    rate by ~ eps / h^2) and stalls BDF near rest.
 
     ``richardson`` True solves on ``cells`` and on 2 ``cells`` (nested
     grids) and returns (4 X_2M - X_M) / 3 for the series a, load, alpha,
     velocity and wall_pressure (the scheme is second order in the grid, so
     this cancels the leading error), the fields r, phi and solid of the fine
-    solve, and the steps of both."""
+    solve, and the evaluations of both.
+
+    Cost and accuracy (measured, 2 cores shared): Kelvin-Voigt (beta = 1,
+    cylindrical, load 0.2): a(t) changes by 3e-7 relative from M = 200 to
+    400 (ratio 4.00 per doubling), 0.1 s; with richardson at M = 100, 1e-10.
+    Elastic, linear law: 0.5 to 1 s at M = 100 to 400; the step load's
+    singular rim layer limits a(t) at t <~ 0.01 to 1e-5 relative at M = 400
+    (richardson: 1e-7). Elastic Hertz law (f'(0) = 0, a compaction front)
+    is the slow case: 1 to 4 s at M = 100, up to ~15 s at M = 400 with
+    velocity control."""
     if richardson:
         if nodes is not None:
             raise ValueError("richardson needs the generated grid (cells, stretching), not nodes")
@@ -355,7 +421,7 @@ def solve_piston_phases(d: int, a0: float, elastic, viscosity, phases, times, *,
                                             **options) for m in (cells, 2 * cells))
         series = {key: (4 * getattr(fine, key) - getattr(coarse, key)) / 3
                   for key in ("a", "load", "alpha", "velocity", "wall_pressure")}
-        return fine._replace(steps=coarse.steps + fine.steps, **series)
+        return fine._replace(evaluations=coarse.evaluations + fine.evaluations, **series)
     if nodes is None:
         nodes = piston_nodes(cells, a0, stretching)
     nodes = np.asarray(nodes, dtype=float)
@@ -370,7 +436,7 @@ def solve_piston_phases(d: int, a0: float, elastic, viscosity, phases, times, *,
     if np.any(np.diff(times) < 0):
         raise ValueError("times must increase")
     y = np.zeros(M)
-    start, states, controls, steps = 0.0, [], [], 0
+    start, states, controls, evaluations = 0.0, [], [], 0
     if times.size and times[0] < 0:
         raise ValueError("times must be >= 0")
     first = phases[0]
@@ -398,7 +464,7 @@ def solve_piston_phases(d: int, a0: float, elastic, viscosity, phases, times, *,
                         t_eval=t_eval, args=args, **options)
         if not sol.success:
             raise RuntimeError(sol.message)
-        steps += sol.nfev
+        evaluations += sol.nfev
         for k in range(inside.size):
             states.append(sol.y[:, k])
             controls.append((control, value))
@@ -417,7 +483,7 @@ def solve_piston_phases(d: int, a0: float, elastic, viscosity, phases, times, *,
         out["r"].append(f.r)
         out["phi"].append(f.phi)
         out["solid"].append(f.r[0] ** d - a0**d - np.sum(np.diff(f.r**d) * -f.phi))
-    return PistonSolution(times, *(np.array(out[key]) for key in out), steps)
+    return PistonSolution(times, *(np.array(out[key]) for key in out), evaluations)
 
 
 def solve_piston(d: int, a0: float, elastic, viscosity, value: float, times, *,
