@@ -313,3 +313,27 @@ def test_a_fit_to_piston_loads_made_by_the_independent_solver(tmp_path, capsys):
     (estimate,) = json.loads(out)["parameters"]
     low, high = estimate["interval_95"]
     assert low < 1e4 < high and high - low < 0.05 * 1e4
+
+
+def test_a_piston_drawn_back_faster_than_the_packing_follows_is_said_to_pull(tmp_path, capsys):
+    """Drawn back quickly after a compression, the piston pulls the viscous
+    packing after it: the load goes negative, a tension that a packing
+    without cohesion cannot bear; the run summary says so, once, under
+    that phase, and not under the others."""
+    path = tmp_path / "pull.yaml"
+    path.write_text("""dimensionless: {a0: 0.1, beta: 1.0, geometry: planar, piston: impermeable}
+law: {name: kelvin-voigt, parameters: {elastic: hertz}}
+schedule:
+  phases:
+    - {name: push, wall_velocity: 0.05, duration: 1}
+    - {name: pull, wall_velocity: -0.05, duration: 1}
+numerics: {cells: 60, output_interval: 0.1}
+""")
+    status, out, err = run(capsys, "run", path, "--no-plots")
+    assert status == 0, err
+    lines = out.splitlines()
+    said = [k for k, line in enumerate(lines) if "piston load negative" in line]
+    assert len(said) == 1 and lines[said[0] - 1].startswith("  pull:"), out
+    sol = porolines.solve(load_case(path))
+    assert "the packing in tension" in lines[said[0]]
+    assert f"{sol['piston load'].min():.3g}" in lines[said[0]]

@@ -237,13 +237,20 @@ def _phase_lines(solution) -> list[str]:
             if names.count(record.name) > 1 else ""
         lines.append(f"  {record.name}{at}: {record.start * factor:.4g} to "
                      f"{record.end * factor:.4g} {label}, ended by {record.reason}")
-        back = solution.drawn_back(index)
-        if back is not None:
-            rate = back[1] / solution.scales.unit("rate")[0]
-            lines.append(f"    injection rate negative, down to "
-                         f"{solution.scales.format('rate', rate, 3)} at t = "
-                         f"{back[0] * factor:.4g} {label}: fluid drawn back through the port")
+        for name, quantity, meaning in NEGATIVE:
+            found = solution.lowest(index, name)
+            if found is not None:
+                value = solution.scales.to_model(quantity, found[1])
+                lines.append(f"    {name} negative, down to "
+                             f"{solution.scales.format(quantity, value, 3)} at t = "
+                             f"{found[0] * factor:.4g} {label}: {meaning}")
     return lines
+
+
+# scalars that the run summary reports where they go negative, and what that means
+NEGATIVE = (("injection rate", "rate", "fluid drawn back through the port"),
+            ("piston load", "stress", "the packing in tension, pulled after the piston "
+             "(a packing without cohesion would leave it)"))
 
 
 def accuracy_line(stats: dict) -> str:

@@ -208,20 +208,22 @@ class Solution:
         control = self.phase_controls[index]
         return control, self.scales.to_model(HELD[control], self.phase_rates[index])
 
-    def drawn_back(self, index: int) -> tuple[float, float] | None:
-        """Where the injection rate of phase ``index`` is most negative
-        (fluid drawn back out through the port, as holding a pressure below
-        the cavity's does, 0 Pa say): (time, rate) in the solution's units;
-        None where it stays >= 0 (to 1e-9 of the run's largest rate) or the
-        run has no port (a piston)."""
+    def lowest(self, index: int, name: str) -> tuple[float, float] | None:
+        """Where scalar ``name`` is most negative in phase ``index``: (time,
+        value) in the solution's units; None where it stays >= 0 (to 1e-9
+        of its largest magnitude in the run) or the run has no such scalar.
+        The injection rate of a phase that holds a pressure below the
+        cavity's (0 Pa, say) goes negative: fluid drawn back out through
+        the port; a piston drawn back faster than the packing follows pulls
+        on it: the load goes negative, a tension."""
         here = self.phase_slice(index)
-        if "injection rate" not in self.names or here.stop == here.start:
+        if name not in self.names or here.stop == here.start:
             return None
-        rate = self["injection rate"]
-        k = here.start + int(np.argmin(rate[here]))
-        if rate[k] >= -1e-9 * np.max(np.abs(rate)):
+        values = self[name]
+        k = here.start + int(np.argmin(values[here]))
+        if values[k] >= -1e-9 * np.max(np.abs(values)):
             return None
-        return float(self["time"][k]), float(rate[k])
+        return float(self["time"][k]), float(values[k])
 
     def phase_slice(self, index: int) -> slice:
         """The outputs of phase ``index`` (its start and end included)."""
