@@ -5,11 +5,20 @@ what was expected, exit 2 for input (1 for the machine), no traceback, and
 writes nothing it should not."""
 
 import re
+import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
+
+from porolines import results
+from porolines.executor import Executor
+from porolines.files import fate, identity, replacing
+
+from helpers import CASES
 
 PHYSICAL = """\
 cell: {outer_radius: 105.25 mm, gap: 1.44 mm, port_radius: 1.25 mm}
@@ -70,10 +79,11 @@ RUN = "(a result, made by porolines run c.yaml)"  # in place of a file's text
 # files to write, the command, its exit status, a pattern its one line on
 # stderr matches, and files that must not be there afterwards
 CORPUS = [
-    pytest.param({"c.yaml": PHYSICAL.replace("cell: {", "cell: {gap: 2 mm, ")}, ["validate", "c.yaml"],
-                 2, r"c\.yaml: line 1, column \d+: .*'gap' is given twice in one mapping "
+    pytest.param({"c.yaml": PHYSICAL.replace("cell: {", "cell: {gap: 2 mm, ")},
+                 ["validate", "c.yaml"], 2, r"c\.yaml: line 1, column \d+: .*'gap' is given twice in one mapping "
                     r"\(first on line 1\)", [], id="duplicate key in one line"),
-    pytest.param({"c.yaml": PHYSICAL.replace("cell: {", "cell: {geometry: spherical,\n  geometry: planar, ")},
+    pytest.param({"c.yaml": PHYSICAL.replace("cell: {",
+                                             "cell: {geometry: spherical,\n  geometry: planar, ")},
                  ["validate", "c.yaml"], 2,
                  r"c\.yaml: line 2, column 3: .*'geometry' is given twice", [],
                  id="duplicate geometry"),
@@ -162,3 +172,122 @@ def test_a_scheduler_that_does_not_answer_is_one_line(tmp_path):
     assert done.returncode == 1
     assert re.fullmatch(r"porolines: --scheduler tcp://127\.0\.0\.1:1: Timed out trying to "
                         r"connect to tcp://127\.0\.0\.1:1 after \d+ s\n", done.stderr), done.stderr
+
+
+# Interrupts (issue 24, goal 4): SIGINT or SIGTERM, alone or several 20 ms
+# apart, sent from here as a terminal or a kill would, part-way through the
+# work: exit 130, one line saying what was kept, and nothing kept half-made.
+
+def interrupted(args, cwd: Path, after: float, signals) -> subprocess.CompletedProcess:
+    """``porolines args`` sent ``signals`` (names, 20 ms apart) ``after`` s."""
+    proc = subprocess.Popen([Path(sys.executable).parent / "porolines", *args], cwd=cwd,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(after)
+    assert proc.poll() is None, "finished before the interrupt: make its work longer"
+    for name in signals:
+        proc.send_signal(getattr(signal, name))
+        time.sleep(0.02)
+    out, err = proc.communicate(timeout=120)
+    return subprocess.CompletedProcess(args, proc.returncode, out, err)
+
+
+SIGNALS = [["SIGINT"], ["SIGTERM"], ["SIGINT", "SIGINT"], ["SIGTERM", "SIGINT", "SIGTERM"]]
+
+
+@pytest.fixture(scope="module")
+def long_result(tmp_path_factory) -> Path:
+    """A result whose export with profiles at every second takes some 5 s
+    (8100 outputs of 400 cells)."""
+    folder = tmp_path_factory.mktemp("long")
+    (folder / "q16.yaml").write_text((CASES / "q16.yaml").read_text())
+    done = porolines(["run", "q16.yaml", "--no-plots", "--set", "numerics.output_interval=0.1 s",
+                      "--set", "numerics.cells=400"], folder)
+    assert done.returncode == 0, done.stderr
+    return folder / "q16.h5"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signals", SIGNALS, ids="+".join)
+@pytest.mark.parametrize("there", [True, False], ids=["replacing files", "new files"])
+def test_an_interrupted_export_keeps_the_files_there(long_result, tmp_path, signals, there):
+    times = ",".join(str(t) for t in range(800))
+    out, profiles = tmp_path / "q.csv", tmp_path / "q_profiles.csv"
+    if there:
+        out.write_text("earlier\n")
+        profiles.write_text("earlier profiles\n")
+    done = interrupted(["export", long_result, "-o", "q.csv", "--force", f"--profiles={times}"],
+                       tmp_path, 2.0, signals)
+    assert done.returncode == 130
+    said = "left as they were" if there else "not written"
+    assert done.stderr == f"porolines: interrupted: q.csv and q_profiles.csv {said}\n"
+    left = sorted(p.name for p in tmp_path.iterdir())  # and no temporary file
+    assert left == (["q.csv", "q_profiles.csv"] if there else [])
+    if there:
+        assert (out.read_text(), profiles.read_text()) == ("earlier\n", "earlier profiles\n")
+
+
+def study_line(name: str) -> str:
+    return (rf"porolines: interrupted: (\d) of 4 runs finished, (wrote (\S+\.h5(, )?)+|nothing "
+            rf"written) \(no {name}\.csv or {name}\.png\)\n")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signals", SIGNALS, ids="+".join)
+@pytest.mark.parametrize("command, workers", [("compare", "1"), ("sweep", "2")])
+def test_an_interrupted_study_keeps_the_runs_finished(tmp_path, signals, command, workers):
+    """Each run some 2 s: interrupted at 5 s, some have finished, and their
+    results are complete (a result being written when the signal came is
+    left partial, and named); the table and plot need them all."""
+    (tmp_path / "q16.yaml").write_text((CASES / "q16.yaml").read_text())
+    done = interrupted([command, "q16.yaml", "--vary", "schedule.phases.0.rate=8 mL/min,12 mL/min,"
+                        "16 mL/min,20 mL/min", "--set", "schedule.cycles=8", "--workers", workers,
+                        "-o", "st"], tmp_path, 5.0, signals)
+    assert done.returncode == 130
+    line = re.fullmatch(study_line(command), done.stderr)
+    assert line, done.stderr
+    kept = [tmp_path / p for p in re.findall(r"st/\S+?\.h5", done.stderr)]
+    assert sorted(kept) == sorted((tmp_path / "st").iterdir())
+    complete = [path for path in kept if not path.name.endswith(".partial.h5")]
+    assert len(complete) == int(line[1])  # the runs that finished
+    for path in complete:
+        assert results.read(path)[1]["completed"]
+    for path in set(kept) - set(complete):  # one that was being written: what was, readable
+        assert not results.read(path)[1]["completed"]
+    assert len(kept) - len(complete) <= 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signals", SIGNALS[::3], ids="+".join)
+def test_an_interrupted_plot_says_which_plots_it_made(long_result, tmp_path, signals):
+    result = tmp_path / "q16.h5"
+    shutil.copy(long_result, result)
+    done = interrupted(["plot", result], tmp_path, 1.8, signals)
+    assert done.returncode == 130
+    line = re.fullmatch(r"porolines: interrupted: (wrote (.+); the other plots not remade|no plot "
+                        r"made)\n", done.stderr)
+    assert line, done.stderr
+    made = [Path(p) for p in line[2].split(", ")] if line[2] else []
+    assert sorted(made) == sorted(tmp_path.glob("*.png"))
+    assert not list(tmp_path.glob(".*"))  # no temporary file left
+
+
+def test_an_interrupt_python_only_printed_stops_the_jobs_all_the_same():
+    """Executor's ``stopped``: a KeyboardInterrupt lost in a weakref callback
+    still stops the jobs, after the one that finished, which was kept."""
+    kept = []
+    with pytest.raises(KeyboardInterrupt):
+        with Executor(1, stopped=lambda: True) as executor:
+            executor.map(abs, [-1, -2, -3], each=lambda k, result: kept.append((k, result)))
+    assert kept == [(0, 1)]
+
+
+def test_what_became_of_the_files_an_interrupt_stopped(tmp_path):
+    kept, replaced, absent, made = (tmp_path / name for name in ("k", "r", "a", "m"))
+    for path in (kept, replaced):
+        path.write_text("before")
+    before = {path: identity(path) for path in (kept, replaced, absent, made)}
+    with replacing(replaced) as tmp:
+        tmp.write_text("after")
+    made.write_text("new")
+    assert fate(before) == (f"{replaced} and {made} written; {kept} left as it was; "
+                            f"{absent} not written")

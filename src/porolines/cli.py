@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING
 
 import porolines
 
-from .errors import (CaseError, ExportError, PluginError, PorolinesError, RestartError,
-                     ResultFileError, SolverError, SteadyStateError)
+from .errors import (CaseError, ExportError, Interrupted, PluginError, PorolinesError,
+                     RestartError, ResultFileError, SolverError, SteadyStateError)
 from .files import FileFault, fault
 from .scales import display
 
@@ -94,33 +94,68 @@ class _Progress:
             self.stream.write("\n")
 
 
-class _Stop:
-    """Ctrl-C or kill (SIGINT, SIGTERM) during a solve: the first asks the
-    solver to stop at its next step (it keeps what it computed); a second
-    one stops at once. Installed even when the shell started us with SIGINT
-    ignored (a background job)."""
+class _Signals:
+    """Ctrl-C or kill (SIGINT, SIGTERM), for the whole command (installed by
+    :func:`main`, even when the shell started us with SIGINT ignored, as a
+    background job). The first raises KeyboardInterrupt, or during a solve
+    (:meth:`solving`) asks the solver to stop at its next step (it keeps
+    what it computed), the next one then raising. Once one has raised, the
+    others are ignored: the command is ending, and a second
+    KeyboardInterrupt in its clean-up would lose its line (and the
+    temporary files it removes) to a traceback, and the default action
+    of a signal (once Python's exit has reset its handlers) the exit status."""
 
     def __init__(self):
-        self.requested = False
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, self._handle)
+        self.requested = self.raised = self.gentle = False
+        self.previous = {signum: signal.signal(signum, self._handle)
+                         for signum in (signal.SIGINT, signal.SIGTERM)}
+        self.unraisable, sys.unraisablehook = sys.unraisablehook, self._unraisable
+
+    def _unraisable(self, info):
+        """Python prints an exception raised where it cannot propagate (a
+        weakref callback, a destructor): not ours, which :meth:`swallowed`
+        reports instead, nor its note of a signal that came as we began to
+        ignore it ('Signal 15 ignored due to race condition')."""
+        ours = info.exc_type is KeyboardInterrupt or (
+            self.raised and "ignored due to race condition" in str(info.exc_value))
+        if not ours:
+            self.unraisable(info)
 
     def _handle(self, signum, frame):
-        if self.requested:
-            raise KeyboardInterrupt
-        self.requested = True
+        if self.gentle and not self.requested:
+            self.requested = True
+            return
+        self.requested = self.raised = True
+        for ignored in self.previous:  # SIG_IGN itself: Python's exit resets its own handlers
+            signal.signal(ignored, signal.SIG_IGN)
+        raise KeyboardInterrupt
 
     def __call__(self) -> bool:
+        """Whether the solve is asked to stop (the solver's ``stop``)."""
         return self.requested
 
+    def solving(self) -> "_Signals":
+        """From now on, the first signal asks the solve to stop (see :meth:`__call__`)."""
+        self.gentle = True
+        return self
+
     def release(self):
-        """After the solve: signals interrupt at once again (plotting)."""
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        signal.signal(signal.SIGTERM, _raise_interrupt)
+        """After the solve: a signal interrupts at once again (plotting)."""
+        self.gentle = False
+
+    def swallowed(self) -> bool:
+        """Whether a signal raised KeyboardInterrupt, asked where the work
+        goes on: Python lost it (raised in a weakref callback or a
+        destructor, it is only printed, and :meth:`_unraisable` not even that)."""
+        return self.raised
+
+    def restore(self):
+        for signum, handler in self.previous.items():
+            signal.signal(signum, handler)
+        sys.unraisablehook = self.unraisable
 
 
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt
+_signals: _Signals | None = None  # while main() runs
 
 
 def cmd_run(args) -> ExitCode:
@@ -170,7 +205,7 @@ def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
         steady = {}
     progress = _Progress(sys.stderr, sim)
     started = time.perf_counter()
-    stop = _Stop()
+    stop = _signals.solving()
     try:
         solution = sim.solve(progress, plan, out, steady, case.output.fields, stop)
         solved = time.perf_counter()
@@ -189,8 +224,9 @@ def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
     progress.close()
     try:
         made = [] if args.no_plots else _plots(solution, steady, out)
-    except KeyboardInterrupt:
-        return _fail(f"interrupted while plotting; {out} is complete "
+    except KeyboardInterrupt as exc:
+        kept = f" ({exc})" if isinstance(exc, Interrupted) else ""
+        return _fail(f"interrupted while plotting{kept}; {out} is complete "
                      f"(porolines plot {out} makes the plots)", ExitCode.INTERRUPTED)
     name = "cavity radius" if sim.parameters.piston else solution.size_name
     size, quantity = solution[name], solution.quantity(name)
@@ -336,10 +372,15 @@ def cmd_plot(args) -> ExitCode:
     from . import files, plots
 
     result = Path(args.result)
-    solution, attrs = _read(result)
-    files.writable_folder(result.parent, f"the plots go beside {result}: copy it to a folder "
-                          "you can write in")
-    made = plots.all_plots(solution, attrs["steady"], result.with_suffix(""), args.format)
+    try:
+        solution, attrs = _read(result)
+        files.writable_folder(result.parent, f"the plots go beside {result}: copy it to a "
+                              "folder you can write in")
+        made = plots.all_plots(solution, attrs["steady"], result.with_suffix(""), args.format)
+    except Interrupted:
+        raise
+    except KeyboardInterrupt:  # before the first plot
+        raise Interrupted("no plot made") from None
     print("wrote " + ", ".join(str(p) for p in made))
     return ExitCode.OK
 
@@ -355,14 +396,18 @@ def cmd_export(args) -> ExitCode:
             same = "" if str(target) == str(result) else f" (the same file as {result})"
             return _fail(f"{target} is the result being exported{same}: refused, it would "
                          "be replaced by its own CSV; give -o another file", ExitCode.BAD_INPUT)
-    solution, _ = _read(result, lazy=True)
-    times = export.parse_times(args.profiles, solution) if args.profiles else None
-    for target in targets:
-        problem = results.unwritable(target, (".csv",), args.force)
-        if problem:
-            return _fail(problem, ExitCode.BAD_INPUT)
-    tables = [export.series(solution)] + ([export.profiles(solution, times)] if times else [])
-    written = export.write_all(list(zip(targets, tables)))
+    before = {target: files.identity(target) for target in targets}
+    try:
+        solution, _ = _read(result, lazy=True)
+        times = export.parse_times(args.profiles, solution) if args.profiles else None
+        for target in targets:
+            problem = results.unwritable(target, (".csv",), args.force)
+            if problem:
+                return _fail(problem, ExitCode.BAD_INPUT)
+        tables = [export.series(solution)] + ([export.profiles(solution, times)] if times else [])
+        written = export.write_all(list(zip(targets, tables)))
+    except KeyboardInterrupt:
+        raise Interrupted(files.fate(before)) from None
     print("wrote " + ", ".join(map(str, written)))
     return ExitCode.OK
 
@@ -420,10 +465,12 @@ def _run_study(args, study, extra=None):
     from .executor import Executor
 
     bar = _Bar(sys.stderr)
-    with Executor(args.workers, getattr(args, "scheduler", None)) as executor:
-        runs = study.run(executor, bar)
-    bar.close()
-    written = study.write_results(runs)
+    try:
+        scheduler = getattr(args, "scheduler", None)
+        with Executor(args.workers, scheduler, _signals.swallowed) as executor:
+            runs, written = study.run(executor, bar)
+    finally:
+        bar.close()
     for item, (_, error) in zip(study.items, runs):
         if error is not None:
             print(f"porolines: run {item.label} failed: {error}", file=sys.stderr)
@@ -758,11 +805,13 @@ def _import_pint_without_dask() -> None:
 
 
 def main(argv=None) -> ExitCode:
+    global _signals
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     args = parser().parse_args(argv)
-    if getattr(args, "units", True):  # every command but plot reads quantities
-        _import_pint_without_dask()
+    _signals = _Signals()
     try:
+        if getattr(args, "units", True):  # every command but plot reads quantities
+            _import_pint_without_dask()
         status = args.func(args)
         sys.stdout.flush()  # here, where a closed pipe is caught
         return status
@@ -781,8 +830,9 @@ def main(argv=None) -> ExitCode:
         if args.traceback:
             raise
         return _fail(str(exc), ExitCode.FAILED)
-    except KeyboardInterrupt:
-        return _fail("interrupted", ExitCode.INTERRUPTED)
+    except KeyboardInterrupt as exc:  # an Interrupted says what was kept
+        return _fail(f"interrupted{f': {exc}' if isinstance(exc, Interrupted) else ''}",
+                     ExitCode.INTERRUPTED)
     except Exception as exc:  # a bug, ours or a plugin's: one line, the rest on request
         if args.traceback:
             raise
@@ -791,6 +841,9 @@ def main(argv=None) -> ExitCode:
             return _fail(str(problem), ExitCode.FAILED if problem.full else ExitCode.BAD_INPUT)
         return _fail(f"unexpected {type(exc).__name__}: {exc} (run with --traceback for "
                      "details; if a plugin is involved, check it first)", ExitCode.FAILED)
+    finally:  # after an interrupt, the signals that follow it stay ignored until we exit
+        if not _signals.raised:
+            _signals.restore()
 
 
 if __name__ == "__main__":

@@ -49,6 +49,11 @@ class ExportError(PorolinesError):
     """An export of a result cannot be made as asked (times that are no outputs)."""
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C or kill during a command's work, saying what it kept: "2 of
+    4 runs finished, kept study/a.h5, study/b.h5 (no table or plot)"."""
+
+
 class SteadyStateError(PorolinesError):
     """The semi-analytic steady state does not exist or cannot be found."""
 

@@ -6,7 +6,7 @@ processes, not threads; results come back in the order of the jobs and are
 bit-identical to serial runs.
 """
 
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 from .errors import PorolinesError
 
@@ -15,10 +15,13 @@ class Executor:
     """``map(function, jobs)`` over one of three back ends: a Dask cluster
     at ``scheduler``, else a pool of ``workers`` local processes, else (one
     worker) this process. ``function`` must be a module-level function (it
-    is pickled). Use as a context manager."""
+    is pickled). Use as a context manager. ``stopped()``: whether an
+    interrupt was asked for that Python did not raise where we wait (it
+    lost the KeyboardInterrupt in a weakref callback): checked after each
+    job, and while waiting for the pool, then raised here."""
 
-    def __init__(self, workers: int = 1, scheduler: str | None = None):
-        self.workers, self.scheduler = workers, scheduler
+    def __init__(self, workers: int = 1, scheduler: str | None = None, stopped=lambda: False):
+        self.workers, self.scheduler, self.stopped = workers, scheduler, stopped
         self._pool = self._client = None
 
     def __enter__(self):
@@ -37,15 +40,19 @@ class Executor:
             self._pool = ProcessPoolExecutor(max_workers=self.workers)
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, kind, exc, traceback):
         if self._client is not None:
             self._client.close()
         if self._pool is not None:
-            self._pool.shutdown()
+            if kind is not None:  # an interrupt or a failure: no job is waited for
+                for process in list(self._pool._processes.values()):  # noqa: SLF001
+                    process.kill()  # a worker only computes: nothing of it is lost
+            self._pool.shutdown(cancel_futures=True)
 
-    def map(self, function, jobs: list, progress=None) -> list:
+    def map(self, function, jobs: list, progress=None, each=None) -> list:
         """``[function(job) for job in jobs]``, computed on the back end;
-        ``progress(done, total)`` after each job finishes."""
+        ``each(k, result)`` with the result of job k as soon as it is done,
+        then ``progress(done, total)``."""
         results = [None] * len(jobs)
         if self._client is not None:
             from dask.distributed import as_completed as finished
@@ -54,15 +61,31 @@ class Executor:
                        for k, job in enumerate(jobs)}
         elif self._pool is not None:
             futures = {self._pool.submit(function, job): k for k, job in enumerate(jobs)}
-            finished = as_completed
+            finished = self._finished
         else:
             for k, job in enumerate(jobs):
                 results[k] = function(job)
-                if progress:
-                    progress(k + 1, len(jobs))
+                self._done(k, results[k], k + 1, len(jobs), each, progress)
             return results
         for done, future in enumerate(finished(futures), 1):
-            results[futures[future]] = future.result()
-            if progress:
-                progress(done, len(jobs))
+            k = futures[future]
+            results[k] = future.result()
+            self._done(k, results[k], done, len(jobs), each, progress)
         return results
+
+    def _done(self, k, result, done, total, each, progress):
+        if each:
+            each(k, result)
+        if progress:
+            progress(done, total)
+        if self.stopped():
+            raise KeyboardInterrupt
+
+    def _finished(self, futures):
+        """The pool's futures as they finish, ``stopped()`` checked meanwhile."""
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            yield from done
+            if self.stopped():
+                raise KeyboardInterrupt

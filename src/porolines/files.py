@@ -111,6 +111,30 @@ def same_file(a, b) -> bool:
         return Path(a).resolve() == Path(b).resolve()
 
 
+def identity(path) -> tuple | None:
+    """What tells the file ``path`` from one written over it or in its place
+    (its inode and time of modification); None where there is none."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_ino, st.st_mtime_ns
+
+
+def fate(before: dict) -> str:
+    """What became of the files ``before`` (path: its :func:`identity` then)
+    when the work writing them stopped: 'a.csv written; b.csv left as it
+    was; c.csv not written'."""
+    now = {path: identity(path) for path in before}
+    groups = (("written", [p for p, was in before.items() if now[p] not in (None, was)]),
+              ("left as it was", [p for p, was in before.items()
+                                  if was is not None and now[p] == was]),
+              ("not written", [p for p, was in before.items() if was is None and now[p] is None]))
+    return "; ".join(f"{' and '.join(map(str, paths))} "
+                     f"{said.replace('it was', 'they were') if len(paths) > 1 else said}"
+                     for said, paths in groups if paths)
+
+
 @contextmanager
 def replacing(path: Path):
     """A temporary path beside ``path`` to write to; renamed onto ``path``

@@ -39,6 +39,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from .errors import Interrupted
 from .files import replacing
 from .scales import HELD, display
 from .outputs import stored_name
@@ -429,9 +430,18 @@ def figures(sol: Solution, steady: dict):
 
 def all_plots(sol: Solution, steady: dict, stem: Path, fmt: str = "png") -> list[Path]:
     """Every plot that applies, named after ``stem`` (``out/q16`` ->
-    ``out/q16_area.png``), in format ``fmt`` (one of ``FORMATS``)."""
-    return [save(fig, stem.with_name(f"{stem.name}_{name}.{fmt}"))
-            for name, fig in figures(sol, steady)]
+    ``out/q16_area.png``), in format ``fmt`` (one of ``FORMATS``); each
+    replaced whole or not at all, so that an interrupt keeps those made
+    (:class:`Interrupted` names them)."""
+    made = []
+    try:
+        for name, fig in figures(sol, steady):
+            made.append(save(fig, stem.with_name(f"{stem.name}_{name}.{fmt}")))
+    except KeyboardInterrupt:
+        said = f"wrote {', '.join(map(str, made))}; the other plots not remade" if made \
+            else "no plot made"
+        raise Interrupted(said) from None
+    return made
 
 
 def overlay_figure(runs: list[tuple[str, Solution, list]]) -> Figure:

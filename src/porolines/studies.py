@@ -25,9 +25,9 @@ from scipy.optimize import brentq
 
 from . import results
 from .casefile import CaseError, load_case
-from .errors import SolverError, SteadyStateError
+from .errors import Interrupted, SolverError, SteadyStateError
 from .export import cell
-from .files import replacing, writable_folder
+from .files import identity, replacing, writable_folder
 from .scales import display
 from .simulation import Simulation
 from .solution import Solution
@@ -239,6 +239,8 @@ def _solve(job):
     try:
         return porolines.solve(load_case(path, overrides)), None
     except SolverError as exc:
+        if exc.reason == "interrupted":  # Ctrl-C (in this process or a worker) stops the study
+            raise KeyboardInterrupt from None
         return exc.solution, str(exc)
 
 
@@ -267,22 +269,37 @@ class Study:
     def result_path(self, item: Variant) -> Path:
         return self.folder / f"{file_stem(item.label)}.h5"
 
-    def run(self, executor, progress=None) -> list[tuple[Solution, str | None]]:
-        """Solve every variant through ``executor``: (solution, error) each."""
+    def run(self, executor, progress=None) -> tuple[list[tuple[Solution, str | None]], list[Path]]:
+        """Solve every variant through ``executor``: (solution, error) each,
+        and each run's result file (a partial one for a failed run), written
+        as soon as the run has finished, so that an interrupt keeps the
+        finished runs' files; :class:`Interrupted` names the files written."""
         self.folder.mkdir(parents=True, exist_ok=True)
-        return executor.map(_solve, [(v.path, v.overrides) for v in self.items], progress)
+        paths = [path for item in self.items
+                 for path in (self.result_path(item), results.partial_path(self.result_path(item)))]
+        before = {path: identity(path) for path in paths}
+        written: dict[int, Path] = {}
 
-    def write_results(self, runs) -> list[Path]:
-        """Each run's result file (a partial one for a failed run)."""
-        written = []
-        for item, (sol, error) in zip(self.items, runs):
-            target = self.result_path(item)
-            if len(sol):
-                target = results.write(target, sol, item.simulation)
-            elif error is not None:
-                target = results.partial_path(target)
-            written.append(target)
-        return written
+        def keep(k, run):
+            written[k] = self._write(self.items[k], run)
+
+        try:
+            runs = executor.map(_solve, [(v.path, v.overrides) for v in self.items], progress, keep)
+        except KeyboardInterrupt:
+            made = [path for path in paths if identity(path) not in (None, before[path])]
+            said = f"wrote {', '.join(map(str, made))}" if made else "nothing written"
+            raise Interrupted(f"{len(written)} of {len(self.items)} runs finished, {said} "
+                              f"(no {self.table_path.name} or {self.plot_path.name})") from None
+        return runs, [written[k] for k in range(len(self.items))]
+
+    def _write(self, item: Variant, run) -> Path:
+        """The result file of the run of ``item``: a partial one for a failed
+        run; the path where there is none (a run that failed at its start)."""
+        sol, error = run
+        target = self.result_path(item)
+        if len(sol):
+            return results.write(target, sol, item.simulation)
+        return results.partial_path(target) if error is not None else target
 
     @property
     def measure(self) -> str:
