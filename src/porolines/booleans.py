@@ -45,7 +45,8 @@ def _in(annotation, value, loc: tuple) -> list[tuple]:
     if isinstance(value, bool):
         return [(loc, value)] if _numeric(annotation) and not _reads_bool(annotation) else []
     if isinstance(value, dict):
-        return [found for model in _models(annotation) for found in yes_no_numbers(model, value, loc)]
+        return [found for model in _models(annotation)
+                for found in yes_no_numbers(model, value, loc)]
     if isinstance(value, list):
         return [found for k, item in enumerate(value) for found in _in(annotation, item, (*loc, k))]
     return []
