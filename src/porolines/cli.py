@@ -553,13 +553,16 @@ def cmd_fit(args) -> ExitCode:
     noise, max_runs = _fit_limits(args, problem)
     files, plot = fit.outputs(cases, args.output, args.force)
     progress = _FitLine(sys.stderr, fit.FitProgress(problem))
-    with Executor(args.workers, args.scheduler) as executor:  # warnings as soon as known
-        try:
-            result = fit.fit(problem, args.method, args.intervals, executor,
-                             on_warning=progress.warn, noise=noise, max_runs=max_runs,
-                             on_progress=progress)
-        finally:
-            progress.close()
+    try:
+        with Executor(args.workers, args.scheduler, _signals.swallowed) as executor:
+            result = fit.fit(problem, args.method, args.intervals, executor,  # warnings as
+                             on_warning=progress.warn, noise=noise,  # soon as known
+                             max_runs=max_runs, on_progress=progress)
+    except KeyboardInterrupt:
+        raise Interrupted(f"nothing written (the fit writes "
+                          f"{', '.join(map(str, files.values()))} once it has finished)") from None
+    finally:
+        progress.close()
     written = fit.write_outputs(result, files, plot)
     if args.json:
         print(json.dumps(fit.report(result)))
@@ -624,11 +627,15 @@ def _compare_laws(args, cases: list[Path], fields: list[str]) -> ExitCode:
                                   args.method)
     noise, max_runs = _fit_limits(args, next(iter(problems.values())))
     table, plot = selection.outputs(cases, args.output, args.force)
-    with Executor(args.workers, args.scheduler) as executor:
-        comparison = selection.compare(
-            problems, args.method, args.intervals, executor,
-            on_warning=lambda w: print(f"porolines: warning: {w}", file=sys.stderr),
-            noise=noise, max_runs=max_runs)
+    try:
+        with Executor(args.workers, args.scheduler, _signals.swallowed) as executor:
+            comparison = selection.compare(
+                problems, args.method, args.intervals, executor,
+                on_warning=lambda w: print(f"porolines: warning: {w}", file=sys.stderr),
+                noise=noise, max_runs=max_runs)
+    except KeyboardInterrupt:
+        raise Interrupted(f"nothing written (the comparison writes {table} once it has "
+                          "finished)") from None
     if comparison.preferred is None:
         return _fail(comparison.verdict, ExitCode.FAILED)
     written = selection.write_outputs(comparison, table, plot)

@@ -228,6 +228,8 @@ def model_areas(experiment: Experiment, settings: list[str]) -> np.ndarray | str
     try:
         solution = porolines.solve(case)
     except SolverError as exc:
+        if exc.reason == "interrupted":  # Ctrl-C (here or in a worker) stops the fit
+            raise KeyboardInterrupt from None
         return str(exc)
     if experiment.measure in PISTON_MEASURES:
         return piston_values_at(solution, experiment.times, experiment.measure)
