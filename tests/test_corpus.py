@@ -178,10 +178,15 @@ def test_a_scheduler_that_does_not_answer_is_one_line(tmp_path):
 # apart, sent from here as a terminal or a kill would, part-way through the
 # work: exit 130, one line saying what was kept, and nothing kept half-made.
 
-def interrupted(args, cwd: Path, after: float, signals) -> subprocess.CompletedProcess:
-    """``porolines args`` sent ``signals`` (names, 20 ms apart) ``after`` s."""
+def interrupted(args, cwd: Path, after: float, signals, once: str | None = None
+                ) -> subprocess.CompletedProcess:
+    """``porolines args`` sent ``signals`` (names, 20 ms apart) ``after`` s,
+    or ``after`` s after a file matching ``once`` (a glob) has appeared:
+    the work has begun (the machine may be slow to start it)."""
     proc = subprocess.Popen([Path(sys.executable).parent / "porolines", *args], cwd=cwd,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    while once is not None and not list(cwd.glob(once)) and proc.poll() is None:
+        time.sleep(0.01)
     time.sleep(after)
     assert proc.poll() is None, "finished before the interrupt: make its work longer"
     for name in signals:
@@ -235,13 +240,13 @@ def study_line(name: str) -> str:
 @pytest.mark.parametrize("signals", SIGNALS, ids="+".join)
 @pytest.mark.parametrize("command, workers", [("compare", "1"), ("sweep", "2")])
 def test_an_interrupted_study_keeps_the_runs_finished(tmp_path, signals, command, workers):
-    """Each run some 2 s: interrupted at 5 s, some have finished, and their
-    results are complete (a result being written when the signal came is
-    left partial, and named); the table and plot need them all."""
+    """Each run some 2 s, interrupted once a result is being written: the
+    results of the runs finished are complete (one being written when the
+    signal came is left partial, and named); the table and plot need them all."""
     (tmp_path / "q16.yaml").write_text((CASES / "q16.yaml").read_text())
     done = interrupted([command, "q16.yaml", "--vary", "schedule.phases.0.rate=8 mL/min,12 mL/min,"
                         "16 mL/min,20 mL/min", "--set", "schedule.cycles=8", "--workers", workers,
-                        "-o", "st"], tmp_path, 5.0, signals)
+                        "-o", "st"], tmp_path, 0.5, signals, once="st/*.h5")
     assert done.returncode == 130
     line = re.fullmatch(study_line(command), done.stderr)
     assert line, done.stderr
@@ -261,13 +266,12 @@ def test_an_interrupted_study_keeps_the_runs_finished(tmp_path, signals, command
 def test_an_interrupted_plot_says_which_plots_it_made(long_result, tmp_path, signals):
     result = tmp_path / "q16.h5"
     shutil.copy(long_result, result)
-    done = interrupted(["plot", result], tmp_path, 1.8, signals)
+    done = interrupted(["plot", result], tmp_path, 0, signals, once="*.png")
     assert done.returncode == 130
-    line = re.fullmatch(r"porolines: interrupted: (wrote (.+); the other plots not remade|no plot "
-                        r"made)\n", done.stderr)
+    line = re.fullmatch(r"porolines: interrupted: wrote (.+); the other plots not remade\n",
+                        done.stderr)
     assert line, done.stderr
-    made = [Path(p) for p in line[2].split(", ")] if line[2] else []
-    assert sorted(made) == sorted(tmp_path.glob("*.png"))
+    assert sorted(map(Path, line[1].split(", "))) == sorted(tmp_path.glob("*.png"))
     assert not list(tmp_path.glob(".*"))  # no temporary file left
 
 
