@@ -244,38 +244,52 @@ def test_second_order_against_an_independent_solver(geometry, piston, control, v
     assert 3.8 < errors[0] / errors[1] < 4.2
 
 
-def test_a_fit_to_piston_positions_made_by_the_independent_solver(tmp_path, capsys):
-    """Goal 4: fit the skeleton's viscosity to the piston's positions in
-    cases/consolidation.yaml, data made by tests/piston_reference.py (not
-    porolines) at eta = 2e4 Pa s with 0.2 % noise: the 95 % interval holds
-    the truth; positions beyond the rim, and a piston's data for a fluid
-    cell, are refused in one line."""
+def fitted_viscosity(tmp_path, capsys, name: str, truth: str, d: int, measure: str,
+                     times: np.ndarray, noise: float, seed: int) -> list[float]:
+    """The 95 % interval (Pa s) of the skeleton's viscosity fitted to data
+    of the shipped case ``name`` that tests/piston_reference.py made at
+    ``truth`` (a --set value) in d dimensions, at ``times`` (s), with
+    Gaussian noise of ``noise`` of the largest value: the piston's
+    ``measure``, "position" (written in mm) or "load" (Pa)."""
+    import json
+
     import piston_reference
     from helpers import CASES
-    from porolines.case import Case  # noqa: F401  (the case file is the one users run)
 
-    case = load_case(CASES / "consolidation.yaml", ["packing.skeleton_viscosity=2e4 Pa*s"])
+    case = load_case(CASES / name, [f"packing.skeleton_viscosity={truth}"])
     params, scales = case.parameters(), case.scales()
-    times = np.arange(2.0, 600.0, 6.0)  # s
-    elastic = lambda phi: phi * np.abs(phi) ** 0.5  # noqa: E731
-    phases = [("load", p.pressure, p.duration) for p in params.phases]
-    made = piston_reference.solve_piston_phases(1, params.a0, elastic, params.beta, phases,
+    elastic = lambda phi: phi * np.abs(phi) ** 0.5  # noqa: E731  (Hertz)
+    phases = [("load", p.pressure, p.duration) if p.control == "load"
+              else ("velocity", p.velocity, p.duration) for p in params.phases]
+    made = piston_reference.solve_piston_phases(d, params.a0, elastic, params.beta, phases,
                                                 times / scales.time, cells=200, richardson=True)
-    positions = made.a * scales.length
-    noisy = positions + np.random.default_rng(5).normal(0, 2e-3 * positions.max(), times.size)
-    data = tmp_path / "positions.csv"
-    data.write_text("# made by tests/piston_reference.py\ntime [s], position [mm]\n" +
-                    "".join(f"{float(t)!r}, {float(x) * 1e3!r}\n" for t, x in zip(times, noisy)))
-    status, out, err = run(capsys, "fit", CASES / "consolidation.yaml", "--data", data,
+    values, unit, shown = ((made.a * scales.length, "mm", 1e3) if measure == "position"
+                           else (made.load * scales.stress, "Pa", 1.0))
+    noisy = values + np.random.default_rng(seed).normal(0, noise * values.max(), times.size)
+    data = tmp_path / f"{measure}.csv"
+    data.write_text(f"# made by tests/piston_reference.py\ntime [s], {measure} [{unit}]\n" +
+                    "".join(f"{float(t)!r}, {float(x) * shown!r}\n" for t, x in zip(times, noisy)))
+    status, out, err = run(capsys, "fit", CASES / name, "--data", data,
                            "--fit", "packing.skeleton_viscosity", "--set", "numerics.cells=100",
                            "--intervals", "linearised", "--workers", 1, "--json",
                            "-o", tmp_path / "fitted.yaml")
     assert status == 0, err
-    import json
-
     (estimate,) = json.loads(out)["parameters"]
-    low, high = estimate["interval_95"]
+    return estimate["interval_95"]
+
+
+def test_a_fit_to_piston_positions_made_by_the_independent_solver(tmp_path, capsys):
+    """Goal 4: fit the skeleton's viscosity to the piston's positions in
+    cases/consolidation.yaml, data made by tests/piston_reference.py (not
+    porolines) at eta = 2e4 Pa s with 0.2 % noise: the 95 % interval holds
+    the truth (measured: 20008 +- 43); positions beyond the rim, and a
+    piston's data for a fluid cell, are refused in one line."""
+    from helpers import CASES
+
+    low, high = fitted_viscosity(tmp_path, capsys, "consolidation.yaml", "2e4 Pa*s", 1,
+                                 "position", np.arange(2.0, 600.0, 6.0), 2e-3, 5)
     assert low < 2e4 < high and high - low < 0.1 * 2e4
+    data = tmp_path / "bad.csv"
     data.write_text("time [s], position [mm]\n1, 5\n2, 120\n3, 6\n")
     status, _, err = run(capsys, "fit", CASES / "consolidation.yaml", "--data", data)
     assert status == 2 and "reach the rim" in err and len(err.strip().splitlines()) == 1
@@ -287,31 +301,10 @@ def test_a_fit_to_piston_loads_made_by_the_independent_solver(tmp_path, capsys):
     """Goal 4, under displacement control: fit the skeleton's viscosity to
     the load on the pressuremeter's probe (cases/pressuremeter.yaml), loads
     made by tests/piston_reference.py at eta = 1e4 Pa s with noise of 0.5 %
-    of the largest: the 95 % interval holds the truth."""
-    import json
-
-    import piston_reference
-    from helpers import CASES
-
-    case = load_case(CASES / "pressuremeter.yaml", ["packing.skeleton_viscosity=1e4 Pa*s"])
-    params, scales = case.parameters(), case.scales()
+    of the largest: the 95 % interval holds the truth (measured: 9983 +- 23)."""
     times = np.concatenate([np.arange(0.5, 6.0, 0.5), np.arange(8.0, 300.0, 8.0)])  # s
-    elastic = lambda phi: phi * np.abs(phi) ** 0.5  # noqa: E731
-    phases = [("velocity", p.velocity, p.duration) for p in params.phases]
-    made = piston_reference.solve_piston_phases(2, params.a0, elastic, params.beta, phases,
-                                                times / scales.time, cells=200, richardson=True)
-    loads = made.load * scales.stress
-    noisy = loads + np.random.default_rng(8).normal(0, 5e-3 * loads.max(), times.size)
-    data = tmp_path / "loads.csv"
-    data.write_text("# made by tests/piston_reference.py\ntime [s], load [Pa]\n" +
-                    "".join(f"{float(t)!r}, {float(p)!r}\n" for t, p in zip(times, noisy)))
-    status, out, err = run(capsys, "fit", CASES / "pressuremeter.yaml", "--data", data,
-                           "--fit", "packing.skeleton_viscosity", "--set", "numerics.cells=100",
-                           "--intervals", "linearised", "--workers", 1, "--json",
-                           "-o", tmp_path / "fitted.yaml")
-    assert status == 0, err
-    (estimate,) = json.loads(out)["parameters"]
-    low, high = estimate["interval_95"]
+    low, high = fitted_viscosity(tmp_path, capsys, "pressuremeter.yaml", "1e4 Pa*s", 2,
+                                 "load", times, 5e-3, 8)
     assert low < 1e4 < high and high - low < 0.05 * 1e4
 
 
