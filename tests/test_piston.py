@@ -133,7 +133,7 @@ BAD = [
     ("piston: impermeable", "- {load: 2.0, duration: 2}",
      "schedule.phases.0.load: 2 K would compact the packing to zero porosity"),
     ("piston: impermeable", "- {rate: 0.004, duration: 2}",
-     "schedule.phases.0: Value error, 'rate' does not drive a impermeable piston"),
+     "schedule.phases.0: Value error, 'rate' does not drive an impermeable piston"),
     ("", "- {load: 0.01, duration: 2}",
      "schedule.phases.0: Value error, 'load' does not drive a fluid-filled cavity"),
     ("piston: drained", "- {wall_velocity: 0.01, duration: 2, until: [steady]}",

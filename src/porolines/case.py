@@ -345,7 +345,8 @@ class Case(Strict):
         where = "cell" if self.physical else "dimensionless"
         for k, p in enumerate(self.schedule.phases):
             if p.control not in allowed:
-                wall = f"a {piston} piston" if piston else "a fluid-filled cavity (no piston)"
+                wall = (f"{'an' if piston == 'impermeable' else 'a'} {piston} piston" if piston
+                        else "a fluid-filled cavity (no piston)")
                 raise ValueError(f"schedule.phases.{k}: '{p.control}' does not drive {wall}: "
                                  f"give {' or '.join(repr(c) for c in allowed)}"
                                  + ("" if piston else f", or set {where}.piston"))

@@ -287,16 +287,21 @@ class Discretisation(Kinematics):
         """alpha at which a piston moves at the held velocity V, states y
         (..., 2N + 1) -> (...,): s(a) V at an impermeable piston; at a
         drained one the load P for which s(a) V = alpha + m_0 (sigma_0 + P)
-        with alpha = m_N (P + sigma_{N-1}) (m_0 = s(a) (1 - a)/(rho_0 - a) /
-        (1 - a), m_N = :meth:`rim_mobility`), then that alpha."""
+        with alpha = m_N (P + sigma_{N-1}) (:meth:`_end_mobilities`), then
+        that alpha."""
         a = self.radius(y)
         swept = self.geometry.area_factor(a) * self.velocity
         if self.piston != "drained":
             return swept
-        m0 = self.geometry.area_factor(a) * self._inv_wall / (1 - a)
-        mn = self.rim_mobility(a)
+        m0, mn = self._end_mobilities(a)
         load = (swept - mn * y[..., -2] - m0 * y[..., 1]) / (mn + m0)
         return mn * (load + y[..., -2])
+
+    def _end_mobilities(self, a):
+        """m_0 = s(a) (1 - a)/(rho_0 - a) / (1 - a) and m_N = :meth:`rim_mobility`
+        (constant permeability, as at a drained piston), the conductances of
+        the wall's and the rim's faces, for cavity radii a (...,)."""
+        return self.geometry.area_factor(a) * self._inv_wall / (1 - a), self.rim_mobility(a)
 
     def rim_mobility(self, a, phi_last=None):
         """(k/k0) / (1 - rho_{N-1}): the rim's conductance from the last
@@ -437,8 +442,7 @@ class Discretisation(Kinematics):
         if not (self.piston == "drained" and self.velocity is not None):
             return ab, None
         a = float(self.radius(y))
-        m0 = float(self.geometry.area_factor(a)) * self._inv_wall / (1 - a)
-        mn = float(self.rim_mobility(a))
+        m0, mn = (float(m) for m in self._end_mobilities(a))
         _, c = self.stencil(self.state(y, np.zeros_like(y)))
         u, q = np.zeros(self.grid.cells), np.zeros(self.grid.cells)
         u[0], u[-1] = -c[0] * m0, -c[-1] * mn  # d rate / dP
