@@ -156,6 +156,7 @@ class _Signals:
 
 
 _signals: _Signals | None = None  # while main() runs
+STARTING = "nothing done (porolines was starting)"  # an interrupt before the command's work
 
 
 def cmd_run(args) -> ExitCode:
@@ -818,7 +819,10 @@ def main(argv=None) -> ExitCode:
     _signals = _Signals()
     try:
         if getattr(args, "units", True):  # every command but plot reads quantities
-            _import_pint_without_dask()
+            try:
+                _import_pint_without_dask()
+            except KeyboardInterrupt:  # as before main (porolines.__main__)
+                raise Interrupted(STARTING) from None
         status = args.func(args)
         sys.stdout.flush()  # here, where a closed pipe is caught
         return status
