@@ -76,6 +76,38 @@ def porolines(args, cwd: Path, hide_dask: bool = False) -> subprocess.CompletedP
 RUN = "(a result, made by porolines run c.yaml)"  # in place of a file's text
 
 
+# An argument that names a file, folder or address given empty: refused
+# before any work, not taken for the option left out (run's and export's
+# -o, --profiles, --scheduler) or for the current folder (Path(''): a
+# study's -o, CASE, RESULT, --data); files, command, line, files not written
+STUDY = ["c.h5", "compare.csv", "compare.png", "sweep.csv", "sweep.png", "study"]
+VARY = ["--vary", "schedule.phases.0.rate=8 mL/min,16 mL/min"]
+EMPTY = [
+    ({"c.yaml": PHYSICAL}, ["run", "c.yaml", "-o", ""],
+     "-o '': give the result file (OUT.h5), or leave -o out", ["c.h5", "c.partial.h5"]),
+    ({"c.yaml": PHYSICAL, "c.h5": RUN}, ["export", "c.h5", "-o", ""],
+     "-o '': give the CSV file (OUT.csv), or leave -o out", ["c.csv"]),
+    ({"c.yaml": PHYSICAL, "c.h5": RUN}, ["export", "c.h5", "--profiles", ""],
+     "--profiles '': give the output times (T1,T2,...), or leave --profiles out", ["c.csv"]),
+    ({"c.yaml": PHYSICAL}, ["compare", "c.yaml", "-o", ""],
+     "-o '': give a folder for the results, or leave -o out", STUDY),
+    ({"c.yaml": PHYSICAL}, ["sweep", "c.yaml", *VARY, "-o", ""],
+     "-o '': give a folder for the results, or leave -o out", STUDY),
+    ({"c.yaml": PHYSICAL}, ["sweep", "c.yaml", *VARY, "--scheduler", ""],
+     "--scheduler '': give the address of a Dask scheduler, or leave --scheduler out", STUDY),
+    ({"c.yaml": PHYSICAL, "d.csv": "time [s], area [mm^2]\n1, 10\n"},
+     ["fit", "c.yaml", "--data", "d.csv", "-o", ""],
+     "-o '': give the fitted case (a folder with several cases, the table with "
+     "--compare-laws), or leave -o out", ["c_fitted.yaml"]),
+    ({"c.yaml": PHYSICAL}, ["fit", "c.yaml", "--data", ""], "--data '': give a data file (CSV)",
+     ["c_fitted.yaml"]),
+    ({}, ["validate", ""], "CASE '': give a case file (YAML)", []),
+    ({"c.yaml": PHYSICAL}, ["compare", "c.yaml", "", "-o", "st"],
+     "CASE '': give a case file (YAML)", ["st"]),
+    ({}, ["plot", ""], "RESULT '': give a result file (HDF5)", []),
+    ({}, ["export", ""], "RESULT '': give a result file (HDF5)", []),
+]
+
 # files to write, the command, its exit status, a pattern its one line on
 # stderr matches, and files that must not be there afterwards
 CORPUS = [
@@ -114,8 +146,11 @@ CORPUS = [
                  ["validate", "c.yaml"], 2, r"c\.yaml: plugins: plugin file \S+laws is a folder",
                  [], id="plugin a folder"),
     pytest.param({"c.yaml": PHYSICAL}, ["run", "c.yaml", "--restart", ""], 2,
-                 r"--restart '': give the result file to continue", ["c.h5", "c.partial.h5"],
+                 r"--restart '': give the result file to continue \(FROM\.h5\), or leave "
+                 r"--restart out\n", ["c.h5", "c.partial.h5"],
                  id="restart from an empty name"),
+    *(pytest.param(files, command, 2, re.escape(line), absent, id=f"empty {' '.join(command)}")
+      for files, command, line, absent in EMPTY),
     *(pytest.param({"c.yaml": PHYSICAL, "c.h5": RUN}, ["export", "c.h5", f"--profiles={t}"], 2,
                    f"--profiles: '{re.escape(t)}' is not a time", ["c.csv", "c_profiles.csv"],
                    id=f"profiles at {t}") for t in ("nan", "inf", "-inf", "inf s")),

@@ -171,8 +171,6 @@ def cmd_run(args) -> ExitCode:
 
     case = load_case(args.case, args.set)
     out = results.output_path(Path(args.case), case, args.output)
-    if args.restart == "":  # Path('') is the current folder
-        raise RestartError("--restart '': give the result file to continue (FROM.h5)")
     restart = None if args.restart is None else Path(args.restart)
     with ExitStack() as held:
         held.enter_context(files.locked(out, busy="wait for it to end, or give -o another file"))
@@ -812,10 +810,44 @@ def _import_pint_without_dask() -> None:
         del sys.modules["dask"]
 
 
+# What the arguments that name a file, folder or address must be given,
+# said when one is given empty: Path('') is the current folder, and an
+# empty value would be taken for the option left out (by command, or any)
+NAMED = {
+    "output": {"run": "the result file (OUT.h5)", "export": "the CSV file (OUT.csv)",
+               "compare": "a folder for the results", "sweep": "a folder for the results",
+               "fit": "the fitted case (a folder with several cases, the table with "
+                      "--compare-laws)"},
+    "restart": {None: "the result file to continue (FROM.h5)"},
+    "profiles": {None: "the output times (T1,T2,...)"},
+    "scheduler": {None: "the address of a Dask scheduler"},
+    "data": {None: "a data file (CSV)"},
+    "case": {None: "a case file (YAML)"},
+    "result": {None: "a result file (HDF5)"},
+}
+OPTIONS = {"output": "-o", "case": "CASE", "result": "RESULT"}  # else --NAME
+REQUIRED = {"data", "case", "result"}  # no default to leave them out for
+
+
+def _empty_name(args) -> str | None:
+    """The line that refuses an argument of ``args`` given empty (``-o ''``),
+    naming it (see :data:`NAMED`), or None."""
+    for dest, what in NAMED.items():
+        value = getattr(args, dest, None)
+        if value == "" or (isinstance(value, list) and "" in value):
+            option = OPTIONS.get(dest, f"--{dest}")
+            left_out = "" if dest in REQUIRED else f", or leave {option} out"
+            return f"{option} '': give {what.get(args.command, what.get(None))}{left_out}"
+    return None
+
+
 def main(argv=None) -> ExitCode:
     global _signals
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     args = parser().parse_args(argv)
+    empty = _empty_name(args)
+    if empty is not None:
+        return _fail(empty, ExitCode.BAD_INPUT)
     _signals = _Signals()
     try:
         if getattr(args, "units", True):  # every command but plot reads quantities
