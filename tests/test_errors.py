@@ -126,7 +126,7 @@ def test_wrong_shape_from_law_is_an_error_before_the_run():
         porolines.solve(dimensionless_case(q16_phases(), law="test-wrong-shape"))
 
 
-@pytest.mark.parametrize("integrator, cap", [("ida", 20), ("explicit", 3)])
+@pytest.mark.parametrize("integrator, cap", [("ida", 20), ("explicit", 3), ("compiled", 3)])
 def test_step_cap_stops_a_run_instead_of_hanging(integrator, cap):
     case = dimensionless_case(q16_phases(), beta=5.0, output_interval=50.0,
                               max_steps_per_output=cap, integrator=integrator)

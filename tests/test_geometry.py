@@ -67,7 +67,7 @@ def test_planar_hertz_steady_cavity_in_closed_form():
     assert a == pytest.approx(a0 + 0.6 * alpha ** (2 / 3) * (1 - a) ** (5 / 3), rel=1e-12)
 
 
-@pytest.mark.parametrize("integrator", ["explicit", "ida"])
+@pytest.mark.parametrize("integrator", ["compiled", "explicit", "ida"])
 @pytest.mark.parametrize("geometry", GEOMETRY_NAMES)
 def test_solid_volume_is_conserved_to_round_off_in_every_geometry(geometry, integrator):
     """(1 - a^d)/d - sum phi_i V_i, the solid's volume, through injection and

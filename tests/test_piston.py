@@ -82,7 +82,7 @@ def test_rest_under_load_is_the_closed_form(geometry, piston):
     assert abs(sol["cavity radius"][-1] / a0 - 1) < 1e-3  # recovering: Hertz is soft near 0
 
 
-@pytest.mark.parametrize("integrator", ["explicit", "ida"])
+@pytest.mark.parametrize("integrator", ["compiled", "explicit", "ida"])
 @pytest.mark.parametrize("piston", ["impermeable", "drained"])
 def test_a_held_velocity_moves_the_wall_exactly(integrator, piston):
     """Under displacement control a = a0 + V t exactly (the kinematic
@@ -209,7 +209,7 @@ def test_a_piston_run_continued_from_its_file_equals_the_whole_run(tmp_path):
 @pytest.mark.parametrize("geometry", DIMENSION)
 @pytest.mark.parametrize("piston", ["impermeable", "drained"])
 @pytest.mark.parametrize("control, value", [("load", 0.2), ("wall_velocity", 0.05)])
-@pytest.mark.parametrize("integrator", ["explicit", "ida"])
+@pytest.mark.parametrize("integrator", ["compiled", "explicit", "ida"])
 def test_second_order_against_an_independent_solver(geometry, piston, control, value, integrator):
     """Goal 2: the transient (Kelvin-Voigt on Hertz, beta = 1; driven for 2
     T_pe, then the load removed or the piston stopped for 2 T_pe) converges

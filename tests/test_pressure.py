@@ -33,7 +33,8 @@ def test_steady_state_under_pressure_in_closed_form():
     assert -ss.stress(1.0) == pytest.approx(P, rel=1e-12)
 
 
-@pytest.mark.parametrize("integrator, beta", [("explicit", 5.0), ("ida", 5.0), ("ida", 0.0)])
+@pytest.mark.parametrize("integrator, beta", [("compiled", 5.0), ("explicit", 5.0), ("ida", 5.0),
+                                              ("ida", 0.0)])
 def test_a_held_pressure_reaches_its_steady_state_and_conserves_the_solid(integrator, beta):
     case = dimensionless_case([dict(pressure=P, until=["steady"]), dict(rate=0.0, duration=30.0)],
                               beta=beta, integrator=integrator, output_interval=5.0,

@@ -46,7 +46,7 @@ def test_a_phase_ended_by_an_event_estimates_nothing_past_the_phases_with_a_dura
     assert dimensionless.line(1, 45.0) == "relaxation: t = 45/90 T_pe"
 
 
-@pytest.mark.parametrize("integrator", ["ida", "explicit"])
+@pytest.mark.parametrize("integrator", ["ida", "explicit", "compiled"])
 def test_progress_reaches_the_end_of_every_phase(integrator):
     """The last progress call of each phase is at its end (the output
     interval, 7 T_pe, does not divide the phases' 90 T_pe)."""

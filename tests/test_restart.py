@@ -44,7 +44,7 @@ def test_a_result_continued_after_a_phase_equals_the_uninterrupted_run(workdir):
         same(porolines.solve(two, restart=source), porolines.solve(two))
 
 
-@pytest.mark.parametrize("integrator", ["ida", "explicit"])
+@pytest.mark.parametrize("integrator", ["ida", "explicit", "compiled"])
 def test_a_run_stopped_inside_a_phase_continues_within_the_tolerance(workdir, integrator):
     """Interrupted 20 outputs (20 s) into the first injection, then
     continued: the integrator restarts there, so the outputs agree with the

@@ -202,7 +202,8 @@ def test_transient_converges_to_an_independent_lagrangian_solution(integrator):
 
 
 @pytest.mark.parametrize("law, beta, numerics, chosen", [
-    ("kelvin-voigt", 5.0, {}, "explicit"),
+    ("kelvin-voigt", 5.0, {}, "compiled"),
+    ("kelvin-voigt", 5.0, {"integrator": "explicit"}, "explicit"),
     ("hertz", 0.0, {}, "ida"),  # no viscosity: stiff
     ("kelvin-voigt", 1e-3, {}, "ida"),  # beta below BETA_EXPLICIT: stiff
     ("kelvin-voigt", 5.0, {"stretching": 4.0}, "ida"),  # wall cells too thin
@@ -300,8 +301,7 @@ def test_outputs_before_a_failing_one_are_kept():
     integrator = ExplicitIntegrator(sim, Recording())
     z = integrator.model.z_of(integrator.disc.initial_state()[0])
     states = {0.1: z, 0.2: z * 1.01, 0.3: np.full_like(z, np.nan)}
-    outputs = integrator._outputs(lambda t: np.array([states[s] for s in np.atleast_1d(t)]).T
-                                  if np.ndim(t) else states[float(t)], np.array(list(states)))
+    outputs = integrator._outputs(np.array(list(states.values())))
     first, second = next(outputs), next(outputs)
     np.testing.assert_array_equal(first[0], integrator.model.solve(z)[0])
     assert first[0][-1] == 1 and second[0][-1] == pytest.approx(1.01)

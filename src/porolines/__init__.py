@@ -19,7 +19,7 @@ import types
 _SOURCES = {
     "Case": "case", "LawError": "errors", "PluginError": "errors", "PorolinesError": "errors",
     "SolverError": "errors", "PermeabilityLaw": "laws", "StressLaw": "laws",
-    "create_law": "plugins", "create_permeability": "plugins", "hookimpl": "plugins",
+    "law_kernel": "lawkernels", "create_law": "plugins", "create_permeability": "plugins", "hookimpl": "plugins",
     "permeabilities": "plugins", "Simulation": "simulation",
     "Solution": "solution", "SteadyState": "steady", "steady_cavity": "steady",
     "steady_under_pressure": "steady",

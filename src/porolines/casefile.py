@@ -203,7 +203,8 @@ def parse_case(data, source: str, directory: Path = Path("."), where=None) -> Ca
     if problems:
         raise CaseError([f"{source}: {problem}" for problem in problems])
     try:
-        choose(case.numerics.integrator, law, case.parameters().beta, case.numerics.stretching)
+        choose(case.numerics.integrator, law, case.parameters().beta, case.numerics.stretching,
+               permeability)
     except ValueError as exc:
         raise CaseError([f"{source}: numerics.integrator: {exc}"]) from None
     return case

@@ -94,7 +94,8 @@ class ExplicitIntegrator(PhaseRunner):
             hit = self._first_crossing(dense, t_old, solver.t, before, after)
             k_next = self.due(k_out, solver.t if hit is None else hit[0], t_end, interval)
             if k_next > k_out:
-                self._emit_all(index, phase, np.arange(k_out, k_next) * interval, dense)
+                times = np.arange(k_out, k_next) * interval
+                self._emit_all(index, phase, times, dense(times).T)
                 k_out = k_next
             if hit is not None:
                 t_hit, fired, (values, y, yp) = hit
@@ -111,16 +112,16 @@ class ExplicitIntegrator(PhaseRunner):
             before = after
             self.check_stalled(solver.t)
 
-    def _emit_all(self, index: int, phase: "PhaseSpec", times: np.ndarray, dense) -> None:
-        """The outputs at ``times`` inside one step, from its dense output:
+    def _emit_all(self, index: int, phase: "PhaseSpec", times: np.ndarray, z: np.ndarray):
+        """The outputs at ``times`` (K,), the ODE's states z (K, N + 1) there:
         on demand where the sink takes them so (:meth:`resolve` completes
         them later, all at once), else each state with its stresses
         solved for."""
         if not hasattr(self.sink, "defer"):
-            for t, (y, yp) in zip(times, self._outputs(dense, times)):
+            for t, (y, yp) in zip(times, self._outputs(z)):
                 self.emit(index, phase, t, y, yp)
             return
-        self.sink.defer(times, index, dense(times).T, self.disc.branch, self.resolve)
+        self.sink.defer(times, index, z, self.disc.branch, self.resolve)
         self.recorder.last_output = times[-1]
         if self.progress is not None:
             for t in times:
@@ -159,15 +160,15 @@ class ExplicitIntegrator(PhaseRunner):
             disc.held, disc.branch = saved
         return y, area_rate, alpha, kappa
 
-    def _outputs(self, dense, times):
-        """The DAE states and rates at the output ``times`` of one step: their
+    def _outputs(self, z: np.ndarray):
+        """The DAE states and rates of the ODE's states z (K, N + 1): their
         stresses in one solve, or, if that fails (a law's error at one of
         them), one by one, so that the outputs before the failing one are
         kept."""
         try:
-            return zip(*self.model.solve_all(dense(times).T))
+            return zip(*self.model.solve_all(z))
         except PorolinesError:
-            return (self.model.solve(dense(t)) for t in times)
+            return (self.model.solve(state) for state in z)
 
     def _first_crossing(self, dense, t_old, t_new, before, after):
         """The earliest event that crossed zero in its direction during the

@@ -24,12 +24,28 @@ BETA_EXPLICIT = 1e-2
 STRETCHING_EXPLICIT = 3.25
 
 
-def _explicit_problem(law, beta: float) -> str | None:
+def _explicit_problem(law, beta: float, permeability=None) -> str | None:
     """Why the explicit integrator cannot run ``law`` at viscosity ``beta``, or None."""
     if not (law.rate_dependent and law.linear_in_rate):
         return f"law '{law.name}' has no viscosity linear in the rate"
     if beta <= 0:
         return "there is no viscosity (beta = 0): the system is stiff"
+    return None
+
+
+def _compiled_problem(law, beta: float, permeability=None) -> str | None:
+    """Why the compiled integrator cannot run ``law`` at viscosity ``beta``
+    with ``permeability`` (a permeability law, or None: constant), or None."""
+    problem = _explicit_problem(law, beta)
+    if problem:
+        return problem
+    if law.active_switches:
+        return f"law '{law.name}' has switches (the compiled integrator follows none)"
+    kernels = [getattr(law, name, None) for name in ("elastic_kernel", "viscosity_kernel")]
+    if any(kernel is None or kernel() is None for kernel in kernels):
+        return f"law '{law.name}' has no compiled form (elastic_kernel, viscosity_kernel)"
+    if permeability is not None and not permeability.constant:
+        return "the permeability is not constant (the compiled integrator needs it so)"
     return None
 
 
@@ -39,24 +55,33 @@ class Entry:
     rtol (measured on the paper's cases: what numerics.accuracy allows for
     it, porolines.accuracy), why it cannot run a case (``problem(law,
     beta)`` -> a reason, or None), and whether ``auto`` prefers it for a
-    case it can run (``preferred(beta, stretching)``)."""
+    case it can run (``preferred(beta, stretching)``); ``problem(law, beta,
+    permeability)``, the permeability law (or None: constant)."""
 
     module: str
     cls: str
     time_error: float
-    problem: Callable = lambda law, beta: None
+    problem: Callable = lambda law, beta, permeability=None: None
     preferred: Callable = lambda beta, stretching: True
 
     def load(self) -> type:
         return getattr(importlib.import_module(self.module, __package__), self.cls)
 
 
+def _explicit_preferred(beta: float, stretching: float) -> bool:
+    """Whether ``auto`` takes DOP853 on the reduced ODE over IDA."""
+    return beta >= BETA_EXPLICIT and stretching <= STRETCHING_EXPLICIT
+
+
 INTEGRATORS = {
+    # DOP853 on the reduced ODE compiled whole (porolines.compiled): the same
+    # steps as "explicit", for laws with a compiled form and no switches
+    "compiled": Entry(".compiled", "CompiledIntegrator", 0.6, _compiled_problem,
+                      _explicit_preferred),
     # DOP853 on the reduced ODE (a viscosity linear in the rate, beta > 0);
     # time error 0.05-0.6 rtol (q16, hysteretic, sphere, N = 64-800)
     "explicit": Entry(".explicit", "ExplicitIntegrator", 0.6, _explicit_problem,
-                      lambda beta, stretching: beta >= BETA_EXPLICIT
-                      and stretching <= STRETCHING_EXPLICIT),
+                      _explicit_preferred),
     # RK45 on the same ODE (not chosen by auto); its time error is about rtol
     "rk45": Entry(".explicit", "RK45Integrator", 2.0, _explicit_problem,
                   lambda beta, stretching: False),
@@ -67,17 +92,20 @@ INTEGRATORS = {
 CHOICES = ("auto", *INTEGRATORS)
 
 
-def choose(choice: str, law, beta: float, stretching: float) -> str:
+def choose(choice: str, law, beta: float, stretching: float, permeability=None) -> str:
     """The integrator ``numerics.integrator`` names for ``law`` at
-    viscosity ``beta`` on a grid of ``stretching``: ``choice`` itself, or
-    for ``auto`` the first entry of :data:`INTEGRATORS` that can run it and
+    viscosity ``beta`` on a grid of ``stretching`` with ``permeability``
+    (the permeability law, or None: constant): ``choice`` itself, or for
+    ``auto`` the first entry of :data:`INTEGRATORS` that can run it and
     prefers it. ValueError if ``choice`` cannot run it, saying why."""
     if choice != "auto":
-        problem = INTEGRATORS[choice].problem(law, beta)
+        problem = INTEGRATORS[choice].problem(law, beta, permeability)
         if problem:
             able = ["auto"] + [name for name, entry in INTEGRATORS.items()
-                               if name != choice and entry.problem(law, beta) is None]
+                               if name != choice
+                               and entry.problem(law, beta, permeability) is None]
             raise ValueError(f"{choice} cannot be used: {problem} (use {' or '.join(able)})")
         return choice
     return next(name for name, entry in INTEGRATORS.items()
-                if entry.problem(law, beta) is None and entry.preferred(beta, stretching))
+                if entry.problem(law, beta, permeability) is None
+                and entry.preferred(beta, stretching))

@@ -198,3 +198,19 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
             h_before = h
         zdot[k, n] = d * rv_wall / a0**d
     return OK
+
+
+@njit(cache=True, error_model="numpy")
+def end_events(a, da_dt, min_phi, a0, steady_tolerance, steady_on, closed_fraction, closed_on,
+               phi_zero, rim, values):
+    """The values of the events that end a phase (porolines.phases.Events),
+    into values (4,), each falling through zero when it fires: |da/dt| - the
+    steady tolerance and (a - a0)/a0 - the closed fraction (1 when their
+    phase does not end on them), the least porosity change over the cells
+    minus phi at zero porosity (1 when the porosity is unknown: phi_zero
+    NaN) and rim - a (the limits, always on). The one place of these rules,
+    for the DAE's integrators and the compiled one alike."""
+    values[0] = abs(da_dt) - steady_tolerance if steady_on else 1.0
+    values[1] = (a - a0) / a0 - closed_fraction if closed_on else 1.0
+    values[2] = 1.0 if math.isnan(phi_zero) else min_phi - phi_zero
+    values[3] = rim - a

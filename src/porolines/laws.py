@@ -17,6 +17,7 @@ import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo
 
 from .errors import LawError
+from .lawkernels import law_kernel
 
 
 class NoParameters(BaseModel):
@@ -212,6 +213,11 @@ class SpringAndDashpot(StressLaw):
     def elastic_inverse(self, sigma):
         return self.spring.elastic_inverse(sigma)
 
+    def elastic_kernel(self):
+        """The spring's compiled elastic part, if it has one (porolines.lawkernels)."""
+        found = getattr(self.spring, "elastic_kernel", None)
+        return None if found is None else found()
+
     def responsible(self, method, phi):
         """The spring (or the law inside it) for the elastic part, and for a
         stress whose elastic part fails at ``phi``; else this law."""
@@ -226,6 +232,13 @@ class SpringAndDashpot(StressLaw):
             return not np.all(np.isfinite(self.spring.elastic(phi)))
         except Exception:  # the spring's own bug
             return True
+
+
+@law_kernel
+def constant_viscosity(phi, f, params, out):
+    """B = params[0] in every cell, compiled (porolines.lawkernels): the
+    viscosity kernel of a law whose viscosity is beta."""
+    out[:] = params[0]
 
 
 class PermeabilityLaw(Law):

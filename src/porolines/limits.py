@@ -148,12 +148,3 @@ def piston_errors(case, law, permeability=None) -> list[str]:
                             f"(a run stops at {RIM} b)")
             a = None
     return list(dict.fromkeys(messages))
-
-
-def limit_events(disc, porosity: float | None, y) -> tuple[float, float]:
-    """Event values, positive inside the limits: min_i phi_i - phi_zero (1
-    when the porosity is unknown) and RIM - a / b."""
-    a = float(disc.radius(y))
-    if porosity is None:
-        return 1.0, RIM - a
-    return disc.min_phi(y) - zero_porosity(porosity), RIM - a

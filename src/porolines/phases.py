@@ -15,10 +15,11 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from . import kernel
 from .consistent import InconsistentState, consistent_state
 from .errors import PorolinesError, SolverError
 from .integrators import INTEGRATORS
-from .limits import limit_events, steady_warnings
+from .limits import RIM, steady_warnings, zero_porosity
 from .residual import Discretisation
 from .solution import PhaseRecord
 
@@ -43,11 +44,13 @@ class Failure(PorolinesError):
 class Events:
     """The event functions of a run: |da/dt| - tol and (a - a0)/a0 -
     fraction, each switched off (held at +1) in phases that do not end on
-    it; then the physical limits, always on
-    (:func:`porolines.limits.limit_events`); then, for a law with kinks, one
-    per switching function and cell, which rises through zero when that
-    cell's branch no longer holds (:meth:`Discretisation.branch_margins`).
-    Called as IDA's event function, (t, y, y', values) -> None."""
+    it; then the physical limits, always on: the least porosity above zero
+    porosity and the radius below the rim's limit
+    (:func:`porolines.kernel.end_events`, the one place of these rules);
+    then, for a law with kinks, one per switching function and cell, which
+    rises through zero when that cell's branch no longer holds
+    (:meth:`Discretisation.branch_margins`). Called as IDA's event
+    function, (t, y, y', values) -> None."""
 
     ENDS = len(EVENTS) + len(LIMITS)  # the events that end a phase
 
@@ -55,6 +58,7 @@ class Events:
                  porosity: float | None, rtol: float, atol: float):
         self.disc, self.tol, self.frac = disc, steady_tolerance, closed_fraction
         self.porosity, self.rtol, self.atol = porosity, rtol, atol
+        self.phi_zero = np.nan if porosity is None else zero_porosity(porosity)
         self.active = (False, False)
         switches = 0 if disc.branch is None else disc.branch.size
         self.count = self.ENDS + switches
@@ -62,12 +66,12 @@ class Events:
         self.terminal = [True] * self.count
 
     def __call__(self, t, y, yp, events):
-        a0 = self.disc.a0
-        a = float(self.disc.radius(y))
-        da_dt = float(self.disc.radius_rate(a, yp[-1]))
-        events[0] = abs(da_dt) - self.tol if self.active[0] else 1.0
-        events[1] = (a - a0) / a0 - self.frac if self.active[1] else 1.0
-        events[2], events[3] = limit_events(self.disc, self.porosity, y)
+        disc = self.disc
+        a = float(disc.radius(y))
+        da_dt = float(disc.radius_rate(a, yp[-1]))
+        min_phi = disc.min_phi(y) if self.porosity is not None else 1.0
+        kernel.end_events(a, da_dt, min_phi, disc.a0, self.tol, self.active[0], self.frac,
+                          self.active[1], self.phi_zero, RIM, events[:self.ENDS])
         if self.count > self.ENDS:
             events[self.ENDS:] = self.disc.branch_margins(y, self.rtol, self.atol).ravel()
 
@@ -203,7 +207,9 @@ class PhaseRunner:
 
     def _check_limits(self, t, y):
         """Raise :class:`Failure` if the state has reached a physical limit."""
-        porosity_left, rim_left = limit_events(self.disc, self.events.porosity, y)
+        values = np.empty(self.events.count)
+        self.events(t, y, np.zeros_like(y), values)
+        porosity_left, rim_left = values[len(EVENTS):self.events.ENDS]
         if porosity_left <= 1e-9:
             f = self.disc.state(y, np.zeros_like(y))
             where = self.sim.scales.format("length", f.r_centres[int(np.argmin(f.phi))])

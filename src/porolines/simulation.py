@@ -34,8 +34,8 @@ class Simulation:
         self.scales = self.parameters.scales
         self.law, self.permeability = materials(case)
         try:
-            self.integrator = choose(case.numerics.integrator, self.law,
-                                             self.parameters.beta, case.numerics.stretching)
+            self.integrator = choose(case.numerics.integrator, self.law, self.parameters.beta,
+                                     case.numerics.stretching, self.permeability)
         except ValueError as exc:  # a case built in Python: a file's is checked on loading
             raise CaseError([f"numerics.integrator: {exc}"]) from None
 

@@ -2,7 +2,14 @@
 
 import numpy as np
 
-from porolines import StressLaw, hookimpl
+from porolines import StressLaw, hookimpl, law_kernel
+
+
+@law_kernel
+def hertz_elastic(phi, params, out):
+    """f = phi |phi|^(1/2), compiled (porolines.lawkernels)."""
+    for i in range(phi.size):
+        out[i] = phi[i] * np.sqrt(np.abs(phi[i]))
 
 
 class Hertz(StressLaw):
@@ -12,6 +19,9 @@ class Hertz(StressLaw):
 
     def elastic(self, phi):
         return phi * np.sqrt(np.abs(phi))
+
+    def elastic_kernel(self):
+        return hertz_elastic, np.empty(0)
 
     def elastic_inverse(self, sigma):
         return np.sign(sigma) * np.abs(sigma) ** (2.0 / 3.0)

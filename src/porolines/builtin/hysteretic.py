@@ -19,7 +19,7 @@ import numpy as np
 from pydantic import Field
 
 from porolines import hookimpl
-from porolines.laws import ELASTIC, SpringAndDashpot, SpringParameters
+from porolines.laws import ELASTIC, SpringAndDashpot, SpringParameters, constant_viscosity
 
 
 class HystereticParameters(SpringParameters):
@@ -48,6 +48,11 @@ class Hysteretic(SpringAndDashpot):
             return np.full_like(phi, self.beta)
         dilating = branch[0]
         return np.where(dilating, self.parameters.unloading * self.beta, self.beta)
+
+    def viscosity_kernel(self):
+        """Compiled where there are no switches (one viscosity); with switches
+        the core's compiled integrator does not apply (porolines.lawkernels)."""
+        return constant_viscosity, np.array([self.beta])
 
 
 @hookimpl

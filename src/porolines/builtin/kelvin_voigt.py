@@ -4,7 +4,7 @@ import numpy as np
 from pydantic import Field
 
 from porolines import hookimpl
-from porolines.laws import ELASTIC, SpringAndDashpot, SpringParameters
+from porolines.laws import ELASTIC, SpringAndDashpot, SpringParameters, constant_viscosity
 
 
 class KelvinVoigtParameters(SpringParameters):
@@ -19,6 +19,9 @@ class KelvinVoigt(SpringAndDashpot):
 
     def viscosity(self, phi):
         return np.full_like(phi, self.beta)
+
+    def viscosity_kernel(self):
+        return constant_viscosity, np.array([self.beta])
 
 
 @hookimpl

@@ -15,7 +15,7 @@ is known from the state, and the viscous stress stays linear in the rate).
 import numpy as np
 from pydantic import Field
 
-from porolines import hookimpl
+from porolines import hookimpl, law_kernel
 from porolines.laws import ELASTIC, SpringAndDashpot, SpringParameters, Stress
 
 
@@ -37,6 +37,18 @@ class StressDependent(SpringAndDashpot):
     def viscosity(self, phi):
         p = self.parameters
         return self.beta * (1 + np.abs(self.elastic(phi)) / p.sigma_ref) ** p.exponent
+
+    def viscosity_kernel(self):
+        p = self.parameters
+        return stress_dependent_viscosity, np.array([self.beta, p.sigma_ref, p.exponent])
+
+
+@law_kernel
+def stress_dependent_viscosity(phi, f, params, out):
+    """B = beta (1 + |f| / sigma_ref)^m, params (beta, sigma_ref, m), compiled."""
+    beta, sigma_ref, exponent = params[0], params[1], params[2]
+    for i in range(phi.size):
+        out[i] = beta * (1 + np.abs(f[i]) / sigma_ref) ** exponent
 
 
 @hookimpl

@@ -1,0 +1,170 @@
+"""The compiled integrator: DOP853 on the reduced ODE with no Python in
+its steps, for laws that have a compiled form (:mod:`porolines.lawkernels`).
+
+It is :class:`porolines.explicit.ExplicitIntegrator` (the same method,
+tolerances, phases, events, outputs on demand and restarts) with its step
+loop in numba (:func:`porolines.dop853.march`): Python sees a phase once
+per batch of steps (:data:`BUDGET_STEPS`; every step where it has a
+``stop()`` to ask), per full output buffer, and where an end event
+crosses zero, which it
+locates as the explicit integrator does, by Brent's method on the step's
+dense output. ``numerics.integrator: compiled``; ``auto`` takes it
+wherever it applies (:mod:`porolines.integrators`).
+"""
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from . import dop853, lawkernels
+from .errors import PorolinesError
+from .explicit import ExplicitIntegrator
+from .limits import RIM, zero_porosity
+from .phases import Failure
+from .reduced import WALLS
+
+if TYPE_CHECKING:  # annotations only: the case imports the integrators' table
+    from .case import PhaseSpec
+
+BUFFER = 512  # outputs filled per call of the march
+# steps per call: where the run has a stop() to ask (porolines.phases.integrate),
+# it is asked after every step, as every integrator does; else an interrupt
+# (Ctrl-C) is heard within this many steps
+BUDGET_STEPS = 200
+
+
+class _Dense:
+    """The dense output of one step, as scipy's: ``dense(t)`` (N + 1,) for
+    a time, (N + 1, K) for K times."""
+
+    def __init__(self, F: np.ndarray, z_old: np.ndarray, t_old: float, h: float):
+        self.F, self.z_old, self.t_old, self.h = F.copy(), z_old.copy(), t_old, h
+
+    def __call__(self, t):
+        times = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.empty((times.size, self.z_old.size))
+        for k, time in enumerate(times):
+            dop853.dense_at(self.F, self.z_old, self.t_old, self.h, float(time), out[k])
+        return out[0] if np.ndim(t) == 0 else out.T
+
+
+class CompiledIntegrator(ExplicitIntegrator):
+    """DOP853 on the reduced ODE, compiled (see the module docstring)."""
+
+    def __init__(self, sim, sink, progress=None, stop=None):
+        super().__init__(sim, sink, progress, stop)
+        disc = self.disc
+        compiled = lawkernels.kernels(disc.law)
+        if compiled is None or disc.permeability is not None:
+            raise ValueError(f"law '{disc.law.name}' has no compiled form for this case")
+        porosity = self.events.porosity
+        floor = -1.0 if porosity is None else zero_porosity(porosity)
+        lawkernels.check(disc.law, compiled, np.linspace(0.999 * floor, 0.5, 301))
+        (elastic, p_elastic), (viscosity, p_viscosity) = compiled
+        self.law = (dop853.first_class(elastic), p_elastic, dop853.first_class(viscosity),
+                    p_viscosity)
+        grid, n = disc.grid, disc.grid.cells
+        self.grid = tuple(np.ascontiguousarray(x, dtype=float) for x in (
+            grid.faces, disc.v0, disc._face_weight, disc._one_minus_xi, disc._inv_dxc))
+        self.constants = np.zeros(dop853.CONSTANTS)
+        c = self.constants
+        c[dop853.A0], c[dop853.D] = disc.a0, disc.d
+        c[dop853.INV_WALL], c[dop853.RIM_DISTANCE] = disc._inv_wall, 1.0 - grid.centres[-1]
+        c[dop853.WALL], c[dop853.RTOL] = WALLS.index(disc.piston), self.numerics.rtol
+        c[dop853.STEADY_TOL], c[dop853.CLOSED_FRAC] = self.events.tol, self.events.frac
+        c[dop853.PHI_ZERO], c[dop853.RIM] = self.events.phi_zero, RIM
+        c[dop853.BUDGET_STEPS] = 1 if stop is not None else BUDGET_STEPS
+        c[dop853.MAX_SINCE] = self.numerics.max_steps_per_output
+        two = [np.empty((1, m)) for m in (n + 1, n, n, n - 1, n, n)]
+        two += [np.ones((1, n - 1)), np.empty((1, n)), np.empty((1, n + 1))]
+        self.work = (tuple(two), (np.empty(1), np.ones(1), np.empty(1)))
+        size = n + 1
+        self.z, self.f, self.z_old = np.empty(size), np.empty(size), np.empty(size)
+        self.out = np.empty((BUFFER, size))
+        self.event_values = np.empty(2 * dop853.EVENTS)
+        self.K, self.F = np.empty((16, size)), np.empty((7, size))
+        self.clock = np.zeros(6)
+        self.counts = np.zeros(7, dtype=np.int64)
+
+    def _march(self, index: int, phase: "PhaseSpec", t0: float, y, yp, interval: float):
+        """DOP853 through phase ``index`` from the consistent (t0, y, y'), its
+        first step chosen afresh, in calls of :func:`porolines.dop853.march`."""
+        c, clock, counts = self.constants, self.clock, self.counts
+        c[dop853.ALPHA], c[dop853.PRESSURE], c[dop853.VELOCITY] = self.disc.kernel_held
+        c[dop853.STEADY_ON], c[dop853.CLOSED_ON] = self.events.active
+        t_end = self.started + phase.duration
+        clock[:] = 0.0
+        clock[dop853.T], clock[dop853.T_END] = t0, t_end
+        clock[dop853.T_BOUND] = t_end if np.isfinite(t_end) else t0 + 1e12
+        counts[:] = 0
+        counts[dop853.FRESH] = 1
+        self.z[:] = self.model.z_of(y)
+        k_out = int(np.floor(t0 / interval + 1e-9)) + 1  # outputs at k * interval
+        while True:
+            times = np.arange(k_out, k_out + BUFFER) * interval
+            dop853.run(dop853.TABLEAU, self.law, self.grid, c, self.work, self.z, self.f, self.z_old,
+                         self.atol, times, self.out, self.event_values, self.K, self.F, clock,
+                         counts)
+            self._count()
+            filled = int(counts[dop853.FILLED])
+            if filled:
+                self._emit_all(index, phase, times[:filled], self.out[:filled])
+                k_out += filled
+            status, t = int(counts[dop853.STATUS]), float(clock[dop853.T])
+            if status == dop853.FINISHED:
+                y, yp = self.model.solve(self.z)
+                return self._end(index, t, y, yp, "duration")
+            if status == dop853.EVENT:
+                ended, k_out = self._event(index, phase, k_out, t_end, interval)
+                if ended is not None:
+                    return ended
+            elif status == dop853.TOO_SMALL:
+                raise Failure(t, "DOP853 failed: Required step size is less than spacing "
+                                 "between numbers.")
+            elif status == dop853.LAW:
+                self._law_failed(t)
+            elif status == dop853.STALLED:
+                self.recorder.since_output = int(counts[dop853.SINCE])
+                self.check_stalled(t)
+            if self.stop is not None and self.stop():
+                raise KeyboardInterrupt
+
+    def _count(self) -> None:
+        """Add a call's steps and right-hand sides to the run's counters."""
+        counts, rec = self.counts, self.recorder
+        rec.steps += int(counts[dop853.STEPS])
+        rec.residual_calls += int(counts[dop853.CALLS])
+        self.model.calls += int(counts[dop853.CALLS])
+        rec.last_time = float(self.clock[dop853.T])
+
+    def _event(self, index, phase, k_out, t_end, interval):
+        """An end event crossed zero in the last step: locate it on the
+        step's dense output, make the outputs before it, and end the phase
+        there: (the phase's end, as :meth:`_end` gives it, or None to march
+        on if Brent's method finds no crossing; the next output's index)."""
+        clock, values = self.clock, self.event_values
+        dense = _Dense(self.F, self.z_old, clock[dop853.T_OLD], clock[dop853.H])
+        before, after = values[:dop853.EVENTS].copy(), values[dop853.EVENTS:].copy()
+        hit = self._first_crossing(dense, clock[dop853.T_OLD], clock[dop853.T], before, after)
+        t = float(clock[dop853.T])
+        k_next = self.due(k_out, t if hit is None else hit[0], t_end, interval)
+        if k_next > k_out:
+            times = np.arange(k_out, k_next) * interval
+            self._emit_all(index, phase, times, dense(times).T)
+            self.counts[dop853.SINCE] = 0
+        if hit is not None:
+            t_hit, fired, (_, y, yp) = hit
+            return self._end(index, t_hit, y, yp, self.events.reason(fired)), k_next
+        if t >= self.clock[dop853.T_BOUND]:
+            y, yp = self.model.solve(self.z)
+            return self._end(index, t, y, yp, "duration"), k_next
+        values[:dop853.EVENTS] = after
+        return None, k_next
+
+    def _law_failed(self, t: float) -> None:
+        """The law gave a value that is not finite at the state in z_old: the
+        Python form names it (raises); if it does not, the two forms differ."""
+        self.model(t, self.z_old.copy())
+        raise PorolinesError(f"law '{self.disc.law.name}' ({self.disc.law.origin}): its "
+                             "compiled form gave a value that is not finite where its Python "
+                             "form did not")

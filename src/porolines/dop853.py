@@ -1,0 +1,369 @@
+"""scipy's DOP853, compiled: a phase of the reduced model marched with no
+Python call per step or right-hand side.
+
+:func:`march` is scipy.integrate's ``DOP853`` (Dormand-Prince 8(5,3):
+its coefficients, read from the scipy class; its step-size control,
+initial step, error norm and 7th-order dense output, step for step as in
+scipy's ``RungeKutta._step_impl``, ``DOP853._estimate_error_norm``,
+``select_initial_step`` and ``Dop853DenseOutput``) written out in numba,
+with the right-hand side of :class:`porolines.reduced.ReducedModel`
+(:mod:`porolines.kernel`'s two kernels around the law's compiled kernels,
+:mod:`porolines.lawkernels`). Given the same state it takes the same steps
+as scipy's DOP853 on the same right-hand side, to round-off
+(tests/test_compiled.py).
+
+It marches until the phase's end, an end event crossed in a step, a full
+output buffer, a budget of steps (so that the caller can look for an
+interrupt), or a failure, and returns why in ``counts[STATUS]``. The
+outputs at the given times inside the steps are filled from the dense
+output. Everything it keeps between calls (the state, its derivative, the
+step size, the last step's dense output) is in the arrays it is given,
+so a call continues where the last one stopped.
+"""
+
+import math
+import warnings
+
+import numpy as np
+from numba import njit, types
+from numba.core.errors import NumbaExperimentalFeatureWarning
+from scipy.integrate import DOP853
+
+from . import kernel
+
+# what counts[STATUS] says
+FINISHED, BUDGET, FULL, EVENT, TOO_SMALL, LAW, STALLED = range(7)
+# counts: why it returned, steps and right-hand sides of this call, outputs
+# filled, steps since the last output, 1 at a fresh start (f and the first
+# step to be found), 1 while the last step's dense output has outputs left
+STATUS, STEPS, CALLS, FILLED, SINCE, FRESH, PENDING = range(7)
+# clock: t, the last step's start, |h| for the next step, t_bound, the
+# phase's end (outputs only before it), the last step's h
+T, T_OLD, H_ABS, T_BOUND, T_END, H = range(6)
+# constants: the grid's and the held values (porolines.kernel.rates), rtol,
+# the end events' settings (porolines.kernel.end_events), step budgets
+(A0, D, INV_WALL, RIM_DISTANCE, WALL, ALPHA, PRESSURE, VELOCITY, RTOL, STEADY_TOL,
+ STEADY_ON, CLOSED_FRAC, CLOSED_ON, PHI_ZERO, RIM, BUDGET_STEPS, MAX_SINCE) = range(17)
+CONSTANTS = 17
+EVENTS = 4  # end events: steady, closed, zero porosity, rim (porolines.phases.Events)
+
+# the coefficients, given to the kernels as arguments (numba does not cache
+# functions that read global arrays): A (12, 12), B (12,), E3 and E5 (13,),
+# D (4, 16), A_EXTRA (3, 16), C (12,) (the stages' times, for messages only:
+# the model is autonomous)
+TABLEAU = tuple(np.ascontiguousarray(x, dtype=float) for x in (
+    DOP853.A, DOP853.B, DOP853.E3, DOP853.E5, DOP853.D, DOP853.A_EXTRA, DOP853.C))
+STAGES = DOP853.n_stages  # 12; K holds 16 rows: the stages, f_new, the dense output's 3
+_EXPONENT = -1.0 / (DOP853.error_estimator_order + 1)
+SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0  # scipy.integrate._ivp.rk
+OK = kernel.OK
+_DOMAIN = -2  # a state outside the model's domain (its derivative NaN)
+
+# the law's kernels are first-class functions (a numba feature it calls
+# experimental): what lets this module be compiled once, for every law
+warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning)
+_F1, _F2, _I1 = types.float64[::1], types.float64[:, ::1], types.int64[::1]
+_ELASTIC = types.FunctionType(types.void(_F1, _F1, _F1))
+_VISCOSITY = types.FunctionType(types.void(_F1, _F1, _F1, _F1))
+_LAW = types.Tuple((_ELASTIC, _F1, _VISCOSITY, _F1))
+_GRID = types.UniTuple(_F1, 5)  # faces, v0, face weights, 1 - xi, 1 / dxc
+_WORK = types.Tuple((types.UniTuple(_F2, 9), types.UniTuple(_F1, 3)))
+_TABLEAU = types.Tuple((_F2, _F1, _F1, _F1, _F2, _F2, _F1))
+
+
+@njit(types.int64(_F1, _LAW, _GRID, _F1, _WORK, _F1), cache=True, error_model="numpy")
+def rhs(z, law, grid, c, work, out):
+    """z' of one state z (N + 1,) into ``out``: OK, the domain's code (out
+    NaN), or the law's (a value not finite: the caller finds which)."""
+    elastic, p_elastic, viscosity, p_viscosity = law
+    faces, v0, face_weight, one_minus_xi, inv_dxc = grid
+    (r_f, volumes, phi, phi_face, f, b, k_faces, sigma, zdot), (a, k_rim, injection) = work
+    d = int(c[D])
+    if kernel.porosity(z.reshape((1, z.size)), c[A0], d, faces, v0, face_weight, a, r_f,
+                       volumes, phi, phi_face) != OK:
+        out[:] = np.nan
+        return _DOMAIN
+    elastic(phi[0], p_elastic, f[0])
+    viscosity(phi[0], f[0], p_viscosity, b[0])
+    if kernel.rates(a, r_f, volumes, phi, phi_face, f, b, k_faces, k_rim, c[ALPHA],
+                    c[PRESSURE], c[VELOCITY], int(c[WALL]), d, c[A0], one_minus_xi,
+                    c[INV_WALL], inv_dxc, c[RIM_DISTANCE], v0, sigma, zdot, injection) != OK:
+        out[:] = np.nan
+        return LAW
+    out[:] = zdot[0]
+    return OK
+
+
+@njit(cache=True, error_model="numpy")
+def _rms(x, scale):
+    """scipy's norm(x / scale): the root mean square."""
+    total = 0.0
+    for i in range(x.size):
+        total += (x[i] / scale[i]) ** 2
+    return math.sqrt(total / x.size)
+
+
+@njit(cache=True, error_model="numpy")
+def _initial_step(z, f, t, t_bound, rtol, atol, law, grid, c, work, y1, f1):
+    """scipy's select_initial_step (order 7, no max_step); its one
+    right-hand side at y1, f1 (work arrays); (|h|, status)."""
+    length = abs(t_bound - t)
+    if length == 0.0:
+        return 0.0, OK
+    scale = atol + np.abs(z) * rtol
+    d0, d1 = _rms(z, scale), _rms(f, scale)
+    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+    h0 = min(h0, length)
+    y1[:] = z + h0 * f
+    status = rhs(y1, law, grid, c, work, f1)
+    if status == LAW:
+        return 0.0, status
+    d2 = _rms(f1 - f, scale) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+    return min(100 * h0, h1, length), OK
+
+
+@njit(cache=True, error_model="numpy")
+def _error_norm(K, h, scale, e3, e5):
+    """DOP853's error estimate (scipy's _estimate_error_norm): the 5th-order
+    error weighted by the 3rd's, RMS over the unknowns."""
+    n = scale.size
+    norm5, norm3 = 0.0, 0.0
+    for i in range(n):
+        s5, s3 = 0.0, 0.0
+        for j in range(STAGES + 1):
+            s5 += K[j, i] * e5[j]
+            s3 += K[j, i] * e3[j]
+        norm5 += (s5 / scale[i]) ** 2
+        norm3 += (s3 / scale[i]) ** 2
+    if norm5 == 0.0 and norm3 == 0.0:
+        return 0.0
+    return abs(h) * norm5 / math.sqrt((norm5 + 0.01 * norm3) * n)
+
+
+@njit(cache=True, error_model="numpy")
+def _stage(K, s, a, z, h, ys):
+    """ys = z + h sum_j<s a_j K_j (scipy: y + np.dot(K[:s].T, a[:s]) * h)."""
+    for i in range(z.size):
+        acc = 0.0
+        for j in range(s):
+            acc += K[j, i] * a[j]
+        ys[i] = z[i] + acc * h
+
+
+@njit(cache=True, error_model="numpy")
+def _dense(K, F, z_old, z, f, h, law, grid, c, work, ys, tableau):
+    """The 7th-order dense output of the step from z_old to z (scipy's
+    DOP853._dense_output_impl): its three extra stages into K[13:16], its
+    coefficients into F (7, N + 1) (K[0]: the derivative at z_old, f at z);
+    the number of right-hand sides."""
+    d_matrix, a_extra = tableau[4], tableau[5]
+    for e in range(3):
+        s = STAGES + 1 + e
+        _stage(K, s, a_extra[e], z_old, h, ys)
+        rhs(ys, law, grid, c, work, K[s])
+    n = z.size
+    for i in range(n):
+        delta = z[i] - z_old[i]
+        F[0, i] = delta
+        F[1, i] = h * K[0, i] - delta
+        F[2, i] = 2 * delta - h * (f[i] + K[0, i])
+        for r in range(4):
+            acc = 0.0
+            for j in range(16):
+                acc += d_matrix[r, j] * K[j, i]
+            F[3 + r, i] = h * acc
+    return 3
+
+
+@njit(types.void(_F2, _F1, types.float64, types.float64, types.float64, _F1),
+      cache=True, error_model="numpy")
+def dense_at(F, z_old, t_old, h, t, out):
+    """The dense output of a step (t_old, t_old + h] at time t into out
+    (scipy's Dop853DenseOutput)."""
+    x = (t - t_old) / h
+    for i in range(z_old.size):
+        y = 0.0
+        for r in range(F.shape[0] - 1, -1, -1):
+            y += F[r, i]
+            if (F.shape[0] - 1 - r) % 2 == 0:
+                y *= x
+            else:
+                y *= 1 - x
+        out[i] = y + z_old[i]
+
+
+@njit(cache=True, error_model="numpy")
+def _end_events(c, work, z, values):
+    """The end events at the state of the last right-hand side (z): from
+    its radius, area rate and porosities (porolines.kernel.end_events)."""
+    (_, _, phi, _, _, _, _, _, zdot), (a, _, _) = work
+    d = int(c[D])
+    area_rate = zdot[0, z.size - 1]
+    radius = a[0]
+    da_dt = c[A0] ** d * area_rate / (d * radius ** (d - 1))
+    kernel.end_events(radius, da_dt, np.min(phi[0]), c[A0], c[STEADY_TOL],
+                      c[STEADY_ON] != 0.0, c[CLOSED_FRAC], c[CLOSED_ON] != 0.0,
+                      c[PHI_ZERO], c[RIM], values)
+
+
+@njit(cache=True, error_model="numpy")
+def _fill(F, z_old, clock, times, out, counts):
+    """The outputs of the last step that are still due, from its dense
+    output, into out[counts[FILLED]:], while they fit; PENDING says
+    whether some are left."""
+    h, t_old = clock[H], clock[T_OLD]
+    limit = min(clock[T], clock[T_END])
+    k = counts[FILLED]
+    while k < times.size and times[k] < limit:
+        dense_at(F, z_old, t_old, h, times[k], out[k])
+        k += 1
+    made = k - counts[FILLED]
+    counts[FILLED] = k
+    if made > 0:
+        counts[SINCE] = 0
+    counts[PENDING] = 1 if k == times.size else 0  # the buffer full: maybe more are due
+
+
+@njit(types.void(_TABLEAU, _LAW, _GRID, _F1, _WORK, _F1, _F1, _F1, _F1, _F1, _F2, _F1, _F2,
+                 _F2, _F1, _I1), cache=True, error_model="numpy")
+def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K, F, clock,
+          counts):
+    """DOP853 on the reduced model from (clock[T], z) with derivative f,
+    until the phase ends (FINISHED), an end event crosses zero, falling, in
+    a step (EVENT: the step is taken, its dense output in F and z_old, the
+    event values before and after it in events[:4] and events[4:]), the
+    output buffer is full (FULL), BUDGET_STEPS steps are taken (BUDGET),
+    the step size underflows (TOO_SMALL), the law gives a value that is
+    not finite (LAW: the state in z_old, its stage's time in clock[T]), or MAX_SINCE steps pass without
+    an output (STALLED).
+
+    Shapes: z, f, z_old, atol (N + 1,); times (M,), the output times,
+    ascending (their states fill out (M, N + 1) from counts[FILLED]);
+    events (8,); K (16, N + 1) and F (7, N + 1), the stages and the dense
+    output; clock and counts as the module's names say. ``tableau``:
+    :data:`TABLEAU`; ``c``: the
+    constants (CONSTANTS,); ``work``: the right-hand side's arrays, one
+    state each."""
+    rtol = c[RTOL]
+    a_matrix, b, e3, e5 = tableau[0], tableau[1], tableau[2], tableau[3]
+    n = z.size
+    counts[STEPS], counts[CALLS], counts[FILLED] = 0, 0, 0
+    ys = np.empty(n)
+    y_new = np.empty(n)
+    if counts[PENDING] != 0:  # the last step's outputs that did not fit
+        _fill(F, z_old, clock, times, out, counts)
+        if counts[PENDING] != 0:
+            counts[STATUS] = FULL
+            return
+    if counts[FRESH] != 0:  # scipy's RungeKutta.__init__
+        status = rhs(z, law, grid, c, work, f)
+        counts[CALLS] += 1
+        if status == LAW:
+            z_old[:] = z
+            counts[STATUS] = LAW
+            return
+        _end_events(c, work, z, events[:EVENTS])
+        if clock[H_ABS] <= 0.0:
+            h_abs, status = _initial_step(z, f, clock[T], clock[T_BOUND], rtol, atol, law,
+                                          grid, c, work, ys, y_new)
+            counts[CALLS] += 1
+            if status == LAW:
+                z_old[:] = ys
+                counts[STATUS] = LAW
+                return
+            clock[H_ABS] = h_abs
+        counts[FRESH] = 0
+    while True:
+        t = clock[T]
+        if t >= clock[T_BOUND]:
+            counts[STATUS] = FINISHED
+            return
+        if counts[STEPS] >= c[BUDGET_STEPS]:
+            counts[STATUS] = BUDGET
+            return
+        # scipy's RungeKutta._step_impl (max_step infinite, direction +1)
+        min_step = 10 * abs(np.nextafter(t, np.inf) - t)
+        h_abs = max(clock[H_ABS], min_step)
+        rejected = False
+        while True:
+            if h_abs < min_step:
+                counts[STATUS] = TOO_SMALL
+                return
+            t_new = min(t + h_abs, clock[T_BOUND])
+            h = t_new - t
+            h_abs = abs(h)
+            K[0] = f
+            failed = False
+            for s in range(1, STAGES + 1):  # scipy's rk_step: the stages, then y_new
+                target = ys if s < STAGES else y_new
+                _stage(K, s, a_matrix[s] if s < STAGES else b, z, h, target)
+                counts[CALLS] += 1
+                if rhs(target, law, grid, c, work, K[s]) == LAW:
+                    failed = True
+                    break
+            if failed:  # the state and time of the failing stage
+                z_old[:] = ys if s < STAGES else y_new
+                clock[T] = t + (tableau[6][s] if s < STAGES else 1.0) * h
+                counts[STATUS] = LAW
+                return
+            scale = atol + np.maximum(np.abs(z), np.abs(y_new)) * rtol
+            error = _error_norm(K, h, scale, e3, e5)
+            if error < 1:
+                factor = MAX_FACTOR if error == 0 else min(MAX_FACTOR,
+                                                           SAFETY * error ** _EXPONENT)
+                if rejected:
+                    factor = min(1.0, factor)
+                h_abs *= factor
+                break
+            # a NaN error (a stage outside the domain) shrinks the step as scipy does
+            h_abs *= max(MIN_FACTOR, SAFETY * error ** _EXPONENT) if error == error \
+                else MIN_FACTOR
+            rejected = True
+        z_old[:] = z
+        z[:] = y_new
+        f[:] = K[STAGES]
+        clock[T_OLD], clock[T], clock[H_ABS], clock[H] = t, t_new, h_abs, h
+        counts[STEPS] += 1
+        counts[SINCE] += 1
+        _end_events(c, work, z, events[EVENTS:])
+        crossed = False
+        for e in range(EVENTS):
+            if events[e] > 0 and events[EVENTS + e] <= 0:
+                crossed = True
+        due = counts[FILLED] < times.size and times[counts[FILLED]] < min(t_new, clock[T_END])
+        if crossed or due:
+            counts[CALLS] += _dense(K, F, z_old, z, f, h, law, grid, c, work, ys, tableau)
+        if crossed:  # the caller locates the crossing and makes its outputs
+            counts[STATUS] = EVENT
+            return
+        events[:EVENTS] = events[EVENTS:]
+        if due:
+            _fill(F, z_old, clock, times, out, counts)
+            if counts[PENDING] != 0:
+                counts[STATUS] = FULL
+                return
+        if counts[SINCE] > c[MAX_SINCE]:
+            counts[STATUS] = STALLED
+            return
+
+
+def first_class(kernel):
+    """A law kernel (a numba dispatcher compiled for one signature,
+    :mod:`porolines.lawkernels`) as numba's first-class function object
+    of its compiled code: given to :data:`run`, it is passed by address,
+    where a dispatcher is looked up and typed again at every call."""
+    from numba.core.types.function_type import CompileResultWAP
+
+    (result,) = kernel.overloads.values()
+    return CompileResultWAP(result)
+
+
+# :func:`march`'s compiled code, called without numba's dispatch: the
+# arguments' types are those of its one signature (typing them at every call
+# cost 130 us against 15 us for this entry, on two cores, 16 arguments)
+(_compiled,) = march.overloads.values()
+run = _compiled.entry_point

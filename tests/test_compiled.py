@@ -1,0 +1,260 @@
+"""The compiled integrator (porolines.compiled, porolines.dop853) and the
+compiled form of laws (porolines.lawkernels).
+
+The compiled integrator is scipy's DOP853 written out in numba: against
+the explicit integrator (scipy's DOP853 on the same right-hand side) it
+takes the same number of steps and agrees to well within 10 rtol (its
+step sizes differ from scipy's only through round-off in the stages); its
+own accuracy is checked against the independent solvers wherever ``auto``
+picks it (tests/test_geometry.py, test_piston.py, test_accuracy.py, ...).
+"""
+
+import numpy as np
+import pytest
+
+import porolines
+from helpers import ALPHA, dimensionless_case, q16_phases
+
+
+def with_integrator(case, integrator):
+    return case.model_copy(update={"numerics": case.numerics.model_copy(
+        update={"integrator": integrator})})
+
+
+def both(case):
+    """(compiled, explicit) solutions of ``case``."""
+    return (porolines.solve(with_integrator(case, "compiled")),
+            porolines.solve(with_integrator(case, "explicit")))
+
+
+def assert_same_run(compiled, explicit, rtol):
+    """The same outputs (times within 10 rtol where an event ended a
+    phase), phase ends and steps, the radius and stresses within 10 rtol."""
+    assert compiled.stats["integrator"] == "compiled"
+    assert explicit.stats["integrator"] == "explicit"
+    np.testing.assert_allclose(compiled["time"], explicit["time"], rtol=10 * rtol, atol=0)
+    assert [p.reason for p in compiled.phases] == [p.reason for p in explicit.phases]
+    for ours, theirs in zip(compiled.phases, explicit.phases):
+        assert ours.end == pytest.approx(theirs.end, rel=10 * rtol, abs=1e-9)
+    assert abs(compiled.stats["steps"] - explicit.stats["steps"]) <= 2
+    error = np.max(np.abs(compiled["cavity radius"] / explicit["cavity radius"] - 1))
+    assert error <= 10 * rtol
+    stress = np.max(np.abs(compiled.field("stress") - explicit.field("stress")))
+    assert stress <= 10 * rtol * np.max(np.abs(explicit.field("stress")))
+
+
+@pytest.mark.parametrize("geometry", ["planar", "cylindrical", "spherical"])
+def test_the_compiled_integrator_is_the_explicit_one(geometry):
+    """q16's schedule (two cycles) in each geometry: the run of scipy's DOP853."""
+    case = dimensionless_case(q16_phases(60.0, 60.0), beta=5.0, cycles=2, geometry=geometry,
+                              cells=80, output_interval=1.0, rtol=1e-7)
+    compiled, explicit = both(case)
+    assert_same_run(compiled, explicit, 1e-7)
+
+
+@pytest.mark.parametrize("law, parameters", [
+    ("stress-dependent", {"sigma_ref": 0.05, "exponent": 2.0}),
+    ("kelvin-voigt", {"elastic": "linear"}),
+    ("hysteretic", {"unloading": 1.0})])
+def test_every_built_in_kernel(law, parameters):
+    """Each built-in law's compiled form, on the whole run: a viscosity
+    that depends on the elastic stress, linear elasticity, and the
+    loading/unloading law with one viscosity (no switches)."""
+    case = dimensionless_case(q16_phases(40.0, 40.0), beta=2.0, law=law,
+                              law_parameters=parameters, cells=60, output_interval=0.5,
+                              rtol=1e-7)
+    assert porolines.Simulation(case).integrator == "compiled"
+    assert_same_run(*both(case), 1e-7)
+
+
+@pytest.mark.parametrize("piston, control", [("impermeable", "load"), ("drained", "load"),
+                                             ("impermeable", "wall_velocity"),
+                                             ("drained", "wall_velocity")])
+def test_pistons(piston, control):
+    """The walls of the kernel, held load and held velocity."""
+    value = 0.02 if control == "load" else 2e-4
+    phases = [{control: value, "duration": 10.0}, {control: 0.0, "duration": 10.0}]
+    case = dimensionless_case(phases, beta=1.0, piston=piston, geometry="planar", cells=60,
+                              output_interval=0.25, rtol=1e-8, a0=0.2)
+    assert_same_run(*both(case), 1e-8)
+
+
+def test_end_events_and_a_held_pressure():
+    """A phase that ends steady, one that ends closed, and a held pressure:
+    the events located on the compiled step's dense output, at the times
+    the explicit integrator finds."""
+    phases = [dict(rate=ALPHA, duration=1e4, until=["steady"]),
+              dict(rate=0.0, duration=1e4, until=["closed"]),
+              dict(pressure=0.05, duration=20.0)]
+    case = dimensionless_case(phases, beta=5.0, cells=60, output_interval=5.0, rtol=1e-7,
+                              events={"steady_tolerance": 1e-5, "closed_fraction": 0.05})
+    compiled, explicit = both(case)
+    assert [p.reason for p in compiled.phases] == ["steady", "closed", "duration"]
+    assert_same_run(compiled, explicit, 1e-7)
+
+
+def test_more_outputs_in_a_step_than_the_buffer_holds():
+    """Long relaxation steps with many outputs each (more than
+    porolines.compiled.BUFFER in one step): every output, as the explicit
+    integrator gives them."""
+    from porolines.compiled import BUFFER
+
+    case = dimensionless_case(q16_phases(20.0, 200.0), beta=5.0, cells=40,
+                              output_interval=0.01, rtol=1e-6)
+    compiled, explicit = both(case)
+    steps = np.diff([p.start for p in compiled.phases] + [compiled.phases[-1].end])
+    assert len(compiled["time"]) > 2 * BUFFER
+    assert_same_run(compiled, explicit, 1e-6)
+    assert steps[-1] / BUFFER > 0  # (the relaxation alone holds 20000 outputs)
+
+
+def test_a_run_stopped_and_an_exhausted_step_budget():
+    """stop() is heard between calls of the march (the run ends
+    'interrupted' with what it had); too many steps between outputs fail
+    as with every integrator."""
+    from porolines.errors import SolverError
+
+    case = with_integrator(dimensionless_case(q16_phases(60.0, 60.0), beta=5.0, cells=60,
+                                              output_interval=30.0, rtol=1e-10,
+                                              max_steps_per_output=3), "compiled")
+    with pytest.raises(SolverError, match="more than 3 steps"):
+        porolines.solve(case)
+    calls = []
+    sim = porolines.Simulation(with_integrator(dimensionless_case(
+        q16_phases(60.0, 60.0), beta=5.0, cells=60, output_interval=0.001), "compiled"))
+    with pytest.raises(SolverError) as raised:
+        sim.solve(stop=lambda: calls.append(1) or len(calls) > 2)
+    assert raised.value.reason == "interrupted"
+
+
+LAWS = '''
+import numpy as np
+from porolines import StressLaw, hookimpl, law_kernel
+
+
+@law_kernel
+def soft_elastic(phi, params, out):
+    for i in range(phi.size):
+        out[i] = params[0] * phi[i] * (1 + phi[i] * phi[i])
+
+
+@law_kernel
+def soft_viscosity(phi, f, params, out):
+    for i in range(phi.size):
+        out[i] = params[0] * (1 - phi[i])
+
+
+class Soft(StressLaw):
+    """A third party's law with a compiled form."""
+    name = "soft"
+    rate_dependent = True
+    stiffness = 2.0
+    def elastic(self, phi):
+        return self.stiffness * phi * (1 + phi * phi)
+    def viscosity(self, phi):
+        return self.beta * (1 - phi)
+    def elastic_kernel(self):
+        return soft_elastic, np.array([{kernel_stiffness}])
+    def viscosity_kernel(self):
+        return soft_viscosity, np.array([self.beta])
+
+
+@hookimpl
+def porolines_register_laws(register):
+    register(Soft)
+'''
+
+
+def soft_case(tmp_path, kernel_stiffness):
+    """A case of the law above, its kernel's stiffness as given."""
+    plugin = tmp_path / "soft.py"
+    plugin.write_text(LAWS.replace("{kernel_stiffness}", repr(kernel_stiffness)))
+    case = dimensionless_case(q16_phases(30.0, 30.0), beta=3.0, law="soft", cells=50,
+                              output_interval=0.5, rtol=1e-7)
+    return case.model_copy(update={"plugins": [str(plugin)]})
+
+
+def test_a_third_party_law_with_a_compiled_form(tmp_path, fresh_plugins):
+    """A plugin's own kernels run in the compiled integrator, which auto
+    chooses for it, and give the run of its Python form."""
+    case = soft_case(tmp_path, 2.0)
+    assert porolines.Simulation(case).integrator == "compiled"
+    assert_same_run(*both(case), 1e-7)
+
+
+def test_a_compiled_form_that_disagrees_is_refused(tmp_path, fresh_plugins):
+    """A kernel that computes another law than its Python method is an
+    error naming the law and the value, before anything runs."""
+    case = soft_case(tmp_path, 2.000001)
+    with pytest.raises(porolines.LawError, match="law 'soft'.*elastic_kernel gives"):
+        porolines.solve(case)
+
+
+def test_kernels_against_their_methods():
+    """porolines.lawkernels.check on every built-in law with a compiled
+    form, over the porosities a run can reach; and the kernels are what
+    the methods give, at phi < 0 and phi > 0."""
+    from porolines import lawkernels
+    from porolines.plugins import create_law
+
+    phi = np.linspace(-0.9, 0.5, 141)
+    for name in ("hertz", "linear"):  # elastic laws: their kernel alone
+        law = create_law(name, {}, beta=0.0)
+        assert lawkernels.kernels(law) is None  # no viscosity: not for the compiled march
+        kernel, params = law.elastic_kernel()
+        out = np.empty_like(phi)
+        kernel(phi, params, out)
+        np.testing.assert_allclose(out, law.elastic(phi), rtol=1e-15, atol=0)
+    for name, parameters in [("kelvin-voigt", {}), ("kelvin-voigt", {"elastic": "linear"}),
+                             ("stress-dependent", {"sigma_ref": 0.1, "exponent": 1.5}),
+                             ("hysteretic", {"unloading": 1.0})]:
+        law = create_law(name, parameters, beta=2.0)
+        lawkernels.check(law, lawkernels.kernels(law), phi)
+        (_, p_elastic), (viscosity, p_viscosity) = lawkernels.kernels(law)
+        b, f = np.empty_like(phi), law.elastic(phi)
+        viscosity(phi, f, p_viscosity, b)
+        np.testing.assert_allclose(b, law.viscosity(phi), rtol=1e-14, atol=0)
+    assert lawkernels.kernels(create_law("hysteretic", {"unloading": 0.3}, beta=2.0)) is None
+
+
+def test_choice_of_integrator():
+    """auto takes the compiled integrator where it applies, the explicit
+    one for laws with switches or a permeability law, and says why the
+    compiled one cannot be asked for there."""
+    base = dict(beta=5.0, cells=40)
+    assert porolines.Simulation(dimensionless_case(q16_phases(), **base)).integrator == "compiled"
+    switches = dimensionless_case(q16_phases(), law="hysteretic",
+                                  law_parameters={"unloading": 0.3}, **base)
+    assert porolines.Simulation(switches).integrator == "explicit"
+    kozeny = dimensionless_case(q16_phases(), permeability="kozeny-carman", porosity=0.5, **base)
+    assert porolines.Simulation(kozeny).integrator == "explicit"
+    with pytest.raises(porolines.PorolinesError, match="compiled cannot be used: law "
+                                                       "'hysteretic' has switches"):
+        porolines.Simulation(with_integrator(switches, "compiled"))
+    with pytest.raises(porolines.PorolinesError, match="permeability is not constant"):
+        porolines.Simulation(with_integrator(kozeny, "compiled"))
+
+
+def test_a_law_error_inside_the_compiled_march(tmp_path, fresh_plugins):
+    """A law whose values stop being finite inside a step: the run fails
+    with the Python form's message naming the law, as on the explicit
+    integrator, and keeps the outputs before."""
+    plugin = tmp_path / "brittle.py"
+    plugin.write_text(LAWS.replace("{kernel_stiffness}", "2.0")
+                      .replace("out[i] = params[0] * (1 - phi[i])",
+                               "out[i] = params[0] * (1 - phi[i]) if phi[i] > -0.005 "
+                               "else np.nan")
+                      .replace("return self.beta * (1 - phi)",
+                               "return np.where(phi > -0.005, self.beta * (1 - phi), np.nan)"))
+    case = dimensionless_case(q16_phases(60.0, 30.0), beta=3.0, law="soft", cells=50,
+                              output_interval=0.5)
+    case = case.model_copy(update={"plugins": [str(plugin)]})
+    messages = []
+    for integrator in ("compiled", "explicit"):
+        with pytest.raises(porolines.SolverError) as raised:
+            porolines.solve(with_integrator(case, integrator))
+        messages.append(str(raised.value))
+    said = [message.split("): ", 1)[1].split(" for (phi")[0] for message in messages]
+    assert said[0] == said[1] and "returned viscosity = nan" in said[0]  # the Python form's
+    times = [float(message.split("at t = ")[1].split()[0]) for message in messages]
+    assert times[0] == pytest.approx(times[1], rel=1e-4)  # the failing stage's time
