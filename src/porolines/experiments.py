@@ -10,14 +10,15 @@ time falls in a known phase whatever the parameters.
 """
 
 import csv
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from pydantic import BaseModel, ValidationError
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from .casefile import CaseError, load_case
-from .errors import SolverError
+from .errors import LawError, SolverError
 from .scales import DISPLAY
 from .units import UNITS
 
@@ -117,7 +118,9 @@ class Experiment:
     """A case (file and ``--set`` overrides) and the data measured in it:
     ``times`` (s) and ``areas`` (m^2; volumes, m^3, where ``measure`` is
     "volume"), shape (M,); ``injecting`` (M,) marks the times inside an
-    injection phase; ``port_area`` the port's (pi a0^2, m^2, or its volume)."""
+    injection phase; ``port_area`` the port's (pi a0^2, m^2, or its volume).
+    ``case``: the case file parsed once with its overrides (None: read
+    again where needed), which a fit varies (:func:`varied`)."""
 
     case_path: Path
     overrides: tuple[str, ...]
@@ -127,6 +130,7 @@ class Experiment:
     injecting: np.ndarray
     port_area: float
     measure: str = "area"
+    case: object = field(default=None, compare=False, repr=False)
 
 
 def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experiment:
@@ -167,7 +171,7 @@ def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experi
                          f"{measure} of {case_path} ({port * factor:.4g} {unit}, the cavity's "
                          f"smallest): are the {measure}'s units right?"])
     return Experiment(Path(case_path), tuple(overrides), Path(data_path), times, areas,
-                      np.asarray(rates)[phase] > 0, port, measure)
+                      np.asarray(rates)[phase] > 0, port, measure, case)
 
 
 def _piston_experiment(case, case_path, overrides, data_path, times, values, measure):
@@ -189,7 +193,7 @@ def _piston_experiment(case, case_path, overrides, data_path, times, values, mea
     phase = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(rates) - 1)
     start = case.parameters().a0 * b if measure == "position" else 0.0
     return Experiment(Path(case_path), tuple(overrides), Path(data_path), times, values,
-                      np.asarray(rates)[phase] != 0, start, measure)
+                      np.asarray(rates)[phase] != 0, start, measure, case)
 
 
 def _fixed_phases(case, case_path, data_path, times):
@@ -218,15 +222,75 @@ def phase_starts(case) -> tuple[np.ndarray, list[float]]:
     return np.concatenate([[0.0], np.cumsum(durations)]), [p.rate for p in phases]
 
 
-def model_areas(experiment: Experiment, settings: list[str]) -> np.ndarray | str:
-    """The model's cavity area (m^2, shape (M,)) at the experiment's times,
-    with the fields ``settings`` (``--set`` texts) on top of its case; the
-    solver's message if the run fails."""
-    import porolines
+def parsed(experiment: Experiment):
+    """The experiment's case with its overrides: the one parsed when the
+    experiment was made, else read again."""
+    if experiment.case is not None:
+        return experiment.case
+    return load_case(experiment.case_path, list(experiment.overrides))
 
-    case = load_case(experiment.case_path, [*experiment.overrides, *settings])
+
+def varied(case, changes):
+    """``case`` with each field of ``changes`` ((FitField, value SI) pairs)
+    set to its value, by ``model_copy(update=...)`` along the field's dotted
+    path (a list item by index, a law's parameters in its dict, as ``--set``
+    puts them), without reading the case file again. Each section changed
+    is validated again (in SI); ValidationError if a value is refused."""
+    for item, value in changes:
+        parts = item.path.split(".")
+        section = _set(getattr(case, parts[0]), parts[1:], value)
+        if isinstance(section, BaseModel):  # its constraints across fields (the port's radius)
+            type(section).model_validate(section.model_dump())
+        case = case.model_copy(update={parts[0]: section})
+    if changes:
+        case._text = None  # as_yaml: the case's data, no longer its file's text
+    return case
+
+
+def _set(node, parts: list[str], value):
+    """A copy of ``node`` (a model, list or dict) with the item at ``parts`` set to ``value``."""
+    if not parts:
+        return float(value)
+    head, rest = parts[0], parts[1:]
+    if isinstance(node, BaseModel):
+        return node.model_copy(update={head: _set(getattr(node, head), rest, value)})
+    if isinstance(node, list):
+        items = list(node)
+        items[int(head)] = _set(items[int(head)], rest, value)
+        return items
+    found = dict(node or {})
+    found[head] = _set(found.get(head, {}), rest, value)
+    return found
+
+
+def simulation(experiment: Experiment, changes=()):
+    """The :class:`porolines.simulation.Simulation` of the experiment's case
+    with ``changes`` ((FitField, value) pairs, :func:`varied`), checked as a
+    case file is (its laws, a piston's limits, the integrator); where a
+    check fails, the case file is read again with the changes as ``--set``
+    texts, so that the CaseError is the one loading it gives."""
+    from .limits import piston_errors
+    from .simulation import Simulation
+
     try:
-        solution = porolines.solve(case)
+        sim = Simulation(varied(parsed(experiment), changes))
+        refused = sim.case.piston is not None and piston_errors(sim.case, sim.law,
+                                                                sim.permeability)
+    except (ValidationError, LawError, CaseError):
+        refused = True
+    if refused:
+        sets = [item.override(value) for item, value in changes]
+        return Simulation(load_case(experiment.case_path, [*experiment.overrides, *sets]))
+    return sim
+
+
+def model_areas(experiment: Experiment, changes) -> np.ndarray | str:
+    """The model's cavity area (m^2, shape (M,)) at the experiment's times,
+    with the fields ``changes`` ((FitField, value SI) pairs) set in its case
+    (:func:`simulation`); the solver's message if the run fails."""
+    sim = simulation(experiment, changes)
+    try:
+        solution = sim.solve()
     except SolverError as exc:
         if exc.reason == "interrupted":  # Ctrl-C (here or in a worker) stops the fit
             raise KeyboardInterrupt from None
@@ -330,8 +394,7 @@ def pseudo_residuals(experiment: Experiment) -> np.ndarray:
     that independent noise of standard deviation sigma gives e_i of that
     standard deviation whatever the spacing. A smooth area contributes only
     its curvature over two spacings."""
-    case = load_case(experiment.case_path, list(experiment.overrides))
-    starts, _ = phase_starts(case)
+    starts, _ = phase_starts(parsed(experiment))
     phase = np.searchsorted(starts, experiment.times, side="left")  # a time at a switch: the phase it ends
     found = []
     for k in np.unique(phase):

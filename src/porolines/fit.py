@@ -59,11 +59,11 @@ import numpy as np
 
 import porolines
 
-from .casefile import CaseError, load_case, read_yaml, set_field
+from .casefile import CaseError, read_yaml, set_field
 from .errors import SteadyStateError
 from .executor import Executor
 from .experiments import (EARLY_OUTPUTS, PISTON_MEASURES, Experiment, early_points, experiment,
-                          noise_level, phase_starts)
+                          noise_level, parsed, phase_starts, simulation)
 from .fields import FieldOverflow, fit_field
 from .files import replacing
 from .intervals import (check_points, condition_number, correlations, joint_map, linearised,
@@ -71,7 +71,6 @@ from .intervals import (check_points, condition_number, correlations, joint_map,
 from . import leastsq
 from .leastsq import Model, Problem, RunLimit, difference_step, minimise
 from .scales import display
-from .simulation import Simulation
 
 DEFAULT_FIELDS = ("packing.Kk", "packing.etak")
 APPROACH = 0.02  # of the opening (steady area - port area)
@@ -105,7 +104,10 @@ def problem(cases: list[Path], data: list[Path], overrides: list[str], fields: l
     repeated = sorted({f for f in fields if fields.count(f) > 1})
     if repeated:
         raise CaseError([f"{source}: --fit {repeated[0]}: given twice"])
-    loaded = {case: load_case(case, overrides) for case in dict.fromkeys(cases)}
+    first = {}  # the first experiment of each distinct case, whose case was parsed
+    for item in found:
+        first.setdefault(item.case_path, item)
+    loaded = {case: parsed(first[Path(case)]) for case in dict.fromkeys(cases)}
     # every case must have the fields; the first case's values are the start
     chosen = [tuple(fit_field(c, path, str(case)) for path in fields) for case, c in loaded.items()][0]
     if method == "sequential" and "packing.Kk" not in fields:
@@ -116,8 +118,8 @@ def problem(cases: list[Path], data: list[Path], overrides: list[str], fields: l
         raise CaseError([f"{data[0]}: {points} data points cannot determine {len(fields)} fields"])
     rtol = max(c.numerics.rtol for c in loaded.values())
     result = Problem(tuple(found), chosen, difference_step(rtol))
-    for case in loaded:  # the starting values must make valid cases
-        load_case(case, [*overrides, *result.settings(result.start)])
+    for item in first.values():  # the starting values must make valid cases
+        simulation(item, result.changes(result.start))
     return result
 
 
@@ -326,6 +328,7 @@ def _fit(model: Model, method: str, intervals: str) -> FitResult:
         first = [fields.index(f) for f in FIRST_STAGE if f in fields]
         L = sequential_map(jac, problem.injecting, first, fields.index("packing.Kk"))
     cov = s2 * L @ L.T
+    cov = (cov + cov.T) / 2  # symmetric to the last bit (L L^T is so only to round-off)
     t = quantile(dof)
     ends = linearised(x, cov, t)
     kinds = ["linearised"] * p
@@ -531,7 +534,7 @@ def _approach_warnings(problem: Problem, x, fitted: np.ndarray) -> list[str]:
         start += item.times.size
         if not item.injecting.any():  # no data while injecting: preflight says so
             continue
-        shortfall = _shortfall(item, problem.settings(x), areas)
+        shortfall = _shortfall(item, problem.changes(x), areas)
         if shortfall is not None and shortfall > APPROACH:
             warnings.append(f"{item.data_path}: the data never approach steady state: the "
                             f"injections end {100 * shortfall:.1f} % of the opening short of "
@@ -545,7 +548,7 @@ def _early_warnings(problem: Problem) -> list[str]:
     just after a phase starts, where its interpolated area is coarse."""
     warnings = []
     for item in problem.experiments:
-        case = load_case(item.case_path, list(item.overrides))
+        case = parsed(item)
         count = early_points(item, case)
         if count:
             step = case.numerics.output_interval
@@ -556,14 +559,14 @@ def _early_warnings(problem: Problem) -> list[str]:
     return warnings
 
 
-def _shortfall(item: Experiment, settings: list[str], areas: np.ndarray) -> float | None:
+def _shortfall(item: Experiment, changes, areas: np.ndarray) -> float | None:
     """The smallest (steady area - model area at the last measured time of an
     injection phase) / (steady area - port area) over the experiment's
     injection phases; None without injection data or steady state (or
     for a piston's data: its position and load approach no steady size)."""
     if item.measure in PISTON_MEASURES:
         return None
-    sim = Simulation(load_case(item.case_path, [*item.overrides, *settings]))
+    sim = simulation(item, changes)
     area_unit = sim.scales.unit(item.measure)[0]
     ends, _ = phase_starts(sim.case)
     best = None
@@ -667,7 +670,7 @@ def fitted_case_text(result: FitResult, case: Path) -> str:
     import yaml
 
     item = next(e for e in result.problem.experiments if e.case_path == Path(case))
-    data = read_yaml(load_case(item.case_path, list(item.overrides)).as_yaml())
+    data = read_yaml(parsed(item).as_yaml())
     for setting in result.settings():
         key, _, value = setting.partition("=")
         set_field(data, key, value, str(case))

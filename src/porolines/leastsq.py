@@ -106,6 +106,10 @@ class Problem:
         """The ``--set`` texts that give the fields their values at x."""
         return [f.override(v) for f, v in zip(self.fields, self.values(x))]
 
+    def changes(self, x) -> list[tuple[FitField, float]]:
+        """(field, value SI) at x, as :func:`porolines.experiments.varied` sets them."""
+        return list(zip(self.fields, self.values(x)))
+
 
 def _run(job):
     """One model run in a worker: the areas of an experiment, or a message."""
@@ -132,7 +136,7 @@ class Model:
         """The model areas (m^2, shape (M,); NaN where a run failed) at each x."""
         todo = list(dict.fromkeys(tuple(map(float, x)) for x in xs if self._key(x) not in self._cache))
         experiments = self.problem.experiments
-        jobs = [(e, self.problem.settings(x)) for x in todo for e in experiments]
+        jobs = [(e, self.problem.changes(x)) for x in todo for e in experiments]
         if jobs and self.limit is not None and self._own + len(jobs) > self.limit:
             raise RunLimit(f"the fit stopped at its limit of {self.limit} model runs without "
                            f"converging (last at {self._describe(np.array(todo[0]))}): these data "
