@@ -6,6 +6,7 @@ parameters, the laws and the grid once; the command line, the studies and
 the fits all work through it.
 """
 
+import weakref
 from functools import cached_property
 from pathlib import Path
 
@@ -156,39 +157,69 @@ class Simulation:
         from . import results
         from .restart import Continuation
 
-        resume, previous, kept = None, None, []
+        resume, previous, kept, plan = None, None, [], None
         if restart is not None:
             plan = restart if isinstance(restart, Continuation) else self.continuation(restart)
             previous, resume, kept = plan.previous, plan.resume, plan.kept
-        sink = Recording() if output is None else results.ResultWriter(output, self, steady, fields)
         try:
-            if previous is not None:
-                replay(previous, sink, kept, [p.name for p in self.parameters.phases])
-            stats = integrate(self, sink, progress, resume, stop)
-        except SolverError as exc:
-            exc.solution = self._finish(sink, exc.stats, False)
-            raise
-        except BaseException:
+            if plan is not None:
+                _reading(plan)  # held since continuation(); taken again for a plan solved again
             if output is not None:
-                sink.abandon()
-            raise
-        return self._finish(sink, stats, True)
+                _no_other_reader(Path(output), plan)
+            sink = Recording() if output is None else \
+                results.ResultWriter(output, self, steady, fields)
+            try:
+                if previous is not None:
+                    replay(previous, sink, kept, [p.name for p in self.parameters.phases])
+                stats = integrate(self, sink, progress, resume, stop)
+            except SolverError as exc:
+                exc.solution = self._finish(sink, exc.stats, False)
+                raise
+            except BaseException:
+                if output is not None:
+                    sink.abandon()
+                raise
+            return self._finish(sink, stats, True)
+        finally:
+            if plan is not None:
+                _done_reading(plan)
 
     def continuation(self, restart, source: str | None = None):
         """How this case's run continues ``restart`` (a :class:`Solution`, or
         the path of a result file, read lazily): a
         :class:`porolines.restart.Continuation`, or RestartError saying why
         it cannot (``source`` names it in the message: the path, or "the
-        solution" by default for a Solution)."""
+        solution" by default for a Solution).
+
+        The result file it continues (the path, or the file a Solution read
+        lazily reads from) is locked against writers, as ``porolines run
+        --restart`` locks it (the shared lock of its output, see
+        :func:`porolines.files.acquire`: other runs may read it too), from
+        now until the end of the :meth:`solve` that continues it (or until
+        the continuation is dropped): :class:`porolines.files.Busy` (one
+        line, the command line's exit 2) if another process writes it, or a
+        writer of this process does; while it is held, a solve of this
+        process that would write it is refused, but the one continuing it."""
         from . import results
         from .restart import Continuation, resume_point
 
         if isinstance(restart, Solution):
             previous, where = restart, source or "the solution"
+            hold = _SourceHold(_file_of(previous), where)
         else:
-            previous, where = results.read(Path(restart), lazy=True)[0], source or str(restart)
-        resume, kept = resume_point(self, previous, where)
-        return Continuation(previous, resume, kept)
+            where = source or str(restart)
+            hold = _SourceHold(Path(restart), where)  # before it is read
+        try:
+            if not isinstance(restart, Solution):
+                previous = results.read(Path(restart), lazy=True)[0]
+            resume, kept = resume_point(self, previous, where)
+        except BaseException:
+            hold.release()
+            raise
+        plan = Continuation(previous, resume, kept)
+        plan._source_hold = hold  # released by solve, or with the plan
+        weakref.finalize(plan, hold.release)
+        return plan
 
     def _finish(self, sink, stats: dict, completed: bool) -> Solution:
         """The solution a sink has gathered, its file finished if it has one."""
@@ -200,3 +231,85 @@ class Simulation:
         from . import results
 
         return results.read(sink.finish(completed, stats), lazy=True)[0]
+
+
+# The locks of the results that continuations of this process read (the
+# lock files of their outputs): how many continuations hold each
+_READING: dict[Path, int] = {}
+
+
+class _SourceHold:
+    """A continuation's hold of the shared lock of the result file ``path``
+    it continues (``where`` names it; None: a solution in memory, nothing
+    to lock). :meth:`release` gives it back, :meth:`take` takes it again."""
+
+    def __init__(self, path: Path | None, where: str):
+        self.path, self.where, self.key, self.held = path, where, None, False
+        self.take()
+
+    def take(self) -> None:
+        from . import files, results
+
+        if self.path is None or self.held:
+            return
+        output = results.output_of(self.path)
+        lock = files.lock_path(output)
+        if lock in results._WRITERS:
+            raise files.Busy(f"{self.where}: a writer of this process is writing it; continue "
+                             "from it once it has ended")
+        self.key = files.acquire(output, shared=True,
+                                 busy=f"continue from {self.where} once it has ended")
+        self.lock, self.held = lock, True
+        _READING[lock] = _READING.get(lock, 0) + 1
+
+    def release(self) -> None:
+        from . import files
+
+        if not self.held:
+            return
+        self.held = False
+        _READING[self.lock] -= 1
+        if not _READING[self.lock]:
+            del _READING[self.lock]
+        files.release(self.key)
+
+
+def _file_of(solution: Solution) -> Path | None:
+    """The result file a solution read lazily reads its states from (None
+    for one in memory)."""
+    history = getattr(solution, "history", None)
+    if history is None:  # no outputs: resume_point says so
+        return None
+    name = getattr(getattr(history.y, "file", None), "filename", None)
+    return None if name is None else Path(name)
+
+
+def _reading(plan) -> None:
+    """The lock of the result ``plan`` continues, held (taken again if a
+    solve has given it back); a plan made otherwise than by
+    :meth:`Simulation.continuation` gets its hold here."""
+    hold = getattr(plan, "_source_hold", None)
+    if hold is None:
+        plan._source_hold = hold = _SourceHold(_file_of(plan.previous), "the solution")
+        weakref.finalize(plan, hold.release)
+    hold.take()
+
+
+def _done_reading(plan) -> None:
+    hold = getattr(plan, "_source_hold", None)
+    if hold is not None:
+        hold.release()
+
+
+def _no_other_reader(output: Path, plan) -> None:
+    """Busy if a continuation of this process other than ``plan`` reads the
+    result ``output`` (or its partial file): a writer would replace what it
+    continues."""
+    from . import files
+
+    lock = files.lock_path(output)
+    hold = getattr(plan, "_source_hold", None)
+    own = hold is not None and hold.held and hold.lock == lock
+    if _READING.get(lock, 0) > own:
+        raise files.Busy(f"{output}: a continuation of this process reads it (to continue it); "
+                         "write to another file, or once that run has ended")
