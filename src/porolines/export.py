@@ -18,7 +18,7 @@ import numpy as np
 from .errors import ExportError
 from .files import FileFault, replacing
 from .scales import display
-from .outputs import FIELDS, scalar_names, stored_name
+from .outputs import FIELDS, SCALARS, scalar_names, stored_name
 from .solution import Solution
 from .units import parse
 
@@ -40,8 +40,10 @@ def series(sol: Solution) -> dict[str, list]:
     drainage in place of the injection's."""
     table = {}
     for name in scalar_names(sol.kinematics.geometry, sol.kinematics.piston):
-        if name == "cavity velocity" or name not in sol:  # a result written before
-            continue  # porolines recorded the rate has none
+        # not a column (the cavity's velocity), or not in a result written
+        # before porolines recorded the rate
+        if not SCALARS[name].exported or name not in sol:
+            continue
         label, factor = header(sol, name)
         table[label] = list(sol[name] * factor)
     table["phase"] = [sol.phase_names[k] for k in sol.phase]
@@ -93,7 +95,8 @@ def profiles(sol: Solution, times: list[float]) -> dict[str, list]:
     """The fields against r at ``times`` (the solution's time units): one
     row per time and cell, a column per field (T N,)."""
     rows, order = np.unique(profile_rows(sol, times), return_inverse=True)  # a file reads in order
-    names = [name for name in FIELDS if name in sol.names and name != "r faces"]
+    names = [name for name, output in FIELDS.items()
+             if name in sol.names and output.shape == ("cell",)]
     label, factor = header(sol, "time")
     cells = sol.kinematics.grid.cells
     table = {label: list(np.repeat(sol["time"][rows][order], cells) * factor)}

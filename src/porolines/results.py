@@ -83,12 +83,12 @@ from .geometry import GEOMETRIES
 from .grid import Grid
 from .residual import Kinematics
 from .scales import HELD, SI, Scales
-from .outputs import FIELDS, SCALARS, scalar_names, stored_name
-from .solution import History, PhaseRecord, Solution, derived, replay, scalar_of
+from . import outputs
+from .outputs import FIELDS, SCALARS, field_names, scalar_names, stored_name
+from .solution import History, PhaseRecord, Solution, replay
 
 STRINGS = h5py.string_dtype()
 SCALE_KEYS = ("length", "time", "stress", "porosity", "rate", "volume")  # of Scales
-DATASETS = {name: stored_name(name) for name in SCALARS}  # the series' datasets
 # where files written before issue 26 kept the cavity's series (read still)
 OLD_DATASETS = {"cavity radius": "cavity/radius", "cavity area": "cavity/area",
                 "cavity volume": "cavity/volume", "cavity velocity": "cavity/velocity"}
@@ -271,7 +271,7 @@ def size_of(sim) -> tuple[str, str]:
     """The name of the cavity's measure in a steady block or report
     (``cavity_area`` or ``cavity_volume``) and its quantity (area, volume)."""
     name = sim.parameters.geometry.size_name
-    return stored_name(name), SCALARS[name][0]
+    return stored_name(name), SCALARS[name].quantity
 
 
 def steady_report(sim) -> dict:
@@ -334,16 +334,15 @@ class ResultWriter:
                 steady = {}
         fields = sim.case.output.fields if fields is None else fields
         self.kinematics = sim.kinematics()
-        self.scalars = {name: DATASETS[name]
+        self.scalars = {name: stored_name(name)
                         for name in scalar_names(sim.parameters.geometry, sim.parameters.piston)}
-        self.fields = [name for name in FIELDS if (stored_name(name) in fields
-                                                   or name in fields)
-                       and (name != "porosity" or sim.scales.porosity is not None)]
+        self.fields = [name for name in field_names(sim.scales)
+                       if stored_name(name) in fields or name in fields]
         self.kinks = sim.law.active_switches
         self.varying_k = sim.permeability is not None and not sim.permeability.constant
         cells = self.kinematics.grid.cells
         row = 8 * (self.kinematics.size + cells * self.varying_k) + self.kinks * cells + \
-            FIELD_DTYPE.itemsize * sum(cells + (name == "r faces") for name in self.fields)
+            FIELD_DTYPE.itemsize * sum(FIELDS[name].width(cells) for name in self.fields)
         self._buffer = self._empty(max(1, BUFFER_BYTES // row))
         self._count, self._last_flush = 0, time.monotonic()
         self._records: list[PhaseRecord] = []  # waiting for the next flush
@@ -395,7 +394,7 @@ class ResultWriter:
         f.attrs["stats_cells"], f.attrs["stats_cells_units"] = cells, "1"
         # HDF5 dimension scales (netCDF-4's dimensions: xarray, h5netcdf, netCDF-C)
         self.dims = {}
-        time = self._series("time", (), "time", SCALARS["time"][1])
+        time = self._series("time", (), "time", SCALARS["time"].description)
         time.make_scale("time")
         dims = {"time": time, "cell": _dimension(f, "cell", cells),
                 "face": _dimension(f, "face", cells + 1), "unknown": _dimension(f, "unknown", n)}
@@ -415,7 +414,8 @@ class ResultWriter:
         grid.attrs["piston"] = sim.parameters.piston or "none"
         for name, dataset in self.scalars.items():
             if name != "time":
-                self._series(dataset, (), SCALARS[name][0], SCALARS[name][1], name)
+                self._series(dataset, (), SCALARS[name].quantity, SCALARS[name].description,
+                             name)
         phase = self._series("phase", (), "1", "index of the phase", "phase", dtype=int)
         phase.attrs["names"] = np.array([p.name for p in sim.parameters.phases], dtype=STRINGS)
         phase.attrs["rates"] = np.array([p.rate for p in sim.parameters.phases], dtype=float)
@@ -430,9 +430,9 @@ class ResultWriter:
         if self.kinks:
             self._series("state/branch", ("kink", "cell"), "1", "branches", dtype=bool)
         for name in self.fields:
-            self._series(stored_name(name), ("face" if name == "r faces" else "cell",),
-                         FIELDS[name][0], FIELDS[name][1], name, dtype=FIELD_DTYPE,
-                         chunk_bytes=FIELD_CHUNK_BYTES)
+            output = FIELDS[name]
+            self._series(stored_name(name), output.shape, output.quantity, output.description,
+                         name, dtype=FIELD_DTYPE, chunk_bytes=FIELD_CHUNK_BYTES)
         phases = f.create_group("phases")
         record = _dimension(phases, "record", None)
         for key, dtype in (("name", STRINGS), ("reason", STRINGS), ("start", float), ("end", float)):
@@ -484,7 +484,7 @@ class ResultWriter:
                           np.empty((rows, cells)) if self.varying_k else None,
                           np.empty((rows, self.kinks, cells), bool) if self.kinks else None)
         values = {name: np.empty(rows) for name in self.scalars}
-        values.update({name: np.empty((rows, cells + (name == "r faces")), FIELD_DTYPE)
+        values.update({name: np.empty((rows, FIELDS[name].width(cells)), FIELD_DTYPE)
                        for name in self.fields})
         return values, np.empty(rows, int), history
 
@@ -685,14 +685,12 @@ class ResultWriter:
         values, _, h = self._buffer
         scales = self.sim.scales
         for name in (n for n in self.scalars if n != "time"):
-            values[name][rows] = scalar_of(h, self.kinematics, name, rows) * \
-                scales.unit(SCALARS[name][0])[0]
+            values[name][rows] = outputs.scalar(name, h, self.kinematics, scales, rows)
         if not self.fields:
             return
         state = h.state(self.kinematics, rows)
         for name in self.fields:
-            values[name][rows] = (scales.porosity_of(state.phi) if name == "porosity"
-                                  else derived(state, name) * scales.unit(FIELDS[name][0])[0])
+            values[name][rows] = outputs.field(name, state, scales)
 
     def finish(self, completed: bool, stats: dict) -> Path:
         """Flush and close; mark the file completed (and rename it to
@@ -888,7 +886,7 @@ def read(path: Path, lazy: bool = False) -> tuple[Solution, dict]:
         history = History(pick(state["y"]), state["area_rate"][()], state["alpha"][()],
                           pick(state["kappa"]) if "kappa" in state else None,
                           pick(state["branch"]) if "branch" in state else None)
-        scalars = {name: f[dataset][()] for name, dataset in DATASETS.items() if dataset in f}
+        scalars = {name: f[stored_name(name)][()] for name in SCALARS if stored_name(name) in f}
         scalars.update({name: f[dataset][()] for name, dataset in OLD_DATASETS.items()
                         if dataset in f and name not in scalars})
         phase = f["phase"][()]

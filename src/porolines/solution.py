@@ -2,8 +2,9 @@
 record of each phase: when it started and ended, and why it ended.
 
 A solution keeps the solver's state at each output (:class:`History`),
-the same thing a result file stores, and derives the fields (porosity,
-stress, displacement, ...) from it when asked, through
+the same thing a result file stores, and derives the scalars and fields
+(porosity, stress, displacement, ...) from it when asked, as the entries
+of :mod:`porolines.outputs` say, through
 :class:`porolines.residual.Kinematics`: a solution read back from a file
 gives the very numbers the solver gave.
 """
@@ -13,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .outputs import FIELDS, SCALARS, VARIABLES, scalar_names
+from . import outputs
+from .outputs import VARIABLES, field_names, scalar_names
 from .residual import Kinematics, State
 from .scales import HELD, Scales
 
@@ -137,8 +139,8 @@ class Solution:
     @property
     def names(self) -> list[str]:
         """The variables this solution has."""
-        fields = [name for name in FIELDS if name != "porosity" or self.scales.porosity is not None]
-        return [*self._scalars, *self._derivable, *(fields if self.history is not None else [])]
+        fields = field_names(self.scales) if self.history is not None else []
+        return [*self._scalars, *self._derivable, *fields]
 
     def __contains__(self, name: str) -> bool:
         return name in self.names
@@ -149,38 +151,30 @@ class Solution:
     def __getitem__(self, name: str) -> np.ndarray:
         if name in self._scalars:
             return self._scalars[name]
-        if name in self._derivable:
-            value = scalar_of(self.history, self.kinematics, name) * \
-                self.scales.unit(SCALARS[name][0])[0]
-            self._scalars[name] = value
-            return value
         if name not in self.names:
             raise KeyError(f"no variable '{name}' (known: {', '.join(self.names)})")
-        if name not in self._cache:
-            self._cache[name] = self.field(name)
+        if name not in self._cache:  # derived once, as its entry of porolines.outputs says
+            self._cache[name] = outputs.scalar(name, self.history, self.kinematics, self.scales) \
+                if name in self._derivable else self.field(name)
         return self._cache[name]
 
     def units(self, name: str) -> str:
-        return self.scales.unit(VARIABLES[name][0])[1]
+        return self.scales.unit(VARIABLES[name].quantity)[1]
 
     def quantity(self, name: str) -> str:
-        return VARIABLES[name][0]
+        return VARIABLES[name].quantity
 
     @property
     def variables(self) -> dict[str, Variable]:
         """Every variable with its values and units (derives every field)."""
-        return {name: Variable(self[name], self.units(name), VARIABLES[name][1],
+        return {name: Variable(self[name], self.units(name), VARIABLES[name].description,
                                self.quantity(name)) for name in self.names}
 
     def field(self, name: str, rows=slice(None)) -> np.ndarray:
         """Field ``name`` at outputs ``rows``, in result units, shape (rows, N)."""
         if len(self) == 0:
             return np.zeros((0, self.kinematics.grid.cells))
-        state = self.history.state(self.kinematics, rows)
-        factor = self.scales.unit(FIELDS[name][0])[0]
-        if name == "porosity":
-            return self.scales.porosity_of(state.phi)
-        return derived(state, name) * factor
+        return outputs.field(name, self.history.state(self.kinematics, rows), self.scales)
 
     @property
     def size_name(self) -> str:
@@ -229,71 +223,6 @@ class Solution:
         """The outputs of phase ``index`` (its start and end included)."""
         where = np.flatnonzero(self.phase == index)
         return slice(where[0], where[-1] + 1) if where.size else slice(0, 0)
-
-
-def scalar_of(history: History, kinematics: Kinematics, name: str, rows=slice(None)
-              ) -> np.ndarray:
-    """Scalar output ``name`` (not time) of outputs ``rows`` (a slice) of a
-    history, dimensionless, shape (rows,): the cavity's radius and measure
-    from its area alone; its velocity, the injection rate and pressure from
-    the area's rate, the rate and the last cell's stress (no field is
-    derived)."""
-    geometry = kinematics.geometry
-    if name in ("cavity radius", geometry.size_name):
-        a = kinematics.radius(history.measure(rows)[:, None])
-        return a if name == "cavity radius" else geometry.size(a)
-    alpha = np.asarray(history.alpha[rows], dtype=float)
-    if name in ("injection rate", "drainage rate"):
-        return alpha
-    last = np.asarray(history.y[rows, -2:])  # sigma_{N-1}, A
-    a = kinematics.radius(last)
-    if name == "cavity velocity":
-        return kinematics.radius_rate(a, np.asarray(history.area_rate[rows]))
-    if name in ("injection pressure", "piston load"):  # both -sigma(b)
-        rim_gradient = -alpha if history.kappa is None else \
-            -alpha / np.asarray(history.kappa[rows, -1])
-        return -rim_stress(last[:, 0], rim_gradient, a + (1 - a) * kinematics.grid.centres[-1])
-    raise KeyError(name)
-
-
-def rim_stress(sigma_last, rim_gradient, r_last):
-    """sigma at the rim, extrapolated from the last cell (stress
-    ``sigma_last`` at radius ``r_last``) with the rim gradient
-    d(sigma)/dr = -alpha / (k/k0): the injection pressure is p(a) = 0 -
-    sigma(1) (p(1) = 0). Shapes broadcast."""
-    return sigma_last + rim_gradient * (1 - r_last)
-
-
-def derived(state: State, name: str) -> np.ndarray:
-    """Field ``name`` of a state, dimensionless."""
-    rho = state.r_centres
-    if name == "r":
-        return rho
-    if name == "r faces":
-        return state.r_faces
-    if name == "porosity change":
-        return state.phi
-    if name == "stress":
-        return state.sigma
-    if name == "pressure":
-        rim = rim_stress(state.sigma[..., -1], state.gradient[..., -1], rho[..., -1])
-        return state.sigma - rim[..., None]
-    if name == "displacement":
-        return state.geometry.displacement(rho, _integral_at_centres(state))
-    if name == "solid velocity":
-        v, r_f = state.velocity, state.r_faces
-        w = (rho - r_f[..., :-1]) / (r_f[..., 1:] - r_f[..., :-1])
-        return v[..., :-1] + w * (v[..., 1:] - v[..., :-1])
-    raise KeyError(name)
-
-
-def _integral_at_centres(f: State) -> np.ndarray:
-    """I(rho_i) = -integral_{rho_i}^1 s^(d-1) phi ds with phi piecewise constant."""
-    cell = f.phi * f.volumes
-    beyond = np.concatenate([np.cumsum(cell[..., ::-1], axis=-1)[..., ::-1][..., 1:],
-                             np.zeros(cell.shape[:-1] + (1,))], axis=-1)
-    measure = f.geometry.inner_volume
-    return -(beyond + f.phi * (measure(f.r_faces[..., 1:]) - measure(f.r_centres)))
 
 
 @dataclass
