@@ -194,10 +194,10 @@ def scalar(name: str, history, kinematics, scales, rows=slice(None)) -> np.ndarr
     """Scalar output ``name`` (not time) of outputs ``rows`` (a slice) of a
     History on ``kinematics``, in result units (``scales``), shape (rows,)."""
     output = SCALARS[name]
-    return output.compute(history, kinematics, rows) * scales.unit(output.quantity)[0]
+    return scales.from_model(output.quantity, output.compute(history, kinematics, rows))
 
 
 def field(name: str, state, scales) -> np.ndarray:
     """Field ``name`` of a State, in result units (``scales``)."""
     output = FIELDS[name]
-    return output.compute(state, scales) * scales.unit(output.quantity)[0]
+    return scales.from_model(output.quantity, output.compute(state, scales))

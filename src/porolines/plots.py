@@ -149,7 +149,7 @@ def _time_axes(sol: Solution, steady: dict, variable: str, steady_values, ylabel
         ax.axvspan(s.start, s.end, color=key[_key_of(s)][0], lw=0)
     ax.plot(t, shown, color="k", lw=1.5)
     handles = [Patch(color=colour, label=label) for colour, label in key.values()]
-    held_stress = [-profile[-1] / sol.scales.unit("stress")[0]  # -sigma(b), the profile's end
+    held_stress = [-sol.scales.to_model("stress", profile[-1])  # -sigma(b), the profile's end
                    for profile in steady.get("stress", [])]
     targets = {"rate": list(steady.get("alpha", [])), "pressure": held_stress,
                "load": held_stress}
@@ -219,7 +219,7 @@ def position_figure(sol: Solution, steady: dict) -> Figure:
     k, label = _shown(sol, "cavity radius")
     fig, ax, handles = _time_axes(sol, steady, "cavity radius", steady.get("cavity_radius", []),
                                   f"piston position $a$ [{label}]")
-    start = sol.kinematics.a0 * sol.scales.unit("length")[0] * k
+    start = sol.scales.from_model("length", sol.kinematics.a0) * k
     ax.axhline(start, color="tab:red", lw=1.2, ls="--")
     handles.append(Line2D([], [], color="tab:red", lw=1.2, ls="--",
                           label=f"start $a_0$ = {start:.3g} {label}"))
@@ -338,7 +338,7 @@ def spacetime_figure(sol: Solution, times: int = 600, cells: int = 400) -> Figur
                          rasterized=True)  # a raster inside PDF and SVG (not 10^5 polygons)
     fig.colorbar(mesh, ax=ax, label="porosity change $\\phi$ (< 0: compaction)")
     wall = sol["cavity radius"][rows] * kr
-    port = sol.kinematics.a0 * sol.scales.unit("length")[0] * kr
+    port = sol.scales.from_model("length", sol.kinematics.a0) * kr
     piston = sol.kinematics.piston
     ax.fill_between(t, port, wall, color=CAVITY, lw=0, zorder=0.5,
                     label="the piston's travel" if piston else "cavity")

@@ -499,7 +499,7 @@ class ResultWriter:
             h.kappa[k] = kappa
         if self.kinks:
             h.branch[k] = branch
-        values["time"][k] = t * self.sim.scales.unit("time")[0]
+        values["time"][k] = self.sim.scales.from_model("time", t)
         self._count += 1
         self._last_t = t
         if self._count == phases.size:
@@ -600,14 +600,15 @@ class ResultWriter:
         except (OSError, RuntimeError) as exc:  # h5py raises either
             raise self._failure(exc) from None
         if stop > start:
-            self._kept_t = float(values["time"][stop - 1]) / self.sim.scales.unit("time")[0]
+            self._kept_t = self.sim.scales.to_model("time", float(values["time"][stop - 1]))
             self._written += stop - start
 
     def _write_records(self) -> None:
-        group, factor = self.file["phases"], self.sim.scales.unit("time")[0]
+        group, scales = self.file["phases"], self.sim.scales
         for record in self._records:
             for key, value in (("name", record.name), ("reason", record.reason),
-                               ("start", record.start * factor), ("end", record.end * factor)):
+                               ("start", scales.from_model("time", record.start)),
+                               ("end", scales.from_model("time", record.end))):
                 _append(group[key], np.array([value], dtype=group[key].dtype))
         self._records = []
 
@@ -796,7 +797,7 @@ def _outputs_in(partial: Path, sim) -> tuple[int, float | None]:
             last = float(f["time"][n - 1]) if n else None
     except (OSError, KeyError, ValueError, RuntimeError):
         return 0, None
-    return n, None if last is None else last / sim.scales.unit("time")[0]
+    return n, None if last is None else sim.scales.to_model("time", last)
 
 
 def _errno_of(message: str) -> int | None:

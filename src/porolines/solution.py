@@ -9,6 +9,7 @@ of :mod:`porolines.outputs` say, through
 gives the very numbers the solver gave.
 """
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -324,10 +325,10 @@ class Recording:
     def solution(self, kinematics: Kinematics, scales: Scales, phase_names, phase_rates,
                  stats, completed, case: str = "", phase_controls=None) -> Solution:
         """The outputs as a :class:`Solution` (its scalars derived when asked for)."""
-        time_factor = scales.unit("time")[0]
-        records = [PhaseRecord(p.name, p.start * time_factor, p.end * time_factor, p.reason)
+        seconds = functools.partial(scales.from_model, "time")  # or T_pe, dimensionless
+        records = [PhaseRecord(p.name, seconds(p.start), seconds(p.end), p.reason)
                    for p in self.phases]
-        return Solution({"time": np.array(self.times, float) * time_factor},
+        return Solution({"time": seconds(np.array(self.times, float))},
                         self.history(kinematics), kinematics, scales, self.phase, phase_names,
                         phase_rates, records, stats, completed, case, phase_controls)
 
@@ -337,8 +338,8 @@ def replay(solution: Solution, sink, records, names=None) -> None:
     (porolines.phases.Sink), times back in T_pe: a run that continues
     ``solution`` starts with them. ``names``: the phase names of the run
     that continues it (a schedule of more cycles numbers its phases)."""
-    h, factor = solution.history, solution.scales.unit("time")[0]
-    times = solution["time"] / factor
+    h, in_t_pe = solution.history, functools.partial(solution.scales.to_model, "time")
+    times = in_t_pe(solution["time"])
     yp = np.zeros(solution.kinematics.size)
     for k, t in enumerate(times):
         yp[-1] = h.area_rate[k]
@@ -346,5 +347,5 @@ def replay(solution: Solution, sink, records, names=None) -> None:
                     None if h.kappa is None else np.asarray(h.kappa[k]),
                     None if h.branch is None else np.asarray(h.branch[k]))
     for k, record in enumerate(records):
-        sink.phase_ended(PhaseRecord(names[k] if names else record.name, record.start / factor,
-                                     record.end / factor, record.reason))
+        sink.phase_ended(PhaseRecord(names[k] if names else record.name, in_t_pe(record.start),
+                                     in_t_pe(record.end), record.reason))

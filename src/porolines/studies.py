@@ -322,8 +322,8 @@ class Study:
         if not len(sol):
             return []
         parameters = item.simulation.parameters
-        port = float(parameters.geometry.size(parameters.a0)) * \
-            parameters.scales.unit(self.measure)[0]
+        port = parameters.scales.from_model(self.measure,
+                                            float(parameters.geometry.size(parameters.a0)))
         return relaxation_cycles(sol, port)
 
     def rows(self, runs, written, extra=None) -> list[dict]:
