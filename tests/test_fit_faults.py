@@ -132,30 +132,6 @@ def _points(tmp_path, name, times):
     return write_data(tmp_path / name, t[keep], a[keep])
 
 
-def test_too_few_points_are_warned_of_and_the_fields_not_identified(workdir, capsys):
-    """Issue 25: three points in the first 5 s (once 639 model runs, 1 min
-    52 s, exit 0 with intervals): a warning first, then each field 'not
-    identified', in few runs."""
-    data = _points(workdir, "early.csv", [1, 3, 5])
-    status, out, err = run(capsys, "fit", workdir / "q16.yaml", "--data", data, "--json",
-                           "--set", "schedule.cycles=1", "--set", "numerics.cells=40",
-                           "-o", workdir / "e.yaml")
-    assert status == 0, err
-    report = json.loads(out)
-    assert "early.csv: 3 points for 2 fields (fewer than fields + 2 = 4): packing.Kk, " \
-           "packing.etak are barely determined" in report["warnings"][0]
-    for entry in report["parameters"]:
-        assert not entry["identified"] and "spans more than a factor 10" in \
-            entry["not_identified_because"], entry
-        assert f"warning: {entry['field']} is not identified by these data: its 95 % interval" in err
-    assert report["model_runs"] < 60
-    status, out, err = run(capsys, "fit", workdir / "q16.yaml", "--data", data, "--force",
-                           "--set", "schedule.cycles=1", "--set", "numerics.cells=40",
-                           "-o", workdir / "e.yaml")
-    assert "packing.Kk: not identified by these data (its 95 % interval" in out
-    assert "not identified" in (workdir / "e.yaml").read_text().split("\ncell:")[0]
-
-
 def test_no_data_during_injection_is_warned_of_before_the_fit(tmp_path):
     data = _points(tmp_path, "relax.csv", [151, 181, 211, 251])
     problem = fit.problem([CASES / "q16.yaml"], [data], ["schedule.cycles=1"], TWO)

@@ -24,13 +24,16 @@ What a fit says of itself (issue 25):
   constrain a field: no data during injection with K k fitted, or fewer
   points than fields + 2.
 - Its work is capped: at most ``leastsq.MAX_RUNS`` (200) model runs per
-  experiment for the fit itself, and ``intervals.PROFILE_RUNS`` (100) for each
-  end of a profile interval; beyond them it stops (RunLimit, exit 1).
+  experiment for the fit itself (beyond, it stops: RunLimit, exit 1), and
+  ``intervals.PROFILE_RUNS`` (100) for each end of a profile interval
+  (beyond, that end is open: a flat or one-sided profile).
 - Identifiability (:func:`identification`): a field whose 95 % interval spans
   more than a factor ``DECADE`` (10; for a field fitted as itself, more than
-  10 times its size), that ends at a bound of the field, or that ends more
-  than a factor ``FAR`` (1000) from its start, is reported as not identified
-  by these data, not as a result.
+  10 times its size), is open (its profile did not close), ends at a bound
+  of the field, or ends more than a factor ``FAR`` (1000) from its start,
+  is reported as not identified by these data, with why, its value and
+  interval not to be trusted. When that is so of every field, nothing is
+  determined: NotDetermined (a CaseError, exit 2), nothing written.
 - Lack of fit (:func:`lack_of_fit`): the rms residual against the noise
   estimated from the data alone (the median absolute pseudo-residual of
   Gasser, Sroka & Jennen-Steinmetz 1986, :func:`porolines.experiments.noise_level`),
@@ -44,12 +47,20 @@ What a fit says of itself (issue 25):
   correlation matrix of its fields (from the covariance of its intervals)
   and the condition number of its Jacobian, columns scaled to unit length
   (:func:`porolines.intervals.condition_number`); a pair of fields whose
-  correlation exceeds ``DEGENERATE`` (0.99) in size is warned of by name:
-  the data then determine a combination of the two, not each. Kelvin-Voigt
-  data of one q16 cycle give K k and eta k a correlation of 0.26 (condition
-  number 1.3); the late relaxation alone (t > 200 s), 0.9998 (117).
+  correlation exceeds ``DEGENERATE`` (0.99) in size is warned of by name,
+  and both are marked not identified (:func:`mark_degenerate`; no profile
+  interval is computed for them): the data then determine a combination
+  of the two, not each. Kelvin-Voigt data of one q16 cycle give K k and eta
+  k a correlation of 0.26 (condition number 1.3); the late relaxation alone
+  (t > 200 s), 0.9995 (66); issue 25's four points in relaxation, 0.9986.
+  With no such pair, a condition number beyond ``CONDITION_LIMIT`` (14.1,
+  that of two fields correlated at 0.99: below it no pair of a joint fit
+  can correlate beyond 0.99) is warned of, naming the combination of fields
+  the data determine least (:func:`weakest_line`); the fields stay
+  identified, their intervals, which the combination widens, honest.
 """
 
+import dataclasses
 import math
 import os
 from dataclasses import dataclass
@@ -66,8 +77,9 @@ from .experiments import (EARLY_OUTPUTS, PISTON_MEASURES, Experiment, early_poin
                           noise_level, parsed, phase_starts, simulation)
 from .fields import FieldOverflow, fit_field
 from .files import replacing
-from .intervals import (check_points, condition_number, correlations, joint_map, linearised,
-                        nonlinear, profile_job, quantile, sequential_map)
+from .intervals import (check_points, condition_number, correlation_bound,
+                        correlations, joint_map, linearised, nonlinear, profile_job, quantile,
+                        sequential_map, weakest_combination)
 from . import leastsq
 from .leastsq import Model, Problem, RunLimit, difference_step, minimise
 from .scales import display
@@ -81,6 +93,13 @@ RMS_RATIO = 2.0  # lack of fit: the rms residual over the noise estimated from t
 LAG1_LIMIT = 0.5  # lack of fit: the residuals' lag-1 autocorrelation (and 3 / sqrt(n))
 CHECK_POINTS = 10  # the fewest points on which the lack of fit is tested
 DEGENERATE = 0.99  # two fields whose correlation exceeds this in size are nearly degenerate
+# the condition number beyond which a fit warns even when no pair exceeds
+# DEGENERATE: that of two fields correlated at DEGENERATE, sqrt(1.99 / 0.01) =
+# 14.1; below it no pair of a joint fit can correlate beyond DEGENERATE
+# (intervals.correlation_bound), beyond it some combination of the fields is
+# determined as poorly, relative to the best one, as such a pair's difference
+CONDITION_LIMIT = math.sqrt((1 + DEGENERATE) / (1 - DEGENERATE))
+PARTICIPATES = 0.1  # a field's share of the weakest combination for it to be named
 NOISE_ESTIMATOR = ("1.4826 x the median absolute pseudo-residual (Gasser, Sroka & "
                    "Jennen-Steinmetz 1986) within each phase")
 
@@ -136,6 +155,7 @@ class Estimate:
     interval_method: str
     identified: bool = True
     why: str = ""  # why it is not identified
+    combined: tuple[str, ...] = ()  # the fields it is nearly degenerate with
 
     @property
     def shown_unit(self) -> str:
@@ -161,6 +181,7 @@ class FitResult:
     correlations: np.ndarray
     condition: float
     check: dict | None = None  # the lack-of-fit test (:func:`lack_of_fit`)
+    weakest: np.ndarray | None = None  # (P,): intervals.weakest_combination of the Jacobian
 
     @property
     def lack_of_fit(self) -> bool:
@@ -218,24 +239,35 @@ def run_limit(text: str, source: str) -> int:
     return value
 
 
+class NotDetermined(CaseError):
+    """A fit none of whose fields the data determine (exit 2): every one is
+    not identified by its own interval (:func:`identification`), not only
+    for a correlation. ``result``: the fit (its values are no results)."""
+
+    def __init__(self, problems: list[str], result: "FitResult"):
+        super().__init__(problems)
+        self.result = result
+
+
 class FitProgress:
     """The progress line of a fit: ``line(runs, rms, limit)`` (rms in m^2),
     e.g. ``fit: 24 model runs, best rms 8.64 mm^2; at most 30 s left (limit
     200 runs)``. The time left is a bound: the wall time per run so far
     times the runs left to the limit (a fit that converges stops sooner)."""
 
-    def __init__(self, problem: Problem, clock=None):
+    def __init__(self, problem: Problem, clock=None, name: str = "fit"):
         import time
 
         self.clock = clock or time.perf_counter
         self.start = self.clock()
+        self.name = name  # what the line starts with
         measure, si_unit = problem.measure
         self.factor, self.unit = display(si_unit, measure)
 
     def line(self, runs: int, rms: float, limit: int) -> str:
         from .progress import wall_time
 
-        text = (f"fit: {runs} model run{'' if runs == 1 else 's'}, best rms "
+        text = (f"{self.name}: {runs} model run{'' if runs == 1 else 's'}, best rms "
                 f"{rms * self.factor:.3g} {self.unit}")
         left = (self.clock() - self.start) / runs * max(limit - runs, 0) if runs else None
         if left is None:
@@ -278,7 +310,12 @@ def fit(problem: Problem, method: str = "joint", intervals: str = "auto",
     to ``leastsq.MAX_RUNS``): RunLimit beyond. ``on_progress`` (if given)
     gets (model runs, the smallest rms residual so far in m^2, the run
     limit) after each batch of the fit's own runs (the profile intervals'
-    runs, in workers, are counted when they end)."""
+    runs are told as each end is found, each model run where the ends are
+    found in this process; the limit then counts the profiles' too).
+
+    Fields the data do not determine are marked (:func:`identification`,
+    :func:`mark_degenerate`) and warned of; when no field is determined by
+    itself, NotDetermined (a CaseError: exit 2) after the other warnings."""
     early = preflight(problem)
     for line in early:
         if on_warning:
@@ -288,7 +325,8 @@ def fit(problem: Problem, method: str = "joint", intervals: str = "auto",
     told = None
     if on_progress:
         scale = problem.area_scale / math.sqrt(problem.data.size)
-        told = lambda runs, best: on_progress(runs, math.sqrt(best) * scale, limit)  # noqa: E731
+        def told(runs, best, shown=limit):
+            on_progress(runs, math.sqrt(best) * scale, shown)
     model = Model(problem, executor, limit, told)
     try:
         result = _fit(model, method, intervals)
@@ -298,6 +336,16 @@ def fit(problem: Problem, method: str = "joint", intervals: str = "auto",
     result.check = lack_of_fit(result, noise)
     late = [f"{e.path} is not identified by these data: {e.why}" for e in result.estimates
             if not e.identified]
+    if late and len(late) == len(result.estimates):
+        for line in result.warnings[len(early):]:
+            if on_warning:
+                on_warning(line)
+        files = ", ".join(str(e.data_path) for e in problem.experiments)
+        reasons = "; ".join(f"{e.path}: {e.why}" for e in result.estimates)
+        raise NotDetermined([f"{files}: nothing is determined by these data: {reasons}; fit "
+                             "fewer fields, or give data that constrain them; nothing written"],
+                            result)
+    result.estimates = mark_degenerate(result)
     late += degeneracy_warnings(result)
     if result.check["lack_of_fit"]:
         late.append(_lack_of_fit_line(result))
@@ -336,14 +384,22 @@ def _fit(model: Model, method: str, intervals: str) -> FitResult:
     # from its start) is not identified, whatever a profile would say: no
     # profile then, whose runs far out are slow and many (issue 25)
     hopeless = [_hopeless(f, x[k], ends[k]) for k, f in enumerate(problem.fields)]
+    # nor for a field nearly degenerate with another (mark_degenerate): its
+    # profile follows a curved ridge, in many runs, to an interval that says
+    # nothing of the field alone (issue 25's four points in relaxation: 414)
+    r = correlations(cov)
+    ridge = {k for k in range(p) for j in range(p) if j != k and abs(r[k, j]) > DEGENERATE}
+    notes = {}
     if method == "joint" and intervals != "linearised" and not any(hopeless):
-        ends, kinds = _profiled(model, x, cov, t, s2, intervals == "profile", ends, kinds)
-    estimates = [identification(_estimate(f, x[k], cov[k, k], ends[k], kinds[k]), f)
+        ends, kinds, notes = _profiled(model, x, cov, t, s2, intervals == "profile", ends, kinds,
+                                       ridge)
+    estimates = [identification(_estimate(f, x[k], cov[k, k], ends[k], kinds[k]), f,
+                                notes.get(k, ()))
                  for k, f in enumerate(problem.fields)]
     fitted = model.areas([x])[0]
     warnings += _approach_warnings(problem, x, fitted) + _early_warnings(problem)
     return FitResult(problem, method, x, estimates, fitted, model.runs, warnings,
-                     correlations(cov), condition_number(jac))
+                     r, condition_number(jac), weakest=weakest_combination(jac))
 
 
 def _hopeless(field, x: float, ends) -> bool:
@@ -376,9 +432,13 @@ def _sequential(model: Model):
     return x, [one, two]
 
 
-def _profiled(model, x, cov, t, s2, every, ends, kinds):
+def _profiled(model, x, cov, t, s2, every, ends, kinds, skip=()):
     """The intervals with those of poorly linearised fields (or of every
-    field) replaced by profile-likelihood ones: (ends, kinds)."""
+    field but those ``skip``) replaced by profile-likelihood ones: (ends,
+    kinds, why: {field index: [why its profile did not close]}). The
+    progress (``model.on_progress``) is told as each end is found (and at
+    each model run, where the ends are found in this process), with a
+    limit of the runs so far and PROFILE_RUNS per experiment for each end."""
     rss_min = float(model.rss([x])[0])
     if every:
         poor = [True] * x.size
@@ -387,18 +447,36 @@ def _profiled(model, x, cov, t, s2, every, ends, kinds):
         resolved = t * np.sqrt(np.diag(cov)) > model.problem.step * model.problem.scales
         poor = nonlinear(rises, t**2 * s2, resolved)
     jobs = [(model.problem, x, cov, k, side, rss_min, t, s2)
-            for k in range(x.size) if poor[k] for side in (-1, 1)]
-    done = model.executor.map(profile_job, jobs)
-    model.runs += sum(runs for _, runs, _ in done)
-    stopped = [message for _, _, message in done if message]
-    if stopped:
-        raise RunLimit(f"the fit stopped after {model.runs} model runs: {stopped[0]}")
-    ends, kinds = list(ends), list(kinds)
-    for (_, _, _, k, side, *_), (end, _, _) in zip(jobs, done):
+            for k in range(x.size) if poor[k] and k not in skip for side in (-1, 1)]
+    from . import intervals as module  # its PROFILE_RUNS as profile_job will find it
+
+    limit = model.runs + len(jobs) * module.PROFILE_RUNS * len(model.problem.experiments)
+    tell = model.on_progress or (lambda runs, best, shown: None)
+
+    def each(_, found):
+        model.runs += found[1]
+        tell(model.runs, model.best, limit)
+
+    executor = model.executor
+    if executor.scheduler is None and executor.workers <= 1:  # here: each run told
+        done = []
+        for job in jobs:
+            runs = model.runs
+            done.append(profile_job(job, lambda n, _, runs=runs: tell(runs + n, model.best,
+                                                                      limit)))
+            each(None, done[-1])
+            if executor.stopped():  # as Executor.map checks after each job
+                raise KeyboardInterrupt
+    else:
+        done = executor.map(profile_job, jobs, each=each)
+    ends, kinds, why = list(ends), list(kinds), {}
+    for (_, _, _, k, side, *_), (end, _, message) in zip(jobs, done):
         low, high = ends[k]
         ends[k] = (end, high) if side < 0 else (low, end)
         kinds[k] = "profile"
-    return ends, kinds
+        if message:
+            why.setdefault(k, []).append(message)
+    return ends, kinds, why
 
 
 def _estimate(field, x, variance, ends, kind) -> Estimate:
@@ -418,18 +496,21 @@ def _value(field, x: float) -> float:
         return math.inf if not x < 0 else -math.inf
 
 
-def identification(estimate: Estimate, field) -> Estimate:
+def identification(estimate: Estimate, field, profile=()) -> Estimate:
     """The estimate, marked not identified (with why) when its interval is
     not finite, spans more than a factor DECADE (for a field fitted as
     itself: is wider than DECADE times its size), ends at a bound of the
     field, or when the value or an end lies a factor FAR or more from the
-    start (for a field fitted as itself: FAR times its size away)."""
+    start (for a field fitted as itself: FAR times its size away).
+    ``profile``: why an end of its profile interval was not found, said
+    instead of 'unbounded'."""
     low, high = estimate.interval
     value, start = estimate.value, field.start
     unit = estimate.shown_unit
-    reasons = []
+    reasons = list(profile)
     if not (math.isfinite(low) and math.isfinite(high) and math.isfinite(estimate.standard_error)):
-        reasons.append("its 95 % interval is unbounded")
+        if not reasons:
+            reasons.append("its 95 % interval is unbounded")
     elif field.log and (low <= 0 or high / low > DECADE):
         reasons.append(f"its 95 % interval {low:.3g} to {high:.3g}{unit} spans more than a "
                        f"factor {DECADE:g}")
@@ -493,12 +574,58 @@ def degenerate_pairs(result: FitResult) -> list[tuple[str, str, float]]:
     return sorted(pairs, key=lambda pair: -abs(pair[2]))
 
 
+def mark_degenerate(result: FitResult) -> list[Estimate]:
+    """The estimates, each field of a nearly degenerate pair
+    (:func:`degenerate_pairs`) marked not identified, with the fields it is
+    degenerate with (``combined``) and why: its value and interval alone
+    are not to be trusted."""
+    partners: dict[str, list[tuple[str, float]]] = {}
+    for a, b, r in degenerate_pairs(result):
+        partners.setdefault(a, []).append((b, r))
+        partners.setdefault(b, []).append((a, r))
+    marked = []
+    for e in result.estimates:
+        if e.path not in partners:
+            marked.append(e)
+            continue
+        why = [e.why] if e.why else []
+        why += [f"its correlation with {other} is {r:.4g}, beyond +-{DEGENERATE:g}: these data "
+                "determine a combination of the two, not each" for other, r in partners[e.path]]
+        marked.append(dataclasses.replace(e, identified=False, why="; ".join(why),
+                                          combined=tuple(other for other, _ in partners[e.path])))
+    return marked
+
+
 def degeneracy_warnings(result: FitResult) -> list[str]:
-    """One warning per nearly degenerate pair of fields (:func:`degenerate_pairs`)."""
-    return [f"{a} and {b} are nearly degenerate: their correlation is {r:.4g} (beyond "
-            f"+-{DEGENERATE:g}; condition number {result.condition:.3g}): these data determine a "
-            f"combination of the two, not each; hold one, or give data that tell them apart"
-            for a, b, r in degenerate_pairs(result)]
+    """One warning per nearly degenerate pair of fields (:func:`degenerate_pairs`);
+    with none, one if the condition number exceeds CONDITION_LIMIT, naming
+    the weakest combination (:func:`weakest_line`)."""
+    pairs = degenerate_pairs(result)
+    lines = [f"{a} and {b} are nearly degenerate: their correlation is {r:.4g} (beyond "
+             f"+-{DEGENERATE:g}; condition number {result.condition:.3g}): these data determine a "
+             f"combination of the two, not each: neither is identified, their values and "
+             f"intervals are not to be trusted; hold one, or give data that tell them apart"
+             for a, b, r in pairs]
+    if not pairs and result.condition > CONDITION_LIMIT and result.weakest is not None:
+        lines.append(weakest_line(result))
+    return lines
+
+
+def weakest_line(result: FitResult) -> str:
+    """The warning of a condition number beyond CONDITION_LIMIT: the
+    combination of fields the data determine least (the Jacobian's weakest
+    direction, its components in units of each field's effect on the
+    residuals; fields of share PARTICIPATES or more named)."""
+    paths = [e.path for e in result.estimates]
+    parts = [(v, paths[k]) for k, v in enumerate(result.weakest) if abs(v) >= PARTICIPATES]
+    combination = " ".join(f"{'-' if v < 0 else '+'} {abs(v):.2f} {path}" for v, path in parts)
+    combination = combination.removeprefix("+ ")
+    names = ", ".join(path for _, path in parts)
+    return (f"the condition number {result.condition:.3g} exceeds {CONDITION_LIMIT:.3g} (that of "
+            f"two fields correlated at {DEGENERATE:g}): these data hardly determine the "
+            f"combination {combination} (each field in units of its effect on the areas): "
+            f"{names} are poorly told apart, their intervals wide for it; hold one, or give "
+            "data that tell them apart")
 
 
 def identifiability_line(result: FitResult) -> str:
@@ -645,22 +772,29 @@ def report(result: FitResult) -> dict:
                             "standard_error": e.standard_error,
                             "interval_95": [finite(e.interval[0]), finite(e.interval[1])],
                             "interval": e.interval_method, "identified": e.identified,
-                            "not_identified_because": e.why or None}
+                            "not_identified_because": e.why or None,
+                            "degenerate_with": list(e.combined),
+                            "interval_trusted": e.identified and not result.lack_of_fit}
                            for e in result.estimates],
             "rms": result.rms * factor, "rms_units": unit, "model_runs": result.model_runs,
             "method": result.method, "points": int(result.problem.data.size),
             "warnings": result.warnings, "lack_of_fit": result.lack_of_fit,
             "fit_check": result.check,
             "correlations": {"fields": [e.path for e in result.estimates], "matrix": matrix},
-            "condition_number": finite(result.condition)}
+            "condition_number": finite(result.condition), "condition_limit": CONDITION_LIMIT,
+            "weakest_combination": None if result.weakest is None else
+            dict(zip((e.path for e in result.estimates), map(float, result.weakest)))}
 
 
 def summary_lines(result: FitResult) -> list[str]:
     """One line per fitted field: value +- standard error, 95 % interval; a
-    field not identified says so and why instead."""
+    field not identified says so and why first, then where the fit left
+    it, not to be trusted."""
     return [f"{e.path} = {e.value:.6g} +- {e.standard_error:.2g}{e.shown_unit} (95 %: "
             f"{e.interval[0]:.5g} to {e.interval[1]:.5g}, {e.interval_method})" if e.identified
-            else f"{e.path}: not identified by these data ({e.why})"
+            else f"{e.path}: not identified by these data ({e.why}); left at {e.value:.6g}"
+            f"{e.shown_unit} (95 %: {e.interval[0]:.5g} to {e.interval[1]:.5g}, "
+            f"{e.interval_method}), not to be trusted"
             for e in result.estimates]
 
 

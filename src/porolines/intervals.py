@@ -87,6 +87,34 @@ def condition_number(jac: np.ndarray) -> float:
     return float(np.linalg.cond(jac / norms))
 
 
+def weakest_combination(jac: np.ndarray) -> np.ndarray | None:
+    """The combination of fields the data determine least: the right
+    singular vector (shape (P,), unit length, its largest component
+    positive) of the smallest singular value of ``jac`` (M, P) with its
+    columns scaled to unit length, whose ratio to the largest is the
+    :func:`condition_number`. Component k is the change of field k in
+    units of the change that moves the residuals by one unit: along it the
+    fit's sum of squares rises least. None for a column of zeros."""
+    norms = np.linalg.norm(jac, axis=0)
+    if not np.all(norms > 0):
+        return None
+    vector = np.linalg.svd(jac / norms, full_matrices=False)[2][-1]
+    return vector if vector[np.argmax(np.abs(vector))] > 0 else -vector
+
+
+def correlation_bound(condition: float) -> float:
+    """The largest correlation in size that two fields of a joint fit can
+    have when the column-scaled Jacobian's condition number is
+    ``condition`` (kappa): (kappa^2 - 1) / (kappa^2 + 1), reached by two
+    fields alone (kappa = sqrt((1 + |r|) / (1 - |r|))). With G = J^T J of
+    the scaled columns, the covariance is proportional to G^-1, whose
+    eigenvalues span a ratio kappa^2, and so does any 2 x 2 principal block
+    of it: a correlation r there needs (1 + |r|) / (1 - |r|) <= kappa^2."""
+    if not math.isfinite(condition):
+        return 1.0
+    return (condition**2 - 1) / (condition**2 + 1)
+
+
 def quantile(dof: int) -> float:
     """Student's t for a two-sided ``LEVEL`` interval with ``dof`` degrees of
     freedom: the inverse of its distribution function, from scipy.special
@@ -122,19 +150,28 @@ def nonlinear(rises: np.ndarray, target: float, resolved: np.ndarray) -> list[bo
             for k in range(rises.size // 2)]
 
 
-def profile_job(job):
+def profile_job(job, on_progress=None):
     """One end of one profile interval, in a worker: (x_k there, model runs,
-    None), or (None, model runs, the message) if it reached its limit of
-    PROFILE_RUNS model runs per experiment. An end beyond which the model
-    fails (a run, or a field beyond the largest number) before the sum of
-    squares has risen enough is unbounded."""
+    None), or (-inf or inf, model runs, why) if it reached its limit of
+    PROFILE_RUNS model runs per experiment before the sum of squares had
+    risen enough (a profile flat on that side, or one that rises too slowly
+    to be found: the data do not bound the field there). An end beyond
+    which the model fails (a run, or a field beyond the largest number)
+    before the sum of squares has risen enough is unbounded.
+    ``on_progress``: the model's (runs, best), where the job runs in this
+    process."""
     problem, x, cov, k, side, rss_min, t, s2 = job
-    model = Model(problem, Executor(), PROFILE_RUNS * len(problem.experiments))
+    model = Model(problem, Executor(), PROFILE_RUNS * len(problem.experiments), on_progress)
     try:
         end = profile_end(model, x, cov, k, side, rss_min, t, s2)
     except RunLimit:
-        return None, model.runs, (f"the profile interval of {problem.fields[k].path} did not "
-                                  f"close within its limit of {model.limit} model runs")
+        field = problem.fields[k]
+        start = field.from_x(float(x[k]))
+        unit = "" if field.unit == "1" else f" {field.unit}"
+        return side * math.inf, model.runs, (
+            f"its profile likelihood does not rise to the 95 % level "
+            f"{'below' if side < 0 else 'above'} {start:.3g}{unit} within {model.limit} model "
+            "runs (flat or one-sided there)")
     except PorolinesError:  # the model fails out there before the sum of squares has risen
         return side * math.inf, model.runs, None
     return end, model.runs, None
