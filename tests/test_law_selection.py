@@ -3,6 +3,7 @@ hand, the rule that prefers the simpler of laws the data do not tell
 apart, and the comparison on data made by independent solvers
 (tests/independent_data.py), with the law that made them known."""
 
+import io
 import json
 import math
 from types import SimpleNamespace
@@ -98,6 +99,76 @@ def test_a_comparison_whose_every_fit_fails_is_one_line_exit_1(workdir, capsys, 
     assert err.strip().splitlines()[-1].startswith(
         "porolines: no law could be compared: kelvin-voigt: the fit stopped at its limit"), err
     assert set(workdir.iterdir()) == before
+
+
+class _Terminal:
+    """A stream that says it is a terminal, keeping what is written."""
+
+    def __init__(self):
+        self.text = ""
+
+    def isatty(self):
+        return True
+
+    def write(self, text):
+        self.text += text
+
+    def flush(self):
+        pass
+
+
+def test_a_comparison_keeps_one_progress_line_on_a_terminal(workdir):
+    """On a terminal one line shows the law being fitted, its runs and best
+    rms (rewritten in place), each warning on a line of its own after it;
+    off a terminal nothing (the command line's tests: no carriage return)."""
+    data = independent_data.write(workdir / "d.csv", independent_data.areas(1.2e-4, 4e-4),
+                                  0.01, 0)
+    problems = selection.problems([workdir / "q16.yaml"], [data], SETS, ["packing.Kk",
+                                  "packing.etak"], LAWS.split(","), [])
+    terminal, warned = _Terminal(), []
+
+    def warn(line):
+        warned.append((line, terminal.text))
+
+    comparison = selection.compare(problems, intervals="linearised", on_warning=warn,
+                                   noise=1e-6, stream=terminal)  # 1 mm^2: lack of fit, a warning
+    shown = terminal.text.split("\r\033[K  ")[1:]
+    first = [t for t in shown if t.startswith("kelvin-voigt (law 1 of 2): ")]
+    second = [t for t in shown if t.startswith("hysteretic (law 2 of 2): ")]
+    assert first and second and len(first) + len(second) == len(shown)
+    assert shown.index(second[0]) == len(first)  # one law after the other
+    assert "model runs, best rms " in first[-1] and "(limit 200 runs)" in first[-1]
+    runs = int(first[-1].split(": ")[1].split()[0])
+    assert runs == next(f.result.model_runs for f in comparison.fits if f.law == "kelvin-voigt")
+    assert terminal.text.endswith("\n")
+    for line, before in warned:  # the line was ended before each warning
+        assert before.endswith("\n"), (line, before[-80:])
+    assert any("lack of fit" in line for line, _ in warned)
+    quiet = io.StringIO()
+    selection.compare(problems, intervals="linearised", stream=quiet)
+    assert quiet.getvalue() == ""
+
+
+def test_a_comparison_whose_laws_determine_nothing_exits_2(workdir, capsys):
+    """Three points while the cavity opens (issue 25) determine neither K k
+    nor eta k of either law: each law's fit fails so (warned of, naming the
+    law), then the first's one line, exit 2, no table."""
+    from porolines.experiments import write_data
+
+    areas = independent_data.noisy(independent_data.areas(1.2e-4, 4e-4), 0.01, 14)
+    data = write_data(workdir / "early.csv", independent_data.TIMES[:3], areas[:3],
+                      ["SYNTHETIC data from an independent solver"])
+    before = set(workdir.iterdir())
+    status, out, err = run(capsys, "fit", workdir / "q16.yaml", "--data", data, "--compare-laws",
+                           LAWS, "--fixed", "law.parameters.unloading", "--set",
+                           "schedule.cycles=1", "--set", "numerics.cells=40")
+    assert status == 2 and out == "", err
+    lines = err.strip().splitlines()
+    assert any(line.startswith("porolines: warning: hysteretic: the fit failed: ") and
+               "nothing is determined by these data" in line for line in lines), err
+    assert lines[-1].startswith(f"porolines: {data}: nothing is determined by these data: "
+                                "packing.Kk: its 95 % interval"), lines[-1]
+    assert "\r" not in err and set(workdir.iterdir()) == before
 
 
 def _compare(capsys, workdir, data, *extra):

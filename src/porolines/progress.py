@@ -55,3 +55,29 @@ def wall_time(seconds: float) -> str:
     if seconds < 3600:
         return f"{seconds / 60:.0f} min"
     return f"{seconds // 3600:.0f} h {seconds % 3600 / 60:.0f} min"
+
+
+class Line:
+    """One line of progress kept current on a terminal ``stream`` (each
+    :meth:`show` rewrites it: carriage return, erase the line), silent
+    when the stream is no terminal; :meth:`close` ends it with a newline,
+    before a warning goes on a line of its own, and at the end."""
+
+    def __init__(self, stream):
+        self.stream, self.shown = stream, False
+        try:
+            self.live = bool(stream.isatty())
+        except (AttributeError, ValueError):  # no isatty, or a closed stream
+            self.live = False
+
+    def show(self, text: str):
+        if self.live:
+            self.stream.write(f"\r\033[K  {text}")
+            self.stream.flush()
+            self.shown = True
+
+    def close(self):
+        if self.shown:
+            self.stream.write("\n")
+            self.stream.flush()
+            self.shown = False

@@ -156,26 +156,56 @@ def problems(cases: list[Path], data: list[Path], overrides: list[str], fields: 
 
 
 def compare(problems: dict, method: str = "joint", intervals: str = "auto", executor=None,
-            on_warning=None, noise: float | None = None, max_runs: int | None = None) -> Comparison:
+            on_warning=None, noise: float | None = None, max_runs: int | None = None,
+            stream=None) -> Comparison:
     """Fit each law's problem (:func:`problems`) as :func:`porolines.fit.fit`
     does (its warnings to ``on_warning``, each prefixed with the law), then
-    rank them. A law whose fit fails (a run limit, a failed model run) is
-    kept with why, and left out of the ranking."""
-    fits = []
-    for law, problem in problems.items():
-        told = (lambda line, law=law: on_warning(f"{law}: {line}")) if on_warning else None
-        try:
-            result = fitting.fit(problem, method, intervals, executor, told, noise, max_runs)
-        except CaseError:  # bad input stays bad input (exit 2), whichever law meets it
-            raise
-        except PorolinesError as exc:
-            if told:
+    rank them. A law whose fit fails (a run limit, a failed model run, no
+    field determined) is kept with why, and left out of the ranking; when
+    no field of any law is determined, the first law's NotDetermined is
+    raised (exit 2). On a terminal ``stream`` (default: stderr) one line
+    shows the law being fitted and its fit's progress
+    (:class:`porolines.fit.FitProgress`), each warning on a line of its own."""
+    import sys
+
+    from .progress import Line
+
+    line = Line(sys.stderr if stream is None else stream)
+    fits, undetermined = [], []
+    try:
+        for number, (law, problem) in enumerate(problems.items(), 1):
+            progress = fitting.FitProgress(problem, name=f"{law} (law {number} of "
+                                                         f"{len(problems)})")
+
+            def shown(runs, rms, limit, progress=progress):
+                line.show(progress.line(runs, rms, limit))
+
+            def told(text, law=law):
+                line.close()
+                if on_warning:
+                    on_warning(f"{law}: {text}")
+
+            try:
+                result = fitting.fit(problem, method, intervals, executor, told, noise, max_runs,
+                                     shown if line.live else None)
+            except fitting.NotDetermined as exc:
+                undetermined.append(exc)
                 told(f"the fit failed: {exc}")
-            fits.append(LawFit(law, None, str(exc)))
-            continue
-        rss = float(np.sum((result.residuals * _area_factor(result)) ** 2))
-        fits.append(LawFit(law, result, None, criteria(rss, result.problem.data.size,
-                                                       len(problem.fields) + 1)))
+                fits.append(LawFit(law, None, str(exc)))
+                continue
+            except CaseError:  # bad input stays bad input (exit 2), whichever law meets it
+                raise
+            except PorolinesError as exc:
+                told(f"the fit failed: {exc}")
+                fits.append(LawFit(law, None, str(exc)))
+                continue
+            rss = float(np.sum((result.residuals * _area_factor(result)) ** 2))
+            fits.append(LawFit(law, result, None, criteria(rss, result.problem.data.size,
+                                                           len(problem.fields) + 1)))
+    finally:
+        line.close()
+    if undetermined and len(undetermined) == len(fits):
+        raise undetermined[0]
     return rank(fits)
 
 
