@@ -98,3 +98,18 @@ def test_the_writer_and_the_solution_compute_alike(tmp_path):
             np.testing.assert_array_equal(f[outputs.stored_name(name)][()],
                                           sol[name].astype(np.float32))
     assert back.names == sol.names
+
+
+def test_the_readme_names_every_output_of_the_registry():
+    """The result file's table names each variable's dataset, and the case
+    field ``output.fields`` each field: an entry added to the registry
+    without its documentation fails here."""
+    from helpers import CASES
+
+    readme = (CASES.parent / "README.md").read_text()
+    layout = readme[readme.index("| `/time` |"):readme.index("Root attributes:")]
+    fields_row = next(line for line in readme.splitlines() if line.startswith("| `output` |"))
+    for name in outputs.OUTPUTS:
+        assert f"`/{outputs.stored_name(name)}`" in layout, name
+    for name in outputs.FIELDS:
+        assert f"`{outputs.stored_name(name)}`" in fields_row, name

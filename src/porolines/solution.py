@@ -181,7 +181,7 @@ class Solution:
     def size_name(self) -> str:
         """The cavity's measure that this geometry reports: "cavity area"
         (the paper's cell) or "cavity volume"."""
-        return f"cavity {self.measure}"
+        return self.kinematics.geometry.size_name
 
     @property
     def measure(self) -> str:
