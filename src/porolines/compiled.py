@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import dop853, lawkernels
+from . import dop853, lawkernels, limits
 from .errors import PorolinesError
 from .explicit import ExplicitIntegrator
-from .limits import RIM, zero_porosity
+from .limits import zero_porosity
 from .phases import Failure
 from .reduced import WALLS
 
@@ -72,7 +72,7 @@ class CompiledIntegrator(ExplicitIntegrator):
         c[dop853.INV_WALL], c[dop853.RIM_DISTANCE] = disc._inv_wall, 1.0 - grid.centres[-1]
         c[dop853.WALL], c[dop853.RTOL] = WALLS.index(disc.piston), self.numerics.rtol
         c[dop853.STEADY_TOL], c[dop853.CLOSED_FRAC] = self.events.tol, self.events.frac
-        c[dop853.PHI_ZERO], c[dop853.RIM] = self.events.phi_zero, RIM
+        c[dop853.PHI_ZERO], c[dop853.RIM] = self.events.phi_zero, limits.RIM
         c[dop853.BUDGET_STEPS] = 1 if stop is not None else BUDGET_STEPS
         c[dop853.MAX_SINCE] = self.numerics.max_steps_per_output
         two = [np.empty((1, m)) for m in (n + 1, n, n, n - 1, n, n)]

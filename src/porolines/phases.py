@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from . import kernel
+from . import kernel, limits
 from .consistent import InconsistentState, consistent_state
 from .errors import PorolinesError, SolverError
 from .integrators import INTEGRATORS
-from .limits import RIM, steady_warnings, zero_porosity
+from .limits import steady_warnings, zero_porosity
 from .residual import Discretisation
 from .solution import PhaseRecord
 
@@ -71,7 +71,7 @@ class Events:
         da_dt = float(disc.radius_rate(a, yp[-1]))
         min_phi = disc.min_phi(y) if self.porosity is not None else 1.0
         kernel.end_events(a, da_dt, min_phi, disc.a0, self.tol, self.active[0], self.frac,
-                          self.active[1], self.phi_zero, RIM, events[:self.ENDS])
+                          self.active[1], self.phi_zero, limits.RIM, events[:self.ENDS])
         if self.count > self.ENDS:
             events[self.ENDS:] = self.disc.branch_margins(y, self.rtol, self.atol).ravel()
 
