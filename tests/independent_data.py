@@ -24,13 +24,15 @@ TIMES = np.arange(1.0, 270.0, 2.0)  # s: 135 points, odd seconds (porolines' out
 CELLS = 200  # the reference's nodes: 1e-5 of the area from its limit (at 100: 1e-4)
 
 
-def areas(kk: float, etak: float, unloading: float = 1.0, times=TIMES) -> np.ndarray:
+def areas(kk: float, etak: float, unloading: float = 1.0, times=TIMES, rate: float = RATE,
+          injection: float = INJECTION, relaxation: float = RELAXATION) -> np.ndarray:
     """The cavity's area (m^2) at ``times`` (s), shape (len(times),), for K k
     (Pa m^2) and eta k (Pa s m^2): Kelvin-Voigt by tests/lagrangian.py when
-    ``unloading`` is 1, else the hysteretic law by tests/hysteresis_reference.py."""
+    ``unloading`` is 1, else the hysteretic law by tests/hysteresis_reference.py;
+    ``rate`` (m^3/s) injected for ``injection`` s, then ``relaxation`` s."""
     t_pe = MU * B**2 / kk
-    beta, alpha, a0 = etak / (MU * B**2), MU * RATE / (2 * math.pi * GAP * kk), PORT / B
-    phases = [(alpha, INJECTION / t_pe), (0.0, RELAXATION / t_pe)]
+    beta, alpha, a0 = etak / (MU * B**2), MU * rate / (2 * math.pi * GAP * kk), PORT / B
+    phases = [(alpha, injection / t_pe), (0.0, relaxation / t_pe)]
     scaled = np.asarray(times) / t_pe
     if unloading == 1.0:
         radius = lagrangian.cavity_radius(CELLS, a0, hysteresis_reference.hertz, beta, phases,
@@ -46,10 +48,10 @@ def noisy(clean: np.ndarray, noise: float, seed: int) -> np.ndarray:
     return clean + np.random.default_rng(seed).normal(0.0, noise * clean.max(), clean.size)
 
 
-def write(path, clean: np.ndarray, noise: float, seed: int):
-    """A data file of ``clean`` areas (m^2, at TIMES) with noise (see
+def write(path, clean: np.ndarray, noise: float, seed: int, times=TIMES):
+    """A data file of ``clean`` areas (m^2, at ``times``) with noise (see
     :func:`noisy`), marked synthetic; its path."""
     from porolines.experiments import write_data
 
-    return write_data(path, TIMES, noisy(clean, noise, seed),
+    return write_data(path, times, noisy(clean, noise, seed),
                       [f"SYNTHETIC data from an independent solver, {noise:g} noise, seed {seed}"])

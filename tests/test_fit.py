@@ -12,6 +12,7 @@ import pytest
 import yaml
 from scipy.optimize import brentq
 
+import independent_data
 import porolines
 from porolines import fit
 from porolines.casefile import load_case
@@ -41,13 +42,28 @@ def synthetic(path, sets, noise=0.0, seed=0, case=CASES / "q16.yaml"):
     """Data from a porolines run of ``case`` with ``sets``: its outputs at
     odd seconds (exact outputs, no interpolation), plus Gaussian noise of
     ``noise`` times the largest area (the cavity's volume in a spherical or
-    planar cell)."""
+    planar cell). Only for what independent data cannot test: that a fit
+    reaches its own model's truth to 1e-4 (the optimiser's tolerances), in
+    cells and schedules the independent solvers do not run; every other
+    test takes :func:`independent` data."""
     sol = porolines.solve(load_case(case, sets))
     keep = sol.distinct
     t, area = sol["time"][keep][1::2], sol[sol.size_name][keep][1::2]
     area = area + np.random.default_rng(seed).normal(0, noise * area.max(), area.size)
     return write_data(path, t, area, ["SYNTHETIC data for tests/test_fit.py"],
                       sol.size_name.split()[1])
+
+
+def independent(path, noise=0.0, seed=0, hysteretic=False, times=independent_data.TIMES,
+                **schedule):
+    """Data of one q16 cycle (TRUTH's K k and eta k; its unloading if
+    ``hysteretic``) from the independent solvers of tests/independent_data.py
+    (never porolines) at ``times``, noise as :func:`synthetic`'s;
+    ``schedule``: the rate and phase durations (independent_data.areas)."""
+    unloading = TRUTH["law.parameters.unloading"] if hysteretic else 1.0
+    clean = independent_data.areas(TRUTH["packing.Kk"], TRUTH["packing.etak"], unloading, times,
+                                   **schedule)
+    return independent_data.write(path, clean, noise, seed, times)
 
 
 def fitted(result) -> dict:
@@ -85,10 +101,10 @@ def test_noise_free_data_are_fitted_to_their_truth(tmp_path, method, hysteretic)
 
 def test_three_parameter_fit_of_noisy_hysteretic_data(workdir, capsys):
     """K k, eta k and the unloading ratio from one noisy exact-switch
-    hysteretic cycle: within 3 % of the truth, intervals covering it; the
-    JSON report and the fitted case carry them."""
+    hysteretic cycle of the independent solver: within 3 % of the truth,
+    intervals covering it; the JSON report and the fitted case carry them."""
     sets = one_cycle(100, hysteretic=True)
-    synthetic(workdir / "h.csv", sets + given(TRUTH), noise=0.01, seed=7)
+    independent(workdir / "h.csv", noise=0.01, seed=7, hysteretic=True)
     args = ["fit", workdir / "q16.yaml", "--data", workdir / "h.csv", "--fit", ",".join(THREE),
             *[a for s in sets + given(START) for a in ("--set", s)], "--json",
             "-o", workdir / "h_fitted.yaml"]
@@ -116,8 +132,8 @@ def test_three_parameter_fit_of_noisy_hysteretic_data(workdir, capsys):
 
 def test_sequential_fit_warns_when_the_data_never_approach_steady(workdir, capsys):
     short = ["schedule.phases.0.duration=12 s", "schedule.phases.1.duration=30 s"]
-    synthetic(workdir / "s.csv", one_cycle(40) + short + given({k: TRUTH[k] for k in THREE[:2]}),
-              noise=0.005)
+    independent(workdir / "s.csv", noise=0.005, times=np.arange(1.0, 42.0, 2.0), injection=12.0,
+                relaxation=30.0)
     args = ["fit", workdir / "q16.yaml", "--data", workdir / "s.csv", "--method", "sequential",
             *[a for s in one_cycle(40) + short for a in ("--set", s)], "-o", workdir / "s.yaml"]
     status, out, err = run(capsys, *args)
@@ -127,21 +143,30 @@ def test_sequential_fit_warns_when_the_data_never_approach_steady(workdir, capsy
 
 def test_several_experiments_share_one_set_of_fields(workdir, capsys):
     """Two rates, each its own case and data file (Fig. 2c's one K k for
-    every rate): one K k and eta k, recovered from noise-free data."""
+    every rate): one K k and eta k, from the independent solver's areas at
+    8 and 16 mL/min with 1 % noise; each 95 % interval covers the truth and
+    is narrower than from the 16 mL/min data alone."""
     data = yaml.safe_load((workdir / "q16.yaml").read_text())
     data["schedule"]["phases"][0]["rate"] = "8 mL/min"
     (workdir / "q8.yaml").write_text(yaml.safe_dump(data))
     sets = one_cycle(40)
-    for name in ("q8", "q16"):
-        synthetic(workdir / f"{name}.csv", sets + given({k: TRUTH[k] for k in THREE[:2]}),
-                  case=workdir / f"{name}.yaml")
+    for name, seed in (("q8", 1), ("q16", 2)):
+        independent(workdir / f"{name}.csv", 0.01, seed, rate=int(name[1:]) * 1e-6 / 60)
     status, out, err = run(capsys, "fit", workdir / "q8.yaml", workdir / "q16.yaml", "--data",
                            workdir / "q8.csv", workdir / "q16.csv", "--json",
                            *[a for s in sets for a in ("--set", s)], "-o", workdir / "both")
     assert status == 0, err
-    values = {e["field"]: e["value"] for e in json.loads(out)["parameters"]}
+    both = {e["field"]: e for e in json.loads(out)["parameters"]}
+    values = {name: e["value"] for name, e in both.items()}
+    status, out, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "q16.csv",
+                           "--json", *[a for s in sets for a in ("--set", s)],
+                           "-o", workdir / "alone.yaml")
+    assert status == 0, err
+    alone = {e["field"]: e for e in json.loads(out)["parameters"]}
     for name in THREE[:2]:
-        assert values[name] == pytest.approx(TRUTH[name], rel=1e-4)
+        low, high = both[name]["interval_95"]
+        assert low < TRUTH[name] < high, both[name]
+        assert high - low < alone[name]["interval_95"][1] - alone[name]["interval_95"][0]
     for name in ("q8", "q16"):
         assert load_case(workdir / "both" / f"{name}_fitted.yaml").packing.Kk == values["packing.Kk"]
     assert load_case(workdir / "both" / "q8_fitted.yaml").schedule.phases[0].rate == \
@@ -160,7 +185,7 @@ def test_profile_intervals_solve_their_defining_equation(tmp_path):
     from porolines.leastsq import Model
 
     sets = one_cycle(40)
-    data = synthetic(tmp_path / "p.csv", sets + given({k: TRUTH[k] for k in THREE[:2]}), 0.02, 5)
+    data = independent(tmp_path / "p.csv", 0.02, 5)
     problem = fit.problem([CASES / "q16.yaml"], [data], sets, THREE[:2])
     with Executor(2) as executor:
         profiled = fit.fit(problem, "joint", "profile", executor)
@@ -194,7 +219,7 @@ def test_forward_differences_agree_with_accurate_central_ones(tmp_path):
     from porolines.leastsq import Model
 
     sets = one_cycle(60, hysteretic=True) + given(TRUTH)
-    data = synthetic(tmp_path / "j.csv", sets)
+    data = independent(tmp_path / "j.csv", hysteretic=True)
     jacobians = []
     for rtol in ("1e-6", "1e-10"):
         problem = fit.problem([CASES / "q16.yaml"], [data], [*sets, f"numerics.rtol={rtol}"], THREE)
@@ -307,7 +332,7 @@ BAD = {  # (--fit, data file text or None for good data, expected text in the on
 def test_bad_input_is_one_line_exit_2_and_nothing_written(workdir, capsys, name):
     field, text, message = BAD[name]
     if text is None:
-        synthetic(workdir / "bad.csv", one_cycle(20))
+        independent(workdir / "bad.csv")
     else:
         (workdir / "bad.csv").write_text(text)
     before = set(workdir.iterdir())
@@ -320,7 +345,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(workdir, capsys, name)
 
 
 def test_commands_that_cannot_fit_are_refused_before_any_run(workdir, capsys):
-    synthetic(workdir / "d.csv", one_cycle(20))
+    independent(workdir / "d.csv")
     base = ["fit", workdir / "q16.yaml", "--data", workdir / "d.csv", "--set", "schedule.cycles=1"]
     for extra, message in (
             (["--method", "sequential", "--fit", "packing.etak"], "fits packing.Kk first"),
@@ -397,7 +422,7 @@ def test_fit_on_a_dask_cluster_matches_the_local_pool(workdir, capsys):
     from dask.distributed import LocalCluster
 
     sets = one_cycle(40)
-    synthetic(workdir / "areas.csv", sets + given({k: TRUTH[k] for k in THREE[:2]}), 0.01)
+    independent(workdir / "areas.csv", 0.01)
     args = ["fit", workdir / "q16.yaml", "--data", workdir / "areas.csv", "--json",
             *[a for s in sets for a in ("--set", s)], "--intervals", "profile"]
     status, local, err = run(capsys, *args, "-o", workdir / "local.yaml", "--workers", "2")
@@ -471,8 +496,7 @@ def test_the_sequential_fit_is_two_stages(tmp_path):
     from porolines.leastsq import Model
 
     fields = THREE[:2]
-    data = synthetic(tmp_path / "d.csv", one_cycle(40, hysteretic=True) + given(TRUTH),
-                     noise=0.01, seed=3)
+    data = independent(tmp_path / "d.csv", noise=0.01, seed=3, hysteretic=True)
     runs = {}
     for method in ("joint", "sequential"):
         problem = fit.problem([CASES / "q16.yaml"], [data], one_cycle(40) +

@@ -17,7 +17,7 @@ from porolines.experiments import read_data, write_data
 from porolines.fields import fit_field
 
 from helpers import CASES, run
-from test_fit import DOCS, START, THREE, TRUTH, given, one_cycle, synthetic
+from test_fit import DOCS, START, THREE, given, independent, one_cycle
 
 TWO = THREE[:2]
 
@@ -88,10 +88,11 @@ def test_a_misspecified_fit_is_flagged(workdir, capsys):
 
 
 def test_a_well_posed_fit_is_not_flagged(workdir, capsys):
-    """Kelvin-Voigt data (1 % noise) fitted with Kelvin-Voigt: the rms is
-    about the noise estimated from the data, the residuals white."""
+    """Kelvin-Voigt data of the independent solver (1 % noise) fitted with
+    Kelvin-Voigt: the rms is about the noise estimated from the data, the
+    residuals white."""
     sets = one_cycle(40)
-    synthetic(workdir / "kv.csv", sets + given({k: TRUTH[k] for k in TWO}), noise=0.01, seed=3)
+    independent(workdir / "kv.csv", noise=0.01, seed=3)
     status, out, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "kv.csv",
                            "--json", *[a for s in sets + given({k: START[k] for k in TWO})
                                        for a in ("--set", s)], "-o", workdir / "kv.yaml")
@@ -105,19 +106,20 @@ def test_a_well_posed_fit_is_not_flagged(workdir, capsys):
 
 
 def test_the_noise_estimate_ignores_a_smooth_signal(tmp_path):
-    """Noise-free data give a noise estimate far below 1 %; on Gaussian
+    """Noise-free data (the independent solver's) give a noise estimate far
+    below 1 %; on Gaussian
     noise of 1 % of the largest area the estimate is unbiased (mean of ten
     seeds within 7 %, measured 0.997 over 20) and each within 30 % (its
     scatter: 12 %)."""
     from porolines.experiments import experiment, noise_level
 
     sets = one_cycle(40)
-    clean = experiment(CASES / "q16.yaml", sets, synthetic(tmp_path / "c.csv", sets))
+    clean = experiment(CASES / "q16.yaml", sets, independent(tmp_path / "c.csv"))
     sigma = 0.01 * clean.areas.max()
     assert noise_level([clean])[0] < 0.05 * sigma  # 0.2 mm^2 of 10
     ratios = []
     for seed in range(10):
-        noisy = synthetic(tmp_path / "n.csv", sets, noise=0.01, seed=seed)
+        noisy = independent(tmp_path / "n.csv", noise=0.01, seed=seed)
         item = experiment(CASES / "q16.yaml", sets, noisy)
         estimate, count = noise_level([item])
         assert count == item.times.size - 4  # two fewer than points in each phase
@@ -168,7 +170,7 @@ def test_a_fit_that_reaches_its_run_limit_stops_with_one_line(workdir, capsys, m
 
     monkeypatch.setattr(porolines.leastsq, "MAX_RUNS", 5)
     sets = one_cycle(40)
-    synthetic(workdir / "d.csv", sets + given({k: TRUTH[k] for k in TWO}), noise=0.01)
+    independent(workdir / "d.csv", noise=0.01)
     before = set(workdir.iterdir())
     status, out, err = run(capsys, "fit", workdir / "q16.yaml", "--data", workdir / "d.csv",
                            *[a for s in sets + given({k: START[k] for k in TWO})
