@@ -139,7 +139,7 @@ def soft_elastic(phi, params, out):
 
 
 @law_kernel
-def soft_viscosity(phi, f, params, out):
+def soft_viscosity(phi, f, branch, params, out):
     for i in range(phi.size):
         out[i] = params[0] * (1 - phi[i])
 
@@ -210,29 +210,80 @@ def test_kernels_against_their_methods():
                              ("hysteretic", {"unloading": 1.0})]:
         law = create_law(name, parameters, beta=2.0)
         lawkernels.check(law, lawkernels.kernels(law), phi)
-        (_, p_elastic), (viscosity, p_viscosity) = lawkernels.kernels(law)
+        _, (viscosity, p_viscosity), _ = lawkernels.kernels(law)
         b, f = np.empty_like(phi), law.elastic(phi)
-        viscosity(phi, f, p_viscosity, b)
+        viscosity(phi, f, np.zeros((0, phi.size)), p_viscosity, b)
         np.testing.assert_allclose(b, law.viscosity(phi), rtol=1e-14, atol=0)
-    assert lawkernels.kernels(create_law("hysteretic", {"unloading": 0.3}, beta=2.0)) is None
+    law = create_law("hysteretic", {"unloading": 0.3}, beta=2.0)  # with its switch
+    lawkernels.check(law, lawkernels.kernels(law), phi)
+    _, (viscosity, p_viscosity), (switching, p_switching) = lawkernels.kernels(law)
+    branch = (np.arange(phi.size) % 3 == 0)[None, :]
+    b, values, rate = np.empty_like(phi), np.empty((1, phi.size)), np.sin(7 * phi)
+    viscosity(phi, law.elastic(phi), branch.astype(float), p_viscosity, b)
+    np.testing.assert_array_equal(b, law.viscosity(phi, branch))
+    switching(phi, rate, p_switching, values)
+    np.testing.assert_array_equal(values, law.switching(phi, rate))
 
 
-def test_choice_of_integrator():
+def test_choice_of_integrator(tmp_path, fresh_plugins):
     """auto takes the compiled integrator where it applies, the explicit
-    one for laws with switches or a permeability law, and says why the
-    compiled one cannot be asked for there."""
+    one for a permeability law or a law without a compiled form, and says
+    why the compiled one cannot be asked for there."""
     base = dict(beta=5.0, cells=40)
     assert porolines.Simulation(dimensionless_case(q16_phases(), **base)).integrator == "compiled"
     switches = dimensionless_case(q16_phases(), law="hysteretic",
                                   law_parameters={"unloading": 0.3}, **base)
-    assert porolines.Simulation(switches).integrator == "explicit"
+    assert porolines.Simulation(switches).integrator == "compiled"
     kozeny = dimensionless_case(q16_phases(), permeability="kozeny-carman", porosity=0.5, **base)
     assert porolines.Simulation(kozeny).integrator == "explicit"
-    with pytest.raises(porolines.PorolinesError, match="compiled cannot be used: law "
-                                                       "'hysteretic' has switches"):
-        porolines.Simulation(with_integrator(switches, "compiled"))
     with pytest.raises(porolines.PorolinesError, match="permeability is not constant"):
         porolines.Simulation(with_integrator(kozeny, "compiled"))
+    plain = tmp_path / "plain.py"  # the law of LAWS without its kernels
+    plain.write_text(LAWS.replace("def elastic_kernel", "def _elastic_kernel"))
+    case = soft_case(tmp_path, 2.0).model_copy(update={"plugins": [str(plain)]})
+    assert porolines.Simulation(case).integrator == "explicit"
+    with pytest.raises(porolines.PorolinesError, match="compiled cannot be used: law 'soft' "
+                                                       "has no compiled form"):
+        porolines.Simulation(with_integrator(case, "compiled"))
+
+
+def test_switches_located_as_the_explicit_integrator_does():
+    """The hysteretic law at unloading 0.2 under twenty changes of rate
+    (tests/test_viscous_laws.py's many-switches schedule, shortened): the
+    cells near the wall switch inside the phases; the compiled margins
+    (porolines.dop853.events_at) are those of
+    Discretisation.branch_margins, and the switches are found at the
+    same moments, in the same number, as by the explicit integrator."""
+    phases = [dict(rate=ALPHA / (1 + k % 2), duration=20 / 3) for k in range(12)]
+    phases.append(dict(rate=0.0, duration=30.0))
+    case = dimensionless_case(phases, beta=5.0, law="hysteretic",
+                              law_parameters={"unloading": 0.2}, cells=120,
+                              output_interval=1.0, rtol=1e-8)
+    compiled, explicit = both(case)
+    assert compiled.stats["switches"] == explicit.stats["switches"] > 5
+    assert_same_run(compiled, explicit, 1e-8)
+    from porolines import dop853
+    from porolines.compiled import CompiledIntegrator
+    from porolines.solution import Recording
+
+    integrator = CompiledIntegrator(porolines.Simulation(case), Recording())
+    disc = integrator.disc
+    mixed = []
+    for index in range(len(phases)):  # the states of the run on mixed branches
+        rows = range(*explicit.phase_slice(index).indices(len(explicit["time"])))
+        for k in [k for k in rows if 0 < np.sum(explicit.history.branch[k])
+                  < np.size(explicit.history.branch[k])][:2]:
+            disc.hold(integrator.params.phases[index])
+            z = integrator.model.z_of(explicit.history.y[k])
+            disc.branch = np.asarray(explicit.history.branch[k], bool)
+            integrator._hold_branches()
+            c = integrator.constants
+            c[dop853.ALPHA], c[dop853.PRESSURE], c[dop853.VELOCITY] = disc.kernel_held
+            values = integrator._event_values(z)
+            python = integrator._events(None, z)[0]
+            np.testing.assert_allclose(values, python, rtol=1e-9, atol=1e-15)
+            mixed.append(k)
+    assert len(mixed) >= 4  # some cells dilating, some compacting
 
 
 def test_a_law_error_inside_the_compiled_march(tmp_path, fresh_plugins):

@@ -60,10 +60,12 @@ class CompiledIntegrator(ExplicitIntegrator):
         porosity = self.events.porosity
         floor = -1.0 if porosity is None else zero_porosity(porosity)
         lawkernels.check(disc.law, compiled, np.linspace(0.999 * floor, 0.5, 301))
-        (elastic, p_elastic), (viscosity, p_viscosity) = compiled
-        self.law = (dop853.first_class(elastic), p_elastic, dop853.first_class(viscosity),
-                    p_viscosity)
+        (elastic, p_elastic), (viscosity, p_viscosity), (switching, p_switching) = compiled
         grid, n = disc.grid, disc.grid.cells
+        # the branches held, 1.0 where branch k of a cell holds (disc.branch, kept in step)
+        self.branch = np.zeros((0, n) if disc.branch is None else disc.branch.shape)
+        self.law = (dop853.first_class(elastic), p_elastic, dop853.first_class(viscosity),
+                    p_viscosity, dop853.first_class(switching), p_switching, self.branch)
         self.grid = tuple(np.ascontiguousarray(x, dtype=float) for x in (
             grid.faces, disc.v0, disc._face_weight, disc._one_minus_xi, disc._inv_dxc))
         self.constants = np.zeros(dop853.CONSTANTS)
@@ -75,13 +77,14 @@ class CompiledIntegrator(ExplicitIntegrator):
         c[dop853.PHI_ZERO], c[dop853.RIM] = self.events.phi_zero, limits.RIM
         c[dop853.BUDGET_STEPS] = 1 if stop is not None else BUDGET_STEPS
         c[dop853.MAX_SINCE] = self.numerics.max_steps_per_output
+        c[dop853.ATOL] = self.events.atol
         two = [np.empty((1, m)) for m in (n + 1, n, n, n - 1, n, n)]
         two += [np.ones((1, n - 1)), np.empty((1, n)), np.empty((1, n + 1))]
         self.work = (tuple(two), (np.empty(1), np.ones(1), np.empty(1)))
         size = n + 1
         self.z, self.f, self.z_old = np.empty(size), np.empty(size), np.empty(size)
         self.out = np.empty((BUFFER, size))
-        self.event_values = np.empty(2 * dop853.EVENTS)
+        self.event_values = np.empty((2, self.events.count))  # before and after a step
         self.K, self.F = np.empty((16, size)), np.empty((7, size))
         self.clock = np.zeros(6)
         self.counts = np.zeros(7, dtype=np.int64)
@@ -98,6 +101,7 @@ class CompiledIntegrator(ExplicitIntegrator):
         clock[dop853.T_BOUND] = t_end if np.isfinite(t_end) else t0 + 1e12
         counts[:] = 0
         counts[dop853.FRESH] = 1
+        self._hold_branches()
         self.z[:] = self.model.z_of(y)
         k_out = int(np.floor(t0 / interval + 1e-9)) + 1  # outputs at k * interval
         while True:
@@ -126,8 +130,17 @@ class CompiledIntegrator(ExplicitIntegrator):
             elif status == dop853.STALLED:
                 self.recorder.since_output = int(counts[dop853.SINCE])
                 self.check_stalled(t)
+            elif status == dop853.NO_RATE:
+                raise Failure(t, f"law '{self.disc.law.name}' has a viscosity that is not "
+                                 "positive, so its switches cannot be followed in compiled "
+                                 "code (use numerics.integrator: explicit)")
             if self.stop is not None and self.stop():
                 raise KeyboardInterrupt
+
+    def _hold_branches(self) -> None:
+        """The march's branches as the discretisation holds them."""
+        if self.disc.branch is not None:
+            self.branch[:] = self.disc.branch
 
     def _count(self) -> None:
         """Add a call's steps and right-hand sides to the run's counters."""
@@ -138,28 +151,48 @@ class CompiledIntegrator(ExplicitIntegrator):
         rec.last_time = float(self.clock[dop853.T])
 
     def _event(self, index, phase, k_out, t_end, interval):
-        """An end event crossed zero in the last step: locate it on the
-        step's dense output, make the outputs before it, and end the phase
-        there: (the phase's end, as :meth:`_end` gives it, or None to march
-        on if Brent's method finds no crossing; the next output's index)."""
+        """An event crossed zero in the last step: locate it on the step's
+        dense output and make the outputs before it; at an end event end
+        the phase there, at a switch flip the branches and march on from
+        there, its first step the last one taken (as the explicit
+        integrator does). Returns (the phase's end, as :meth:`_end` gives
+        it, or None to march on; the next output's index)."""
         clock, values = self.clock, self.event_values
-        dense = _Dense(self.F, self.z_old, clock[dop853.T_OLD], clock[dop853.H])
-        before, after = values[:dop853.EVENTS].copy(), values[dop853.EVENTS:].copy()
-        hit = self._first_crossing(dense, clock[dop853.T_OLD], clock[dop853.T], before, after)
-        t = float(clock[dop853.T])
+        t_old, t = float(clock[dop853.T_OLD]), float(clock[dop853.T])
+        dense = _Dense(self.F, self.z_old, t_old, clock[dop853.H])
+        before, after = values[0].copy(), values[1].copy()
+        hit = self._first_crossing(dense, t_old, t, before, after)
         k_next = self.due(k_out, t if hit is None else hit[0], t_end, interval)
         if k_next > k_out:
             times = np.arange(k_out, k_next) * interval
             self._emit_all(index, phase, times, dense(times).T)
             self.counts[dop853.SINCE] = 0
-        if hit is not None:
-            t_hit, fired, (_, y, yp) = hit
-            return self._end(index, t_hit, y, yp, self.events.reason(fired)), k_next
-        if t >= self.clock[dop853.T_BOUND]:
-            y, yp = self.model.solve(self.z)
-            return self._end(index, t, y, yp, "duration"), k_next
-        values[:dop853.EVENTS] = after
+        if hit is None:  # no crossing at Brent's precision: march on
+            if t >= clock[dop853.T_BOUND]:
+                y, yp = self.model.solve(self.z)
+                return self._end(index, t, y, yp, "duration"), k_next
+            values[0] = after
+            return None, k_next
+        t_hit, fired, (_, y, yp) = hit
+        reason = self.events.reason(fired)
+        if reason is not None:
+            return self._end(index, t_hit, y, yp, reason), k_next
+        self._flip(fired[self.events.ENDS:])
+        self._hold_branches()
+        self.z[:] = self.model.z_of(y)
+        clock[dop853.T], clock[dop853.H_ABS] = t_hit, min(t - t_old, clock[dop853.T_BOUND] - t_hit)
+        self.counts[dop853.FRESH] = 1
         return None, k_next
+
+    def _event_values(self, z: np.ndarray) -> np.ndarray:
+        """The event values at the ODE's state z, compiled (the root search
+        asks for a few dozen a crossing); by the Python form where the law
+        fails there, which names the failure."""
+        values = np.empty(self.events.count)
+        status = dop853.run_events_at(self.law, self.grid, self.constants, self.work,
+                                      np.ascontiguousarray(z, dtype=float), values,
+                                      np.empty(z.size))
+        return values if status == dop853.OK else super()._event_values(z)
 
     def _law_failed(self, t: float) -> None:
         """The law gave a value that is not finite at the state in z_old: the

@@ -32,7 +32,7 @@ from scipy.integrate import DOP853
 from . import kernel
 
 # what counts[STATUS] says
-FINISHED, BUDGET, FULL, EVENT, TOO_SMALL, LAW, STALLED = range(7)
+FINISHED, BUDGET, FULL, EVENT, TOO_SMALL, LAW, STALLED, NO_RATE = range(8)
 # counts: why it returned, steps and right-hand sides of this call, outputs
 # filled, steps since the last output, 1 at a fresh start (f and the first
 # step to be found), 1 while the last step's dense output has outputs left
@@ -42,10 +42,12 @@ STATUS, STEPS, CALLS, FILLED, SINCE, FRESH, PENDING = range(7)
 T, T_OLD, H_ABS, T_BOUND, T_END, H = range(6)
 # constants: the grid's and the held values (porolines.kernel.rates), rtol,
 # the end events' settings (porolines.kernel.end_events), step budgets
+# (and the stresses' atol, for the switches' margins)
 (A0, D, INV_WALL, RIM_DISTANCE, WALL, ALPHA, PRESSURE, VELOCITY, RTOL, STEADY_TOL,
- STEADY_ON, CLOSED_FRAC, CLOSED_ON, PHI_ZERO, RIM, BUDGET_STEPS, MAX_SINCE) = range(17)
-CONSTANTS = 17
+ STEADY_ON, CLOSED_FRAC, CLOSED_ON, PHI_ZERO, RIM, BUDGET_STEPS, MAX_SINCE, ATOL) = range(18)
+CONSTANTS = 18
 EVENTS = 4  # end events: steady, closed, zero porosity, rim (porolines.phases.Events)
+# then one per switch and cell (porolines.residual.Discretisation.branch_margins)
 
 # the coefficients, given to the kernels as arguments (numba does not cache
 # functions that read global arrays): A (12, 12), B (12,), E3 and E5 (13,),
@@ -64,8 +66,10 @@ _DOMAIN = -2  # a state outside the model's domain (its derivative NaN)
 warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning)
 _F1, _F2, _I1 = types.float64[::1], types.float64[:, ::1], types.int64[::1]
 _ELASTIC = types.FunctionType(types.void(_F1, _F1, _F1))
-_VISCOSITY = types.FunctionType(types.void(_F1, _F1, _F1, _F1))
-_LAW = types.Tuple((_ELASTIC, _F1, _VISCOSITY, _F1))
+_VISCOSITY = types.FunctionType(types.void(_F1, _F1, _F2, _F1, _F1))
+_SWITCHING = types.FunctionType(types.void(_F1, _F1, _F1, _F2))
+# the law: its kernels and their params, and the branches (switches, N) held
+_LAW = types.Tuple((_ELASTIC, _F1, _VISCOSITY, _F1, _SWITCHING, _F1, _F2))
 _GRID = types.UniTuple(_F1, 5)  # faces, v0, face weights, 1 - xi, 1 / dxc
 _WORK = types.Tuple((types.UniTuple(_F2, 9), types.UniTuple(_F1, 3)))
 _TABLEAU = types.Tuple((_F2, _F1, _F1, _F1, _F2, _F2, _F1))
@@ -75,7 +79,7 @@ _TABLEAU = types.Tuple((_F2, _F1, _F1, _F1, _F2, _F2, _F1))
 def rhs(z, law, grid, c, work, out):
     """z' of one state z (N + 1,) into ``out``: OK, the domain's code (out
     NaN), or the law's (a value not finite: the caller finds which)."""
-    elastic, p_elastic, viscosity, p_viscosity = law
+    elastic, p_elastic, viscosity, p_viscosity, _, _, branch = law
     faces, v0, face_weight, one_minus_xi, inv_dxc = grid
     (r_f, volumes, phi, phi_face, f, b, k_faces, sigma, zdot), (a, k_rim, injection) = work
     d = int(c[D])
@@ -84,7 +88,7 @@ def rhs(z, law, grid, c, work, out):
         out[:] = np.nan
         return _DOMAIN
     elastic(phi[0], p_elastic, f[0])
-    viscosity(phi[0], f[0], p_viscosity, b[0])
+    viscosity(phi[0], f[0], branch, p_viscosity, b[0])
     if kernel.rates(a, r_f, volumes, phi, phi_face, f, b, k_faces, k_rim, c[ALPHA],
                     c[PRESSURE], c[VELOCITY], int(c[WALL]), d, c[A0], one_minus_xi,
                     c[INV_WALL], inv_dxc, c[RIM_DISTANCE], v0, sigma, zdot, injection) != OK:
@@ -197,10 +201,15 @@ def dense_at(F, z_old, t_old, h, t, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _end_events(c, work, z, values):
-    """The end events at the state of the last right-hand side (z): from
-    its radius, area rate and porosities (porolines.kernel.end_events)."""
-    (_, _, phi, _, _, _, _, _, zdot), (a, _, _) = work
+def _events(law, c, work, z, values, other, b_other):
+    """The event values at the state of the last right-hand side (z) into
+    values (EVENTS + switches N,): the end events from its radius, area
+    rate and porosities (porolines.kernel.end_events), then each switch's
+    margins as porolines.residual.Discretisation.branch_margins gives them
+    (the rate the law's, (sigma - f) / B); ``other`` (switches, N) and
+    ``b_other`` (N,) are work arrays. False if a viscosity is not positive
+    where a switch needs the law's rate."""
+    (_, _, phi, _, f, b, _, sigma, zdot), (a, _, _) = work
     d = int(c[D])
     area_rate = zdot[0, z.size - 1]
     radius = a[0]
@@ -208,6 +217,28 @@ def _end_events(c, work, z, values):
     kernel.end_events(radius, da_dt, np.min(phi[0]), c[A0], c[STEADY_TOL],
                       c[STEADY_ON] != 0.0, c[CLOSED_FRAC], c[CLOSED_ON] != 0.0,
                       c[PHI_ZERO], c[RIM], values)
+    _, _, viscosity, p_viscosity, switching, p_switching, branch = law
+    switches, n = branch.shape[0], branch.shape[1]
+    if switches == 0:
+        return True
+    rate = np.empty(n)
+    for i in range(n):
+        if not b[0, i] > 0.0:
+            return False
+        rate[i] = (sigma[0, i] - f[0, i]) / b[0, i]
+    functions = np.empty((switches, n))
+    switching(phi[0], rate, p_switching, functions)
+    for k in range(switches):
+        other[:, :] = branch
+        for i in range(n):
+            other[k, i] = 1.0 - branch[k, i]
+        viscosity(phi[0], f[0], other, p_viscosity, b_other)
+        for i in range(n):
+            leaving = -functions[k, i] if branch[k, i] > 0.5 else functions[k, i]
+            change = abs((b_other[i] - b[0, i]) * rate[i])
+            tolerance = c[RTOL] * abs(sigma[0, i]) + c[ATOL]
+            values[EVENTS + k * n + i] = min(leaving, change - tolerance)
+    return True
 
 
 @njit(cache=True, error_model="numpy")
@@ -228,22 +259,24 @@ def _fill(F, z_old, clock, times, out, counts):
     counts[PENDING] = 1 if k == times.size else 0  # the buffer full: maybe more are due
 
 
-@njit(types.void(_TABLEAU, _LAW, _GRID, _F1, _WORK, _F1, _F1, _F1, _F1, _F1, _F2, _F1, _F2,
+@njit(types.void(_TABLEAU, _LAW, _GRID, _F1, _WORK, _F1, _F1, _F1, _F1, _F1, _F2, _F2, _F2,
                  _F2, _F1, _I1), cache=True, error_model="numpy")
 def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K, F, clock,
           counts):
     """DOP853 on the reduced model from (clock[T], z) with derivative f,
-    until the phase ends (FINISHED), an end event crosses zero, falling, in
-    a step (EVENT: the step is taken, its dense output in F and z_old, the
-    event values before and after it in events[:4] and events[4:]), the
-    output buffer is full (FULL), BUDGET_STEPS steps are taken (BUDGET),
-    the step size underflows (TOO_SMALL), the law gives a value that is
-    not finite (LAW: the state in z_old, its stage's time in clock[T]), or MAX_SINCE steps pass without
-    an output (STALLED).
+    until the phase ends (FINISHED), an end event crosses zero, falling, or
+    a switch's margin rising, in a step (EVENT: the step is taken, its
+    dense output in F and z_old, the event values before and after it in
+    events[0] and events[1]), the output buffer is full (FULL),
+    BUDGET_STEPS steps are taken (BUDGET), the step size underflows
+    (TOO_SMALL), the law gives a value that is not finite (LAW: the state
+    in z_old, its stage's time in clock[T]), MAX_SINCE steps pass without
+    an output (STALLED), or a law with switches has a viscosity that is
+    not positive (NO_RATE: its rate is not known from its stress).
 
     Shapes: z, f, z_old, atol (N + 1,); times (M,), the output times,
     ascending (their states fill out (M, N + 1) from counts[FILLED]);
-    events (8,); K (16, N + 1) and F (7, N + 1), the stages and the dense
+    events (2, EVENTS + switches N); K (16, N + 1) and F (7, N + 1), the stages and the dense
     output; clock and counts as the module's names say. ``tableau``:
     :data:`TABLEAU`; ``c``: the
     constants (CONSTANTS,); ``work``: the right-hand side's arrays, one
@@ -254,6 +287,8 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
     counts[STEPS], counts[CALLS], counts[FILLED] = 0, 0, 0
     ys = np.empty(n)
     y_new = np.empty(n)
+    branch = law[6]
+    other, b_other = np.empty_like(branch), np.empty(n - 1)
     if counts[PENDING] != 0:  # the last step's outputs that did not fit
         _fill(F, z_old, clock, times, out, counts)
         if counts[PENDING] != 0:
@@ -266,7 +301,9 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
             z_old[:] = z
             counts[STATUS] = LAW
             return
-        _end_events(c, work, z, events[:EVENTS])
+        if not _events(law, c, work, z, events[0], other, b_other):
+            counts[STATUS] = NO_RATE
+            return
         if clock[H_ABS] <= 0.0:
             h_abs, status = _initial_step(z, f, clock[T], clock[T_BOUND], rtol, atol, law,
                                           grid, c, work, ys, y_new)
@@ -329,10 +366,14 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
         clock[T_OLD], clock[T], clock[H_ABS], clock[H] = t, t_new, h_abs, h
         counts[STEPS] += 1
         counts[SINCE] += 1
-        _end_events(c, work, z, events[EVENTS:])
+        if not _events(law, c, work, z, events[1], other, b_other):
+            counts[STATUS] = NO_RATE
+            return
         crossed = False
-        for e in range(EVENTS):
-            if events[e] > 0 and events[EVENTS + e] <= 0:
+        for e in range(events.shape[1]):  # the ends fall through zero, the switches rise
+            if e < EVENTS and events[0, e] > 0 and events[1, e] <= 0:
+                crossed = True
+            elif e >= EVENTS and events[0, e] < 0 and events[1, e] >= 0:
                 crossed = True
         due = counts[FILLED] < times.size and times[counts[FILLED]] < min(t_new, clock[T_END])
         if crossed or due:
@@ -340,7 +381,7 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
         if crossed:  # the caller locates the crossing and makes its outputs
             counts[STATUS] = EVENT
             return
-        events[:EVENTS] = events[EVENTS:]
+        events[0] = events[1]
         if due:
             _fill(F, z_old, clock, times, out, counts)
             if counts[PENDING] != 0:
@@ -349,6 +390,21 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
         if counts[SINCE] > c[MAX_SINCE]:
             counts[STATUS] = STALLED
             return
+
+
+@njit(types.int64(_LAW, _GRID, _F1, _WORK, _F1, _F1, _F1), cache=True, error_model="numpy")
+def events_at(law, grid, c, work, z, values, scratch):
+    """The event values at state z (N + 1,) into values, as :func:`march`
+    finds them at a step's end (``scratch`` (N + 1,) takes z'); OK, or the
+    status that kept them from being computed (LAW, NO_RATE, or the
+    domain's)."""
+    status = rhs(z, law, grid, c, work, scratch)
+    if status != OK:
+        return status
+    branch = law[6]
+    if not _events(law, c, work, z, values, np.empty_like(branch), np.empty(z.size - 1)):
+        return NO_RATE
+    return OK
 
 
 def first_class(kernel):
@@ -362,8 +418,11 @@ def first_class(kernel):
     return CompileResultWAP(result)
 
 
-# :func:`march`'s compiled code, called without numba's dispatch: the
-# arguments' types are those of its one signature (typing them at every call
-# cost 130 us against 15 us for this entry, on two cores, 16 arguments)
+# :func:`march`'s and :func:`events_at`'s compiled code, called without
+# numba's dispatch: the arguments' types are those of their one signature
+# (typing them at every call cost 130 us against 15 us for this entry, on two
+# cores, 16 arguments)
 (_compiled,) = march.overloads.values()
 run = _compiled.entry_point
+(_compiled,) = events_at.overloads.values()
+run_events_at = _compiled.entry_point

@@ -170,6 +170,11 @@ class ExplicitIntegrator(PhaseRunner):
         except PorolinesError:
             return (self.model.solve(state) for state in z)
 
+    def _event_values(self, z: np.ndarray) -> np.ndarray:
+        """The event values at the ODE's state z (N + 1,): what Brent's
+        method searches for the crossings."""
+        return self._events(None, z)[0]
+
     def _first_crossing(self, dense, t_old, t_new, before, after):
         """The earliest event that crossed zero in its direction during the
         step (t_old, t_new]: (time, which events, (values, y, y') there), or
@@ -181,7 +186,7 @@ class ExplicitIntegrator(PhaseRunner):
         crossed = np.flatnonzero((direction * before < 0) & (direction * after >= 0))
         if crossed.size == 0:
             return None
-        roots = [brentq(lambda t, k=k: self._events(t, dense(t))[0][k], t_old, t_new,
+        roots = [brentq(lambda t, k=k: self._event_values(dense(t))[k], t_old, t_new,
                         xtol=1e-14 * max(1.0, abs(t_new)), rtol=4 * np.finfo(float).eps)
                  for k in crossed]
         t_hit = min(roots)

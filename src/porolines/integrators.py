@@ -39,11 +39,11 @@ def _compiled_problem(law, beta: float, permeability=None) -> str | None:
     problem = _explicit_problem(law, beta)
     if problem:
         return problem
-    if law.active_switches:
-        return f"law '{law.name}' has switches (the compiled integrator follows none)"
-    kernels = [getattr(law, name, None) for name in ("elastic_kernel", "viscosity_kernel")]
+    names = ["elastic_kernel", "viscosity_kernel"] + (
+        ["switching_kernel"] if law.active_switches else [])
+    kernels = [getattr(law, name, None) for name in names]
     if any(kernel is None or kernel() is None for kernel in kernels):
-        return f"law '{law.name}' has no compiled form (elastic_kernel, viscosity_kernel)"
+        return f"law '{law.name}' has no compiled form ({', '.join(names)})"
     if permeability is not None and not permeability.constant:
         return "the permeability is not constant (the compiled integrator needs it so)"
     return None
@@ -75,7 +75,7 @@ def _explicit_preferred(beta: float, stretching: float) -> bool:
 
 INTEGRATORS = {
     # DOP853 on the reduced ODE compiled whole (porolines.compiled): the same
-    # steps as "explicit", for laws with a compiled form and no switches
+    # steps as "explicit", for laws with a compiled form (porolines.lawkernels)
     "compiled": Entry(".compiled", "CompiledIntegrator", 0.6, _compiled_problem,
                       _explicit_preferred),
     # DOP853 on the reduced ODE (a viscosity linear in the rate, beta > 0);

@@ -9,29 +9,39 @@ kernel and the numbers it needs::
     def elastic_kernel(self):           # f(phi)
         return my_elastic, np.array([...])
 
-    def viscosity_kernel(self):         # B(phi), given f(phi)
+    def viscosity_kernel(self):         # B(phi), given f(phi) and the branches
         return my_viscosity, np.array([self.beta, ...])
+
+and a law with switches (``switches = K > 0``) a third, for its switching
+functions::
+
+    def switching_kernel(self):
+        return my_switching, np.array([...])
 
 where the kernels are module-level functions decorated with
 :func:`law_kernel`::
 
     @law_kernel
-    def my_elastic(phi, params, out):       # phi, out: (N,); params: (P,)
+    def my_elastic(phi, params, out):                # phi, out: (N,)
         for i in range(phi.size):
             out[i] = ...
 
     @law_kernel
-    def my_viscosity(phi, f, params, out):  # f: the elastic stress at phi
+    def my_viscosity(phi, f, branch, params, out):   # f: the elastic stress
+        ...                                          # branch: (K, N), 1.0 where
+                                                     # branch k holds
+    @law_kernel
+    def my_switching(phi, rate, params, out):        # out: (K, N)
         ...
 
-Both are compiled by numba on first use (``cache=True``: once per install)
-with the signatures :data:`ELASTIC` and :data:`VISCOSITY`, all arrays
-float64 and contiguous. A law without them (or with switches, as a
-loading/unloading law) runs on the other integrators, unchanged. Before a
-run uses them, :func:`check` compares each kernel with its Python method
-over the porosities the case reaches: a law whose two forms disagree is
-an error naming it. The built-in laws define both; a spring-and-dashpot
-law takes its elastic kernel from its spring
+They are told apart by their number of arguments (3, 5 and 4), compiled
+by numba on first use (``cache=True``: once per install) with the
+signatures of :func:`_signatures`, every array float64 and contiguous,
+``params`` (P,). A law without them runs on the other integrators,
+unchanged. Before a run uses them, :func:`check` compares each kernel
+with its Python method over the porosities the case can reach: a law
+whose two forms disagree is an error naming it. The built-in laws define
+them; a spring-and-dashpot law takes its elastic kernel from its spring
 (:class:`porolines.laws.SpringAndDashpot`).
 """
 
@@ -43,24 +53,31 @@ import numpy as np
 from .errors import LawError
 
 AGREEMENT = 1e-12  # |kernel - method| / max(1, |method|)
+# each method's kernel: its number of arguments, and what they are
+ROLES = {"elastic_kernel": (3, "phi, params, out"),
+         "viscosity_kernel": (5, "phi, f, branch, params, out"),
+         "switching_kernel": (4, "phi, rate, params, out")}
 
 
 def _signatures():
-    """The numba signatures of the two kernels (numba imported here only)."""
+    """The numba signatures of the three kernels, by their number of
+    arguments (numba imported here only)."""
     from numba import types
 
-    array = types.float64[::1]
-    return (types.void(array, array, array),  # elastic(phi, params, out)
-            types.void(array, array, array, array))  # viscosity(phi, f, params, out)
+    array, table = types.float64[::1], types.float64[:, ::1]
+    return {3: types.void(array, array, array),  # elastic(phi, params, out)
+            5: types.void(array, array, table, array, array),  # viscosity(phi, f, branch, ...)
+            4: types.void(array, array, array, table)}  # switching(phi, rate, params, out)
 
 
 class LawKernel:
     """A law's kernel: the Python function, compiled with numba on first
     use (:attr:`compiled`); called from Python, the compiled code runs."""
 
-    def __init__(self, function, elastic: bool):
+    def __init__(self, function):
         functools.update_wrapper(self, function)
-        self.function, self.elastic = function, elastic
+        self.function = function
+        self.arguments = function.__code__.co_argcount
         self._compiled = None
 
     @property
@@ -71,7 +88,7 @@ class LawKernel:
         if self._compiled is None:
             from numba import njit
 
-            signature = _signatures()[0 if self.elastic else 1]
+            signature = _signatures()[self.arguments]
             cache = self.function.__module__ in sys.modules
             self._compiled = njit(signature, cache=cache, error_model="numpy")(self.function)
         return self._compiled
@@ -81,48 +98,79 @@ class LawKernel:
 
 
 def law_kernel(function) -> LawKernel:
-    """Decorate a law's kernel: ``fn(phi, params, out)`` (elastic) or
-    ``fn(phi, f, params, out)`` (viscosity), told apart by their arguments."""
+    """Decorate a law's kernel: ``fn(phi, params, out)`` (elastic),
+    ``fn(phi, f, branch, params, out)`` (viscosity) or ``fn(phi, rate,
+    params, out)`` (switching), told apart by their arguments."""
     count = function.__code__.co_argcount
-    if count not in (3, 4):
-        raise TypeError(f"law kernel {function.__qualname__} takes (phi, params, out) or "
-                        f"(phi, f, params, out), not {count} arguments")
-    return LawKernel(function, elastic=count == 3)
+    if count not in (3, 4, 5):
+        raise TypeError(f"law kernel {function.__qualname__} takes (phi, params, out), "
+                        "(phi, f, branch, params, out) or (phi, rate, params, out), not "
+                        f"{count} arguments")
+    return LawKernel(function)
+
+
+@law_kernel
+def no_switching(phi, rate, params, out):
+    """The switching kernel of a law without switches (never called)."""
 
 
 def kernels(law) -> tuple | None:
     """The compiled form of ``law``: ((elastic dispatcher, its params),
-    (viscosity dispatcher, its params)), or None if it has none (no
-    ``elastic_kernel``/``viscosity_kernel``, or switches)."""
-    elastic = getattr(law, "elastic_kernel", None)
-    viscosity = getattr(law, "viscosity_kernel", None)
-    if elastic is None or viscosity is None or law.active_switches:
+    (viscosity's), (switching's: :func:`no_switching` for a law without
+    switches)), or None if it has none."""
+    names = ["elastic_kernel", "viscosity_kernel"]
+    if law.active_switches:
+        names.append("switching_kernel")
+    methods = [getattr(law, name, None) for name in names]
+    if any(method is None for method in methods):
         return None
-    found = elastic(), viscosity()
+    found = [method() for method in methods]
     if any(kernel is None for kernel in found):
         return None
+    for name, (kernel, _) in zip(names, found):
+        wanted = ROLES[name]
+        if getattr(kernel, "arguments", None) != wanted[0]:
+            raise LawError(f"law '{law.name}' ({law.origin}): its {name} must be a "
+                           f"@law_kernel function of ({wanted[1]})")
+    if not law.active_switches:
+        found.append((no_switching, ()))
     return tuple((kernel.compiled, np.ascontiguousarray(params, dtype=float))
                  for kernel, params in found)
 
 
 def check(law, compiled, phi: np.ndarray) -> None:
     """Raise :class:`LawError` naming ``law`` if its ``compiled`` kernels
-    (as :func:`kernels` gives them) differ from its ``elastic`` and
-    ``viscosity`` at the porosity changes ``phi`` (1-D) by more than
-    :data:`AGREEMENT` (a NaN agrees with a NaN: where a law stops, both
-    forms must)."""
-    (elastic, p_elastic), (viscosity, p_viscosity) = compiled
+    (as :func:`kernels` gives them) differ from its ``elastic``,
+    ``viscosity`` (on every branch) and ``switching`` at the porosity
+    changes ``phi`` (1-D; rates of both signs for the switching functions)
+    by more than :data:`AGREEMENT` (a NaN agrees with a NaN: where a law
+    stops, both forms must)."""
+    (elastic, p_elastic), (viscosity, p_viscosity), (switching, p_switching) = compiled
     phi = np.ascontiguousarray(phi, dtype=float)
+    switches = law.active_switches
     f, b = np.empty_like(phi), np.empty_like(phi)
     elastic(phi, p_elastic, f)
-    viscosity(phi, f, p_viscosity, b)
-    for name, kernel, method in (("elastic", f, law.elastic(phi)),
-                                 ("viscosity", b, law.viscosity(phi))):
+    compared = [("elastic", f, law.elastic(phi))]
+    branches = [None] if not switches else [
+        (np.arange(phi.size)[None, :] >> k) % 2 == np.arange(switches)[:, None] % 2
+        for k in range(2)]  # both branches of each switch, in turn along phi
+    for branch in branches:
+        table = np.zeros((0, phi.size)) if branch is None else branch.astype(float)
+        viscosity(phi, f, table, p_viscosity, b)
+        method = law.viscosity(phi) if branch is None else law.viscosity(phi, branch)
+        compared.append(("viscosity", b.copy(), method))
+    if switches:
+        rate = np.linspace(-1.0, 1.0, phi.size)
+        values = np.empty((switches, phi.size))
+        switching(phi, rate, p_switching, values)
+        compared.append(("switching", values.ravel(), np.ravel(law.switching(phi, rate))))
+    for name, kernel, method in compared:
         method = np.asarray(method, dtype=float)
         close = np.abs(kernel - method) <= AGREEMENT * np.maximum(1.0, np.abs(method))
         bad = ~(close | (kernel == method) | (np.isnan(kernel) & np.isnan(method)))
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
+            at = phi[i % phi.size]
             raise LawError(f"law '{law.name}' ({law.origin}): its {name}_kernel gives "
-                           f"{kernel[i]:.17g} at phi = {phi[i]:.17g}, its {name} "
+                           f"{kernel[i]:.17g} at phi = {at:.17g}, its {name} "
                            f"{method[i]:.17g}: the compiled form must compute the same")

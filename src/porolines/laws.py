@@ -235,7 +235,7 @@ class SpringAndDashpot(StressLaw):
 
 
 @law_kernel
-def constant_viscosity(phi, f, params, out):
+def constant_viscosity(phi, f, branch, params, out):
     """B = params[0] in every cell, compiled (porolines.lawkernels): the
     viscosity kernel of a law whose viscosity is beta."""
     out[:] = params[0]

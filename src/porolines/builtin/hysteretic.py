@@ -18,7 +18,7 @@ across the switch.
 import numpy as np
 from pydantic import Field
 
-from porolines import hookimpl
+from porolines import hookimpl, law_kernel
 from porolines.laws import ELASTIC, SpringAndDashpot, SpringParameters, constant_viscosity
 
 
@@ -50,9 +50,28 @@ class Hysteretic(SpringAndDashpot):
         return np.where(dilating, self.parameters.unloading * self.beta, self.beta)
 
     def viscosity_kernel(self):
-        """Compiled where there are no switches (one viscosity); with switches
-        the core's compiled integrator does not apply (porolines.lawkernels)."""
-        return constant_viscosity, np.array([self.beta])
+        if not self.switches:
+            return constant_viscosity, np.array([self.beta])
+        return hysteretic_viscosity, np.array([self.beta, self.parameters.unloading])
+
+    def switching_kernel(self):
+        return hysteretic_switching, np.empty(0)
+
+
+@law_kernel
+def hysteretic_viscosity(phi, f, branch, params, out):
+    """beta, or unloading beta where branch 0 (dilation) holds; params
+    (beta, unloading); compiled (porolines.lawkernels)."""
+    beta, unloading = params[0], params[1]
+    for i in range(phi.size):
+        out[i] = unloading * beta if branch[0, i] > 0.5 else beta
+
+
+@law_kernel
+def hysteretic_switching(phi, rate, params, out):
+    """The rate: branch 0 holds where the packing dilates."""
+    for i in range(phi.size):
+        out[0, i] = rate[i]
 
 
 @hookimpl

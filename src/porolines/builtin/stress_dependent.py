@@ -44,7 +44,7 @@ class StressDependent(SpringAndDashpot):
 
 
 @law_kernel
-def stress_dependent_viscosity(phi, f, params, out):
+def stress_dependent_viscosity(phi, f, branch, params, out):
     """B = beta (1 + |f| / sigma_ref)^m, params (beta, sigma_ref, m), compiled."""
     beta, sigma_ref, exponent = params[0], params[1], params[2]
     for i in range(phi.size):
