@@ -75,7 +75,7 @@ _WORK = types.Tuple((types.UniTuple(_F2, 9), types.UniTuple(_F1, 3)))
 _TABLEAU = types.Tuple((_F2, _F1, _F1, _F1, _F2, _F2, _F1))
 
 
-@njit(types.int64(_F1, _LAW, _GRID, _F1, _WORK, _F1), cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def rhs(z, law, grid, c, work, out):
     """z' of one state z (N + 1,) into ``out``: OK, the domain's code (out
     NaN), or the law's (a value not finite: the caller finds which)."""
@@ -183,8 +183,7 @@ def _dense(K, F, z_old, z, f, h, law, grid, c, work, ys, tableau):
     return 3
 
 
-@njit(types.void(_F2, _F1, types.float64, types.float64, types.float64, _F1),
-      cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def dense_at(F, z_old, t_old, h, t, out):
     """The dense output of a step (t_old, t_old + h] at time t into out
     (scipy's Dop853DenseOutput)."""

@@ -132,10 +132,17 @@ class Solution:
         self.phase = np.asarray(phase, dtype=int)
         self.phase_names, self.phase_rates = list(phase_names), list(phase_rates)
         self.phase_controls = list(phase_controls or ["rate"] * len(self.phase_names))
-        self.scales = scales.in_case_units(case, self.phase_rates, self.phase_controls)
+        self._model_scales = scales
         self.phases = list(phases)
         self.stats, self.completed = dict(stats or {}), completed
         self._cache = {}
+
+    @functools.cached_property
+    def scales(self) -> Scales:
+        """The scales, rates shown in the case's unit (read from the case's
+        YAML when first needed: a solve that is never shown does not pay it)."""
+        return self._model_scales.in_case_units(self.case, self.phase_rates,
+                                                self.phase_controls)
 
     @property
     def names(self) -> list[str]:
