@@ -21,6 +21,7 @@ step size, the last step's dense output) is in the arrays it is given,
 so a call continues where the last one stopped.
 """
 
+import functools
 import math
 import warnings
 
@@ -406,11 +407,13 @@ def events_at(law, grid, c, work, z, values, scratch):
     return OK
 
 
+@functools.cache
 def first_class(kernel):
     """A law kernel (a numba dispatcher compiled for one signature,
     :mod:`porolines.lawkernels`) as numba's first-class function object
     of its compiled code: given to :data:`run`, it is passed by address,
-    where a dispatcher is looked up and typed again at every call."""
+    where a dispatcher is looked up and typed again at every call. One per
+    kernel, made once."""
     from numba.core.types.function_type import CompileResultWAP
 
     (result,) = kernel.overloads.values()

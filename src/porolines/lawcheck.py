@@ -45,6 +45,9 @@ def phi_range(f, stress: float, porosity: float | None) -> float:
     return low
 
 
+_PASSED: set = set()  # (law class, its parameters, stress, porosity) already checked
+
+
 def check_elastic(law: StressLaw, stress: float, porosity: float | None) -> None:
     """Raise :class:`LawError` (one line naming the law and its origin) if
     the elastic part of ``law`` is not zero at phi = 0, not increasing, or
@@ -52,6 +55,17 @@ def check_elastic(law: StressLaw, stress: float, porosity: float | None) -> None
     for stresses down to -``stress`` (units of K) and phi above zero
     porosity (``porosity``: phi_f0, None if unknown)."""
     spring = elastic_law(law)
+    given = spring.parameters
+    key = (type(spring), given.model_dump_json() if hasattr(given, "model_dump_json")
+           else repr(given), stress, porosity)
+    if key in _PASSED:  # the same law over the same range (a fit's runs, a study's)
+        return
+    _check(spring, stress, porosity)
+    _PASSED.add(key)
+
+
+def _check(spring: StressLaw, stress: float, porosity: float | None) -> None:
+    """:func:`check_elastic` of the law that computes the elastic part."""
     said = f"elastic law '{spring.name}' ({spring.origin})"
 
     def f(phi):

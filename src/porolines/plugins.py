@@ -135,13 +135,25 @@ def _failure(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
+_COLLECTED: dict = {}  # (hook, the implementations it calls) -> what they registered
+
+
 def _collect(hook_name: str) -> dict[str, Registered]:
     """Every law registered through ``hook_name``, by name, in the order
-    pluggy calls the plugins."""
-    base, kind = KINDS[hook_name]
+    pluggy calls the plugins; asked again of the same plugins (every
+    Simulation asks), the laws they registered the first time."""
     pm = plugin_manager()
-    called = [impl for impl in getattr(pm.hook, hook_name).get_hookimpls()
-              if not (impl.wrapper or impl.hookwrapper)]
+    impls = getattr(pm.hook, hook_name).get_hookimpls()
+    key = (id(pm), hook_name, tuple((impl.plugin_name, impl.function) for impl in impls))
+    if key not in _COLLECTED:
+        _COLLECTED[key] = _registered(pm, hook_name, impls)
+    return dict(_COLLECTED[key])
+
+
+def _registered(pm, hook_name: str, impls) -> dict[str, Registered]:
+    """:func:`_collect`: each plugin's hook called alone, its laws checked."""
+    base, kind = KINDS[hook_name]
+    called = [impl for impl in impls if not (impl.wrapper or impl.hookwrapper)]
     found: dict[str, Registered] = {}
     for impl in reversed(called):  # pluggy calls them from the last to the first
         origin = pm.origins.get(impl.plugin_name, impl.plugin_name)
