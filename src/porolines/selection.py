@@ -102,14 +102,15 @@ def weights(values: list[float]) -> list[float]:
     return [r / sum(raw) for r in raw]
 
 
-def law_overrides(case: Path, overrides: list[str], law: str) -> list[str]:
-    """The ``--set`` texts that make ``case`` (with ``overrides``) use the
-    stress law ``law``: its name, and of the case's law parameters those
-    the law knows (none added when it is the case's law). CaseError for an
-    unknown law."""
+def law_overrides(case: Path, overrides: list[str], law: str, loaded=None) -> list[str]:
+    """The ``--set`` texts that make ``case`` (with ``overrides``; ``loaded``,
+    if given, is it parsed) use the stress law ``law``: its name, and of the
+    case's law parameters those the law knows (none added when it is the
+    case's law). CaseError for an unknown law."""
     from .plugins import laws
 
-    loaded = load_case(case, overrides)  # loads the case's plugins too
+    if loaded is None:
+        loaded = load_case(case, overrides)  # loads the case's plugins too
     known = laws()
     if law not in known:
         raise CaseError([f"{case}: --compare-laws {law}: no such stress law (laws: "
@@ -142,8 +143,9 @@ def problems(cases: list[Path], data: list[Path], overrides: list[str], fields: 
     if repeated:
         raise CaseError([f"{source}: --compare-laws {repeated[0]}: given twice"])
     found, held = {}, set()
+    base = load_case(cases[0], overrides)  # once for every law (its plugins loaded)
     for law in laws:
-        sets = [*overrides, *law_overrides(cases[0], overrides, law)]
+        sets = [*overrides, *law_overrides(cases[0], overrides, law, base)]
         every = own_fields(cases[0], sets)
         held |= set(fixed) & set(every)
         own = [f for f in every if f not in fields and f not in fixed]
