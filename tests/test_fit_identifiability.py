@@ -254,3 +254,42 @@ def test_profile_intervals_tell_their_progress(workdir):
     assert set(limits) == {200, own + 400} and runs[-1] == result.model_runs > own
     assert all(b >= best[-1] for b in best) and list(runs) == sorted(runs)
     assert all(e.identified and e.interval_method == "profile" for e in result.estimates)
+
+
+def test_a_field_that_changes_nothing_is_held_and_the_others_fitted(workdir, capsys):
+    """Hysteretic data of the injection only (t < 135 s, 1 % noise): the
+    unloading viscosity acts only as the packing relaxes, so the model's
+    areas do not change with it (once exit 1): it is held at its start and
+    marked not identified; K k and eta k are fitted, their intervals
+    covering the truth (1.2e-4, 4e-4); exit 0. Fitted alone, nothing is
+    determined: exit 2."""
+    times = independent_data.TIMES[independent_data.TIMES < 135]
+    clean = independent_data.areas(1.2e-4, 4e-4, 0.4, times=times)
+    data = independent_data.write(workdir / "inj.csv", clean, 0.01, 3, times)
+    sets = [*CELLS, "law.name=hysteretic", "law.parameters.unloading=0.7",
+            "packing.Kk=1.4e-4 Pa*m^2", "packing.etak=3e-4 Pa*s*m^2"]
+    args = ["fit", workdir / "q16.yaml", "--data", data, *[a for s in sets for a in ("--set", s)],
+            "-o", workdir / "i.yaml"]
+    status, out, err = run(capsys, *args, "--fit", "packing.Kk,packing.etak,"
+                           "law.parameters.unloading", "--json")
+    assert status == 0, err
+    report = json.loads(out)
+    kk, etak, unloading = report["parameters"]
+    for entry, truth in ((kk, 1.2e-4), (etak, 4e-4)):
+        assert entry["identified"] and entry["interval_95"][0] < truth < entry["interval_95"][1]
+    assert unloading["identified"] is False and unloading["value"] == 0.7
+    assert unloading["standard_error"] is None and unloading["interval_95"] == [0.0, None]
+    assert unloading["not_identified_because"] == ("the model's areas at the measured times do "
+                                                   "not change with it")
+    assert report["correlations"]["matrix"][0][2] is None and report["correlations"]["matrix"][0][1]
+    assert "warning: law.parameters.unloading is not identified by these data: the model's " \
+           "areas at the measured times do not change with it" in err
+    from porolines.casefile import load_case
+
+    assert load_case(workdir / "i.yaml").law.parameters["unloading"] == 0.7  # held
+    status, out, err = run(capsys, *args, "--fit", "law.parameters.unloading", "--force")
+    assert status == 2 and out == "", err
+    assert err.strip().splitlines()[-1] == (
+        f"porolines: {data}: nothing is determined by these data: law.parameters.unloading: the "
+        "model's areas at the measured times do not change with it; fit fewer fields, or give "
+        "data that constrain them; nothing written")

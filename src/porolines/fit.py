@@ -32,8 +32,11 @@ What a fit says of itself (issue 25):
   10 times its size), is open (its profile did not close), ends at a bound
   of the field, or ends more than a factor ``FAR`` (1000) from its start,
   is reported as not identified by these data, with why, its value and
-  interval not to be trusted. When that is so of every field, nothing is
-  determined: NotDetermined (a CaseError, exit 2), nothing written.
+  interval not to be trusted. A field that changes none of the model's
+  areas at the start (the unloading viscosity without data in relaxation)
+  is held there and so reported, the others fitted (:func:`_without`;
+  joint fits). When no field is determined, nothing is: NotDetermined (a
+  CaseError, exit 2), nothing written.
 - Lack of fit (:func:`lack_of_fit`): the rms residual against the noise
   estimated from the data alone (the median absolute pseudo-residual of
   Gasser, Sroka & Jennen-Steinmetz 1986, :func:`porolines.experiments.noise_level`),
@@ -81,7 +84,7 @@ from .intervals import (check_points, condition_number, correlation_bound,
                         correlations, joint_map, linearised, nonlinear, profile_job, quantile,
                         sequential_map, weakest_combination)
 from . import leastsq
-from .leastsq import Model, Problem, RunLimit, difference_step, minimise
+from .leastsq import Model, Problem, RunLimit, Unchanged, difference_step, minimise
 from .scales import display
 
 DEFAULT_FIELDS = ("packing.Kk", "packing.etak")
@@ -329,7 +332,12 @@ def fit(problem: Problem, method: str = "joint", intervals: str = "auto",
             on_progress(runs, math.sqrt(best) * scale, shown)
     model = Model(problem, executor, limit, told)
     try:
-        result = _fit(model, method, intervals)
+        try:
+            result = _fit(model, method, intervals)
+        except Unchanged as exc:  # fields that change nothing from the start: set aside
+            if method != "joint" or not np.array_equal(exc.x, problem.start):
+                raise
+            result = _without(model, exc.fields, intervals)
     except RunLimit as exc:  # one line: why the fit could not converge, if known
         raise RunLimit("; ".join([str(exc), *early])) from None
     result.warnings[:0] = early
@@ -400,6 +408,39 @@ def _fit(model: Model, method: str, intervals: str) -> FitResult:
     warnings += _approach_warnings(problem, x, fitted) + _early_warnings(problem)
     return FitResult(problem, method, x, estimates, fitted, model.runs, warnings,
                      r, condition_number(jac), weakest=weakest_combination(jac))
+
+
+def _without(model: Model, flat: list[int], intervals: str) -> FitResult:
+    """The joint fit of the problem's fields but ``flat`` (indices), which
+    change none of the model's areas at the start: those are held there
+    (the case's value) and reported not identified, their interval the
+    field's bounds, their correlations NaN. The result's problem is that of
+    the fields fitted; its estimates, correlations and weakest combination
+    are of every field, in their order."""
+    problem = model.problem
+    fields = problem.fields
+    kept = [k for k in range(len(fields)) if k not in flat]
+    held = [Estimate(f.path, f.unit, f.start, math.inf, (f.lower, f.upper), "none", False,
+                     "the model's areas at the measured times do not change with it")
+            for f in (fields[k] for k in flat)]
+    if not kept:
+        return FitResult(problem, "joint", problem.start, held, model.areas([problem.start])[0],
+                         model.runs, [], np.full((len(fields),) * 2, np.nan), math.inf)
+    reduced = Problem(problem.experiments, tuple(fields[k] for k in kept), problem.step)
+    sub = Model(reduced, model.executor, model.limit, model.on_progress)
+    sub.runs, sub._own = model.runs, model._own  # noqa: SLF001 (the runs so far count)
+    result = _fit(sub, "joint", intervals)
+    every = len(fields)
+    matrix = np.full((every, every), np.nan)
+    matrix[np.ix_(kept, kept)] = result.correlations
+    weakest = None
+    if result.weakest is not None:
+        weakest = np.zeros(every)
+        weakest[kept] = result.weakest
+    estimates = dict(zip(kept, result.estimates)) | dict(zip(flat, held))
+    result.estimates = [estimates[k] for k in range(every)]
+    result.correlations, result.weakest = matrix, weakest
+    return result
 
 
 def _hopeless(field, x: float, ends) -> bool:
@@ -632,7 +673,8 @@ def identifiability_line(result: FitResult) -> str:
     """The correlation of each pair of fields and the condition number, one line."""
     fields = [e.path for e in result.estimates]
     pairs = [f"{fields[i]} with {fields[j]} {result.correlations[i, j]:.4g}"
-             for i in range(len(fields)) for j in range(i + 1, len(fields))]
+             for i in range(len(fields)) for j in range(i + 1, len(fields))
+             if np.isfinite(result.correlations[i, j])]  # not of a field held (_without)
     text = f"correlations: {', '.join(pairs)}; " if pairs else ""
     return text + (f"condition number {result.condition:.3g} (of the Jacobian, columns scaled "
                    "to unit length)")
@@ -769,7 +811,7 @@ def report(result: FitResult) -> dict:
     finite = lambda v: float(v) if np.isfinite(v) else None  # noqa: E731
     matrix = [[finite(v) for v in row] for row in result.correlations]
     return {"parameters": [{"field": e.path, "units": e.unit, "value": e.value,
-                            "standard_error": e.standard_error,
+                            "standard_error": finite(e.standard_error),
                             "interval_95": [finite(e.interval[0]), finite(e.interval[1])],
                             "interval": e.interval_method, "identified": e.identified,
                             "not_identified_because": e.why or None,

@@ -42,6 +42,15 @@ class RunLimit(PorolinesError):
     """A fit reached its limit of model runs."""
 
 
+class Unchanged(PorolinesError):
+    """The model's areas do not change with some fields at x: ``fields``
+    (their indices), ``x`` (shape (P,))."""
+
+    def __init__(self, message: str, fields: list[int], x: np.ndarray):
+        super().__init__(message)
+        self.fields, self.x = fields, x
+
+
 def difference_step(rtol: float) -> float:
     """The forward-difference step in x for a solver tolerance ``rtol``:
     about the square root of the relative noise of a model area (taken as
@@ -177,7 +186,7 @@ class Model:
     def jacobian(self, x, free) -> np.ndarray:
         """d residuals / d x for the fields ``free`` (indices), shape
         (M, len(free)), by forward differences (backward at an upper bound);
-        PorolinesError if a run fails or a field changes nothing."""
+        PorolinesError if a run fails, Unchanged if a field changes nothing."""
         x = np.asarray(x, float)
         _, hi = self.problem.bounds
         steps = [self.problem.step * self.problem.scales[j] for j in free]
@@ -189,10 +198,11 @@ class Model:
         if not np.all(np.isfinite(jac)):
             raise PorolinesError(f"a model run failed next to {self._describe(x)}: "
                                  f"{self.failure or 'no model area at some measured times'}")
-        for column, j in zip(jac.T, free):
-            if not np.any(column):
-                raise PorolinesError(f"the model's areas at the measured times do not change with "
-                                     f"{self.problem.fields[j].path}: these data cannot determine it")
+        flat = [j for column, j in zip(jac.T, free) if not np.any(column)]
+        if flat:
+            raise Unchanged(f"the model's areas at the measured times do not change with "
+                            f"{self.problem.fields[flat[0]].path}: these data cannot determine it",
+                            flat, x)
         return jac
 
     def _describe(self, x) -> str:
