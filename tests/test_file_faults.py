@@ -473,3 +473,49 @@ def test_a_full_tmpfs_for_real(tmp_path, whole):
         kept_prefix(folder / "q16.partial.h5", whole)
     finally:
         subprocess.run(["umount", str(folder)], check=True)
+
+
+def test_every_flush_is_on_the_disk_before_the_run_goes_on(workdir, monkeypatch, capsys):
+    """Each flush of a result file is fsynced on the file's descriptor
+    right after it (and before the next output is computed), so a power
+    loss keeps every output up to the last flush; an fsync that fails (EIO)
+    stops the run with one line and keeps what was on the disk."""
+    from porolines import results
+
+    synced, trims = [], []
+    trim, fsync = files.trim, os.fsync
+
+    def trimming(fd, size):
+        trims.append(fd)
+        trim(fd, size)
+
+    def syncing(fd):
+        synced.append((fd, len(trims)))
+        fsync(fd)
+
+    monkeypatch.setattr(results.files, "trim", trimming)
+    monkeypatch.setattr(results.os, "fsync", syncing)
+    status, _, err = run(capsys, "run", workdir / "q16.yaml", "-o", workdir / "r.h5",
+                         "--no-plots")
+    assert status == 0, err
+    flushes = [(fd, k + 1) for k, fd in enumerate(trims)]
+    assert len(flushes) > 3 and set(flushes) <= set(synced)  # each right after its flush
+
+    for first_failing in (1, 3):  # before the first output, and after two flushes
+        calls = []
+
+        def failing(fd):
+            calls.append(fd)
+            if len(calls) >= first_failing:
+                raise OSError(errno.EIO, "Input/output error")
+            fsync(fd)
+
+        monkeypatch.setattr(results.os, "fsync", failing)
+        out = workdir / f"s{first_failing}.h5"
+        status, _, err = run(capsys, "run", workdir / "q16.yaml", "-o", out, "--no-plots")
+        line = one_line(err)
+        assert status == 1 and "Input/output error" in line, line  # the machine's fault
+        if first_failing > 1:  # what the earlier flushes wrote is readable
+            assert "is kept" in line
+            kept, _ = results.read(out.with_name("s3.partial.h5"))
+            assert len(kept) > 0

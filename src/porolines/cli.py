@@ -868,7 +868,7 @@ def main(argv=None) -> ExitCode:
     except FileFault as exc:  # a file or folder that cannot be used, or a full disk
         if args.traceback:
             raise
-        return _fail(str(exc), ExitCode.FAILED if exc.full else ExitCode.BAD_INPUT)
+        return _fail(str(exc), ExitCode.FAILED if exc.machine else ExitCode.BAD_INPUT)
     except PorolinesError as exc:
         if args.traceback:
             raise
@@ -881,7 +881,8 @@ def main(argv=None) -> ExitCode:
             raise
         problem = fault(exc) if isinstance(exc, OSError) else None
         if problem is not None:  # a file the checks before the work did not foresee
-            return _fail(str(problem), ExitCode.FAILED if problem.full else ExitCode.BAD_INPUT)
+            return _fail(str(problem),
+                         ExitCode.FAILED if problem.machine else ExitCode.BAD_INPUT)
         return _fail(f"unexpected {type(exc).__name__}: {exc} (run with --traceback for "
                      "details; if a plugin is involved, check it first)", ExitCode.FAILED)
     finally:  # after an interrupt, the signals that follow it stay ignored until we exit

@@ -32,12 +32,13 @@ FULL = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT})  # the disk, a quota
 
 class FileFault(PorolinesError):
     """A file or folder cannot be read or written as asked; the message
-    names it. ``full``: the disk or a quota is full (the machine's fault,
-    not the input's)."""
+    names it. ``full``: the disk or a quota is full; ``machine``: the
+    machine's fault, not the input's (a full disk, an I/O error)."""
 
-    def __init__(self, message: str, full: bool = False):
+    def __init__(self, message: str, full: bool = False, machine: bool | None = None):
         super().__init__(message)
         self.full = full
+        self.machine = full if machine is None else machine
 
 
 def fault(exc: OSError, path=None) -> FileFault | None:

@@ -364,12 +364,13 @@ class ResultWriter:
             self._create(steady)
             self.file.flush()
             files.trim(self._fd, self.file.id.get_filesize())
+            os.fsync(self._fd)
         except (OSError, RuntimeError) as exc:  # nothing is in it yet: it goes
             self._close()
             with suppress(OSError):
                 self._writing.unlink()
             problem = self._failure(exc, "before the first output")
-            if problem.full:
+            if problem.machine:  # a full disk, an I/O error: not the path's fault
                 raise problem from None
             raise ResultFileError(f"{self.partial}: cannot write the result ({exc})") from None
         self.file.swmr_mode = True
@@ -597,6 +598,7 @@ class ResultWriter:
                 self._write_records()
             self.file.flush()
             files.trim(self._fd, self.file.id.get_filesize())
+            os.fsync(self._fd)  # on the disk before the run goes on: a power loss keeps it
         except (OSError, RuntimeError) as exc:  # h5py raises either
             raise self._failure(exc) from None
         if stop > start:
@@ -661,7 +663,8 @@ class ResultWriter:
         what = f"the result up to t = {self.sim.scales.format('time', kept)} is kept" \
             if kept is not None else "no output is kept"
         fault = files.FileFault(f"{'no space left writing' if full else 'cannot write'} "
-                                f"{self.partial} {when}: {what} ({reason})", full=full)
+                                f"{self.partial} {when}: {what} ({reason})", full=full,
+                                machine=full or code == errno.EIO)
         self._fault = fault
         self._close()
         return fault
