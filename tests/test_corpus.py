@@ -336,13 +336,15 @@ def test_what_became_of_the_files_an_interrupt_stopped(tmp_path):
 @pytest.mark.parametrize("signals", SIGNALS[::3], ids="+".join)
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_an_interrupted_fit_stops_and_writes_nothing(tmp_path, signals, workers):
-    """The fit of docs/fit_example.csv takes some 4 s: interrupted at 2 s,
-    its model run stopped is no failed evaluation, and the fit stops."""
+    """The fit of docs/fit_example.csv on IDA (its model runs some 0.3 s
+    each, the fit well over 10 s; on the compiled integrator it can end in
+    2 s): interrupted at 2 s, its model run stopped is no failed
+    evaluation, and the fit stops."""
     (tmp_path / "q16.yaml").write_text((CASES / "q16.yaml").read_text())
     shutil.copy(CASES.parent / "docs" / "fit_example.csv", tmp_path)
     done = interrupted(["fit", "q16.yaml", "--data", "fit_example.csv", "--set",
-                        "schedule.cycles=1", "--workers", workers, "-o", "f.yaml"], tmp_path, 2.0,
-                       signals)
+                        "schedule.cycles=1", "--set", "numerics.integrator=ida",
+                        "--workers", workers, "-o", "f.yaml"], tmp_path, 2.0, signals)
     assert done.returncode == 130
     assert done.stderr == ("porolines: interrupted: nothing written (the fit writes f.yaml once "
                            "it has finished)\n")
