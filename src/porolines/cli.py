@@ -577,28 +577,24 @@ def cmd_fit(args) -> ExitCode:
 
 
 class _FitLine:
-    """A fit's progress (:class:`porolines.fit.FitProgress`), one line kept
-    current on a terminal (stderr), silent otherwise; warnings go on lines
-    of their own."""
+    """A fit's progress (:class:`porolines.fit.FitProgress`) on one line
+    kept current on a terminal (:class:`porolines.progress.Line`);
+    warnings go on lines of their own."""
 
     def __init__(self, stream, progress):
-        self.stream, self.progress = stream, progress
-        self.live, self.shown = stream.isatty(), False
+        from .progress import Line
+
+        self.line, self.progress = Line(stream), progress
 
     def __call__(self, runs, rms, limit):
-        if self.live:
-            self.stream.write(f"\r\033[K  {self.progress.line(runs, rms, limit)}")
-            self.stream.flush()
-            self.shown = True
+        self.line.show(self.progress.line(runs, rms, limit))
 
     def warn(self, line: str):
-        self.close()
-        print(f"porolines: warning: {line}", file=self.stream)
+        self.line.close()
+        print(f"porolines: warning: {line}", file=self.line.stream)
 
     def close(self):
-        if self.shown:
-            self.stream.write("\n")
-            self.shown = False
+        self.line.close()
 
 
 def _fit_limits(args, problem) -> tuple[float | None, int | None]:
