@@ -1,6 +1,8 @@
 """What the tests share: the paper's numbers, small cases built in Python,
 and the command line run in-process (fixtures are in conftest.py)."""
 
+import subprocess
+import sys
 from pathlib import Path
 
 from porolines.case import Case
@@ -63,3 +65,39 @@ def errors_against_lagrangian(phases, times, a0, case_for, cells=(100, 200), d=2
         a = np.interp(times, sol["time"][keep], sol["cavity radius"][keep])
         errors.append(np.max(np.abs(a / reference - 1)))
     return errors
+
+
+class Holder:
+    """Another process that holds the lock of ``out`` (exclusive, or
+    ``shared``) until it is closed; porolines.files.Busy if it cannot
+    take it."""
+
+    def __init__(self, out: Path, shared: bool = False):
+        code = ("import sys\nfrom porolines import files\n"
+                f"try: k = files.acquire({str(out)!r}, shared={shared})\n"
+                "except files.Busy as e: print('busy', e, flush=True); sys.exit()\n"
+                "print('held', flush=True); sys.stdin.read(); files.release(k)")
+        self.proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True)
+        said = self.proc.stdout.readline().strip()
+        if said.startswith("busy"):
+            from porolines import files
+
+            self.proc.wait()
+            raise files.Busy(said[5:])
+        assert said == "held", said
+        self.pid = self.proc.pid
+
+    def close(self):
+        self.proc.stdin.close()
+        assert self.proc.wait(timeout=60) == 0
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if exc[0] is None:
+            self.close()
+        else:
+            self.proc.kill()
+            self.proc.wait()

@@ -21,7 +21,7 @@ import pytest
 import porolines
 from porolines import files, results
 
-from helpers import CASES, run
+from helpers import CASES, Holder, run
 
 EXE = Path(sys.executable).parent / "porolines"
 LONG = ["--set", "numerics.cells=200", "--set", "schedule.cycles=4"]  # a few seconds
@@ -198,39 +198,6 @@ def same_datasets(a: Path, b: Path) -> None:
         assert names and "grid/xi_faces" in names
         for name in names:
             np.testing.assert_array_equal(fa[name][()], fb[name][()], err_msg=name)
-
-
-class Holder:
-    """Another process that holds the lock of ``out`` (exclusive, or
-    ``shared``) until it is closed."""
-
-    def __init__(self, out: Path, shared: bool = False):
-        code = ("import sys\nfrom porolines import files\n"
-                f"try: k = files.acquire({str(out)!r}, shared={shared})\n"
-                "except files.Busy as e: print('busy', e, flush=True); sys.exit()\n"
-                "print('held', flush=True); sys.stdin.read(); files.release(k)")
-        self.proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, text=True)
-        said = self.proc.stdout.readline().strip()
-        if said.startswith("busy"):
-            self.proc.wait()
-            raise files.Busy(said[5:])
-        assert said == "held", said
-        self.pid = self.proc.pid
-
-    def close(self):
-        self.proc.stdin.close()
-        assert self.proc.wait(timeout=60) == 0
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        if exc[0] is None:
-            self.close()
-        else:
-            self.proc.kill()
-            self.proc.wait()
 
 
 def test_the_lock_itself(tmp_path):

@@ -15,7 +15,7 @@ import porolines
 from porolines import files, results
 from porolines.casefile import load_case
 
-from helpers import CASES
+from helpers import CASES, Holder
 
 EXE = Path(sys.executable).parent / "porolines"
 
@@ -32,34 +32,9 @@ def source(tmp_path) -> Path:
     return out
 
 
-class Holder:
-    """Another process holding the lock of ``out`` (exclusive: a writer's)
-    until closed; Busy if it cannot take it."""
-
-    def __init__(self, out: Path, shared: bool = False):
-        code = ("import sys\nfrom porolines import files\n"
-                f"try: k = files.acquire({str(out)!r}, shared={shared})\n"
-                "except files.Busy as e: print('busy', e, flush=True); sys.exit()\n"
-                "print('held', flush=True); sys.stdin.read(); files.release(k)")
-        self.proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, text=True)
-        said = self.proc.stdout.readline().strip()
-        if said.startswith("busy"):
-            self.proc.wait()
-            raise files.Busy(said[5:])
-        assert said == "held", said
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.proc.stdin.close()
-        self.proc.wait(timeout=60)
-
-
 def lock_free(out: Path) -> bool:
     try:
-        Holder(out).__exit__()
+        Holder(out).close()
     except files.Busy:
         return False
     return True
