@@ -134,16 +134,19 @@ def _initial_step(z, f, t, t_bound, rtol, atol, law, grid, c, work, y1, f1):
 @njit(cache=True, error_model="numpy")
 def _error_norm(K, h, scale, e3, e5):
     """DOP853's error estimate (scipy's _estimate_error_norm): the 5th-order
-    error weighted by the 3rd's, RMS over the unknowns."""
+    error weighted by the 3rd's, RMS over the unknowns. (Row by row, each
+    row of K read in order.)"""
     n = scale.size
+    s5, s3 = np.zeros(n), np.zeros(n)
+    for j in range(STAGES + 1):
+        w5, w3 = e5[j], e3[j]
+        for i in range(n):
+            s5[i] += K[j, i] * w5
+            s3[i] += K[j, i] * w3
     norm5, norm3 = 0.0, 0.0
     for i in range(n):
-        s5, s3 = 0.0, 0.0
-        for j in range(STAGES + 1):
-            s5 += K[j, i] * e5[j]
-            s3 += K[j, i] * e3[j]
-        norm5 += (s5 / scale[i]) ** 2
-        norm3 += (s3 / scale[i]) ** 2
+        norm5 += (s5[i] / scale[i]) ** 2
+        norm3 += (s3[i] / scale[i]) ** 2
     if norm5 == 0.0 and norm3 == 0.0:
         return 0.0
     return abs(h) * norm5 / math.sqrt((norm5 + 0.01 * norm3) * n)
@@ -151,12 +154,16 @@ def _error_norm(K, h, scale, e3, e5):
 
 @njit(cache=True, error_model="numpy")
 def _stage(K, s, a, z, h, ys):
-    """ys = z + h sum_j<s a_j K_j (scipy: y + np.dot(K[:s].T, a[:s]) * h)."""
-    for i in range(z.size):
-        acc = 0.0
-        for j in range(s):
-            acc += K[j, i] * a[j]
-        ys[i] = z[i] + acc * h
+    """ys = z + h sum_j<s a_j K_j (scipy: y + np.dot(K[:s].T, a[:s]) * h),
+    the rows of K summed in order, each read in order."""
+    n = z.size
+    ys[:] = 0.0
+    for j in range(s):
+        w = a[j]
+        for i in range(n):
+            ys[i] += K[j, i] * w
+    for i in range(n):
+        ys[i] = z[i] + ys[i] * h
 
 
 @njit(cache=True, error_model="numpy")
@@ -176,11 +183,14 @@ def _dense(K, F, z_old, z, f, h, law, grid, c, work, ys, tableau):
         F[0, i] = delta
         F[1, i] = h * K[0, i] - delta
         F[2, i] = 2 * delta - h * (f[i] + K[0, i])
-        for r in range(4):
-            acc = 0.0
-            for j in range(16):
-                acc += d_matrix[r, j] * K[j, i]
-            F[3 + r, i] = h * acc
+    for r in range(4):
+        F[3 + r, :] = 0.0
+        for j in range(16):
+            w = d_matrix[r, j]
+            for i in range(n):
+                F[3 + r, i] += w * K[j, i]
+        for i in range(n):
+            F[3 + r, i] *= h
     return 3
 
 
