@@ -44,8 +44,25 @@ def consistent_state(disc: Discretisation, y: np.ndarray, rtol: float, atol: flo
     ``disc.branch``) change; the porosity volumes and the area are kept
     exactly. Raises :class:`InconsistentState` if no stresses satisfy the
     law, or if the branches do not settle."""
-    y = np.array(y, dtype=float)
-    y = _solve_stresses(disc, y, rtol, atol)
+    y = settled(disc, lambda y: _solve_stresses(disc, y, rtol, atol),
+                np.array(y, dtype=float), rtol, atol)
+    # y' of the area is explicit, then y' of the cells given the area's rate
+    yp = np.zeros_like(y)
+    res = np.empty_like(y)
+    disc.residual(0.0, y, yp, res)
+    yp[-1] = -res[-1]
+    disc.residual(0.0, y, yp, res)
+    yp[0:-1:2] = -res[0:-1:2]
+    return y, yp
+
+
+def settled(disc: Discretisation, solve, y: np.ndarray, rtol: float, atol: float):
+    """The active-set iteration of a law with kinks (see the module
+    docstring): ``solve(y)``, y with its stresses solved for on the
+    branches ``disc.branch`` holds, then the branch of each cell leaving it
+    flipped, until none does; y solved (once, for a law without kinks).
+    InconsistentState if the branches do not settle."""
+    y = solve(y)
     sweeps = 0
     while disc.branch is not None:
         leaving = disc.branch_margins(y, rtol, atol) > 0
@@ -56,15 +73,8 @@ def consistent_state(disc: Discretisation, y: np.ndarray, rtol: float, atol: flo
             raise InconsistentState(f"the branches of law '{disc.law.name}' did not settle "
                                     f"after {sweeps - 1} sweeps")
         disc.branch = disc.branch ^ leaving
-        y = _solve_stresses(disc, y, rtol, atol)
-    # y' of the area is explicit, then y' of the cells given the area's rate
-    yp = np.zeros_like(y)
-    res = np.empty_like(y)
-    disc.residual(0.0, y, yp, res)
-    yp[-1] = -res[-1]
-    disc.residual(0.0, y, yp, res)
-    yp[0:-1:2] = -res[0:-1:2]
-    return y, yp
+        y = solve(y)
+    return y
 
 
 def _solve_stresses(disc: Discretisation, y: np.ndarray, rtol: float, atol: float,

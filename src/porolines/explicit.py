@@ -22,6 +22,7 @@ import numpy as np
 from scipy.integrate import DOP853, RK45
 from scipy.optimize import brentq
 
+from .consistent import InconsistentState, settled
 from .errors import PorolinesError
 from .reduced import ReducedModel
 from .phases import Events, Failure, PhaseRunner
@@ -51,12 +52,17 @@ class ExplicitIntegrator(PhaseRunner):
         return self.model(t, z)
 
     def _consistent(self, t, y, where: str):
-        """(y, y') with the stresses of y solved for: exactly, by the
-        reduced model's linear solve, unless the law has kinks, whose
-        branches are found with the stresses (:mod:`porolines.consistent`)."""
-        if self.disc.branch is not None:
-            return super()._consistent(t, y, where)
-        return self.model.solve(self.model.z_of(y))
+        """(y, y') with the stresses of y solved for exactly, by the reduced
+        model's linear solve; for a law with kinks on the branches the
+        active-set iteration of :func:`porolines.consistent.settled` finds
+        with them (the same iteration as IDA's start, each solve exact)."""
+        z = self.model.z_of(y)
+        try:
+            y = settled(self.disc, lambda y: self.model.solve(z)[0], y, self.numerics.rtol,
+                        self.numerics.atol)
+        except InconsistentState as exc:
+            raise Failure(t, f"{where}, {exc}") from None
+        return self.model.solve(z)
 
     def _solver(self, t, z, t_bound):
         """DOP853 from (t, z), its first step the last one taken (a one-step
