@@ -1,16 +1,17 @@
 """The solve time of the shipped q16 and of a 3-cycle run at N = 50 (issue 22,
-goal 3), beside the floor that scipy's stepper puts under them.
+goal 3), beside what scipy's stepper alone costs on the same right-hand side.
 
     python benchmarks/solve_time.py [--rounds 10] [--write [PATH]]
 
-For each case: ``porolines.Simulation(case).solve()`` (the explicit
-integrator, its outputs made on demand, the solution built), and the same
-integrator method (scipy's DOP853, and RK45) stepping porolines' reduced
-right-hand side alone through the same phases, with no events, no outputs
-and no solution (the floor of this design: scipy's per-stage work and our
-right-hand side); and the time of one right-hand side alone, at the state
-of q16 at the end of its first injection. Best of ``--rounds`` rounds, the runs of a round in turn.
-The goals: q16 at most 20 ms, N = 50 at most 5 ms.
+For each case: ``porolines.Simulation(case).solve()`` (``auto``: the
+compiled integrator, its outputs made on demand, the solution built), and
+scipy's DOP853 and RK45 stepping porolines' reduced right-hand side (its
+Python entry, the law called from Python) alone through the same phases,
+with no events, no outputs and no solution (the floor of the explicit
+integrator, which runs that way); and the time of one such right-hand side
+alone, at the state of q16 at the end of its first injection. Best of
+``--rounds`` rounds, the runs of a round in turn. The goals: q16 at most
+20 ms, N = 50 at most 5 ms.
 """
 
 import argparse
@@ -99,9 +100,10 @@ def main():
     lines = [report.machine(), "",
              f"`python benchmarks/solve_time.py` (best of {args.rounds} rounds; load average "
              f"at the start {load:.1f} on {os.cpu_count()} cores): cases/q16.yaml (three "
-             "cycles, 816 outputs at 1 s), `Simulation(case).solve()`, beside scipy's "
-             "stepper on porolines' reduced right-hand side alone (no events, outputs or "
-             "solution).", "",
+             "cycles, 816 outputs at 1 s), `Simulation(case).solve()` (auto: the compiled "
+             "integrator), beside scipy's stepper on porolines' reduced right-hand side "
+             "called from Python (the explicit integrator's floor: no events, outputs or "
+             "solution); one RHS: that Python right-hand side.", "",
              "| cells | porolines s | steps | RHS | one RHS us | DOP853 floor s | RK45 floor s |",
              "|---|---|---|---|---|---|---|"]
     goals = []
@@ -113,8 +115,8 @@ def main():
                      f"{best['RK45 floor']:.4f} |")
         met = "met" if best["porolines"] <= GOALS[cells] else "NOT met"
         goals.append(f"**Goal 3, N = {cells}: {best['porolines'] * 1e3:.1f} ms (goal <= "
-                     f"{GOALS[cells] * 1e3:.0f} ms: {met}); the DOP853 floor alone is "
-                     f"{best['DOP853 floor'] * 1e3:.1f} ms.**")
+                     f"{GOALS[cells] * 1e3:.0f} ms: {met}); scipy's DOP853 alone on the "
+                     f"Python right-hand side takes {best['DOP853 floor'] * 1e3:.1f} ms.**")
     body = "\n".join(lines + [""] + goals)
     print(body)
     if args.write:

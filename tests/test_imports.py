@@ -34,7 +34,7 @@ def test_importing_porolines_loads_nothing_heavy():
 def test_validate_loads_neither_h5py_nor_matplotlib():
     modules = loaded("validate", str(CASE))
     assert {"pint", "pydantic", "scipy"} <= modules  # it validates, and finds the steady state
-    assert not modules & {"h5py", "matplotlib", "sksundae"}
+    assert not modules & {"h5py", "matplotlib", "sksundae", "numba"}  # numba: 0.15 s
     assert "dask" not in modules  # hidden from pint where installed (0.09 s)
 
 

@@ -189,9 +189,9 @@ class CompiledIntegrator(ExplicitIntegrator):
         asks for a few dozen a crossing); by the Python form where the law
         fails there, which names the failure."""
         values = np.empty(self.events.count)
-        status = dop853.run_events_at(self.law, self.grid, self.constants, self.work,
-                                      np.ascontiguousarray(z, dtype=float), values,
-                                      np.empty(z.size))
+        status = dop853.run_events_at()(self.law, self.grid, self.constants, self.work,
+                                        np.ascontiguousarray(z, dtype=float), values,
+                                        np.empty(z.size))
         return values if status == dop853.OK else super()._event_values(z)
 
     def _law_failed(self, t: float) -> None:

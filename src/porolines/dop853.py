@@ -402,7 +402,7 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
             return
 
 
-@njit(types.int64(_LAW, _GRID, _F1, _WORK, _F1, _F1, _F1), cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def events_at(law, grid, c, work, z, values, scratch):
     """The event values at state z (N + 1,) into values, as :func:`march`
     finds them at a step's end (``scratch`` (N + 1,) takes z'); OK, or the
@@ -430,11 +430,18 @@ def first_class(kernel):
     return CompileResultWAP(result)
 
 
-# :func:`march`'s and :func:`events_at`'s compiled code, called without
-# numba's dispatch: the arguments' types are those of their one signature
-# (typing them at every call cost 130 us against 15 us for this entry, on two
-# cores, 16 arguments)
+# :func:`march`'s compiled code, called without numba's dispatch: the
+# arguments' types are those of its one signature (typing them at every call
+# cost 130 us against 15 us for this entry, on two cores, 16 arguments)
 (_compiled,) = march.overloads.values()
 run = _compiled.entry_point
-(_compiled,) = events_at.overloads.values()
-run_events_at = _compiled.entry_point
+
+
+@functools.cache
+def run_events_at():
+    """:func:`events_at`'s compiled code, as :data:`run` is :func:`march`'s:
+    compiled (or loaded from numba's cache, 0.1-0.2 s) when a run first
+    needs it, at an event that crosses zero."""
+    signature = types.int64(_LAW, _GRID, _F1, _WORK, _F1, _F1, _F1)
+    events_at.compile(signature)
+    return events_at.overloads[signature.args].entry_point

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from . import kernel, limits
+from . import limits
 from .consistent import InconsistentState, consistent_state
 from .errors import PorolinesError, SolverError
 from .integrators import INTEGRATORS
@@ -59,6 +59,9 @@ class Events:
         self.disc, self.tol, self.frac = disc, steady_tolerance, closed_fraction
         self.porosity, self.rtol, self.atol = porosity, rtol, atol
         self.phi_zero = np.nan if porosity is None else zero_porosity(porosity)
+        from .kernel import end_events  # numba: only where a run starts
+
+        self._end_events = end_events
         self.active = (False, False)
         switches = 0 if disc.branch is None else disc.branch.size
         self.count = self.ENDS + switches
@@ -70,8 +73,8 @@ class Events:
         a = float(disc.radius(y))
         da_dt = float(disc.radius_rate(a, yp[-1]))
         min_phi = disc.min_phi(y) if self.porosity is not None else 1.0
-        kernel.end_events(a, da_dt, min_phi, disc.a0, self.tol, self.active[0], self.frac,
-                          self.active[1], self.phi_zero, limits.RIM, events[:self.ENDS])
+        self._end_events(a, da_dt, min_phi, disc.a0, self.tol, self.active[0], self.frac,
+                         self.active[1], self.phi_zero, limits.RIM, events[:self.ENDS])
         if self.count > self.ENDS:
             events[self.ENDS:] = self.disc.branch_margins(y, self.rtol, self.atol).ravel()
 
