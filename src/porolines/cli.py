@@ -229,7 +229,7 @@ def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
                      f"(porolines plot {out} makes the plots)", ExitCode.INTERRUPTED)
     name = "cavity radius" if sim.parameters.piston else solution.size_name
     size, quantity = solution[name], solution.quantity(name)
-    show = lambda value: sim.scales.format(quantity, value / sim.scales.unit(quantity)[0])  # noqa: E731
+    show = lambda value: sim.scales.format(quantity, sim.scales.to_model(quantity, value))  # noqa: E731
     said = "piston position" if sim.parameters.piston else name
     if plan is not None:
         print(_continued_line(sim, plan.resume, restart))

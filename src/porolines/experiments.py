@@ -153,15 +153,15 @@ def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experi
                          f"{geometry.name} cell reports its {wanted}: give a column "
                          f"'{wanted} [{DISPLAY[MEASURES[wanted]][1]}]'"])
     starts, rates = _fixed_phases(case, case_path, data_path, times)
-    scale = case.scales().unit(measure)[0]  # m^2 or m^3 per unit of the model
-    cell = float(geometry.size(1.0)) * scale
+    scales = case.scales()
+    cell = scales.from_model(measure, float(geometry.size(1.0)))  # m^2 or m^3
     if np.max(areas) >= cell:
         factor, unit = DISPLAY[MEASURES[measure]]
         raise CaseError([f"{data_path}: column '{measure}': {measure}s up to "
                          f"{np.max(areas) * factor:.4g} {unit} exceed the cell of {case_path} "
                          f"({cell * factor:.4g} {unit}); are the {measure}'s units right?"])
     phase = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(rates) - 1)
-    port = float(geometry.size(case.parameters().a0)) * scale
+    port = scales.from_model(measure, float(geometry.size(case.parameters().a0)))
     if np.min(areas) <= port * (1 + ROUND_OFF):
         below = np.flatnonzero(areas <= port * (1 + ROUND_OFF))
         factor = UNITS.Quantity(1, MEASURES[measure]).to(unit).magnitude

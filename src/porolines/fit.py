@@ -736,7 +736,6 @@ def _shortfall(item: Experiment, changes, areas: np.ndarray) -> float | None:
     if item.measure in PISTON_MEASURES:
         return None
     sim = simulation(item, changes)
-    area_unit = sim.scales.unit(item.measure)[0]
     ends, _ = phase_starts(sim.case)
     best = None
     for k, phase in enumerate(sim.parameters.phases):
@@ -744,7 +743,8 @@ def _shortfall(item: Experiment, changes, areas: np.ndarray) -> float | None:
         if phase.rate <= 0 or inside.size == 0:
             continue
         try:
-            steady = sim.steady_held(phase.control, phase.rate).size * area_unit
+            steady = sim.scales.from_model(item.measure,
+                                           sim.steady_held(phase.control, phase.rate).size)
         except SteadyStateError:
             continue
         short = (steady - areas[inside[-1]]) / (steady - item.port_area)

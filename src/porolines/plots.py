@@ -204,7 +204,7 @@ def area_figure(sol: Solution, steady: dict) -> Figure:
     fig, ax, handles = _time_axes(sol, steady, name, steady.get(stored_name(name), []),
                                   f"{name} [{label}]")
     geometry = sol.kinematics.geometry
-    port = float(geometry.size(sol.kinematics.a0)) * sol.scales.unit(sol.quantity(name))[0] * k
+    port = sol.scales.from_model(sol.quantity(name), float(geometry.size(sol.kinematics.a0))) * k
     ax.axhline(port, color="tab:red", lw=1.2, ls="--")
     formula = geometry.size_formula("a_0")
     handles.append(Line2D([], [], color="tab:red", lw=1.2, ls="--",

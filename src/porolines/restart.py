@@ -81,15 +81,14 @@ def resume_point(sim, previous: Solution, source: str):
     if ended and ran == len(ours):
         raise RestartError(f"{source}: ran all {ran} phases of this case already; "
                            "lengthen the schedule to continue it")
-    factor = previous.scales.unit("time")[0]
-    time = float(previous["time"][last]) / factor
+    time = previous.scales.to_model("time", float(previous["time"][last]))
     h = previous.history
     branch = None if h.branch is None else np.asarray(h.branch[last])
     if ended:
         return Resume(index + 1, time, time, np.asarray(h.y[last]), branch, False), kept
     first = int(np.flatnonzero(previous.phase == index)[0])
-    start = records[index].start / factor if len(records) > index \
-        else float(previous["time"][first]) / factor
+    start = previous.scales.to_model("time", records[index].start if len(records) > index
+                                     else float(previous["time"][first]))
     return Resume(index, start, time, np.asarray(h.y[last]), branch, True), kept
 
 
