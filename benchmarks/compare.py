@@ -27,7 +27,7 @@ the entries of a table are then timed in turn, ROUNDS rounds, and the
 fastest timing of each counts):
 
 1. q16 at N = 400 on one semi-discretisation: porolines (auto, which is
-   DOP853 on the stress-eliminated ODE, and IDA on the DAE) against every
+   DOP853 compiled on the stress-eliminated ODE, and IDA on the DAE) against every
    scipy solve_ivp method (RK45, RK23, DOP853, LSODA, BDF, Radau; BDF and
    Radau with the banded pattern of the local terms as ``jac_sparsity``)
    on two right-hand sides of the same ODE: porolines' own
@@ -453,7 +453,7 @@ def goal_line(what: str, rows: list, ours: dict, target: float) -> str:
 def same_grid(problem: Problem, reference: np.ndarray) -> tuple[list, list]:
     """Table 1: every method on the semi-discretisation at problem.cells."""
     n = problem.cells
-    rows = [("porolines auto (DOP853, reduced ODE)",
+    rows = [("porolines auto (compiled DOP853, reduced ODE)",
              matched(lambda rtol: porolines_run(problem, rtol, "auto"), reference)),
             ("porolines IDA (DAE)", matched(lambda rtol: porolines_run(problem, rtol, "ida"), reference))]
     for system in (PorolinesODE, ResidualODE):
@@ -478,7 +478,8 @@ def own_grids(problem: Problem, reference: np.ndarray, grids: tuple, fine_grids:
     """Table 2: porolines and the Lagrangian code, each at its cheapest grid and rtol."""
     rows = [(f"porolines {name}", cheapest(lambda rtol, n, i=integrator: porolines_run(
                 problem, rtol, i, n), grids, reference))
-            for name, integrator in (("auto (DOP853, reduced ODE)", "auto"), ("IDA (DAE)", "ida"))]
+            for name, integrator in (("auto (compiled DOP853, reduced ODE)", "auto"),
+                                     ("IDA (DAE)", "ida"))]
     for method in ("DOP853", "RK45", "LSODA"):
         def runner(rtol, cells, m=method):
             run = scipy_run(LagrangianODE(problem, cells), problem, m, rtol)
@@ -510,7 +511,7 @@ def fine_grids(problem: Problem, sizes: tuple, order: float, reference: np.ndarr
     N, and beside them the hand-written Lagrangian code (DOP853) on as many
     cells: nodes that move with the solid have no advection relative to
     their grid."""
-    lines = ["| N | auto (DOP853) steps | auto s | auto us/step | auto error | IDA steps | IDA s | "
+    lines = ["| N | auto (compiled DOP853) steps | auto s | auto us/step | auto error | IDA steps | IDA s | "
              "IDA us/step | IDA error | Lagrangian DOP853 steps | Lagrangian s | Lagrangian error |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     found = {}
@@ -530,7 +531,7 @@ def fine_grids(problem: Problem, sizes: tuple, order: float, reference: np.ndarr
             + f" | {nodes['steps']} | {nodes['wall']:.3f} | {error(nodes, reference):.1e} |")
     lines.append("")
     first, last = sizes[0], sizes[-1]
-    for k, name in enumerate(("auto (DOP853)", "IDA")):
+    for k, name in enumerate(("auto (compiled DOP853)", "IDA")):
         growth = found[last][k]["steps"] / found[first][k]["steps"]
         per_step = [found[n][k]["wall"] / found[n][k]["steps"] for n in sizes]
         slope = float(np.polyfit(np.log(sizes), np.log(per_step), 1)[0])
@@ -616,25 +617,25 @@ def stiffness_line(problem: Problem, at: float, rtol: float) -> str:
 
 # -- the report --------------------------------------------------------------------
 
-ANALYSIS = """Why goal 1 is out of reach: porolines' default integrator for q16 is DOP853 on
-the stress-eliminated ODE, which is what a user gets by handing the same
-right-hand side to scipy's DOP853 (or RK45, LSODA): the first section shows
-them side by side, at about the same number of right-hand sides. On the same
-right-hand side the ratio is about 1 by construction; 3x would need an
-integrator that reaches the error with a third of the evaluations, and for
-this non-stiff problem DOP853 already takes about 50 steps for six phases.
-What porolines adds is the phase loop (events located on the dense output,
-outputs made on demand). Against a user's right-hand side built from the DAE
-residual, porolines' gain is the cost of its right-hand side (compiled: one
-Thomas solve instead of two residual calls and a banded solve). SUNDIALS
-CVODE's Adams method (scikit-sundae, which needs a linear solver for it:
-GMRES) on the same right-hand side is in the first section too. The
-Lagrangian code here (tests/lagrangian.py's discretisation) has no
-moving-grid advection term, so its step count does not grow with its grid;
-its grid error is larger at the same number of cells (the N column). The
-tuned peer of benchmarks/peer.py, whose flux quadrature is exact for the
-steady state, needs fewer cells than porolines: see "Work-precision against
-an independent peer".
+ANALYSIS = """On the same right-hand side: porolines' default integrator for q16 is the
+compiled one, scipy's DOP853 written out in numba with the law's kernels
+inside, which takes the steps scipy's DOP853 takes on porolines' reduced
+right-hand side (the first section shows them side by side, at about the
+same number of right-hand sides). What it saves is every Python call: of a
+stage, of the law, of the step; a user handing that right-hand side to
+scipy's DOP853 (or RK45, LSODA) pays them. 3x over scipy's fastest on the
+same right-hand side, at the same number of evaluations, is whatever the
+Python calls cost beside the arithmetic. Against a user's right-hand side
+built from the DAE residual, porolines' gain is the cost of its
+right-hand side as well (one Thomas solve instead of two residual calls and
+a banded solve). SUNDIALS CVODE's Adams method (scikit-sundae, which needs a
+linear solver for it: GMRES) on the same right-hand side is in the first
+section too. The Lagrangian code here (tests/lagrangian.py's
+discretisation) has no moving-grid advection term, so its step count does
+not grow with its grid; its grid error is larger at the same number of
+cells (the N column). The tuned peer of benchmarks/peer.py, whose flux
+quadrature is exact for the steady state, needs fewer cells than porolines:
+see "Work-precision against an independent peer".
 
 Why goal 2 is out of reach: on the Landau grid the solid moves relative to the
 faces (the advection line under the fine-grid table: fastest near the wall,
