@@ -106,9 +106,9 @@ class CompiledIntegrator(ExplicitIntegrator):
         k_out = int(np.floor(t0 / interval + 1e-9)) + 1  # outputs at k * interval
         while True:
             times = np.arange(k_out, k_out + BUFFER) * interval
-            dop853.run(dop853.TABLEAU, self.law, self.grid, c, self.work, self.z, self.f, self.z_old,
-                         self.atol, times, self.out, self.event_values, self.K, self.F, clock,
-                         counts)
+            dop853.run(dop853.TABLEAU, self.law, self.grid, c, self.work, self.z, self.f,
+                       self.z_old, self.atol, times, self.out, self.event_values, self.K, self.F,
+                       clock, counts)
             self._count()
             filled = int(counts[dop853.FILLED])
             if filled:
