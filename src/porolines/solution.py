@@ -26,16 +26,6 @@ REASONS = ("duration", "steady", "closed", "limit: zero porosity", "limit: rim",
 
 
 @dataclass(frozen=True)
-class Variable:
-    """One output variable: values (time first) and their units."""
-
-    values: np.ndarray
-    units: str
-    description: str
-    quantity: str = "1"  # length, area, time, ... (porolines.scales)
-
-
-@dataclass(frozen=True)
 class PhaseRecord:
     """One phase of a run: its name, start and end (in the solution's time
     units) and the reason it ended (one of ``REASONS``)."""
@@ -171,12 +161,6 @@ class Solution:
 
     def quantity(self, name: str) -> str:
         return VARIABLES[name].quantity
-
-    @property
-    def variables(self) -> dict[str, Variable]:
-        """Every variable with its values and units (derives every field)."""
-        return {name: Variable(self[name], self.units(name), VARIABLES[name].description,
-                               self.quantity(name)) for name in self.names}
 
     def field(self, name: str, rows=slice(None)) -> np.ndarray:
         """Field ``name`` at outputs ``rows``, in result units, shape (rows, N)."""
