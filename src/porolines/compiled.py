@@ -21,7 +21,6 @@ from .errors import PorolinesError
 from .explicit import ExplicitIntegrator
 from .limits import zero_porosity
 from .phases import Failure
-from .reduced import WALLS
 
 if TYPE_CHECKING:  # annotations only: the case imports the integrators' table
     from .case import PhaseSpec
@@ -61,18 +60,19 @@ class CompiledIntegrator(ExplicitIntegrator):
         floor = -1.0 if porosity is None else zero_porosity(porosity)
         lawkernels.check(disc.law, compiled, np.linspace(0.999 * floor, 0.5, 301))
         (elastic, p_elastic), (viscosity, p_viscosity), (switching, p_switching) = compiled
-        grid, n = disc.grid, disc.grid.cells
+        n = disc.grid.cells
         # the branches held, 1.0 where branch k of a cell holds (disc.branch, kept in step)
         self.branch = np.zeros((0, n) if disc.branch is None else disc.branch.shape)
         self.law = (dop853.first_class(elastic), p_elastic, dop853.first_class(viscosity),
                     p_viscosity, dop853.first_class(switching), p_switching, self.branch)
+        g = disc.constants
         self.grid = tuple(np.ascontiguousarray(x, dtype=float) for x in (
-            grid.faces, disc.v0, disc._face_weight, disc._one_minus_xi, disc._inv_dxc))
+            g.faces, g.v0, g.face_weight, g.one_minus_xi, g.inv_dxc))
         self.constants = np.zeros(dop853.CONSTANTS)
         c = self.constants
         c[dop853.A0], c[dop853.D] = disc.a0, disc.d
-        c[dop853.INV_WALL], c[dop853.RIM_DISTANCE] = disc._inv_wall, 1.0 - grid.centres[-1]
-        c[dop853.WALL], c[dop853.RTOL] = WALLS.index(disc.piston), self.numerics.rtol
+        c[dop853.INV_WALL], c[dop853.RIM_DISTANCE] = g.inv_wall, g.rim_distance
+        c[dop853.WALL], c[dop853.RTOL] = g.wall, self.numerics.rtol
         c[dop853.STEADY_TOL], c[dop853.CLOSED_FRAC] = self.events.tol, self.events.frac
         c[dop853.PHI_ZERO], c[dop853.RIM] = self.events.phi_zero, limits.RIM
         c[dop853.BUDGET_STEPS] = 1 if stop is not None else BUDGET_STEPS

@@ -25,9 +25,6 @@ from .errors import LawError, PorolinesError
 from .laws import evaluate
 from .residual import Discretisation, law_arguments
 
-WALLS = (None, "impermeable", "drained")  # the kernel's code of each wall (Kinematics.piston)
-
-
 class ReducedModel:
     """The ODE of a discretisation whose law is linear in the rate.
 
@@ -40,10 +37,10 @@ class ReducedModel:
             raise ValueError(f"law '{disc.law.name}' has no viscosity linear in the rate")
         self.disc = disc
         self.calls = self.evaluations = 0
-        grid = disc.grid
-        self._grid = (WALLS.index(disc.piston), disc.d, disc.a0, disc._one_minus_xi,
-                      disc._inv_wall, disc._inv_dxc, 1.0 - grid.centres[-1], disc.v0)
-        self._one = _Arrays(1, grid.cells + 1)  # the work arrays of one state
+        g = self._constants = disc.constants
+        self._grid = (g.wall, disc.d, disc.a0, g.one_minus_xi, g.inv_wall, g.inv_dxc,
+                      g.rim_distance, g.v0)
+        self._one = _Arrays(1, disc.grid.cells + 1)  # the work arrays of one state
         # (z, what is held, branches, sigma, z') of the last state; branches are
         # compared by identity: every change of them assigns a new array
         self._last = None
@@ -71,7 +68,8 @@ class ReducedModel:
         self.evaluations += 1
         z = np.ascontiguousarray(z, dtype=float)
         w = self._one if z.shape[0] == 1 else _Arrays(*z.shape)
-        if kernel.porosity(z, d.a0, d.d, d.grid.faces, d.v0, d._face_weight,
+        g = self._constants
+        if kernel.porosity(z, d.a0, d.d, g.faces, g.v0, g.face_weight,
                            w.a, w.r_f, w.volumes, w.phi, w.phi_face) != kernel.OK:
             return None
         elastic, viscosity = self._law(w.phi)

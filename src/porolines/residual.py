@@ -50,6 +50,7 @@ keeps it to round-off whatever the Newton tolerance.
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -110,6 +111,26 @@ class State:
         return self.rv / self.geometry.area_factor(self.r_faces)
 
 
+WALLS = (None, "impermeable", "drained")  # the kernels' code of each wall (Kinematics.piston)
+
+
+class GridConstants(NamedTuple):
+    """What the compiled kernels (:mod:`porolines.kernel`) take of a grid,
+    all independent of the state: the faces xi_j (N + 1,), the cell volumes
+    at a0 (N,), the weights that interpolate centres to interior faces
+    (N - 1,), 1 - xi_j (N + 1,), 1 / (xc_{i+1} - xc_i) (N - 1,), the wall's
+    conductance factor, 1 - xc_{N-1}, and the wall's code (:data:`WALLS`)."""
+
+    faces: np.ndarray
+    v0: np.ndarray
+    face_weight: np.ndarray
+    one_minus_xi: np.ndarray
+    inv_dxc: np.ndarray
+    inv_wall: float
+    rim_distance: float
+    wall: int
+
+
 class Kinematics:
     """The Landau-mapped grid of cells for a port radius a0 in a geometry,
     and what a state (y, y') means on it, without any law: the one place
@@ -135,6 +156,13 @@ class Kinematics:
         self._inv_wall = 0.0 if piston == "impermeable" else 1 / xc[0]
         # linear interpolation weights from centres to interior faces (independent of a)
         self._face_weight = (xi[1:-1] - xc[:-1]) * self._inv_dxc
+
+    @property
+    def constants(self) -> GridConstants:
+        """The grid's constants as the compiled kernels take them."""
+        return GridConstants(self.grid.faces, self.v0, self._face_weight, self._one_minus_xi,
+                             self._inv_dxc, self._inv_wall, 1.0 - self.grid.centres[-1],
+                             WALLS.index(self.piston))
 
     @property
     def size(self) -> int:
