@@ -9,6 +9,8 @@ own accuracy is checked against the independent solvers wherever ``auto``
 picks it (tests/test_geometry.py, test_piston.py, test_accuracy.py, ...).
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -309,3 +311,31 @@ def test_a_law_error_inside_the_compiled_march(tmp_path, fresh_plugins):
     assert said[0] == said[1] and "returned viscosity = nan" in said[0]  # the Python form's
     times = [float(message.split("at t = ")[1].split()[0]) for message in messages]
     assert times[0] == pytest.approx(times[1], rel=1e-4)  # the failing stage's time
+
+
+def test_a_single_file_plugins_kernels_are_cached_between_processes(tmp_path):
+    """A case's plugin file is loaded under a name of its own in
+    sys.modules, so numba caches its kernels beside it: a second process
+    loads them (its run the same to the last bit) instead of compiling."""
+    import subprocess
+    import sys
+
+    plugin = tmp_path / "soft.py"
+    plugin.write_text(LAWS.replace("{kernel_stiffness}", "2.0"))
+    script = ("import sys, numpy as np, porolines\n"
+              "sys.path.insert(0, %r)\n"
+              "from helpers import dimensionless_case, q16_phases\n"
+              "case = dimensionless_case(q16_phases(10.0, 10.0), beta=3.0, law='soft', cells=30,"
+              " output_interval=1.0)\n"
+              "case = case.model_copy(update={'plugins': [%r]})\n"
+              "s = porolines.solve(case)\n"
+              "assert s.stats['integrator'] == 'compiled'\n"
+              "print(repr(float(s['cavity radius'][-1])))\n") % (
+        str(Path(__file__).parent), str(plugin))
+    first, second = (subprocess.run([sys.executable, "-c", script], capture_output=True,
+                                    text=True, timeout=300) for _ in range(2))
+    assert first.returncode == 0, first.stderr
+    assert second.returncode == 0, second.stderr
+    assert first.stdout == second.stdout
+    cached = {p.name.split("-")[0] for p in (tmp_path / "__pycache__").glob("*.nbi")}
+    assert {"soft.soft_elastic", "soft.soft_viscosity"} <= cached

@@ -84,7 +84,9 @@ class LawKernel:
     def compiled(self):
         """The numba dispatcher, compiled with its signature: cached on disk
         where its module can be imported by name (numba's cache imports it
-        again), compiled in each process for a single-file plugin's."""
+        again: an installed package's, or a single-file plugin's, which
+        porolines.plugins.load_file puts in sys.modules), else compiled in
+        each process."""
         if self._compiled is None:
             from numba import njit
 

@@ -20,9 +20,11 @@ and every wrapper (so a wrapper wraps each plugin's call), with a
 """
 
 import functools
+import hashlib
 import importlib
 import importlib.util
 import os
+import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import NamedTuple
@@ -118,11 +120,17 @@ def load_file(path: str | Path) -> None:
         raise PluginError(f"plugin file {path} does not exist")
     if path.suffix != ".py":
         raise PluginError(f"plugin file {path} is not a Python file: give a .py file")
-    spec = importlib.util.spec_from_file_location(f"porolines_file_plugin_{path.stem}", path)
+    # a name of its own per path, in sys.modules: what imports the module again by
+    # name finds it (numba's cache of a law's compiled kernels, porolines.lawkernels)
+    digest = hashlib.sha1(str(path).encode()).hexdigest()[:12]
+    spec = importlib.util.spec_from_file_location(
+        f"porolines_file_plugin_{path.stem}_{digest}", path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
     try:
         spec.loader.exec_module(module)
     except (Exception, SystemExit) as exc:
+        del sys.modules[spec.name]
         raise PluginError(f"plugin file {path} failed to import: {_failure(exc)}") from None
     pm.add(module, name, f"file {path}")
 
