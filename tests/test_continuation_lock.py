@@ -118,3 +118,19 @@ def test_two_continuations_of_one_source_in_one_process(source, tmp_path):
     assert meanwhile == [f"{partial}: a writer of this process is writing it; continue from it "
                          "once it has ended"]
     assert not partial.exists() and lock_free(source)
+
+
+def test_a_writer_of_this_process_is_refused_while_a_continuation_reads_its_output(source):
+    """The check is the writer's own (results._claim), not only a solve's: a
+    ResultWriter made in user code for the result a continuation of this
+    process reads is refused, one line, and may write once that
+    continuation is dropped."""
+    plan = porolines.Simulation(case(2)).continuation(source)
+    with pytest.raises(files.Busy) as refused:
+        results.ResultWriter(source, porolines.Simulation(case(1)))
+    assert str(refused.value) == (f"{source}: a continuation of this process reads it (to "
+                                  "continue it); write to another file, or once that run has "
+                                  "ended")
+    del plan
+    gc.collect()
+    results.ResultWriter(source, porolines.Simulation(case(1))).abandon()

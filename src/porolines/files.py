@@ -259,6 +259,25 @@ def _upgrade(hold: _Hold, lock: Path, path: Path, busy: str) -> None:
     _write_pid(hold.fd)
 
 
+# the results that continuations of this process read (their lock files):
+# how many continuations hold each (porolines.simulation.Simulation.continuation)
+_CONTINUING: dict[Path, int] = {}
+
+
+def continuing(path, change: int) -> None:
+    """Count one more (``change`` 1) or one fewer (-1) continuation of this
+    process reading the result ``path``."""
+    lock = lock_path(path)
+    _CONTINUING[lock] = _CONTINUING.get(lock, 0) + change
+    if not _CONTINUING[lock]:
+        del _CONTINUING[lock]
+
+
+def continuations_reading(path) -> int:
+    """How many continuations of this process read the result ``path``."""
+    return _CONTINUING.get(lock_path(path), 0)
+
+
 def lock_path(path) -> Path:
     """The lock file of the output ``path`` (:func:`locked`): one for every
     path to it (the folder resolved)."""

@@ -315,10 +315,10 @@ class ResultWriter:
     """
 
     def __init__(self, path: Path, sim, steady: dict | None = None, fields=None,
-                 partial: Path | None = None):
+                 partial: Path | None = None, continuing: bool = False):
         self.path, self.sim = Path(path), sim
         self.partial = partial or partial_path(self.path)
-        self._lock = _claim(self.path)  # before anything is read or written
+        self._lock = _claim(self.path, continuing)  # before anything is read or written
         try:
             self._start(steady, fields)
         except BaseException:
@@ -772,14 +772,19 @@ class _NoRoom(Exception):
 _WRITERS: set = set()  # the outputs a writer of this process writes (their lock files)
 
 
-def _claim(path: Path):
+def _claim(path: Path, continuing: bool = False):
     """The lock of the output ``path`` for its writer
     (:func:`porolines.files.acquire`), and the output marked as written by
-    this process: a second writer is refused, in this process or another."""
+    this process: a second writer is refused, in this process or another,
+    and so is a writer of a result that a continuation of this process
+    reads (but the one continuing it there, ``continuing``)."""
     key = files.lock_path(path)
     if key in _WRITERS:
         raise files.Busy(f"{path}: another writer of this process is writing it; "
                          "write to another file")
+    if files.continuations_reading(path) > continuing:
+        raise files.Busy(f"{path}: a continuation of this process reads it (to continue it); "
+                         "write to another file, or once that run has ended")
     lock = files.acquire(path, busy="wait for it to end, or write to another file")
     _WRITERS.add(key)
     return lock

@@ -164,10 +164,8 @@ class Simulation:
         try:
             if plan is not None:
                 _reading(plan)  # held since continuation(); taken again for a plan solved again
-            if output is not None:
-                _no_other_reader(Path(output), plan)
-            sink = Recording() if output is None else \
-                results.ResultWriter(output, self, steady, fields)
+            sink = Recording() if output is None else results.ResultWriter(
+                output, self, steady, fields, continuing=_own_source(Path(output), plan))
             try:
                 if previous is not None:
                     replay(previous, sink, kept, [p.name for p in self.parameters.phases])
@@ -233,11 +231,6 @@ class Simulation:
         return results.read(sink.finish(completed, stats), lazy=True)[0]
 
 
-# The locks of the results that continuations of this process read (the
-# lock files of their outputs): how many continuations hold each
-_READING: dict[Path, int] = {}
-
-
 class _SourceHold:
     """A continuation's hold of the shared lock of the result file ``path``
     it continues (``where`` names it; None: a solution in memory, nothing
@@ -260,7 +253,8 @@ class _SourceHold:
         self.key = files.acquire(output, shared=True,
                                  busy=f"continue from {self.where} once it has ended")
         self.lock, self.held = lock, True
-        _READING[lock] = _READING.get(lock, 0) + 1
+        files.continuing(output, 1)
+        self.output = output
 
     def release(self) -> None:
         from . import files
@@ -268,9 +262,7 @@ class _SourceHold:
         if not self.held:
             return
         self.held = False
-        _READING[self.lock] -= 1
-        if not _READING[self.lock]:
-            del _READING[self.lock]
+        files.continuing(self.output, -1)
         files.release(self.key)
 
 
@@ -301,15 +293,11 @@ def _done_reading(plan) -> None:
         hold.release()
 
 
-def _no_other_reader(output: Path, plan) -> None:
-    """Busy if a continuation of this process other than ``plan`` reads the
-    result ``output`` (or its partial file): a writer would replace what it
-    continues."""
+def _own_source(output: Path, plan) -> bool:
+    """Whether ``plan`` (or None) is a continuation of this process that
+    reads the result ``output``: its solve may write there (the writer's
+    check, porolines.results._claim)."""
     from . import files
 
-    lock = files.lock_path(output)
     hold = getattr(plan, "_source_hold", None)
-    own = hold is not None and hold.held and hold.lock == lock
-    if _READING.get(lock, 0) > own:
-        raise files.Busy(f"{output}: a continuation of this process reads it (to continue it); "
-                         "write to another file, or once that run has ended")
+    return hold is not None and hold.held and hold.lock == files.lock_path(output)
