@@ -229,17 +229,15 @@ def test_kernels_against_their_methods():
 
 def test_choice_of_integrator(tmp_path, fresh_plugins):
     """auto takes the compiled integrator where it applies, the explicit
-    one for a permeability law or a law without a compiled form, and says
-    why the compiled one cannot be asked for there."""
+    one for a law without a compiled form, and says why the compiled one
+    cannot be asked for there."""
     base = dict(beta=5.0, cells=40)
     assert porolines.Simulation(dimensionless_case(q16_phases(), **base)).integrator == "compiled"
     switches = dimensionless_case(q16_phases(), law="hysteretic",
                                   law_parameters={"unloading": 0.3}, **base)
     assert porolines.Simulation(switches).integrator == "compiled"
     kozeny = dimensionless_case(q16_phases(), permeability="kozeny-carman", porosity=0.5, **base)
-    assert porolines.Simulation(kozeny).integrator == "explicit"
-    with pytest.raises(porolines.PorolinesError, match="permeability is not constant"):
-        porolines.Simulation(with_integrator(kozeny, "compiled"))
+    assert porolines.Simulation(kozeny).integrator == "compiled"
     plain = tmp_path / "plain.py"  # the law of LAWS without its kernels
     plain.write_text(LAWS.replace("def elastic_kernel", "def _elastic_kernel"))
     case = soft_case(tmp_path, 2.0).model_copy(update={"plugins": [str(plain)]})
@@ -339,3 +337,57 @@ def test_a_single_file_plugins_kernels_are_cached_between_processes(tmp_path):
     assert first.stdout == second.stdout
     cached = {p.name.split("-")[0] for p in (tmp_path / "__pycache__").glob("*.nbi")}
     assert {"soft.soft_elastic", "soft.soft_viscosity"} <= cached
+
+
+PERMEABILITY = '''
+import numpy as np
+from porolines import PermeabilityLaw, hookimpl, law_kernel
+
+
+@law_kernel
+def open_relative(phi, params, out):
+    for i in range(phi.size):
+        out[i] = np.exp(params[0] * phi[i])
+
+
+class Open(PermeabilityLaw):
+    """k/k0 = exp(c phi)."""
+    name = "open"
+    def relative(self, phi):
+        return np.exp(3.0 * phi)
+    def relative_kernel(self):
+        return open_relative, np.array([{rate}])
+
+
+@hookimpl
+def porolines_register_permeabilities(register):
+    register(Open)
+'''
+
+
+@pytest.mark.parametrize("permeability", ["kozeny-carman", "open"])
+def test_a_permeability_law_in_compiled_code(tmp_path, fresh_plugins, permeability):
+    """Kozeny-Carman's compiled k/k0, and a third party's, at the interior
+    faces and in the last cell (the rim's conductance under a held
+    pressure): the run of the explicit integrator, which asks the Python
+    law; a kernel that departs from its law is refused, naming it."""
+    plugin = tmp_path / "open.py"
+    plugin.write_text(PERMEABILITY.replace("{rate}", "3.0"))
+    phases = [dict(rate=ALPHA, duration=40.0), dict(pressure=0.02, duration=20.0),
+              dict(rate=0.0, duration=40.0)]
+    case = dimensionless_case(phases, beta=5.0, permeability=permeability, porosity=0.5,
+                              cells=60, output_interval=0.5, rtol=1e-8)
+    case = case.model_copy(update={"plugins": [str(plugin)]})
+    assert porolines.Simulation(case).integrator == "compiled"
+    compiled, explicit = both(case)
+    assert_same_run(compiled, explicit, 1e-8)
+    constant = porolines.solve(dimensionless_case(phases, beta=5.0, porosity=0.5, cells=60,
+                                                  output_interval=0.5, rtol=1e-8))
+    assert np.max(np.abs(compiled["cavity radius"] / constant["cavity radius"] - 1)) > 1e-3
+    if permeability == "open":
+        plugin.write_text(PERMEABILITY.replace("{rate}", "3.001"))
+        from porolines.plugins import plugin_manager
+
+        plugin_manager.cache_clear()
+        with pytest.raises(porolines.LawError, match="permeability law 'open'.*relative_kernel"):
+            porolines.solve(case)

@@ -54,17 +54,22 @@ class CompiledIntegrator(ExplicitIntegrator):
         super().__init__(sim, sink, progress, stop)
         disc = self.disc
         compiled = lawkernels.kernels(disc.law)
-        if compiled is None or disc.permeability is not None:
+        relative = lawkernels.relative(disc.permeability)
+        if compiled is None or relative is None:
             raise ValueError(f"law '{disc.law.name}' has no compiled form for this case")
         porosity = self.events.porosity
         floor = -1.0 if porosity is None else zero_porosity(porosity)
-        lawkernels.check(disc.law, compiled, np.linspace(0.999 * floor, 0.5, 301))
+        reached = np.linspace(0.999 * floor, 0.5, 301)
+        lawkernels.check(disc.law, compiled, reached)
+        if disc.permeability is not None:
+            lawkernels.check_relative(disc.permeability, relative, reached)
         (elastic, p_elastic), (viscosity, p_viscosity), (switching, p_switching) = compiled
         n = disc.grid.cells
         # the branches held, 1.0 where branch k of a cell holds (disc.branch, kept in step)
         self.branch = np.zeros((0, n) if disc.branch is None else disc.branch.shape)
         self.law = (dop853.first_class(elastic), p_elastic, dop853.first_class(viscosity),
-                    p_viscosity, dop853.first_class(switching), p_switching, self.branch)
+                    p_viscosity, dop853.first_class(switching), p_switching, self.branch,
+                    dop853.first_class(relative[0]), relative[1])
         g = disc.constants
         self.grid = tuple(np.ascontiguousarray(x, dtype=float) for x in (
             g.faces, g.v0, g.face_weight, g.one_minus_xi, g.inv_dxc))
@@ -78,6 +83,7 @@ class CompiledIntegrator(ExplicitIntegrator):
         c[dop853.BUDGET_STEPS] = 1 if stop is not None else BUDGET_STEPS
         c[dop853.MAX_SINCE] = self.numerics.max_steps_per_output
         c[dop853.ATOL] = self.events.atol
+        c[dop853.PERMEABLE] = disc.permeability is not None
         two = [np.empty((1, m)) for m in (n + 1, n, n, n - 1, n, n)]
         two += [np.ones((1, n - 1)), np.empty((1, n)), np.empty((1, n + 1))]
         self.work = (tuple(two), (np.empty(1), np.ones(1), np.empty(1)))

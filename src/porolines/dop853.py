@@ -43,10 +43,11 @@ STATUS, STEPS, CALLS, FILLED, SINCE, FRESH, PENDING = range(7)
 T, T_OLD, H_ABS, T_BOUND, T_END, H = range(6)
 # constants: the grid's and the held values (porolines.kernel.rates), rtol,
 # the end events' settings (porolines.kernel.end_events), step budgets
-# (and the stresses' atol, for the switches' margins)
+# (and the stresses' atol, for the switches' margins; 1 where k/k0 varies)
 (A0, D, INV_WALL, RIM_DISTANCE, WALL, ALPHA, PRESSURE, VELOCITY, RTOL, STEADY_TOL,
- STEADY_ON, CLOSED_FRAC, CLOSED_ON, PHI_ZERO, RIM, BUDGET_STEPS, MAX_SINCE, ATOL) = range(18)
-CONSTANTS = 18
+ STEADY_ON, CLOSED_FRAC, CLOSED_ON, PHI_ZERO, RIM, BUDGET_STEPS, MAX_SINCE, ATOL,
+ PERMEABLE) = range(19)
+CONSTANTS = 19
 EVENTS = 4  # end events: steady, closed, zero porosity, rim (porolines.phases.Events)
 # then one per switch and cell (porolines.residual.Discretisation.branch_margins)
 
@@ -69,8 +70,9 @@ _F1, _F2, _I1 = types.float64[::1], types.float64[:, ::1], types.int64[::1]
 _ELASTIC = types.FunctionType(types.void(_F1, _F1, _F1))
 _VISCOSITY = types.FunctionType(types.void(_F1, _F1, _F2, _F1, _F1))
 _SWITCHING = types.FunctionType(types.void(_F1, _F1, _F1, _F2))
-# the law: its kernels and their params, and the branches (switches, N) held
-_LAW = types.Tuple((_ELASTIC, _F1, _VISCOSITY, _F1, _SWITCHING, _F1, _F2))
+# the law: its kernels and their params, the branches (switches, N) held, and
+# the permeability law's k/k0 and its params (porolines.lawkernels)
+_LAW = types.Tuple((_ELASTIC, _F1, _VISCOSITY, _F1, _SWITCHING, _F1, _F2, _ELASTIC, _F1))
 _GRID = types.UniTuple(_F1, 5)  # faces, v0, face weights, 1 - xi, 1 / dxc
 _WORK = types.Tuple((types.UniTuple(_F2, 9), types.UniTuple(_F1, 3)))
 _TABLEAU = types.Tuple((_F2, _F1, _F1, _F1, _F2, _F2, _F1))
@@ -80,7 +82,7 @@ _TABLEAU = types.Tuple((_F2, _F1, _F1, _F1, _F2, _F2, _F1))
 def rhs(z, law, grid, c, work, out):
     """z' of one state z (N + 1,) into ``out``: OK, the domain's code (out
     NaN), or the law's (a value not finite: the caller finds which)."""
-    elastic, p_elastic, viscosity, p_viscosity, _, _, branch = law
+    elastic, p_elastic, viscosity, p_viscosity, _, _, branch, relative, p_relative = law
     faces, v0, face_weight, one_minus_xi, inv_dxc = grid
     (r_f, volumes, phi, phi_face, f, b, k_faces, sigma, zdot), (a, k_rim, injection) = work
     d = int(c[D])
@@ -90,6 +92,13 @@ def rhs(z, law, grid, c, work, out):
         return _DOMAIN
     elastic(phi[0], p_elastic, f[0])
     viscosity(phi[0], f[0], branch, p_viscosity, b[0])
+    if c[PERMEABLE] != 0.0:  # k/k0 at the interior faces and in the last cell
+        relative(phi_face[0], p_relative, k_faces[0])
+        relative(phi[0, phi.shape[1] - 1:], p_relative, k_rim)
+        for j in range(k_faces.shape[1]):
+            if not k_faces[0, j] > 0.0:  # the law's check names it (Discretisation.kappa)
+                out[:] = np.nan
+                return LAW
     if kernel.rates(a, r_f, volumes, phi, phi_face, f, b, k_faces, k_rim, c[ALPHA],
                     c[PRESSURE], c[VELOCITY], int(c[WALL]), d, c[A0], one_minus_xi,
                     c[INV_WALL], inv_dxc, c[RIM_DISTANCE], v0, sigma, zdot, injection) != OK:
@@ -227,7 +236,7 @@ def _events(law, c, work, z, values, other, b_other):
     kernel.end_events(radius, da_dt, np.min(phi[0]), c[A0], c[STEADY_TOL],
                       c[STEADY_ON] != 0.0, c[CLOSED_FRAC], c[CLOSED_ON] != 0.0,
                       c[PHI_ZERO], c[RIM], values)
-    _, _, viscosity, p_viscosity, switching, p_switching, branch = law
+    _, _, viscosity, p_viscosity, switching, p_switching, branch, _, _ = law
     switches, n = branch.shape[0], branch.shape[1]
     if switches == 0:
         return True

@@ -44,8 +44,10 @@ def _compiled_problem(law, beta: float, permeability=None) -> str | None:
     kernels = [getattr(law, name, None) for name in names]
     if any(kernel is None or kernel() is None for kernel in kernels):
         return f"law '{law.name}' has no compiled form ({', '.join(names)})"
-    if permeability is not None and not permeability.constant:
-        return "the permeability is not constant (the compiled integrator needs it so)"
+    if permeability is not None and not permeability.constant and \
+            getattr(permeability, "relative_kernel", lambda: None)() is None:
+        return (f"permeability law '{permeability.name}' has no compiled form "
+                "(relative_kernel)")
     return None
 
 

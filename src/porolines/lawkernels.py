@@ -56,7 +56,8 @@ AGREEMENT = 1e-12  # |kernel - method| / max(1, |method|)
 # each method's kernel: its number of arguments, and what they are
 ROLES = {"elastic_kernel": (3, "phi, params, out"),
          "viscosity_kernel": (5, "phi, f, branch, params, out"),
-         "switching_kernel": (4, "phi, rate, params, out")}
+         "switching_kernel": (4, "phi, rate, params, out"),
+         "relative_kernel": (3, "phi, params, out")}  # a permeability law's k/k0
 
 
 def _signatures():
@@ -116,6 +117,41 @@ def no_switching(phi, rate, params, out):
     """The switching kernel of a law without switches (never called)."""
 
 
+@law_kernel
+def unit_relative(phi, params, out):
+    """k/k0 = 1: the kernel of a constant permeability (never called)."""
+    out[:] = 1.0
+
+
+def relative(permeability) -> tuple | None:
+    """The compiled k/k0 of a permeability law (None: constant): (its
+    dispatcher, its params), :func:`unit_relative`'s for a constant one, or
+    None if it has no ``relative_kernel``."""
+    if permeability is None or permeability.constant:
+        return unit_relative.compiled, np.empty(0)
+    method = getattr(permeability, "relative_kernel", None)
+    found = None if method is None else method()
+    if found is None:
+        return None
+    kernel, params = found
+    if getattr(kernel, "arguments", None) != ROLES["relative_kernel"][0]:
+        raise LawError(f"permeability law '{permeability.name}' ({permeability.origin}): its "
+                       f"relative_kernel must be a @law_kernel function of "
+                       f"({ROLES['relative_kernel'][1]})")
+    return kernel.compiled, np.ascontiguousarray(params, dtype=float)
+
+
+def check_relative(permeability, compiled, phi: np.ndarray) -> None:
+    """Raise :class:`LawError` naming ``permeability`` if its compiled k/k0
+    (as :func:`relative` gives it) differs from its ``relative`` at ``phi``
+    by more than :data:`AGREEMENT` (a NaN agrees with a NaN)."""
+    kernel, params = compiled
+    phi = np.ascontiguousarray(phi, dtype=float)
+    values = np.empty_like(phi)
+    kernel(phi, params, values)
+    _compare(permeability, "relative", values, permeability.relative(phi), phi)
+
+
 def kernels(law) -> tuple | None:
     """The compiled form of ``law``: ((elastic dispatcher, its params),
     (viscosity's), (switching's: :func:`no_switching` for a law without
@@ -167,12 +203,18 @@ def check(law, compiled, phi: np.ndarray) -> None:
         switching(phi, rate, p_switching, values)
         compared.append(("switching", values.ravel(), np.ravel(law.switching(phi, rate))))
     for name, kernel, method in compared:
-        method = np.asarray(method, dtype=float)
-        close = np.abs(kernel - method) <= AGREEMENT * np.maximum(1.0, np.abs(method))
-        bad = ~(close | (kernel == method) | (np.isnan(kernel) & np.isnan(method)))
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            at = phi[i % phi.size]
-            raise LawError(f"law '{law.name}' ({law.origin}): its {name}_kernel gives "
-                           f"{kernel[i]:.17g} at phi = {at:.17g}, its {name} "
-                           f"{method[i]:.17g}: the compiled form must compute the same")
+        _compare(law, name, kernel, method, phi)
+
+
+def _compare(law, name: str, kernel: np.ndarray, method, phi: np.ndarray) -> None:
+    """LawError naming ``law`` where its ``name`` kernel's values differ
+    from its method's (flat, in turn along phi) by more than AGREEMENT."""
+    method = np.asarray(method, dtype=float)
+    close = np.abs(kernel - method) <= AGREEMENT * np.maximum(1.0, np.abs(method))
+    bad = ~(close | (kernel == method) | (np.isnan(kernel) & np.isnan(method)))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        kind = "permeability law" if name == "relative" else "law"
+        raise LawError(f"{kind} '{law.name}' ({law.origin}): its {name}_kernel gives "
+                       f"{kernel[i]:.17g} at phi = {phi[i % phi.size]:.17g}, its {name} "
+                       f"{method[i]:.17g}: the compiled form must compute the same")

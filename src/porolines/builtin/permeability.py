@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from porolines import LawError, PermeabilityLaw, hookimpl
+from porolines import LawError, PermeabilityLaw, hookimpl, law_kernel
 
 
 class Constant(PermeabilityLaw):
@@ -30,6 +30,18 @@ class KozenyCarman(PermeabilityLaw):
         p0 = self.porosity
         pf = p0 + (1 - p0) * phi
         return (pf / p0) ** 3 * ((1 - p0) / (1 - pf)) ** 2
+
+    def relative_kernel(self):
+        return kozeny_carman_relative, np.array([self.porosity])
+
+
+@law_kernel
+def kozeny_carman_relative(phi, params, out):
+    """k/k0 of Kozeny-Carman, params (phi_f0,); compiled (porolines.lawkernels)."""
+    p0 = params[0]
+    for i in range(phi.size):
+        pf = p0 + (1 - p0) * phi[i]
+        out[i] = (pf / p0) ** 3 * ((1 - p0) / (1 - pf)) ** 2
 
 
 @hookimpl
