@@ -4,12 +4,15 @@
 
 Each command runs in a fresh process, the commands in turn (so that the
 load of this shared machine falls on all of them alike), ``--repeat``
-times; the median wall time of each counts. Goals (issue 12):
+times; the median wall time of each counts. Goals (issue 12, goal 3):
 
 - ``porolines --version`` at most 2x ``python -c "import numpy"``;
 - ``porolines validate cases/q16.yaml`` at most 0.8x, and
 - ``porolines run cases/q16.yaml`` at most 1.8x
-  ``python -c "import numpy, scipy.integrate, h5py, matplotlib.pyplot"``.
+  ``python -c "import numpy, scipy.integrate, h5py, matplotlib.pyplot"``;
+
+and issue 22's goal 5: ``porolines run cases/q16.yaml --no-plots`` at most
+0.8x that import line, ``porolines run cases/q16.yaml`` at most 1.5x.
 
 ``--write`` puts the table in the "Latency" section of benchmarks/RESULTS.md.
 """
@@ -33,14 +36,17 @@ import report  # noqa: E402
 CASE = HERE.parent / "cases" / "q16.yaml"
 NUMPY = "import numpy"
 STACK = "import numpy, scipy.integrate, h5py, matplotlib.pyplot"
-GOALS = (("version", "numpy", 2.0), ("validate", "stack", 0.8), ("run", "stack", 1.8))
+GOALS = (("issue 12", "version", "numpy", 2.0), ("issue 12", "validate", "stack", 0.8),
+         ("issue 12", "run", "stack", 1.8), ("issue 22", "result", "stack", 0.8),
+         ("issue 22", "run", "stack", 1.5))
 LOAD = os.getloadavg()[0]
 
 
 def commands(folder: Path) -> dict[str, list[str]]:
-    """The command lines timed, by name: two import lines and four commands
+    """The command lines timed, by name: two import lines and five commands
     (the installed ``porolines`` script next to this Python, as a user runs it);
-    ``run --no-plots`` has no goal: it shows what the plots cost."""
+    ``run --no-plots`` has no goal: it shows what the plots cost, and the same
+    on the explicit integrator what loading the compiled march costs."""
     script = shutil.which("porolines", path=str(Path(sys.executable).parent)) or "porolines"
     return {
         "numpy": [sys.executable, "-c", NUMPY],
@@ -49,6 +55,8 @@ def commands(folder: Path) -> dict[str, list[str]]:
         "validate": [script, "validate", str(CASE)],
         "run": [script, "run", str(CASE), "-o", str(folder / "q16.h5"), "--force"],
         "result": [script, "run", str(CASE), "-o", str(folder / "q16.h5"), "--force", "--no-plots"],
+        "explicit": [script, "run", str(CASE), "-o", str(folder / "q16.h5"), "--force",
+                     "--no-plots", "--set", "numerics.integrator=explicit"],
     }
 
 
@@ -97,19 +105,21 @@ def text(medians: dict, cpus: dict, inside: float, repeat: int) -> str:
     labels = {"numpy": f'`python -c "{NUMPY}"`', "stack": f'`python -c "{STACK}"`',
               "version": "`porolines --version`", "validate": "`porolines validate cases/q16.yaml`",
               "run": "`porolines run cases/q16.yaml`",
-              "result": "`porolines run cases/q16.yaml --no-plots`"}
+              "result": "`porolines run cases/q16.yaml --no-plots`",
+              "explicit": "`porolines run cases/q16.yaml --no-plots --set "
+                          "numerics.integrator=explicit`"}
     lines = [report.machine(), "",
              f"`python benchmarks/latency.py` ({time.strftime('%Y-%m-%d')}): each command in a "
-             f"fresh process, the six in turn, {repeat} times; median wall times (the goals), "
+             f"fresh process, the seven in turn, {repeat} times; median wall times (the goals), "
              f"and median CPU times (user + system), which the load of other jobs on this "
              f"shared machine changes less. Load average at the start: {LOAD:.1f} on "
              f"{os.cpu_count()} cores.", "",
              "| command | median wall s | median CPU s |", "|---|---|---|"]
     lines += [f"| {labels[k]} | {v:.3f} | {cpus[k]:.3f} |" for k, v in medians.items()]
     lines.append("")
-    for name, base, goal in GOALS:
+    for issue, name, base, goal in GOALS:
         ratio = medians[name] / medians[base]
-        lines.append(f"**Goal 3: {labels[name]} takes {ratio:.2f}x {labels[base]} "
+        lines.append(f"**{issue.capitalize()}: {labels[name]} takes {ratio:.2f}x {labels[base]} "
                      f"(goal <= {goal:g}x: {'met' if ratio <= goal else 'NOT met'}).** "
                      f"CPU time: {cpus[name] / cpus[base]:.2f}x.")
     lines += ["", f"Of `porolines run`'s {medians['run']:.2f} s, {inside:.2f} s are what it reports "
@@ -117,8 +127,9 @@ def text(medians: dict, cpus: dict, inside: float, repeat: int) -> str:
               f"{medians['run'] - inside:.2f} s are the start: the imports (numpy, scipy, pint, "
               "pydantic, h5py, scikit-sundae; matplotlib is imported after the solve and counts "
               "in the reported time), the case's validation and the steady states. Without its "
-              f"plots (`--no-plots`, no goal) the run takes {medians['result']:.2f} s, "
-              f"{medians['result'] / medians['stack']:.2f}x the import line."]
+              f"plots the run takes {medians['result']:.2f} s; on the explicit "
+              f"integrator (the law called from Python, no compiled march to load from numba's "
+              f"cache) {medians['explicit']:.2f} s."]
     return "\n".join(lines)
 
 

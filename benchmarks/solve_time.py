@@ -76,8 +76,10 @@ def one_call(sim: Simulation, calls: int = 2000) -> float:
 def measure(cells: int, rounds: int) -> dict:
     case = load_case(CASES / "q16.yaml", [f"numerics.cells={cells}"])
     sim = Simulation(case)
-    runs = {"porolines": lambda: sim.solve(), "DOP853 floor": lambda: floor(sim, DOP853),
-            "RK45 floor": lambda: floor(sim, RK45)}
+    explicit = Simulation(load_case(CASES / "q16.yaml", [f"numerics.cells={cells}",
+                                                          "numerics.integrator=explicit"]))
+    runs = {"porolines": lambda: sim.solve(), "explicit": lambda: explicit.solve(),
+            "DOP853 floor": lambda: floor(sim, DOP853), "RK45 floor": lambda: floor(sim, RK45)}
     for run in runs.values():  # the kernels' first call (their cache) outside the timing
         run()
     best = {name: np.inf for name in runs}
@@ -103,20 +105,26 @@ def main():
              "cycles, 816 outputs at 1 s), `Simulation(case).solve()` (auto: the compiled "
              "integrator), beside scipy's stepper on porolines' reduced right-hand side "
              "called from Python (the explicit integrator's floor: no events, outputs or "
-             "solution); one RHS: that Python right-hand side.", "",
-             "| cells | porolines s | steps | RHS | one RHS us | DOP853 floor s | RK45 floor s |",
-             "|---|---|---|---|---|---|---|"]
+             "solution); explicit: `numerics.integrator: explicit`, scipy's DOP853 on that "
+             "right-hand side with the same phases, events and outputs; one RHS: that Python "
+             "right-hand side; us / RHS: porolines' time over its right-hand sides, "
+             "everything included.", "",
+             "| cells | porolines s | steps | RHS | us / RHS | explicit s | one RHS us | "
+             "DOP853 floor s | RK45 floor s |",
+             "|---|---|---|---|---|---|---|---|---|"]
     goals = []
     for cells in (400, 50):
         found = measure(cells, args.rounds)
         best = found["best"]
         lines.append(f"| {cells} | {best['porolines']:.4f} | {found['steps']} | {found['calls']} "
-                     f"| {found['one call'] * 1e6:.1f} | {best['DOP853 floor']:.4f} | "
-                     f"{best['RK45 floor']:.4f} |")
+                     f"| {best['porolines'] / found['calls'] * 1e6:.1f} "
+                     f"| {best['explicit']:.4f} | {found['one call'] * 1e6:.1f} "
+                     f"| {best['DOP853 floor']:.4f} | {best['RK45 floor']:.4f} |")
         met = "met" if best["porolines"] <= GOALS[cells] else "NOT met"
         goals.append(f"**Goal 3, N = {cells}: {best['porolines'] * 1e3:.1f} ms (goal <= "
-                     f"{GOALS[cells] * 1e3:.0f} ms: {met}); scipy's DOP853 alone on the "
-                     f"Python right-hand side takes {best['DOP853 floor'] * 1e3:.1f} ms.**")
+                     f"{GOALS[cells] * 1e3:.0f} ms: {met}); the explicit integrator takes "
+                     f"{best['explicit'] / best['porolines']:.2f}x that, and scipy's DOP853 alone "
+                     f"on the Python right-hand side {best['DOP853 floor'] * 1e3:.1f} ms.**")
     body = "\n".join(lines + [""] + goals)
     print(body)
     if args.write:

@@ -104,10 +104,10 @@ def test_more_outputs_in_a_step_than_the_buffer_holds():
     case = dimensionless_case(q16_phases(20.0, 200.0), beta=5.0, cells=40,
                               output_interval=0.01, rtol=1e-6)
     compiled, explicit = both(case)
-    steps = np.diff([p.start for p in compiled.phases] + [compiled.phases[-1].end])
     assert len(compiled["time"]) > 2 * BUFFER
+    # more outputs than BUFFER times the steps: some step holds more than BUFFER of them
+    assert len(compiled["time"]) > BUFFER * compiled.stats["steps"]
     assert_same_run(compiled, explicit, 1e-6)
-    assert steps[-1] / BUFFER > 0  # (the relaxation alone holds 20000 outputs)
 
 
 def test_a_run_stopped_and_an_exhausted_step_budget():
@@ -197,6 +197,7 @@ def test_kernels_against_their_methods():
     form, over the porosities a run can reach; and the kernels are what
     the methods give, at phi < 0 and phi > 0."""
     from porolines import lawkernels
+    from porolines.laws import constant_viscosity
     from porolines.plugins import create_law
 
     phi = np.linspace(-0.9, 0.5, 141)
@@ -225,6 +226,11 @@ def test_kernels_against_their_methods():
     np.testing.assert_array_equal(b, law.viscosity(phi, branch))
     switching(phi, rate, p_switching, values)
     np.testing.assert_array_equal(values, law.switching(phi, rate))
+    # a viscosity kernel that ignores the branches is right on loading only: refused
+    elastic, _, switches = lawkernels.kernels(law)
+    blind = (elastic, (constant_viscosity.compiled, np.array([2.0])), switches)
+    with pytest.raises(porolines.LawError, match="viscosity_kernel gives"):
+        lawkernels.check(law, blind, phi)
 
 
 def test_choice_of_integrator(tmp_path, fresh_plugins):
@@ -391,3 +397,30 @@ def test_a_permeability_law_in_compiled_code(tmp_path, fresh_plugins, permeabili
         plugin_manager.cache_clear()
         with pytest.raises(porolines.LawError, match="permeability law 'open'.*relative_kernel"):
             porolines.solve(case)
+
+
+WARNINGS = """
+import warnings
+from numba.core.errors import NumbaExperimentalFeatureWarning as Experimental
+warnings.simplefilter("error", Experimental)
+import porolines
+from porolines.casefile import load_case
+solution = porolines.solve(load_case(CASE, ["numerics.cells=20", "schedule.cycles=1"]))
+assert solution.stats["integrator"] == "compiled"
+left = [f for f in warnings.filters if f[2] is Experimental]
+assert left == [("error", None, Experimental, None, 0)], left
+"""
+
+
+def test_numbas_experimental_warnings_are_silenced_only_where_it_compiles():
+    """The compiled march's first-class functions make numba warn; porolines
+    silences that where it makes them, and leaves the process's filters
+    as they were (a user's "error" filter stands, and nothing escapes it)."""
+    import subprocess
+    import sys
+
+    case = Path(__file__).resolve().parent.parent / "cases" / "q16.yaml"
+    done = subprocess.run([sys.executable, "-c", f"CASE = {str(case)!r}\n" + WARNINGS],
+                          capture_output=True, text=True, env={"OMP_NUM_THREADS": "1",
+                                                                "PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0, done.stderr

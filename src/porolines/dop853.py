@@ -21,6 +21,7 @@ step size, the last step's dense output) is in the arrays it is given,
 so a call continues where the last one stopped.
 """
 
+import contextlib
 import functools
 import math
 import warnings
@@ -63,16 +64,27 @@ SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0  # scipy.integrate._ivp.rk
 OK = kernel.OK
 _DOMAIN = -2  # a state outside the model's domain (its derivative NaN)
 
-# the law's kernels are first-class functions (a numba feature it calls
-# experimental): what lets this module be compiled once, for every law
-warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning)
+
+
+@contextlib.contextmanager
+def _first_class():
+    """The law's kernels are first-class functions, a numba feature it calls
+    experimental and warns of wherever their types are made or compiled:
+    what lets this module be compiled once, for every law. Those warnings
+    are silenced here only, not for the rest of the process."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
+        yield
+
+
 _F1, _F2, _I1 = types.float64[::1], types.float64[:, ::1], types.int64[::1]
-_ELASTIC = types.FunctionType(types.void(_F1, _F1, _F1))
-_VISCOSITY = types.FunctionType(types.void(_F1, _F1, _F2, _F1, _F1))
-_SWITCHING = types.FunctionType(types.void(_F1, _F1, _F1, _F2))
-# the law: its kernels and their params, the branches (switches, N) held, and
-# the permeability law's k/k0 and its params (porolines.lawkernels)
-_LAW = types.Tuple((_ELASTIC, _F1, _VISCOSITY, _F1, _SWITCHING, _F1, _F2, _ELASTIC, _F1))
+with _first_class():
+    _ELASTIC = types.FunctionType(types.void(_F1, _F1, _F1))
+    _VISCOSITY = types.FunctionType(types.void(_F1, _F1, _F2, _F1, _F1))
+    _SWITCHING = types.FunctionType(types.void(_F1, _F1, _F1, _F2))
+    # the law: its kernels and their params, the branches (switches, N) held,
+    # and the permeability law's k/k0 and its params (porolines.lawkernels)
+    _LAW = types.Tuple((_ELASTIC, _F1, _VISCOSITY, _F1, _SWITCHING, _F1, _F2, _ELASTIC, _F1))
 _GRID = types.UniTuple(_F1, 5)  # faces, v0, face weights, 1 - xi, 1 / dxc
 _WORK = types.Tuple((types.UniTuple(_F2, 9), types.UniTuple(_F1, 3)))
 _TABLEAU = types.Tuple((_F2, _F1, _F1, _F1, _F2, _F2, _F1))
@@ -278,8 +290,6 @@ def _fill(F, z_old, clock, times, out, counts):
     counts[PENDING] = 1 if k == times.size else 0  # the buffer full: maybe more are due
 
 
-@njit(types.void(_TABLEAU, _LAW, _GRID, _F1, _WORK, _F1, _F1, _F1, _F1, _F1, _F2, _F2, _F2,
-                 _F2, _F1, _I1), cache=True, error_model="numpy")
 def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K, F, clock,
           counts):
     """DOP853 on the reduced model from (clock[T], z) with derivative f,
@@ -436,12 +446,16 @@ def first_class(kernel):
     from numba.core.types.function_type import CompileResultWAP
 
     (result,) = kernel.overloads.values()
-    return CompileResultWAP(result)
+    with _first_class():
+        return CompileResultWAP(result)
 
 
 # :func:`march`'s compiled code, called without numba's dispatch: the
 # arguments' types are those of its one signature (typing them at every call
 # cost 130 us against 15 us for this entry, on two cores, 16 arguments)
+with _first_class():
+    march = njit(types.void(_TABLEAU, _LAW, _GRID, _F1, _WORK, _F1, _F1, _F1, _F1, _F1, _F2,
+                            _F2, _F2, _F2, _F1, _I1), cache=True, error_model="numpy")(march)
 (_compiled,) = march.overloads.values()
 run = _compiled.entry_point
 
@@ -452,5 +466,6 @@ def run_events_at():
     compiled (or loaded from numba's cache, 0.1-0.2 s) when a run first
     needs it, at an event that crosses zero."""
     signature = types.int64(_LAW, _GRID, _F1, _WORK, _F1, _F1, _F1)
-    events_at.compile(signature)
+    with _first_class():
+        events_at.compile(signature)
     return events_at.overloads[signature.args].entry_point

@@ -189,9 +189,10 @@ def check(law, compiled, phi: np.ndarray) -> None:
     f, b = np.empty_like(phi), np.empty_like(phi)
     elastic(phi, p_elastic, f)
     compared = [("elastic", f, law.elastic(phi))]
-    branches = [None] if not switches else [
-        (np.arange(phi.size)[None, :] >> k) % 2 == np.arange(switches)[:, None] % 2
-        for k in range(2)]  # both branches of each switch, in turn along phi
+    # switch j holds where bit j of the index along phi is set: every combination
+    # of branches along phi, then its complement, so every phi sees both of each
+    held = (np.arange(phi.size)[None, :] >> np.arange(switches)[:, None]) & 1 == 1
+    branches = [held, ~held] if switches else [None]
     for branch in branches:
         table = np.zeros((0, phi.size)) if branch is None else branch.astype(float)
         viscosity(phi, f, table, p_viscosity, b)
