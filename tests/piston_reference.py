@@ -281,7 +281,8 @@ def piston_fields(y: np.ndarray, start: np.ndarray, elastic, viscosity, d: int,
         b[1] = s[0] * value - m0 * S[0, 0]
     det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
     alpha = (b[0] * A[1, 1] - A[0, 1] * b[1]) / det
-    load = (A[0, 0] * b[1] - A[1, 0] * b[0]) / det
+    # a held load exactly as held (Cramer's rule gives A00 P / A00, off by round-off)
+    load = value if control == "load" else (A[0, 0] * b[1] - A[1, 0] * b[0]) / det
     sigma = S[:, 0] + alpha * S[:, 1] + load * S[:, 2]
     w = np.empty(M + 1)
     # under velocity control w_0 = s(a) V holds by construction; set it exactly

@@ -82,22 +82,22 @@ def test_latency_runs_once(tmp_path):
     results = tmp_path / "r.md"
     kept_sections(results)
     out = run("latency.py", "--repeat", "1", "--write", str(results))
-    assert len(re.findall(r"^\| `", out, re.M)) == 6  # two import lines, four commands
-    verdicts = re.findall(r"^\*\*Goal 3: .* takes [0-9.]+x .*: (?:met|NOT met)\)\.\*\* CPU time: "
-                          r"[0-9.]+x\.$", out, re.M)
-    assert len(verdicts) == 3, out
+    assert len(re.findall(r"^\| `", out, re.M)) == 7  # two import lines, five commands
+    verdicts = re.findall(r"^\*\*Issue (?:12|22): .* takes [0-9.]+x .*: (?:met|NOT met)\)\.\*\* "
+                          r"CPU time: [0-9.]+x\.$", out, re.M)
+    assert len(verdicts) == 5, out  # issue 12's three goals, issue 22's two
     assert "## Latency" in results.read_text() and "memory table" in results.read_text()
 
 
 def test_solve_time_runs_once(tmp_path):
-    """benchmarks/solve_time.py: q16's solve beside scipy's stepper alone;
-    porolines does more than the floor (events, outputs, the solution), so
-    it cannot take less time than it."""
+    """benchmarks/solve_time.py: q16's solve beside the explicit integrator
+    and scipy's stepper alone, a row per grid and a verdict per goal (no
+    timing is asserted: these machines are shared)."""
     results = tmp_path / "r.md"
     kept_sections(results)
     out = run("solve_time.py", "--rounds", "1", "--write", str(results))
-    rows = re.findall(r"^\| (\d+) \| ([0-9.]+) \| \d+ \| \d+ \| [0-9.]+ \| ([0-9.]+) \| ([0-9.]+) \|$",
-                      out, re.M)
+    rows = re.findall(r"^\| (\d+) \| ([0-9.]+) \| \d+ \| \d+ \| [0-9.]+ \| ([0-9.]+) \| [0-9.]+ "
+                      r"\| ([0-9.]+) \| ([0-9.]+) \|$", out, re.M)
     assert [int(r[0]) for r in rows] == [400, 50], out
     assert len(re.findall(r"^\*\*Goal 3, N = \d+: .*(?:met|NOT met)\)", out, re.M)) == 2, out
     assert "## Solve time of q16" in results.read_text() and "memory table" in results.read_text()

@@ -197,8 +197,9 @@ def test_a_condition_number_alone_is_warned_of_naming_the_weak_combination():
     values, vectors = np.linalg.eigh(unit.T @ unit)
     assert result.condition == pytest.approx(math.sqrt(values[-1] / values[0]), rel=1e-8)
     assert 20 < result.condition < 30  # about sqrt(2.946 / 0.004): the columns nearly unit
-    weakest = vectors[:, 0] * np.sign(vectors[np.argmax(np.abs(vectors[:, 0])), 0])
-    np.testing.assert_allclose(result.weakest, weakest, atol=1e-8)
+    # eigh's vector up to its sign; a.x and b.y are as large: the first positive
+    assert abs(result.weakest @ vectors[:, 0]) == pytest.approx(1.0, abs=1e-12)
+    assert result.weakest[0] > 0 > result.weakest[1]
     (line,) = fit.degeneracy_warnings(result)
     assert line.startswith(f"the condition number {result.condition:.3g} exceeds 14.1 (that of "
                            "two fields correlated at 0.99): these data hardly determine the "

@@ -90,8 +90,9 @@ def condition_number(jac: np.ndarray) -> float:
 def weakest_combination(jac: np.ndarray) -> np.ndarray | None:
     """The combination of fields the data determine least: the right
     singular vector (shape (P,), unit length, its largest component
-    positive) of the smallest singular value of ``jac`` (M, P) with its
-    columns scaled to unit length, whose ratio to the largest is the
+    positive, the first of them where two are as large to round-off) of
+    the smallest singular value of ``jac`` (M, P) with its columns scaled
+    to unit length, whose ratio to the largest is the
     :func:`condition_number`. Component k is the change of field k in
     units of the change that moves the residuals by one unit: along it the
     fit's sum of squares rises least. None for a column of zeros."""
@@ -99,7 +100,9 @@ def weakest_combination(jac: np.ndarray) -> np.ndarray | None:
     if not np.all(norms > 0):
         return None
     vector = np.linalg.svd(jac / norms, full_matrices=False)[2][-1]
-    return vector if vector[np.argmax(np.abs(vector))] > 0 else -vector
+    size = np.abs(vector)
+    first = np.flatnonzero(size >= size.max() - 1e-9)[0]
+    return vector if vector[first] > 0 else -vector
 
 
 def correlation_bound(condition: float) -> float:
