@@ -52,3 +52,63 @@ def test_a_run_without_plots_loads_no_matplotlib(tmp_path):
     case.write_text(CASE.read_text().replace("cycles: 3", "cycles: 1").replace("cells: 400", "cells: 40"))
     modules = loaded("run", str(case), "--no-plots")
     assert "h5py" in modules and "matplotlib" not in modules
+
+
+PACKAGE = Path(__file__).resolve().parent.parent / "src" / "porolines"
+
+
+def imports_of(path: Path) -> list[tuple[str, list[str]]]:
+    """Each import of ``path`` (at the top or inside a function) of a module
+    of the package: (the module, dotted from ``porolines``; the names taken)."""
+    import ast
+
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    package = parts[:-1]  # the package the file is in (of __init__.py: its own)
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level:
+            base = package[:len(package) - node.level + 1]
+            found.append((".".join(base + ((node.module,) if node.module else ())),
+                          [a.name for a in node.names]))
+        elif isinstance(node, ast.Import):
+            found += [(a.name, []) for a in node.names if a.name.split(".")[0] == "porolines"]
+    return found
+
+
+def module_graph() -> dict[str, set[str]]:
+    """Which modules of the package each imports: ``from . import files``
+    names the submodule, ``from . import __version__`` the package itself."""
+    modules = {".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).removesuffix(".__init__"): p
+               for p in PACKAGE.rglob("*.py")}
+    graph = {}
+    for name, path in modules.items():
+        graph[name] = set()
+        for module, names in imports_of(path):
+            graph[name] |= {f"{module}.{n}" if f"{module}.{n}" in modules else module
+                            for n in names or [""]}
+        graph[name].discard(name)
+    return graph
+
+
+def test_no_module_imports_another_in_a_cycle():
+    graph = module_graph()
+    state = {}
+
+    def visit(name, trail):
+        if state.get(name) == "open":
+            raise AssertionError(" -> ".join(trail[trail.index(name):] + [name]))
+        if state.get(name) != "done":
+            state[name] = "open"
+            for other in sorted(graph.get(name, ())):
+                visit(other, trail + [name])
+            state[name] = "done"
+
+    for name in sorted(graph):
+        visit(name, [])
+
+
+def test_no_module_imports_a_private_name_of_another():
+    private = [(path.name, module, n) for path in PACKAGE.rglob("*.py")
+               for module, names in imports_of(path) for n in names
+               if n.startswith("_") and n != "__version__"]
+    assert private == []

@@ -7,11 +7,11 @@ SUNDIALS IDA. Start with :func:`solve` and :func:`steady_state`.
 
 from __future__ import annotations
 
-__version__ = "0.2.0"  # the one place; pyproject.toml reads it
-
 import importlib
 import sys
 import types
+
+from .version import __version__  # a leaf: results reads it too, without this package
 
 # The public names, each from the module that defines it, imported when first
 # used (PEP 562): ``porolines --version`` and ``import porolines`` stay cheap,

@@ -77,7 +77,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__, files
+from . import files
+from .version import __version__
 from .errors import ResultFileError, SteadyStateError
 from .geometry import GEOMETRIES
 from .grid import Grid
