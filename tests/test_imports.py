@@ -107,8 +107,23 @@ def test_no_module_imports_another_in_a_cycle():
         visit(name, [])
 
 
-def test_no_module_imports_a_private_name_of_another():
-    private = [(path.name, module, n) for path in PACKAGE.rglob("*.py")
-               for module, names in imports_of(path) for n in names
-               if n.startswith("_") and n != "__version__"]
-    assert private == []
+def private_uses(path: Path) -> list[str]:
+    """The private names of the package's other modules that ``path`` uses:
+    imported (``from .solver import _Failure``) or read off a module it
+    imports (``results._WRITERS``)."""
+    import ast
+
+    tree = ast.parse(path.read_text())
+    used = [f"{module}.{n}" for module, names in imports_of(path) for n in names
+            if n.startswith("_") and not n.endswith("__")]
+    modules = {a.asname or a.name for node in ast.walk(tree)
+               if isinstance(node, ast.ImportFrom) and node.level and not node.module
+               for a in node.names if (path.parent / f"{a.name}.py").exists()}
+    return used + [f"{node.value.id}.{node.attr}" for node in ast.walk(tree)
+                   if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                   and node.value.id in modules and node.attr.startswith("_")
+                   and not node.attr.endswith("__")]
+
+
+def test_no_module_uses_a_private_name_of_another():
+    assert [(path.name, use) for path in PACKAGE.rglob("*.py") for use in private_uses(path)] == []

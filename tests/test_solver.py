@@ -340,7 +340,7 @@ def test_outputs_made_on_demand_are_those_made_during_the_run(law, parameters, p
     assert lazy.history._pending is not None  # nothing solved yet
     sink = Eager()
     stats = integrate(sim, sink)
-    eager = sim._finish(sink.recording, stats, True)
+    eager = sim.finish(sink.recording, stats, True)
     assert lazy.history._pending is not None and eager.history._pending is None
     again = pickle.loads(pickle.dumps(lazy))
     for name in eager.names:

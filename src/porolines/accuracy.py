@@ -118,4 +118,4 @@ def solve_to_accuracy(sim, simulation, progress=None, output=None, steady=None, 
     except BaseException:
         writer.abandon()
         raise
-    return final_sim._finish(writer, stats, True)
+    return final_sim.finish(writer, stats, True)

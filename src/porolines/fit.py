@@ -71,8 +71,6 @@ from pathlib import Path
 
 import numpy as np
 
-import porolines
-
 from .casefile import CaseError, read_yaml, set_field
 from .errors import SteadyStateError
 from .executor import Executor
@@ -86,6 +84,7 @@ from .intervals import (check_points, condition_number, correlation_bound,
 from . import leastsq
 from .leastsq import Model, Problem, RunLimit, Unchanged, difference_step, minimise
 from .scales import display
+from .version import __version__
 
 DEFAULT_FIELDS = ("packing.Kk", "packing.etak")
 APPROACH = 0.02  # of the opening (steady area - port area)
@@ -427,8 +426,7 @@ def _without(model: Model, flat: list[int], intervals: str) -> FitResult:
         return FitResult(problem, "joint", problem.start, held, model.areas([problem.start])[0],
                          model.runs, [], np.full((len(fields),) * 2, np.nan), math.inf)
     reduced = Problem(problem.experiments, tuple(fields[k] for k in kept), problem.step)
-    sub = Model(reduced, model.executor, model.limit, model.on_progress)
-    sub.runs, sub._own = model.runs, model._own  # noqa: SLF001 (the runs so far count)
+    sub = model.continuing(reduced)
     result = _fit(sub, "joint", intervals)
     every = len(fields)
     matrix = np.full((every, every), np.nan)
@@ -853,7 +851,7 @@ def fitted_case_text(result: FitResult, case: Path) -> str:
     measure, si_unit = result.problem.measure
     factor, unit = display(si_unit, measure)
     files = ", ".join(str(e.data_path) for e in result.problem.experiments)
-    header = [f"# fitted by porolines {porolines.__version__} ({result.method}) to {files}: "
+    header = [f"# fitted by porolines {__version__} ({result.method}) to {files}: "
               f"rms residual {result.rms * factor:.3g} {unit} over {result.problem.data.size} "
               "points", "# value +- standard error (95 % interval):"]
     header += [f"#   {line}" for line in summary_lines(result)]

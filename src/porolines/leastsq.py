@@ -141,6 +141,14 @@ class Model:
         self._cache: dict[tuple, np.ndarray] = {}
         self.failure: str | None = None  # the last solver message
 
+    def continuing(self, problem: Problem) -> "Model":
+        """A model of ``problem`` (the same experiments, other fields) on
+        this one's executor, limit and progress, whose runs so far count
+        this one's runs."""
+        model = Model(problem, self.executor, self.limit, self.on_progress)
+        model.runs, model._own = self.runs, self._own
+        return model
+
     def areas(self, xs: list[np.ndarray]) -> list[np.ndarray]:
         """The model areas (m^2, shape (M,); NaN where a run failed) at each x."""
         todo = list(dict.fromkeys(tuple(map(float, x)) for x in xs if self._key(x) not in self._cache))

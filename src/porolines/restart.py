@@ -8,7 +8,7 @@ failed, or killed before it could say) continues that phase from its last
 output, with IDA restarted there.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydantic import ValidationError
@@ -43,11 +43,15 @@ class Resume:
 class Continuation:
     """A run that continues ``previous``: where it goes on (``resume``) and
     the phase records of ``previous`` it keeps (``kept``), checked once
-    (:meth:`porolines.simulation.Simulation.continuation`)."""
+    (:meth:`porolines.simulation.Simulation.continuation`); ``hold``: its
+    hold of the lock of the result file it reads (a
+    ``porolines.simulation.SourceHold``, None until one is taken), kept
+    until the solve that continues it ends, or the plan is dropped."""
 
     previous: Solution
     resume: Resume
     kept: list
+    hold: object = field(default=None, repr=False, compare=False)
 
 
 def resume_point(sim, previous: Solution, source: str):

@@ -791,6 +791,11 @@ def _claim(path: Path, continuing: bool = False):
     return lock
 
 
+def writing(path: Path) -> bool:
+    """Whether a writer of this process writes the output ``path``."""
+    return files.lock_path(path) in _WRITERS
+
+
 def _unclaim(path: Path, lock) -> None:
     if files.lock_path(path) in _WRITERS:
         _WRITERS.discard(files.lock_path(path))

@@ -171,13 +171,13 @@ class Simulation:
                     replay(previous, sink, kept, [p.name for p in self.parameters.phases])
                 stats = integrate(self, sink, progress, resume, stop)
             except SolverError as exc:
-                exc.solution = self._finish(sink, exc.stats, False)
+                exc.solution = self.finish(sink, exc.stats, False)
                 raise
             except BaseException:
                 if output is not None:
                     sink.abandon()
                 raise
-            return self._finish(sink, stats, True)
+            return self.finish(sink, stats, True)
         finally:
             if plan is not None:
                 _done_reading(plan)
@@ -203,10 +203,10 @@ class Simulation:
 
         if isinstance(restart, Solution):
             previous, where = restart, source or "the solution"
-            hold = _SourceHold(_file_of(previous), where)
+            hold = SourceHold(_file_of(previous), where)
         else:
             where = source or str(restart)
-            hold = _SourceHold(Path(restart), where)  # before it is read
+            hold = SourceHold(Path(restart), where)  # before it is read
         try:
             if not isinstance(restart, Solution):
                 previous = results.read(Path(restart), lazy=True)[0]
@@ -214,13 +214,13 @@ class Simulation:
         except BaseException:
             hold.release()
             raise
-        plan = Continuation(previous, resume, kept)
-        plan._source_hold = hold  # released by solve, or with the plan
+        plan = Continuation(previous, resume, kept, hold)  # released by solve, or with the plan
         weakref.finalize(plan, hold.release)
         return plan
 
-    def _finish(self, sink, stats: dict, completed: bool) -> Solution:
-        """The solution a sink has gathered, its file finished if it has one."""
+    def finish(self, sink, stats: dict, completed: bool) -> Solution:
+        """The solution a sink (a Recording, or a ResultWriter of this
+        simulation) has gathered, its file finished if it has one."""
         if isinstance(sink, Recording):
             return sink.solution(self.kinematics(), self.scales,
                                  [p.name for p in self.parameters.phases],
@@ -231,7 +231,7 @@ class Simulation:
         return results.read(sink.finish(completed, stats), lazy=True)[0]
 
 
-class _SourceHold:
+class SourceHold:
     """A continuation's hold of the shared lock of the result file ``path``
     it continues (``where`` names it; None: a solution in memory, nothing
     to lock). :meth:`release` gives it back, :meth:`take` takes it again."""
@@ -246,13 +246,12 @@ class _SourceHold:
         if self.path is None or self.held:
             return
         output = results.output_of(self.path)
-        lock = files.lock_path(output)
-        if lock in results._WRITERS:
+        if results.writing(output):
             raise files.Busy(f"{self.where}: a writer of this process is writing it; continue "
                              "from it once it has ended")
         self.key = files.acquire(output, shared=True,
                                  busy=f"continue from {self.where} once it has ended")
-        self.lock, self.held = lock, True
+        self.lock, self.held = files.lock_path(output), True
         files.continuing(output, 1)
         self.output = output
 
@@ -280,24 +279,23 @@ def _reading(plan) -> None:
     """The lock of the result ``plan`` continues, held (taken again if a
     solve has given it back); a plan made otherwise than by
     :meth:`Simulation.continuation` gets its hold here."""
-    hold = getattr(plan, "_source_hold", None)
-    if hold is None:
-        plan._source_hold = hold = _SourceHold(_file_of(plan.previous), "the solution")
-        weakref.finalize(plan, hold.release)
-    hold.take()
+    if plan.hold is None:
+        plan.hold = SourceHold(_file_of(plan.previous), "the solution")
+        weakref.finalize(plan, plan.hold.release)
+    plan.hold.take()
 
 
 def _done_reading(plan) -> None:
-    hold = getattr(plan, "_source_hold", None)
-    if hold is not None:
-        hold.release()
+    """The lock of the result ``plan`` continues, given back."""
+    if plan.hold is not None:
+        plan.hold.release()
 
 
 def _own_source(output: Path, plan) -> bool:
     """Whether ``plan`` (or None) is a continuation of this process that
     reads the result ``output``: its solve may write there (the writer's
-    check, porolines.results._claim)."""
+    check, :class:`porolines.results.ResultWriter`'s ``continuing``)."""
     from . import files
 
-    hold = getattr(plan, "_source_hold", None)
+    hold = None if plan is None else plan.hold
     return hold is not None and hold.held and hold.lock == files.lock_path(output)
