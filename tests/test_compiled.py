@@ -424,3 +424,15 @@ def test_numbas_experimental_warnings_are_silenced_only_where_it_compiles():
                           capture_output=True, text=True, env={"OMP_NUM_THREADS": "1",
                                                                 "PATH": "/usr/bin:/bin"})
     assert done.returncode == 0, done.stderr
+
+
+def test_the_march_records_the_kernels_it_builds_in():
+    """numba's cache checks only dop853.py's stamp: the march records the
+    digest of kernel.py it was compiled against, and compiles afresh (no
+    cache) where they differ. Change KERNEL_SOURCE with kernel.py."""
+    from porolines import dop853
+
+    assert dop853.kernel_digest() == dop853.KERNEL_SOURCE, (
+        "porolines/kernel.py changed: set dop853.KERNEL_SOURCE to "
+        f"{dop853.kernel_digest()!r}")
+    assert dop853.CACHE

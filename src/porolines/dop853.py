@@ -19,12 +19,24 @@ outputs at the given times inside the steps are filled from the dense
 output. Everything it keeps between calls (the state, its derivative, the
 step size, the last step's dense output) is in the arrays it is given,
 so a call continues where the last one stopped.
+
+numba's cache (``cache=True``) checks only this file's stamp, not the
+files of the compiled functions it calls and builds in (a documented
+limit of numba): a march built on an older :mod:`porolines.kernel` would
+be loaded after that file changed, by a ``git pull`` that changes
+kernel.py alone, say. So this file records the digest of kernel.py it was
+built against (:data:`KERNEL_SOURCE`; tests/test_compiled.py holds it
+equal, and changing it changes this file's stamp), and where the two
+differ its functions are compiled afresh in every process instead of
+loaded from the cache.
 """
 
 import contextlib
 import functools
+import hashlib
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 from numba import njit, types
@@ -32,6 +44,20 @@ from numba.core.errors import NumbaExperimentalFeatureWarning
 from scipy.integrate import DOP853
 
 from . import kernel
+
+# sha256 of porolines/kernel.py, whose functions the march builds in (see the
+# module docstring): update it with kernel.py
+KERNEL_SOURCE = "a95abd4734620afdaf084a0a97715548210247679153ccd3922dd10d53c21a06"
+
+
+def kernel_digest() -> str:
+    """sha256 of porolines/kernel.py as it is now (hex; empty if it has no
+    source file)."""
+    path = Path(kernel.__file__)
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.suffix == ".py" else ""
+
+
+CACHE = kernel_digest() == KERNEL_SOURCE  # else compiled afresh: never a stale march
 
 # what counts[STATUS] says
 FINISHED, BUDGET, FULL, EVENT, TOO_SMALL, LAW, STALLED, NO_RATE = range(8)
@@ -90,7 +116,7 @@ _WORK = types.Tuple((types.UniTuple(_F2, 9), types.UniTuple(_F1, 3)))
 _TABLEAU = types.Tuple((_F2, _F1, _F1, _F1, _F2, _F2, _F1))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def rhs(z, law, grid, c, work, out):
     """z' of one state z (N + 1,) into ``out``: OK, the domain's code (out
     NaN), or the law's (a value not finite: the caller finds which)."""
@@ -120,7 +146,7 @@ def rhs(z, law, grid, c, work, out):
     return OK
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def _rms(x, scale):
     """scipy's norm(x / scale): the root mean square."""
     total = 0.0
@@ -129,7 +155,7 @@ def _rms(x, scale):
     return math.sqrt(total / x.size)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def _initial_step(z, f, t, t_bound, rtol, atol, law, grid, c, work, y1, f1):
     """scipy's select_initial_step (order 7, no max_step); its one
     right-hand side at y1, f1 (work arrays); (|h|, status)."""
@@ -152,7 +178,7 @@ def _initial_step(z, f, t, t_bound, rtol, atol, law, grid, c, work, y1, f1):
     return min(100 * h0, h1, length), OK
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def _error_norm(K, h, scale, e3, e5):
     """DOP853's error estimate (scipy's _estimate_error_norm): the 5th-order
     error weighted by the 3rd's, RMS over the unknowns. (Row by row, each
@@ -173,7 +199,7 @@ def _error_norm(K, h, scale, e3, e5):
     return abs(h) * norm5 / math.sqrt((norm5 + 0.01 * norm3) * n)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def _stage(K, s, a, z, h, ys):
     """ys = z + h sum_j<s a_j K_j (scipy: y + np.dot(K[:s].T, a[:s]) * h),
     the rows of K summed in order, each read in order."""
@@ -187,7 +213,7 @@ def _stage(K, s, a, z, h, ys):
         ys[i] = z[i] + ys[i] * h
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def _dense(K, F, z_old, z, f, h, law, grid, c, work, ys, tableau):
     """The 7th-order dense output of the step from z_old to z (scipy's
     DOP853._dense_output_impl): its three extra stages into K[13:16], its
@@ -215,7 +241,7 @@ def _dense(K, F, z_old, z, f, h, law, grid, c, work, ys, tableau):
     return 3
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def dense_at(F, z_old, t_old, h, t, out):
     """The dense output of a step (t_old, t_old + h] at time t into out
     (scipy's Dop853DenseOutput)."""
@@ -231,13 +257,13 @@ def dense_at(F, z_old, t_old, h, t, out):
         out[i] = y + z_old[i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def _events(law, c, work, z, values, other, b_other):
     """The event values at the state of the last right-hand side (z) into
     values (EVENTS + switches N,): the end events from its radius, area
     rate and porosities (porolines.kernel.end_events), then each switch's
-    margins as porolines.residual.Discretisation.branch_margins gives them
-    (the rate the law's, (sigma - f) / B); ``other`` (switches, N) and
+    margins (porolines.kernel.switch_margins; the rate the law's,
+    (sigma - f) / B); ``other`` (switches, N) and
     ``b_other`` (N,) are work arrays. False if a viscosity is not positive
     where a switch needs the law's rate."""
     (_, _, phi, _, f, b, _, sigma, zdot), (a, _, _) = work
@@ -259,20 +285,20 @@ def _events(law, c, work, z, values, other, b_other):
         rate[i] = (sigma[0, i] - f[0, i]) / b[0, i]
     functions = np.empty((switches, n))
     switching(phi[0], rate, p_switching, functions)
+    change = np.empty(n)
     for k in range(switches):
         other[:, :] = branch
         for i in range(n):
             other[k, i] = 1.0 - branch[k, i]
         viscosity(phi[0], f[0], other, p_viscosity, b_other)
         for i in range(n):
-            leaving = -functions[k, i] if branch[k, i] > 0.5 else functions[k, i]
-            change = abs((b_other[i] - b[0, i]) * rate[i])
-            tolerance = c[RTOL] * abs(sigma[0, i]) + c[ATOL]
-            values[EVENTS + k * n + i] = min(leaving, change - tolerance)
+            change[i] = (b_other[i] - b[0, i]) * rate[i]
+        kernel.switch_margins(functions[k], branch[k], change, sigma[0], c[RTOL], c[ATOL],
+                              values[EVENTS + k * n:EVENTS + (k + 1) * n])
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def _fill(F, z_old, clock, times, out, counts):
     """The outputs of the last step that are still due, from its dense
     output, into out[counts[FILLED]:], while they fit; PENDING says
@@ -421,7 +447,7 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
             return
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def events_at(law, grid, c, work, z, values, scratch):
     """The event values at state z (N + 1,) into values, as :func:`march`
     finds them at a step's end (``scratch`` (N + 1,) takes z'); OK, or the
@@ -455,7 +481,7 @@ def first_class(kernel):
 # cost 130 us against 15 us for this entry, on two cores, 16 arguments)
 with _first_class():
     march = njit(types.void(_TABLEAU, _LAW, _GRID, _F1, _WORK, _F1, _F1, _F1, _F1, _F1, _F2,
-                            _F2, _F2, _F2, _F1, _I1), cache=True, error_model="numpy")(march)
+                            _F2, _F2, _F2, _F1, _I1), cache=CACHE, error_model="numpy")(march)
 (_compiled,) = march.overloads.values()
 run = _compiled.entry_point
 

@@ -28,7 +28,8 @@ class LawError(PorolinesError):
     section : str or None
         The case section the error belongs to ("plugins", "law",
         "permeability"), set when a case's laws are built
-        (``Case.materials``); None for a law made outside a case.
+        (:func:`porolines.materials.materials`); None for a law made
+        outside a case.
     """
 
     def __init__(self, *args, section: str | None = None):

@@ -214,3 +214,21 @@ def end_events(a, da_dt, min_phi, a0, steady_tolerance, steady_on, closed_fracti
     values[1] = (a - a0) / a0 - closed_fraction if closed_on else 1.0
     values[2] = 1.0 if math.isnan(phi_zero) else min_phi - phi_zero
     values[3] = rim - a
+
+
+@njit(cache=True, error_model="numpy")
+def switch_margins(functions, held, change, sigma, rtol, atol, out):
+    """How far each cell is from leaving its branch of one switch, into out
+    (N,): positive where the switching function (``functions`` (N,)) has
+    the other sign than the cell's branch (``held`` (N,) nonzero where the
+    branch the function leaves when it falls through zero holds) AND the
+    other branch's stress differs from this one's (``change`` (N,)) by more
+    than the stresses' tolerance rtol |sigma| + atol (``sigma`` (N,)), so
+    that a rate at round-off, whose sign means nothing and whose branch
+    changes the stress by less than the integration error, never switches.
+    The one place of this rule, for IDA's root functions
+    (porolines.residual.Discretisation.branch_margins), the explicit
+    integrator and the compiled one alike."""
+    for i in range(out.size):
+        leaving = -functions[i] if held[i] != 0 else functions[i]
+        out[i] = min(leaving, abs(change[i]) - (rtol * abs(sigma[i]) + atol))

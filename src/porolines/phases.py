@@ -331,7 +331,5 @@ def integrate(sim, sink, progress=None, resume: "Resume | None" = None, stop=Non
     index = getattr(integrator, "current", 0)
     phase = sim.parameters.phases[index].name
     sink.phase_ended(PhaseRecord(phase, getattr(integrator, "started", 0.0), time, reason))
-    error = SolverError(phase, time, sim.law.name, message, None, reason,
-                        sim.scales.format("time", time, 6))
-    error.stats = stats
-    raise error from cause
+    raise SolverError(phase, time, sim.law.name, message, None, reason,
+                      sim.scales.format("time", time, 6), stats=stats) from cause

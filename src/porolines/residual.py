@@ -43,7 +43,7 @@ Every term uses one discrete stress gradient g_j at the faces: g_0 = (sigma_0
 - sigma(a)) / (rho_0 - a) against the wall's stress (0 at a fluid cavity,
 -P at a drained piston; g_0 = 0 at an impermeable one), centred differences
 inside, and (k/k0) g_N = -alpha at the rim. Because the unknowns are cell volumes and the
-area, the solid volume sum_i S_i = (1 - a^2)/2 - sum_i phi_i V_i is a linear
+area, the solid volume sum_i S_i = (1 - a^d)/d - sum_i phi_i V_i is a linear
 function of y, and the cell rows sum to its rate exactly: BDF with Newton
 keeps it to round-off whatever the Newton tolerance.
 """
@@ -487,19 +487,17 @@ class Discretisation(Kinematics):
                              branch=self.branch if branch is None else branch)
 
     def branch_margins(self, y: np.ndarray, rtol: float, atol: float) -> np.ndarray:
-        """How far each cell is from leaving its branch, shape (switches, N):
-        positive where switching function k has the other sign than the
-        cell's branch AND the other branch's stress differs from this one's
-        by more than the stresses' tolerance rtol |sigma| + atol, so that a
-        rate at round-off (whose sign means nothing, and whose branch changes
-        the stress by less than the integration error) never switches.
-        Continuous in y: IDA's root functions. The rate is the law's
-        (:meth:`law_rate`)."""
+        """How far each cell is from leaving its branch, shape (switches, N)
+        (:func:`porolines.kernel.switch_margins`, switch by switch, the
+        other branch's stress from the law). Continuous in y: IDA's root
+        functions. The rate is the law's (:meth:`law_rate`)."""
+        from .kernel import switch_margins  # numba: only where a run starts
+
         phi, rate, viscosity = self.law_rate(y)
         values = self.checked(self.law.switching, phi, rate, rows=self.branch.shape[0])
-        leaving = np.where(self.branch, -values, values)
         now = self.stress(phi, rate) if viscosity is None else None
-        tolerance = error_weights(y[1:-1:2], rtol, atol)
+        sigma = np.ascontiguousarray(y[1:-1:2])
+        margins = np.empty(values.shape)
         for k in range(self.branch.shape[0]):
             other = self.branch.copy()
             other[k] = ~other[k]
@@ -507,8 +505,10 @@ class Discretisation(Kinematics):
                 change = self.stress(phi, rate, other) - now
             else:  # linear in the rate: only the viscosity changes
                 change = (self.checked(self.law.viscosity, phi, branch=other) - viscosity) * rate
-            leaving[k] = np.minimum(leaving[k], np.abs(change) - tolerance)
-        return leaving
+            switch_margins(np.ascontiguousarray(values[k], dtype=float), self.branch[k],
+                           np.ascontiguousarray(change, dtype=float), sigma, rtol, atol,
+                           margins[k])
+        return margins
 
     def law_rate(self, y: np.ndarray, iterations: int = 8):
         """phi, the material rate at which the law gives the stresses of
