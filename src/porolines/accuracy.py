@@ -87,8 +87,7 @@ def solve_to_accuracy(sim, simulation, progress=None, output=None, steady=None, 
             numerics = sim.case.numerics.model_copy(update={
                 "cells": cells, "rtol": rtol, "atol": min(sim.case.numerics.atol, rtol * 1e-3),
                 "accuracy": None})
-            case = sim.case.model_copy(update={"numerics": numerics})
-            case._text = None  # its text is its own (the grid and tolerance it ran on)
+            case = sim.case.varied({"numerics": numerics})  # its text: the grid it ran on
             runs[cells] = simulation(case), None
             runs[cells] = runs[cells][0], runs[cells][0].solve(progress if shown else None,
                                                                stop=stop)

@@ -315,8 +315,9 @@ class Case(Strict):
     events: Events = Events()
     numerics: Numerics = Numerics()
     output: Output = Output()
-    _directory: Path = PrivateAttr(default_factory=Path)  # of the case file
-    # the case file's text, if any, or a function that makes it (the data once overridden)
+    # where it was read from (:meth:`read_from`): the case file's folder, and
+    # its text or a function that makes it (the data once overridden)
+    _directory: Path = PrivateAttr(default_factory=Path)
     _text: object = PrivateAttr(default=None)
 
     def __init__(self, **data):
@@ -368,6 +369,25 @@ class Case(Strict):
         """Pickled with its text made (a study or a fit may send a case)."""
         self.as_yaml()
         return super().__getstate__()
+
+    def read_from(self, directory: Path, text=None) -> "Case":
+        """This case, as read from a case file in ``directory`` (see
+        :attr:`directory`) whose text is ``text`` (a string, or a function
+        that makes it; None: its data), which :meth:`as_yaml` gives; itself."""
+        self._directory, self._text = Path(directory), text
+        return self
+
+    @property
+    def directory(self) -> Path:
+        """The folder of the case file, to which its ``plugins`` are
+        relative (the working folder for a case built in Python)."""
+        return self._directory
+
+    def varied(self, update: dict) -> "Case":
+        """A copy with the sections of ``update`` replaced (``model_copy``:
+        not validated again), read from the same folder; its
+        :meth:`as_yaml` is its data, no longer its file's text."""
+        return self.model_copy(update=update).read_from(self.directory)
 
     def as_yaml(self) -> str:
         """The case as YAML: the file it came from, else its validated data."""

@@ -176,11 +176,12 @@ def set_field(data: dict, dotted: str, text: str, source: str, flag: str = "--se
         node[last] = value
 
 
-def parse_case(data, source: str, directory: Path = Path("."), where=None) -> Case:
-    """Validate a case given as plain data (from YAML); raise :class:`CaseError`.
-    ``where``: :func:`origins` of its fields, to say where a problem is, or
-    a function that makes them (called only if there is a problem: finding
-    the lines parses the YAML again)."""
+def parse_case(data, source: str, directory: Path = Path("."), where=None, text=None) -> Case:
+    """Validate a case given as plain data (from YAML), read from a file in
+    ``directory`` whose text it keeps (``text``, see :meth:`Case.read_from`);
+    raise :class:`CaseError`. ``where``: :func:`origins` of its fields, to
+    say where a problem is, or a function that makes them (called only if
+    there is a problem: finding the lines parses the YAML again)."""
     if not isinstance(data, dict):
         raise CaseError([f"{source}: expected a mapping of sections (cell, fluid, ...), "
                          f"got {type(data).__name__}"])
@@ -190,7 +191,7 @@ def parse_case(data, source: str, directory: Path = Path("."), where=None) -> Ca
     except ValidationError as exc:
         where = where() if callable(where) else where
         raise CaseError(_problems(exc.errors(), source, where or {})) from None
-    case._directory = directory
+    case.read_from(directory, text)
     try:
         law, permeability = materials(case)
     except LawError as exc:
@@ -271,7 +272,6 @@ def load_case(path: str | Path, overrides: list[str] = (), varied: str | None = 
         if not isinstance(data, dict):
             break
         set_field(data, key.strip(), value, str(path), flag)
-    case = parse_case(data, str(path), path.parent, lambda: origins(text, given))
     # the text kept with results: the file itself, or the data once overridden
-    case._text = (lambda: yaml.safe_dump(data, sort_keys=False)) if given else text
-    return case
+    kept = (lambda: yaml.safe_dump(data, sort_keys=False)) if given else text
+    return parse_case(data, str(path), path.parent, lambda: origins(text, given), kept)

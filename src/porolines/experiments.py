@@ -241,9 +241,7 @@ def varied(case, changes):
         section = _set(getattr(case, parts[0]), parts[1:], value)
         if isinstance(section, BaseModel):  # its constraints across fields (the port's radius)
             type(section).model_validate(section.model_dump())
-        case = case.model_copy(update={parts[0]: section})
-    if changes:
-        case._text = None  # as_yaml: the case's data, no longer its file's text
+        case = case.varied({parts[0]: section})
     return case
 
 

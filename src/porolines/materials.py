@@ -19,7 +19,7 @@ def materials(case):
     section = "plugins"
     try:
         for path in case.plugins:
-            load_file(case._directory / path)
+            load_file(case.directory / path)
         section = "law"
         porosity = params.scales.porosity
         law = create_law(case.law.name, case.law.parameters, params.beta,
