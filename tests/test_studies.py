@@ -293,3 +293,21 @@ def test_a_bad_set_under_vary_is_said_once(workdir, capsys):
     assert lines[1].endswith("Input should be less than 1 (variant packing.porosity=1.5)")
     assert lines[2].endswith("Input should be less than 1 (variant packing.porosity=2)")
     assert not (workdir / "bad").exists()
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_study_runs_the_cases_it_parsed_without_reading_their_files_again(workdir, workers):
+    """The runs (here, or pickled to workers) take the variants' parsed
+    cases: the case file, gone after the variants are made, is not read."""
+    from porolines.executor import Executor
+
+    path = workdir / "gone.yaml"
+    path.write_text((workdir / "q16.yaml").read_text())
+    items = studies.variants([path], "schedule.phases.0.rate=4 mL/min,8 mL/min",
+                             ["schedule.cycles=1", "numerics.cells=40"])
+    path.unlink()
+    study = studies.Study("sweep", items, workdir / "gone")
+    with Executor(workers) as executor:
+        runs, written = study.run(executor)
+    assert [error for _, error in runs] == [None, None]
+    assert results.read(written[1])[1]["case"] == items[1].case.as_yaml()

@@ -231,13 +231,11 @@ def _crossing(t: np.ndarray, a: np.ndarray, da_dt: np.ndarray, level: float) -> 
     return float(brentq(spline, t[i - 1], t[i], xtol=1e-12 * max(abs(t[i]), 1.0)) - t[0])
 
 
-def _solve(job):
-    """One run in a worker: (solution, None) or (the partial solution, message)."""
-    import porolines
-
-    path, overrides = job
+def _solve(case):
+    """One run of ``case`` (a variant's parsed case, pickled to a worker):
+    (solution, None) or (the partial solution, message)."""
     try:
-        return porolines.solve(load_case(path, overrides)), None
+        return Simulation(case).solve(), None
     except SolverError as exc:
         if exc.reason == "interrupted":  # Ctrl-C (in this process or a worker) stops the study
             raise KeyboardInterrupt from None
@@ -284,7 +282,7 @@ class Study:
             written[k] = self._write(self.items[k], run)
 
         try:
-            runs = executor.map(_solve, [(v.path, v.overrides) for v in self.items], progress, keep)
+            runs = executor.map(_solve, [v.case for v in self.items], progress, keep)
         except KeyboardInterrupt:
             made = [path for path in paths if identity(path) not in (None, before[path])]
             said = f"wrote {', '.join(map(str, made))}" if made else "nothing written"
