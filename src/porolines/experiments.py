@@ -217,9 +217,9 @@ def phase_starts(case) -> tuple[np.ndarray, list[float]]:
     """The start time (s) of each phase of the whole schedule, then its end
     (shape (P + 1,)); the rate of each phase (m^3/s; the pressure held, Pa,
     for a phase that holds one: > 0 while injecting)."""
-    phases = case.parameters().phases
-    durations = [p.duration * case.scales().time for p in phases]
-    return np.concatenate([[0.0], np.cumsum(durations)]), [p.rate for p in phases]
+    params = case.parameters()
+    durations = [params.scales.from_model("time", p.duration) for p in params.phases]
+    return np.concatenate([[0.0], np.cumsum(durations)]), [p.rate for p in params.phases]
 
 
 def parsed(experiment: Experiment):

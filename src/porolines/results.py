@@ -278,9 +278,7 @@ def size_of(sim) -> tuple[str, str]:
 def steady_report(sim) -> dict:
     """The semi-analytic steady state of each injection rate, as the JSON
     object of ``porolines steady --json`` (SI, and units of b)."""
-    L = sim.scales.length
     size_name, size_quantity = size_of(sim)
-    A, unit = sim.scales.unit(size_quantity)
     report = {"geometry": sim.parameters.geometry.name, "units": "SI" if sim.case.physical else "dimensionless",
               "beta": sim.parameters.beta, "T_pe_s": sim.scales.time, "phases": []}
     names = {}
@@ -292,14 +290,19 @@ def steady_report(sim) -> dict:
             "name": names[target], "control": target[0], "alpha": state.alpha,
             "pressure": P, "cavity_radius": state.cavity_radius, size_name: state.size,
             "rate_m3_s": rate if sim.case.physical else None,
-            "pressure_Pa": P * sim.scales.stress if sim.scales.stress else None,
-            "cavity_radius_m": state.cavity_radius * L if L else None,
-            f"{size_name}_{SI[size_quantity].replace('^', '')}": state.size * A if unit != "1"
-            else None})
+            "pressure_Pa": _in_si(sim.scales, "stress", P),
+            "cavity_radius_m": _in_si(sim.scales, "length", state.cavity_radius),
+            f"{size_name}_{SI[size_quantity].replace('^', '')}":
+                _in_si(sim.scales, size_quantity, state.size)})
         if target[0] == "load":  # the force per unit area on the piston at rest
             report["phases"][-1].update(load=P, load_Pa=report["phases"][-1]["pressure_Pa"])
     report["alpha"] = [p["alpha"] for p in report["phases"]]
     return report
+
+
+def _in_si(scales: Scales, quantity: str, value: float) -> float | None:
+    """``value`` of ``quantity`` (model units) in SI; None where its scale is not known."""
+    return scales.from_model(quantity, value) if scales.unit(quantity)[1] != "1" else None
 
 
 class ResultWriter:
