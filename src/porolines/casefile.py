@@ -182,6 +182,11 @@ def parse_case(data, source: str, directory: Path = Path("."), where=None, text=
     raise :class:`CaseError`. ``where``: :func:`origins` of its fields, to
     say where a problem is, or a function that makes them (called only if
     there is a problem: finding the lines parses the YAML again)."""
+    return _parsed(data, source, directory, where, text)[0]
+
+
+def _parsed(data, source: str, directory: Path, where, text) -> tuple[Case, tuple]:
+    """:func:`parse_case`'s case, and the laws its check built (:func:`check_case`)."""
     if not isinstance(data, dict):
         raise CaseError([f"{source}: expected a mapping of sections (cell, fluid, ...), "
                          f"got {type(data).__name__}"])
@@ -192,6 +197,15 @@ def parse_case(data, source: str, directory: Path = Path("."), where=None, text=
         where = where() if callable(where) else where
         raise CaseError(_problems(exc.errors(), source, where or {})) from None
     case.read_from(directory, text)
+    return case, check_case(case, source)
+
+
+def check_case(case: Case, source: str) -> tuple:
+    """The laws of the validated ``case`` (from ``source``), built and
+    checked as loading a case file checks them: (stress law, permeability
+    law), which :class:`porolines.simulation.Simulation` takes. CaseError
+    if a law refuses the case, a piston's limits are passed or the
+    integrator does not apply."""
     try:
         law, permeability = materials(case)
     except LawError as exc:
@@ -208,7 +222,7 @@ def parse_case(data, source: str, directory: Path = Path("."), where=None, text=
                permeability)
     except ValueError as exc:
         raise CaseError([f"{source}: numerics.integrator: {exc}"]) from None
-    return case
+    return law, permeability
 
 
 def load_plugins(path: str | Path) -> list[Path]:
@@ -261,6 +275,13 @@ def _parse_yaml(path: Path, text: str):
 def load_case(path: str | Path, overrides: list[str] = (), varied: str | None = None) -> Case:
     """Read, override (``key=value`` strings from --set, then ``varied``
     from --vary) and validate a case file."""
+    return load_built(path, overrides, varied)[0]
+
+
+def load_built(path: str | Path, overrides: list[str] = (),
+               varied: str | None = None) -> tuple[Case, tuple]:
+    """:func:`load_case`'s case, and the laws its check built (see
+    :func:`check_case`), for a Simulation to take: ``Simulation(*load_built(path))``."""
     path = Path(path)
     text = _text(path)
     data = _parse_yaml(path, text)
@@ -274,4 +295,4 @@ def load_case(path: str | Path, overrides: list[str] = (), varied: str | None = 
         set_field(data, key.strip(), value, str(path), flag)
     # the text kept with results: the file itself, or the data once overridden
     kept = (lambda: yaml.safe_dump(data, sort_keys=False)) if given else text
-    return parse_case(data, str(path), path.parent, lambda: origins(text, given), kept)
+    return _parsed(data, str(path), path.parent, lambda: origins(text, given), kept)

@@ -17,8 +17,8 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
-from .casefile import CaseError, load_case
-from .errors import LawError, SolverError
+from .casefile import CaseError, check_case, load_built, load_case
+from .errors import SolverError
 from .scales import DISPLAY
 from .units import UNITS
 
@@ -264,22 +264,18 @@ def _set(node, parts: list[str], value):
 def simulation(experiment: Experiment, changes=()):
     """The :class:`porolines.simulation.Simulation` of the experiment's case
     with ``changes`` ((FitField, value) pairs, :func:`varied`), checked as a
-    case file is (its laws, a piston's limits, the integrator); where a
-    check fails, the case file is read again with the changes as ``--set``
-    texts, so that the CaseError is the one loading it gives."""
-    from .limits import piston_errors
+    case file is (:func:`porolines.casefile.check_case`: its laws, a
+    piston's limits, the integrator; CaseError). A value that a section
+    refuses is said as loading the case file with the changes as ``--set``
+    texts says it (its line, the --set text): the file is read for that."""
     from .simulation import Simulation
 
     try:
-        sim = Simulation(varied(parsed(experiment), changes))
-        refused = sim.case.piston is not None and piston_errors(sim.case, sim.law,
-                                                                sim.permeability)
-    except (ValidationError, LawError, CaseError):
-        refused = True
-    if refused:
+        case = varied(parsed(experiment), changes)
+    except ValidationError:
         sets = [item.override(value) for item, value in changes]
-        return Simulation(load_case(experiment.case_path, [*experiment.overrides, *sets]))
-    return sim
+        return Simulation(*load_built(experiment.case_path, [*experiment.overrides, *sets]))
+    return Simulation(case, check_case(case, str(experiment.case_path)))
 
 
 def model_areas(experiment: Experiment, changes) -> np.ndarray | str:

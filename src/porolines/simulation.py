@@ -26,14 +26,16 @@ class Simulation:
 
     Attributes: ``case``; ``parameters`` (:class:`porolines.case.Parameters`);
     ``scales`` (:class:`porolines.scales.Scales`); ``law`` and
-    ``permeability`` (the laws, made through the plugins).
+    ``permeability`` (the laws, made through the plugins: ``laws``, the
+    pair that checking the case built, see
+    :func:`porolines.casefile.check_case`, else built here).
     """
 
-    def __init__(self, case: Case):
+    def __init__(self, case: Case, laws: tuple | None = None):
         self.case = case
         self.parameters = case.parameters()
         self.scales = self.parameters.scales
-        self.law, self.permeability = materials(case)
+        self.law, self.permeability = laws or materials(case)
         try:
             self.integrator = choose(case.numerics.integrator, self.law, self.parameters.beta,
                                      case.numerics.stretching, self.permeability)

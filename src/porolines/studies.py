@@ -24,7 +24,7 @@ from scipy.interpolate import CubicHermiteSpline
 from scipy.optimize import brentq
 
 from . import results
-from .casefile import CaseError, load_case
+from .casefile import CaseError, load_built
 from .errors import Interrupted, SolverError, SteadyStateError
 from .export import cell
 from .files import identity, replacing, writable_folder
@@ -35,16 +35,18 @@ from .solution import Solution
 
 @dataclass
 class Variant:
-    """One run of a study: its label, case file, overrides and case."""
+    """One run of a study: its label, case file, overrides, case and the
+    laws that checking the case built (:func:`porolines.casefile.load_built`)."""
 
     label: str
     path: Path
     overrides: list[str]
     case: object
+    laws: tuple
 
     @cached_property
     def simulation(self) -> Simulation:
-        return Simulation(self.case)
+        return Simulation(self.case, self.laws)
 
 
 def parse_vary(text: str, source: str) -> tuple[str, list[str]]:
@@ -60,7 +62,7 @@ def variants(paths: list[Path], vary: str | None, overrides: list[str]) -> list[
     """All variants, validated: one per case file, or one per value of
     ``vary`` for a single case file. Raises CaseError before any run."""
     if vary is None:
-        found = [Variant(p.stem, p, list(overrides), load_case(p, overrides)) for p in paths]
+        found = [Variant(p.stem, p, list(overrides), *load_built(p, overrides)) for p in paths]
         if len({item.case.physical for item in found}) > 1:
             raise CaseError([f"{paths[0]}: a study compares physical cases or dimensionless "
                              "ones, not both"])
@@ -73,7 +75,7 @@ def variants(paths: list[Path], vary: str | None, overrides: list[str]) -> list[
         varied = f"{field}={value}"
         try:
             found.append(Variant(varied, paths[0], [*overrides, varied],
-                                 load_case(paths[0], overrides, varied)))
+                                 *load_built(paths[0], overrides, varied)))
         except CaseError as exc:
             failed[varied] = exc.problems
     if failed:
