@@ -298,3 +298,25 @@ def test_the_generating_law_wins_in_nine_of_ten_seeds():
     assert done.returncode == 0, done.stderr
     for row in json.loads(done.stdout.splitlines()[-1]):
         assert row["picked"][row["law"]] >= 9, row
+
+
+def test_the_laws_compared_derive_their_cases_from_one_read_of_the_case_file(workdir,
+                                                                              monkeypatch):
+    """Each law's case is the case file read once, its law changed by
+    model_copy: as the file read again with the law's --set texts gives it."""
+    import porolines.casefile
+    from porolines.casefile import load_case
+
+    data = independent_data.write(workdir / "d.csv", independent_data.areas(1.2e-4, 4e-4),
+                                  0.01, 0)
+    reads, real = [], porolines.casefile._text
+    monkeypatch.setattr(porolines.casefile, "_text", lambda path: reads.append(path) or real(path))
+    problems = selection.problems([workdir / "q16.yaml"], [data], SETS, ["packing.Kk"],
+                                  ["kelvin-voigt", "hysteretic"], [])
+    assert reads == [workdir / "q16.yaml"]
+    monkeypatch.undo()
+    for law, problem in problems.items():
+        item = problem.experiments[0]
+        again = load_case(item.case_path, list(item.overrides))
+        assert again.law.name == law
+        assert item.case.model_dump() == again.model_dump()

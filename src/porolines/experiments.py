@@ -133,14 +133,16 @@ class Experiment:
     case: object = field(default=None, compare=False, repr=False)
 
 
-def experiment(case_path: Path, overrides: list[str], data_path: Path) -> Experiment:
+def experiment(case_path: Path, overrides: list[str], data_path: Path,
+               load=load_case) -> Experiment:
     """The experiment of a case file and a data file, checked: a physical
     case, phases of fixed duration, measured times inside the schedule, the
     data giving what the cell's geometry reports (the cavity's area in the
-    paper's cell, its volume otherwise).
+    paper's cell, its volume otherwise). ``load(case_path, overrides)``
+    gives the case, as :func:`load_case` does (reading the file).
     Raises CaseError before anything runs."""
     times, areas, measure, lines, unit = _read(data_path)
-    case = load_case(case_path, overrides)
+    case = load(case_path, overrides)
     if not case.physical:
         raise CaseError([f"{case_path}: a fit needs a physical case (cell, fluid, packing), "
                          "since the data are in physical units"])

@@ -71,7 +71,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .casefile import CaseError, read_yaml, set_field
+from .casefile import CaseError, load_case, read_yaml, set_field
 from .errors import SteadyStateError
 from .executor import Executor
 from .experiments import (EARLY_OUTPUTS, PISTON_MEASURES, Experiment, early_points, experiment,
@@ -107,15 +107,16 @@ NOISE_ESTIMATOR = ("1.4826 x the median absolute pseudo-residual (Gasser, Sroka 
 
 
 def problem(cases: list[Path], data: list[Path], overrides: list[str], fields: list[str],
-            method: str = "joint") -> Problem:
+            method: str = "joint", load=load_case) -> Problem:
     """The fit of ``fields`` (dotted paths) to the data files, each with its
-    case (one case for all, or one each), every case with ``overrides``;
+    case (one case for all, or one each), every case with ``overrides``
+    (``load(path, overrides)`` gives it, as :func:`load_case` does);
     checked before anything runs (CaseError)."""
     if len(cases) not in (1, len(data)):
         raise CaseError([f"{cases[0]}: give one case for all the data files or one case per data "
                          f"file ({len(cases)} cases, {len(data)} data files)"])
     pairs = list(zip(cases * len(data) if len(cases) == 1 else cases, data))
-    found = [experiment(case, overrides, path) for case, path in pairs]
+    found = [experiment(case, overrides, path, load) for case, path in pairs]
     source = str(cases[0])
     if len({e.measure for e in found}) > 1:
         raise CaseError([f"{source}: the data files give the cavity's area in some cells and its "

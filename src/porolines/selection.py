@@ -45,9 +45,9 @@ from pathlib import Path
 import numpy as np
 
 from . import fit as fitting
-from .casefile import CaseError, load_case
+from .case import LawChoice
+from .casefile import CaseError, check_case, load_case
 from .errors import PorolinesError
-from .materials import materials
 from .scales import display
 
 SAME = 2.0  # laws within this AICc of the best are not told apart by the data
@@ -102,30 +102,34 @@ def weights(values: list[float]) -> list[float]:
     return [r / sum(raw) for r in raw]
 
 
-def law_overrides(case: Path, overrides: list[str], law: str, loaded=None) -> list[str]:
-    """The ``--set`` texts that make ``case`` (with ``overrides``; ``loaded``,
-    if given, is it parsed) use the stress law ``law``: its name, and of the
-    case's law parameters those the law knows (none added when it is the
-    case's law). CaseError for an unknown law."""
+def law_choice(case: Path, law: str, loaded) -> LawChoice | None:
+    """The law section that makes ``loaded`` (the case file ``case``,
+    parsed, its plugins loaded) use the stress law ``law``: its name, and of
+    the case's law parameters those the law knows; None when it is the
+    case's law. CaseError for an unknown law."""
     from .plugins import laws
 
-    if loaded is None:
-        loaded = load_case(case, overrides)  # loads the case's plugins too
     known = laws()
     if law not in known:
         raise CaseError([f"{case}: --compare-laws {law}: no such stress law (laws: "
                          f"{', '.join(sorted(known))})"])
     if loaded.law.name == law:
-        return []
+        return None
     accepted = known[law].cls.Parameters.model_fields
-    kept = {k: v for k, v in loaded.law.parameters.items() if k in accepted}
-    return [f"law.name={law}", f"law.parameters={json.dumps(kept)}"]
+    return LawChoice(name=law, parameters={k: v for k, v in loaded.law.parameters.items()
+                                           if k in accepted})
 
 
-def own_fields(case: Path, overrides: list[str]) -> list[str]:
-    """The dotted paths of the numeric parameters of ``case``'s law
-    (``law.parameters.NAME``)."""
-    law = materials(load_case(case, overrides))[0]
+def law_overrides(choice: LawChoice | None) -> list[str]:
+    """The ``--set`` texts of a :func:`law_choice` (none for the case's law)."""
+    if choice is None:
+        return []
+    return [f"law.name={choice.name}", f"law.parameters={json.dumps(choice.parameters)}"]
+
+
+def own_fields(law) -> list[str]:
+    """The dotted paths of the numeric parameters of the stress law ``law``
+    (made through the plugins): ``law.parameters.NAME``."""
     return [f"law.parameters.{name}" for name, value in dict(law.parameters).items()
             if isinstance(value, float)]
 
@@ -142,14 +146,29 @@ def problems(cases: list[Path], data: list[Path], overrides: list[str], fields: 
     repeated = sorted({law for law in laws if laws.count(law) > 1})
     if repeated:
         raise CaseError([f"{source}: --compare-laws {repeated[0]}: given twice"])
-    found, held = {}, set()
-    base = load_case(cases[0], overrides)  # once for every law (its plugins loaded)
+    found, held, bases = {}, set(), {}
+
+    def base(path: Path):
+        """The case file ``path`` with ``overrides``: read once for every law."""
+        if Path(path) not in bases:
+            bases[Path(path)] = load_case(path, overrides)  # its plugins loaded too
+        return bases[Path(path)]
+
+    def variant(path: Path, choice: LawChoice | None) -> tuple:
+        """The case of ``path`` with the stress law ``choice`` (None: its
+        own), derived from its base, and its laws, checked as loading the
+        file with the choice's ``--set`` texts checks them."""
+        case = base(path) if choice is None else base(path).varied({"law": choice})
+        return case, check_case(case, str(path))
+
     for law in laws:
-        sets = [*overrides, *law_overrides(cases[0], overrides, law, base)]
-        every = own_fields(cases[0], sets)
+        choice = law_choice(cases[0], law, base(cases[0]))
+        every = own_fields(variant(cases[0], choice)[1][0])
         held |= set(fixed) & set(every)
         own = [f for f in every if f not in fields and f not in fixed]
-        found[law] = fitting.problem(cases, data, sets, [*fields, *own], method)
+        found[law] = fitting.problem(cases, data, [*overrides, *law_overrides(choice)],
+                                     [*fields, *own], method,
+                                     lambda path, _, choice=choice: variant(path, choice)[0])
     stray = [f for f in fixed if f not in held]
     if stray:
         raise CaseError([f"{source}: --fixed {stray[0]}: not a numeric parameter of any law "
