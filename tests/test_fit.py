@@ -279,17 +279,19 @@ def test_model_areas_reach_the_ends_of_the_phases():
 def test_dotted_fields_take_units_bounds_and_coordinates_from_the_models():
     from porolines.fields import fit_field
 
-    case = load_case(CASES / "q16.yaml", ["law.name=stress-dependent"])
-    kk = fit_field(case, "packing.Kk", "c.yaml")
+    from porolines.casefile import load_built
+
+    case = load_built(CASES / "q16.yaml", ["law.name=stress-dependent"])  # and its laws
+    kk = fit_field(*case, "packing.Kk", "c.yaml")
     assert (kk.unit, kk.log, kk.start) == ("Pa*m^2", True, 8.862e-5)
-    exponent = fit_field(case, "law.parameters.exponent", "c.yaml")  # unbounded: linear
+    exponent = fit_field(*case, "law.parameters.exponent", "c.yaml")  # unbounded: linear
     assert not exponent.log and exponent.x_bounds() == (-math.inf, math.inf)
-    sigma = fit_field(case, "law.parameters.sigma_ref", "c.yaml")  # gt 0 in the law's model
+    sigma = fit_field(*case, "law.parameters.sigma_ref", "c.yaml")  # gt 0 in the law's model
     assert sigma.log and sigma.lower == 0 and sigma.lower_open
-    porosity = fit_field(case, "packing.porosity", "c.yaml")  # (0, 1): log, below log 1
+    porosity = fit_field(*case, "packing.porosity", "c.yaml")  # (0, 1): log, below log 1
     low, high = porosity.x_bounds()
     assert low == -math.inf and -1e-8 < high < 0 and porosity.from_x(high) < 1
-    rate = fit_field(case, "schedule.phases.0.rate", "c.yaml")
+    rate = fit_field(*case, "schedule.phases.0.rate", "c.yaml")
     assert rate.unit == "m^3/s" and rate.start == pytest.approx(16e-6 / 60)
     assert load_case(CASES / "q16.yaml", [rate.override(2e-7)]).schedule.phases[0].rate == 2e-7
 

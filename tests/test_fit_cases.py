@@ -9,7 +9,7 @@ import pytest
 
 import independent_data
 from porolines import fit
-from porolines.casefile import CaseError, load_case
+from porolines.casefile import CaseError, load_built, load_case
 from porolines.experiments import experiment, simulation, varied
 from porolines.fields import FitField, fit_field
 
@@ -27,8 +27,8 @@ def test_a_varied_field_is_the_case_the_file_gives_with_it_set(path):
     """For each field, three values: the case made by model_copy and the
     case loaded with the field's --set text dump to the same data, and
     give the same dimensionless parameters."""
-    base = load_case(CASES / "q16.yaml", SETS)
-    field = fit_field(base, path, "q16.yaml")
+    base, laws = load_built(CASES / "q16.yaml", SETS)
+    field = fit_field(base, laws, path, "q16.yaml")
     for factor in (0.7, 1.0 + 1e-9, 1.3):
         value = field.start * factor
         made = varied(base, [(field, value)])
@@ -39,8 +39,8 @@ def test_a_varied_field_is_the_case_the_file_gives_with_it_set(path):
 
 
 def test_several_fields_at_once_and_a_laws_nested_parameter():
-    base = load_case(CASES / "q16.yaml", ["law.name=hysteretic"])
-    fields = [fit_field(base, p, "q16.yaml") for p in ("packing.Kk", "packing.etak",
+    base, laws = load_built(CASES / "q16.yaml", ["law.name=hysteretic"])
+    fields = [fit_field(base, laws, p, "q16.yaml") for p in ("packing.Kk", "packing.etak",
                                                        "law.parameters.unloading")]
     values = [1.2e-4, 4e-4, 0.4]
     made = varied(base, list(zip(fields, values)))
@@ -91,3 +91,19 @@ def test_a_fit_reads_no_case_file_once_its_problem_is_made(tmp_path, monkeypatch
     loaded = load_case(CASES / "q16.yaml", [*sets, *result.settings()])
     times = problem.experiments[0].times
     np.testing.assert_array_equal(areas_at(porolines.solve(loaded), times), result.model)
+
+
+def test_an_experiment_keeps_the_laws_its_check_built_in_this_process_only(tmp_path):
+    """The fit's fields take the laws that loading the case built; a worker
+    gets the experiment's case without them (a law need not pickle)."""
+    import pickle
+
+    data = independent_data.write(tmp_path / "kv.csv", independent_data.areas(1.2e-4, 4e-4),
+                                  0.01, 2)
+    item = experiment(CASES / "q16.yaml", ["law.name=hysteretic"], data)
+    law, permeability = item.laws
+    assert law.name == "hysteretic" and permeability.constant
+    field = fit_field(item.case, item.laws, "law.parameters.unloading", "q16.yaml")
+    assert field.start == law.parameters.unloading
+    sent = pickle.loads(pickle.dumps(item))
+    assert sent.laws is None and sent.case.model_dump() == item.case.model_dump()

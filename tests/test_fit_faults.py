@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from porolines import fit
-from porolines.casefile import load_case
+from porolines.casefile import load_built
 from porolines.errors import PorolinesError
 from porolines.experiments import read_data, write_data
 from porolines.fields import fit_field
@@ -50,7 +50,7 @@ def test_a_field_that_runs_off_past_exp_overflow_is_a_failed_fit():
     a profile end that gets there is unbounded."""
     from porolines.intervals import profile_end
 
-    field = fit_field(load_case(CASES / "q16.yaml"), "packing.Kk", "q16.yaml")
+    field = fit_field(*load_built(CASES / "q16.yaml"), "packing.Kk", "q16.yaml")
     assert field.from_x(700.0) == math.exp(700.0)
     for x in (710.0, 1e308, math.nan):
         with pytest.raises(PorolinesError, match="packing.Kk ran off to exp"):
@@ -145,10 +145,10 @@ def test_no_data_during_injection_is_warned_of_before_the_fit(tmp_path):
 
 
 def test_identification_of_estimates():
-    field = fit_field(load_case(CASES / "q16.yaml"), "packing.Kk", "q16.yaml")  # start 8.862e-5
-    unloading = fit_field(load_case(CASES / "q16.yaml", ["law.name=hysteretic"]),
+    field = fit_field(*load_built(CASES / "q16.yaml"), "packing.Kk", "q16.yaml")  # start 8.862e-5
+    unloading = fit_field(*load_built(CASES / "q16.yaml", ["law.name=hysteretic"]),
                           "law.parameters.unloading", "q16.yaml")
-    porosity = fit_field(load_case(CASES / "q16.yaml"), "packing.porosity", "q16.yaml")  # (0, 1)
+    porosity = fit_field(*load_built(CASES / "q16.yaml"), "packing.porosity", "q16.yaml")  # (0, 1)
 
     def judged(f, value, low, high):
         return fit.identification(fit.Estimate(f.path, f.unit, value, 0.1 * value, (low, high),

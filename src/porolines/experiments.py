@@ -120,7 +120,10 @@ class Experiment:
     "volume"), shape (M,); ``injecting`` (M,) marks the times inside an
     injection phase; ``port_area`` the port's (pi a0^2, m^2, or its volume).
     ``case``: the case file parsed once with its overrides (None: read
-    again where needed), which a fit varies (:func:`varied`)."""
+    again where needed), which a fit varies (:func:`varied`); ``laws``:
+    the laws that checking it built (:func:`porolines.casefile.check_case`),
+    kept in this process: a pickled experiment leaves them behind (a law
+    need not pickle; a worker's runs build their own)."""
 
     case_path: Path
     overrides: tuple[str, ...]
@@ -131,24 +134,29 @@ class Experiment:
     port_area: float
     measure: str = "area"
     case: object = field(default=None, compare=False, repr=False)
+    laws: tuple | None = field(default=None, compare=False, repr=False)
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "laws": None}
 
 
 def experiment(case_path: Path, overrides: list[str], data_path: Path,
-               load=load_case) -> Experiment:
+               load=load_built) -> Experiment:
     """The experiment of a case file and a data file, checked: a physical
     case, phases of fixed duration, measured times inside the schedule, the
     data giving what the cell's geometry reports (the cavity's area in the
     paper's cell, its volume otherwise). ``load(case_path, overrides)``
-    gives the case, as :func:`load_case` does (reading the file).
-    Raises CaseError before anything runs."""
+    gives the case and its laws, as :func:`porolines.casefile.load_built`
+    does (reading the file). Raises CaseError before anything runs."""
     times, areas, measure, lines, unit = _read(data_path)
-    case = load(case_path, overrides)
+    case, laws = load(case_path, overrides)
     if not case.physical:
         raise CaseError([f"{case_path}: a fit needs a physical case (cell, fluid, packing), "
                          "since the data are in physical units"])
     geometry = case.geometry
     if case.piston is not None or measure in PISTON_MEASURES:
-        return _piston_experiment(case, case_path, overrides, data_path, times, areas, measure)
+        return _piston_experiment(case, laws, case_path, overrides, data_path, times, areas,
+                                  measure)
     wanted = geometry.measure
     if measure != wanted:
         raise CaseError([f"{data_path}: the data give the cavity's {measure}, but a "
@@ -173,10 +181,10 @@ def experiment(case_path: Path, overrides: list[str], data_path: Path,
                          f"{measure} of {case_path} ({port * factor:.4g} {unit}, the cavity's "
                          f"smallest): are the {measure}'s units right?"])
     return Experiment(Path(case_path), tuple(overrides), Path(data_path), times, areas,
-                      np.asarray(rates)[phase] > 0, port, measure, case)
+                      np.asarray(rates)[phase] > 0, port, measure, case, laws)
 
 
-def _piston_experiment(case, case_path, overrides, data_path, times, values, measure):
+def _piston_experiment(case, laws, case_path, overrides, data_path, times, values, measure):
     """:func:`experiment` of data measured on a piston: its position
     (inside the cell) or the load on it; ``port_area`` the start a0 (m), or
     0 for loads."""
@@ -195,7 +203,7 @@ def _piston_experiment(case, case_path, overrides, data_path, times, values, mea
     phase = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(rates) - 1)
     start = case.parameters().a0 * b if measure == "position" else 0.0
     return Experiment(Path(case_path), tuple(overrides), Path(data_path), times, values,
-                      np.asarray(rates)[phase] != 0, start, measure, case)
+                      np.asarray(rates)[phase] != 0, start, measure, case, laws)
 
 
 def _fixed_phases(case, case_path, data_path, times):

@@ -20,7 +20,6 @@ from pydantic import BaseModel
 
 from .casefile import CaseError
 from .errors import PorolinesError
-from .materials import materials
 from .units import SIUnit
 
 NOT_MODEL = ("numerics", "events", "output")  # sections of settings, not of the model
@@ -93,9 +92,11 @@ class FitField:
         return f"{self.path}={number} {self.unit}" if self.unit != "1" else f"{self.path}={number}"
 
 
-def fit_field(case, path: str, source: str) -> FitField:
+def fit_field(case, laws: tuple, path: str, source: str) -> FitField:
     """The field at dotted ``path`` of the validated ``case`` (read from
-    ``source``), or a :class:`CaseError` saying why it cannot be fitted."""
+    ``source``), whose laws are ``laws`` (stress law, permeability law: as
+    :func:`porolines.casefile.check_case` builds them, a Simulation holds
+    them), or a :class:`CaseError` saying why it cannot be fitted."""
     problem = lambda why: CaseError([f"{source}: --fit {path}: {why}"])  # noqa: E731
     parts = path.split(".")
     if not path or not all(parts):
@@ -106,7 +107,7 @@ def fit_field(case, path: str, source: str) -> FitField:
     node, info, law = case, None, None
     for depth, part in enumerate(parts):
         where = ".".join(parts[:depth]) or "the case"
-        node, info, law = _child(case, node, part, law, where, problem)
+        node, info, law = _child(case, laws, node, part, law, where, problem)
     if isinstance(node, (BaseModel, list, dict)):
         raise problem("is a section, not a number")
     if node is None:
@@ -125,7 +126,7 @@ def fit_field(case, path: str, source: str) -> FitField:
     return field
 
 
-def _child(case, node, part: str, law, where: str, problem):
+def _child(case, laws, node, part: str, law, where: str, problem):
     """One step down the path: (the value, its pydantic field info or None,
     the law whose parameters the value belongs to)."""
     if isinstance(node, list):
@@ -138,11 +139,9 @@ def _child(case, node, part: str, law, where: str, problem):
     if part not in fields:
         raise problem(f"no field '{part}' in {where} (fields: {', '.join(fields)})")
     if node is case.law and part == "parameters":  # the law's validated parameters
-        law = materials(case)[0]
-        return law.parameters, None, law
+        return laws[0].parameters, None, laws[0]
     if node is case.permeability and part == "parameters":
-        law = materials(case)[1]
-        return law.parameters, None, law
+        return laws[1].parameters, None, laws[1]
     if law is not None and part == "elastic_parameters" and hasattr(law, "spring"):
         return law.spring.parameters, None, law.spring
     return getattr(node, part), fields[part], law

@@ -71,7 +71,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .casefile import CaseError, load_case, read_yaml, set_field
+from .casefile import CaseError, load_built, read_yaml, set_field
 from .errors import SteadyStateError
 from .executor import Executor
 from .experiments import (EARLY_OUTPUTS, PISTON_MEASURES, Experiment, early_points, experiment,
@@ -107,11 +107,12 @@ NOISE_ESTIMATOR = ("1.4826 x the median absolute pseudo-residual (Gasser, Sroka 
 
 
 def problem(cases: list[Path], data: list[Path], overrides: list[str], fields: list[str],
-            method: str = "joint", load=load_case) -> Problem:
+            method: str = "joint", load=load_built) -> Problem:
     """The fit of ``fields`` (dotted paths) to the data files, each with its
     case (one case for all, or one each), every case with ``overrides``
-    (``load(path, overrides)`` gives it, as :func:`load_case` does);
-    checked before anything runs (CaseError)."""
+    (``load(path, overrides)`` gives it and its laws, as
+    :func:`porolines.casefile.load_built` does); checked before anything
+    runs (CaseError)."""
     if len(cases) not in (1, len(data)):
         raise CaseError([f"{cases[0]}: give one case for all the data files or one case per data "
                          f"file ({len(cases)} cases, {len(data)} data files)"])
@@ -129,16 +130,17 @@ def problem(cases: list[Path], data: list[Path], overrides: list[str], fields: l
     first = {}  # the first experiment of each distinct case, whose case was parsed
     for item in found:
         first.setdefault(item.case_path, item)
-    loaded = {case: parsed(first[Path(case)]) for case in dict.fromkeys(cases)}
+    loaded = {case: first[Path(case)] for case in dict.fromkeys(cases)}
     # every case must have the fields; the first case's values are the start
-    chosen = [tuple(fit_field(c, path, str(case)) for path in fields) for case, c in loaded.items()][0]
+    chosen = [tuple(fit_field(item.case, item.laws, path, str(case)) for path in fields)
+              for case, item in loaded.items()][0]
     if method == "sequential" and "packing.Kk" not in fields:
         raise CaseError([f"{source}: --method sequential fits packing.Kk first: add it to --fit, "
                          "or use --method joint"])
     points = sum(e.times.size for e in found)
     if points <= len(fields):
         raise CaseError([f"{data[0]}: {points} data points cannot determine {len(fields)} fields"])
-    rtol = max(c.numerics.rtol for c in loaded.values())
+    rtol = max(item.case.numerics.rtol for item in loaded.values())
     result = Problem(tuple(found), chosen, difference_step(rtol))
     for item in first.values():  # the starting values must make valid cases
         simulation(item, result.changes(result.start))

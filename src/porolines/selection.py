@@ -168,7 +168,7 @@ def problems(cases: list[Path], data: list[Path], overrides: list[str], fields: 
         own = [f for f in every if f not in fields and f not in fixed]
         found[law] = fitting.problem(cases, data, [*overrides, *law_overrides(choice)],
                                      [*fields, *own], method,
-                                     lambda path, _, choice=choice: variant(path, choice)[0])
+                                     lambda path, _, choice=choice: variant(path, choice))
     stray = [f for f in fixed if f not in held]
     if stray:
         raise CaseError([f"{source}: --fixed {stray[0]}: not a numeric parameter of any law "
