@@ -137,6 +137,7 @@ class Experiment:
     laws: tuple | None = field(default=None, compare=False, repr=False)
 
     def __getstate__(self) -> dict:
+        """Pickled without its laws (see the class's doc)."""
         return {**self.__dict__, "laws": None}
 
 
