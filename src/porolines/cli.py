@@ -167,9 +167,9 @@ def cmd_run(args) -> ExitCode:
     from contextlib import ExitStack
 
     from . import files, results
-    from .casefile import load_case
+    from .casefile import load_built
 
-    case = load_case(args.case, args.set)
+    case, laws = load_built(args.case, args.set)
     out = results.output_path(Path(args.case), case, args.output)
     restart = None if args.restart is None else Path(args.restart)
     with ExitStack() as held:
@@ -178,11 +178,12 @@ def cmd_run(args) -> ExitCode:
         if source is not None and files.lock_path(source) != files.lock_path(out):
             held.enter_context(files.locked(source, shared=True,
                                             busy=f"continue from {restart} once it has ended"))
-        return _run(args, case, out, restart)
+        return _run(args, case, laws, out, restart)
 
 
-def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
-    """The run of ``case`` to ``out``, its output locked (:func:`cmd_run`)."""
+def _run(args, case, laws: tuple, out: Path, restart: Path | None) -> ExitCode:
+    """The run of ``case`` (with the ``laws`` its check built) to ``out``,
+    its output locked (:func:`cmd_run`)."""
     from . import results
     from .simulation import Simulation
 
@@ -191,7 +192,7 @@ def _run(args, case, out: Path, restart: Path | None) -> ExitCode:
     if problem:
         return _fail(problem, ExitCode.BAD_INPUT)
     partial = results.partial_path(out)
-    sim = Simulation(case)
+    sim = Simulation(case, laws)
     plan = None
     if restart is not None:  # checked before anything is written
         plan = sim.continuation(_read(restart, lazy=True)[0], str(restart))
@@ -298,10 +299,10 @@ def accuracy_line(stats: dict) -> str:
 
 def _simulation(args) -> Simulation:
     """The case of ``args``, validated and built, with its limit warnings said."""
-    from .casefile import load_case
+    from .casefile import load_built
     from .simulation import Simulation
 
-    sim = Simulation(load_case(args.case, args.set))
+    sim = Simulation(*load_built(args.case, args.set))
     _warn_limits(sim)
     return sim
 
