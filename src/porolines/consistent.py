@@ -21,7 +21,7 @@ a unique solution, and the iteration settles in a few sweeps.
 
 import numpy as np
 from .errors import PorolinesError
-from .residual import Discretisation, error_weights
+from .residual import Discretisation
 
 NEWTON_TOLERANCE = 1e-3  # of the error weights rtol |sigma| + atol
 
@@ -87,6 +87,8 @@ def _solve_stresses(disc: Discretisation, y: np.ndarray, rtol: float, atol: floa
     is stiff (its Jacobian spans beta / dr^2 near the wall to 1). Where no
     step lowers the residual any more, a step already within the weights
     (RMS norm 1: a tolerance near round-off, rtol 1e-10) is taken as done."""
+    from .kernel import error_weights  # numba: only where a run starts
+
     f = stress_residual(disc, y)
     for _ in range(max_iterations):
         step = disc.stress_step(y, -f)

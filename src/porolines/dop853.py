@@ -47,7 +47,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "a95abd4734620afdaf084a0a97715548210247679153ccd3922dd10d53c21a06"
+KERNEL_SOURCE = "4bd1a6cd58b17ae3120ed707e53de41bd2a811e08433e88ce06aebec6c92ed09"
 
 
 def kernel_digest() -> str:

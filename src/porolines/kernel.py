@@ -13,6 +13,11 @@ more than the arithmetic on small grids):
    f + B c of the stresses, solves it, and gives the rates of x and A from
    the cell balances and the wall condition.
 
+It also holds, compiled, the rules every integrator shares, called from
+the compiled march and from Python alike: :func:`end_events` (what ends
+a phase), :func:`switch_margins` (when a cell leaves its branch) and
+:func:`error_weights` (the stresses' tolerance).
+
 The equations are those of :mod:`porolines.residual` (its module docstring
 and :meth:`Discretisation.stencil`, :meth:`Discretisation.volume_rates`,
 :meth:`Discretisation.area_rate`), written out cell by cell: tests compare
@@ -231,4 +236,12 @@ def switch_margins(functions, held, change, sigma, rtol, atol, out):
     integrator and the compiled one alike."""
     for i in range(out.size):
         leaving = -functions[i] if held[i] != 0 else functions[i]
-        out[i] = min(leaving, abs(change[i]) - (rtol * abs(sigma[i]) + atol))
+        out[i] = min(leaving, abs(change[i]) - error_weights(sigma[i], rtol, atol))
+
+
+@njit(cache=True, error_model="numpy")
+def error_weights(sigma, rtol, atol):
+    """rtol |sigma| + atol: how much of a stress is below the integration's
+    tolerance (the stresses' error weights, as IDA's), for a number or an
+    array ``sigma`` (its shape)."""
+    return rtol * np.abs(sigma) + atol

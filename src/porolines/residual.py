@@ -76,12 +76,6 @@ def law_arguments(phi: np.ndarray, *more: np.ndarray, branch: np.ndarray | None 
     return args
 
 
-def error_weights(sigma: np.ndarray, rtol: float, atol: float) -> np.ndarray:
-    """rtol |sigma| + atol: how much of a stress is below the integration's
-    tolerance (the stresses' error weights, as IDA's), shape of ``sigma``."""
-    return rtol * np.abs(sigma) + atol
-
-
 @dataclass
 class State:
     """The discrete fields of a state (y, y'), all dimensionless, with any
