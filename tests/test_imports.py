@@ -70,6 +70,8 @@ def imports_of(path: Path) -> list[tuple[str, list[str]]]:
             base = package[:len(package) - node.level + 1]
             found.append((".".join(base + ((node.module,) if node.module else ())),
                           [a.name for a in node.names]))
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "porolines":
+            found.append((node.module, [a.name for a in node.names]))  # as a plugin imports
         elif isinstance(node, ast.Import):
             found += [(a.name, []) for a in node.names if a.name.split(".")[0] == "porolines"]
     return found
@@ -117,8 +119,10 @@ def private_uses(path: Path) -> list[str]:
     used = [f"{module}.{n}" for module, names in imports_of(path) for n in names
             if n.startswith("_") and not n.endswith("__")]
     modules = {a.asname or a.name for node in ast.walk(tree)
-               if isinstance(node, ast.ImportFrom) and node.level and not node.module
-               for a in node.names if (path.parent / f"{a.name}.py").exists()}
+               if isinstance(node, ast.ImportFrom)
+               and ((node.level and not node.module) or node.module == "porolines")
+               for a in node.names if (PACKAGE / f"{a.name}.py").exists()
+               or (path.parent / f"{a.name}.py").exists()}
     return used + [f"{node.value.id}.{node.attr}" for node in ast.walk(tree)
                    if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
                    and node.value.id in modules and node.attr.startswith("_")

@@ -320,3 +320,22 @@ def test_the_laws_compared_derive_their_cases_from_one_read_of_the_case_file(wor
         again = load_case(item.case_path, list(item.overrides))
         assert again.law.name == law
         assert item.case.model_dump() == again.model_dump()
+
+
+def test_case_files_with_different_laws_are_refused(workdir):
+    """Each law compared is set alike in every case file, from the first's
+    law section: files whose own laws differ would each be fitted with
+    another law under the same name, so they are refused, naming both."""
+    from porolines.errors import CaseError
+
+    other = workdir / "other.yaml"
+    other.write_text((workdir / "q16.yaml").read_text().replace(
+        "name: kelvin-voigt", "name: hysteretic"))
+    data = independent_data.write(workdir / "d.csv", independent_data.areas(1.2e-4, 4e-4),
+                                  0.01, 0)
+    with pytest.raises(CaseError, match=r"other.yaml: --compare-laws: its law "
+                       r"\(hysteretic.*is not that of .*q16.yaml \(kelvin-voigt"):
+        selection.problems([workdir / "q16.yaml", other], [data, data], SETS, ["packing.Kk"],
+                           ["kelvin-voigt", "hysteretic"], [])
+    assert selection.problems([workdir / "q16.yaml", workdir / "q16.yaml"], [data, data], SETS,
+                              ["packing.Kk"], ["kelvin-voigt", "hysteretic"], [])

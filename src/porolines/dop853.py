@@ -58,6 +58,11 @@ def kernel_digest() -> str:
 
 
 CACHE = kernel_digest() == KERNEL_SOURCE  # else compiled afresh: never a stale march
+if not CACHE:
+    warnings.warn("porolines/kernel.py is not the file porolines.dop853.KERNEL_SOURCE records: "
+                  "the compiled integrator is compiled afresh in this process (25-30 s), not "
+                  "loaded from numba's cache (set KERNEL_SOURCE to its digest, "
+                  "porolines.dop853.kernel_digest(), with a change to kernel.py)", stacklevel=2)
 
 # what counts[STATUS] says
 FINISHED, BUDGET, FULL, EVENT, TOO_SMALL, LAW, STALLED, NO_RATE = range(8)

@@ -190,7 +190,8 @@ def check(law, compiled, phi: np.ndarray) -> None:
     elastic(phi, p_elastic, f)
     compared = [("elastic", f, law.elastic(phi))]
     # switch j holds where bit j of the index along phi is set: every combination
-    # of branches along phi, then its complement, so every phi sees both of each
+    # of branches along phi (with 2^switches points or more), then its
+    # complement, so that every phi sees both branches of each switch
     held = (np.arange(phi.size)[None, :] >> np.arange(switches)[:, None]) & 1 == 1
     branches = [held, ~held] if switches else [None]
     for branch in branches:

@@ -161,6 +161,13 @@ def problems(cases: list[Path], data: list[Path], overrides: list[str], fields: 
         case = base(path) if choice is None else base(path).varied({"law": choice})
         return case, check_case(case, str(path))
 
+    first = base(cases[0]).law
+    for path in cases[1:]:  # each law is set alike in every file, from the first's
+        if base(path).law != first:
+            raise CaseError([f"{path}: --compare-laws: its law ({base(path).law.name}, "
+                             f"{dict(base(path).law.parameters)}) is not that of {source} "
+                             f"({first.name}, {dict(first.parameters)}): compare laws on "
+                             "case files that share theirs"])
     for law in laws:
         choice = law_choice(cases[0], law, base(cases[0]))
         every = own_fields(variant(cases[0], choice)[1][0])

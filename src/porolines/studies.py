@@ -35,18 +35,25 @@ from .solution import Solution
 
 @dataclass
 class Variant:
-    """One run of a study: its label, case file, overrides, case and the
-    laws that checking the case built (:func:`porolines.casefile.load_built`)."""
+    """One run of a study: its label, case and the laws that checking the
+    case built (:func:`porolines.casefile.load_built`)."""
 
     label: str
-    path: Path
-    overrides: list[str]
     case: object
-    laws: tuple
+    laws: tuple | None
 
     @cached_property
     def simulation(self) -> Simulation:
         return Simulation(self.case, self.laws)
+
+    def __getstate__(self) -> dict:
+        """Pickled to a worker without its laws (built again there, from the
+        case: a single-file plugin's law classes need not pickle) or its
+        Simulation."""
+        state = dict(self.__dict__)
+        state.pop("simulation", None)
+        state["laws"] = None
+        return state
 
 
 def parse_vary(text: str, source: str) -> tuple[str, list[str]]:
@@ -62,7 +69,7 @@ def variants(paths: list[Path], vary: str | None, overrides: list[str]) -> list[
     """All variants, validated: one per case file, or one per value of
     ``vary`` for a single case file. Raises CaseError before any run."""
     if vary is None:
-        found = [Variant(p.stem, p, list(overrides), *load_built(p, overrides)) for p in paths]
+        found = [Variant(p.stem, *load_built(p, overrides)) for p in paths]
         if len({item.case.physical for item in found}) > 1:
             raise CaseError([f"{paths[0]}: a study compares physical cases or dimensionless "
                              "ones, not both"])
@@ -74,8 +81,7 @@ def variants(paths: list[Path], vary: str | None, overrides: list[str]) -> list[
     for value in values:
         varied = f"{field}={value}"
         try:
-            found.append(Variant(varied, paths[0], [*overrides, varied],
-                                 *load_built(paths[0], overrides, varied)))
+            found.append(Variant(varied, *load_built(paths[0], overrides, varied)))
         except CaseError as exc:
             failed[varied] = exc.problems
     if failed:
@@ -233,11 +239,11 @@ def _crossing(t: np.ndarray, a: np.ndarray, da_dt: np.ndarray, level: float) -> 
     return float(brentq(spline, t[i - 1], t[i], xtol=1e-12 * max(abs(t[i]), 1.0)) - t[0])
 
 
-def _solve(case):
-    """One run of ``case`` (a variant's parsed case, pickled to a worker):
+def _solve(variant: Variant):
+    """One run of ``variant`` (pickled to a worker without its laws):
     (solution, None) or (the partial solution, message)."""
     try:
-        return Simulation(case).solve(), None
+        return variant.simulation.solve(), None
     except SolverError as exc:
         if exc.reason == "interrupted":  # Ctrl-C (in this process or a worker) stops the study
             raise KeyboardInterrupt from None
@@ -284,7 +290,7 @@ class Study:
             written[k] = self._write(self.items[k], run)
 
         try:
-            runs = executor.map(_solve, [v.case for v in self.items], progress, keep)
+            runs = executor.map(_solve, self.items, progress, keep)
         except KeyboardInterrupt:
             made = [path for path in paths if identity(path) not in (None, before[path])]
             said = f"wrote {', '.join(map(str, made))}" if made else "nothing written"
