@@ -133,3 +133,18 @@ def test_the_peer_reaches_the_semi_analytic_steady_state_and_keeps_its_solid():
             errors.append(abs(a[0] / exact - 1))
         assert errors[1] < 2e-6
         assert 3.3 < errors[0] / errors[1] < 4.8, errors
+
+
+def test_grading_runs_on_the_sphere(tmp_path):
+    """benchmarks/grading.py: every grading's error constant e N^2 against
+    the peer's reference, the same at N/2 and N (second order: the error is
+    the grid's), and its section written."""
+    results = tmp_path / "r.md"
+    kept_sections(results)
+    out = run("grading.py", "--cases", "sphere", "--cells", "100", "--write", str(results))
+    rows = re.findall(r"^\| (power|geometric)[^|]* \| ([0-9.]+) \| ([0-9.]+) \|", out, re.M)
+    assert len(rows) == 9, out
+    for _, coarse, fine in rows:
+        assert 0.01 < float(fine) < 0.2 and abs(float(coarse) / float(fine) - 1) < 0.1, out
+    assert "## Grading of the Landau grid" in results.read_text()
+    assert "memory table" in results.read_text()
