@@ -13,7 +13,6 @@ estimate within a factor 3 of the true error.
 import argparse
 import sys
 import time
-from pathlib import Path
 
 import report
 import work_precision as wp
@@ -60,9 +59,7 @@ def main():
     met = "met" if all(verdicts) else "NOT met"
     body = "\n".join(lines + ["", f"**Goal 2 (true error <= the accuracy, estimate within 3x "
                                   f"of it): {sum(verdicts)} of {len(verdicts)}: {met}.**"])
-    print(body)
-    if args.write:
-        report.write_sections({"Accuracy as the input": body}, Path(args.write))
+    report.publish({"Accuracy as the input": body}, args.write)
 
 
 if __name__ == "__main__":

@@ -721,11 +721,8 @@ def main():
               ""] + fine_grids(viscous, sizes, order, reference) + [
         "", advection_line(viscous, sizes[:3:2] if args.quick else (400, 1600), 5.0)]
     sections = dict(zip(SECTIONS, ("\n".join(t) for t in (table1, table2, table3, table4))))
-    for title, body in sections.items():
-        print(f"## {title}\n\n{body}\n")
+    report.publish(sections, args.write, OLD_SECTIONS)
     print(f"(compare.py took {time.perf_counter() - started:.0f} s)")
-    if args.write:
-        report.write_sections(sections, Path(args.write), OLD_SECTIONS)
 
 
 if __name__ == "__main__":

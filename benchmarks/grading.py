@@ -109,9 +109,7 @@ def main():
         if spec.name in args.cases:
             body += one_case(wp.Problem(spec), args.cells)
     text = "\n".join(body)
-    print(f"## {SECTION}\n\n{text}")
-    if args.write:
-        report.write_sections({SECTION: text}, Path(args.write))
+    report.publish({SECTION: text}, args.write)
 
 
 if __name__ == "__main__":

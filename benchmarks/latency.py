@@ -140,9 +140,7 @@ def main():
     args = parser.parse_args()
     medians, cpus, inside = measure(args.repeat)
     body = text(medians, cpus, inside, args.repeat)
-    print(body)
-    if args.write:
-        report.write_sections({"Latency": body}, Path(args.write))
+    report.publish({"Latency": body}, args.write)
 
 
 if __name__ == "__main__":

@@ -111,9 +111,7 @@ def main():
     with Executor(args.workers) as executor, tempfile.TemporaryDirectory() as folder:
         found = [study(truth, args, executor, Path(folder)) for truth in args.truths]
     body = text(found, args)
-    print(body)
-    if args.write:
-        report.write_sections({"Law selection": body}, Path(args.write))
+    report.publish({"Law selection": body}, args.write)
     if args.json:
         print(json.dumps(found))
 

@@ -1,12 +1,12 @@
 """Peak memory of `porolines run` against the length of the run.
 
-    python benchmarks/memory.py [--cells 1600 6400] [--cycles 1 10 40] [--write]
+    python benchmarks/memory.py [--cells 1600 6400] [--cycles 1 10 40] [--write [PATH]]
 
 Each run is the q16 case (outputs every 1 s) with the given number of cells
 and cycles, run by the command line in a fresh process, which reports its
 own peak resident memory (getrusage's ru_maxrss). Target (issue 13): peak
 memory flat in the length of the run, at most 500 MiB for any run at
-N <= 6400. ``--write`` puts the table in benchmarks/RESULTS.md (section
+N <= 6400. ``--write`` puts the table in benchmarks/RESULTS.md, or PATH (section
 "Memory").
 """
 
@@ -71,7 +71,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cells", type=int, nargs="+", default=[1600, 6400])
     parser.add_argument("--cycles", type=int, nargs="+", default=[1, 10, 40])
-    parser.add_argument("--write", action="store_true", help="update benchmarks/RESULTS.md")
+    report.write_option(parser)
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as folder:
@@ -83,9 +83,7 @@ def main():
             "cases/q16.yaml` with outputs every 1 s, each in a fresh process (peak resident "
             "memory from getrusage).\n\n" + table(rows) + "\n\n"
             + verdict(rows))
-    print("\n" + text)
-    if args.write:
-        report.write_sections({"Memory": text})
+    report.publish({"Memory": text}, args.write)
 
 
 if __name__ == "__main__":

@@ -33,6 +33,16 @@ def write_option(parser) -> None:
                         help="write this script's sections into RESULTS.md (or PATH)")
 
 
+def publish(new: dict[str, str], write: str | None, replaces: tuple = ()) -> None:
+    """Print each section of ``new`` (title -> body) under its heading, and,
+    where ``write`` (the ``--write`` option's path) is given, put them into
+    that file (:func:`write_sections`)."""
+    for title, body in new.items():
+        print(f"## {title}\n\n{body}\n")
+    if write:
+        write_sections(new, Path(write), replaces)
+
+
 def sections(text: str) -> tuple[str, list[tuple[str, str]]]:
     """The text before the first "## " heading, and (title, body) of each section."""
     head, *parts = ("\n" + text).split("\n## ")

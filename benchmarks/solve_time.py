@@ -126,9 +126,7 @@ def main():
                      f"{best['explicit'] / best['porolines']:.2f}x that, and scipy's DOP853 alone "
                      f"on the Python right-hand side {best['DOP853 floor'] * 1e3:.1f} ms.**")
     body = "\n".join(lines + [""] + goals)
-    print(body)
-    if args.write:
-        report.write_sections({"Solve time of q16": body}, Path(args.write))
+    report.publish({"Solve time of q16": body}, args.write)
 
 
 if __name__ == "__main__":

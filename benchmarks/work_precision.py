@@ -442,9 +442,7 @@ def main():
     body.append(f"Goal met in {met} of {len(results)} (case, target) pairs. "
                 f"(work_precision.py took {time.perf_counter() - started:.0f} s.)")
     text = "\n".join(body)
-    print(f"## {SECTION}\n\n{text}\n")
-    if args.write:
-        report.write_sections({SECTION: text}, Path(args.write))
+    report.publish({SECTION: text}, args.write)
 
 
 if __name__ == "__main__":
