@@ -1,5 +1,6 @@
 """The porolines command, case files and result files."""
 
+import io
 import json
 import os
 import re
@@ -499,3 +500,32 @@ def test_help_says_90_percent_once(capsys, words):
         run(capsys, *words)
     out = capsys.readouterr().out
     assert "%%" not in out and "90 % closure" in " ".join(out.split())
+
+
+class _Terminal(io.StringIO):
+    """A stream that says it is a terminal."""
+
+    def isatty(self):
+        return True
+
+
+def test_a_run_on_a_terminal_says_what_its_start_may_cost(workdir, monkeypatch):
+    """On a terminal, before its first progress line, a run says that the
+    first run after an install compiles (25-30 s of silence otherwise); the
+    first progress line takes that line's place, and off a terminal
+    nothing of it is written."""
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    status = cli.main(["run", str(workdir / "q16.yaml"), "--no-plots", "--set",
+                       "schedule.cycles=1", "--set", "numerics.cells=40"])
+    assert status == 0
+    shown = terminal.getvalue().split("\r\033[K  ")
+    assert shown[1] == cli.FIRST_RUN  # first, and alone on its line
+    assert "first run after an install compiles" in shown[1] and len(shown[1]) < 76
+    assert shown[2].startswith("injection")  # in its place: nothing between
+    assert terminal.getvalue().endswith("\n")
+    quiet = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", quiet)
+    assert cli.main(["run", str(workdir / "q16.yaml"), "--no-plots", "--force", "--set",
+                     "schedule.cycles=1", "--set", "numerics.cells=40"]) == 0
+    assert quiet.getvalue() == ""

@@ -71,15 +71,25 @@ def _warn_limits(sim: Simulation) -> None:
         print(f"porolines: warning: {message}", file=sys.stderr)
 
 
+# shown on a terminal while a run starts: numba compiles porolines' machine
+# code in the first run after an install (README, "On a new machine"); short
+# enough not to wrap on 80 columns, where the next line could not erase it
+FIRST_RUN = "starting (the first run after an install compiles: 25-30 s)"
+
+
 class _Progress:
     """One line per phase on a terminal (stderr), in the case's time units,
-    with an estimate of the wall time left; silent otherwise."""
+    with an estimate of the wall time left; silent otherwise. Until the
+    first, a line saying what the start may cost (:data:`FIRST_RUN`)."""
 
     def __init__(self, stream, sim: Simulation):
         from .progress import Progress
 
         self.stream, self.live = stream, stream.isatty()
         self.current, self.progress = None, Progress(sim.parameters)
+        if self.live:  # the first progress line takes its place
+            self.stream.write(f"\r\033[K  {FIRST_RUN}")
+            self.stream.flush()
 
     def __call__(self, index, phase, elapsed):
         if not self.live:
@@ -90,8 +100,9 @@ class _Progress:
         self.stream.flush()
 
     def close(self):
-        if self.live and self.current is not None:
-            self.stream.write("\n")
+        if self.live:  # after the last progress line, or in place of the starting one
+            self.stream.write("\n" if self.current is not None else "\r\033[K")
+            self.stream.flush()
 
 
 class _Signals:
