@@ -56,3 +56,33 @@ def test_progress_reaches_the_end_of_every_phase(integrator):
     last = {index: t for index, t in calls}
     assert last == {0: pytest.approx(90.0, abs=1e-9), 1: pytest.approx(90.0, abs=1e-9)}
     assert [t for index, t in calls if index == 0][:2] == pytest.approx([7.0, 14.0])
+
+
+def test_a_line_on_a_terminal_is_rewritten_ended_or_erased():
+    """porolines.progress.Line: each show rewrites the line; close ends it
+    with a newline, erase takes it away; neither writes twice, and off a
+    terminal nothing is written."""
+    import io
+
+    from porolines.progress import Line
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    terminal = Terminal()
+    line = Line(terminal)
+    line.show("a")
+    line.show("b")
+    line.close()
+    line.close()
+    line.show("c")
+    line.erase()
+    line.erase()
+    assert terminal.getvalue() == "\r\033[K  a\r\033[K  b\n\r\033[K  c\r\033[K"
+    quiet = io.StringIO()
+    off = Line(quiet)
+    off.show("a")
+    off.erase()
+    off.close()
+    assert quiet.getvalue() == ""

@@ -79,30 +79,28 @@ FIRST_RUN = "starting (the first run after an install compiles: 25-30 s)"
 
 class _Progress:
     """One line per phase on a terminal (stderr), in the case's time units,
-    with an estimate of the wall time left; silent otherwise. Until the
-    first, a line saying what the start may cost (:data:`FIRST_RUN`)."""
+    with an estimate of the wall time left; silent otherwise
+    (:class:`porolines.progress.Line`). Until the first, a line saying what
+    the start may cost (:data:`FIRST_RUN`), erased if the run ends first."""
 
     def __init__(self, stream, sim: Simulation):
-        from .progress import Progress
+        from .progress import Line, Progress
 
-        self.stream, self.live = stream, stream.isatty()
-        self.current, self.progress = None, Progress(sim.parameters)
-        if self.live:  # the first progress line takes its place
-            self.stream.write(f"\r\033[K  {FIRST_RUN}")
-            self.stream.flush()
+        self.line, self.current, self.progress = Line(stream), None, Progress(sim.parameters)
+        self.line.show(FIRST_RUN)  # the first progress line takes its place
 
     def __call__(self, index, phase, elapsed):
-        if not self.live:
+        if not self.line.live:
             return
-        end = "\n" if self.current not in (None, index) else ""
+        if self.current not in (None, index):
+            self.line.close()  # a phase's last line stays
         self.current = index
-        self.stream.write(f"{end}\r\033[K  {self.progress.line(index, elapsed)}")
-        self.stream.flush()
+        self.line.show(self.progress.line(index, elapsed))
 
     def close(self):
-        if self.live:  # after the last progress line, or in place of the starting one
-            self.stream.write("\n" if self.current is not None else "\r\033[K")
-            self.stream.flush()
+        if self.current is None:
+            self.line.erase()
+        self.line.close()
 
 
 class _Signals:

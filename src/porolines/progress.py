@@ -81,3 +81,10 @@ class Line:
             self.stream.write("\n")
             self.stream.flush()
             self.shown = False
+
+    def erase(self):
+        """Take the line shown away, leaving the cursor where it began."""
+        if self.shown:
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+            self.shown = False
