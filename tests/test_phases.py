@@ -11,6 +11,7 @@ from porolines.case import Case
 from porolines.solution import REASONS
 
 from helpers import A0, ALPHA, dimensionless_case, q16_phases
+from helpers import CASES as CASE_FILES
 
 
 def stopped(case, progress=None):
@@ -100,3 +101,17 @@ def test_distinct_and_phase_slices_split_the_outputs(q16_solution):
     assert np.all(np.diff(t) > 0) and t.size == len(sol) - (len(sol.phase_names) - 1)
     for k in range(len(sol.phase_names)):
         assert np.all(sol.phase[sol.phase_slice(k)] == k)
+
+
+def test_a_simulation_takes_the_laws_its_case_check_built_and_refuses_another_cases():
+    """Simulation(case, laws) keeps the laws given (none built again); laws
+    built for a case of another law are refused, naming both."""
+    from porolines.casefile import load_built
+
+    case, laws = load_built(CASE_FILES / "q16.yaml")
+    sim = porolines.Simulation(case, laws)
+    assert sim.law is laws[0] and sim.permeability is laws[1]
+    _, other = load_built(CASE_FILES / "q16.yaml", ["law.name=hysteretic"])
+    with pytest.raises(ValueError, match="the laws given are for law 'hysteretic', not for "
+                       "this case's 'kelvin-voigt'"):
+        porolines.Simulation(case, other)

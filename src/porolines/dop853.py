@@ -96,7 +96,6 @@ OK = kernel.OK
 _DOMAIN = -2  # a state outside the model's domain (its derivative NaN)
 
 
-
 @contextlib.contextmanager
 def _first_class():
     """The law's kernels are first-class functions, a numba feature it calls

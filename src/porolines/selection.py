@@ -146,7 +146,7 @@ def problems(cases: list[Path], data: list[Path], overrides: list[str], fields: 
     repeated = sorted({law for law in laws if laws.count(law) > 1})
     if repeated:
         raise CaseError([f"{source}: --compare-laws {repeated[0]}: given twice"])
-    found, held, bases = {}, set(), {}
+    found, held, bases, variants = {}, set(), {}, {}
 
     def base(path: Path):
         """The case file ``path`` with ``overrides``: read once for every law."""
@@ -154,12 +154,15 @@ def problems(cases: list[Path], data: list[Path], overrides: list[str], fields: 
             bases[Path(path)] = load_case(path, overrides)  # its plugins loaded too
         return bases[Path(path)]
 
-    def variant(path: Path, choice: LawChoice | None) -> tuple:
-        """The case of ``path`` with the stress law ``choice`` (None: its
-        own), derived from its base, and its laws, checked as loading the
-        file with the choice's ``--set`` texts checks them."""
-        case = base(path) if choice is None else base(path).varied({"law": choice})
-        return case, check_case(case, str(path))
+    def variant(path: Path, law: str, choice: LawChoice | None) -> tuple:
+        """The case of ``path`` with the stress law ``law`` (``choice``; None:
+        its own), derived from its base, and its laws, checked as loading the
+        file with the choice's ``--set`` texts checks them: once per file and law."""
+        key = (Path(path), law)
+        if key not in variants:
+            case = base(path) if choice is None else base(path).varied({"law": choice})
+            variants[key] = case, check_case(case, str(path))
+        return variants[key]
 
     first = base(cases[0]).law
     for path in cases[1:]:  # each law is set alike in every file, from the first's
@@ -170,12 +173,13 @@ def problems(cases: list[Path], data: list[Path], overrides: list[str], fields: 
                              "case files that share theirs"])
     for law in laws:
         choice = law_choice(cases[0], law, base(cases[0]))
-        every = own_fields(variant(cases[0], choice)[1][0])
+        every = own_fields(variant(cases[0], law, choice)[1][0])
         held |= set(fixed) & set(every)
         own = [f for f in every if f not in fields and f not in fixed]
         found[law] = fitting.problem(cases, data, [*overrides, *law_overrides(choice)],
                                      [*fields, *own], method,
-                                     lambda path, _, choice=choice: variant(path, choice))
+                                     lambda path, _, law=law, choice=choice:
+                                     variant(path, law, choice))
     stray = [f for f in fixed if f not in held]
     if stray:
         raise CaseError([f"{source}: --fixed {stray[0]}: not a numeric parameter of any law "

@@ -37,8 +37,8 @@ class Simulation:
         self.scales = self.parameters.scales
         self.law, self.permeability = laws or materials(case)
         if self.law.name != case.law.name:
-            raise ValueError(f"the laws given are law '{self.law.name}''s, not this case's "
-                             f"'{case.law.name}'")
+            raise ValueError(f"the laws given are for law '{self.law.name}', not for this "
+                             f"case's '{case.law.name}'")
         try:
             self.integrator = choose(case.numerics.integrator, self.law, self.parameters.beta,
                                      case.numerics.stretching, self.permeability)
