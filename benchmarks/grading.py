@@ -10,7 +10,7 @@ cavity radius e = max |a/a_ref - 1| over the outputs, as e N^2 (the grid's
 second-order constant), at N and N/2 cells and rtol 1e-9 (the case's
 atol; the time error far below the grid's), for:
 
-- the power gradings xi = eta^p, p = 1.5, 2, 2.5, 3;
+- the power gradings xi = eta^p, p = 1.25, 1.5, 2, 2.5, 3;
 - a grading geometric near the wall, xi = l ((1 + 1/l)^(eta^q) - 1):
   uniform in log(xi + l) for q = 1, as the flux near a small cavity,
   which falls off as 1/r, asks; q > 1 grades it as a power at the wall
@@ -39,7 +39,7 @@ from porolines import Simulation  # noqa: E402
 from porolines.grid import Grid  # noqa: E402
 
 SECTION = "Grading of the Landau grid"
-POWERS = (1.5, 2.0, 2.5, 3.0)
+POWERS = (1.25, 1.5, 2.0, 2.5, 3.0)
 GEOMETRIC = ((0.1, 1.2), (0.1, 1.3), (0.2, 1.2), (0.2, 1.3), (0.2, 1.4))  # (l, q)
 RTOL = 1e-9
 

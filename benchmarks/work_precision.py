@@ -79,7 +79,7 @@ GRIDS = tuple(int(round(50 * 2 ** (k / 2))) for k in range(13))  # 50, 71, ..., 
 QUICK_GRIDS = (50, 100, 200, 400, 800, 1600)
 PEER_METHODS = ("RK45", "DOP853", "LSODA")
 P_TRIED = (1.0, 1.5, 2.0, 2.5)
-STRETCHINGS = (1.5, 2.0, 2.5, 3.0)  # porolines' gradings tried (each its cheapest cells and rtol)
+STRETCHINGS = (1.25, 1.5, 2.0, 2.5)  # porolines' gradings tried (each its cheapest cells and rtol)
 ROUNDS = 5
 REFERENCE_PEER = (800, 1600, 3200)  # nodes, DOP853 at rtol 1e-12, stretching 2
 REFERENCE_POROLINES = (800, 1600, 3200)  # cells, IDA at rtol 1e-10
@@ -423,7 +423,8 @@ def main():
     body = [report.machine(), "",
             f"`python benchmarks/work_precision.py{' --quick' if args.quick else ''}`. Error: max "
             f"|a/a_ref - 1| over all outputs. Each code at the cheapest settings that reach the "
-            f"target: porolines (integrator auto, stretching 1.5, 2, 2.5 or 3) over N = {', '.join(map(str, grids))} "
+            f"target: porolines (integrator auto, stretching "
+            f"{', '.join(f'{s:g}' for s in STRETCHINGS[:-1])} or {STRETCHINGS[-1]:g}) over N = {', '.join(map(str, grids))} "
             f"cells, the peer (benchmarks/peer.py: Lagrangian nodes, one dgtsv per right-hand "
             f"side, no code shared with porolines) with scipy {', '.join(PEER_METHODS)} over as many "
             f"nodes; rtol = {rtols[0]:.0e} ... {rtols[-1]:.0e} in "

@@ -143,7 +143,7 @@ def test_grading_runs_on_the_sphere(tmp_path):
     kept_sections(results)
     out = run("grading.py", "--cases", "sphere", "--cells", "100", "--write", str(results))
     rows = re.findall(r"^\| (power|geometric)[^|]* \| ([0-9.]+) \| ([0-9.]+) \|", out, re.M)
-    assert len(rows) == 9, out
+    assert len(rows) == 10, out  # 5 powers, 5 geometric gradings
     for _, coarse, fine in rows:
         assert 0.01 < float(fine) < 0.2 and abs(float(coarse) / float(fine) - 1) < 0.1, out
     assert "## Grading of the Landau grid" in results.read_text()

@@ -87,7 +87,9 @@ def test_solid_volume_is_conserved_to_round_off_in_every_geometry(geometry, inte
     ("planar", "kozeny-carman")])
 def test_long_injection_reaches_the_semi_analytic_steady_state(geometry, permeability):
     """Hertz, beta = 0, until steady; with k(phi) the steady state comes from
-    the steady ODE d(sigma)/dr = -alpha / (r^(d-1) k/k0)."""
+    the steady ODE d(sigma)/dr = -alpha / (r^(d-1) k/k0). Measured at N =
+    400: the displacement within 3.4e-5 a (spherical, kozeny-carman; at the
+    first cell), 1.4e-5 a (spherical), 5e-7 a (planar)."""
     case = case_in(geometry, [dict(until=["steady"])], beta=0.0, law="hertz",
                    events={"steady_tolerance": 1e-9}, permeability=permeability, porosity=0.51)
     sol = porolines.solve(case)
@@ -97,7 +99,7 @@ def test_long_injection_reaches_the_semi_analytic_steady_state(geometry, permeab
     # the displacement field against the steady state's (eq. B11 in d dimensions)
     r = sol["r"][-1]
     np.testing.assert_allclose(sol["displacement"][-1], steady.displacement(r), rtol=0,
-                               atol=2e-5 * steady.cavity_radius)
+                               atol=5e-5 * steady.cavity_radius)
 
 
 @pytest.mark.parametrize("geometry", ["planar", "spherical"])
@@ -195,3 +197,47 @@ def test_the_exact_switch_in_other_geometries_relaxes_faster_with_less_unloading
         branch = sol.history.branch  # None: unloading 1 has no kink
         assert (branch is not None and bool(branch[-1].all())) == (unloading != 1.0)
     assert finals[1] < finals[0]
+
+
+@pytest.mark.parametrize("geometry", GEOMETRY_NAMES)
+def test_conductance_is_the_integral_of_one_over_r_to_the_d_minus_1(geometry):
+    """Geometry.conductance and its compiled copy (kernel.conductance)
+    against quadrature of 1 / r^(d-1), on wide and on close radii."""
+    from scipy.integrate import quad
+
+    from porolines import kernel
+
+    g = GEOMETRIES[geometry]
+    for inner, width in [(0.01, 0.49), (0.2, 0.01), (0.9, 0.1)]:
+        integral, _ = quad(lambda r: r ** (1 - g.dimension), inner, inner + width, epsabs=0,
+                           epsrel=1e-13)
+        assert float(g.conductance(inner, width)) == pytest.approx(1 / integral, rel=1e-12)
+        assert kernel.conductance(inner, width, g.dimension) == \
+            pytest.approx(float(g.conductance(inner, width)), rel=1e-14)
+    # a gap of 1e-12 of the radius: the flux's 1/r^(d-1) is constant across it to 1e-12
+    inner, width = 0.3, 3e-13
+    assert float(g.conductance(inner, width)) * width == \
+        pytest.approx(inner ** (g.dimension - 1), rel=1e-11)
+
+
+@pytest.mark.parametrize("integrator, beta", [("compiled", 5.0), ("explicit", 5.0), ("ida", 0.0)])
+@pytest.mark.parametrize("geometry", GEOMETRY_NAMES)
+def test_steady_stresses_at_the_centres_are_exact(geometry, integrator, beta):
+    """At a steady state the flux r^(d-1) dsigma/dr = -alpha is uniform, and
+    the faces' conductances are exact for a uniform flux: the stresses at
+    the cell centres are the closed form -alpha g(rho; a) of the grid's own
+    cavity radius a (Geometry.potential), on a coarse grid too, to the
+    steady tolerance; the rim's stress (the injection pressure) as well."""
+    a0, alpha = SETTINGS[geometry]
+    case = case_in(geometry, [dict(until=["steady"])], beta=beta, cells=40,
+                   events={"steady_tolerance": 1e-11}, integrator=integrator,
+                   rtol=1e-10, atol=1e-13)
+    sol = porolines.solve(case)
+    state = sol.history.state(sol.kinematics, slice(-1, None))
+    g = GEOMETRIES[geometry]
+    a, rho = state.a[-1], state.r_centres[-1]
+    exact = -alpha * g.potential(rho, a)
+    assert sol.phases[0].reason == "steady"
+    np.testing.assert_allclose(state.sigma[-1], exact, rtol=0, atol=1e-7 * np.max(-exact))
+    pressure = sol["injection pressure"][-1]  # P/K: the case is dimensionless
+    assert pressure == pytest.approx(alpha * float(g.potential(1.0, a)), rel=1e-7)

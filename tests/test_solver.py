@@ -37,7 +37,10 @@ def test_long_injection_reaches_semi_analytic_steady_state(law, beta, parameters
 def test_steady_outputs_match_the_closed_forms():
     """Displacement, pressure and solid velocity at the steady state of the
     transient run: p = -alpha ln r (constant k, p(1) = 0), u from eq. B11 by
-    quadrature (porolines.steady_state), v_s = 0. Measured: 9e-7 relative."""
+    quadrature (porolines.steady_state), v_s = 0. Measured: p 2e-8 relative
+    (the steady flux is uniform between centres, where the faces'
+    conductances are exact), u 6.3e-6 relative (at the first cell: the
+    porosity of a cell is its mean, the stress its centre's)."""
     case = dimensionless_case([dict(rate=ALPHA, until=["steady"])], law="hertz",
                               events=dict(steady_tolerance=1e-10), output_interval=50.0)
     sol = porolines.solve(case)
@@ -47,7 +50,7 @@ def test_steady_outputs_match_the_closed_forms():
     assert np.max(np.abs(sol["pressure"][-1] - pressure)) < 5e-6 * np.max(pressure)
     assert sol["injection pressure"][-1] == pytest.approx(-ALPHA * np.log(ss.cavity_radius), rel=5e-6)
     u = ss.displacement(r)
-    assert np.max(np.abs(sol["displacement"][-1] - u)) < 5e-6 * np.max(np.abs(u))
+    assert np.max(np.abs(sol["displacement"][-1] - u)) < 1e-5 * np.max(np.abs(u))
     assert np.max(np.abs(sol["solid velocity"][-1])) < 1e-6 * ALPHA / ss.cavity_radius
 
 

@@ -72,11 +72,10 @@ class CompiledIntegrator(ExplicitIntegrator):
                     dop853.first_class(relative[0]), relative[1])
         g = disc.constants
         self.grid = tuple(np.ascontiguousarray(x, dtype=float) for x in (
-            g.faces, g.v0, g.face_weight, g.one_minus_xi, g.inv_dxc))
+            g.faces, g.v0, g.face_weight, g.one_minus_xi, g.centres, g.spacings))
         self.constants = np.zeros(dop853.CONSTANTS)
         c = self.constants
         c[dop853.A0], c[dop853.D] = disc.a0, disc.d
-        c[dop853.INV_WALL], c[dop853.RIM_DISTANCE] = g.inv_wall, g.rim_distance
         c[dop853.WALL], c[dop853.RTOL] = g.wall, self.numerics.rtol
         c[dop853.STEADY_TOL], c[dop853.CLOSED_FRAC] = self.events.tol, self.events.frac
         c[dop853.PHI_ZERO], c[dop853.RIM] = self.events.phi_zero, limits.RIM

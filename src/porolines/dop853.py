@@ -47,7 +47,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "4bd1a6cd58b17ae3120ed707e53de41bd2a811e08433e88ce06aebec6c92ed09"
+KERNEL_SOURCE = "22b74830dbececce8174afb725394a0519192547c48aed85dd4dcc060c498106"
 
 
 def kernel_digest() -> str:
@@ -76,10 +76,9 @@ T, T_OLD, H_ABS, T_BOUND, T_END, H = range(6)
 # constants: the grid's and the held values (porolines.kernel.rates), rtol,
 # the end events' settings (porolines.kernel.end_events), step budgets
 # (and the stresses' atol, for the switches' margins; 1 where k/k0 varies)
-(A0, D, INV_WALL, RIM_DISTANCE, WALL, ALPHA, PRESSURE, VELOCITY, RTOL, STEADY_TOL,
- STEADY_ON, CLOSED_FRAC, CLOSED_ON, PHI_ZERO, RIM, BUDGET_STEPS, MAX_SINCE, ATOL,
- PERMEABLE) = range(19)
-CONSTANTS = 19
+(A0, D, WALL, ALPHA, PRESSURE, VELOCITY, RTOL, STEADY_TOL, STEADY_ON, CLOSED_FRAC,
+ CLOSED_ON, PHI_ZERO, RIM, BUDGET_STEPS, MAX_SINCE, ATOL, PERMEABLE) = range(17)
+CONSTANTS = 17
 EVENTS = 4  # end events: steady, closed, zero porosity, rim (porolines.phases.Events)
 # then one per switch and cell (porolines.residual.Discretisation.branch_margins)
 
@@ -115,7 +114,7 @@ with _first_class():
     # the law: its kernels and their params, the branches (switches, N) held,
     # and the permeability law's k/k0 and its params (porolines.lawkernels)
     _LAW = types.Tuple((_ELASTIC, _F1, _VISCOSITY, _F1, _SWITCHING, _F1, _F2, _ELASTIC, _F1))
-_GRID = types.UniTuple(_F1, 5)  # faces, v0, face weights, 1 - xi, 1 / dxc
+_GRID = types.UniTuple(_F1, 6)  # faces, v0, face weights, 1 - xi, centres, their spacings
 _WORK = types.Tuple((types.UniTuple(_F2, 9), types.UniTuple(_F1, 3)))
 _TABLEAU = types.Tuple((_F2, _F1, _F1, _F1, _F2, _F2, _F1))
 
@@ -125,7 +124,7 @@ def rhs(z, law, grid, c, work, out):
     """z' of one state z (N + 1,) into ``out``: OK, the domain's code (out
     NaN), or the law's (a value not finite: the caller finds which)."""
     elastic, p_elastic, viscosity, p_viscosity, _, _, branch, relative, p_relative = law
-    faces, v0, face_weight, one_minus_xi, inv_dxc = grid
+    faces, v0, face_weight, one_minus_xi, centres, spacings = grid
     (r_f, volumes, phi, phi_face, f, b, k_faces, sigma, zdot), (a, k_rim, injection) = work
     d = int(c[D])
     if kernel.porosity(z.reshape((1, z.size)), c[A0], d, faces, v0, face_weight, a, r_f,
@@ -142,8 +141,8 @@ def rhs(z, law, grid, c, work, out):
                 out[:] = np.nan
                 return LAW
     if kernel.rates(a, r_f, volumes, phi, phi_face, f, b, k_faces, k_rim, c[ALPHA],
-                    c[PRESSURE], c[VELOCITY], int(c[WALL]), d, c[A0], one_minus_xi,
-                    c[INV_WALL], inv_dxc, c[RIM_DISTANCE], v0, sigma, zdot, injection) != OK:
+                    c[PRESSURE], c[VELOCITY], int(c[WALL]), d, c[A0], one_minus_xi, centres,
+                    spacings, v0, sigma, zdot, injection) != OK:
         out[:] = np.nan
         return LAW
     out[:] = zdot[0]

@@ -62,6 +62,23 @@ class Geometry:
             return np.log(r / a)
         return 1 / a - 1 / r
 
+    def conductance(self, inner, width):
+        """1 / integral dr / r^(d-1) from r = inner to inner + width: the
+        flux r^(d-1) dsigma/dr across that gap per unit of stress
+        difference, exact when the flux is uniform in it (as in a steady
+        state, at constant permeability): 1 / w, 1 / ln(1 + w / inner),
+        inner (inner + w) / w. The width is given, not a difference of
+        radii, so that thin cells lose no digits (the wall's cell is 1e-8
+        of the radius at N = 200 and stretching 3). Shapes broadcast.
+        (Compiled as :func:`porolines.kernel.conductance`; a test holds the
+        two equal.)"""
+        inner, width = np.asarray(inner, dtype=float), np.asarray(width, dtype=float)
+        if self.dimension == 1:
+            return 1 / width
+        if self.dimension == 2:
+            return 1 / np.log1p(width / inner)
+        return inner * (inner + width) / width
+
     def displacement(self, r, integral):
         """The radial displacement u of the solid now at r, from the exact
         kinematics (paper eq. B11 in d dimensions): the solid between r - u

@@ -93,9 +93,20 @@ def _area_factor(r, d):
 
 
 @njit(cache=True, error_model="numpy")
+def conductance(inner, width, d):
+    """1 / integral dr / r^(d-1) from inner to inner + width
+    (:meth:`porolines.geometry.Geometry.conductance`, compiled)."""
+    if d == 1:
+        return 1.0 / width
+    if d == 2:
+        return 1.0 / math.log1p(width / inner)
+    return inner * (inner + width) / width
+
+
+@njit(cache=True, error_model="numpy")
 def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, alpha,
-          pressure, velocity, wall, d, a0, one_minus_xi, inv_wall, inv_dxc, rim_distance, v0,
-          sigma, zdot, injection):
+          pressure, velocity, wall, d, a0, one_minus_xi, centres, dxc, v0, sigma, zdot,
+          injection):
     """The stresses and the rates of K states.
 
     Inputs: the outputs of :func:`porosity`; the law's ``elastic`` f(phi)
@@ -106,9 +117,10 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
     (``velocity``, NaN when not held); the wall: 0 a fluid cavity
     (sigma(a) = 0), 1 an impermeable piston (no conductance at the wall), 2
     a drained piston (sigma(a) = -P); the grid's constants: 1 - xi_j (N +
-    1), the wall's conductance (1 - a) / (rho_0 - a) (0 at an impermeable
-    piston), 1 / (xc_{i+1} - xc_i) (N - 1), 1 - xc_{N-1}, and the cell
-    volumes at a0 (N).
+    1), the cell centres xc_i (N), their spacings xc_{i+1} - xc_i (N - 1)
+    and the cell volumes at a0 (N). Each face
+    conducts as :func:`conductance` between the centres on either side of
+    it (the wall and the rim at the ends).
 
     Fills sigma (K, N), z' (K, N + 1) and the injection rate of each state
     (K,); returns OK, or the index of the first state whose law values or
@@ -129,14 +141,15 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
     free_load = held_velocity and wall == 2  # P follows from the velocity
     dirichlet_rim = held_pressure or free_load
     for k in range(k_states):
-        inv_gap = 1.0 / (1.0 - a[k])
+        ak, gap = a[k], 1.0 - a[k]
         for j in range(n + 1):
             s_f[j] = _area_factor(r_f[k, j], d)
         # rm_j: s_j v_j = alpha + rm_j (sigma_j - sigma_{j-1}) (Discretisation.stencil)
-        rm[0] = s_f[0] * inv_wall * inv_gap
+        rm[0] = 0.0 if wall == 1 else conductance(ak, gap * centres[0], d)
         for j in range(1, n):
-            rm[j] = s_f[j] * inv_dxc[j - 1] * inv_gap * k_faces[k, j - 1]
-        rm[n] = k_rim[k] * inv_gap / rim_distance if dirichlet_rim else 0.0
+            rm[j] = conductance(ak + gap * centres[j - 1], gap * dxc[j - 1], d) * k_faces[k, j - 1]
+        rm[n] = k_rim[k] * conductance(ak + gap * centres[n - 1], gap * (1.0 - centres[n - 1]),
+                                       d) if dirichlet_rim else 0.0
         load = pressure if held_pressure else 0.0
         if held_pressure:
             start = rm[n] * pressure  # alpha at sigma = 0

@@ -90,15 +90,20 @@ def _wall_pressure(history, kinematics, rows):
     last, a = _last(history, kinematics, rows)
     rim_gradient = -alpha if history.kappa is None else \
         -alpha / np.asarray(history.kappa[rows, -1])
-    return -rim_stress(last[:, 0], rim_gradient, a + (1 - a) * kinematics.grid.centres[-1])
+    return -rim_stress(last[:, 0], rim_gradient, a, kinematics.grid.centres[-1],
+                       kinematics.geometry)
 
 
-def rim_stress(sigma_last, rim_gradient, r_last):
+def rim_stress(sigma_last, rim_gradient, a, xi_last, geometry):
     """sigma at the rim, extrapolated from the last cell (stress
-    ``sigma_last`` at radius ``r_last``) with the rim gradient
-    d(sigma)/dr = -alpha / (k/k0): the injection pressure is p(a) = 0 -
-    sigma(1) (p(1) = 0). Shapes broadcast."""
-    return sigma_last + rim_gradient * (1 - r_last)
+    ``sigma_last`` at xi = ``xi_last``, for cavity radii a) with the rim's flux
+    r^(d-1) d(sigma)/dr = -alpha / (k/k0) (``rim_gradient``), uniform
+    between them as the model's last face has it
+    (:meth:`porolines.residual.Kinematics.rim_mobility`): the injection
+    pressure is p(a) = 0 - sigma(1) (p(1) = 0). Shapes broadcast."""
+    a = np.asarray(a, dtype=float)
+    return sigma_last + rim_gradient / geometry.conductance(a + (1 - a) * xi_last,
+                                                            (1 - a) * (1 - xi_last))
 
 
 def _fluid(geometry, piston) -> bool:
@@ -112,8 +117,8 @@ def _piston(geometry, piston) -> bool:
 # fields, from a State ------------------------------------------------------
 
 def _pressure(state, scales):
-    rho = state.r_centres
-    rim = rim_stress(state.sigma[..., -1], state.gradient[..., -1], rho[..., -1])
+    rim = rim_stress(state.sigma[..., -1], state.gradient[..., -1], state.a,
+                     state.xi_centres[-1], state.geometry)
     return state.sigma - rim[..., None]
 
 

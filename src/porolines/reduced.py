@@ -38,8 +38,7 @@ class ReducedModel:
         self.disc = disc
         self.calls = self.evaluations = 0
         g = self._constants = disc.constants
-        self._grid = (g.wall, disc.d, disc.a0, g.one_minus_xi, g.inv_wall, g.inv_dxc,
-                      g.rim_distance, g.v0)
+        self._grid = (g.wall, disc.d, disc.a0, g.one_minus_xi, g.centres, g.spacings, g.v0)
         self._one = _Arrays(1, disc.grid.cells + 1)  # the work arrays of one state
         # (z, what is held, branches, sigma, z') of the last state; branches are
         # compared by identity: every change of them assigns a new array

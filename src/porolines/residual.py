@@ -25,9 +25,9 @@ Equations (dimensionless; r in units of b, t in units of T_pe):
 - injection: at a given rate alpha, or at a given pressure P = p(a) - p(b)
   = -sigma(b) (units of K; sigma(a) = 0 and dp/dr = d(sigma)/dr), which
   makes alpha a function of the state: the rim's stress, extrapolated from
-  the last cell with the rim's gradient -alpha/(k/k0), must be -P (the rule
-  by which every run reports its injection pressure), so
-  alpha = (k/k0) (P + sigma_{N-1}) / (1 - rho_{N-1}).
+  the last cell with the rim's flux -alpha/(k/k0) (below), must be -P (the
+  rule by which every run reports its injection pressure), so
+  alpha = (k/k0) c_N (P + sigma_{N-1}).
 
 - a piston at the wall instead of the fluid cavity (MODEL.md, Mechanical
   driving): the solid moves with it, v_s(a) = a'. An impermeable piston
@@ -39,10 +39,18 @@ Equations (dimensionless; r in units of b, t in units of T_pe):
   (impermeable), or (drained) P the function of the state at which the
   wall moves at V.
 
-Every term uses one discrete stress gradient g_j at the faces: g_0 = (sigma_0
-- sigma(a)) / (rho_0 - a) against the wall's stress (0 at a fluid cavity,
--P at a drained piston; g_0 = 0 at an impermeable one), centred differences
-inside, and (k/k0) g_N = -alpha at the rim. Because the unknowns are cell volumes and the
+Every term uses one discrete stress gradient g_j at the faces, through the
+flux s_j g_j = c_j (sigma_j - sigma_{j-1}) between the centres rho_{j-1}
+and rho_j on either side of face j, with the conductance c_j = 1 /
+integral dr / s(r) between them (:meth:`Kinematics.conductances`): exact
+where that flux is uniform, as it is in a steady state, whose stresses at
+the centres are then exact (against 1 / c_j = (rho_j - rho_{j-1}) / s_j,
+this cuts the grid's error constant of the cavity radius 2-4x on the
+benchmarks' cases). At the wall the centre before is r = a, with the
+wall's stress sigma(a) (0 at a fluid cavity, -P at a drained piston; c_0 =
+0 at an impermeable one); at the rim (k/k0) g_N = -alpha, and the rim's
+stress is sigma_{N-1} - alpha / ((k/k0) c_N), c_N from rho_{N-1} to 1.
+Because the unknowns are cell volumes and the
 area, the solid volume sum_i S_i = (1 - a^d)/d - sum_i phi_i V_i is a linear
 function of y, and the cell rows sum to its rate exactly: BDF with Newton
 keeps it to round-off whatever the Newton tolerance.
@@ -112,16 +120,15 @@ class GridConstants(NamedTuple):
     """What the compiled kernels (:mod:`porolines.kernel`) take of a grid,
     all independent of the state: the faces xi_j (N + 1,), the cell volumes
     at a0 (N,), the weights that interpolate centres to interior faces
-    (N - 1,), 1 - xi_j (N + 1,), 1 / (xc_{i+1} - xc_i) (N - 1,), the wall's
-    conductance factor, 1 - xc_{N-1}, and the wall's code (:data:`WALLS`)."""
+    (N - 1,), 1 - xi_j (N + 1,), the centres xc_i (N,), their spacings
+    xc_{i+1} - xc_i (N - 1,) and the wall's code (:data:`WALLS`)."""
 
     faces: np.ndarray
     v0: np.ndarray
     face_weight: np.ndarray
     one_minus_xi: np.ndarray
-    inv_dxc: np.ndarray
-    inv_wall: float
-    rim_distance: float
+    centres: np.ndarray
+    spacings: np.ndarray
     wall: int
 
 
@@ -143,20 +150,15 @@ class Kinematics:
         xi, xc = grid.faces, grid.centres
         self.v0 = grid.volumes(a0, geometry)
         self._one_minus_xi = 1 - xi
-        self._inv_dxc = 1 / np.diff(xc)
-        # (1 - a) / (rho_0 - a) times k/k0 at the wall face, the factor of g_0: 0 at an
-        # impermeable piston (k = k0 at a fluid cavity, where phi = 0, and at a
-        # drained piston, whose permeability is constant)
-        self._inv_wall = 0.0 if piston == "impermeable" else 1 / xc[0]
+        self._spacings = np.diff(xc)  # of the centres, in xi: the cells' widths are (1 - a) times
         # linear interpolation weights from centres to interior faces (independent of a)
-        self._face_weight = (xi[1:-1] - xc[:-1]) * self._inv_dxc
+        self._face_weight = (xi[1:-1] - xc[:-1]) / self._spacings
 
     @property
     def constants(self) -> GridConstants:
         """The grid's constants as the compiled kernels take them."""
         return GridConstants(self.grid.faces, self.v0, self._face_weight, self._one_minus_xi,
-                             self._inv_dxc, self._inv_wall, 1.0 - self.grid.centres[-1],
-                             WALLS.index(self.piston))
+                             self.grid.centres, self._spacings, WALLS.index(self.piston))
 
     @property
     def size(self) -> int:
@@ -172,16 +174,16 @@ class Kinematics:
         a = self.radius(y)
         da_dt = self.radius_rate(a, yp[..., -1])
         a_ = a[..., None]
-        gap = 1 - a_
         r_f = self.grid.faces + a_ * self._one_minus_xi
         volumes = self.geometry.volumes(r_f)
         phi = self.v0 * y[..., 0:-1:2] / volumes
         sigma = y[..., 1:-1:2]
         phi_face = phi[..., :-1] + self._face_weight * (phi[..., 1:] - phi[..., :-1])
+        s_f = self.geometry.area_factor(r_f)
         g = np.empty(r_f.shape)
-        g[..., 0] = (sigma[..., 0] - self.wall_stress(sigma, alpha, a)) * self._inv_wall
-        g[..., 1:-1] = (sigma[..., 1:] - sigma[..., :-1]) * self._inv_dxc
-        g[..., :-1] /= gap
+        g[..., :-1] = self.conductances(a) / s_f[..., :-1]
+        g[..., 0] *= sigma[..., 0] - self.wall_stress(sigma, alpha, a)
+        g[..., 1:-1] *= sigma[..., 1:] - sigma[..., :-1]
         g[..., -1] = -alpha  # rigid rim: k(phi) d(sigma)/dr = -alpha
         # v_s = alpha / r + (k / k0) d(sigma)/dr; k = k0 at the wall, where phi = 0
         mobility = g
@@ -190,19 +192,43 @@ class Kinematics:
             at_faces, at_rim = kappa(phi_face, phi)
             mobility[..., 1:-1] *= at_faces
             g[..., -1] /= at_rim
-        rv = alpha[..., None] + self.geometry.area_factor(r_f) * mobility  # exactly 0 at the rim
+        rv = alpha[..., None] + s_f * mobility  # exactly 0 at the rim
         return State(a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g, self.grid.centres,
                      self.geometry, alpha)
+
+    def conductances(self, a) -> np.ndarray:
+        """The conductances c_j of the faces j < N for cavity radii a (...,),
+        shape (..., N): the flux s_j (dsigma/dr)_j through face j per unit of
+        the stress difference across it (constant permeability), exact for
+        a flux uniform from the centre before the face to the one after
+        (:meth:`porolines.geometry.Geometry.conductance`; the wall's from
+        r = a to the first centre, 0 at an impermeable piston). So a steady
+        state, whose flux is uniform, has exact stresses at the centres."""
+        a = np.asarray(a, dtype=float)[..., None]
+        xc, gap = self.grid.centres, 1 - a
+        c = np.empty(np.broadcast_shapes(a.shape, xc.shape))
+        c[..., 0] = 0.0 if self.piston == "impermeable" else \
+            self.geometry.conductance(a[..., 0], gap[..., 0] * xc[0])
+        c[..., 1:] = self.geometry.conductance(a + gap * xc[:-1], gap * self._spacings)
+        return c
 
     def wall_stress(self, sigma: np.ndarray, alpha, a):
         """sigma(a), shape (...,), of states with stresses ``sigma`` (..., N)
         at rates alpha (...,) and radii a: 0 at a fluid cavity; at a drained
-        piston -P, the rim's stress (sigma_{N-1} - alpha (1 - rho_{N-1})
-        with a constant permeability); an impermeable piston has none (0:
-        its face has no conductance, :meth:`wall_conductance`)."""
+        piston -P, the rim's stress (sigma_{N-1} - alpha / c_N with a
+        constant permeability, :meth:`rim_conductance`); an impermeable
+        piston has none (0: its face has no conductance, :meth:`conductances`)."""
         if self.piston != "drained":
             return 0.0
-        return sigma[..., -1] - alpha * (1 - a) * (1 - self.grid.centres[-1])
+        return sigma[..., -1] - alpha / self.rim_conductance(a)
+
+    def rim_conductance(self, a):
+        """c_N, the rim's conductance from the last cell's centre rho_{N-1}
+        to r = 1 (:meth:`porolines.geometry.Geometry.conductance`), for
+        cavity radii a, shape (...,)."""
+        a = np.asarray(a, dtype=float)
+        last = self.grid.centres[-1]
+        return self.geometry.conductance(a + (1 - a) * last, (1 - a) * (1 - last))
 
     def radius(self, y: np.ndarray) -> np.ndarray:
         """The cavity radius a = a0 A^(1/d) of states y (..., 2N + 1), shape (...,)."""
@@ -320,19 +346,20 @@ class Discretisation(Kinematics):
         return mn * (load + y[..., -2])
 
     def _end_mobilities(self, a):
-        """m_0 = s(a) (1 - a)/(rho_0 - a) / (1 - a) and m_N = :meth:`rim_mobility`
-        (constant permeability, as at a drained piston), the conductances of
-        the wall's and the rim's faces, for cavity radii a (...,)."""
-        return self.geometry.area_factor(a) * self._inv_wall / (1 - a), self.rim_mobility(a)
+        """m_0, the wall face's conductance (:meth:`conductances`), and m_N
+        = :meth:`rim_mobility` (constant permeability, as at a drained
+        piston), for cavity radii a (...,)."""
+        a = np.asarray(a, dtype=float)
+        return self.geometry.conductance(a, (1 - a) * self.grid.centres[0]), self.rim_mobility(a)
 
     def rim_mobility(self, a, phi_last=None):
-        """(k/k0) / (1 - rho_{N-1}): the rim's conductance from the last
-        cell's centre, for cavity radii a and the last cell's porosity
-        change phi_last (None for a constant permeability), shapes (...,)."""
-        distance = (1 - a) * (1 - self.grid.centres[-1])
+        """(k/k0) c_N (:meth:`Kinematics.rim_conductance`), for cavity radii
+        a and the last cell's porosity change phi_last (None for a constant
+        permeability), shapes (...,)."""
+        c = self.rim_conductance(a)
         if self.permeability is None:
-            return 1 / distance
-        return self.checked(self.permeability.relative, np.asarray(phi_last)) / distance
+            return c
+        return self.checked(self.permeability.relative, np.asarray(phi_last)) * c
 
     def kappa(self, phi_face: np.ndarray, phi: np.ndarray):
         """k/k0 of the permeability law at the interior faces and in the last cell."""
@@ -403,10 +430,8 @@ class Discretisation(Kinematics):
         sigma_{N-1}) too (rm_N = 0 otherwise), so that the rates are R sigma
         + c with the same R whether the rate or the pressure is held.
         rm includes the permeability (k/k0 = 1 at the wall)."""
-        gap = 1 - np.asarray(f.a)
         m = np.empty(f.r_faces.shape)
-        m[..., 0] = self._inv_wall / gap
-        m[..., 1:-1] = self._inv_dxc / gap[..., None]
+        m[..., :-1] = self.conductances(f.a)
         m[..., -1] = 0.0
         if self.permeability is not None:
             m[..., 1:-1] *= self.checked(self.permeability.relative, f.phi_face)
@@ -414,7 +439,7 @@ class Discretisation(Kinematics):
             # alpha = m_N (P + sigma_{N-1}): a Dirichlet rim, sigma_N = -P (a drained
             # piston's P moved by the wall's velocity is taken as fixed here)
             m[..., -1] = self.rim_mobility(f.a, f.phi[..., -1])
-        return self.geometry.area_factor(f.r_faces) * m, (1 - f.phi) / f.volumes
+        return m, (1 - f.phi) / f.volumes
 
     def stress_jacobian(self, y: np.ndarray) -> np.ndarray:
         """d(stress rows)/d(sigma) at state y, banded storage (3, N): exact
