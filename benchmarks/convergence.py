@@ -35,7 +35,9 @@ def cavity_at_times(cells, stretching, beta=5.0, law="kelvin-voigt", rtol=1e-10)
         dimensionless=dict(a0=A0, beta=beta),
         law=dict(name=law),
         schedule=dict(phases=[dict(rate=ALPHA, duration=90.0), dict(rate=0.0, duration=90.0)]),
-        numerics=dict(cells=cells, stretching=stretching, rtol=rtol, atol=1e-13, output_interval=5.0),
+        # the explicit steps at N = 3200 and stretching 2 are stability-bound, 1e5 per output
+        numerics=dict(cells=cells, stretching=stretching, rtol=rtol, atol=1e-13, output_interval=5.0,
+                      max_steps_per_output=10**6),
     )
     sol = porolines.solve(case)
     t, a = sol["time"], sol["cavity radius"]

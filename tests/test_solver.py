@@ -191,7 +191,7 @@ def test_transient_converges_to_an_independent_lagrangian_solution(integrator):
     """a(t) through injection and relaxation against tests/lagrangian.py
     (nodes moving with the solid, LSODA), Richardson-extrapolated from 400
     and 800 cells; porolines' error must fall at second order to it.
-    Measured: 2.9e-6 (N = 200), 7.3e-7 (400), 1.8e-7 (800), with either
+    Measured: 1.95e-6 (N = 200), 4.9e-7 (400), 1.2e-7 (800), with either
     integrator (IDA on the DAE, DOP853 on the reduced ODE)."""
     phases = [(ALPHA, 90.0), (0.0, 40.0)]
     errors = errors_against_lagrangian(

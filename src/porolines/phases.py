@@ -200,18 +200,22 @@ class PhaseRunner:
                              "without reaching the next output time")
 
     def _ended_at_start(self, t, y, yp) -> str | None:
-        """The end event of the phase that holds at its start, if any (the
+        """At a phase's start, the physical limits checked (:meth:`_check_limits`)
+        and the end event of the phase that holds there, if any (the
         integrators find crossings only, so a phase that starts steady or
-        closed would run on)."""
+        closed would run on); one evaluation of the events for both."""
         values = np.empty(self.events.count)
         self.events(t, y, yp, values)
+        self._check_limits(t, y, values)
         held = np.flatnonzero(values[: len(EVENTS)] <= 0)
         return EVENTS[held[0]] if held.size else None
 
-    def _check_limits(self, t, y):
-        """Raise :class:`Failure` if the state has reached a physical limit."""
-        values = np.empty(self.events.count)
-        self.events(t, y, np.zeros_like(y), values)
+    def _check_limits(self, t, y, values=None):
+        """Raise :class:`Failure` if the state has reached a physical limit;
+        ``values``: the events at (t, y), if evaluated already."""
+        if values is None:
+            values = np.empty(self.events.count)
+            self.events(t, y, np.zeros_like(y), values)
         porosity_left, rim_left = values[len(EVENTS):self.events.ENDS]
         if porosity_left <= 1e-9:
             f = self.disc.state(y, np.zeros_like(y))
@@ -243,7 +247,6 @@ class PhaseRunner:
                                  else "where the run continues")
         if not within:
             self.output(t0, y, yp, index)
-            self._check_limits(t0, y)
             held = self._ended_at_start(t0, y, yp)
             if held:
                 return t0, y, yp, held
