@@ -11,11 +11,12 @@ from .limits import reachable_stress
 from .plugins import create_law, create_permeability, load_file
 
 
-def materials(case):
-    """(stress law, permeability law) of ``case`` (a :class:`porolines.case.Case`).
+def materials(case, params=None):
+    """(stress law, permeability law) of ``case`` (a :class:`porolines.case.Case`;
+    ``params``: its :meth:`~porolines.case.Case.parameters`, if made already).
     Raises :class:`LawError` with ``section`` the case section it belongs
     to ("plugins", "law" or "permeability")."""
-    params = case.parameters()
+    params = case.parameters() if params is None else params
     section = "plugins"
     try:
         for path in case.plugins:

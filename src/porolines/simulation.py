@@ -35,7 +35,7 @@ class Simulation:
         self.case = case
         self.parameters = case.parameters()
         self.scales = self.parameters.scales
-        self.law, self.permeability = laws or materials(case)
+        self.law, self.permeability = laws or materials(case, self.parameters)
         if self.law.name != case.law.name:
             raise ValueError(f"the laws given are for law '{self.law.name}', not for this "
                              f"case's '{case.law.name}'")

@@ -225,21 +225,31 @@ class Recording:
     An integrator that can make its outputs on demand gives them through
     :meth:`defer`: only their porosity volumes and areas, and a
     ``resolve`` that solves for the rest of all of them at once when the
-    solution first needs it (a stress, a rate, a field)."""
+    solution first needs it (a stress, a rate, a field). The states are
+    kept as the blocks they came in (an output's row, or a deferred run of
+    them), not row by row: a q16 run defers 816 outputs in a few blocks."""
 
     times: list = field(default_factory=list)
     phase: list = field(default_factory=list)
-    y: list = field(default_factory=list)  # the state, or (x, A) of a deferred output
+    # (rows, deferred) in the outputs' order: states (K, 2N + 1), or the (x, A)
+    # (K, N + 1) of K deferred outputs
+    blocks: list = field(default_factory=list)
     area_rate: list = field(default_factory=list)
     alpha: list = field(default_factory=list)
     kappa: list = field(default_factory=list)  # None where not known (yet)
     branch: list = field(default_factory=list)
     phases: list = field(default_factory=list)  # PhaseRecord, times in T_pe
-    deferred: list = field(default_factory=list)  # rows given by defer
     resolve: object = None
 
     def output(self, t, index, y, yp, alpha, kappa, branch) -> None:
-        self._append(t, index, np.array(y), yp[-1], alpha, kappa, branch)
+        self.times.append(t)
+        self.phase.append(index)
+        self.blocks.append((np.array(y)[None, :], False))
+        self.area_rate.append(yp[-1])
+        self.alpha.append(alpha)
+        self.kappa.append(kappa)
+        if branch is not None:
+            self.branch.append(branch.copy())
 
     def defer(self, times, index, z, branch, resolve) -> None:
         """Outputs at ``times`` (K,) of phase ``index`` of which only z =
@@ -247,41 +257,41 @@ class Recording:
         ``resolve(z (K, N + 1), phase indices (K,), branches (K, switches,
         N) or None)`` returns the outputs' (y, area_rate, alpha, kappa or
         None) when the solution first needs them."""
-        first = len(self.times)
-        self.deferred.extend(range(first, first + len(times)))
+        count = len(times)
         self.resolve = resolve
-        self.times.extend(times)
-        self.phase.extend([index] * len(times))
-        self.y.extend(np.array(z))
-        self.area_rate.extend([math.nan] * len(times))
-        self.alpha.extend([math.nan] * len(times))
-        self.kappa.extend([None] * len(times))
+        self.times.extend(np.asarray(times, dtype=float).tolist())
+        self.phase.extend([index] * count)
+        self.blocks.append((np.array(z), True))
+        self.area_rate.extend([math.nan] * count)
+        self.alpha.extend([math.nan] * count)
+        self.kappa.extend([None] * count)
         if branch is not None:
-            self.branch.extend([branch.copy()] * len(times))
+            self.branch.extend([branch.copy()] * count)
 
-    def _append(self, t, index, y, area_rate, alpha, kappa, branch) -> None:
-        self.times.append(t)
-        self.phase.append(index)
-        self.y.append(y)
-        self.area_rate.append(area_rate)
-        self.alpha.append(alpha)
-        self.kappa.append(kappa)
-        if branch is not None:
-            self.branch.append(branch.copy())
+    @property
+    def deferred(self) -> np.ndarray:
+        """The rows of the deferred outputs, ascending (K,)."""
+        rows, start = [], 0
+        for block, deferred in self.blocks:
+            if deferred:
+                rows.append(np.arange(start, start + block.shape[0]))
+            start += block.shape[0]
+        return np.concatenate(rows) if rows else np.empty(0, int)
 
     def phase_ended(self, record: PhaseRecord) -> None:
         self.phases.append(record)
 
     def history(self, kinematics: Kinematics) -> History:
         """The outputs as a :class:`History`, deferred ones made when first needed."""
-        if not self.deferred:
+        if not any(deferred for _, deferred in self.blocks):
             return History(*self._arrays(kinematics.size))
-        measure = np.array([y[-1] for y in self.y])
+        measure = np.concatenate([block[:, -1] for block, _ in self.blocks])
 
         def pending():
             y, area_rate, alpha, kappa, branch = self._arrays(kinematics.size)
-            rows = np.array(self.deferred)
-            made = self.resolve(np.array([self.y[k] for k in rows]), np.array(self.phase)[rows],
+            rows = self.deferred
+            z = np.concatenate([block for block, deferred in self.blocks if deferred])
+            made = self.resolve(z, np.array(self.phase)[rows],
                                 None if branch is None else branch[rows])
             y[rows], area_rate[rows], alpha[rows] = made[:3]
             if made[3] is not None:
@@ -297,18 +307,18 @@ class Recording:
         """y (T, n), area rates, alpha, kappa (or None) and branches (or
         None) as recorded; deferred outputs have their (x, A) in y and NaN
         elsewhere."""
-        count = len(self.times)
-        y = np.full((count, n), math.nan)
-        eager = np.setdiff1d(np.arange(count), self.deferred)
-        if eager.size:
-            y[eager] = np.array([self.y[k] for k in eager])
-        if self.deferred:
-            z = np.array([self.y[k] for k in self.deferred])
-            y[self.deferred, 0:-1:2], y[self.deferred, -1] = z[:, :-1], z[:, -1]
+        y, start = np.full((len(self.times), n), math.nan), 0
+        for block, deferred in self.blocks:
+            rows = slice(start, start + block.shape[0])
+            if deferred:
+                y[rows, 0:-1:2], y[rows, -1] = block[:, :-1], block[:, -1]
+            else:
+                y[rows] = block
+            start = rows.stop
         known = [k for k in self.kappa if k is not None]
         kappa = None
         if known:
-            kappa = np.full((count, known[0].size), math.nan)
+            kappa = np.full((len(self.times), known[0].size), math.nan)
             kappa[[k for k, v in enumerate(self.kappa) if v is not None]] = known
         return (y, np.array(self.area_rate, float), np.array(self.alpha, float), kappa,
                 np.array(self.branch) if self.branch else None)
