@@ -16,10 +16,10 @@ outputs every 0.5 s). The peer gets the case's dimensionless parameters
 and checked against porolines' scales.
 
 Error: max |a / a_ref - 1| over all outputs. For each target (TARGETS) and
-each code, the cheapest settings that reach it: porolines (its default
-integrator, auto) over cells N on a geometric ladder (GRIDS, ratio sqrt 2)
-and rtol = 1e-3, 10^-3.5, ..., 1e-9 (atol = rtol 1e-3), for each stretching of
-STRETCHINGS, the cheapest of them; each peer method over nodes on the same ladder and the
+each code, the cheapest settings that reach it: porolines (each integrator
+of OUR_INTEGRATORS: auto, its default, and compiled-rk45) over cells N on a
+geometric ladder (GRIDS, ratio sqrt 2) and rtol = 1e-3, 10^-3.5, ..., 1e-9
+(atol = rtol 1e-3), for each stretching of STRETCHINGS, the cheapest of them; each peer method over nodes on the same ladder and the
 same rtols (atol = rtol 1e-3), on the peer's best grading for the case (the
 stretching p of the graded nodes with the smallest error at 400 nodes, from
 P_TRIED). Each grid is walked loosest rtol first until the target is reached
@@ -80,6 +80,7 @@ QUICK_GRIDS = (50, 100, 200, 400, 800, 1600)
 PEER_METHODS = ("RK45", "DOP853", "LSODA")
 P_TRIED = (1.0, 1.5, 2.0, 2.5)
 STRETCHINGS = (1.25, 1.5, 2.0, 2.5)  # porolines' gradings tried (each its cheapest cells and rtol)
+OUR_INTEGRATORS = ("auto", "compiled-rk45")  # with each grading, as the peer tries its methods
 ROUNDS = 5
 REFERENCE_PEER = (800, 1600, 3200)  # nodes, DOP853 at rtol 1e-12, stretching 2
 REFERENCE_POROLINES = (800, 1600, 3200)  # cells, IDA at rtol 1e-10
@@ -343,8 +344,8 @@ def one_case(problem: Problem, args) -> tuple[list[str], list[dict]]:
     problem.reference = a_ref
     note(f"{name}: the peer's grading")
     p, grading = best_grading(problem, a_ref)
-    gradings = [Code("porolines", lambda n, r, s=s: porolines_run(problem, n, r, stretching=s), "N",
-                 f", stretching {s:g}") for s in STRETCHINGS]
+    gradings = [Code("porolines", lambda n, r, s=s, i=i: porolines_run(problem, n, r, i, s), "N",
+                     f", stretching {s:g}") for s in STRETCHINGS for i in OUR_INTEGRATORS]
     codes = []
     for method in PEER_METHODS:
         codes.append(Code(f"peer {method}", lambda n, r, m=method: peer_run(problem, n, m, r, p),
@@ -423,7 +424,7 @@ def main():
     body = [report.machine(), "",
             f"`python benchmarks/work_precision.py{' --quick' if args.quick else ''}`. Error: max "
             f"|a/a_ref - 1| over all outputs. Each code at the cheapest settings that reach the "
-            f"target: porolines (integrator auto, stretching "
+            f"target: porolines (integrator {' or '.join(OUR_INTEGRATORS)}, stretching "
             f"{', '.join(f'{s:g}' for s in STRETCHINGS[:-1])} or {STRETCHINGS[-1]:g}) over N = {', '.join(map(str, grids))} "
             f"cells, the peer (benchmarks/peer.py: Lagrangian nodes, one dgtsv per right-hand "
             f"side, no code shared with porolines) with scipy {', '.join(PEER_METHODS)} over as many "

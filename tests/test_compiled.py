@@ -29,11 +29,12 @@ def both(case):
             porolines.solve(with_integrator(case, "explicit")))
 
 
-def assert_same_run(compiled, explicit, rtol):
+def assert_same_run(compiled, explicit, rtol, names=("compiled", "explicit")):
     """The same outputs (times within 10 rtol where an event ended a
-    phase), phase ends and steps, the radius and stresses within 10 rtol."""
-    assert compiled.stats["integrator"] == "compiled"
-    assert explicit.stats["integrator"] == "explicit"
+    phase), phase ends and steps, the radius and stresses within 10 rtol;
+    ``names``: the integrators of the two runs."""
+    assert compiled.stats["integrator"] == names[0]
+    assert explicit.stats["integrator"] == names[1]
     np.testing.assert_allclose(compiled["time"], explicit["time"], rtol=10 * rtol, atol=0)
     assert [p.reason for p in compiled.phases] == [p.reason for p in explicit.phases]
     for ours, theirs in zip(compiled.phases, explicit.phases):
@@ -52,6 +53,30 @@ def test_the_compiled_integrator_is_the_explicit_one(geometry):
                               cells=80, output_interval=1.0, rtol=1e-7)
     compiled, explicit = both(case)
     assert_same_run(compiled, explicit, 1e-7)
+
+
+@pytest.mark.parametrize("geometry, law, parameters", [
+    ("cylindrical", "kelvin-voigt", None), ("spherical", "kelvin-voigt", None),
+    ("cylindrical", "hysteretic", {"unloading": 0.2})])
+def test_compiled_rk45_is_scipys_rk45(geometry, law, parameters):
+    """compiled-rk45 (the march with RK45's tableau: its error norm,
+    exponent, initial step and 4th-order dense output in DOP853's form)
+    against scipy's RK45 on the same right-hand side (``rk45``): the same
+    steps and right-hand sides, outputs, switches and a phase ended on
+    its steady event, to round-off; and it is not DOP853 (fewer right-hand
+    sides a step)."""
+    phases = q16_phases(60.0, 60.0) + [dict(rate=ALPHA, until=["steady"])]
+    case = dimensionless_case(phases, beta=5.0, geometry=geometry, law=law,
+                              law_parameters=parameters, cells=80, output_interval=1.0,
+                              rtol=1e-7, events=dict(steady_tolerance=1e-4))
+    ours, scipys, dop = (porolines.solve(with_integrator(case, name))
+                         for name in ("compiled-rk45", "rk45", "compiled"))
+    assert_same_run(ours, scipys, 1e-7, names=("compiled-rk45", "rk45"))
+    assert ours.phases[-1].reason == "steady"
+    assert ours.stats["residual_calls"] == pytest.approx(scipys.stats["residual_calls"], rel=0.02)
+    assert ours.stats["switches"] == scipys.stats["switches"]
+    assert ours.stats["residual_calls"] / ours.stats["steps"] < 8
+    assert dop.stats["residual_calls"] / dop.stats["steps"] > 12
 
 
 @pytest.mark.parametrize("law, parameters", [

@@ -1,5 +1,6 @@
-"""The compiled integrator: DOP853 on the reduced ODE with no Python in
-its steps, for laws that have a compiled form (:mod:`porolines.lawkernels`).
+"""The compiled integrators: DOP853 (or RK45) on the reduced ODE with no
+Python in their steps, for laws that have a compiled form
+(:mod:`porolines.lawkernels`).
 
 It is :class:`porolines.explicit.ExplicitIntegrator` (the same method,
 tolerances, phases, events, outputs on demand and restarts) with its step
@@ -10,11 +11,16 @@ crosses zero, which it
 locates as the explicit integrator does, by Brent's method on the step's
 dense output. ``numerics.integrator: compiled``; ``auto`` takes it
 wherever it applies (:mod:`porolines.integrators`).
+``numerics.integrator: compiled-rk45`` is :class:`CompiledRK45Integrator`,
+scipy's RK45 so compiled (as ``rk45`` is scipy's RK45 on the Python
+right-hand side): 6 right-hand sides a step against DOP853's 12 and 3 for
+its dense output, and a larger time error at a given rtol.
 """
 
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.integrate import RK45
 
 from . import dop853, lawkernels, limits
 from .errors import PorolinesError
@@ -48,7 +54,10 @@ class _Dense:
 
 
 class CompiledIntegrator(ExplicitIntegrator):
-    """DOP853 on the reduced ODE, compiled (see the module docstring)."""
+    """DOP853 on the reduced ODE, compiled (see the module docstring);
+    ``tableau``: the method's coefficients (:data:`porolines.dop853.TABLEAU`)."""
+
+    tableau = dop853.TABLEAU
 
     def __init__(self, sim, sink, progress=None, stop=None):
         super().__init__(sim, sink, progress, stop)
@@ -111,7 +120,7 @@ class CompiledIntegrator(ExplicitIntegrator):
         k_out = int(np.floor(t0 / interval + 1e-9)) + 1  # outputs at k * interval
         while True:
             times = np.arange(k_out, k_out + BUFFER) * interval
-            dop853.run(dop853.TABLEAU, self.law, self.grid, c, self.work, self.z, self.f,
+            dop853.run(self.tableau, self.law, self.grid, c, self.work, self.z, self.f,
                        self.z_old, self.atol, times, self.out, self.event_values, self.K, self.F,
                        clock, counts)
             self._count()
@@ -206,3 +215,11 @@ class CompiledIntegrator(ExplicitIntegrator):
         raise PorolinesError(f"law '{self.disc.law.name}' ({self.disc.law.origin}): its "
                              "compiled form gave a value that is not finite where its Python "
                              "form did not")
+
+
+class CompiledRK45Integrator(CompiledIntegrator):
+    """RK45 (Dormand-Prince 5(4)) on the reduced ODE, compiled: scipy's RK45
+    step for step, as :class:`CompiledIntegrator` is scipy's DOP853."""
+
+    tableau = dop853.RK45_TABLEAU
+    method = RK45

@@ -1,11 +1,14 @@
-"""scipy's DOP853, compiled: a phase of the reduced model marched with no
-Python call per step or right-hand side.
+"""scipy's DOP853 (and RK45), compiled: a phase of the reduced model
+marched with no Python call per step or right-hand side.
 
 :func:`march` is scipy.integrate's ``DOP853`` (Dormand-Prince 8(5,3):
 its coefficients, read from the scipy class; its step-size control,
 initial step, error norm and 7th-order dense output, step for step as in
 scipy's ``RungeKutta._step_impl``, ``DOP853._estimate_error_norm``,
 ``select_initial_step`` and ``Dop853DenseOutput``) written out in numba,
+or, given :data:`RK45_TABLEAU`, scipy's ``RK45`` (Dormand-Prince 5(4),
+6 right-hand sides a step and a free 4th-order dense output, which it
+keeps in DOP853's form so that one :func:`dense_at` serves both),
 with the right-hand side of :class:`porolines.reduced.ReducedModel`
 (:mod:`porolines.kernel`'s two kernels around the law's compiled kernels,
 :mod:`porolines.lawkernels`). Given the same state it takes the same steps
@@ -41,7 +44,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit, types
 from numba.core.errors import NumbaExperimentalFeatureWarning
-from scipy.integrate import DOP853
+from scipy.integrate import DOP853, RK45
 
 from . import kernel
 
@@ -85,11 +88,16 @@ EVENTS = 4  # end events: steady, closed, zero porosity, rim (porolines.phases.E
 # the coefficients, given to the kernels as arguments (numba does not cache
 # functions that read global arrays): A (12, 12), B (12,), E3 and E5 (13,),
 # D (4, 16), A_EXTRA (3, 16), C (12,) (the stages' times, for messages only:
-# the model is autonomous)
+# the model is autonomous), and the order of the error estimate (1,)
 TABLEAU = tuple(np.ascontiguousarray(x, dtype=float) for x in (
-    DOP853.A, DOP853.B, DOP853.E3, DOP853.E5, DOP853.D, DOP853.A_EXTRA, DOP853.C))
-STAGES = DOP853.n_stages  # 12; K holds 16 rows: the stages, f_new, the dense output's 3
-_EXPONENT = -1.0 / (DOP853.error_estimator_order + 1)
+    DOP853.A, DOP853.B, DOP853.E3, DOP853.E5, DOP853.D, DOP853.A_EXTRA, DOP853.C,
+    [DOP853.error_estimator_order]))
+# RK45's in the same places: A (6, 6), B (6,), E (7,), no E5 (its error is
+# E's alone), P (7, 4) (the dense output's), no extra stages, C (6,), order
+RK45_TABLEAU = tuple(np.ascontiguousarray(x, dtype=float) for x in (
+    RK45.A, RK45.B, RK45.E, np.empty(0), RK45.P, np.empty((0, 16)), RK45.C,
+    [RK45.error_estimator_order]))
+K_ROWS = 16  # rows of K: DOP853's 12 stages, f_new and its dense output's 3 (RK45 uses 7)
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0  # scipy.integrate._ivp.rk
 OK = kernel.OK
 _DOMAIN = -2  # a state outside the model's domain (its derivative NaN)
@@ -116,7 +124,7 @@ with _first_class():
     _LAW = types.Tuple((_ELASTIC, _F1, _VISCOSITY, _F1, _SWITCHING, _F1, _F2, _ELASTIC, _F1))
 _GRID = types.UniTuple(_F1, 6)  # faces, v0, face weights, 1 - xi, centres, their spacings
 _WORK = types.Tuple((types.UniTuple(_F2, 9), types.UniTuple(_F1, 3)))
-_TABLEAU = types.Tuple((_F2, _F1, _F1, _F1, _F2, _F2, _F1))
+_TABLEAU = types.Tuple((_F2, _F1, _F1, _F1, _F2, _F2, _F1, _F1))
 
 
 @njit(cache=CACHE, error_model="numpy")
@@ -159,9 +167,10 @@ def _rms(x, scale):
 
 
 @njit(cache=CACHE, error_model="numpy")
-def _initial_step(z, f, t, t_bound, rtol, atol, law, grid, c, work, y1, f1):
-    """scipy's select_initial_step (order 7, no max_step); its one
-    right-hand side at y1, f1 (work arrays); (|h|, status)."""
+def _initial_step(z, f, t, t_bound, rtol, atol, law, grid, c, work, y1, f1, order):
+    """scipy's select_initial_step (for an error estimate of ``order``: 7
+    DOP853's, 4 RK45's; no max_step); its one right-hand side at y1, f1
+    (work arrays); (|h|, status)."""
     length = abs(t_bound - t)
     if length == 0.0:
         return 0.0, OK
@@ -177,18 +186,28 @@ def _initial_step(z, f, t, t_bound, rtol, atol, law, grid, c, work, y1, f1):
     if d1 <= 1e-15 and d2 <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
     else:
-        h1 = (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / (order + 1))
     return min(100 * h0, h1, length), OK
 
 
 @njit(cache=CACHE, error_model="numpy")
 def _error_norm(K, h, scale, e3, e5):
     """DOP853's error estimate (scipy's _estimate_error_norm): the 5th-order
-    error weighted by the 3rd's, RMS over the unknowns. (Row by row, each
-    row of K read in order.)"""
+    error weighted by the 3rd's, RMS over the unknowns; RK45's (no e5):
+    the RMS of h K^T E / scale. (Row by row, each row of K read in order.)"""
     n = scale.size
+    if e5.size == 0:
+        s = np.zeros(n)
+        for j in range(e3.size):
+            w = e3[j]
+            for i in range(n):
+                s[i] += K[j, i] * w
+        total = 0.0
+        for i in range(n):
+            total += (s[i] * h / scale[i]) ** 2
+        return math.sqrt(total / n)
     s5, s3 = np.zeros(n), np.zeros(n)
-    for j in range(STAGES + 1):
+    for j in range(e5.size):
         w5, w3 = e5[j], e3[j]
         for i in range(n):
             s5[i] += K[j, i] * w5
@@ -218,16 +237,21 @@ def _stage(K, s, a, z, h, ys):
 
 @njit(cache=CACHE, error_model="numpy")
 def _dense(K, F, z_old, z, f, h, law, grid, c, work, ys, tableau):
-    """The 7th-order dense output of the step from z_old to z (scipy's
-    DOP853._dense_output_impl): its three extra stages into K[13:16], its
-    coefficients into F (7, N + 1) (K[0]: the derivative at z_old, f at z);
-    the number of right-hand sides."""
+    """The dense output of the step from z_old to z into F (7, N + 1), for
+    :func:`dense_at`: DOP853's of 7th order (scipy's
+    DOP853._dense_output_impl: its three extra stages into K[13:16], K[0]
+    the derivative at z_old, f at z), or RK45's of 4th order (scipy's
+    RkDenseOutput, z_old + h K^T P (x, x^2, x^3, x^4)) written in DOP853's
+    form; the number of right-hand sides it took."""
     d_matrix, a_extra = tableau[4], tableau[5]
-    for e in range(3):
-        s = STAGES + 1 + e
+    n = z.size
+    if a_extra.shape[0] == 0:
+        _dense_rk45(K, F, h, d_matrix)
+        return 0
+    for e in range(a_extra.shape[0]):
+        s = tableau[1].size + 1 + e
         _stage(K, s, a_extra[e], z_old, h, ys)
         rhs(ys, law, grid, c, work, K[s])
-    n = z.size
     for i in range(n):
         delta = z[i] - z_old[i]
         F[0, i] = delta
@@ -242,6 +266,29 @@ def _dense(K, F, z_old, z, f, h, law, grid, c, work, ys, tableau):
         for i in range(n):
             F[3 + r, i] *= h
     return 3
+
+
+@njit(cache=CACHE, error_model="numpy")
+def _dense_rk45(K, F, h, p):
+    """RK45's dense output, y = z_old + sum_k c_k x^k with c_k = h (K^T
+    P)_k (k = 1 .. 4), into F in DOP853's nested form x (F0 + (1 - x) (F1 +
+    x (F2 + (1 - x) F3))) (F4..F6 zero): F0 = c1 + c2 + c3 + c4, F1 = -(c2
+    + c3 + c4), F2 = -(c3 + 2 c4), F3 = c4."""
+    n = F.shape[1]
+    coefficients = np.zeros((4, n))
+    for k in range(4):
+        for j in range(p.shape[0]):
+            w = p[j, k]
+            for i in range(n):
+                coefficients[k, i] += K[j, i] * w
+    F[:, :] = 0.0
+    for i in range(n):
+        c1, c2, c3, c4 = (h * coefficients[0, i], h * coefficients[1, i],
+                          h * coefficients[2, i], h * coefficients[3, i])
+        F[0, i] = c1 + c2 + c3 + c4
+        F[1, i] = -(c2 + c3 + c4)
+        F[2, i] = -(c3 + 2.0 * c4)
+        F[3, i] = c4
 
 
 @njit(cache=CACHE, error_model="numpy")
@@ -341,6 +388,8 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
     state each."""
     rtol = c[RTOL]
     a_matrix, b, e3, e5 = tableau[0], tableau[1], tableau[2], tableau[3]
+    stages, order = b.size, tableau[7][0]
+    exponent = -1.0 / (order + 1)
     n = z.size
     counts[STEPS], counts[CALLS], counts[FILLED] = 0, 0, 0
     ys = np.empty(n)
@@ -364,7 +413,7 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
             return
         if clock[H_ABS] <= 0.0:
             h_abs, status = _initial_step(z, f, clock[T], clock[T_BOUND], rtol, atol, law,
-                                          grid, c, work, ys, y_new)
+                                          grid, c, work, ys, y_new, order)
             counts[CALLS] += 1
             if status == LAW:
                 z_old[:] = ys
@@ -393,34 +442,34 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
             h_abs = abs(h)
             K[0] = f
             failed = False
-            for s in range(1, STAGES + 1):  # scipy's rk_step: the stages, then y_new
-                target = ys if s < STAGES else y_new
-                _stage(K, s, a_matrix[s] if s < STAGES else b, z, h, target)
+            for s in range(1, stages + 1):  # scipy's rk_step: the stages, then y_new
+                target = ys if s < stages else y_new
+                _stage(K, s, a_matrix[s] if s < stages else b, z, h, target)
                 counts[CALLS] += 1
                 if rhs(target, law, grid, c, work, K[s]) == LAW:
                     failed = True
                     break
             if failed:  # the state and time of the failing stage
-                z_old[:] = ys if s < STAGES else y_new
-                clock[T] = t + (tableau[6][s] if s < STAGES else 1.0) * h
+                z_old[:] = ys if s < stages else y_new
+                clock[T] = t + (tableau[6][s] if s < stages else 1.0) * h
                 counts[STATUS] = LAW
                 return
             scale = atol + np.maximum(np.abs(z), np.abs(y_new)) * rtol
             error = _error_norm(K, h, scale, e3, e5)
             if error < 1:
                 factor = MAX_FACTOR if error == 0 else min(MAX_FACTOR,
-                                                           SAFETY * error ** _EXPONENT)
+                                                           SAFETY * error ** exponent)
                 if rejected:
                     factor = min(1.0, factor)
                 h_abs *= factor
                 break
             # a NaN error (a stage outside the domain) shrinks the step as scipy does
-            h_abs *= max(MIN_FACTOR, SAFETY * error ** _EXPONENT) if error == error \
+            h_abs *= max(MIN_FACTOR, SAFETY * error ** exponent) if error == error \
                 else MIN_FACTOR
             rejected = True
         z_old[:] = z
         z[:] = y_new
-        f[:] = K[STAGES]
+        f[:] = K[stages]
         clock[T_OLD], clock[T], clock[H_ABS], clock[H] = t, t_new, h_abs, h
         counts[STEPS] += 1
         counts[SINCE] += 1

@@ -80,6 +80,10 @@ INTEGRATORS = {
     # steps as "explicit", for laws with a compiled form (porolines.lawkernels)
     "compiled": Entry(".compiled", "CompiledIntegrator", 0.6, _compiled_problem,
                       _explicit_preferred),
+    # RK45 so compiled (not chosen by auto): fewer right-hand sides than DOP853
+    # where the grid's error allows a loose rtol; its time error is about rtol
+    "compiled-rk45": Entry(".compiled", "CompiledRK45Integrator", 2.0, _compiled_problem,
+                           lambda beta, stretching: False),
     # DOP853 on the reduced ODE (a viscosity linear in the rate, beta > 0);
     # time error 0.05-0.6 rtol (q16, hysteretic, sphere, N = 64-800)
     "explicit": Entry(".explicit", "ExplicitIntegrator", 0.6, _explicit_problem,
