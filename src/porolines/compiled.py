@@ -97,7 +97,6 @@ class CompiledIntegrator(ExplicitIntegrator):
         self.work = (tuple(two), (np.empty(1), np.ones(1), np.empty(1)))
         size = n + 1
         self.z, self.f, self.z_old = np.empty(size), np.empty(size), np.empty(size)
-        self.out = np.empty((BUFFER, size))
         self.event_values = np.empty((2, self.events.count))  # before and after a step
         self.K, self.F = np.empty((16, size)), np.empty((7, size))
         self.clock = np.zeros(6)
@@ -118,15 +117,19 @@ class CompiledIntegrator(ExplicitIntegrator):
         self._hold_branches()
         self.z[:] = self.model.z_of(y)
         k_out = int(np.floor(t0 / interval + 1e-9)) + 1  # outputs at k * interval
+        # the outputs the phase has left (one more: the last may fall at its end)
+        left = BUFFER if not np.isfinite(t_end) else int((t_end - t0) / interval) + 2
         while True:
-            times = np.arange(k_out, k_out + BUFFER) * interval
+            times = np.arange(k_out, k_out + min(BUFFER, max(left, 1))) * interval
+            out = np.empty((times.size, self.z.size))  # the sink keeps it: no copy
             dop853.run(self.tableau, self.law, self.grid, c, self.work, self.z, self.f,
-                       self.z_old, self.atol, times, self.out, self.event_values, self.K, self.F,
+                       self.z_old, self.atol, times, out, self.event_values, self.K, self.F,
                        clock, counts)
             self._count()
             filled = int(counts[dop853.FILLED])
+            left -= filled
             if filled:
-                self._emit_all(index, phase, times[:filled], self.out[:filled])
+                self._emit_all(index, phase, times[:filled], out[:filled])
                 k_out += filled
             status, t = int(counts[dop853.STATUS]), float(clock[dop853.T])
             if status == dop853.FINISHED:

@@ -253,15 +253,16 @@ class Recording:
 
     def defer(self, times, index, z, branch, resolve) -> None:
         """Outputs at ``times`` (K,) of phase ``index`` of which only z =
-        (x_1 .. x_N, A) (K, N + 1) is known yet, on ``branch`` (or None).
-        ``resolve(z (K, N + 1), phase indices (K,), branches (K, switches,
-        N) or None)`` returns the outputs' (y, area_rate, alpha, kappa or
-        None) when the solution first needs them."""
+        (x_1 .. x_N, A) (K, N + 1) is known yet, on ``branch`` (or None);
+        z is kept as it is, not copied (the integrators give arrays of their
+        own). ``resolve(z (K, N + 1), phase indices (K,), branches (K,
+        switches, N) or None)`` returns the outputs' (y, area_rate, alpha,
+        kappa or None) when the solution first needs them."""
         count = len(times)
         self.resolve = resolve
         self.times.extend(np.asarray(times, dtype=float).tolist())
         self.phase.extend([index] * count)
-        self.blocks.append((np.array(z), True))
+        self.blocks.append((np.asarray(z), True))
         self.area_rate.extend([math.nan] * count)
         self.alpha.extend([math.nan] * count)
         self.kappa.extend([None] * count)
