@@ -461,3 +461,29 @@ def test_the_march_records_the_kernels_it_builds_in():
         "porolines/kernel.py changed: set dop853.KERNEL_SOURCE to "
         f"{dop853.kernel_digest()!r}")
     assert dop853.CACHE
+
+
+@pytest.mark.parametrize("n", [4, 5, 6, 7, 50, 51, 400])
+def test_the_twisted_elimination_solves_the_stress_system(n):
+    """kernel.twisted_factor and twisted_solve (elimination from both ends
+    to the middle row) against LAPACK's banded solve, on diagonally
+    dominant systems of the stresses' form with off-diagonals spanning
+    nine decades, as near a thin wall cell, for both parities of N."""
+    from scipy.linalg import solve_banded
+
+    from porolines import kernel
+
+    rng = np.random.default_rng(n)
+    low, up = (rng.random(n) * 10 ** rng.uniform(-3, 6, n) for _ in range(2))
+    band = np.zeros((3, n))
+    band[1], band[0, 1:], band[2, :-1] = 1 + low + up, -up[:-1], -low[1:]
+    rhs = rng.standard_normal(n)
+    pivots, solved = np.empty(n), np.empty(n)
+    kernel.twisted_factor(low, up, pivots)
+    kernel.twisted_solve(low, up, pivots, rhs, solved)
+    exact = solve_banded((1, 1), band, rhs)
+    residual = np.abs(rhs - (band[1] * solved + np.r_[band[0, 1:] * solved[1:], 0]
+                             + np.r_[0, band[2, :-1] * solved[:-1]]))
+    assert np.max(residual) < 1e-9 * np.max(np.abs(rhs) + band[1] * np.abs(solved))
+    np.testing.assert_allclose(solved, exact, rtol=0, atol=1e-9 * np.max(np.abs(exact)))
+    assert np.all(1 / pivots >= 1.0)  # every pivot at least 1: no growth

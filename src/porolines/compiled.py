@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.integrate import RK45
 
-from . import dop853, lawkernels, limits
+from . import dop853, kernel, lawkernels, limits
 from .errors import PorolinesError
 from .explicit import ExplicitIntegrator
 from .limits import zero_porosity
@@ -93,7 +93,8 @@ class CompiledIntegrator(ExplicitIntegrator):
         c[dop853.ATOL] = self.events.atol
         c[dop853.PERMEABLE] = disc.permeability is not None
         two = [np.empty((1, m)) for m in (n + 1, n, n, n - 1, n, n)]
-        two += [np.ones((1, n - 1)), np.empty((1, n)), np.empty((1, n + 1))]
+        two += [np.ones((1, n - 1)), np.empty((1, n)), np.empty((1, n + 1)),
+                np.empty((kernel.SCRATCH, n + 1))]
         self.work = (tuple(two), (np.empty(1), np.ones(1), np.empty(1)))
         size = n + 1
         self.z, self.f, self.z_old = np.empty(size), np.empty(size), np.empty(size)

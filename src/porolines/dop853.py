@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "22b74830dbececce8174afb725394a0519192547c48aed85dd4dcc060c498106"
+KERNEL_SOURCE = "d877fd9441fbad216e30f7e7b97f8198f80710abfc29b221b9b7adc2677ad199"
 
 
 def kernel_digest() -> str:
@@ -123,7 +123,7 @@ with _first_class():
     # and the permeability law's k/k0 and its params (porolines.lawkernels)
     _LAW = types.Tuple((_ELASTIC, _F1, _VISCOSITY, _F1, _SWITCHING, _F1, _F2, _ELASTIC, _F1))
 _GRID = types.UniTuple(_F1, 6)  # faces, v0, face weights, 1 - xi, centres, their spacings
-_WORK = types.Tuple((types.UniTuple(_F2, 9), types.UniTuple(_F1, 3)))
+_WORK = types.Tuple((types.UniTuple(_F2, 10), types.UniTuple(_F1, 3)))
 _TABLEAU = types.Tuple((_F2, _F1, _F1, _F1, _F2, _F2, _F1, _F1))
 
 
@@ -133,7 +133,7 @@ def rhs(z, law, grid, c, work, out):
     NaN), or the law's (a value not finite: the caller finds which)."""
     elastic, p_elastic, viscosity, p_viscosity, _, _, branch, relative, p_relative = law
     faces, v0, face_weight, one_minus_xi, centres, spacings = grid
-    (r_f, volumes, phi, phi_face, f, b, k_faces, sigma, zdot), (a, k_rim, injection) = work
+    (r_f, volumes, phi, phi_face, f, b, k_faces, sigma, zdot, scratch), (a, k_rim, injection) = work
     d = int(c[D])
     if kernel.porosity(z.reshape((1, z.size)), c[A0], d, faces, v0, face_weight, a, r_f,
                        volumes, phi, phi_face) != OK:
@@ -150,7 +150,7 @@ def rhs(z, law, grid, c, work, out):
                 return LAW
     if kernel.rates(a, r_f, volumes, phi, phi_face, f, b, k_faces, k_rim, c[ALPHA],
                     c[PRESSURE], c[VELOCITY], int(c[WALL]), d, c[A0], one_minus_xi, centres,
-                    spacings, v0, sigma, zdot, injection) != OK:
+                    spacings, v0, sigma, zdot, injection, scratch) != OK:
         out[:] = np.nan
         return LAW
     out[:] = zdot[0]
@@ -316,7 +316,7 @@ def _events(law, c, work, z, values, other, b_other):
     (sigma - f) / B); ``other`` (switches, N) and
     ``b_other`` (N,) are work arrays. False if a viscosity is not positive
     where a switch needs the law's rate."""
-    (_, _, phi, _, f, b, _, sigma, zdot), (a, _, _) = work
+    (_, _, phi, _, f, b, _, sigma, zdot, _), (a, _, _) = work
     d = int(c[D])
     area_rate = zdot[0, z.size - 1]
     radius = a[0]

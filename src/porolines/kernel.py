@@ -24,9 +24,11 @@ and :meth:`Discretisation.stencil`, :meth:`Discretisation.volume_rates`,
 the two to round-off. States come in batches of K, shape (K, N + 1): one
 state is a batch of one.
 
-The system is solved without pivoting (the Thomas algorithm): with B >= 0
+The system is solved without pivoting, by elimination from both ends to
+the middle row (:func:`twisted_factor`, :func:`twisted_solve`): with B >= 0
 it is strictly diagonally dominant by rows (its diagonal is 1 plus the sum
-of the off-diagonal magnitudes), so elimination is stable. A non-finite or
+of the off-diagonal magnitudes), so elimination is stable, and every pivot
+is at least 1. A non-finite or
 zero pivot, or a law value that is not finite, is reported through the
 status returned, and the caller names the culprit.
 
@@ -40,6 +42,7 @@ import numpy as np
 from numba import njit
 
 OK = -1  # status: every value finite
+SCRATCH = 9  # rows of the work array :func:`rates` is given
 
 
 @njit(cache=True, error_model="numpy")
@@ -106,7 +109,7 @@ def conductance(inner, width, d):
 @njit(cache=True, error_model="numpy")
 def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, alpha,
           pressure, velocity, wall, d, a0, one_minus_xi, centres, dxc, v0, sigma, zdot,
-          injection):
+          injection, scratch):
     """The stresses and the rates of K states.
 
     Inputs: the outputs of :func:`porosity`; the law's ``elastic`` f(phi)
@@ -123,19 +126,23 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
     it (the wall and the rim at the ends).
 
     Fills sigma (K, N), z' (K, N + 1) and the injection rate of each state
-    (K,); returns OK, or the index of the first state whose law values or
+    (K,), with ``scratch`` (SCRATCH, N + 1) for its own work; returns OK, or the index of the first state whose law values or
     stresses are not finite (or whose system is singular), or whose
     viscosity is negative somewhere.
-    The elimination is a chain of N dependent divisions (about 4 us at N =
-    400): most of the cost. A drained piston moved at a held velocity
-    solves twice (the load P that moves it so is linear in the stresses)."""
+    The elimination is most of the cost: its pivots are a chain of
+    dependent divisions, two chains of N/2 here, which the processor runs
+    side by side (:func:`twisted_factor`). A drained piston moved at a held
+    velocity solves twice (the load P that moves it so is linear in the
+    stresses)."""
     k_states, n = phi.shape
-    s_f = np.empty(n + 1)  # r^(d-1) at the faces
-    rm = np.empty(n + 1)
-    bc = np.empty(n)
-    inv_diag = np.empty(n)
-    rhs = np.empty(n)
-    unit = np.empty(n)  # the stresses per unit load, at a drained piston moved at a velocity
+    s_f = scratch[0]  # r^(d-1) at the faces (N + 1)
+    rm = scratch[1]  # the faces' conductances (N + 1)
+    bc = scratch[2, :n]
+    low, up = scratch[3, :n], scratch[4, :n]  # row i: -low_i in column i - 1, -up_i in i + 1
+    inv_pivot = scratch[5, :n]
+    rhs = scratch[6, :n]
+    solved = scratch[7, :n]
+    unit = scratch[8, :n]  # the stresses per unit load, at a drained piston moved at a velocity
     held_pressure = not math.isnan(pressure)
     held_velocity = not math.isnan(velocity)
     free_load = held_velocity and wall == 2  # P follows from the velocity
@@ -168,28 +175,18 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
         rhs[n - 1] -= bc[n - 1] * start  # B c times the rate at sigma = 0
         if wall == 2:  # the wall's stress -P in the first cell's flux
             rhs[0] -= bc[0] * rm[0] * load
-        # Thomas elimination: row i has -bc_i rm_i in column i - 1, -bc_i rm_{i+1} in i + 1
-        inv_diag[0] = 1.0 / (1.0 + bc[0] * (rm[1] + rm[0]))
-        for i in range(1, n):
-            m = bc[i] * rm[i] * inv_diag[i - 1]
-            inv_diag[i] = 1.0 / (1.0 + bc[i] * (rm[i + 1] + rm[i]) - m * bc[i - 1] * rm[i])
-            rhs[i] += m * rhs[i - 1]
-        s = rhs[n - 1] * inv_diag[n - 1]
-        sigma[k, n - 1] = s
-        total += s
-        for i in range(n - 2, -1, -1):
-            s = (rhs[i] + bc[i] * rm[i + 1] * s) * inv_diag[i]
-            sigma[k, i] = s
-            total += s
+        for i in range(n):  # the system (I - diag(B) R) sigma = f + B c
+            low[i], up[i] = bc[i] * rm[i], bc[i] * rm[i + 1]
+        twisted_factor(low, up, inv_pivot)
+        twisted_solve(low, up, inv_pivot, rhs, solved)
+        for i in range(n):
+            sigma[k, i] = solved[i]
+            total += solved[i]
         if free_load:  # the stresses per unit load, by the same elimination
-            unit[:] = 0.0
-            unit[0] = -bc[0] * rm[0]  # P in the wall's flux and at the rim
-            unit[n - 1] -= bc[n - 1] * rm[n]
-            for i in range(1, n):
-                unit[i] += bc[i] * rm[i] * inv_diag[i - 1] * unit[i - 1]
-            unit[n - 1] *= inv_diag[n - 1]
-            for i in range(n - 2, -1, -1):
-                unit[i] = (unit[i] + bc[i] * rm[i + 1] * unit[i + 1]) * inv_diag[i]
+            rhs[:] = 0.0
+            rhs[0] = -low[0]  # P in the wall's flux and at the rim
+            rhs[n - 1] -= bc[n - 1] * rm[n]
+            twisted_solve(low, up, inv_pivot, rhs, unit)
             # s(a) V = alpha + rm_0 (sigma_0 + P), alpha = rm_N (P + sigma_{N-1})
             load = ((s_f[0] * velocity - rm[n] * sigma[k, n - 1] - rm[0] * sigma[k, 0])
                     / (rm[n] * (1.0 + unit[n - 1]) + rm[0] * (1.0 + unit[0])))
@@ -216,6 +213,52 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
             h_before = h
         zdot[k, n] = d * rv_wall / a0**d
     return OK
+
+
+@njit(cache=True, error_model="numpy")
+def twisted_factor(low, up, inv_pivot):
+    """The pivots of the tridiagonal matrix with rows -low_i, 1 + low_i +
+    up_i, -up_i (columns i - 1, i, i + 1; low_0 and up_{N-1} on the
+    diagonal only), eliminated from both ends to the middle row m = N // 2
+    (a twisted factorisation): the rows above m from the top (d_i = D_i -
+    low_i up_{i-1} / d_{i-1}), the rows below from the bottom (e_i = D_i -
+    up_i low_{i+1} / e_{i+1}), the two chains of divisions interleaved, and
+    row m from both. Fills inv_pivot (N,) with their reciprocals; N >= 3."""
+    n = low.size
+    mid = n // 2
+    inv_pivot[0] = 1.0 / (1.0 + low[0] + up[0])
+    inv_pivot[n - 1] = 1.0 / (1.0 + low[n - 1] + up[n - 1])
+    for j in range(1, mid):
+        inv_pivot[j] = 1.0 / (1.0 + low[j] + up[j] - low[j] * inv_pivot[j - 1] * up[j - 1])
+        i = n - 1 - j
+        if i > mid:
+            inv_pivot[i] = 1.0 / (1.0 + low[i] + up[i] - up[i] * inv_pivot[i + 1] * low[i + 1])
+    inv_pivot[mid] = 1.0 / (1.0 + low[mid] + up[mid] - low[mid] * inv_pivot[mid - 1] * up[mid - 1]
+                            - up[mid] * inv_pivot[mid + 1] * low[mid + 1])
+
+
+@njit(cache=True, error_model="numpy")
+def twisted_solve(low, up, inv_pivot, rhs, out):
+    """The solution of that system (its pivots from :func:`twisted_factor`)
+    for ``rhs`` (N,) into ``out`` (N,): the right-hand side eliminated with
+    the rows from both ends, the middle unknown solved, then the others
+    outwards from it, each pair of chains interleaved."""
+    n = low.size
+    mid = n // 2
+    out[0], out[n - 1] = rhs[0], rhs[n - 1]
+    for j in range(1, mid):
+        out[j] = rhs[j] + low[j] * inv_pivot[j - 1] * out[j - 1]
+        i = n - 1 - j
+        if i > mid:
+            out[i] = rhs[i] + up[i] * inv_pivot[i + 1] * out[i + 1]
+    out[mid] = (rhs[mid] + low[mid] * inv_pivot[mid - 1] * out[mid - 1]
+                + up[mid] * inv_pivot[mid + 1] * out[mid + 1]) * inv_pivot[mid]
+    for j in range(1, mid + 1):
+        i = mid - j
+        out[i] = (out[i] + up[i] * out[i + 1]) * inv_pivot[i]
+        i = mid + j
+        if i < n:
+            out[i] = (out[i] + low[i] * out[i - 1]) * inv_pivot[i]
 
 
 @njit(cache=True, error_model="numpy")

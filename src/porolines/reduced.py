@@ -76,7 +76,7 @@ class ReducedModel:
             d.kappa(w.phi_face, w.phi)
         if kernel.rates(w.a, w.r_f, w.volumes, w.phi, w.phi_face, elastic, viscosity, k_faces,
                         k_rim, *d.kernel_held, *self._grid,
-                        w.sigma, w.zdot, w.injection) != kernel.OK:
+                        w.sigma, w.zdot, w.injection, w.scratch) != kernel.OK:
             self._raise(w.phi)
         return w.sigma, w.zdot, w.injection
 
@@ -179,3 +179,4 @@ class _Arrays:
         self.volumes, self.phi, self.sigma = (np.empty((states, n)) for _ in range(3))
         self.phi_face = np.empty((states, n - 1))
         self.k_faces, self.k_rim = np.ones((states, n - 1)), np.ones(states)
+        self.scratch = np.empty((kernel.SCRATCH, n + 1))
