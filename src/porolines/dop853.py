@@ -390,6 +390,9 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
     a_matrix, b, e3, e5 = tableau[0], tableau[1], tableau[2], tableau[3]
     stages, order = b.size, tableau[7][0]
     exponent = -1.0 / (order + 1)
+    # the rows of F the outputs read: RK45's quartic fills the first 4 (and a
+    # zero fifth, for the nesting's parity: :func:`_dense_rk45`)
+    dense = F[:5] if tableau[5].shape[0] == 0 else F
     n = z.size
     counts[STEPS], counts[CALLS], counts[FILLED] = 0, 0, 0
     ys = np.empty(n)
@@ -397,7 +400,7 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
     branch = law[6]
     other, b_other = np.empty_like(branch), np.empty(n - 1)
     if counts[PENDING] != 0:  # the last step's outputs that did not fit
-        _fill(F, z_old, clock, times, out, counts)
+        _fill(dense, z_old, clock, times, out, counts)
         if counts[PENDING] != 0:
             counts[STATUS] = FULL
             return
@@ -490,7 +493,7 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
             return
         events[0] = events[1]
         if due:
-            _fill(F, z_old, clock, times, out, counts)
+            _fill(dense, z_old, clock, times, out, counts)
             if counts[PENDING] != 0:
                 counts[STATUS] = FULL
                 return
