@@ -68,8 +68,9 @@ class Geometry:
         difference, exact when the flux is uniform in it (as in a steady
         state, at constant permeability): 1 / w, 1 / ln(1 + w / inner),
         inner (inner + w) / w. The width is given, not a difference of
-        radii, so that thin cells lose no digits (the wall's cell is 1e-8
-        of the radius at N = 200 and stretching 3). Shapes broadcast.
+        radii, so that thin cells lose no digits (the first centre lies
+        (1 - a) 1.6e-8 from the wall at N = 200 and stretching 3). Shapes
+        broadcast.
         (Compiled as :func:`porolines.kernel.conductance`; a test holds the
         two equal.)"""
         inner, width = np.asarray(inner, dtype=float), np.asarray(width, dtype=float)

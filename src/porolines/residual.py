@@ -45,8 +45,8 @@ and rho_j on either side of face j, with the conductance c_j = 1 /
 integral dr / s(r) between them (:meth:`Kinematics.conductances`): exact
 where that flux is uniform, as it is in a steady state, whose stresses at
 the centres are then exact (against 1 / c_j = (rho_j - rho_{j-1}) / s_j,
-this cuts the grid's error constant of the cavity radius 2-4x on the
-benchmarks' cases). At the wall the centre before is r = a, with the
+this cuts the grid's error constant of the cavity radius 1.8-3.7x on the
+benchmarks' cases, each at its best stretching). At the wall the centre before is r = a, with the
 wall's stress sigma(a) (0 at a fluid cavity, -P at a drained piston; c_0 =
 0 at an impermeable one); at the rim (k/k0) g_N = -alpha, and the rim's
 stress is sigma_{N-1} - alpha / ((k/k0) c_N), c_N from rho_{N-1} to 1.
