@@ -627,7 +627,7 @@ scipy's DOP853 (or RK45, LSODA) pays them. 3x over scipy's fastest on the
 same right-hand side, at the same number of evaluations, is whatever the
 Python calls cost beside the arithmetic. Against a user's right-hand side
 built from the DAE residual, porolines' gain is the cost of its
-right-hand side as well (one Thomas solve instead of two residual calls and
+right-hand side as well (one tridiagonal solve instead of two residual calls and
 a banded solve). SUNDIALS CVODE's Adams method (scikit-sundae, which needs a
 linear solver for it: GMRES) on the same right-hand side is in the first
 section too. The Lagrangian code here (tests/lagrangian.py's

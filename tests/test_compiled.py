@@ -55,26 +55,37 @@ def test_the_compiled_integrator_is_the_explicit_one(geometry):
     assert_same_run(compiled, explicit, 1e-7)
 
 
-@pytest.mark.parametrize("geometry, law, parameters", [
-    ("cylindrical", "kelvin-voigt", None), ("spherical", "kelvin-voigt", None),
-    ("cylindrical", "hysteretic", {"unloading": 0.2})])
-def test_compiled_rk45_is_scipys_rk45(geometry, law, parameters):
+SWITCHING = [dict(rate=ALPHA / (1 + k % 2), duration=20 / 3) for k in range(12)]
+
+
+@pytest.mark.parametrize("geometry, law, parameters, phases", [
+    ("cylindrical", "kelvin-voigt", None, q16_phases(60.0, 60.0)),
+    ("spherical", "kelvin-voigt", None, q16_phases(60.0, 60.0)),
+    ("cylindrical", "hysteretic", {"unloading": 0.2}, SWITCHING)])
+def test_compiled_rk45_is_scipys_rk45(geometry, law, parameters, phases):
     """compiled-rk45 (the march with RK45's tableau: its error norm,
     exponent, initial step and 4th-order dense output in DOP853's form)
     against scipy's RK45 on the same right-hand side (``rk45``): the same
-    steps and right-hand sides, outputs, switches and a phase ended on
-    its steady event, to round-off; and it is not DOP853 (fewer right-hand
-    sides a step)."""
-    phases = q16_phases(60.0, 60.0) + [dict(rate=ALPHA, until=["steady"])]
+    steps and right-hand sides, outputs, switches inside the phases (the
+    hysteretic law under changes of rate, as in
+    test_switches_located_as_the_explicit_integrator_does) and a phase
+    ended on its steady event of more than BUFFER outputs, to round-off;
+    and it is not DOP853 (fewer right-hand sides a step)."""
+    from porolines.compiled import BUFFER
+
+    phases = phases + [dict(rate=ALPHA, until=["steady"])]
     case = dimensionless_case(phases, beta=5.0, geometry=geometry, law=law,
-                              law_parameters=parameters, cells=80, output_interval=1.0,
+                              law_parameters=parameters, cells=80, output_interval=0.05,
                               rtol=1e-7, events=dict(steady_tolerance=1e-4))
     ours, scipys, dop = (porolines.solve(with_integrator(case, name))
                          for name in ("compiled-rk45", "rk45", "compiled"))
     assert_same_run(ours, scipys, 1e-7, names=("compiled-rk45", "rk45"))
     assert ours.phases[-1].reason == "steady"
-    assert ours.stats["residual_calls"] == pytest.approx(scipys.stats["residual_calls"], rel=0.02)
+    assert np.sum(ours.phase == len(phases) - 1) > BUFFER
+    assert ours.stats["residual_calls"] == scipys.stats["residual_calls"]
     assert ours.stats["switches"] == scipys.stats["switches"]
+    if law == "hysteretic":
+        assert ours.stats["switches"] >= 3  # located inside the phases
     assert ours.stats["residual_calls"] / ours.stats["steps"] < 8
     assert dop.stats["residual_calls"] / dop.stats["steps"] > 12
 
@@ -487,3 +498,30 @@ def test_the_twisted_elimination_solves_the_stress_system(n):
     assert np.max(residual) < 1e-9 * np.max(np.abs(rhs) + band[1] * np.abs(solved))
     np.testing.assert_allclose(solved, exact, rtol=0, atol=1e-9 * np.max(np.abs(exact)))
     assert np.all(1 / pivots >= 1.0)  # every pivot at least 1: no growth
+
+
+def test_outputs_come_in_whole_buffers_and_partial_ones_are_copied(monkeypatch):
+    """A phase that ends on its steady event only (no duration) with many
+    outputs: the march fills BUFFER of them a call (not one a call once the
+    first BUFFER are out), and a block it hands over part-filled is a copy
+    the size of its rows, not a view that keeps the whole buffer alive."""
+    from porolines.compiled import BUFFER
+    from porolines.solution import Recording
+
+    blocks = []
+    defer = Recording.defer
+
+    def counted(self, times, index, z, branch, resolve):
+        blocks.append(z)
+        defer(self, times, index, z, branch, resolve)
+
+    monkeypatch.setattr(Recording, "defer", counted)
+    case = dimensionless_case([dict(rate=ALPHA, until=["steady"])], beta=5.0, cells=40,
+                              output_interval=0.01)
+    sol = porolines.solve(case)
+    outputs = len(sol["time"])
+    assert outputs > 4 * BUFFER
+    assert len(blocks) <= outputs // BUFFER + 2
+    for block in blocks:
+        owner = block if block.base is None else block.base
+        assert owner.size == block.size  # nothing held beyond the rows kept

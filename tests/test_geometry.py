@@ -107,7 +107,7 @@ def test_transient_converges_to_the_independent_lagrangian_solver(geometry):
     """a(t) through injection and relaxation against tests/lagrangian.py in
     d dimensions, Richardson-extrapolated from 400 and 800 nodes; porolines'
     error falls at second order. Measured (N = 100 / 200): planar 4.1e-6 /
-    1.0e-6, spherical 4.3e-6 / 1.1e-6."""
+    1.0e-6, spherical 3.9e-6 / 9.7e-7."""
     a0, alpha = SETTINGS[geometry]
     errors = errors_against_lagrangian(
         [(alpha, 60.0), (0.0, 40.0)], [5.0, 20.0, 60.0, 70.0, 100.0], a0,

@@ -59,7 +59,7 @@ def test_pressure_controlled_transient_converges_to_the_lagrangian_solver(geomet
     """a(t) under a held pressure, then at rate 0, against tests/lagrangian.py
     with the same rim condition (sigma(1) = -P, v_s(1) = 0), Richardson-
     extrapolated from 400 and 800 nodes: second order. Measured (N = 100 /
-    200): cylindrical 1.07e-5 / 2.67e-6, spherical below 2e-6 at 200."""
+    200): cylindrical 1.07e-5 / 2.67e-6, spherical 6.2e-6 / 1.5e-6."""
     errors = errors_against_lagrangian(
         [("pressure", P, 40.0), (0.0, 30.0)], [2.0, 10.0, 40.0, 45.0, 70.0], 0.05,
         lambda cells: dimensionless_case(

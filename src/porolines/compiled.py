@@ -55,7 +55,8 @@ class _Dense:
 
 class CompiledIntegrator(ExplicitIntegrator):
     """DOP853 on the reduced ODE, compiled (see the module docstring);
-    ``tableau``: the method's coefficients (:data:`porolines.dop853.TABLEAU`)."""
+    ``tableau``: the method's coefficients (:data:`porolines.dop853.TABLEAU`),
+    ``method``: scipy's class of it (for messages)."""
 
     tableau = dop853.TABLEAU
 
@@ -99,13 +100,14 @@ class CompiledIntegrator(ExplicitIntegrator):
         size = n + 1
         self.z, self.f, self.z_old = np.empty(size), np.empty(size), np.empty(size)
         self.event_values = np.empty((2, self.events.count))  # before and after a step
-        self.K, self.F = np.empty((16, size)), np.empty((7, size))
+        self.K, self.F = np.empty((dop853.K_ROWS, size)), np.empty((7, size))
         self.clock = np.zeros(6)
         self.counts = np.zeros(7, dtype=np.int64)
 
     def _march(self, index: int, phase: "PhaseSpec", t0: float, y, yp, interval: float):
-        """DOP853 through phase ``index`` from the consistent (t0, y, y'), its
-        first step chosen afresh, in calls of :func:`porolines.dop853.march`."""
+        """The method (:attr:`tableau`) through phase ``index`` from the
+        consistent (t0, y, y'), its first step chosen afresh, in calls of
+        :func:`porolines.dop853.march`."""
         c, clock, counts = self.constants, self.clock, self.counts
         c[dop853.ALPHA], c[dop853.PRESSURE], c[dop853.VELOCITY] = self.disc.kernel_held
         c[dop853.STEADY_ON], c[dop853.CLOSED_ON] = self.events.active
@@ -118,19 +120,23 @@ class CompiledIntegrator(ExplicitIntegrator):
         self._hold_branches()
         self.z[:] = self.model.z_of(y)
         k_out = int(np.floor(t0 / interval + 1e-9)) + 1  # outputs at k * interval
-        # the outputs the phase has left (one more: the last may fall at its end)
-        left = BUFFER if not np.isfinite(t_end) else int((t_end - t0) / interval) + 2
+        # the outputs a phase of a duration has left (one more: the last may fall at
+        # its end); BUFFER at a time for one that ends on an event only
+        left = int((t_end - t0) / interval) + 2 if np.isfinite(t_end) else None
         while True:
-            times = np.arange(k_out, k_out + min(BUFFER, max(left, 1))) * interval
-            out = np.empty((times.size, self.z.size))  # the sink keeps it: no copy
+            size = BUFFER if left is None else min(BUFFER, max(left, 1))
+            times = np.arange(k_out, k_out + size) * interval
+            out = np.empty((size, self.z.size))  # the sink keeps it, filled: no copy
             dop853.run(self.tableau, self.law, self.grid, c, self.work, self.z, self.f,
                        self.z_old, self.atol, times, out, self.event_values, self.K, self.F,
                        clock, counts)
             self._count()
             filled = int(counts[dop853.FILLED])
-            left -= filled
-            if filled:
-                self._emit_all(index, phase, times[:filled], out[:filled])
+            if left is not None:
+                left -= filled
+            if filled:  # a part of the buffer is copied, not kept with the rest
+                self._emit_all(index, phase, times[:filled],
+                               out if filled == size else out[:filled].copy())
                 k_out += filled
             status, t = int(counts[dop853.STATUS]), float(clock[dop853.T])
             if status == dop853.FINISHED:
@@ -141,8 +147,8 @@ class CompiledIntegrator(ExplicitIntegrator):
                 if ended is not None:
                     return ended
             elif status == dop853.TOO_SMALL:
-                raise Failure(t, "DOP853 failed: Required step size is less than spacing "
-                                 "between numbers.")
+                raise Failure(t, f"{self.method.__name__} failed: Required step size is less "
+                                 "than spacing between numbers.")
             elif status == dop853.LAW:
                 self._law_failed(t)
             elif status == dop853.STALLED:

@@ -368,8 +368,8 @@ def _fill(F, z_old, clock, times, out, counts):
 
 def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K, F, clock,
           counts):
-    """DOP853 on the reduced model from (clock[T], z) with derivative f,
-    until the phase ends (FINISHED), an end event crosses zero, falling, or
+    """DOP853 (or RK45: ``tableau``) on the reduced model from (clock[T], z)
+    with derivative f, until the phase ends (FINISHED), an end event crosses zero, falling, or
     a switch's margin rising, in a step (EVENT: the step is taken, its
     dense output in F and z_old, the event values before and after it in
     events[0] and events[1]), the output buffer is full (FULL),
@@ -381,9 +381,9 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
 
     Shapes: z, f, z_old, atol (N + 1,); times (M,), the output times,
     ascending (their states fill out (M, N + 1) from counts[FILLED]);
-    events (2, EVENTS + switches N); K (16, N + 1) and F (7, N + 1), the stages and the dense
-    output; clock and counts as the module's names say. ``tableau``:
-    :data:`TABLEAU`; ``c``: the
+    events (2, EVENTS + switches N); K (K_ROWS, N + 1) and F (7, N + 1), the stages and
+    the dense output; clock and counts as the module's names say. ``tableau``:
+    :data:`TABLEAU` (DOP853) or :data:`RK45_TABLEAU` (RK45); ``c``: the
     constants (CONSTANTS,); ``work``: the right-hand side's arrays, one
     state each."""
     rtol = c[RTOL]

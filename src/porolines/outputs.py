@@ -99,11 +99,11 @@ def rim_stress(sigma_last, rim_gradient, a, xi_last, geometry):
     ``sigma_last`` at xi = ``xi_last``, for cavity radii a) with the rim's flux
     r^(d-1) d(sigma)/dr = -alpha / (k/k0) (``rim_gradient``), uniform
     between them as the model's last face has it
-    (:meth:`porolines.residual.Kinematics.rim_mobility`): the injection
-    pressure is p(a) = 0 - sigma(1) (p(1) = 0). Shapes broadcast."""
-    a = np.asarray(a, dtype=float)
-    return sigma_last + rim_gradient / geometry.conductance(a + (1 - a) * xi_last,
-                                                            (1 - a) * (1 - xi_last))
+    (:func:`porolines.residual.rim_conductance`): the injection pressure is
+    p(a) = 0 - sigma(1) (p(1) = 0). Shapes broadcast."""
+    from .residual import rim_conductance
+
+    return sigma_last + rim_gradient / rim_conductance(geometry, a, xi_last)
 
 
 def _fluid(geometry, piston) -> bool:

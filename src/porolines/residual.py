@@ -113,6 +113,16 @@ class State:
         return self.rv / self.geometry.area_factor(self.r_faces)
 
 
+def rim_conductance(geometry: Geometry, a, xi_last: float):
+    """The conductance from the last cell's centre, at xi = ``xi_last``, to
+    the rim r = 1 (:meth:`porolines.geometry.Geometry.conductance`), for
+    cavity radii a, shape (...,): the one rule of the rim's stress, for the
+    model (:meth:`Kinematics.rim_conductance`) and the injection pressure
+    it reports (:func:`porolines.outputs.rim_stress`)."""
+    a = np.asarray(a, dtype=float)
+    return geometry.conductance(a + (1 - a) * xi_last, (1 - a) * (1 - xi_last))
+
+
 WALLS = (None, "impermeable", "drained")  # the kernels' code of each wall (Kinematics.piston)
 
 
@@ -150,7 +160,7 @@ class Kinematics:
         xi, xc = grid.faces, grid.centres
         self.v0 = grid.volumes(a0, geometry)
         self._one_minus_xi = 1 - xi
-        self._spacings = np.diff(xc)  # of the centres, in xi: the cells' widths are (1 - a) times
+        self._spacings = np.diff(xc)  # of the centres, in xi: (1 - a) times it in r
         # linear interpolation weights from centres to interior faces (independent of a)
         self._face_weight = (xi[1:-1] - xc[:-1]) / self._spacings
 
@@ -207,10 +217,15 @@ class Kinematics:
         a = np.asarray(a, dtype=float)[..., None]
         xc, gap = self.grid.centres, 1 - a
         c = np.empty(np.broadcast_shapes(a.shape, xc.shape))
-        c[..., 0] = 0.0 if self.piston == "impermeable" else \
-            self.geometry.conductance(a[..., 0], gap[..., 0] * xc[0])
+        c[..., 0] = 0.0 if self.piston == "impermeable" else self.wall_conductance(a[..., 0])
         c[..., 1:] = self.geometry.conductance(a + gap * xc[:-1], gap * self._spacings)
         return c
+
+    def wall_conductance(self, a):
+        """c_0 of an open wall (a fluid cavity, a drained piston): from r = a
+        to the first centre rho_0, for cavity radii a, shape (...,)."""
+        a = np.asarray(a, dtype=float)
+        return self.geometry.conductance(a, (1 - a) * self.grid.centres[0])
 
     def wall_stress(self, sigma: np.ndarray, alpha, a):
         """sigma(a), shape (...,), of states with stresses ``sigma`` (..., N)
@@ -224,11 +239,8 @@ class Kinematics:
 
     def rim_conductance(self, a):
         """c_N, the rim's conductance from the last cell's centre rho_{N-1}
-        to r = 1 (:meth:`porolines.geometry.Geometry.conductance`), for
-        cavity radii a, shape (...,)."""
-        a = np.asarray(a, dtype=float)
-        last = self.grid.centres[-1]
-        return self.geometry.conductance(a + (1 - a) * last, (1 - a) * (1 - last))
+        to r = 1 (:func:`rim_conductance`), for cavity radii a, shape (...,)."""
+        return rim_conductance(self.geometry, a, self.grid.centres[-1])
 
     def radius(self, y: np.ndarray) -> np.ndarray:
         """The cavity radius a = a0 A^(1/d) of states y (..., 2N + 1), shape (...,)."""
@@ -349,8 +361,7 @@ class Discretisation(Kinematics):
         """m_0, the wall face's conductance (:meth:`conductances`), and m_N
         = :meth:`rim_mobility` (constant permeability, as at a drained
         piston), for cavity radii a (...,)."""
-        a = np.asarray(a, dtype=float)
-        return self.geometry.conductance(a, (1 - a) * self.grid.centres[0]), self.rim_mobility(a)
+        return self.wall_conductance(a), self.rim_mobility(a)
 
     def rim_mobility(self, a, phi_last=None):
         """(k/k0) c_N (:meth:`Kinematics.rim_conductance`), for cavity radii

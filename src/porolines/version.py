@@ -1,4 +1,4 @@
 """The package's version: the one place (``porolines.__version__`` and
 pyproject.toml's dynamic version read it), a leaf that imports nothing."""
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
