@@ -503,8 +503,8 @@ def test_the_twisted_elimination_solves_the_stress_system(n):
 def test_outputs_come_in_whole_buffers_and_partial_ones_are_copied(monkeypatch):
     """A phase that ends on its steady event only (no duration) with many
     outputs: the march fills BUFFER of them a call (not one a call once the
-    first BUFFER are out), and a block it hands over part-filled is a copy
-    the size of its rows, not a view that keeps the whole buffer alive."""
+    first BUFFER are out), and a block it hands over keeps no more than
+    twice its rows alive (a buffer mostly empty is copied)."""
     from porolines.compiled import BUFFER
     from porolines.solution import Recording
 
@@ -524,4 +524,4 @@ def test_outputs_come_in_whole_buffers_and_partial_ones_are_copied(monkeypatch):
     assert len(blocks) <= outputs // BUFFER + 2
     for block in blocks:
         owner = block if block.base is None else block.base
-        assert owner.size == block.size  # nothing held beyond the rows kept
+        assert owner.size <= 2 * block.size

@@ -134,9 +134,9 @@ class CompiledIntegrator(ExplicitIntegrator):
             filled = int(counts[dop853.FILLED])
             if left is not None:
                 left -= filled
-            if filled:  # a part of the buffer is copied, not kept with the rest
+            if filled:  # kept as it is, unless most of it is empty (a call cut short)
                 self._emit_all(index, phase, times[:filled],
-                               out if filled == size else out[:filled].copy())
+                               out[:filled] if 2 * filled >= size else out[:filled].copy())
                 k_out += filled
             status, t = int(counts[dop853.STATUS]), float(clock[dop853.T])
             if status == dop853.FINISHED:
