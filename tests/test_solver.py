@@ -27,7 +27,9 @@ def test_long_injection_reaches_semi_analytic_steady_state(law, beta, parameters
     )
     sol = porolines.solve(case)
     a_ss = porolines.steady_state(case, ALPHA).cavity_radius
-    assert sol["cavity radius"][-1] == pytest.approx(a_ss, rel=1e-6)  # measured 7e-8
+    # measured 4.3e-7 (hertz) to 9.2e-7 (kelvin-voigt): the grid's -0.067/N^2 and
+    # what the steady tolerance leaves (7e-8 before the faces' conductances, issue 22)
+    assert sol["cavity radius"][-1] == pytest.approx(a_ss, rel=1e-6)
     # and the whole profile: phi against f^-1(-alpha ln(r/a_ss)) at the cell centres
     ss = porolines.steady_state(case, ALPHA)
     r, phi = sol["r"][-1], sol["porosity change"][-1]
@@ -186,13 +188,14 @@ def test_a_phase_whose_end_event_already_holds_ends_at_once():
     assert sol["time"][-1] == pytest.approx(10.0)
 
 
-@pytest.mark.parametrize("integrator", ["explicit", "ida"])
+@pytest.mark.parametrize("integrator", ["explicit", "compiled-rk45", "ida"])
 def test_transient_converges_to_an_independent_lagrangian_solution(integrator):
     """a(t) through injection and relaxation against tests/lagrangian.py
     (nodes moving with the solid, LSODA), Richardson-extrapolated from 400
     and 800 cells; porolines' error must fall at second order to it.
-    Measured: 1.95e-6 (N = 200), 4.9e-7 (400), 1.2e-7 (800), with either
-    integrator (IDA on the DAE, DOP853 on the reduced ODE)."""
+    Measured: 1.95e-6 (N = 200), 4.9e-7 (400), 1.2e-7 (800), with each
+    integrator (IDA on the DAE, DOP853 or the compiled RK45 on the reduced
+    ODE)."""
     phases = [(ALPHA, 90.0), (0.0, 40.0)]
     errors = errors_against_lagrangian(
         phases, [10.0, 30.0, 90.0, 120.0, 130.0], A0,

@@ -5,9 +5,9 @@ The error is that of the cavity radius, max over the outputs of
 |a / a_exact - 1|. It has two parts:
 
 - the grid's: second order and smooth in N for the paper's laws and
-  geometries (the worst output's e N^2 varies by 0.7 % from N = 50 to
-  800 on q16 at stretching 1.5, 0.5 % on the hysteretic case, 0.1 % on
-  a sphere). So the error of a run on N cells is estimated from a run on
+  geometries (the worst output's e N^2, measured once by hand, varies
+  by 0.7 % from N = 50 to 800 on q16 at stretching 1.5, 0.5 % on the
+  hysteretic case, 0.1 % on a sphere). So the error of a run on N cells is estimated from a run on
   N/2 cells, whose faces are every other one of N's, as
   |a_N / a_{N/2} - 1| / 3 (max over the outputs both have): measured at
   1.03 to 1.31 of the true error on q16, the hysteretic case and a

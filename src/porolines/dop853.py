@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "d877fd9441fbad216e30f7e7b97f8198f80710abfc29b221b9b7adc2677ad199"
+KERNEL_SOURCE = "2c6021f0466b653da8ff6c6fd080c21724556a72bc07879a31d21c759d901d54"
 
 
 def kernel_digest() -> str:
@@ -93,7 +93,8 @@ TABLEAU = tuple(np.ascontiguousarray(x, dtype=float) for x in (
     DOP853.A, DOP853.B, DOP853.E3, DOP853.E5, DOP853.D, DOP853.A_EXTRA, DOP853.C,
     [DOP853.error_estimator_order]))
 # RK45's in the same places: A (6, 6), B (6,), E (7,), no E5 (its error is
-# E's alone), P (7, 4) (the dense output's), no extra stages, C (6,), order
+# E's alone), P (7, 4) (the dense output's), no extra stages, C (6,), order;
+# the empty E5 and A_EXTRA are what select RK45's error norm and dense output
 RK45_TABLEAU = tuple(np.ascontiguousarray(x, dtype=float) for x in (
     RK45.A, RK45.B, RK45.E, np.empty(0), RK45.P, np.empty((0, 16)), RK45.C,
     [RK45.error_estimator_order]))
@@ -265,7 +266,7 @@ def _dense(K, F, z_old, z, f, h, law, grid, c, work, ys, tableau):
                 F[3 + r, i] += w * K[j, i]
         for i in range(n):
             F[3 + r, i] *= h
-    return 3
+    return a_extra.shape[0]
 
 
 @njit(cache=CACHE, error_model="numpy")

@@ -121,14 +121,15 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
     (sigma(a) = 0), 1 an impermeable piston (no conductance at the wall), 2
     a drained piston (sigma(a) = -P); the grid's constants: 1 - xi_j (N +
     1), the cell centres xc_i (N), their spacings xc_{i+1} - xc_i (N - 1)
-    and the cell volumes at a0 (N). Each face
-    conducts as :func:`conductance` between the centres on either side of
-    it (the wall and the rim at the ends).
+    and the cell volumes at a0 (N). Each face conducts as
+    :func:`conductance` between the centres on either side of it (the wall
+    and the rim at the ends).
 
     Fills sigma (K, N), z' (K, N + 1) and the injection rate of each state
-    (K,), with ``scratch`` (SCRATCH, N + 1) for its own work; returns OK, or the index of the first state whose law values or
-    stresses are not finite (or whose system is singular), or whose
-    viscosity is negative somewhere.
+    (K,), with ``scratch`` (SCRATCH, N + 1) for its own work; returns OK,
+    or the index of the first state whose law values or stresses are not
+    finite (or whose system is singular), or whose viscosity is negative
+    somewhere.
     The elimination is most of the cost: its pivots are a chain of
     dependent divisions, two chains of N/2 here, which the processor runs
     side by side (:func:`twisted_factor`). A drained piston moved at a held

@@ -99,6 +99,7 @@ class State:
     sigma: np.ndarray
     phi_face: np.ndarray  # phi at the interior faces
     gradient: np.ndarray  # d(sigma)/dr at the faces
+    conductances: np.ndarray  # of the faces j < N, (..., N) (Kinematics.conductances)
     xi_centres: np.ndarray  # of the grid, (N,)
     geometry: Geometry = CYLINDRICAL
     alpha: np.ndarray | float = 0.0  # the injection rate
@@ -190,8 +191,9 @@ class Kinematics:
         sigma = y[..., 1:-1:2]
         phi_face = phi[..., :-1] + self._face_weight * (phi[..., 1:] - phi[..., :-1])
         s_f = self.geometry.area_factor(r_f)
+        conductances = self.conductances(a)
         g = np.empty(r_f.shape)
-        g[..., :-1] = self.conductances(a) / s_f[..., :-1]
+        g[..., :-1] = conductances / s_f[..., :-1]
         g[..., 0] *= sigma[..., 0] - self.wall_stress(sigma, alpha, a)
         g[..., 1:-1] *= sigma[..., 1:] - sigma[..., :-1]
         g[..., -1] = -alpha  # rigid rim: k(phi) d(sigma)/dr = -alpha
@@ -203,8 +205,8 @@ class Kinematics:
             mobility[..., 1:-1] *= at_faces
             g[..., -1] /= at_rim
         rv = alpha[..., None] + s_f * mobility  # exactly 0 at the rim
-        return State(a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g, self.grid.centres,
-                     self.geometry, alpha)
+        return State(a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g, conductances,
+                     self.grid.centres, self.geometry, alpha)
 
     def conductances(self, a) -> np.ndarray:
         """The conductances c_j of the faces j < N for cavity radii a (...,),
@@ -442,7 +444,7 @@ class Discretisation(Kinematics):
         + c with the same R whether the rate or the pressure is held.
         rm includes the permeability (k/k0 = 1 at the wall)."""
         m = np.empty(f.r_faces.shape)
-        m[..., :-1] = self.conductances(f.a)
+        m[..., :-1] = f.conductances
         m[..., -1] = 0.0
         if self.permeability is not None:
             m[..., 1:-1] *= self.checked(self.permeability.relative, f.phi_face)
