@@ -192,13 +192,15 @@ def _initial_step(z, f, t, t_bound, rtol, atol, law, grid, c, work, y1, f1, orde
 
 
 @njit(cache=CACHE, error_model="numpy")
-def _error_norm(K, h, scale, e3, e5):
+def _error_norm(K, h, scale, e3, e5, sums):
     """DOP853's error estimate (scipy's _estimate_error_norm): the 5th-order
     error weighted by the 3rd's, RMS over the unknowns; RK45's (no e5):
-    the RMS of h K^T E / scale. (Row by row, each row of K read in order.)"""
+    the RMS of h K^T E / scale. (Row by row, each row of K read in order;
+    ``sums`` (2, N + 1) a work array.)"""
     n = scale.size
+    sums[:, :] = 0.0
     if e5.size == 0:
-        s = np.zeros(n)
+        s = sums[0]
         for j in range(e3.size):
             w = e3[j]
             for i in range(n):
@@ -207,7 +209,7 @@ def _error_norm(K, h, scale, e3, e5):
         for i in range(n):
             total += (s[i] * h / scale[i]) ** 2
         return math.sqrt(total / n)
-    s5, s3 = np.zeros(n), np.zeros(n)
+    s5, s3 = sums[0], sums[1]
     for j in range(e5.size):
         w5, w3 = e5[j], e3[j]
         for i in range(n):
@@ -297,15 +299,14 @@ def dense_at(F, z_old, t_old, h, t, out):
     """The dense output of a step (t_old, t_old + h] at time t into out
     (scipy's Dop853DenseOutput)."""
     x = (t - t_old) / h
-    for i in range(z_old.size):
-        y = 0.0
-        for r in range(F.shape[0] - 1, -1, -1):
-            y += F[r, i]
-            if (F.shape[0] - 1 - r) % 2 == 0:
-                y *= x
-            else:
-                y *= 1 - x
-        out[i] = y + z_old[i]
+    rows, n = F.shape[0], z_old.size
+    out[:] = 0.0
+    for r in range(rows - 1, -1, -1):  # row by row, so that each loop is a vector one
+        factor = x if (rows - 1 - r) % 2 == 0 else 1 - x
+        for i in range(n):
+            out[i] = (out[i] + F[r, i]) * factor
+    for i in range(n):
+        out[i] += z_old[i]
 
 
 @njit(cache=CACHE, error_model="numpy")
@@ -398,6 +399,7 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
     counts[STEPS], counts[CALLS], counts[FILLED] = 0, 0, 0
     ys = np.empty(n)
     y_new = np.empty(n)
+    scale, sums = np.empty(n), np.empty((2, n))
     branch = law[6]
     other, b_other = np.empty_like(branch), np.empty(n - 1)
     if counts[PENDING] != 0:  # the last step's outputs that did not fit
@@ -458,8 +460,9 @@ def march(tableau, law, grid, c, work, z, f, z_old, atol, times, out, events, K,
                 clock[T] = t + (tableau[6][s] if s < stages else 1.0) * h
                 counts[STATUS] = LAW
                 return
-            scale = atol + np.maximum(np.abs(z), np.abs(y_new)) * rtol
-            error = _error_norm(K, h, scale, e3, e5)
+            for i in range(n):
+                scale[i] = atol[i] + max(abs(z[i]), abs(y_new[i])) * rtol
+            error = _error_norm(K, h, scale, e3, e5, sums)
             if error < 1:
                 factor = MAX_FACTOR if error == 0 else min(MAX_FACTOR,
                                                            SAFETY * error ** exponent)
