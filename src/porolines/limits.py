@@ -67,7 +67,7 @@ def steady_warnings(sim) -> list[str]:
         alpha = sim.alpha(rate)
         said = sim.scales.format("rate", alpha)
         try:
-            ss = steady_cavity(law, alpha, a0, permeability, geometry)
+            ss = sim.steady_state(rate)
         except SteadyStateError:
             messages.append(f"{said} would open the cavity to the rim: no steady state inside the cell")
             continue

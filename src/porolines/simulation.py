@@ -36,6 +36,7 @@ class Simulation:
         self.parameters = case.parameters()
         self.scales = self.parameters.scales
         self.law, self.permeability = laws or materials(case, self.parameters)
+        self._steady = {}  # steady states found, by rate (:meth:`steady_state`)
         if self.law.name != case.law.name:
             raise ValueError(f"the laws given are for law '{self.law.name}', not for this "
                              f"case's '{case.law.name}'")
@@ -71,9 +72,13 @@ class Simulation:
         return self.case.alpha(rate)
 
     def steady_state(self, rate: float) -> SteadyState:
-        """The semi-analytic steady state at injection ``rate`` (as given)."""
-        return steady_cavity(self.law, self.alpha(rate), self.parameters.a0, self.permeability,
-                             self.parameters.geometry)
+        """The semi-analytic steady state at injection ``rate`` (as given),
+        found once for each rate (the checks, the run and its result file
+        each ask for it; a quadrature inside Brent's method, 14 ms on q16)."""
+        if rate not in self._steady:
+            self._steady[rate] = steady_cavity(self.law, self.alpha(rate), self.parameters.a0,
+                                               self.permeability, self.parameters.geometry)
+        return self._steady[rate]
 
     def steady_under_pressure(self, pressure: float) -> SteadyState:
         """The semi-analytic steady state at injection ``pressure`` (as given)."""
