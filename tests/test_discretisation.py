@@ -104,3 +104,145 @@ def test_stress_block_matches_difference_quotients_even_at_rest(law, params):
         ab = disc.stress_jacobian(y)
         banded = np.diag(ab[1]) + np.diag(ab[0, 1:], 1) + np.diag(ab[2, :-1], -1)
         assert np.max(np.abs(banded - dense)) < 1e-4 * np.max(np.abs(dense))
+
+
+def docstring_residual(disc, y, yp):
+    """F(t, y, y') written out from porolines.residual's module docstring in
+    numpy, one state y (2N + 1,), with none of porolines' arithmetic: the
+    oracle of the compiled kernels that compute it."""
+    d, a0, n = disc.d, disc.a0, disc.grid.cells
+    xi, xc = disc.grid.faces, disc.grid.centres
+    s = (lambda r: np.ones_like(r)) if d == 1 else (lambda r: r ** (d - 1))
+
+    def conductance(inner, width):  # 1 / integral dr / r^(d-1) over the gap
+        return {1: 1 / width, 2: 1 / np.log1p(width / inner),
+                3: inner * (inner + width) / width}[d]
+
+    x, sigma, A = y[0:-1:2], y[1:-1:2], y[-1]
+    a = a0 * A ** (1 / d)
+    r = a + (1 - a) * xi
+    volumes = (r[1:] ** d - r[:-1] ** d) / d
+    v0 = ((a0 + (1 - a0) * xi[1:]) ** d - (a0 + (1 - a0) * xi[:-1]) ** d) / d
+    phi = v0 * x / volumes
+    w = (xi[1:-1] - xc[:-1]) / (xc[1:] - xc[:-1])
+    phi_face = phi[:-1] + w * (phi[1:] - phi[:-1])
+    k_faces, k_rim = np.ones(n - 1), 1.0
+    if disc.permeability is not None:
+        k_faces = disc.permeability.relative(phi_face)
+        k_rim = disc.permeability.relative(phi[-1:])[0]
+    c_rim = conductance(a + (1 - a) * xc[-1], (1 - a) * (1 - xc[-1]))
+    c_wall = 0.0 if disc.piston == "impermeable" else conductance(a, (1 - a) * xc[0])
+    if disc.velocity is not None:  # a piston moved at V
+        swept = s(np.array(a)) * disc.velocity
+        if disc.piston == "drained":
+            load = (swept - c_rim * sigma[-1] - c_wall * sigma[0]) / (c_rim + c_wall)
+            alpha = c_rim * (load + sigma[-1])
+        else:
+            alpha = swept
+    elif disc.pressure is not None:
+        alpha = k_rim * c_rim * (disc.pressure + sigma[-1])
+    else:
+        alpha = disc.alpha
+    wall = sigma[-1] - alpha / c_rim if disc.piston == "drained" else 0.0
+    c = conductance(a + (1 - a) * xc[:-1], (1 - a) * (xc[1:] - xc[:-1]))
+    flux = np.concatenate([[c_wall * (sigma[0] - wall)], k_faces * c * np.diff(sigma), [-alpha]])
+    rv = alpha + flux  # s_j v_j at the faces: 0 at the rim
+    da_dt = a0 ** d * yp[-1] / (d * s(np.array(a)))
+    h = s(r) * da_dt * (1 - xi)  # the volume face j sweeps, plus the solid through it
+    h[1:-1] += (1 - phi_face) * (rv[1:-1] - h[1:-1])
+    rate = (1 - phi) * np.diff(rv) / volumes
+    res = np.empty_like(y)
+    res[0:-1:2] = yp[0:-1:2] - np.diff(h) / v0
+    res[1:-1:2] = sigma - disc.law.stress(phi, rate)
+    res[-1] = yp[-1] - d * rv[0] / a0 ** d
+    return res
+
+
+@pytest.mark.parametrize("geometry", ["planar", "cylindrical", "spherical"])
+@pytest.mark.parametrize("piston, held, permeability", [
+    (None, "rate", "constant"), (None, "pressure", "constant"),
+    (None, "rate", "kozeny-carman"), (None, "pressure", "kozeny-carman"),
+    ("impermeable", "velocity", "constant"), ("drained", "velocity", "constant"),
+    ("drained", "pressure", "constant")])
+def test_the_residual_is_the_equations_of_the_docstring(geometry, piston, held, permeability):
+    """The compiled residual (kernel.dae_geometry and dae_fluxes, with the
+    law's stress from Python) against the docstring's equations written out
+    here in numpy, to round-off, for one state and for a batch; and its
+    rows sum to the rate of the solid volume, as they must for any (y, y')."""
+    from porolines.geometry import GEOMETRIES
+
+    law = porolines.create_law("hysteretic", {"unloading": 0.2}, beta=5.0)
+    disc = Discretisation(Grid.graded(17, 1.5), law, 0.05, 0.01, geometry=GEOMETRIES[geometry],
+                          permeability=porolines.create_permeability(permeability, porosity=0.51),
+                          pressure_control=held != "rate", piston=piston)
+    disc.held = {"rate": (0.01, None, None), "pressure": (0.01, 0.02, None),
+                 "velocity": (0.01, None, 0.003)}[held]
+    states = [random_state(disc, seed) for seed in range(3)]
+    y, yp = (np.array(s) for s in zip(*states))
+    y[:, -1] = 8.0 ** (disc.d / 2)
+    batch = np.empty_like(y)
+    disc.residual(0.0, y, yp, batch)
+    for k in range(3):
+        one = np.empty(disc.size)
+        disc.residual(0.0, y[k], yp[k], one)
+        expected = docstring_residual(disc, y[k], yp[k])
+        scale = np.abs(expected).max()
+        assert np.max(np.abs(one - expected)) < 1e-12 * scale
+        assert np.array_equal(batch[k], one)
+
+
+@pytest.mark.parametrize("law, parameters", [("kelvin-voigt", {}), ("kelvin-voigt", None),
+                                             ("hysteretic", {"unloading": 0.2})])
+def test_the_stress_by_the_laws_kernels_is_the_laws_own(law, parameters):
+    """IDA's residual takes a law's stress, f + B rate, from its compiled
+    kernels where it has them (porolines.lawkernels.checked_kernels):
+    the same residual as the law's methods give, for one state and a batch,
+    on every combination of branches; beta = 0 (``None``) too."""
+    from porolines import lawkernels
+
+    beta = 0.0 if parameters is None else 5.0
+    disc = Discretisation(Grid.graded(16, 1.5), porolines.create_law(law, parameters, beta=beta),
+                          A0, ALPHA)
+    kernels, _ = lawkernels.checked_kernels(disc.law, None, -0.51 / 0.49)
+    assert kernels is not None
+    if disc.branch is not None:
+        disc.branch = (np.arange(16) % 3 == 0)[None, :]
+    y, yp = random_state(disc)
+    batch_y, batch_yp = np.array([y, 0.5 * y]), np.array([yp, -yp])
+    by_methods, one = np.empty_like(batch_y), np.empty_like(y)
+    disc.residual(0.0, batch_y, batch_yp, by_methods)
+    disc.law_kernels = kernels
+    by_kernels = np.empty_like(batch_y)
+    disc.residual(0.0, batch_y, batch_yp, by_kernels)
+    disc.residual(0.0, y, yp, one)
+    scale = np.abs(by_methods).max()
+    assert np.max(np.abs(by_kernels - by_methods)) < 1e-13 * scale
+    assert np.max(np.abs(one - by_methods[0])) < 1e-13 * scale
+
+
+@pytest.mark.parametrize("geometry", ["planar", "cylindrical", "spherical"])
+def test_the_end_events_of_a_dae_state(geometry):
+    """The phase-ending events of a DAE state (kernel.dae_end_events, what
+    IDA's root functions and the integrators' limit checks call), against
+    the state's radius, area rate and least porosity change computed here."""
+    from porolines.geometry import GEOMETRIES
+    from porolines.limits import RIM, zero_porosity
+    from porolines.phases import Events
+
+    disc = Discretisation(Grid.graded(21, 1.5), porolines.create_law("hertz"), 0.05, ALPHA,
+                          geometry=GEOMETRIES[geometry])
+    events = Events(disc, 1e-4, 0.1, 0.51, 1e-6, 1e-9)
+    events.active = (True, True)
+    d = disc.d
+    for seed in range(3):
+        y, yp = random_state(disc, seed)
+        y[-1] = 6.0 ** d
+        values = np.empty(events.count)
+        events(0.0, y, yp, values)
+        a = 0.05 * y[-1] ** (1 / d)
+        da_dt = 0.05 ** d * yp[-1] / (d * a ** (d - 1))
+        r = a + (1 - a) * disc.grid.faces
+        phi = disc.v0 * y[0:-1:2] / ((r[1:] ** d - r[:-1] ** d) / d)
+        expected = [abs(da_dt) - 1e-4, (a - 0.05) / 0.05 - 0.1, phi.min() - zero_porosity(0.51),
+                    RIM - a]
+        assert values == pytest.approx(expected, rel=1e-12, abs=1e-15)

@@ -25,7 +25,6 @@ from scipy.integrate import RK45
 from . import dop853, kernel, lawkernels, limits
 from .errors import PorolinesError
 from .explicit import ExplicitIntegrator
-from .limits import zero_porosity
 from .phases import Failure
 
 if TYPE_CHECKING:  # annotations only: the case imports the integrators' table
@@ -63,16 +62,10 @@ class CompiledIntegrator(ExplicitIntegrator):
     def __init__(self, sim, sink, progress=None, stop=None):
         super().__init__(sim, sink, progress, stop)
         disc = self.disc
-        compiled = lawkernels.kernels(disc.law)
-        relative = lawkernels.relative(disc.permeability)
+        compiled, relative = lawkernels.checked_kernels(disc.law, disc.permeability,
+                                                        self.events.phi_zero)
         if compiled is None or relative is None:
             raise ValueError(f"law '{disc.law.name}' has no compiled form for this case")
-        porosity = self.events.porosity
-        floor = -1.0 if porosity is None else zero_porosity(porosity)
-        reached = np.linspace(0.999 * floor, 0.5, 301)
-        lawkernels.check(disc.law, compiled, reached)
-        if disc.permeability is not None:
-            lawkernels.check_relative(disc.permeability, relative, reached)
         (elastic, p_elastic), (viscosity, p_viscosity), (switching, p_switching) = compiled
         n = disc.grid.cells
         # the branches held, 1.0 where branch k of a cell holds (disc.branch, kept in step)

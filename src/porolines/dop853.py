@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "2c6021f0466b653da8ff6c6fd080c21724556a72bc07879a31d21c759d901d54"
+KERNEL_SOURCE = "c57382274d43a5d6af02f49348d975e69cccfe764a2fde798a634b8570edcb5d"
 
 
 def kernel_digest() -> str:

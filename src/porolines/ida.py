@@ -23,6 +23,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # bundled OpenMP busy-waits on fe
 import numpy as np  # noqa: E402
 import sksundae  # noqa: E402
 
+from . import lawkernels  # noqa: E402
 from .jacobian import GroupedJacobian  # noqa: E402
 from .phases import Events, Failure, PhaseRunner, Sink  # noqa: E402
 
@@ -39,6 +40,8 @@ class IDAIntegrator(PhaseRunner):
     def __init__(self, sim, sink: Sink, progress=None, stop=None):
         super().__init__(sim, sink, progress, stop)
         disc = self.disc
+        if disc.law.rate_dependent and disc.law.linear_in_rate:  # f + B rate, compiled if it can be
+            disc.law_kernels = lawkernels.checked_kernels(disc.law, None, self.events.phi_zero)[0]
         self.jacobian = GroupedJacobian(
             self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
             exact=(disc.stress_jacobian, *disc.stress_block()),

@@ -1,4 +1,5 @@
-"""The compiled arithmetic of the reduced model (:mod:`porolines.reduced`).
+"""The compiled arithmetic of the reduced model (:mod:`porolines.reduced`)
+and of the DAE's fields (:mod:`porolines.residual`).
 
 Two numba kernels bracket the law's Python calls in every right-hand side
 (they fill arrays the caller gives: allocating and returning arrays costs
@@ -13,10 +14,18 @@ more than the arithmetic on small grids):
    f + B c of the stresses, solves it, and gives the rates of x and A from
    the cell balances and the wall condition.
 
+For the DAE (IDA's residual and Jacobian, and the fields of every
+output), :func:`dae_geometry` and :func:`dae_fluxes` turn states y = (x_i,
+sigma_i, ..., A), their stresses given, into the same geometry, the
+discrete stress gradient, the fluxes and the rates; the law's stress is
+then taken in Python (any law, also one not linear in the rate). Both
+forms share :func:`conductance` and :func:`volume_rates`.
+
 It also holds, compiled, the rules every integrator shares, called from
 the compiled march and from Python alike: :func:`end_events` (what ends
-a phase), :func:`switch_margins` (when a cell leaves its branch) and
-:func:`error_weights` (the stresses' tolerance).
+a phase; :func:`dae_end_events` for a DAE state), :func:`switch_margins`
+(when a cell leaves its branch) and :func:`error_weights` (the stresses'
+tolerance).
 
 The equations are those of :mod:`porolines.residual` (its module docstring
 and :meth:`Discretisation.stencil`, :meth:`Discretisation.volume_rates`,
@@ -42,7 +51,7 @@ import numpy as np
 from numba import njit
 
 OK = -1  # status: every value finite
-SCRATCH = 9  # rows of the work array :func:`rates` is given
+SCRATCH = 10  # rows of the work array :func:`rates` is given
 
 
 @njit(cache=True, error_model="numpy")
@@ -67,14 +76,7 @@ def porosity(z, a0, d, faces, v0, face_weight, a, r_f, volumes, phi, phi_face):
         for j in range(n + 1):
             r_f[k, j] = faces[j] + ak * (1.0 - faces[j])
         for i in range(n):
-            outer, inner = r_f[k, i + 1], r_f[k, i]
-            width = outer - inner
-            if d == 1:
-                v = width
-            elif d == 2:
-                v = width * (outer + inner) / 2
-            else:
-                v = width * (outer * outer + outer * inner + inner * inner) / 3
+            v = cell_volume(r_f[k, i], r_f[k, i + 1], d)
             volumes[k, i] = v
             phi[k, i] = v0[i] * z[k, i] / v
             total += z[k, i]
@@ -83,6 +85,18 @@ def porosity(z, a0, d, faces, v0, face_weight, a, r_f, volumes, phi, phi_face):
         for j in range(n - 1):
             phi_face[k, j] = phi[k, j] + face_weight[j] * (phi[k, j + 1] - phi[k, j])
     return OK
+
+
+@njit(cache=True, error_model="numpy")
+def cell_volume(inner, outer, d):
+    """(outer^d - inner^d) / d, factored so that a thin cell loses no
+    digits (:meth:`porolines.geometry.Geometry.volumes`, compiled)."""
+    width = outer - inner
+    if d == 1:
+        return width
+    if d == 2:
+        return width * (outer + inner) / 2
+    return width * (outer * outer + outer * inner + inner * inner) / 3
 
 
 @njit(cache=True, error_model="numpy")
@@ -144,6 +158,7 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
     rhs = scratch[6, :n]
     solved = scratch[7, :n]
     unit = scratch[8, :n]  # the stresses per unit load, at a drained piston moved at a velocity
+    rv = scratch[9]  # s_j v_j at the faces (N + 1)
     held_pressure = not math.isnan(pressure)
     held_velocity = not math.isnan(velocity)
     free_load = held_velocity and wall == 2  # P follows from the velocity
@@ -198,22 +213,109 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
             return k
         rate = rm[n] * (load + sigma[k, n - 1]) if dirichlet_rim else start
         injection[k] = rate
-        # the volume h_j face j sweeps plus the solid through it (Discretisation.volume_rates)
         wall_stress = -load if wall == 2 else 0.0
-        rv_wall = rate + rm[0] * (sigma[k, 0] - wall_stress)
-        wall_speed = rv_wall / s_f[0]
-        h_before = rv_wall  # h_0
-        for j in range(1, n + 1):
-            if j < n:
-                sweep = s_f[j] * wall_speed * one_minus_xi[j]
-                rv = rate + rm[j] * (sigma[k, j] - sigma[k, j - 1])
-                h = sweep + (1.0 - phi_face[k, j - 1]) * (rv - sweep)
-            else:
-                h = 0.0  # the rim neither moves nor lets solid through
-            zdot[k, j - 1] = (h - h_before) / v0[j - 1]
-            h_before = h
-        zdot[k, n] = d * rv_wall / a0**d
+        rv[0] = rate + rm[0] * (sigma[k, 0] - wall_stress)
+        for j in range(1, n):
+            rv[j] = rate + rm[j] * (sigma[k, j] - sigma[k, j - 1])
+        rv[n] = 0.0
+        # the wall moves with the solid there: a' = v_s(a)
+        volume_rates(rv[0], rv[0] / s_f[0], s_f, one_minus_xi, phi_face[k], rv, v0, zdot[k])
+        zdot[k, n] = d * rv[0] / a0**d
     return OK
+
+
+@njit(cache=True, error_model="numpy")
+def volume_rates(h_wall, wall_speed, s_f, one_minus_xi, phi_face, rv, v0, out):
+    """dx_i/dt of one state into out[:N], from the cell balances: the
+    volume h_j face j sweeps plus the solid through it, h_j = s_j w_j + (1
+    - phi_j) (s_j v_j - s_j w_j), with w_j = a' (1 - xi_j) (``wall_speed``
+    a'), s_j = r_j^(d-1) (``s_f`` (N + 1)) and s_j v_j ``rv`` (N + 1);
+    h_0 = ``h_wall`` (the wall is material) and h_N = 0 (the rim neither
+    moves nor lets solid through); dx_i/dt = (h_{i+1} - h_i) / V_i(a0).
+    The one place of this rule, for the reduced model (:func:`rates`) and
+    the DAE (:func:`dae_fluxes`)."""
+    n = v0.size
+    h_before = h_wall
+    for j in range(1, n + 1):
+        if j < n:
+            sweep = s_f[j] * wall_speed * one_minus_xi[j]
+            h = sweep + (1.0 - phi_face[j - 1]) * (rv[j] - sweep)
+        else:
+            h = 0.0
+        out[j - 1] = (h - h_before) / v0[j - 1]
+        h_before = h
+
+
+@njit(cache=True, error_model="numpy")
+def dae_geometry(y, a0, d, faces, v0, face_weight, a, r_f, volumes, phi, phi_face):
+    """The geometry and porosity of K states y (K, 2N + 1) of the DAE
+    (:mod:`porolines.residual`: x_i at 2i, sigma_i at 2i + 1, A at 2N),
+    as :func:`porosity` gives them for the reduced model's: a (K,), r_f (K,
+    N + 1), volumes (K, N), phi (K, N) and phi at the interior faces (K,
+    N - 1). No domain check: a state outside it (A < 0, a trial of IDA's
+    Newton iteration) gives NaN, as numpy would."""
+    n = v0.size
+    for k in range(y.shape[0]):
+        measure = y[k, 2 * n]
+        ak = a0 * math.sqrt(measure) if d == 2 else a0 * measure ** (1.0 / d)
+        a[k] = ak
+        for j in range(n + 1):
+            r_f[k, j] = faces[j] + ak * (1.0 - faces[j])
+        for i in range(n):
+            v = cell_volume(r_f[k, i], r_f[k, i + 1], d)
+            volumes[k, i] = v
+            phi[k, i] = v0[i] * y[k, 2 * i] / v
+        for j in range(n - 1):
+            phi_face[k, j] = phi[k, j] + face_weight[j] * (phi[k, j + 1] - phi[k, j])
+
+
+@njit(cache=True, error_model="numpy")
+def dae_fluxes(y, area_rate, alpha, k_faces, k_rim, a0, d, wall, one_minus_xi, centres, dxc, v0,
+               a, r_f, volumes, phi, phi_face, da_dt, conductances, gradient, rv, dx_dt, rate,
+               scratch):
+    """The discrete stress gradient, the fluxes and the rates of K states y
+    (K, 2N + 1) of the DAE with area rates A' (K,), injection rates alpha
+    (K,) and k/k0 at the interior faces (K, N - 1) and in the last cell
+    (K,), after :func:`dae_geometry` (a, r_f, volumes, phi, phi_face);
+    ``scratch`` (N + 1,) for its own work.
+
+    Fills da/dt (K,); the faces' conductances c_j (K, N) (the wall's from r
+    = a, 0 at an impermeable piston: ``wall`` coded as for :func:`rates`);
+    the gradient dsigma/dr at the faces (K, N + 1), c_j (sigma_j -
+    sigma_{j-1}) / s_j with sigma_{-1} the wall's stress (0, or at a
+    drained piston the rim's, sigma_{N-1} - alpha / c_N), and -alpha /
+    (k/k0) at the rim; s_j v_j = alpha + s_j (k/k0)_j dsigma/dr (K, N + 1),
+    0 at the rim; dx_i/dt from the cell balances (K, N; the wall moving at
+    da/dt: :func:`volume_rates`); and the material rates Dphi_i/Dt = (1 -
+    phi_i) (s_{i+1} v_{i+1} - s_i v_i) / V_i (K, N). The equations of
+    :mod:`porolines.residual`'s docstring, cell by cell."""
+    n = v0.size
+    s_f = scratch  # r^(d-1) at the faces
+    for k in range(y.shape[0]):
+        ak, gap, alpha_k = a[k], 1.0 - a[k], alpha[k]
+        for j in range(n + 1):
+            s_f[j] = _area_factor(r_f[k, j], d)
+        da_dt[k] = a0**d * area_rate[k] / (d * s_f[0])
+        conductances[k, 0] = 0.0 if wall == 1 else conductance(ak, gap * centres[0], d)
+        for j in range(1, n):
+            conductances[k, j] = conductance(ak + gap * centres[j - 1], gap * dxc[j - 1], d)
+        wall_stress = 0.0
+        if wall == 2:
+            rim = conductance(ak + gap * centres[n - 1], gap * (1.0 - centres[n - 1]), d)
+            wall_stress = y[k, 2 * n - 1] - alpha_k / rim
+        g = conductances[k, 0] / s_f[0] * (y[k, 1] - wall_stress)
+        gradient[k, 0] = g
+        rv[k, 0] = alpha_k + s_f[0] * g  # k = k0 at the wall
+        for j in range(1, n):
+            g = conductances[k, j] / s_f[j] * (y[k, 2 * j + 1] - y[k, 2 * j - 1])
+            gradient[k, j] = g
+            rv[k, j] = alpha_k + s_f[j] * (g * k_faces[k, j - 1])
+        gradient[k, n] = -alpha_k / k_rim[k]
+        rv[k, n] = 0.0  # the rigid rim
+        for i in range(n):
+            rate[k, i] = (1.0 - phi[k, i]) * (rv[k, i + 1] - rv[k, i]) / volumes[k, i]
+        volume_rates(s_f[0] * da_dt[k], da_dt[k], s_f, one_minus_xi, phi_face[k], rv[k], v0,
+                     dx_dt[k])
 
 
 @njit(cache=True, error_model="numpy")
@@ -276,6 +378,29 @@ def end_events(a, da_dt, min_phi, a0, steady_tolerance, steady_on, closed_fracti
     values[1] = (a - a0) / a0 - closed_fraction if closed_on else 1.0
     values[2] = 1.0 if math.isnan(phi_zero) else min_phi - phi_zero
     values[3] = rim - a
+
+
+@njit(cache=True, error_model="numpy")
+def dae_end_events(y, area_rate, a0, d, faces, v0, porosity_known, steady_tolerance, steady_on,
+                   closed_fraction, closed_on, phi_zero, rim, values):
+    """:func:`end_events` of one state y (2N + 1,) of the DAE with area rate
+    A' (``area_rate``): its radius, da/dt and least porosity change
+    (:func:`dae_geometry`'s, cell by cell; 1 unless ``porosity_known``:
+    without a porosity there is no zero porosity to reach)."""
+    n = v0.size
+    measure = y[2 * n]
+    a = a0 * math.sqrt(measure) if d == 2 else a0 * measure ** (1.0 / d)
+    da_dt = a0**d * area_rate / (d * _area_factor(a, d))
+    min_phi = 1.0
+    if porosity_known:
+        min_phi = math.inf
+        inner = faces[0] + a * (1.0 - faces[0])
+        for i in range(n):
+            outer = faces[i + 1] + a * (1.0 - faces[i + 1])
+            min_phi = min(min_phi, v0[i] * y[2 * i] / cell_volume(inner, outer, d))
+            inner = outer
+    end_events(a, da_dt, min_phi, a0, steady_tolerance, steady_on, closed_fraction, closed_on,
+               phi_zero, rim, values)
 
 
 @njit(cache=True, error_model="numpy")

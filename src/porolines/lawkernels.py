@@ -46,6 +46,7 @@ them; a spring-and-dashpot law takes its elastic kernel from its spring
 """
 
 import functools
+import math
 import sys
 
 import numpy as np
@@ -174,6 +175,23 @@ def kernels(law) -> tuple | None:
         found.append((no_switching, ()))
     return tuple((kernel.compiled, np.ascontiguousarray(params, dtype=float))
                  for kernel, params in found)
+
+
+def checked_kernels(law, permeability, phi_zero: float) -> tuple:
+    """The compiled forms of ``law`` (:func:`kernels`) and of its
+    ``permeability`` law (:func:`relative`), each checked against its
+    methods (:func:`check`, :func:`check_relative`) over the porosity
+    changes a run can reach: from just above ``phi_zero``, the change at
+    zero porosity (NaN where the packing's porosity is not known: from
+    -1), to 0.5. Returns (kernels or None, relative or None)."""
+    compiled, relative_form = kernels(law), relative(permeability)
+    floor = -1.0 if math.isnan(phi_zero) else phi_zero
+    reached = np.linspace(0.999 * floor, 0.5, 301)
+    if compiled is not None:
+        check(law, compiled, reached)
+    if relative_form is not None and permeability is not None:
+        check_relative(permeability, relative_form, reached)
+    return compiled, relative_form
 
 
 def check(law, compiled, phi: np.ndarray) -> None:

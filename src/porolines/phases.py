@@ -59,9 +59,11 @@ class Events:
         self.disc, self.tol, self.frac = disc, steady_tolerance, closed_fraction
         self.porosity, self.rtol, self.atol = porosity, rtol, atol
         self.phi_zero = np.nan if porosity is None else zero_porosity(porosity)
-        from .kernel import end_events  # numba: only where a run starts
+        from .kernel import dae_end_events  # numba: only where a run starts
 
-        self._end_events = end_events
+        self._end_events = dae_end_events
+        g = disc.constants
+        self._grid = (disc.a0, disc.d, g.faces, g.v0, porosity is not None)
         self.active = (False, False)
         switches = 0 if disc.branch is None else disc.branch.size
         self.count = self.ENDS + switches
@@ -69,11 +71,7 @@ class Events:
         self.terminal = [True] * self.count
 
     def __call__(self, t, y, yp, events):
-        disc = self.disc
-        a = float(disc.radius(y))
-        da_dt = float(disc.radius_rate(a, yp[-1]))
-        min_phi = disc.min_phi(y) if self.porosity is not None else 1.0
-        self._end_events(a, da_dt, min_phi, disc.a0, self.tol, self.active[0], self.frac,
+        self._end_events(y, float(yp[-1]), *self._grid, self.tol, self.active[0], self.frac,
                          self.active[1], self.phi_zero, limits.RIM, events[:self.ENDS])
         if self.count > self.ENDS:
             events[self.ENDS:] = self.disc.branch_margins(y, self.rtol, self.atol).ravel()

@@ -100,6 +100,8 @@ class State:
     phi_face: np.ndarray  # phi at the interior faces
     gradient: np.ndarray  # d(sigma)/dr at the faces
     conductances: np.ndarray  # of the faces j < N, (..., N) (Kinematics.conductances)
+    dx_dt: np.ndarray  # the cells' volume rates from their balances, (..., N)
+    rate: np.ndarray  # the material rate Dphi/Dt over each cell, (..., N)
     xi_centres: np.ndarray  # of the grid, (N,)
     geometry: Geometry = CYLINDRICAL
     alpha: np.ndarray | float = 0.0  # the injection rate
@@ -164,6 +166,8 @@ class Kinematics:
         self._spacings = np.diff(xc)  # of the centres, in xi: (1 - a) times it in r
         # linear interpolation weights from centres to interior faces (independent of a)
         self._face_weight = (xi[1:-1] - xc[:-1]) / self._spacings
+        self._constants = self.constants
+        self._unit = None  # k/k0 = 1, for the last batch size (:meth:`_ones`)
 
     @property
     def constants(self) -> GridConstants:
@@ -177,36 +181,53 @@ class Kinematics:
 
     def state_at(self, y: np.ndarray, yp: np.ndarray, alpha: float, kappa=None) -> State:
         """Geometry, porosity and the one discrete stress gradient of (y, y')
-        at injection rate alpha, shapes (..., 2N + 1) (batches allowed).
-        ``kappa(phi_face, phi)`` gives k/k0 at the interior faces and in the
-        last cell, shapes (..., N - 1) and (...,); None for constant k.
-        ``alpha`` is a number, or an array of the batch shape (...,)."""
-        alpha = np.asarray(alpha, dtype=float)
-        a = self.radius(y)
-        da_dt = self.radius_rate(a, yp[..., -1])
-        a_ = a[..., None]
-        r_f = self.grid.faces + a_ * self._one_minus_xi
-        volumes = self.geometry.volumes(r_f)
-        phi = self.v0 * y[..., 0:-1:2] / volumes
-        sigma = y[..., 1:-1:2]
-        phi_face = phi[..., :-1] + self._face_weight * (phi[..., 1:] - phi[..., :-1])
-        s_f = self.geometry.area_factor(r_f)
-        conductances = self.conductances(a)
-        g = np.empty(r_f.shape)
-        g[..., :-1] = conductances / s_f[..., :-1]
-        g[..., 0] *= sigma[..., 0] - self.wall_stress(sigma, alpha, a)
-        g[..., 1:-1] *= sigma[..., 1:] - sigma[..., :-1]
-        g[..., -1] = -alpha  # rigid rim: k(phi) d(sigma)/dr = -alpha
-        # v_s = alpha / r + (k / k0) d(sigma)/dr; k = k0 at the wall, where phi = 0
-        mobility = g
-        if kappa is not None:
-            mobility = g.copy()
+        at injection rate alpha, shapes (..., 2N + 1) (batches allowed),
+        with the fluxes and the rates they give (the cells' balances, the
+        material rates): the compiled kernels :func:`porolines.kernel.dae_geometry`
+        and :func:`porolines.kernel.dae_fluxes`, the equations of the
+        module docstring. ``kappa(phi_face, phi)`` gives k/k0 at the
+        interior faces and in the last cell, shapes (K, N - 1) and (K,) for
+        K states; None for constant k. ``alpha`` is a number, or an array
+        of the batch shape (...,)."""
+        from . import kernel  # numba: only where states are evaluated, not to check a case
+
+        shape, n = y.shape[:-1], self.grid.cells
+        flat = np.ascontiguousarray(y, dtype=float).reshape(-1, y.shape[-1])
+        k = flat.shape[0]
+        g = self._constants
+        a, da_dt = np.empty(k), np.empty(k)
+        r_f, rv, gradient = np.empty((k, n + 1)), np.empty((k, n + 1)), np.empty((k, n + 1))
+        volumes, phi, conductances, dx_dt, rate = (np.empty((k, n)) for _ in range(5))
+        phi_face = np.empty((k, n - 1))
+        kernel.dae_geometry(flat, self.a0, self.d, g.faces, g.v0, g.face_weight, a, r_f,
+                            volumes, phi, phi_face)
+        if kappa is None:
+            k_faces, k_rim = self._ones(k)
+        else:
             at_faces, at_rim = kappa(phi_face, phi)
-            mobility[..., 1:-1] *= at_faces
-            g[..., -1] /= at_rim
-        rv = alpha[..., None] + s_f * mobility  # exactly 0 at the rim
-        return State(a, da_dt, r_f, rv, volumes, phi, sigma, phi_face, g, conductances,
-                     self.grid.centres, self.geometry, alpha)
+            k_faces = np.ascontiguousarray(np.broadcast_to(at_faces, (k, n - 1)), dtype=float)
+            k_rim = np.ascontiguousarray(np.broadcast_to(at_rim, (k,)), dtype=float)
+        rates = (np.full(k, float(alpha)) if np.ndim(alpha) == 0
+                 else np.ascontiguousarray(alpha, dtype=float).reshape(k))
+        area_rate = np.ascontiguousarray(yp[..., -1], dtype=float).reshape(k)
+        kernel.dae_fluxes(flat, area_rate, rates, k_faces, k_rim, self.a0, self.d, g.wall,
+                          g.one_minus_xi, g.centres, g.spacings, g.v0, a, r_f, volumes, phi,
+                          phi_face, da_dt, conductances, gradient, rv, dx_dt, rate,
+                          np.empty(n + 1))
+        fields = [a, da_dt, r_f, rv, volumes, phi, phi_face, gradient, conductances, dx_dt, rate]
+        if shape == ():  # one state: its own shapes
+            fields = [x[0] for x in fields]
+        elif len(shape) > 1:
+            fields = [x.reshape(shape + x.shape[1:]) for x in fields]
+        a, da_dt, r_f, rv, volumes, phi, phi_face, gradient, conductances, dx_dt, rate = fields
+        return State(a, da_dt, r_f, rv, volumes, phi, y[..., 1:-1:2], phi_face, gradient,
+                     conductances, dx_dt, rate, self.grid.centres, self.geometry, alpha)
+
+    def _ones(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """k/k0 = 1 at the interior faces (k, N - 1) and the last cell (k,)."""
+        if self._unit is None or self._unit[1].size != k:
+            self._unit = np.ones((k, self.grid.cells - 1)), np.ones(k)
+        return self._unit
 
     def conductances(self, a) -> np.ndarray:
         """The conductances c_j of the faces j < N for cavity radii a (...,),
@@ -280,6 +301,9 @@ class Discretisation(Kinematics):
         self.permeability = None if permeability is None or permeability.constant else permeability
         switches = law.active_switches
         self.branch = np.zeros((switches, grid.cells), bool) if switches else None
+        # the law's compiled kernels, where an integrator has checked them
+        # (porolines.lawkernels.checked_kernels) and the law is linear in the rate
+        self.law_kernels = None
 
     @property
     def held(self) -> tuple:
@@ -387,31 +411,13 @@ class Discretisation(Kinematics):
         a = float(self.radius(y))
         return self.v0 * y[0:-1:2] / self.grid.volumes(a, self.geometry)
 
-    def min_phi(self, y: np.ndarray) -> float:
-        """The smallest porosity change over the cells of state y (cheap)."""
-        return float(np.min(self.porosity_change(y)))
-
     def residual(self, t, y, yp, res):
         """Fill ``res`` with F(t, y, y'), shape (..., 2N + 1) like ``y``;
         see the module docstring for the equations."""
         f = self.state(y, yp)
-        res[..., 0:-1:2] = yp[..., 0:-1:2] - self.volume_rates(f, f.da_dt)
-        res[..., 1:-1:2] = f.sigma - self.stress(f.phi, self.material_rate(f))
+        res[..., 0:-1:2] = yp[..., 0:-1:2] - f.dx_dt
+        res[..., 1:-1:2] = f.sigma - self.stress(f.phi, f.rate)
         res[..., -1] = yp[..., -1] - self.area_rate(f)
-
-    def volume_rates(self, f: State, da_dt: np.ndarray) -> np.ndarray:
-        """dx_i/dt from the cell balances, shape (..., N), for the fields f
-        and the wall speed da_dt: the volume h_j swept by face j plus the
-        solid through it, h_j = s_j w_j + G_j with G_j = s_j (1 - phi_j) (v_j
-        - w_j), s_j = r_j^(d-1) and w_j = a'(1 - xi_j) (G_0 = 0: the wall is
-        material; w_N = 0)."""
-        h = self.geometry.area_factor(f.r_faces) * (da_dt[..., None] * self._one_minus_xi)
-        h[..., 1:-1] += (1 - f.phi_face) * (f.rv[..., 1:-1] - h[..., 1:-1])
-        return (h[..., 1:] - h[..., :-1]) / self.v0
-
-    def material_rate(self, f: State) -> np.ndarray:
-        """Dphi/Dt over each cell from solid incompressibility, (..., N)."""
-        return (1 - f.phi) * (f.rv[..., 1:] - f.rv[..., :-1]) / f.volumes
 
     def area_rate(self, f: State) -> np.ndarray:
         """dA/dt = d a^(d-1) v_0 / a0^d, the kinematic condition at the wall (r_0 = a)."""
@@ -430,7 +436,7 @@ class Discretisation(Kinematics):
         ab[1] = -c * (rm[1:] + rm[:-1])
         ab[0, 1:] = c[:-1] * rm[1:-1]
         ab[2, :-1] = c[1:] * rm[1:-1]
-        return f.phi, self.material_rate(f), ab
+        return f.phi, f.rate, ab
 
     def stencil(self, f: State) -> tuple[np.ndarray, np.ndarray]:
         """The affine map from the stresses to the rates at the geometry of
@@ -512,11 +518,33 @@ class Discretisation(Kinematics):
     def stress(self, phi: np.ndarray, rate: np.ndarray, branch: np.ndarray | None = None
                ) -> np.ndarray:
         """The law's stress (..., N), on ``branch`` (default: the current
-        branches) if it has kinks."""
+        branches) if it has kinks: by its compiled kernels, f + B rate, where
+        :attr:`law_kernels` holds them (checked against the law's methods
+        first), else, or where they give a value that is not finite, by its
+        methods (which name the value)."""
+        if self.law_kernels is not None:
+            sigma = self._compiled_stress(phi, rate, self.branch if branch is None else branch)
+            if sigma is not None:
+                return sigma
         if self.branch is None:
             return self.checked(self.law.stress, phi, rate)
         return self.checked(self.law.stress, phi, rate,
                              branch=self.branch if branch is None else branch)
+
+    def _compiled_stress(self, phi: np.ndarray, rate: np.ndarray, branch) -> np.ndarray | None:
+        """f(phi) + B(phi) rate by the law's compiled kernels
+        (:func:`porolines.lawkernels.kernels`), phi and rate (..., N), on
+        the branches ``branch`` (switches, N) (repeated for each state of a
+        batch); None if a value is not finite."""
+        (elastic, p_elastic), (viscosity, p_viscosity), _ = self.law_kernels
+        flat = np.ascontiguousarray(phi, dtype=float).reshape(-1)
+        f, b = np.empty_like(flat), np.empty_like(flat)
+        elastic(flat, p_elastic, f)
+        table = (np.zeros((0, flat.size)) if branch is None else
+                 np.tile(branch.astype(float), (1, flat.size // branch.shape[1])))
+        viscosity(flat, f, table, p_viscosity, b)
+        sigma = f + b * np.ravel(rate)
+        return sigma.reshape(phi.shape) if math.isfinite(sigma.sum()) else None
 
     def branch_margins(self, y: np.ndarray, rtol: float, atol: float) -> np.ndarray:
         """How far each cell is from leaving its branch, shape (switches, N)
