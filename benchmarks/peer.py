@@ -76,8 +76,8 @@ class Peer:
                  stretching: float = STRETCHING):
         if d not in (2, 3):
             raise ValueError("d is 2 (cylindrical) or 3 (spherical)")
-        if not beta > 0:
-            raise ValueError("beta must be positive (a viscous law)")
+        if not beta >= 0 or (beta == 0 and unloading is not None):
+            raise ValueError("beta must be positive, or 0 (the elastic case) without unloading")
         m = self.cells = cells
         self.d, self.a0, self.beta, self.alpha = d, a0, float(beta), 0.0
         self.unloading = None if unloading is None else float(unloading)
@@ -154,8 +154,12 @@ class Peer:
         self.sig[1:] = x
 
     def stresses(self, q) -> np.ndarray:
-        """sigma_i at q (after the active set, for the hysteretic law)."""
+        """sigma_i at q (after the active set, for the hysteretic law; f(phi_i)
+        itself in the elastic case, beta = 0)."""
         self._fields(q)
+        if self.beta == 0:
+            self.sig[1:] = self.f
+            return self.sig[1:]
         self._solve()
         if self.unloading is not None:
             u, sig, f = self.unloading, self.sig[1:], self.f
@@ -184,6 +188,18 @@ class Peer:
         w *= self.d
         return w.copy()
 
+    def sparsity(self):
+        """The pattern of d(rhs)/dq in the elastic case (beta = 0): dq_j/dt =
+        d w_j depends on q_{j-1}, q_j and q_{j+1} only (through sigma_{j-1},
+        sigma_j and m_j), so it is tridiagonal; with beta > 0 the stresses
+        solve a system that couples every node, and it is dense (None)."""
+        if self.beta > 0:
+            return None
+        from scipy.sparse import diags
+
+        m = self.cells
+        return diags([np.ones(m - 1), np.ones(m), np.ones(m - 1)], [-1, 0, 1])
+
     def rates(self, q) -> np.ndarray:
         """Dphi_i/Dt at q, from the law: (sigma_i - f_i) / B_i."""
         sig = self.stresses(q)
@@ -196,6 +212,18 @@ class Peer:
         dq = np.diff(np.append(q, 1.0))
         phi = 1 - self.area0 / dq
         return float(np.sum((1 - phi) * dq))
+
+
+def implicit_options(peer: Peer, method: str) -> dict:
+    """What an implicit method is told of a banded Jacobian (the elastic
+    case, :meth:`Peer.sparsity`): its pattern for BDF and Radau, which then
+    find it by grouped differences, its bands for LSODA; nothing otherwise."""
+    pattern = peer.sparsity()
+    if pattern is None:
+        return {}
+    if method in ("BDF", "Radau"):
+        return dict(jac_sparsity=pattern)
+    return dict(lband=1, uband=1) if method == "LSODA" else {}
 
 
 def solve(peer: Peer, phases, times, method: str = "DOP853", rtol: float = 1e-6,
@@ -214,9 +242,12 @@ def solve(peer: Peer, phases, times, method: str = "DOP853", rtol: float = 1e-6,
         inside = times[done:upto]
         t_eval = inside if inside.size and inside[-1] == end else np.append(inside, end)
         t_eval = np.clip(t_eval, start, end)
-        sol = solve_ivp(peer, (start, end), q, method=method, rtol=rtol, atol=atol, t_eval=t_eval)
+        sol = solve_ivp(peer, (start, end), q, method=method, rtol=rtol, atol=atol, t_eval=t_eval,
+                        **implicit_options(peer, method))
         if not sol.success:
             raise RuntimeError(f"{method}: {sol.message}")
+        if not np.all(np.isfinite(sol.y[:, -1])):  # LSODA can step onto a state out of the domain
+            raise RuntimeError(f"{method}: a state that is not finite at t = {end:g}")
         out[done:upto] = peer.radius(sol.y[0, :inside.size])
         q, start, done = sol.y[:, -1], end, upto
     return out, q

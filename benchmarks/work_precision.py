@@ -7,11 +7,13 @@ one LAPACK dgtsv per right-hand side, the hysteretic law by an active set on
 the rates' signs, sharing no code with porolines; integrated by scipy's
 RK45, DOP853 and LSODA.
 
-Cases: q16 (cases/q16.yaml: three cycles of 135 s injection at 16 mL/min
+Cases (SPECS): q16 (cases/q16.yaml: three cycles of 135 s injection at 16 mL/min
 and 135 s relaxation, outputs every 1 s, 816 outputs), hysteretic (the same
 with law hysteretic, unloading 0.2, as cases/relaxation_unloading_0.2.yaml)
-and sphere (cases/sphere.yaml: spherical, 60 s injection, 60 s relaxation,
-outputs every 0.5 s). The peer gets the case's dimensionless parameters
+sphere (cases/sphere.yaml: spherical, 60 s injection, 60 s relaxation,
+outputs every 0.5 s) and elastic (q16 with beta = 0, which porolines runs on
+IDA: goal 4, against the peer on scipy's implicit BDF and LSODA, told the
+Jacobian's band). The peer gets the case's dimensionless parameters
 (a0 / b, beta, alpha and the durations in T_pe), computed here from the case
 and checked against porolines' scales.
 
@@ -30,7 +32,8 @@ until a grid's cheapest time is twice the best so far. A candidate's time is
 the fastest of 3 runs. The winners of a case and target are then timed side
 by side, ROUNDS rounds interleaved, and the median of each counts.
 
-a_ref: the peer (DOP853, rtol 1e-12, stretching 2) at 1600 and 3200 nodes,
+a_ref: the peer (DOP853, rtol 1e-12, stretching 2; BDF at rtol 1e-10 on the
+elastic case, whose stiffness explicit methods cannot meet) at 1600 and 3200 nodes,
 Richardson-extrapolated for its second order; its error is estimated from
 the extrapolation from 800 and 1600. (Finer grids or tighter rtols do not
 help: at 6400 nodes round-off in the stress solve, whose condition grows as
@@ -90,10 +93,20 @@ SLOW = 30.0  # seconds: a run slower than this ends the walk to finer grids
 
 @dataclass(frozen=True)
 class Spec:
+    """A case of the benchmark; ``peer_methods`` the peer's scipy methods,
+    ``ours`` porolines' integrators tried, ``reference``: the peer's method
+    and rtol for a_ref (and for its grading and steady check, at 1e2 times
+    the rtol)."""
+
     name: str
     path: str
     overrides: tuple = ()
     note: str = ""
+    peer_methods: tuple = PEER_METHODS
+    ours: tuple = OUR_INTEGRATORS
+    reference: tuple = ("DOP853", 1e-12)
+    peer_nodes: tuple = REFERENCE_PEER
+    anchor: str = "peer"  # whose extrapolation is a_ref: "peer", or "porolines" (the other checks it)
 
 
 SPECS = (
@@ -104,6 +117,14 @@ SPECS = (
          "cases/relaxation_unloading_0.2.yaml), three cycles, 1 s outputs"),
     Spec("sphere", "cases/sphere.yaml", (), "cases/sphere.yaml: spherical, beta = 5, alpha = "
          "0.012, 60 s injection and 60 s relaxation, 0.5 s outputs"),
+    # issue 22's goal 4: IDA, on the elastic case, against implicit peers given the
+    # banded Jacobian (peer.implicit_options). Radau is left out: on this degenerate
+    # problem (Hertz's stiffness vanishes at rest) it took 4582 steps and 32436 LU
+    # factorisations for the first T_pe at n = 50, rtol 1e-4 (6.2 s; by hand)
+    Spec("elastic", "cases/q16.yaml", ("packing.etak=0",),
+         "cases/q16.yaml with beta = 0 (packing.etak: 0, the elastic case, on IDA), three "
+         "cycles, 1 s outputs", ("BDF", "LSODA"), ("auto",), ("BDF", 1e-10),
+         (200, 400, 800), "porolines"),
 )
 
 
@@ -145,9 +166,11 @@ class Problem:
 # -- the runs --------------------------------------------------------------------
 
 def porolines_run(problem: Problem, cells: int, rtol: float, integrator: str = "auto",
-                  stretching: float | None = None) -> dict:
+                  stretching: float | None = None, steps: int | None = None) -> dict:
+    """One run of porolines; ``steps``: max_steps_per_output, if not the case's."""
     numerics = problem.case.numerics.model_copy(update=dict(
         cells=cells, rtol=rtol, atol=rtol * 1e-3, integrator=integrator,
+        max_steps_per_output=steps or problem.case.numerics.max_steps_per_output,
         stretching=problem.case.numerics.stretching if stretching is None else stretching))
     case = problem.case.model_copy(update=dict(numerics=numerics))
     started = time.perf_counter()
@@ -189,27 +212,53 @@ def extrapolated(runs: list) -> tuple[np.ndarray, float, float]:
 
 def reference(problem: Problem, fresh: bool) -> dict:
     """a_ref and its checks, from the cache when it is there."""
-    settings = f"peer {REFERENCE_PEER} DOP853 1e-12 p 2; porolines {REFERENCE_POROLINES} IDA 1e-10"
+    spec = problem.spec
+    method, rtol = spec.reference
+    settings = (f"peer {spec.peer_nodes} {method} {rtol:g} p 2; porolines {REFERENCE_POROLINES} "
+                "IDA 1e-10")
     path = CACHE / f"work_precision_{problem.spec.name}_{problem.key(settings)}.npz"
     if path.exists() and not fresh:
         data = np.load(path)
         found = {k: data[k] for k in data.files}
     else:
-        note(f"{problem.spec.name}: the reference (peer at {REFERENCE_PEER} nodes, porolines IDA "
+        note(f"{problem.spec.name}: the reference (peer at {spec.peer_nodes} nodes, porolines IDA "
              f"at {REFERENCE_POROLINES} cells)")
         started = time.perf_counter()
-        peer_runs = [peer_run(problem, n, "DOP853", 1e-12, 2.0)["a"] for n in REFERENCE_PEER]
-        ours = [porolines_run(problem, n, 1e-10, "ida")["a"] for n in REFERENCE_POROLINES]
+        peer_runs = [peer_run(problem, n, method, rtol, 2.0)["a"] for n in spec.peer_nodes]
+        ours = [porolines_run(problem, n, 1e-10, "ida", steps=10**6)["a"]
+                for n in REFERENCE_POROLINES]
         found = dict(peer=np.array(peer_runs), porolines=np.array(ours),
                      seconds=np.array(time.perf_counter() - started))
         CACHE.mkdir(exist_ok=True)
         for stale in CACHE.glob(f"work_precision_{problem.spec.name}_*.npz"):
             stale.unlink()
         np.savez(path, **found)
-    a_ref, own, order = extrapolated(list(found["peer"]))
-    check, check_own, check_order = extrapolated(list(found["porolines"]))
+    other = "porolines" if spec.anchor == "peer" else "peer"
+    a_ref, own, order = extrapolated(list(found[spec.anchor]))
+    check, check_own, check_order = extrapolated(list(found[other]))
     return dict(a=a_ref, own=own, order=order, check=error(check, a_ref), check_own=check_own,
                 check_order=check_order, seconds=float(found["seconds"]))
+
+
+def reference_line(problem: Problem, ref: dict) -> str:
+    """What a_ref is and how it is checked, for the report."""
+    spec = problem.spec
+    method, rtol = spec.reference
+    peer = spec.peer_nodes
+    peer_text = f"the peer ({method}, rtol {rtol:g}) extrapolated from {peer[1]} and {peer[2]} nodes"
+    ours = (f"porolines IDA (rtol 1e-10) extrapolated from N = {REFERENCE_POROLINES[1]} and "
+            f"{REFERENCE_POROLINES[2]}")
+    if spec.anchor == "peer":
+        return (f"a_ref: {peer_text} (observed order {ref['order']:.2f}; the extrapolation from "
+                f"{peer[0]} and {peer[1]} differs by {ref['own']:.1e}). Check: {ours} (order "
+                f"{ref['check_order']:.2f}, own estimate {ref['check_own']:.1e}) differs from "
+                f"a_ref by **{ref['check']:.1e}**.")
+    return (f"a_ref: {ours} (observed order {ref['order']:.2f}; the extrapolation from "
+            f"{REFERENCE_POROLINES[0]} and {REFERENCE_POROLINES[1]} differs by {ref['own']:.1e}): "
+            f"the peer cannot reach that accuracy here (BDF at 800 nodes and rtol 1e-10 took "
+            f"105 s; at rtol 1e-9 its step size underflowed; by hand). Check, independent: "
+            f"{peer_text} (order {ref['check_order']:.2f}, own estimate "
+            f"{ref['check_own']:.1e}) differs from a_ref by **{ref['check']:.1e}**.")
 
 
 # -- the search ----------------------------------------------------------------------
@@ -301,9 +350,17 @@ def side_by_side(entries: list, rounds: int) -> list[float]:
 
 def best_grading(problem: Problem, a_ref: np.ndarray) -> tuple[float, str]:
     """The peer's stretching with the smallest error at 400 nodes (DOP853, rtol 1e-10)."""
-    errors = {p: error(peer_run(problem, 400, "DOP853", 1e-10, p)["a"], a_ref) for p in P_TRIED}
+    method, rtol = problem.spec.reference
+    errors = {}
+    for p in P_TRIED:
+        try:
+            errors[p] = error(peer_run(problem, 400, method, rtol * 100, p)["a"], a_ref)
+        except RuntimeError as exc:  # BDF's step size can underflow at tight rtols
+            errors[p] = math.inf
+            note(f"{problem.spec.name}: the peer at p = {p:g} failed ({exc})")
     best = min(errors, key=errors.get)
-    text = ", ".join(f"p = {p:g}: {e:.2e}" for p, e in errors.items())
+    text = ", ".join(f"p = {p:g}: {e:.2e}" if math.isfinite(e) else f"p = {p:g}: failed"
+                     for p, e in errors.items())
     return best, text
 
 
@@ -319,7 +376,8 @@ def steady_line(problem: Problem) -> str:
     parts = []
     for cells in (400, 800):
         system = peer_module.Peer(cells, problem.a0, problem.beta, problem.d, problem.unloading)
-        a, q = peer_module.solve(system, [(alpha, 4000.0)], [4000.0], "DOP853", 1e-10)
+        method, rtol = problem.spec.reference
+        a, q = peer_module.solve(system, [(alpha, 4000.0)], [4000.0], method, rtol * 100)
         volume = system.solid_volume(q) / (1 - problem.a0 ** problem.d) - 1
         parts.append(f"{a[0] / a_ss - 1:+.1e} at n = {cells} (solid volume {volume:+.0e})")
     return (f"Peer check: after 4000 T_pe of injection at alpha = {alpha:.4g} its cavity radius "
@@ -345,20 +403,16 @@ def one_case(problem: Problem, args) -> tuple[list[str], list[dict]]:
     note(f"{name}: the peer's grading")
     p, grading = best_grading(problem, a_ref)
     gradings = [Code("porolines", lambda n, r, s=s, i=i: porolines_run(problem, n, r, i, s), "N",
-                     f", stretching {s:g}") for s in STRETCHINGS for i in OUR_INTEGRATORS]
+                     f", stretching {s:g}") for s in STRETCHINGS for i in problem.spec.ours]
     codes = []
-    for method in PEER_METHODS:
+    for method in problem.spec.peer_methods:
         codes.append(Code(f"peer {method}", lambda n, r, m=method: peer_run(problem, n, m, r, p),
                           "n", f", p = {p:g}"))
     lines = [f"### {name}", "", problem.spec.note + f"; {problem.times.size} outputs, "
              f"{sum(d for _, d in problem.phases):.0f} T_pe (T_pe = {problem.T:.4g} s).", "",
-             f"a_ref: the peer extrapolated from {REFERENCE_PEER[1]} and {REFERENCE_PEER[2]} nodes "
-             f"(observed order {ref['order']:.2f}; the extrapolation from {REFERENCE_PEER[0]} and "
-             f"{REFERENCE_PEER[1]} differs by {ref['own']:.1e}). Check: porolines IDA extrapolated "
-             f"from N = {REFERENCE_POROLINES[1]} and {REFERENCE_POROLINES[2]} (order "
-             f"{ref['check_order']:.2f}, own estimate {ref['check_own']:.1e}) differs from a_ref by "
-             f"**{ref['check']:.1e}**.", "",
-             f"Peer grading (error at 400 nodes, DOP853 rtol 1e-10): {grading}; used p = {p:g}.", "",
+             reference_line(problem, ref), "",
+             f"Peer grading (error at 400 nodes, {problem.spec.reference[0]} rtol "
+             f"{problem.spec.reference[1] * 100:g}): {grading}; used p = {p:g}.", "",
              "| target | code | settings | RHS calls | us / call | error | time s | time / porolines |",
              "|---|---|---|---|---|---|---|---|"]
     verdicts, results = [], []
@@ -424,10 +478,12 @@ def main():
     body = [report.machine(), "",
             f"`python benchmarks/work_precision.py{' --quick' if args.quick else ''}`. Error: max "
             f"|a/a_ref - 1| over all outputs. Each code at the cheapest settings that reach the "
-            f"target: porolines (integrator {' or '.join(OUR_INTEGRATORS)}, stretching "
+            f"target: porolines (integrator {' or '.join(OUR_INTEGRATORS)}; auto, IDA, on the "
+            f"elastic case; stretching "
             f"{', '.join(f'{s:g}' for s in STRETCHINGS[:-1])} or {STRETCHINGS[-1]:g}) over N = {', '.join(map(str, grids))} "
             f"cells, the peer (benchmarks/peer.py: Lagrangian nodes, one dgtsv per right-hand "
-            f"side, no code shared with porolines) with scipy {', '.join(PEER_METHODS)} over as many "
+            f"side, no code shared with porolines) with scipy {', '.join(PEER_METHODS)} (on the "
+            f"elastic case BDF and LSODA, given its banded Jacobian) over as many "
             f"nodes; rtol = {rtols[0]:.0e} ... {rtols[-1]:.0e} in "
             f"{'half-decades' if len(rtols) > 7 else 'decades'}, atol = rtol 1e-3, for both. The "
             f"winners of a target are timed side by side, {3 if args.quick else ROUNDS} rounds "

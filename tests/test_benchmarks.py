@@ -135,6 +135,38 @@ def test_the_peer_reaches_the_semi_analytic_steady_state_and_keeps_its_solid():
         assert 3.3 < errors[0] / errors[1] < 4.8, errors
 
 
+def test_the_elastic_case_on_ida_against_the_elastic_peer():
+    """The elastic case (beta = 0), which porolines runs on IDA, against
+    benchmarks/peer.py's elastic form (its stresses f(phi) at the nodes, no
+    solve; scipy's BDF told its tridiagonal Jacobian), which shares no code
+    with porolines: through an injection and a relaxation, porolines'
+    cavity radius converges at second order to the peer's, extrapolated
+    from 100 and 200 nodes. Measured: 7.9e-6 at N = 100 and 2.0e-6 at 200
+    (against the peer from 200 and 400 nodes: 7.9e-6, 1.96e-6, 4.7e-7 at
+    N = 100, 200, 400, and the two extrapolations agree to 2.9e-8)."""
+    import numpy as np
+
+    import peer
+    import porolines
+    from helpers import A0, ALPHA, dimensionless_case
+
+    phases = [(ALPHA, 30.0), (0.0, 30.0)]
+    times = [1.0, 5.0, 30.0, 31.0, 40.0, 60.0]
+    runs = [peer.solve(peer.Peer(n, A0, 0.0, 2, None, 1.5), phases, times, "BDF", 1e-9)[0]
+            for n in (100, 200)]
+    reference = runs[1] + (runs[1] - runs[0]) / 3
+    errors = []
+    for cells in (100, 200):
+        sol = porolines.solve(dimensionless_case(
+            [dict(rate=a, duration=d) for a, d in phases], beta=0.0, output_interval=1.0,
+            cells=cells, rtol=1e-9, atol=1e-12))
+        assert sol.stats["integrator"] == "ida"
+        at = [int(np.flatnonzero(np.isclose(sol["time"], t))[0]) for t in times]
+        errors.append(np.max(np.abs(sol["cavity radius"][at] / reference - 1)))
+    assert errors[1] < 3e-6, errors
+    assert 3.3 < errors[0] / errors[1] < 4.8, errors
+
+
 def test_grading_runs_on_the_sphere(tmp_path):
     """benchmarks/grading.py: every grading's error constant e N^2 against
     the peer's reference, the same at N/2 and N (second order: the error is
