@@ -67,7 +67,8 @@ def initial_nodes(cells: int, a0: float, stretching: float = STRETCHING) -> np.n
 class Peer:
     """The node ODE dq/dt = rhs(t, q) for ``cells`` cells in d dimensions.
 
-    ``beta`` the viscosity ratio (> 0); ``unloading`` None for Kelvin-Voigt,
+    ``beta`` the viscosity ratio (> 0, or 0: the elastic case, Hertz alone,
+    whose stresses are f(phi) at the nodes); ``unloading`` None for Kelvin-Voigt,
     else the hysteretic law's ratio u (viscosity u beta while dilating).
     Set ``alpha`` (the injection rate) before calling; ``calls`` counts the
     right-hand sides and ``solves`` the tridiagonal solves."""
@@ -201,7 +202,9 @@ class Peer:
         return diags([np.ones(m - 1), np.ones(m), np.ones(m - 1)], [-1, 0, 1])
 
     def rates(self, q) -> np.ndarray:
-        """Dphi_i/Dt at q, from the law: (sigma_i - f_i) / B_i."""
+        """Dphi_i/Dt at q, from the law: (sigma_i - f_i) / B_i (beta > 0)."""
+        if self.beta == 0:
+            raise ValueError("the elastic case's rates do not follow from its stresses")
         sig = self.stresses(q)
         return (sig - self.f) / (self.beta * self.factor)
 

@@ -32,8 +32,7 @@ until a grid's cheapest time is twice the best so far. A candidate's time is
 the fastest of 3 runs. The winners of a case and target are then timed side
 by side, ROUNDS rounds interleaved, and the median of each counts.
 
-a_ref: the peer (DOP853, rtol 1e-12, stretching 2; BDF at rtol 1e-10 on the
-elastic case, whose stiffness explicit methods cannot meet) at 1600 and 3200 nodes,
+a_ref (the elastic case apart, below): the peer (DOP853, rtol 1e-12, stretching 2) at 1600 and 3200 nodes,
 Richardson-extrapolated for its second order; its error is estimated from
 the extrapolation from 800 and 1600. (Finer grids or tighter rtols do not
 help: at 6400 nodes round-off in the stress solve, whose condition grows as
@@ -42,10 +41,19 @@ n^2, costs DOP853 steps at rtol 1e-12 and leaves about 1e-9 at 1e-11.) Checked a
 discretisation, another integrator, another code). Both are cached in
 benchmarks/.cache/ (key: the case, the peer's source, the settings);
 --fresh recomputes them.
+On the elastic case the peer cannot reach that accuracy (its BDF, the
+only method that meets the stiffness, underflows its step at rtol 1e-9 and
+takes 105 s at 800 nodes and rtol 1e-10), so there a_ref is porolines' IDA
+at 1600 and 3200 cells, extrapolated, and the check is the peer's BDF at
+rtol 1e-10 from 200, 400 and 800 nodes (Spec.anchor, Spec.peer_nodes):
+independent code and another integrator, but porolines is then graded
+against its own limit, by as much as that check's difference.
 
-A full run takes about 1.5 minutes on this machine (1 minute with the
-references cached); --quick (a ladder of ratio 2, rtols by decades, 3
-rounds) 1 minute (30 s cached). --verbose prints every run of the search.
+A full run takes about 9.5 minutes on this machine with the references
+cached (40 s of it for the first three cases, the rest for the elastic one,
+whose peer runs on BDF; computing the references adds about 5 minutes);
+--cases picks some; --quick (a ladder of ratio 2, rtols by decades, 3
+rounds) is shorter. --verbose prints every run of the search.
 """
 
 import argparse
@@ -349,7 +357,9 @@ def side_by_side(entries: list, rounds: int) -> list[float]:
 # -- one case ------------------------------------------------------------------------
 
 def best_grading(problem: Problem, a_ref: np.ndarray) -> tuple[float, str]:
-    """The peer's stretching with the smallest error at 400 nodes (DOP853, rtol 1e-10)."""
+    """The peer's stretching with the smallest error at 400 nodes (the
+    case's reference method at 100 times its rtol; a grading that fails
+    is reported, not used)."""
     method, rtol = problem.spec.reference
     errors = {}
     for p in P_TRIED:

@@ -1,6 +1,8 @@
 """The discretisation's structure: Jacobian pattern and grouped difference
 quotients against a dense Jacobian, the linear invariant, the grid."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -203,7 +205,7 @@ def test_the_stress_by_the_laws_kernels_is_the_laws_own(law, parameters):
     beta = 0.0 if parameters is None else 5.0
     disc = Discretisation(Grid.graded(16, 1.5), porolines.create_law(law, parameters, beta=beta),
                           A0, ALPHA)
-    kernels, _ = lawkernels.checked_kernels(disc.law, None, -0.51 / 0.49)
+    kernels = lawkernels.stress_kernels(disc.law, -0.51 / 0.49)
     assert kernels is not None
     if disc.branch is not None:
         disc.branch = (np.arange(16) % 3 == 0)[None, :]
@@ -213,6 +215,11 @@ def test_the_stress_by_the_laws_kernels_is_the_laws_own(law, parameters):
     disc.residual(0.0, batch_y, batch_yp, by_methods)
     disc.law_kernels = kernels
     by_kernels = np.empty_like(batch_y)
+
+    def not_called(*args):
+        raise AssertionError("the law's stress method was called")
+
+    disc.law.stress = not_called  # the kernels' path, not the methods' fallback
     disc.residual(0.0, batch_y, batch_yp, by_kernels)
     disc.residual(0.0, y, yp, one)
     scale = np.abs(by_methods).max()
@@ -246,3 +253,38 @@ def test_the_end_events_of_a_dae_state(geometry):
         expected = [abs(da_dt) - 1e-4, (a - 0.05) / 0.05 - 0.1, phi.min() - zero_porosity(0.51),
                     RIM - a]
         assert values == pytest.approx(expected, rel=1e-12, abs=1e-15)
+        unknown = Events(disc, 1e-4, 0.1, None, 1e-6, 1e-9)  # no porosity: no zero porosity
+        unknown(0.0, y, yp, values)
+        assert values[2] == 1.0
+    y[0] = np.nan  # a cell that is not finite reaches the limit's check as NaN
+    events(0.0, y, yp, values)
+    assert np.isnan(values[2])
+
+
+def test_a_law_whose_stress_is_not_f_plus_b_rate_keeps_its_own_on_ida():
+    """A law may define viscosity (and kernels that match it) yet override
+    viscous: its stress is then not f + B rate, and IDA must not take it
+    so from the kernels (lawkernels.stress_kernels gives None), nor may a
+    law whose kernels disagree with its methods stop IDA, which never
+    needs them."""
+    from porolines import lawkernels
+    from porolines.builtin.kelvin_voigt import KelvinVoigt
+
+    law = porolines.create_law("kelvin-voigt", beta=5.0)
+    assert lawkernels.stress_kernels(law, math.nan) is not None
+
+    class Clipped(KelvinVoigt):
+        def viscous(self, phi, rate, branch=None):
+            return np.clip(super().viscous(phi, rate), -0.01, 0.01)
+
+    clipped = Clipped(law.parameters, 5.0, law.spring)
+    clipped.name, clipped.origin = "clipped", "test"
+    assert lawkernels.stress_kernels(clipped, math.nan) is None
+
+    class Disagreeing(KelvinVoigt):
+        def viscosity(self, phi, branch=None):
+            return 2 * super().viscosity(phi)
+
+    disagreeing = Disagreeing(law.parameters, 5.0, law.spring)
+    disagreeing.name, disagreeing.origin = "disagreeing", "test"
+    assert lawkernels.stress_kernels(disagreeing, math.nan) is None

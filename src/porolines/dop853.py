@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "c57382274d43a5d6af02f49348d975e69cccfe764a2fde798a634b8570edcb5d"
+KERNEL_SOURCE = "8a96da6c6d647bacdcd4ef388dce518243080b29c6ce51d88ecad666d8217d6d"
 
 
 def kernel_digest() -> str:
@@ -297,7 +297,7 @@ def _dense_rk45(K, F, h, p):
 @njit(cache=CACHE, error_model="numpy")
 def dense_at(F, z_old, t_old, h, t, out):
     """The dense output of a step (t_old, t_old + h] at time t into out
-    (scipy's Dop853DenseOutput)."""
+    (scipy's Dop853DenseOutput; ``out`` must not be ``z_old``)."""
     x = (t - t_old) / h
     rows, n = F.shape[0], z_old.size
     out[:] = 0.0

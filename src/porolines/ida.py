@@ -41,7 +41,7 @@ class IDAIntegrator(PhaseRunner):
         super().__init__(sim, sink, progress, stop)
         disc = self.disc
         if disc.law.rate_dependent and disc.law.linear_in_rate:  # f + B rate, compiled if it can be
-            disc.law_kernels = lawkernels.checked_kernels(disc.law, None, self.events.phi_zero)[0]
+            disc.law_kernels = lawkernels.stress_kernels(disc.law, self.events.phi_zero)
         self.jacobian = GroupedJacobian(
             self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
             exact=(disc.stress_jacobian, *disc.stress_block()),

@@ -28,9 +28,9 @@ a phase; :func:`dae_end_events` for a DAE state), :func:`switch_margins`
 tolerance).
 
 The equations are those of :mod:`porolines.residual` (its module docstring
-and :meth:`Discretisation.stencil`, :meth:`Discretisation.volume_rates`,
-:meth:`Discretisation.area_rate`), written out cell by cell: tests compare
-the two to round-off. States come in batches of K, shape (K, N + 1): one
+and :meth:`Discretisation.stencil`, :meth:`Discretisation.area_rate`),
+written out cell by cell: tests compare the two to round-off, and the
+DAE's kernels to the docstring's equations written out in numpy. States come in batches of K, shape (K, N + 1): one
 state is a batch of one.
 
 The system is solved without pivoting, by elimination from both ends to
@@ -397,7 +397,9 @@ def dae_end_events(y, area_rate, a0, d, faces, v0, porosity_known, steady_tolera
         inner = faces[0] + a * (1.0 - faces[0])
         for i in range(n):
             outer = faces[i + 1] + a * (1.0 - faces[i + 1])
-            min_phi = min(min_phi, v0[i] * y[2 * i] / cell_volume(inner, outer, d))
+            phi = v0[i] * y[2 * i] / cell_volume(inner, outer, d)
+            if phi < min_phi or phi != phi:  # a NaN stays, as numpy's min keeps it
+                min_phi = phi
             inner = outer
     end_events(a, da_dt, min_phi, a0, steady_tolerance, steady_on, closed_fraction, closed_on,
                phi_zero, rim, values)

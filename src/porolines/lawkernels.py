@@ -185,13 +185,56 @@ def checked_kernels(law, permeability, phi_zero: float) -> tuple:
     zero porosity (NaN where the packing's porosity is not known: from
     -1), to 0.5. Returns (kernels or None, relative or None)."""
     compiled, relative_form = kernels(law), relative(permeability)
-    floor = -1.0 if math.isnan(phi_zero) else phi_zero
-    reached = np.linspace(0.999 * floor, 0.5, 301)
+    reached = _reached(phi_zero)
     if compiled is not None:
         check(law, compiled, reached)
     if relative_form is not None and permeability is not None:
         check_relative(permeability, relative_form, reached)
     return compiled, relative_form
+
+
+def _reached(phi_zero: float) -> np.ndarray:
+    """The porosity changes a run can reach, from just above ``phi_zero``
+    (NaN: -1) to 0.5, where the compiled forms are checked (301,)."""
+    floor = -1.0 if math.isnan(phi_zero) else phi_zero
+    return np.linspace(0.999 * floor, 0.5, 301)
+
+
+def _branches(switches: int, size: int) -> list:
+    """Branch tables (switches, size) that give every point of ``size``
+    both branches of each switch: every combination along the points
+    (with 2^switches points or more), then its complement; [None] without
+    switches."""
+    held = (np.arange(size)[None, :] >> np.arange(switches)[:, None]) & 1 == 1
+    return [held, ~held] if switches else [None]
+
+
+def stress_kernels(law, phi_zero: float) -> tuple | None:
+    """The compiled kernels of a law linear in the rate (:func:`kernels`),
+    for IDA to take its stress as f + B rate, where they agree with the
+    law's methods (:func:`checked_kernels`) and its ``stress`` is that f + B
+    rate (a law may override ``stress`` or ``viscous``) over the porosity
+    changes a run reaches, at rates of both signs, on every combination of
+    branches; else None: the law's own methods serve, as they always can."""
+    try:
+        compiled, _ = checked_kernels(law, None, phi_zero)
+    except LawError:
+        return None
+    if compiled is None:
+        return None
+    (elastic, p_elastic), (viscosity, p_viscosity), _ = compiled
+    phi = _reached(phi_zero)
+    rate = np.linspace(-1.0, 1.0, phi.size)
+    f, b = np.empty_like(phi), np.empty_like(phi)
+    elastic(phi, p_elastic, f)
+    for branch in _branches(law.active_switches, phi.size):
+        table = np.zeros((0, phi.size)) if branch is None else branch.astype(float)
+        viscosity(phi, f, table, p_viscosity, b)
+        method = np.asarray(law.stress(phi, rate) if branch is None else
+                            law.stress(phi, rate, branch), dtype=float)
+        if not _agree(f + b * rate, method).all():
+            return None
+    return compiled
 
 
 def check(law, compiled, phi: np.ndarray) -> None:
@@ -207,12 +250,7 @@ def check(law, compiled, phi: np.ndarray) -> None:
     f, b = np.empty_like(phi), np.empty_like(phi)
     elastic(phi, p_elastic, f)
     compared = [("elastic", f, law.elastic(phi))]
-    # switch j holds where bit j of the index along phi is set: every combination
-    # of branches along phi (with 2^switches points or more), then its
-    # complement, so that every phi sees both branches of each switch
-    held = (np.arange(phi.size)[None, :] >> np.arange(switches)[:, None]) & 1 == 1
-    branches = [held, ~held] if switches else [None]
-    for branch in branches:
+    for branch in _branches(switches, phi.size):  # switch j holds where bit j of the index is set
         table = np.zeros((0, phi.size)) if branch is None else branch.astype(float)
         viscosity(phi, f, table, p_viscosity, b)
         method = law.viscosity(phi) if branch is None else law.viscosity(phi, branch)
@@ -226,12 +264,19 @@ def check(law, compiled, phi: np.ndarray) -> None:
         _compare(law, name, kernel, method, phi)
 
 
+def _agree(kernel: np.ndarray, method) -> np.ndarray:
+    """Where a kernel's values agree with a method's: within AGREEMENT of
+    them relatively (of 1 below 1), equal, or both NaN."""
+    method = np.asarray(method, dtype=float)
+    close = np.abs(kernel - method) <= AGREEMENT * np.maximum(1.0, np.abs(method))
+    return close | (kernel == method) | (np.isnan(kernel) & np.isnan(method))
+
+
 def _compare(law, name: str, kernel: np.ndarray, method, phi: np.ndarray) -> None:
     """LawError naming ``law`` where its ``name`` kernel's values differ
     from its method's (flat, in turn along phi) by more than AGREEMENT."""
     method = np.asarray(method, dtype=float)
-    close = np.abs(kernel - method) <= AGREEMENT * np.maximum(1.0, np.abs(method))
-    bad = ~(close | (kernel == method) | (np.isnan(kernel) & np.isnan(method)))
+    bad = ~_agree(kernel, method)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         kind = "permeability law" if name == "relative" else "law"

@@ -9,7 +9,7 @@ B(phi) rate. So the stresses solve one tridiagonal linear system,
     (I - diag(B) R) sigma = f(phi) + B c,
 
 and the rates of x and A follow from the same cell balances and wall
-condition as in the DAE (:meth:`Discretisation.volume_rates`,
+condition as in the DAE (:func:`porolines.kernel.volume_rates`,
 :meth:`Discretisation.area_rate`): this is the same semi-discretisation,
 not another one. The arithmetic is compiled (:mod:`porolines.kernel`); the
 law is called once per evaluation, with arrays. With beta > 0 the reduced

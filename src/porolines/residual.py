@@ -42,7 +42,7 @@ Equations (dimensionless; r in units of b, t in units of T_pe):
 Every term uses one discrete stress gradient g_j at the faces, through the
 flux s_j g_j = c_j (sigma_j - sigma_{j-1}) between the centres rho_{j-1}
 and rho_j on either side of face j, with the conductance c_j = 1 /
-integral dr / s(r) between them (:meth:`Kinematics.conductances`): exact
+integral dr / s(r) between them (:func:`porolines.kernel.conductance`): exact
 where that flux is uniform, as it is in a steady state, whose stresses at
 the centres are then exact (against 1 / c_j = (rho_j - rho_{j-1}) / s_j,
 this cuts the grid's error constant of the cavity radius 1.8-3.7x on the
@@ -99,7 +99,7 @@ class State:
     sigma: np.ndarray
     phi_face: np.ndarray  # phi at the interior faces
     gradient: np.ndarray  # d(sigma)/dr at the faces
-    conductances: np.ndarray  # of the faces j < N, (..., N) (Kinematics.conductances)
+    conductances: np.ndarray  # c_j of the faces j < N, (..., N) (the wall's 0 at an impermeable piston)
     dx_dt: np.ndarray  # the cells' volume rates from their balances, (..., N)
     rate: np.ndarray  # the material rate Dphi/Dt over each cell, (..., N)
     xi_centres: np.ndarray  # of the grid, (N,)
@@ -203,13 +203,14 @@ class Kinematics:
                             volumes, phi, phi_face)
         if kappa is None:
             k_faces, k_rim = self._ones(k)
-        else:
+        else:  # kappa may give them in the batch's shape, (..., N - 1) and (...,)
             at_faces, at_rim = kappa(phi_face, phi)
-            k_faces = np.ascontiguousarray(np.broadcast_to(at_faces, (k, n - 1)), dtype=float)
-            k_rim = np.ascontiguousarray(np.broadcast_to(at_rim, (k,)), dtype=float)
+            k_faces = np.ascontiguousarray(np.broadcast_to(
+                np.reshape(at_faces, (-1, n - 1)), (k, n - 1)), dtype=float)
+            k_rim = np.ascontiguousarray(np.broadcast_to(np.ravel(at_rim), (k,)), dtype=float)
         rates = (np.full(k, float(alpha)) if np.ndim(alpha) == 0
-                 else np.ascontiguousarray(alpha, dtype=float).reshape(k))
-        area_rate = np.ascontiguousarray(yp[..., -1], dtype=float).reshape(k)
+                 else np.broadcast_to(np.asarray(alpha, dtype=float), shape).reshape(k))
+        area_rate = np.broadcast_to(np.asarray(yp, dtype=float)[..., -1], shape).reshape(k)
         kernel.dae_fluxes(flat, area_rate, rates, k_faces, k_rim, self.a0, self.d, g.wall,
                           g.one_minus_xi, g.centres, g.spacings, g.v0, a, r_f, volumes, phi,
                           phi_face, da_dt, conductances, gradient, rv, dx_dt, rate,
@@ -229,36 +230,11 @@ class Kinematics:
             self._unit = np.ones((k, self.grid.cells - 1)), np.ones(k)
         return self._unit
 
-    def conductances(self, a) -> np.ndarray:
-        """The conductances c_j of the faces j < N for cavity radii a (...,),
-        shape (..., N): the flux s_j (dsigma/dr)_j through face j per unit of
-        the stress difference across it (constant permeability), exact for
-        a flux uniform from the centre before the face to the one after
-        (:meth:`porolines.geometry.Geometry.conductance`; the wall's from
-        r = a to the first centre, 0 at an impermeable piston). So a steady
-        state, whose flux is uniform, has exact stresses at the centres."""
-        a = np.asarray(a, dtype=float)[..., None]
-        xc, gap = self.grid.centres, 1 - a
-        c = np.empty(np.broadcast_shapes(a.shape, xc.shape))
-        c[..., 0] = 0.0 if self.piston == "impermeable" else self.wall_conductance(a[..., 0])
-        c[..., 1:] = self.geometry.conductance(a + gap * xc[:-1], gap * self._spacings)
-        return c
-
     def wall_conductance(self, a):
         """c_0 of an open wall (a fluid cavity, a drained piston): from r = a
         to the first centre rho_0, for cavity radii a, shape (...,)."""
         a = np.asarray(a, dtype=float)
         return self.geometry.conductance(a, (1 - a) * self.grid.centres[0])
-
-    def wall_stress(self, sigma: np.ndarray, alpha, a):
-        """sigma(a), shape (...,), of states with stresses ``sigma`` (..., N)
-        at rates alpha (...,) and radii a: 0 at a fluid cavity; at a drained
-        piston -P, the rim's stress (sigma_{N-1} - alpha / c_N with a
-        constant permeability, :meth:`rim_conductance`); an impermeable
-        piston has none (0: its face has no conductance, :meth:`conductances`)."""
-        if self.piston != "drained":
-            return 0.0
-        return sigma[..., -1] - alpha / self.rim_conductance(a)
 
     def rim_conductance(self, a):
         """c_N, the rim's conductance from the last cell's centre rho_{N-1}
