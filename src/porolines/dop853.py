@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "8a96da6c6d647bacdcd4ef388dce518243080b29c6ce51d88ecad666d8217d6d"
+KERNEL_SOURCE = "8a20a74aa64d0da5851d72c28bdad72b8a9e3e16fcb194876faf75e3760147b7"
 
 
 def kernel_digest() -> str:

@@ -65,10 +65,7 @@ def porosity(z, a0, d, faces, v0, face_weight, a, r_f, volumes, phi, phi_face):
     k_states, n = z.shape[0], z.shape[1] - 1
     for k in range(k_states):
         measure = z[k, n]
-        if d == 2:
-            ak = a0 * math.sqrt(measure) if measure > 0 else 0.0
-        else:
-            ak = a0 * measure ** (1.0 / d) if measure > 0 else 0.0
+        ak = radius(measure, a0, d) if measure > 0 else 0.0
         if not (0.0 < ak < 1.0):
             return k
         a[k] = ak
@@ -97,6 +94,20 @@ def cell_volume(inner, outer, d):
     if d == 2:
         return width * (outer + inner) / 2
     return width * (outer * outer + outer * inner + inner * inner) / 3
+
+
+@njit(cache=True, error_model="numpy")
+def radius(measure, a0, d):
+    """The cavity radius a = a0 A^(1/d) of the measure A = (a / a0)^d
+    (:meth:`porolines.residual.Kinematics.radius`, compiled; NaN for A < 0)."""
+    return a0 * math.sqrt(measure) if d == 2 else a0 * measure ** (1.0 / d)
+
+
+@njit(cache=True, error_model="numpy")
+def radius_rate(a, area_rate, a0, d):
+    """da/dt = a0^d A' / (d a^(d-1)) (:meth:`porolines.residual.Kinematics.radius_rate`,
+    compiled)."""
+    return a0**d * area_rate / (d * _area_factor(a, d))
 
 
 @njit(cache=True, error_model="numpy")
@@ -256,8 +267,7 @@ def dae_geometry(y, a0, d, faces, v0, face_weight, a, r_f, volumes, phi, phi_fac
     Newton iteration) gives NaN, as numpy would."""
     n = v0.size
     for k in range(y.shape[0]):
-        measure = y[k, 2 * n]
-        ak = a0 * math.sqrt(measure) if d == 2 else a0 * measure ** (1.0 / d)
+        ak = radius(y[k, 2 * n], a0, d)
         a[k] = ak
         for j in range(n + 1):
             r_f[k, j] = faces[j] + ak * (1.0 - faces[j])
@@ -295,7 +305,7 @@ def dae_fluxes(y, area_rate, alpha, k_faces, k_rim, a0, d, wall, one_minus_xi, c
         ak, gap, alpha_k = a[k], 1.0 - a[k], alpha[k]
         for j in range(n + 1):
             s_f[j] = _area_factor(r_f[k, j], d)
-        da_dt[k] = a0**d * area_rate[k] / (d * s_f[0])
+        da_dt[k] = radius_rate(ak, area_rate[k], a0, d)
         conductances[k, 0] = 0.0 if wall == 1 else conductance(ak, gap * centres[0], d)
         for j in range(1, n):
             conductances[k, j] = conductance(ak + gap * centres[j - 1], gap * dxc[j - 1], d)
@@ -388,9 +398,8 @@ def dae_end_events(y, area_rate, a0, d, faces, v0, porosity_known, steady_tolera
     (:func:`dae_geometry`'s, cell by cell; 1 unless ``porosity_known``:
     without a porosity there is no zero porosity to reach)."""
     n = v0.size
-    measure = y[2 * n]
-    a = a0 * math.sqrt(measure) if d == 2 else a0 * measure ** (1.0 / d)
-    da_dt = a0**d * area_rate / (d * _area_factor(a, d))
+    a = radius(y[2 * n], a0, d)
+    da_dt = radius_rate(a, area_rate, a0, d)
     min_phi = 1.0
     if porosity_known:
         min_phi = math.inf

@@ -57,7 +57,7 @@ class Events:
     def __init__(self, disc: Discretisation, steady_tolerance: float, closed_fraction: float,
                  porosity: float | None, rtol: float, atol: float):
         self.disc, self.tol, self.frac = disc, steady_tolerance, closed_fraction
-        self.porosity, self.rtol, self.atol = porosity, rtol, atol
+        self.rtol, self.atol = rtol, atol
         self.phi_zero = np.nan if porosity is None else zero_porosity(porosity)
         from .kernel import dae_end_events  # numba: only where a run starts
 

@@ -167,7 +167,7 @@ class Kinematics:
         # linear interpolation weights from centres to interior faces (independent of a)
         self._face_weight = (xi[1:-1] - xc[:-1]) / self._spacings
         self._constants = self.constants
-        self._unit = None  # k/k0 = 1, for the last batch size (:meth:`_ones`)
+        self._unit = {}  # k/k0 = 1, by batch size (:meth:`_ones`)
 
     @property
     def constants(self) -> GridConstants:
@@ -225,10 +225,14 @@ class Kinematics:
                      conductances, dx_dt, rate, self.grid.centres, self.geometry, alpha)
 
     def _ones(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """k/k0 = 1 at the interior faces (k, N - 1) and the last cell (k,)."""
-        if self._unit is None or self._unit[1].size != k:
-            self._unit = np.ones((k, self.grid.cells - 1)), np.ones(k)
-        return self._unit
+        """k/k0 = 1 at the interior faces (k, N - 1) and the last cell (k,),
+        kept for the small batches a residual and its Jacobian repeat."""
+        if k in self._unit:
+            return self._unit[k]
+        ones = np.ones((k, self.grid.cells - 1)), np.ones(k)
+        if k <= 64:
+            self._unit[k] = ones
+        return ones
 
     def wall_conductance(self, a):
         """c_0 of an open wall (a fluid cavity, a drained piston): from r = a
@@ -277,8 +281,8 @@ class Discretisation(Kinematics):
         self.permeability = None if permeability is None or permeability.constant else permeability
         switches = law.active_switches
         self.branch = np.zeros((switches, grid.cells), bool) if switches else None
-        # the law's compiled kernels, where an integrator has checked them
-        # (porolines.lawkernels.checked_kernels) and the law is linear in the rate
+        # the law's compiled kernels, where IDA found that they give its stress
+        # as f + B rate (porolines.lawkernels.stress_kernels)
         self.law_kernels = None
 
     @property
@@ -496,7 +500,7 @@ class Discretisation(Kinematics):
         """The law's stress (..., N), on ``branch`` (default: the current
         branches) if it has kinks: by its compiled kernels, f + B rate, where
         :attr:`law_kernels` holds them (checked against the law's methods
-        first), else, or where they give a value that is not finite, by its
+        and its stress first), else, or where they give a value that is not finite, by its
         methods (which name the value)."""
         if self.law_kernels is not None:
             sigma = self._compiled_stress(phi, rate, self.branch if branch is None else branch)
