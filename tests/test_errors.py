@@ -158,27 +158,44 @@ def test_a_phase_too_short_to_tell_from_its_start_ends_there(integrator):
     assert sol.phases[1].start == sol.phases[1].end == pytest.approx(90.0)
 
 
-def test_ida_failure_is_a_solver_error(monkeypatch):
-    """When IDA itself fails (here made to fail at its 250th step, as it does
-    on error-test or convergence failures), porolines says so with the phase
-    and the time, and keeps what was computed."""
+@pytest.mark.parametrize("through", ["C API", "scikit-sundae"])
+def test_ida_failure_is_a_solver_error(monkeypatch, through):
+    """When IDA itself fails (here made to fail at a call in the first
+    phase, as it does on error-test or convergence failures), porolines
+    says so with the phase and the time, and keeps what was computed: IDA
+    driven through its C API (porolines.sundials), a call per output, or,
+    where that cannot be, through scikit-sundae's step, a call per step."""
     import sksundae
 
-    class FailingIDA(sksundae.ida.IDA):
-        calls = 0
+    from porolines import sundials
 
-        def step(self, *args, **kwargs):
-            result = super().step(*args, **kwargs)
-            FailingIDA.calls += 1
-            if FailingIDA.calls < 250:
-                return result
-            return type("Failed", (), dict(success=False, t=result.t, status=-3,
-                                           message="error test failed repeatedly"))()
+    calls, failing_call = [0], {"C API": 20, "scikit-sundae": 250}[through]
+    if through == "C API":
+        solve = sundials.Direct.solve
 
-    monkeypatch.setattr(sksundae.ida, "IDA", FailingIDA)
+        def failing(self, t):
+            flag, reached = solve(self, t)
+            calls[0] += 1
+            return (flag, reached) if calls[0] < failing_call else (-3, reached)
+
+        monkeypatch.setattr(sundials.Direct, "solve", failing)
+    else:
+        class FailingIDA(sksundae.ida.IDA):
+            def step(self, *args, **kwargs):
+                result = super().step(*args, **kwargs)
+                calls[0] += 1
+                if calls[0] < failing_call:
+                    return result
+                return type("Failed", (), dict(success=False, t=result.t, status=-3,
+                                               message="error test failed repeatedly"))()
+
+        monkeypatch.setattr(sksundae.ida, "IDA", FailingIDA)
+        monkeypatch.setattr(sundials.Direct, "of", classmethod(lambda cls, *args: None))
     case = dimensionless_case(q16_phases(), beta=5.0, integrator="ida")
-    with pytest.raises(SolverError, match="IDA failed: error test failed repeatedly") as info:
+    with pytest.raises(SolverError, match="IDA failed: Error tests failed too many times"
+                       if through == "C API" else "IDA failed: error test failed") as info:
         porolines.solve(case)
+    assert calls[0] == failing_call
     assert info.value.phase == "injection" and 0 < info.value.time < 90.0
     kept = info.value.solution
     assert len(kept) > 1 and kept["time"][-1] <= info.value.time

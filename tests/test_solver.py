@@ -384,3 +384,132 @@ def test_a_case_with_overrides_pickles_with_its_text():
     case = load_case(CASES / "q16.yaml", ["numerics.cells=40"])
     again = pickle.loads(pickle.dumps(case))
     assert "cells: 40" in again.as_yaml() and again.numerics.cells == 40
+
+
+@pytest.mark.parametrize("case", [
+    dimensionless_case([dict(rate=ALPHA / (1 + k % 2), duration=20 / 3) for k in range(6)]
+                       + [dict(rate=0.0, duration=20.0)], beta=5.0, law="hysteretic",
+                       law_parameters=dict(unloading=0.2), integrator="ida", cells=40,
+                       output_interval=1.0),
+    dimensionless_case([dict(rate=ALPHA, duration=20.0), dict(rate=0.0, until=["closed"])],
+                       events=dict(closed_fraction=3.0), integrator="ida", cells=40,
+                       output_interval=2.5),
+    dimensionless_case([dict(pressure=0.05, duration=10.0)], beta=1.0, integrator="ida",
+                       cells=40, permeability="kozeny-carman", porosity=0.4),
+], ids=["switches", "closed event, elastic", "pressure, permeability"])
+def test_ida_through_its_c_api_takes_the_steps_of_ida_through_scikit_sundae(case, monkeypatch):
+    """IDA in its own loop from output to output (porolines.sundials, the
+    default) and IDA stepped from Python through scikit-sundae, one step
+    per call (where the C API cannot be reached): the same steps, roots,
+    switches and outputs, and IDA's own step count equals the count of
+    the steps taken one by one."""
+    from porolines import sundials
+
+    direct = porolines.solve(case)
+    monkeypatch.setattr(sundials.Direct, "of", classmethod(lambda cls, *args: None))
+    stepped = porolines.solve(case)
+    assert direct.stats["steps"] == stepped.stats["steps"] > 50
+    assert direct.stats["switches"] == stepped.stats["switches"]
+    if case.law.name == "hysteretic":
+        assert direct.stats["switches"] >= 2  # located inside the phases
+    assert [p.reason for p in direct.phases] == [p.reason for p in stepped.phases]
+    np.testing.assert_array_equal(direct["time"], stepped["time"])
+    np.testing.assert_allclose(direct["cavity radius"], stepped["cavity radius"],
+                               rtol=1e-13, atol=0)
+
+
+def both_ways(monkeypatch, run):
+    """``run()`` with IDA through its C API, then through scikit-sundae's
+    step (porolines.sundials.Direct made unavailable): both results."""
+    from porolines import sundials
+
+    direct = run()
+    with monkeypatch.context() as patch:
+        patch.setattr(sundials.Direct, "of", classmethod(lambda cls, *args: None))
+        stepped = run()
+    return direct, stepped
+
+
+def test_ida_caps_the_steps_between_outputs_across_switches(monkeypatch):
+    """max_steps_per_output counts IDA's steps since the last output through
+    the restarts at the law's switches: 100 steps, then the error, at the
+    same step both ways (the C API's max_num_steps is what is left)."""
+    from porolines.errors import SolverError
+
+    law = dict(law="hysteretic", law_parameters=dict(unloading=0.2), integrator="ida",
+               cells=40, output_interval=1000.0)
+    fast, slow = dict(rate=4 * ALPHA, duration=3), dict(rate=ALPHA / 4, duration=300)
+    first = porolines.solve(dimensionless_case([fast], beta=5.0, **law))
+    case = dimensionless_case([fast, slow], beta=5.0, max_steps_per_output=100, **law)
+
+    def run():
+        with pytest.raises(SolverError, match="more than 100 steps without reaching") as info:
+            porolines.solve(case, restart=first)
+        return info.value
+
+    direct, stepped = both_ways(monkeypatch, run)
+    assert direct.stats["steps"] == stepped.stats["steps"] == 101
+    assert direct.stats["switches"] == stepped.stats["switches"] >= 2
+    assert direct.time == stepped.time
+
+
+def test_ida_hears_a_stop_within_a_step(monkeypatch):
+    """A stop asked for inside an output interval (here once IDA's residual
+    has reached t = 20 T_pe, between outputs 45 T_pe apart) ends the run
+    within the step where it was asked, both ways; what came before is kept."""
+    from porolines import ida
+    from porolines.errors import SolverError
+    from porolines.simulation import Simulation
+
+    case = dimensionless_case(q16_phases(), beta=5.0, integrator="ida", cells=40,
+                              output_interval=45.0)
+    reached = [0.0]
+    residual = ida.IDAIntegrator._residual
+
+    def watched(self, t, y, yp, res):
+        reached[0] = max(reached[0], t)
+        residual(self, t, y, yp, res)
+
+    monkeypatch.setattr(ida.IDAIntegrator, "_residual", watched)
+
+    def run():
+        reached[0] = 0.0
+        with pytest.raises(SolverError) as info:
+            Simulation(case).solve(stop=lambda: reached[0] > 20.0)
+        return info.value
+
+    direct, stepped = both_ways(monkeypatch, run)
+    assert direct.reason == stepped.reason == "interrupted"
+    assert abs(direct.stats["steps"] - stepped.stats["steps"]) <= 1
+    assert 20.0 < direct.time < 20.5 and 20.0 < stepped.time < 20.5
+    assert list(direct.solution["time"]) == list(stepped.solution["time"]) == [0.0]
+
+
+def test_ida_counts_the_steps_before_a_law_fails_in_its_residual(monkeypatch):
+    """A law's error raised in IDA's residual comes out as the run's error,
+    with IDA's steps up to it counted, both ways."""
+    from porolines.errors import LawError, SolverError
+    from porolines.residual import Discretisation
+
+    case = dimensionless_case(q16_phases(), beta=5.0, integrator="ida", cells=40,
+                              output_interval=45.0)
+    residual = Discretisation.residual
+    calls = [0]
+
+    def failing(self, t, y, yp, res):
+        calls[0] += 1
+        if calls[0] == 400:
+            raise LawError("law 'x' failed here")
+        residual(self, t, y, yp, res)
+
+    monkeypatch.setattr(Discretisation, "residual", failing)
+
+    def run():
+        calls[0] = 0
+        with pytest.raises(SolverError, match="failed here") as info:
+            porolines.solve(case)
+        return info.value
+
+    direct, stepped = both_ways(monkeypatch, run)
+    assert direct.stats["steps"] == stepped.stats["steps"] > 100
+    assert direct.time == stepped.time

@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "8a20a74aa64d0da5851d72c28bdad72b8a9e3e16fcb194876faf75e3760147b7"
+KERNEL_SOURCE = "69cb84b680f9f1de001a0016ee8d7ea6a0663db0e079883a08d275421bf1b282"
 
 
 def kernel_digest() -> str:

@@ -4,19 +4,25 @@ viscous stress is not linear in the rate.
 
 Each phase restarts IDA from the state where the previous phase ended: a
 and phi carry over unchanged; the stresses, which are algebraic, and all
-rates are made consistent first (:mod:`porolines.consistent`). The loop
-advances one internal step at a time, so that steps are counted and capped
-per output interval; outputs at user times are interpolated by IDA,
-independent of its steps. The Jacobian is the exact stress block and
-grouped difference quotients for the rest (:mod:`porolines.jacobian`),
-solved by the sparse direct solver.
+rates are made consistent first (:mod:`porolines.consistent`). IDA runs
+its own loop from one output time to the next (its ``normal`` mode,
+through its C API: :mod:`porolines.sundials`), with at most
+``numerics.max_steps_per_output`` steps from one output to the next
+(IDA's max_num_steps, what is left of them after a restart), and stops at
+the roots of the events, and of one more that falls when the run is
+asked to stop (:class:`Interruptible`), so that an interrupt is heard
+within a step; outputs at user times are interpolated by IDA, independent
+of its steps, and IDA counts its steps. Where its C API cannot be
+reached, scikit-sundae steps it, one step per call, counted here. The Jacobian is
+the exact stress block and grouped difference quotients for the rest
+(:mod:`porolines.jacobian`), solved by the sparse direct solver.
 """
 
 import ctypes
 import math
 import os
 import warnings
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # bundled OpenMP busy-waits on few cores
 
@@ -24,6 +30,7 @@ import numpy as np  # noqa: E402
 import sksundae  # noqa: E402
 
 from . import lawkernels  # noqa: E402
+from .sundials import Direct  # noqa: E402
 from .jacobian import GroupedJacobian  # noqa: E402
 from .phases import Events, Failure, PhaseRunner, Sink  # noqa: E402
 
@@ -31,6 +38,35 @@ if TYPE_CHECKING:  # annotations only: the case imports the integrators' table
     from .case import PhaseSpec
 
 ROOT_RETURN = 2  # IDA_ROOT_RETURN
+TOO_MUCH_WORK = -1  # IDA_TOO_MUCH_WORK: max_num_steps taken before the output time
+
+
+class Step(NamedTuple):
+    """Where a call of IDA ended: its time, state (copies), IDA's flag, and
+    at a root which events fired (bool, one per event; else None)."""
+
+    t: float
+    y: np.ndarray
+    yp: np.ndarray
+    status: int
+    fired: np.ndarray | None
+
+
+class Interruptible:
+    """IDA's event functions for a run that may be asked to stop: the run's
+    (:class:`porolines.phases.Events`), then one that falls from 1 to -1
+    once ``stop()`` is true, so that IDA, in its own loop from output to
+    output, returns at the step where the stop was asked for."""
+
+    def __init__(self, events: Events, stop):
+        self.events, self.stop = events, stop
+        self.count = events.count + 1
+        self.direction = [*events.direction, -1]
+        self.terminal = [True] * self.count
+
+    def __call__(self, t, y, yp, values):
+        self.events(t, y, yp, values[:-1])
+        values[-1] = -1.0 if self.stop() else 1.0
 
 
 class IDAIntegrator(PhaseRunner):
@@ -41,7 +77,12 @@ class IDAIntegrator(PhaseRunner):
         super().__init__(sim, sink, progress, stop)
         disc = self.disc
         if disc.law.rate_dependent and disc.law.linear_in_rate:  # f + B rate, compiled if it can be
-            disc.law_kernels = lawkernels.stress_kernels(disc.law, self.events.phi_zero)
+            kernels = lawkernels.stress_kernels(disc.law, self.events.phi_zero)
+            relative = lawkernels.checked_relative(disc.permeability, self.events.phi_zero)
+            if kernels is not None and relative is not None:
+                disc.compile_residual(kernels, relative)
+            else:
+                disc.law_kernels = kernels
         self.jacobian = GroupedJacobian(
             self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
             exact=(disc.stress_jacobian, *disc.stress_block()),
@@ -49,6 +90,8 @@ class IDAIntegrator(PhaseRunner):
         self.atol = self.absolute_tolerance(disc.size)
         self.pattern = disc.sparsity()
         self.ida, self.stepped_once = None, False
+        self.direct, self.tstop = None, None  # IDA driven through its C API; the phase's end
+        self.ida_events = self.events if stop is None else Interruptible(self.events, stop)
 
     def _start(self, t, y, yp) -> None:
         """(Re)start IDA at (t, y, y'), a consistent state, with a new IDA
@@ -65,11 +108,18 @@ class IDAIntegrator(PhaseRunner):
                 self.ida = sksundae.ida.IDA(
                     self._residual, rtol=self.numerics.rtol, atol=self.atol,
                     max_order=self.numerics.max_order, linsolver="sparse",
+                    max_num_steps=self.numerics.max_steps_per_output,
                     sparsity=self.pattern, jacfn=self.jacobian,
-                    algebraic_idx=self.disc.algebraic, eventsfn=self.events,
-                    num_events=self.events.count)
+                    algebraic_idx=self.disc.algebraic, eventsfn=self.ida_events,
+                    num_events=self.ida_events.count)
             self.stepped_once = False
         self.ida.init_step(t, y, yp)
+        if self.direct is not None:
+            self.direct.close()
+        self.direct = Direct.of(self.ida, self.disc.size, self.ida_events.count)
+        if self.direct is not None and self.tstop is not None:
+            self.direct.stop_at(self.tstop)
+        self.ida_time = t  # where IDA's last step ended
 
     def close(self):
         """Free the IDA memory now: its callbacks refer back to this object,
@@ -77,6 +127,9 @@ class IDAIntegrator(PhaseRunner):
         that never completed a step cannot be freed without crashing: it is
         kept for the life of the process (a deliberate leak, after a run
         that failed at its first step)."""
+        if self.direct is not None:
+            self.direct.close()
+            self.direct = None
         if self.ida is not None and not self.stepped_once:
             ctypes.pythonapi.Py_IncRef(ctypes.py_object(self.ida))
         self.ida = None
@@ -97,51 +150,101 @@ class IDAIntegrator(PhaseRunner):
         self.disc.residual(t, y, yp, res)
 
     def _march(self, index: int, phase: "PhaseSpec", t0: float, y, yp, interval: float):
-        """IDA through phase ``index`` from the consistent (t0, y, y')."""
-        self._start(t0, y, yp)
+        """IDA through phase ``index`` from the consistent (t0, y, y'), from
+        one output time to the next (:meth:`_advance`)."""
         t_end = self.started + phase.duration
+        self.tstop = t_end if math.isfinite(t_end) else None
+        self._start(t0, y, yp)
         k_out = math.floor(t0 / interval + 1e-9) + 1  # outputs at k * interval
-        reached = t0
-        horizon = t_end if math.isfinite(t_end) else t0 + 1e12
         while True:
-            step = self._step(horizon, "onestep", t_end if math.isfinite(t_end) else None)
-            # here, after a step, where it is safe to stop (never before an
-            # IDA's first step: freeing one that never stepped crashes)
-            self.stepped()
-            if step.t > reached:  # else IDA returned its last step after an output
-                self.recorder.steps += 1
-                reached = step.t
-            for k in range(k_out, self.due(k_out, step.t, t_end, interval)):
-                out = self._step(k * interval, "normal")
-                self.emit(index, phase, out.t, out.y, out.yp)
-                k_out = k + 1
-            reason = "duration" if step.t >= t_end else None
+            output = k_out * interval < t_end  # else on to the phase's end
+            step = self._advance(k_out * interval if output else t_end)
             if step.status == ROOT_RETURN:
-                fired = self._fired(step)
+                if step.fired.size > self.events.count and step.fired[-1]:
+                    raise KeyboardInterrupt  # asked to stop (Interruptible)
+                fired = step.fired[:self.events.count]
                 reason = Events.reason(fired)
                 if reason is None:  # switches of a law with kinks
                     self._switch(step, fired[Events.ENDS:])
                     continue
-            if reason is not None:
                 return self._end(index, step.t, step.y, step.yp, reason)
-            self.check_stalled(step.t)
+            if not output:
+                return self._end(index, step.t, step.y, step.yp, "duration")
+            self.emit(index, phase, step.t, step.y, step.yp)
+            k_out += 1
 
-    @staticmethod
-    def _fired(step) -> np.ndarray:
-        """Which events a root return of IDA found (IDAGetRootInfo of its
-        last root). The record of roots lives as long as one IDA object,
-        and every root ends a phase or restarts IDA with a new one (a
-        switch), so the record stays one root long."""
-        return np.asarray(step.i_events[-1]) != 0
+    def _advance(self, t: float) -> Step:
+        """IDA from where it is to time t, or to the first root of the events
+        before it, or a :class:`Failure`: more than
+        ``numerics.max_steps_per_output`` steps since the last output
+        (counted across restarts), or IDA's own. In IDA's own loop through
+        its C API where it can be (:class:`porolines.sundials.Direct`), the
+        stop asked for before and after; else through scikit-sundae, one
+        step per call (:meth:`_one_step_at_a_time`)."""
+        if self.direct is None:
+            return self._one_step_at_a_time(t)
+        rec, cap = self.recorder, self.numerics.max_steps_per_output
+        self.ask_stop()
+        if rec.since_output > cap:  # spent already, before restarts (switches)
+            self.stalled(self.ida_time)
+        self.direct.limit(cap + 1 - rec.since_output)
+        before = self.direct.steps()
+        try:
+            flag, reached = self.direct.solve(t)
+        finally:  # also when a callback raised: those steps were taken
+            taken = self.direct.steps() - before
+            rec.steps += taken
+            rec.since_output += taken
+            self.stepped_once = self.stepped_once or before + taken > 0
+        self.ida_time = reached
+        if flag < 0:
+            self._failed(flag, reached)
+        self.ask_stop()
+        fired = self.direct.fired() if flag == ROOT_RETURN else None
+        return Step(reached, self.direct.y.copy(), self.direct.yp.copy(), flag, fired)
+
+    def _one_step_at_a_time(self, t: float) -> Step:
+        """:meth:`_advance` through scikit-sundae's ``step``: one step per
+        call, each counted and the stop asked for after each, then IDA's
+        interpolation to t."""
+        reached = self.ida_time
+        while True:
+            step = self._step(t, "onestep", self.tstop)
+            self.stepped()
+            if step.t > reached:  # else IDA returned its last step after an output
+                self.recorder.steps += 1
+                reached = step.t
+            if step.status == ROOT_RETURN or step.t >= t:
+                break
+            self.check_stalled(step.t)
+        self.ida_time = step.t
+        if step.status != ROOT_RETURN and step.t != t:
+            step = self._step(t, "normal")
+        # which events the root return found (IDAGetRootInfo of its last root: the
+        # record lives as long as one IDA object, and every root ends a phase or
+        # restarts IDA with a new one, a switch, so it stays one root long)
+        fired = np.asarray(step.i_events[-1]) != 0 if step.status == ROOT_RETURN else None
+        return Step(step.t, step.y, step.yp, step.status, fired)
+
+    def _failed(self, flag: int, t: float, message: str | None = None):
+        """Raise the :class:`Failure` of IDA's flag at time t (``message``:
+        scikit-sundae's, else from its table)."""
+        if flag == TOO_MUCH_WORK:
+            self.stalled(t)
+        if message is None:
+            from sksundae._cy_ida import IDAMESSAGES
+
+            message = IDAMESSAGES.get(flag, f"flag {flag}")
+        raise Failure(t, f"IDA failed: {message}")
 
     def _step(self, t, method, tstop=None):
-        """One call of IDA's step, its failures turned into :class:`Failure`."""
+        """One call of scikit-sundae's step, its failures turned into :class:`Failure`."""
         try:
             step = self.ida.step(t, method=method, tstop=tstop)
         except KeyError as exc:  # scikit-sundae has no message for some flags
             raise Failure(self.recorder.last_time, f"IDA failed with flag {exc.args[0]}") from None
         if not step.success:
-            raise Failure(step.t, f"IDA failed: {step.message}")
+            self._failed(step.status, step.t, step.message)
         self.stepped_once = True
         return step
 

@@ -18,8 +18,14 @@ For the DAE (IDA's residual and Jacobian, and the fields of every
 output), :func:`dae_geometry` and :func:`dae_fluxes` turn states y = (x_i,
 sigma_i, ..., A), their stresses given, into the same geometry, the
 discrete stress gradient, the fluxes and the rates; the law's stress is
-then taken in Python (any law, also one not linear in the rate). Both
-forms share :func:`conductance` and :func:`volume_rates`.
+then taken in Python (any law, also one not linear in the rate). For a
+law linear in the rate with compiled kernels, IDA's residual is
+:func:`dae_prepare` (the geometry), the law's kernels (f, B, k/k0), then
+:func:`dae_rows` (the injection rate, the fluxes and the residual's rows),
+and its stress block :func:`dae_stress_band`, on the arrays of one
+buffer (:func:`dae_fields`), each called through its compiled code
+(:func:`dae_entries`). Both forms share :func:`conductance`,
+:func:`volume_rates` and :func:`injection`.
 
 It also holds, compiled, the rules every integrator shares, called from
 the compiled march and from Python alike: :func:`end_events` (what ends
@@ -45,10 +51,11 @@ Compiled with ``cache=True``: only the first run after an install compiles
 (a few seconds); later processes load the machine code from __pycache__.
 """
 
+import functools
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 OK = -1  # status: every value finite
 SCRATCH = 10  # rows of the work array :func:`rates` is given
@@ -329,6 +336,215 @@ def dae_fluxes(y, area_rate, alpha, k_faces, k_rim, a0, d, wall, one_minus_xi, c
 
 
 @njit(cache=True, error_model="numpy")
+def injection(y, a, k_rim, a0, d, wall, centres, alpha, pressure, velocity):
+    """The injection rate alpha of one state y (2N + 1,) of the DAE, its
+    cavity radius ``a`` and k/k0 in its last cell ``k_rim``, under what a
+    phase holds (NaN where not held; ``wall`` coded as for :func:`rates`):
+    a held wall velocity V gives s(a) V at a fluid cavity or an impermeable
+    piston, and at a drained one the alpha of the load P for which s(a) V
+    = alpha + c_0 (sigma_0 + P) with alpha = c_N (P + sigma_{N-1}) (k = k0
+    there); a held pressure or load P gives (k/k0) c_N (P + sigma_{N-1}),
+    the rate at which the rim's stress is -P; else the rate ``alpha``.
+    The one place of this rule (:mod:`porolines.residual`'s docstring), for
+    IDA's compiled residual and :meth:`porolines.residual.Discretisation.injection_rate`."""
+    n = centres.size
+    gap = 1.0 - a
+    rim = conductance(a + gap * centres[n - 1], gap * (1.0 - centres[n - 1]), d)
+    if velocity == velocity:
+        swept = _area_factor(a, d) * velocity
+        if wall != 2:
+            return swept
+        wall_mobility = conductance(a, gap * centres[0], d)
+        load = (swept - rim * y[2 * n - 1] - wall_mobility * y[1]) / (rim + wall_mobility)
+        return rim * (load + y[2 * n - 1])
+    if pressure == pressure:
+        return k_rim * rim * (pressure + y[2 * n - 1])
+    return alpha
+
+
+@njit(cache=True, error_model="numpy")
+def injections(y, a, k_rim, a0, d, wall, centres, alpha, pressure, velocity, out):
+    """:func:`injection` of K states y (K, 2N + 1), radii a (K,) and k/k0
+    k_rim (K,), into out (K,)."""
+    for k in range(y.shape[0]):
+        out[k] = injection(y[k], a[k], k_rim[k], a0, d, wall, centres, alpha, pressure, velocity)
+
+
+# what IDA's compiled residual is given as constants: the port radius, the
+# dimension, the wall's code, what the phase holds (alpha, P, V: NaN where not held)
+DAE_A0, DAE_D, DAE_WALL, DAE_ALPHA, DAE_PRESSURE, DAE_VELOCITY = range(6)
+DAE_CONSTANTS = 6
+
+
+@njit(cache=True, error_model="numpy")
+def dae_sizes(k, n):
+    """The sizes of the arrays of :func:`dae_fields`, in their order."""
+    face, cell, inner = k * (n + 1), k * n, k * (n - 1)
+    return (face, face, face, cell, cell, cell, cell, cell, cell, cell, inner, inner,
+            k, k, k, k, k, k, n + 1)
+
+
+@njit(cache=True, error_model="numpy")
+def dae_fields(work, k, n):
+    """The arrays of IDA's compiled residual for k states of n cells, as
+    views of one buffer ``work`` (:func:`dae_work`): r_f, rv, the gradient
+    (k, n + 1); the volumes, phi, the conductances, dx/dt, the rates, f, B
+    (k, n); phi and k/k0 at the interior faces (k, n - 1); then a, da/dt,
+    alpha, A', k/k0 in the last cells, phi there (k,); a scratch row (n +
+    1,). The one place of their layout (Python takes its views of them
+    from here, for the law's kernels)."""
+    sizes = dae_sizes(k, n)
+    s = np.zeros(len(sizes) + 1, dtype=np.int64)
+    for i in range(len(sizes)):
+        s[i + 1] = s[i] + sizes[i]
+    face, cell, inner = (k, n + 1), (k, n), (k, n - 1)
+    w = work
+    return ((w[s[0]:s[1]].reshape(face), w[s[1]:s[2]].reshape(face),
+             w[s[2]:s[3]].reshape(face), w[s[3]:s[4]].reshape(cell), w[s[4]:s[5]].reshape(cell),
+             w[s[5]:s[6]].reshape(cell), w[s[6]:s[7]].reshape(cell), w[s[7]:s[8]].reshape(cell),
+             w[s[8]:s[9]].reshape(cell), w[s[9]:s[10]].reshape(cell),
+             w[s[10]:s[11]].reshape(inner), w[s[11]:s[12]].reshape(inner)),
+            (w[s[12]:s[13]], w[s[13]:s[14]], w[s[14]:s[15]], w[s[15]:s[16]], w[s[16]:s[17]],
+             w[s[17]:s[18]], w[s[18]:s[19]]))
+
+
+def dae_work(states: int, cells: int) -> tuple[np.ndarray, tuple]:
+    """The buffer of IDA's compiled residual for ``states`` states of
+    ``cells`` cells, and its arrays (:func:`dae_fields`); k/k0 is 1 until a
+    permeability law fills it."""
+    work = np.empty(sum(dae_sizes(states, cells)))
+    fields = dae_fields(work, states, cells)
+    fields[0][11][:] = 1.0  # k/k0 at the interior faces
+    fields[1][4][:] = 1.0  # and in the last cells
+    return work, fields
+
+
+@njit(cache=True, error_model="numpy")
+def dae_grid(grid):
+    """The grid's constants (faces, v0, face weights, 1 - xi, centres,
+    their spacings) of a buffer (6, N + 1) (:func:`dae_grid_buffer`)."""
+    n = grid.shape[1] - 1
+    return (grid[0], grid[1, :n], grid[2, :n - 1], grid[3], grid[4, :n], grid[5, :n - 1])
+
+
+def dae_grid_buffer(faces, v0, face_weight, one_minus_xi, centres, spacings) -> np.ndarray:
+    """The grid's constants in one buffer (6, N + 1), row by row, each row
+    from its start (:func:`dae_grid` reads them)."""
+    grid = np.zeros((6, faces.size))
+    for row, values in enumerate((faces, v0, face_weight, one_minus_xi, centres, spacings)):
+        grid[row, :values.size] = values
+    return grid
+
+
+@njit(cache=True, error_model="numpy")
+def dae_prepare(y, c, grid, work):
+    """The first half of IDA's compiled residual (:func:`dae_rows`): the
+    geometry and porosity of K states y (K, 2N + 1) (:func:`dae_geometry`),
+    and phi in their last cells, into ``work`` (:func:`dae_fields`), which
+    the law needs. ``c``: :data:`DAE_CONSTANTS`; ``grid``: the grid's
+    constants (:func:`dae_grid`)."""
+    faces, v0, face_weight, _, _, _ = dae_grid(grid)
+    n, k = v0.size, y.shape[0]
+    (r_f, _, _, volumes, phi, _, _, _, _, _, phi_face, _), (a, _, _, _, _, phi_last, _) = \
+        dae_fields(work, k, n)
+    dae_geometry(y, c[DAE_A0], int(c[DAE_D]), faces, v0, face_weight, a, r_f, volumes, phi,
+                 phi_face)
+    for i in range(k):
+        phi_last[i] = phi[i, n - 1]
+    return OK
+
+
+@njit(cache=True, error_model="numpy")
+def dae_rows(y, yp, c, grid, work, res):
+    """The second half of IDA's compiled residual: F(t, y, y') of K states
+    (K, 2N + 1) into res (K, 2N + 1), for a law whose stress is f(phi) +
+    B(phi) Dphi/Dt, after :func:`dae_prepare` and the law's kernels, which
+    filled f and B (K, N), and k/k0 at the interior faces (K, N - 1) and in
+    the last cells (K,) (1 for a constant permeability) in ``work``: the
+    injection rate (:func:`injection`), the fluxes and rates
+    (:func:`dae_fluxes`) and the rows of
+    :meth:`porolines.residual.Discretisation.residual`. Returns OK, or the
+    index of a state where k/k0 is not positive or the stress is not
+    finite (the caller's Python form names the culprit)."""
+    _, v0, _, one_minus_xi, centres, spacings = dae_grid(grid)
+    n, a0, d, wall = v0.size, c[DAE_A0], int(c[DAE_D]), int(c[DAE_WALL])
+    (r_f, rv, gradient, volumes, phi, conductances, dx_dt, rate, f, b, phi_face,
+     k_faces), (a, da_dt, alpha, area_rate, k_rim, _, scratch) = dae_fields(work, y.shape[0], n)
+    for k in range(y.shape[0]):
+        for j in range(n - 1):
+            if not k_faces[k, j] > 0.0:
+                return k
+        alpha[k] = injection(y[k], a[k], k_rim[k], a0, d, wall, centres, c[DAE_ALPHA],
+                             c[DAE_PRESSURE], c[DAE_VELOCITY])
+        area_rate[k] = yp[k, 2 * n]
+    dae_fluxes(y, area_rate, alpha, k_faces, k_rim, a0, d, wall, one_minus_xi, centres, spacings,
+               v0, a, r_f, volumes, phi, phi_face, da_dt, conductances, gradient, rv, dx_dt,
+               rate, scratch)
+    for k in range(y.shape[0]):
+        for i in range(n):
+            sigma = f[k, i] + b[k, i] * rate[k, i]
+            if not math.isfinite(sigma):
+                return k
+            res[k, 2 * i] = yp[k, 2 * i] - dx_dt[k, i]
+            res[k, 2 * i + 1] = y[k, 2 * i + 1] - sigma
+        res[k, 2 * n] = yp[k, 2 * n] - d * rv[k, 0] / a0**d
+    return OK
+
+
+@njit(cache=True, error_model="numpy")
+def dae_stress_band(c, grid, work, ab):
+    """d(stress rows)/d(sigma) of one state, after :func:`dae_rows` on it
+    (``work`` of one state), into ab (3, N) in banded storage (row 0:
+    entry (i, i + 1) at column i + 1; row 1: the diagonal; row 2: entry
+    (i + 1, i) at column i): I - diag(B) R, exact, R the tridiagonal map
+    from the stresses to the material rates, rate_i = C_i (m_{i+1}
+    (sigma_{i+1} - sigma_i) - m_i (sigma_i - sigma_{i-1})), C_i = (1 -
+    phi_i) / V_i, m_j = (k/k0)_j c_j (m_0 = c_0, the wall's; m_N = (k/k0)
+    c_N where the rim's stress is held, under a held pressure or load or
+    at a drained piston moved at a velocity, else 0), as
+    :meth:`porolines.residual.Discretisation.rate_coupling` gives it. The
+    columns of alpha's dependence on the stresses (a held pressure) lie
+    outside the band: the difference quotients take them."""
+    _, v0, _, _, centres, _ = dae_grid(grid)
+    n, d = v0.size, int(c[DAE_D])
+    (_, _, _, volumes, phi, conductances, _, _, _, b, _, k_faces), (a, _, _, _, k_rim, _, _) = \
+        dae_fields(work, 1, n)
+    m_rim = 0.0
+    if c[DAE_PRESSURE] == c[DAE_PRESSURE] or (
+            c[DAE_VELOCITY] == c[DAE_VELOCITY] and int(c[DAE_WALL]) == 2):
+        gap = 1.0 - a[0]
+        m_rim = k_rim[0] * conductance(a[0] + gap * centres[n - 1], gap * (1.0 - centres[n - 1]), d)
+    m_before = conductances[0, 0]
+    for i in range(n):
+        m_after = conductances[0, i + 1] * k_faces[0, i] if i < n - 1 else m_rim
+        scale = b[0, i] * (1.0 - phi[0, i]) / volumes[0, i]
+        ab[1, i] = 1.0 + scale * (m_before + m_after)
+        if i < n - 1:
+            ab[0, i + 1] = -scale * m_after
+        if i > 0:
+            ab[2, i - 1] = -scale * m_before
+        m_before = m_after
+    ab[0, 0] = 0.0
+    ab[2, n - 1] = 0.0
+
+
+@functools.cache
+def dae_entries():
+    """The compiled code of :func:`dae_prepare`, :func:`dae_rows` and
+    :func:`dae_stress_band` for their one signature (every array float64
+    and C-contiguous), called without numba's dispatch: compiled, or
+    loaded from numba's cache, when IDA first needs it."""
+    f1, f2 = types.float64[::1], types.float64[:, ::1]
+    entries = []
+    for function, signature in ((dae_prepare, types.int64(f2, f1, f2, f1)),
+                                (dae_rows, types.int64(f2, f2, f1, f2, f1, f2)),
+                                (dae_stress_band, types.void(f1, f2, f1, f2))):
+        function.compile(signature)
+        entries.append(function.overloads[signature.args].entry_point)
+    return tuple(entries)
+
+
+@njit(cache=True, error_model="numpy")
 def twisted_factor(low, up, inv_pivot):
     """The pivots of the tridiagonal matrix with rows -low_i, 1 + low_i +
     up_i, -up_i (columns i - 1, i, i + 1; low_0 and up_{N-1} on the
@@ -412,6 +628,21 @@ def dae_end_events(y, area_rate, a0, d, faces, v0, porosity_known, steady_tolera
             inner = outer
     end_events(a, da_dt, min_phi, a0, steady_tolerance, steady_on, closed_fraction, closed_on,
                phi_zero, rim, values)
+
+
+@functools.cache
+def dae_end_events_entry():
+    """:func:`dae_end_events`' compiled code for its one signature, called
+    without numba's dispatch (typing its 14 arguments at every call, once
+    per step of IDA, costs more than the arithmetic): y (2N + 1,), A', a0,
+    d, faces, v0, whether the porosity is known, the steady tolerance,
+    whether it is on, the closed fraction, whether it is on, phi at zero
+    porosity, the rim's limit, the values (4,)."""
+    f1, real, flag = types.float64[::1], types.float64, types.boolean
+    signature = types.void(f1, real, real, types.int64, f1, f1, flag, real, flag, real, flag,
+                           real, real, f1)
+    dae_end_events.compile(signature)
+    return dae_end_events.overloads[signature.args].entry_point
 
 
 @njit(cache=True, error_model="numpy")

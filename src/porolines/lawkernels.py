@@ -237,6 +237,21 @@ def stress_kernels(law, phi_zero: float) -> tuple | None:
     return compiled
 
 
+def checked_relative(permeability, phi_zero: float) -> tuple | None:
+    """The compiled k/k0 of ``permeability`` (:func:`relative`) where it
+    agrees with its method over the porosity changes a run reaches
+    (:func:`check_relative`), else None: for IDA, whose residual can always
+    take the law's method instead."""
+    form = relative(permeability)
+    if form is None or permeability is None or permeability.constant:
+        return form
+    try:
+        check_relative(permeability, form, _reached(phi_zero))
+    except LawError:
+        return None
+    return form
+
+
 def check(law, compiled, phi: np.ndarray) -> None:
     """Raise :class:`LawError` naming ``law`` if its ``compiled`` kernels
     (as :func:`kernels` gives them) differ from its ``elastic``,

@@ -56,14 +56,15 @@ class Events:
 
     def __init__(self, disc: Discretisation, steady_tolerance: float, closed_fraction: float,
                  porosity: float | None, rtol: float, atol: float):
-        self.disc, self.tol, self.frac = disc, steady_tolerance, closed_fraction
+        self.disc, self.tol, self.frac = disc, float(steady_tolerance), float(closed_fraction)
         self.rtol, self.atol = rtol, atol
-        self.phi_zero = np.nan if porosity is None else zero_porosity(porosity)
-        from .kernel import dae_end_events  # numba: only where a run starts
+        self.phi_zero = np.nan if porosity is None else float(zero_porosity(porosity))
+        from .kernel import dae_end_events_entry  # numba: only where a run starts
 
-        self._end_events = dae_end_events
+        self._end_events = dae_end_events_entry()
         g = disc.constants
-        self._grid = (disc.a0, disc.d, g.faces, g.v0, porosity is not None)
+        self._grid = (float(disc.a0), int(disc.d), np.ascontiguousarray(g.faces, dtype=float),
+                      np.ascontiguousarray(g.v0, dtype=float), porosity is not None)
         self.active = (False, False)
         switches = 0 if disc.branch is None else disc.branch.size
         self.count = self.ENDS + switches
@@ -71,8 +72,13 @@ class Events:
         self.terminal = [True] * self.count
 
     def __call__(self, t, y, yp, events):
-        self._end_events(y, float(yp[-1]), *self._grid, self.tol, self.active[0], self.frac,
-                         self.active[1], self.phi_zero, limits.RIM, events[:self.ENDS])
+        if not (events.dtype == np.float64 and events.flags.c_contiguous
+                and events.size == self.count):
+            raise ValueError(f"the events go into a contiguous float64 array of {self.count}")
+        steady, closed = self.active
+        self._end_events(np.ascontiguousarray(y, dtype=float), float(yp[-1]), *self._grid,
+                         self.tol, steady, self.frac, closed, self.phi_zero, limits.RIM,
+                         events if self.count == self.ENDS else events[:self.ENDS])
         if self.count > self.ENDS:
             events[self.ENDS:] = self.disc.branch_margins(y, self.rtol, self.atol).ravel()
 
@@ -185,17 +191,26 @@ class PhaseRunner:
         """Count one call of the integrator's step (advancing or not), and
         stop if asked to. Call :meth:`check_stalled` once the step's
         outputs are made."""
+        self.ask_stop()
+        self.recorder.since_output += 1
+
+    def ask_stop(self) -> None:
+        """Stop (KeyboardInterrupt) if the run has been asked to (``stop()``)."""
         if self.stop is not None and self.stop():
             raise KeyboardInterrupt
-        self.recorder.since_output += 1
 
     def check_stalled(self, t: float) -> None:
         """Fail if more steps than ``numerics.max_steps_per_output`` have
         passed without an output (a stalled integrator must not loop
         forever); the steps that made an output do not count."""
         if self.recorder.since_output > self.numerics.max_steps_per_output:
-            raise Failure(t, f"more than {self.numerics.max_steps_per_output} steps "
-                             "without reaching the next output time")
+            self.stalled(t)
+
+    def stalled(self, t: float):
+        """Fail at time t: more than ``numerics.max_steps_per_output`` steps
+        passed without an output."""
+        raise Failure(t, f"more than {self.numerics.max_steps_per_output} steps "
+                         "without reaching the next output time")
 
     def _ended_at_start(self, t, y, yp) -> str | None:
         """At a phase's start, the physical limits checked (:meth:`_check_limits`)

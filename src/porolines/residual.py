@@ -126,6 +126,24 @@ def rim_conductance(geometry: Geometry, a, xi_last: float):
     return geometry.conductance(a + (1 - a) * xi_last, (1 - a) * (1 - xi_last))
 
 
+def _plain(size: int, *arrays) -> bool:
+    """Whether ``arrays`` are all float64, C-contiguous and of one state or
+    a batch (K, ``size``) of one shape: what the compiled residual's code
+    takes as it is (it reads its arguments' memory as that, unchecked)."""
+    first = arrays[0]
+    return (1 <= first.ndim <= 2 and first.shape[-1] == size
+            and all(x.shape == first.shape and x.dtype == np.float64 and x.flags.c_contiguous
+                    for x in arrays))
+
+
+def _entry(dispatcher):
+    """The compiled code of a law's kernel (a numba dispatcher compiled for
+    one signature, :mod:`porolines.lawkernels`), called without numba's
+    dispatch."""
+    (result,) = dispatcher.overloads.values()
+    return result.entry_point
+
+
 WALLS = (None, "impermeable", "drained")  # the kernels' code of each wall (Kinematics.piston)
 
 
@@ -143,6 +161,26 @@ class GridConstants(NamedTuple):
     centres: np.ndarray
     spacings: np.ndarray
     wall: int
+
+
+class CompiledResidual(NamedTuple):
+    """IDA's residual compiled (:meth:`Discretisation.compile_residual`):
+    the compiled code of :func:`porolines.kernel.dae_prepare`,
+    :func:`porolines.kernel.dae_rows` and
+    :func:`porolines.kernel.dae_stress_band`; the law's kernels ((code,
+    params) of f, B and k/k0); the grid's constants; the kernels'
+    constants; their work arrays by batch size; where the held values
+    (alpha, P, V) start in the constants; the status that says all went well."""
+
+    prepare: object
+    rows: object
+    band: object
+    law: tuple
+    grid: tuple
+    constants: np.ndarray
+    works: dict
+    held: int
+    ok: int
 
 
 class Kinematics:
@@ -284,6 +322,7 @@ class Discretisation(Kinematics):
         # the law's compiled kernels, where IDA found that they give its stress
         # as f + B rate (porolines.lawkernels.stress_kernels)
         self.law_kernels = None
+        self._compiled = None  # the residual compiled whole (:meth:`compile_residual`)
 
     @property
     def held(self) -> tuple:
@@ -336,32 +375,23 @@ class Discretisation(Kinematics):
         """alpha of states y (..., 2N + 1): the phase's rate; under a held
         pressure or load the rate at which the rim's stress is -P (see the
         module docstring); under a held wall velocity V the rate at which
-        the wall moves at V. Shape (...,)."""
-        if self.velocity is not None:
-            return self._velocity_rate(y)
-        if self.pressure is None:
+        the wall moves at V (:func:`porolines.kernel.injection`, the one
+        place of this rule). Shape (...,)."""
+        if self.pressure is None and self.velocity is None:
             return self.alpha
-        a = self.radius(y)
-        phi_last = None
-        if self.permeability is not None:
-            a_ = np.asarray(a)[..., None]
-            last = self.geometry.volumes(a_ + (1 - a_) * self.grid.faces[-2:])[..., 0]
-            phi_last = self.v0[-1] * y[..., -3] / last
-        return self.rim_mobility(a, phi_last) * (self.pressure + y[..., -2])
+        from . import kernel  # numba: only where states are evaluated
 
-    def _velocity_rate(self, y: np.ndarray):
-        """alpha at which a piston moves at the held velocity V, states y
-        (..., 2N + 1) -> (...,): s(a) V at an impermeable piston; at a
-        drained one the load P for which s(a) V = alpha + m_0 (sigma_0 + P)
-        with alpha = m_N (P + sigma_{N-1}) (:meth:`_end_mobilities`), then
-        that alpha."""
-        a = self.radius(y)
-        swept = self.geometry.area_factor(a) * self.velocity
-        if self.piston != "drained":
-            return swept
-        m0, mn = self._end_mobilities(a)
-        load = (swept - mn * y[..., -2] - m0 * y[..., 1]) / (mn + m0)
-        return mn * (load + y[..., -2])
+        flat = np.ascontiguousarray(y, dtype=float).reshape(-1, y.shape[-1])
+        a = np.ascontiguousarray(self.radius(flat), dtype=float)
+        k_rim = np.ones(flat.shape[0])
+        if self.permeability is not None and self.velocity is None:
+            last = self.geometry.volumes(a[:, None] + (1 - a[:, None]) * self.grid.faces[-2:])
+            k_rim = np.ascontiguousarray(self.checked(
+                self.permeability.relative, self.v0[-1] * flat[:, -3] / last[:, 0]), dtype=float)
+        alpha = np.empty(flat.shape[0])
+        kernel.injections(flat, a, k_rim, self.a0, self.d, WALLS.index(self.piston),
+                          self.grid.centres, *self.kernel_held, alpha)
+        return float(alpha[0]) if y.ndim == 1 else alpha.reshape(y.shape[:-1])
 
     def _end_mobilities(self, a):
         """m_0, the wall face's conductance (:meth:`conductances`), and m_N
@@ -393,11 +423,90 @@ class Discretisation(Kinematics):
 
     def residual(self, t, y, yp, res):
         """Fill ``res`` with F(t, y, y'), shape (..., 2N + 1) like ``y``;
-        see the module docstring for the equations."""
+        see the module docstring for the equations. Compiled whole where
+        :meth:`compile_residual` made it so, for one state or a batch (K, 2N
+        + 1); by these methods where it was not, and where the compiled form
+        finds a stress that is not finite or a k/k0 that is not positive
+        (the law's methods then name it)."""
+        if self._compiled is not None and _plain(self.size, y, yp, res) and \
+                self._compiled_residual(y, yp, res):
+            return
         f = self.state(y, yp)
         res[..., 0:-1:2] = yp[..., 0:-1:2] - f.dx_dt
         res[..., 1:-1:2] = f.sigma - self.stress(f.phi, f.rate)
         res[..., -1] = yp[..., -1] - self.area_rate(f)
+
+    def compile_residual(self, kernels: tuple, relative: tuple) -> None:
+        """Take the residual from the compiled kernels from now on
+        (:func:`porolines.kernel.dae_prepare`, the law's, then
+        :func:`porolines.kernel.dae_rows`): the law's stress f + B rate by
+        its compiled ``kernels`` and k/k0 by its permeability's
+        ``relative``, both checked against their methods first
+        (:func:`porolines.lawkernels.stress_kernels`,
+        :func:`porolines.lawkernels.checked_relative`)."""
+        from . import kernel
+
+        self.law_kernels = kernels
+        (elastic, p_elastic), (viscosity, p_viscosity), _ = kernels
+        g = self.constants
+        grid = kernel.dae_grid_buffer(g.faces, g.v0, g.face_weight, g.one_minus_xi, g.centres,
+                                      g.spacings)
+        c = np.zeros(kernel.DAE_CONSTANTS)
+        c[kernel.DAE_A0], c[kernel.DAE_D], c[kernel.DAE_WALL] = self.a0, self.d, g.wall
+        law = tuple((_entry(f), np.ascontiguousarray(p, dtype=float)) for f, p in
+                    ((elastic, p_elastic), (viscosity, p_viscosity), relative))
+        self._compiled = CompiledResidual(*kernel.dae_entries(), law, grid, c, {},
+                                          kernel.DAE_ALPHA, kernel.OK)
+
+    def _compiled_residual(self, y, yp, res) -> bool:
+        """F(t, y, y') into res by the compiled kernels and the law's, for
+        one state or K (K, 2N + 1); whether they gave it."""
+        compiled = self._compiled
+        grid, c = compiled.grid, compiled.constants
+        k = 1 if y.ndim == 1 else y.shape[0]
+        work, (phi, f, b, phi_face, k_faces, phi_last, k_rim, table) = \
+            compiled.works.get(k) or self._residual_work(k)
+        y2, yp2 = y.reshape(k, -1), yp.reshape(k, -1)
+        compiled.prepare(y2, c, grid, work)
+        (elastic, p_elastic), (viscosity, p_viscosity), (relative, p_relative) = compiled.law
+        elastic(phi, p_elastic, f)
+        if self.branch is not None:
+            table.reshape(self.branch.shape[0], k, -1)[:] = self.branch[:, None, :]
+        viscosity(phi, f, table, p_viscosity, b)
+        if self.permeability is not None:
+            relative(phi_face, p_relative, k_faces)
+            relative(phi_last, p_relative, k_rim)
+        held = compiled.held
+        c[held], c[held + 1], c[held + 2] = self.kernel_held
+        return compiled.rows(y2, yp2, c, grid, work, res.reshape(k, -1)) == compiled.ok
+
+    def _compiled_stress_band(self, y) -> np.ndarray | None:
+        """:meth:`stress_jacobian` at state y (2N + 1,) by the compiled
+        kernels (:func:`porolines.kernel.dae_stress_band`): B is the law's
+        exactly, where a difference quotient takes it otherwise; None where
+        the compiled residual gives none at y."""
+        compiled = self._compiled
+        if not self._compiled_residual(y, np.zeros_like(y), np.empty_like(y)):
+            return None
+        ab = np.empty((3, self.grid.cells))
+        compiled.band(compiled.constants, compiled.grid, compiled.works[1][0], ab)
+        return ab
+
+    def _residual_work(self, k: int) -> tuple:
+        """The compiled residual's buffer for k states
+        (:func:`porolines.kernel.dae_work`), kept, and the flat views of it
+        that the law's kernels fill: phi, f, B (k N,), phi and k/k0 at the
+        interior faces (k (N - 1),), phi and k/k0 in the last cells (k,),
+        and the branch table (switches, k N)."""
+        from .kernel import dae_work
+
+        work, ((_, _, _, _, phi, _, _, _, f, b, phi_face, k_faces),
+               (_, _, _, _, k_rim, phi_last, _)) = dae_work(k, self.grid.cells)
+        switches = 0 if self.branch is None else self.branch.shape[0]
+        flat = (phi.reshape(-1), f.reshape(-1), b.reshape(-1), phi_face.reshape(-1),
+                k_faces.reshape(-1), phi_last, k_rim, np.zeros((switches, phi.size)))
+        self._compiled.works[k] = work, flat
+        return work, flat
 
     def area_rate(self, f: State) -> np.ndarray:
         """dA/dt = d a^(d-1) v_0 / a0^d, the kinematic condition at the wall (r_0 = a)."""
@@ -451,7 +560,15 @@ class Discretisation(Kinematics):
         quotient. A difference quotient of the whole rows would not do: R
         spans beta / dr^2 near the wall down to 1, so its smooth modes drown
         in round-off, and increments in sigma move the rate across any kink
-        of the law (the hysteretic switch)."""
+        of the law (the hysteretic switch). Where the residual is compiled
+        (:meth:`compile_residual`), dS/d(rate) is the law's B itself
+        (:meth:`_compiled_stress_band`), but at a drained piston moved at a
+        velocity."""
+        if self._compiled is not None and y.ndim == 1 and _plain(self.size, y) and not (
+                self.piston == "drained" and self.velocity is not None):
+            ab = self._compiled_stress_band(y)
+            if ab is not None:
+                return ab
         ab, low_rank = self._stress_parts(y)
         if low_rank is not None:  # the part of p q^T in the band: its corners of the diagonal
             p, q = low_rank
