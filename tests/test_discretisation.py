@@ -88,11 +88,25 @@ def test_grid_grading():
         Grid.graded(100, 0.5)
 
 
+@pytest.mark.parametrize("compiled", [False, True], ids=["methods", "compiled"])
 @pytest.mark.parametrize("law, params", [("kelvin-voigt", {}), ("hysteretic", {"unloading": 0.2})])
-def test_stress_block_matches_difference_quotients_even_at_rest(law, params):
-    """At rest (sigma = 0, rates 0) as well as in a deformed state."""
+def test_stress_block_matches_difference_quotients_even_at_rest(law, params, compiled):
+    """At rest (sigma = 0, rates 0) as well as in a deformed state: the
+    block from the law's methods, and from the compiled residual
+    (kernel.dae_stress_band, B the law's own)."""
+    from porolines import lawkernels
+
     disc = Discretisation(Grid.graded(20, 1.5), porolines.create_law(law, params, beta=5.0), A0, ALPHA)
     from porolines.consistent import stress_residual
+
+    if compiled:
+        disc.compile_residual(lawkernels.stress_kernels(disc.law, math.nan),
+                              lawkernels.checked_relative(None, math.nan))
+
+        def not_called(*args):
+            raise AssertionError("the block from the law's methods")
+
+        disc._stress_parts = not_called
 
     rest, _ = disc.initial_state()
     for y in (rest, random_state(disc)[0]):
@@ -167,10 +181,13 @@ def docstring_residual(disc, y, yp):
     ("impermeable", "velocity", "constant"), ("drained", "velocity", "constant"),
     ("drained", "pressure", "constant")])
 def test_the_residual_is_the_equations_of_the_docstring(geometry, piston, held, permeability):
-    """The compiled residual (kernel.dae_geometry and dae_fluxes, with the
-    law's stress from Python) against the docstring's equations written out
-    here in numpy, to round-off, for one state and for a batch; and its
-    rows sum to the rate of the solid volume, as they must for any (y, y')."""
+    """The residual against the docstring's equations written out here in
+    numpy, to round-off, for one state and for a batch: the kernels'
+    (kernel.dae_geometry and dae_fluxes, with the law's stress from Python),
+    then compiled whole (Discretisation.compile_residual: kernel.dae_prepare,
+    the law's and the permeability's kernels, kernel.dae_rows), the law's
+    methods never called."""
+    from porolines import lawkernels
     from porolines.geometry import GEOMETRIES
 
     law = porolines.create_law("hysteretic", {"unloading": 0.2}, beta=5.0)
@@ -191,6 +208,24 @@ def test_the_residual_is_the_equations_of_the_docstring(geometry, piston, held, 
         scale = np.abs(expected).max()
         assert np.max(np.abs(one - expected)) < 1e-12 * scale
         assert np.array_equal(batch[k], one)
+    expected = np.array([docstring_residual(disc, y[k], yp[k]) for k in range(3)])
+    kernels = lawkernels.stress_kernels(law, -0.51 / 0.49)
+    disc.compile_residual(kernels, lawkernels.checked_relative(disc.permeability, -0.51 / 0.49))
+
+    def not_called(*args, **kwargs):
+        raise AssertionError("a law's method was called")
+
+    law.stress = not_called
+    if disc.permeability is not None:
+        disc.permeability.relative = not_called
+    compiled = np.empty_like(y)
+    disc.residual(0.0, y, yp, compiled)
+    for k in range(3):
+        one = np.empty(disc.size)
+        disc.residual(0.0, y[k], yp[k], one)
+        scale = np.abs(expected[k]).max()
+        assert np.max(np.abs(one - expected[k])) < 1e-12 * scale
+        assert np.max(np.abs(compiled[k] - expected[k])) < 1e-12 * scale
 
 
 @pytest.mark.parametrize("law, parameters", [("kelvin-voigt", {}), ("kelvin-voigt", None),

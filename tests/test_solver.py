@@ -493,16 +493,16 @@ def test_ida_counts_the_steps_before_a_law_fails_in_its_residual(monkeypatch):
 
     case = dimensionless_case(q16_phases(), beta=5.0, integrator="ida", cells=40,
                               output_interval=45.0)
-    residual = Discretisation.residual
+    residual = Discretisation.compiled_residual  # Kelvin-Voigt's, which IDA calls
     calls = [0]
 
-    def failing(self, t, y, yp, res):
+    def failing(self, y, yp, res):
         calls[0] += 1
         if calls[0] == 400:
             raise LawError("law 'x' failed here")
-        residual(self, t, y, yp, res)
+        return residual(self, y, yp, res)
 
-    monkeypatch.setattr(Discretisation, "residual", failing)
+    monkeypatch.setattr(Discretisation, "compiled_residual", failing)
 
     def run():
         calls[0] = 0

@@ -83,6 +83,8 @@ class IDAIntegrator(PhaseRunner):
                 disc.compile_residual(kernels, relative)
             else:
                 disc.law_kernels = kernels
+        # the compiled residual, where there is one (Discretisation.compiled_residual)
+        self.compiled = disc.compiled_residual if disc.compiled else None
         self.jacobian = GroupedJacobian(
             self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
             exact=(disc.stress_jacobian, *disc.stress_block()),
@@ -145,9 +147,13 @@ class IDAIntegrator(PhaseRunner):
         return scale
 
     def _residual(self, t, y, yp, res):
-        self.recorder.residual_calls += 1 if y.ndim == 1 else y.shape[0]
-        self.recorder.last_time = t
-        self.disc.residual(t, y, yp, res)
+        """IDA's residual callback (and the Jacobian's, on a batch): IDA's
+        arrays are plain, so the compiled residual takes them unchecked."""
+        recorder = self.recorder
+        recorder.residual_calls += 1 if y.ndim == 1 else y.shape[0]
+        recorder.last_time = t
+        if self.compiled is None or not self.compiled(y, yp, res):
+            self.disc.residual(t, y, yp, res)
 
     def _march(self, index: int, phase: "PhaseSpec", t0: float, y, yp, interval: float):
         """IDA through phase ``index`` from the consistent (t0, y, y'), from

@@ -126,14 +126,18 @@ def rim_conductance(geometry: Geometry, a, xi_last: float):
     return geometry.conductance(a + (1 - a) * xi_last, (1 - a) * (1 - xi_last))
 
 
-def _plain(size: int, *arrays) -> bool:
-    """Whether ``arrays`` are all float64, C-contiguous and of one state or
-    a batch (K, ``size``) of one shape: what the compiled residual's code
-    takes as it is (it reads its arguments' memory as that, unchecked)."""
-    first = arrays[0]
-    return (1 <= first.ndim <= 2 and first.shape[-1] == size
-            and all(x.shape == first.shape and x.dtype == np.float64 and x.flags.c_contiguous
-                    for x in arrays))
+def _plain(size: int, y, *others) -> bool:
+    """Whether y and ``others`` are all float64, C-contiguous and of one
+    state or a batch (K, ``size``) of one shape: what the compiled
+    residual's code takes as it is (it reads its arguments' memory as
+    that, unchecked)."""
+    if not (1 <= y.ndim <= 2 and y.shape[-1] == size and y.dtype == np.float64
+            and y.flags.c_contiguous):
+        return False
+    for x in others:
+        if not (x.shape == y.shape and x.dtype == np.float64 and x.flags.c_contiguous):
+            return False
+    return True
 
 
 def _entry(dispatcher):
@@ -429,7 +433,7 @@ class Discretisation(Kinematics):
         finds a stress that is not finite or a k/k0 that is not positive
         (the law's methods then name it)."""
         if self._compiled is not None and _plain(self.size, y, yp, res) and \
-                self._compiled_residual(y, yp, res):
+                self.compiled_residual(y, yp, res):
             return
         f = self.state(y, yp)
         res[..., 0:-1:2] = yp[..., 0:-1:2] - f.dx_dt
@@ -458,9 +462,17 @@ class Discretisation(Kinematics):
         self._compiled = CompiledResidual(*kernel.dae_entries(), law, grid, c, {},
                                           kernel.DAE_ALPHA, kernel.OK)
 
-    def _compiled_residual(self, y, yp, res) -> bool:
+    @property
+    def compiled(self) -> bool:
+        """Whether the residual is compiled whole (:meth:`compile_residual`)."""
+        return self._compiled is not None
+
+    def compiled_residual(self, y, yp, res) -> bool:
         """F(t, y, y') into res by the compiled kernels and the law's, for
-        one state or K (K, 2N + 1); whether they gave it."""
+        one state or K (K, 2N + 1), where :meth:`compile_residual` was
+        called; whether they gave it. The arrays must be float64,
+        C-contiguous and of one shape (:meth:`residual` checks that; IDA's
+        are)."""
         compiled = self._compiled
         grid, c = compiled.grid, compiled.constants
         k = 1 if y.ndim == 1 else y.shape[0]
@@ -486,7 +498,7 @@ class Discretisation(Kinematics):
         exactly, where a difference quotient takes it otherwise; None where
         the compiled residual gives none at y."""
         compiled = self._compiled
-        if not self._compiled_residual(y, np.zeros_like(y), np.empty_like(y)):
+        if not self.compiled_residual(y, np.zeros_like(y), np.empty_like(y)):
             return None
         ab = np.empty((3, self.grid.cells))
         compiled.band(compiled.constants, compiled.grid, compiled.works[1][0], ab)
