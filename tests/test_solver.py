@@ -513,3 +513,52 @@ def test_ida_counts_the_steps_before_a_law_fails_in_its_residual(monkeypatch):
     direct, stepped = both_ways(monkeypatch, run)
     assert direct.stats["steps"] == stepped.stats["steps"] > 100
     assert direct.time == stepped.time
+
+
+def test_ida_caps_the_steps_after_an_output_alike_both_ways(monkeypatch):
+    """The cap on the steps between outputs, met after a few outputs of a
+    phase (here lowered to 2 once the run has passed t = 10 T_pe): the same
+    step and time both ways, each of its steps counted once (IDA's steps
+    through the C API, scikit-sundae's calls that advance when stepped)."""
+    from porolines import ida
+    from porolines.errors import SolverError
+
+    case = dimensionless_case(q16_phases(30.0, 30.0), beta=5.0, integrator="ida", cells=40,
+                              output_interval=2.0)
+    emit = ida.IDAIntegrator.emit
+
+    def tightening(self, *args):
+        emit(self, *args)
+        if self.recorder.last_output > 10.0:
+            self.numerics = self.numerics.model_copy(update=dict(max_steps_per_output=2))
+
+    monkeypatch.setattr(ida.IDAIntegrator, "emit", tightening)
+
+    def run():
+        with pytest.raises(SolverError, match="more than 2 steps without reaching") as info:
+            porolines.solve(case)
+        return info.value
+
+    direct, stepped = both_ways(monkeypatch, run)
+    assert direct.stats["steps"] == stepped.stats["steps"]
+    assert direct.time == stepped.time > 10.0
+    assert len(direct.solution) == len(stepped.solution) > 6
+
+
+def test_ida_makes_the_outputs_before_a_root_found_beyond_them(monkeypatch):
+    """Outputs 2 T_pe apart and a law that switches inside steps that pass
+    them (a run continued from another at a change of rate): both ways
+    take the same steps and switches and make every output before each
+    root, in IDA's own loop (whose roots stop at the output time) as when
+    scikit-sundae steps it (whose step may find a root beyond an output)."""
+    law = dict(law="hysteretic", law_parameters=dict(unloading=0.2), integrator="ida",
+               cells=40)
+    fast, slow = dict(rate=4 * ALPHA, duration=3), dict(rate=ALPHA / 4, duration=300)
+    first = porolines.solve(dimensionless_case([fast], beta=5.0, output_interval=1000.0, **law))
+    case = dimensionless_case([fast, slow], beta=5.0, output_interval=2.0, **law)
+    direct, stepped = both_ways(monkeypatch, lambda: porolines.solve(case, restart=first))
+    assert direct.stats["steps"] == stepped.stats["steps"]
+    assert direct.stats["switches"] == stepped.stats["switches"] >= 4
+    np.testing.assert_array_equal(direct["time"], stepped["time"])
+    np.testing.assert_allclose(direct["cavity radius"], stepped["cavity radius"],
+                               rtol=1e-12, atol=0)

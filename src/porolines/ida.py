@@ -58,6 +58,10 @@ class Interruptible:
     once ``stop()`` is true, so that IDA, in its own loop from output to
     output, returns at the step where the stop was asked for."""
 
+    # A stop asked for before IDA's first root evaluation after a (re)start
+    # would not fall through zero there: IDAIntegrator asks stop() itself
+    # before every start and every call of IDA.
+
     def __init__(self, events: Events, stop):
         self.events, self.stop = events, stop
         self.count = events.count + 1
@@ -93,6 +97,7 @@ class IDAIntegrator(PhaseRunner):
         self.pattern = disc.sparsity()
         self.ida, self.stepped_once = None, False
         self.direct, self.tstop = None, None  # IDA driven through its C API; the phase's end
+        self.pending = None
         self.ida_events = self.events if stop is None else Interruptible(self.events, stop)
 
     def _start(self, t, y, yp) -> None:
@@ -122,6 +127,7 @@ class IDAIntegrator(PhaseRunner):
         if self.direct is not None and self.tstop is not None:
             self.direct.stop_at(self.tstop)
         self.ida_time = t  # where IDA's last step ended
+        self.pending = None  # a root found beyond the next output (_one_step_at_a_time)
 
     def close(self):
         """Free the IDA memory now: its callbacks refer back to this object,
@@ -160,6 +166,7 @@ class IDAIntegrator(PhaseRunner):
         one output time to the next (:meth:`_advance`)."""
         t_end = self.started + phase.duration
         self.tstop = t_end if math.isfinite(t_end) else None
+        self._may_step()
         self._start(t0, y, yp)
         k_out = math.floor(t0 / interval + 1e-9) + 1  # outputs at k * interval
         while True:
@@ -190,9 +197,7 @@ class IDAIntegrator(PhaseRunner):
         if self.direct is None:
             return self._one_step_at_a_time(t)
         rec, cap = self.recorder, self.numerics.max_steps_per_output
-        self.ask_stop()
-        if rec.since_output > cap:  # spent already, before restarts (switches)
-            self.stalled(self.ida_time)
+        self._may_step()
         self.direct.limit(cap + 1 - rec.since_output)
         before = self.direct.steps()
         try:
@@ -209,28 +214,55 @@ class IDAIntegrator(PhaseRunner):
         fired = self.direct.fired() if flag == ROOT_RETURN else None
         return Step(reached, self.direct.y.copy(), self.direct.yp.copy(), flag, fired)
 
+    def _may_step(self) -> None:
+        """Raise where IDA must not step on: the run asked to stop, or the
+        steps since the last output spent (before restarts at switches).
+        Asked before a (re)start too, so that no IDA is made that would
+        never step (freeing one crashes: it would be kept, a leak)."""
+        self.ask_stop()
+        if self.recorder.since_output > self.numerics.max_steps_per_output:
+            self.stalled(self.ida_time)
+
     def _one_step_at_a_time(self, t: float) -> Step:
         """:meth:`_advance` through scikit-sundae's ``step``: one step per
         call, each counted and the stop asked for after each, then IDA's
-        interpolation to t."""
+        interpolation to t. A root that a step finds beyond t is kept
+        (:attr:`pending`) until the outputs before it are made, each
+        interpolated in that step, as IDA's own loop gives them."""
+        if self.pending is not None:
+            if self.pending.t <= t:
+                root, self.pending = self.pending, None
+                return root
+            return self._interpolated(t)
         reached = self.ida_time
         while True:
             step = self._step(t, "onestep", self.tstop)
-            self.stepped()
+            self.ask_stop()
             if step.t > reached:  # else IDA returned its last step after an output
                 self.recorder.steps += 1
+                self.recorder.since_output += 1  # as IDA counts them in its own loop
                 reached = step.t
             if step.status == ROOT_RETURN or step.t >= t:
                 break
             self.check_stalled(step.t)
         self.ida_time = step.t
-        if step.status != ROOT_RETURN and step.t != t:
-            step = self._step(t, "normal")
+        if step.status != ROOT_RETURN:
+            return self._interpolated(t) if step.t != t else Step(step.t, step.y, step.yp,
+                                                                   step.status, None)
         # which events the root return found (IDAGetRootInfo of its last root: the
         # record lives as long as one IDA object, and every root ends a phase or
         # restarts IDA with a new one, a switch, so it stays one root long)
-        fired = np.asarray(step.i_events[-1]) != 0 if step.status == ROOT_RETURN else None
-        return Step(step.t, step.y, step.yp, step.status, fired)
+        root = Step(step.t, step.y, step.yp, step.status, np.asarray(step.i_events[-1]) != 0)
+        if root.t <= t:
+            return root
+        self.pending = root
+        return self._interpolated(t)
+
+    def _interpolated(self, t: float) -> Step:
+        """IDA's state at t inside its last step (scikit-sundae's ``normal``
+        step there)."""
+        step = self._step(t, "normal")
+        return Step(step.t, step.y, step.yp, step.status, None)
 
     def _failed(self, flag: int, t: float, message: str | None = None):
         """Raise the :class:`Failure` of IDA's flag at time t (``message``:
@@ -261,4 +293,5 @@ class IDAIntegrator(PhaseRunner):
         root, restarts from it, so that no step mixes two branches."""
         self._flip(fired)
         y, yp = self._consistent(step.t, step.y, "at a switch of the law's branches")
+        self._may_step()
         self._start(step.t, y, yp)

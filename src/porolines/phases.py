@@ -271,9 +271,12 @@ class PhaseRunner:
 
     def _march(self, index: int, phase: "PhaseSpec", t0: float, y, yp, interval: float):
         """Integrate phase ``index`` in time from the consistent (t0, y, y'),
-        with outputs at the multiples of ``interval`` (:meth:`emit`), every
-        step counted (:meth:`stepped`, then :meth:`check_stalled`); return
-        :meth:`_end` of its end."""
+        with outputs at the multiples of ``interval`` (:meth:`emit`); every
+        step counted, the stop asked for after each (:meth:`ask_stop`), and
+        more than ``numerics.max_steps_per_output`` of them between two
+        outputs a failure (:meth:`stalled`; :meth:`stepped` and
+        :meth:`check_stalled` do both for an integrator that steps from
+        Python); return :meth:`_end` of its end."""
         raise NotImplementedError
 
     def _end(self, index: int, t, y, yp, reason: str):
