@@ -89,19 +89,29 @@ def test_grid_grading():
 
 
 @pytest.mark.parametrize("compiled", [False, True], ids=["methods", "compiled"])
-@pytest.mark.parametrize("law, params", [("kelvin-voigt", {}), ("hysteretic", {"unloading": 0.2})])
-def test_stress_block_matches_difference_quotients_even_at_rest(law, params, compiled):
-    """At rest (sigma = 0, rates 0) as well as in a deformed state: the
-    block from the law's methods, and from the compiled residual
-    (kernel.dae_stress_band, B the law's own)."""
+@pytest.mark.parametrize("law, params, held, permeability", [
+    ("kelvin-voigt", {}, "rate", "constant"), ("hysteretic", {"unloading": 0.2}, "rate", "constant"),
+    ("kelvin-voigt", {}, "pressure", "kozeny-carman"),
+    ("hysteretic", {"unloading": 0.2}, "pressure", "constant")])
+def test_stress_block_matches_difference_quotients_even_at_rest(law, params, held, permeability,
+                                                                compiled):
+    """At rest (sigma = 0, rates 0) as well as in a deformed state, at a
+    held rate or pressure (which puts sigma_{N-1} into the last cell's rate
+    through alpha), with k/k0 varying or not: the block from the law's
+    methods, and from the compiled residual (kernel.dae_stress_band, B the
+    law's own)."""
     from porolines import lawkernels
 
-    disc = Discretisation(Grid.graded(20, 1.5), porolines.create_law(law, params, beta=5.0), A0, ALPHA)
+    perm = porolines.create_permeability(permeability, porosity=0.51)
+    disc = Discretisation(Grid.graded(20, 1.5), porolines.create_law(law, params, beta=5.0), A0, ALPHA,
+                          permeability=perm, pressure_control=held == "pressure")
+    if held == "pressure":
+        disc.held = (ALPHA, 0.02, None)
     from porolines.consistent import stress_residual
 
     if compiled:
-        disc.compile_residual(lawkernels.stress_kernels(disc.law, math.nan),
-                              lawkernels.checked_relative(None, math.nan))
+        disc.compile_residual(lawkernels.stress_kernels(disc.law, -0.51 / 0.49),
+                              lawkernels.checked_relative(disc.permeability, -0.51 / 0.49))
 
         def not_called(*args):
             raise AssertionError("the block from the law's methods")
@@ -169,7 +179,7 @@ def docstring_residual(disc, y, yp):
     rate = (1 - phi) * np.diff(rv) / volumes
     res = np.empty_like(y)
     res[0:-1:2] = yp[0:-1:2] - np.diff(h) / v0
-    res[1:-1:2] = sigma - disc.law.stress(phi, rate)
+    res[1:-1:2] = sigma - disc.law.stress(phi, rate, disc.branch)
     res[-1] = yp[-1] - d * rv[0] / a0 ** d
     return res
 
@@ -196,6 +206,7 @@ def test_the_residual_is_the_equations_of_the_docstring(geometry, piston, held, 
                           pressure_control=held != "rate", piston=piston)
     disc.held = {"rate": (0.01, None, None), "pressure": (0.01, 0.02, None),
                  "velocity": (0.01, None, 0.003)}[held]
+    disc.branch = (np.arange(17) % 3 == 0)[None, :]  # cells on both branches
     states = [random_state(disc, seed) for seed in range(3)]
     y, yp = (np.array(s) for s in zip(*states))
     y[:, -1] = 8.0 ** (disc.d / 2)

@@ -403,11 +403,7 @@ def test_ida_through_its_c_api_takes_the_steps_of_ida_through_scikit_sundae(case
     per call (where the C API cannot be reached): the same steps, roots,
     switches and outputs, and IDA's own step count equals the count of
     the steps taken one by one."""
-    from porolines import sundials
-
-    direct = porolines.solve(case)
-    monkeypatch.setattr(sundials.Direct, "of", classmethod(lambda cls, *args: None))
-    stepped = porolines.solve(case)
+    direct, stepped = both_ways(monkeypatch, lambda: porolines.solve(case))
     assert direct.stats["steps"] == stepped.stats["steps"] > 50
     assert direct.stats["switches"] == stepped.stats["switches"]
     if case.law.name == "hysteretic":
@@ -420,13 +416,24 @@ def test_ida_through_its_c_api_takes_the_steps_of_ida_through_scikit_sundae(case
 
 def both_ways(monkeypatch, run):
     """``run()`` with IDA through its C API, then through scikit-sundae's
-    step (porolines.sundials.Direct made unavailable): both results."""
+    step (porolines.sundials.Direct made unavailable): both results, each
+    checked to have gone the way it says."""
     from porolines import sundials
 
-    direct = run()
+    calls, solve = [0], sundials.Direct.solve
+
+    def counted(self, t):
+        calls[0] += 1
+        return solve(self, t)
+
     with monkeypatch.context() as patch:
+        patch.setattr(sundials.Direct, "solve", counted)
+        direct = run()
+        assert calls[0] > 0, "IDA's C API was not used"
         patch.setattr(sundials.Direct, "of", classmethod(lambda cls, *args: None))
+        calls[0] = 0
         stepped = run()
+        assert calls[0] == 0
     return direct, stepped
 
 

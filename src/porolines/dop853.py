@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "69cb84b680f9f1de001a0016ee8d7ea6a0663db0e079883a08d275421bf1b282"
+KERNEL_SOURCE = "b29a01deafd707d665c45af673135b245cf1c8fbb1fc5f3438e01ff3f859193b"
 
 
 def kernel_digest() -> str:

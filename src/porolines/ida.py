@@ -6,9 +6,10 @@ Each phase restarts IDA from the state where the previous phase ended: a
 and phi carry over unchanged; the stresses, which are algebraic, and all
 rates are made consistent first (:mod:`porolines.consistent`). IDA runs
 its own loop from one output time to the next (its ``normal`` mode,
-through its C API: :mod:`porolines.sundials`), with at most
+through its C API: :mod:`porolines.sundials`); it fails after more than
 ``numerics.max_steps_per_output`` steps from one output to the next
-(IDA's max_num_steps, what is left of them after a restart), and stops at
+(IDA's max_num_steps is what is left of them, counted across the restarts
+at a law's switches, plus one), and it stops at
 the roots of the events, and of one more that falls when the run is
 asked to stop (:class:`Interruptible`), so that an interrupt is heard
 within a step; outputs at user times are interpolated by IDA, independent
@@ -60,7 +61,7 @@ class Interruptible:
 
     # A stop asked for before IDA's first root evaluation after a (re)start
     # would not fall through zero there: IDAIntegrator asks stop() itself
-    # before every start and every call of IDA.
+    # before every start and every call of IDA's own loop.
 
     def __init__(self, events: Events, stop):
         self.events, self.stop = events, stop
@@ -97,7 +98,7 @@ class IDAIntegrator(PhaseRunner):
         self.pattern = disc.sparsity()
         self.ida, self.stepped_once = None, False
         self.direct, self.tstop = None, None  # IDA driven through its C API; the phase's end
-        self.pending = None
+        self.pending, self.ida_time = None, 0.0  # (_start)
         self.ida_events = self.events if stop is None else Interruptible(self.events, stop)
 
     def _start(self, t, y, yp) -> None:
@@ -173,9 +174,11 @@ class IDAIntegrator(PhaseRunner):
             output = k_out * interval < t_end  # else on to the phase's end
             step = self._advance(k_out * interval if output else t_end)
             if step.status == ROOT_RETURN:
-                if step.fired.size > self.events.count and step.fired[-1]:
-                    raise KeyboardInterrupt  # asked to stop (Interruptible)
+                # the run's own events (a stop asked for, Interruptible's, has
+                # raised already: the stop is asked after every call of IDA)
                 fired = step.fired[:self.events.count]
+                if not fired.any():
+                    continue
                 reason = Events.reason(fired)
                 if reason is None:  # switches of a law with kinks
                     self._switch(step, fired[Events.ENDS:])
@@ -220,8 +223,7 @@ class IDAIntegrator(PhaseRunner):
         Asked before a (re)start too, so that no IDA is made that would
         never step (freeing one crashes: it would be kept, a leak)."""
         self.ask_stop()
-        if self.recorder.since_output > self.numerics.max_steps_per_output:
-            self.stalled(self.ida_time)
+        self.check_stalled(self.ida_time)
 
     def _one_step_at_a_time(self, t: float) -> Step:
         """:meth:`_advance` through scikit-sundae's ``step``: one step per
@@ -280,7 +282,7 @@ class IDAIntegrator(PhaseRunner):
         try:
             step = self.ida.step(t, method=method, tstop=tstop)
         except KeyError as exc:  # scikit-sundae has no message for some flags
-            raise Failure(self.recorder.last_time, f"IDA failed with flag {exc.args[0]}") from None
+            raise Failure(self.recorder.last_time, f"IDA failed: flag {exc.args[0]}") from None
         if not step.success:
             self._failed(step.status, step.t, step.message)
         self.stepped_once = True

@@ -24,8 +24,10 @@ law linear in the rate with compiled kernels, IDA's residual is
 :func:`dae_rows` (the injection rate, the fluxes and the residual's rows),
 and its stress block :func:`dae_stress_band`, on the arrays of one
 buffer (:func:`dae_fields`), each called through its compiled code
-(:func:`dae_entries`). Both forms share :func:`conductance`,
-:func:`volume_rates` and :func:`injection`.
+(:func:`dae_entries`). Both forms share :func:`conductance` and
+:func:`volume_rates`; the DAE's, compiled and in Python, share
+:func:`injection` (the reduced model builds the injection rate into its
+stresses' system instead, :func:`rates`).
 
 It also holds, compiled, the rules every integrator shares, called from
 the compiled march and from Python alike: :func:`end_events` (what ends
@@ -336,7 +338,7 @@ def dae_fluxes(y, area_rate, alpha, k_faces, k_rim, a0, d, wall, one_minus_xi, c
 
 
 @njit(cache=True, error_model="numpy")
-def injection(y, a, k_rim, a0, d, wall, centres, alpha, pressure, velocity):
+def injection(y, a, k_rim, d, wall, centres, alpha, pressure, velocity):
     """The injection rate alpha of one state y (2N + 1,) of the DAE, its
     cavity radius ``a`` and k/k0 in its last cell ``k_rim``, under what a
     phase holds (NaN where not held; ``wall`` coded as for :func:`rates`):
@@ -345,8 +347,9 @@ def injection(y, a, k_rim, a0, d, wall, centres, alpha, pressure, velocity):
     = alpha + c_0 (sigma_0 + P) with alpha = c_N (P + sigma_{N-1}) (k = k0
     there); a held pressure or load P gives (k/k0) c_N (P + sigma_{N-1}),
     the rate at which the rim's stress is -P; else the rate ``alpha``.
-    The one place of this rule (:mod:`porolines.residual`'s docstring), for
-    IDA's compiled residual and :meth:`porolines.residual.Discretisation.injection_rate`."""
+    The one place of this rule for the DAE (:mod:`porolines.residual`'s
+    docstring), for IDA's compiled residual and
+    :meth:`porolines.residual.Discretisation.injection_rate`."""
     n = centres.size
     gap = 1.0 - a
     rim = conductance(a + gap * centres[n - 1], gap * (1.0 - centres[n - 1]), d)
@@ -363,11 +366,11 @@ def injection(y, a, k_rim, a0, d, wall, centres, alpha, pressure, velocity):
 
 
 @njit(cache=True, error_model="numpy")
-def injections(y, a, k_rim, a0, d, wall, centres, alpha, pressure, velocity, out):
+def injections(y, a, k_rim, d, wall, centres, alpha, pressure, velocity, out):
     """:func:`injection` of K states y (K, 2N + 1), radii a (K,) and k/k0
     k_rim (K,), into out (K,)."""
     for k in range(y.shape[0]):
-        out[k] = injection(y[k], a[k], k_rim[k], a0, d, wall, centres, alpha, pressure, velocity)
+        out[k] = injection(y[k], a[k], k_rim[k], d, wall, centres, alpha, pressure, velocity)
 
 
 # what IDA's compiled residual is given as constants: the port radius, the
@@ -451,7 +454,6 @@ def dae_prepare(y, c, grid, work):
                  phi_face)
     for i in range(k):
         phi_last[i] = phi[i, n - 1]
-    return OK
 
 
 @njit(cache=True, error_model="numpy")
@@ -474,7 +476,7 @@ def dae_rows(y, yp, c, grid, work, res):
         for j in range(n - 1):
             if not k_faces[k, j] > 0.0:
                 return k
-        alpha[k] = injection(y[k], a[k], k_rim[k], a0, d, wall, centres, c[DAE_ALPHA],
+        alpha[k] = injection(y[k], a[k], k_rim[k], d, wall, centres, c[DAE_ALPHA],
                              c[DAE_PRESSURE], c[DAE_VELOCITY])
         area_rate[k] = yp[k, 2 * n]
     dae_fluxes(y, area_rate, alpha, k_faces, k_rim, a0, d, wall, one_minus_xi, centres, spacings,
@@ -500,18 +502,18 @@ def dae_stress_band(c, grid, work, ab):
     from the stresses to the material rates, rate_i = C_i (m_{i+1}
     (sigma_{i+1} - sigma_i) - m_i (sigma_i - sigma_{i-1})), C_i = (1 -
     phi_i) / V_i, m_j = (k/k0)_j c_j (m_0 = c_0, the wall's; m_N = (k/k0)
-    c_N where the rim's stress is held, under a held pressure or load or
-    at a drained piston moved at a velocity, else 0), as
-    :meth:`porolines.residual.Discretisation.rate_coupling` gives it. The
-    columns of alpha's dependence on the stresses (a held pressure) lie
-    outside the band: the difference quotients take them."""
+    c_N under a held pressure or load, where alpha = m_N (P + sigma_{N-1})
+    puts sigma_{N-1} into the last cell's rate, else 0), as
+    :meth:`porolines.residual.Discretisation.rate_coupling` gives it. Not
+    for a drained piston moved at a velocity, whose load couples the first
+    and last cells outside the band (the caller takes the law's methods
+    there)."""
     _, v0, _, _, centres, _ = dae_grid(grid)
     n, d = v0.size, int(c[DAE_D])
     (_, _, _, volumes, phi, conductances, _, _, _, b, _, k_faces), (a, _, _, _, k_rim, _, _) = \
         dae_fields(work, 1, n)
     m_rim = 0.0
-    if c[DAE_PRESSURE] == c[DAE_PRESSURE] or (
-            c[DAE_VELOCITY] == c[DAE_VELOCITY] and int(c[DAE_WALL]) == 2):
+    if c[DAE_PRESSURE] == c[DAE_PRESSURE]:
         gap = 1.0 - a[0]
         m_rim = k_rim[0] * conductance(a[0] + gap * centres[n - 1], gap * (1.0 - centres[n - 1]), d)
     m_before = conductances[0, 0]
@@ -536,7 +538,7 @@ def dae_entries():
     loaded from numba's cache, when IDA first needs it."""
     f1, f2 = types.float64[::1], types.float64[:, ::1]
     entries = []
-    for function, signature in ((dae_prepare, types.int64(f2, f1, f2, f1)),
+    for function, signature in ((dae_prepare, types.void(f2, f1, f2, f1)),
                                 (dae_rows, types.int64(f2, f2, f1, f2, f1, f2)),
                                 (dae_stress_band, types.void(f1, f2, f1, f2))):
         function.compile(signature)

@@ -241,7 +241,8 @@ def checked_relative(permeability, phi_zero: float) -> tuple | None:
     """The compiled k/k0 of ``permeability`` (:func:`relative`) where it
     agrees with its method over the porosity changes a run reaches
     (:func:`check_relative`), else None: for IDA, whose residual can always
-    take the law's method instead."""
+    take the law's method instead. A ``relative_kernel`` that is not a
+    kernel at all is still the law's error (:func:`relative` raises)."""
     form = relative(permeability)
     if form is None or permeability is None or permeability.constant:
         return form

@@ -180,7 +180,7 @@ class CompiledResidual(NamedTuple):
     rows: object
     band: object
     law: tuple
-    grid: tuple
+    grid: np.ndarray
     constants: np.ndarray
     works: dict
     held: int
@@ -348,8 +348,9 @@ class Discretisation(Kinematics):
 
     @property
     def kernel_held(self) -> tuple:
-        """What :func:`porolines.kernel.rates` is given: (alpha, P, V), 0 or
-        NaN where not held."""
+        """What the kernels are given of what is held (:func:`porolines.kernel.rates`,
+        :func:`porolines.kernel.injection`): (alpha, P, V), 0 or NaN where
+        not held."""
         pressure, velocity = self.pressure, self.velocity
         return (self.alpha if pressure is None and velocity is None else 0.0,
                 math.nan if pressure is None else pressure,
@@ -393,7 +394,7 @@ class Discretisation(Kinematics):
             k_rim = np.ascontiguousarray(self.checked(
                 self.permeability.relative, self.v0[-1] * flat[:, -3] / last[:, 0]), dtype=float)
         alpha = np.empty(flat.shape[0])
-        kernel.injections(flat, a, k_rim, self.a0, self.d, WALLS.index(self.piston),
+        kernel.injections(flat, a, k_rim, self.d, WALLS.index(self.piston),
                           self.grid.centres, *self.kernel_held, alpha)
         return float(alpha[0]) if y.ndim == 1 else alpha.reshape(y.shape[:-1])
 

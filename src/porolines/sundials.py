@@ -7,7 +7,8 @@ beyond IDA's own work (its result object, copies, event records), as much
 as a step of IDA at N = 50, and it tells neither IDA's step count nor
 anything between its calls. :class:`Direct` takes the IDA memory of a
 solver it built and calls ``IDASolve`` itself, with vectors of its own for
-the result, and reads ``IDAGetNumSteps`` and ``IDAGetRootInfo``. The
+the result, sets ``IDASetStopTime`` and ``IDASetMaxNumSteps``, and reads
+``IDAGetNumSteps`` and ``IDAGetRootInfo``. The
 callbacks stay scikit-sundae's: a Python exception raised in one (a law's
 error, an interrupt) comes back from ``IDASolve`` as it comes back from
 scikit-sundae's ``step`` (ctypes' PyDLL holds the GIL and raises the error
