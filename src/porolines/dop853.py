@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "b29a01deafd707d665c45af673135b245cf1c8fbb1fc5f3438e01ff3f859193b"
+KERNEL_SOURCE = "024740ba9e41f6ac0d4806d6c2dee3f646905e8b32e80b5c86437cd92eb94b70"
 
 
 def kernel_digest() -> str:

@@ -141,6 +141,22 @@ def conductance(inner, width, d):
 
 
 @njit(cache=True, error_model="numpy")
+def wall_conductance(a, centres, d):
+    """c_0 of an open wall, from r = a to the first centre rho_0, at cavity
+    radius a (:meth:`porolines.residual.Kinematics.wall_conductance`,
+    compiled; ``centres`` the grid's, in xi)."""
+    return conductance(a, (1.0 - a) * centres[0], d)
+
+
+@njit(cache=True, error_model="numpy")
+def rim_conductance(a, centres, d):
+    """c_N, from the last centre rho_{N-1} to the rim r = 1, at cavity
+    radius a (:func:`porolines.residual.rim_conductance`, compiled)."""
+    gap, last = 1.0 - a, centres[centres.size - 1]
+    return conductance(a + gap * last, gap * (1.0 - last), d)
+
+
+@njit(cache=True, error_model="numpy")
 def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, alpha,
           pressure, velocity, wall, d, a0, one_minus_xi, centres, dxc, v0, sigma, zdot,
           injection, scratch):
@@ -188,11 +204,10 @@ def rates(a, r_f, volumes, phi, phi_face, elastic, viscosity, k_faces, k_rim, al
         for j in range(n + 1):
             s_f[j] = _area_factor(r_f[k, j], d)
         # rm_j: s_j v_j = alpha + rm_j (sigma_j - sigma_{j-1}) (Discretisation.stencil)
-        rm[0] = 0.0 if wall == 1 else conductance(ak, gap * centres[0], d)
+        rm[0] = 0.0 if wall == 1 else wall_conductance(ak, centres, d)
         for j in range(1, n):
             rm[j] = conductance(ak + gap * centres[j - 1], gap * dxc[j - 1], d) * k_faces[k, j - 1]
-        rm[n] = k_rim[k] * conductance(ak + gap * centres[n - 1], gap * (1.0 - centres[n - 1]),
-                                       d) if dirichlet_rim else 0.0
+        rm[n] = k_rim[k] * rim_conductance(ak, centres, d) if dirichlet_rim else 0.0
         load = pressure if held_pressure else 0.0
         if held_pressure:
             start = rm[n] * pressure  # alpha at sigma = 0
@@ -315,13 +330,12 @@ def dae_fluxes(y, area_rate, alpha, k_faces, k_rim, a0, d, wall, one_minus_xi, c
         for j in range(n + 1):
             s_f[j] = _area_factor(r_f[k, j], d)
         da_dt[k] = radius_rate(ak, area_rate[k], a0, d)
-        conductances[k, 0] = 0.0 if wall == 1 else conductance(ak, gap * centres[0], d)
+        conductances[k, 0] = 0.0 if wall == 1 else wall_conductance(ak, centres, d)
         for j in range(1, n):
             conductances[k, j] = conductance(ak + gap * centres[j - 1], gap * dxc[j - 1], d)
         wall_stress = 0.0
         if wall == 2:
-            rim = conductance(ak + gap * centres[n - 1], gap * (1.0 - centres[n - 1]), d)
-            wall_stress = y[k, 2 * n - 1] - alpha_k / rim
+            wall_stress = y[k, 2 * n - 1] - alpha_k / rim_conductance(ak, centres, d)
         g = conductances[k, 0] / s_f[0] * (y[k, 1] - wall_stress)
         gradient[k, 0] = g
         rv[k, 0] = alpha_k + s_f[0] * g  # k = k0 at the wall
@@ -351,13 +365,12 @@ def injection(y, a, k_rim, d, wall, centres, alpha, pressure, velocity):
     docstring), for IDA's compiled residual and
     :meth:`porolines.residual.Discretisation.injection_rate`."""
     n = centres.size
-    gap = 1.0 - a
-    rim = conductance(a + gap * centres[n - 1], gap * (1.0 - centres[n - 1]), d)
+    rim = rim_conductance(a, centres, d)
     if velocity == velocity:
         swept = _area_factor(a, d) * velocity
         if wall != 2:
             return swept
-        wall_mobility = conductance(a, gap * centres[0], d)
+        wall_mobility = wall_conductance(a, centres, d)
         load = (swept - rim * y[2 * n - 1] - wall_mobility * y[1]) / (rim + wall_mobility)
         return rim * (load + y[2 * n - 1])
     if pressure == pressure:
@@ -514,8 +527,7 @@ def dae_stress_band(c, grid, work, ab):
         dae_fields(work, 1, n)
     m_rim = 0.0
     if c[DAE_PRESSURE] == c[DAE_PRESSURE]:
-        gap = 1.0 - a[0]
-        m_rim = k_rim[0] * conductance(a[0] + gap * centres[n - 1], gap * (1.0 - centres[n - 1]), d)
+        m_rim = k_rim[0] * rim_conductance(a[0], centres, d)
     m_before = conductances[0, 0]
     for i in range(n):
         m_after = conductances[0, i + 1] * k_faces[0, i] if i < n - 1 else m_rim
