@@ -240,7 +240,10 @@ def reference(problem: Problem, fresh: bool) -> dict:
         CACHE.mkdir(exist_ok=True)
         for stale in CACHE.glob(f"work_precision_{problem.spec.name}_*.npz"):
             stale.unlink()
-        np.savez(path, **found)
+        tmp = path.with_name(f".{path.name}.tmp")  # whole or not at all: a kill
+        with open(tmp, "wb") as out:  # mid-write must not leave a cache to load
+            np.savez(out, **found)
+        tmp.replace(path)
     other = "porolines" if spec.anchor == "peer" else "peer"
     a_ref, own, order = extrapolated(list(found[spec.anchor]))
     check, check_own, check_order = extrapolated(list(found[other]))

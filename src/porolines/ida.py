@@ -116,7 +116,6 @@ class IDAIntegrator(PhaseRunner):
                 self.ida = sksundae.ida.IDA(
                     self._residual, rtol=self.numerics.rtol, atol=self.atol,
                     max_order=self.numerics.max_order, linsolver="sparse",
-                    max_num_steps=self.numerics.max_steps_per_output,
                     sparsity=self.pattern, jacfn=self.jacobian,
                     algebraic_idx=self.disc.algebraic, eventsfn=self.ida_events,
                     num_events=self.ida_events.count)

@@ -507,7 +507,7 @@ class Discretisation(Kinematics):
 
     def _residual_work(self, k: int) -> tuple:
         """The compiled residual's buffer for k states
-        (:func:`porolines.kernel.dae_work`), kept, and the flat views of it
+        (:func:`porolines.kernel.dae_work`), kept for small batches, and the flat views of it
         that the law's kernels fill: phi, f, B (k N,), phi and k/k0 at the
         interior faces (k (N - 1),), phi and k/k0 in the last cells (k,),
         and the branch table (switches, k N)."""
@@ -518,7 +518,8 @@ class Discretisation(Kinematics):
         switches = 0 if self.branch is None else self.branch.shape[0]
         flat = (phi.reshape(-1), f.reshape(-1), b.reshape(-1), phi_face.reshape(-1),
                 k_faces.reshape(-1), phi_last, k_rim, np.zeros((switches, phi.size)))
-        self._compiled.works[k] = work, flat
+        if k <= 64:  # IDA's one state and a Jacobian's batch, as Kinematics._ones keeps
+            self._compiled.works[k] = work, flat
         return work, flat
 
     def area_rate(self, f: State) -> np.ndarray:
