@@ -101,3 +101,69 @@ class Holder:
         else:
             self.proc.kill()
             self.proc.wait()
+
+
+class NativeCall:
+    """Calls IDA's native callbacks (porolines.kernel.dae_native_residual,
+    dae_native_events) as IDA would, on N_Vectors of SUNDIALS' own, for
+    tests: ``native`` a porolines.residual.NativeResidual, refreshed with
+    what its discretisation holds now (and no events on); a fallback that
+    records its calls (``fallbacks``) and writes NaN."""
+
+    def __init__(self, native):
+        import ctypes
+
+        import numpy as np
+
+        from porolines import sundials
+
+        lib = sundials._libraries()
+        self.core, self.native, self.size = lib["core"], native, 2 * native.disc.grid.cells + 1
+        self.context = ctypes.c_void_p()
+        assert self.core.SUNContext_Create(0, ctypes.byref(self.context)) == 0
+        self.vectors = [lib["nvecserial"].N_VNew_Serial(self.size, self.context) for _ in range(3)]
+        self.arrays = [np.ctypeslib.as_array(ctypes.cast(self.core.N_VGetArrayPointer(v),
+                                                         ctypes.POINTER(ctypes.c_double)),
+                                             (self.size,)) for v in self.vectors]
+        self.fallbacks = []
+
+        def fallback(t, yy, yp, rr, data):
+            self.fallbacks.append(t)
+            self.arrays[2][:] = np.nan
+            return 0
+
+        self._fallback = sundials.RESIDUAL(fallback)
+        native.fall_back_on(ctypes.cast(self.core.N_VGetArrayPointer, ctypes.c_void_p).value,
+                            ctypes.cast(self._fallback, ctypes.c_void_p).value)
+        native.refresh(np.zeros_like(native.events))
+
+    def residual(self, y, yp):
+        """F(t, y, y') by the native residual (2N + 1,), and its flag."""
+        from porolines import sundials
+
+        self.arrays[0][:], self.arrays[1][:] = y, yp
+        function = sundials.RESIDUAL(self.native.address)
+        flag = function(0.0, *self.vectors, self.native.context.ctypes.data)
+        return self.arrays[2].copy(), flag
+
+    def events(self, y, yp):
+        """The end events (4,) by the native root function, and its flag."""
+        import ctypes
+
+        import numpy as np
+
+        from porolines import sundials
+
+        self.arrays[0][:], self.arrays[1][:] = y, yp
+        values = np.full(4, np.nan)
+        function = sundials.ROOTS(self.native.events_address)
+        flag = function(0.0, self.vectors[0], self.vectors[1], values.ctypes.data,
+                        self.native.context.ctypes.data)
+        return values, flag
+
+    def close(self):
+        import ctypes
+
+        for vector in self.vectors:
+            self.core.N_VDestroy(vector)
+        self.core.SUNContext_Free(ctypes.byref(self.context))

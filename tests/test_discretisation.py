@@ -11,7 +11,7 @@ from porolines.grid import Grid
 from porolines.jacobian import GroupedJacobian
 from porolines.residual import Discretisation
 
-from helpers import A0, ALPHA
+from helpers import A0, ALPHA, NativeCall
 
 
 def random_state(disc, seed=1):
@@ -196,7 +196,8 @@ def test_the_residual_is_the_equations_of_the_docstring(geometry, piston, held, 
     (kernel.dae_geometry and dae_fluxes, with the law's stress from Python),
     then compiled whole (Discretisation.compile_residual: kernel.dae_prepare,
     the law's and the permeability's kernels, kernel.dae_rows), the law's
-    methods never called."""
+    methods never called; and the native residual IDA calls
+    (kernel.dae_native_residual), the compiled one's values bit for bit."""
     from porolines import lawkernels
     from porolines.geometry import GEOMETRIES
 
@@ -231,12 +232,17 @@ def test_the_residual_is_the_equations_of_the_docstring(geometry, piston, held, 
         disc.permeability.relative = not_called
     compiled = np.empty_like(y)
     disc.residual(0.0, y, yp, compiled)
+    native = NativeCall(disc.native_residual())
     for k in range(3):
         one = np.empty(disc.size)
         disc.residual(0.0, y[k], yp[k], one)
         scale = np.abs(expected[k]).max()
         assert np.max(np.abs(one - expected[k])) < 1e-12 * scale
         assert np.max(np.abs(compiled[k] - expected[k])) < 1e-12 * scale
+        by_native, flag = native.residual(y[k], yp[k])  # what IDA calls: the same code
+        assert flag == 0 and np.array_equal(by_native, one)
+    assert native.fallbacks == [] and native.native.calls() == 3
+    native.close()
 
 
 @pytest.mark.parametrize("law, parameters", [("kelvin-voigt", {}), ("kelvin-voigt", None),
@@ -305,6 +311,40 @@ def test_the_end_events_of_a_dae_state(geometry):
     y[0] = np.nan  # a cell that is not finite reaches the limit's check as NaN
     events(0.0, y, yp, values)
     assert np.isnan(values[2])
+
+
+@pytest.mark.parametrize("geometry", ["planar", "cylindrical", "spherical"])
+def test_the_native_end_events_and_the_native_residuals_fallback(geometry):
+    """IDA's native root function (kernel.dae_native_events) gives the end
+    events of Events (its compiled kernel, checked above) bit for bit, with
+    the porosity known or not and each event on or off; and the native
+    residual hands a state whose stress is not finite (a NaN cell) to the
+    Python residual, once, and counts no call of its own."""
+    from porolines import lawkernels
+    from porolines.geometry import GEOMETRIES
+    from porolines.phases import Events
+
+    disc = Discretisation(Grid.graded(21, 1.5), porolines.create_law("kelvin-voigt", beta=5.0),
+                          0.05, ALPHA, geometry=GEOMETRIES[geometry])
+    disc.compile_residual(lawkernels.stress_kernels(disc.law, -0.51 / 0.49),
+                          lawkernels.checked_relative(None, -0.51 / 0.49))
+    native = NativeCall(disc.native_residual())
+    for porosity, active in ((0.51, (True, True)), (None, (False, True)), (0.51, (True, False))):
+        events = Events(disc, 1e-4, 0.1, porosity, 1e-6, 1e-9)
+        events.active = active
+        native.native.refresh(events.parameters())
+        for seed in range(3):
+            y, yp = random_state(disc, seed)
+            y[-1] = 6.0 ** disc.d
+            expected = np.empty(events.count)
+            events(0.0, y, yp, expected)
+            values, flag = native.events(y, yp)
+            assert flag == 0 and np.array_equal(values, expected)
+    y[0] = np.nan
+    res, flag = native.residual(y, yp)
+    assert flag == 0 and np.isnan(res).all() and len(native.fallbacks) == 1
+    assert native.native.calls() == 0
+    native.close()
 
 
 def test_a_law_whose_stress_is_not_f_plus_b_rate_keeps_its_own_on_ida():

@@ -171,14 +171,14 @@ def test_ida_failure_is_a_solver_error(monkeypatch, through):
 
     calls, failing_call = [0], {"C API": 20, "scikit-sundae": 250}[through]
     if through == "C API":
-        solve = sundials.Direct.solve
+        solve = sundials.IDA.solve
 
         def failing(self, t):
             flag, reached = solve(self, t)
             calls[0] += 1
             return (flag, reached) if calls[0] < failing_call else (-3, reached)
 
-        monkeypatch.setattr(sundials.Direct, "solve", failing)
+        monkeypatch.setattr(sundials.IDA, "solve", failing)
     else:
         class FailingIDA(sksundae.ida.IDA):
             def step(self, *args, **kwargs):
@@ -190,7 +190,7 @@ def test_ida_failure_is_a_solver_error(monkeypatch, through):
                                                message="error test failed repeatedly"))()
 
         monkeypatch.setattr(sksundae.ida, "IDA", FailingIDA)
-        monkeypatch.setattr(sundials.Direct, "of", classmethod(lambda cls, *args: None))
+        monkeypatch.setattr(sundials, "available", lambda: False)
     case = dimensionless_case(q16_phases(), beta=5.0, integrator="ida")
     with pytest.raises(SolverError, match="IDA failed: Error tests failed too many times"
                        if through == "C API" else "IDA failed: error test failed") as info:

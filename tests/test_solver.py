@@ -415,22 +415,22 @@ def test_ida_through_its_c_api_takes_the_steps_of_ida_through_scikit_sundae(case
 
 
 def both_ways(monkeypatch, run):
-    """``run()`` with IDA through its C API, then through scikit-sundae's
-    step (porolines.sundials.Direct made unavailable): both results, each
+    """``run()`` with IDA made through its C API, then through scikit-sundae's
+    step (porolines.sundials made unavailable): both results, each
     checked to have gone the way it says."""
     from porolines import sundials
 
-    calls, solve = [0], sundials.Direct.solve
+    calls, solve = [0], sundials.IDA.solve
 
     def counted(self, t):
         calls[0] += 1
         return solve(self, t)
 
     with monkeypatch.context() as patch:
-        patch.setattr(sundials.Direct, "solve", counted)
+        patch.setattr(sundials.IDA, "solve", counted)
         direct = run()
         assert calls[0] > 0, "IDA's C API was not used"
-        patch.setattr(sundials.Direct, "of", classmethod(lambda cls, *args: None))
+        patch.setattr(sundials, "available", lambda: False)
         calls[0] = 0
         stepped = run()
         assert calls[0] == 0
@@ -461,23 +461,24 @@ def test_ida_caps_the_steps_between_outputs_across_switches(monkeypatch):
 
 
 def test_ida_hears_a_stop_within_a_step(monkeypatch):
-    """A stop asked for inside an output interval (here once IDA's residual
-    has reached t = 20 T_pe, between outputs 45 T_pe apart) ends the run
-    within the step where it was asked, both ways; what came before is kept."""
-    from porolines import ida
+    """A stop asked for inside an output interval (here once IDA's events
+    have been evaluated beyond t = 20 T_pe, between outputs 45 T_pe apart)
+    ends the run within the step where it was asked, both ways; what came
+    before is kept."""
+    from porolines import phases
     from porolines.errors import SolverError
     from porolines.simulation import Simulation
 
     case = dimensionless_case(q16_phases(), beta=5.0, integrator="ida", cells=40,
                               output_interval=45.0)
     reached = [0.0]
-    residual = ida.IDAIntegrator._residual
+    events = phases.Events.__call__
 
-    def watched(self, t, y, yp, res):
+    def watched(self, t, y, yp, values):
         reached[0] = max(reached[0], t)
-        residual(self, t, y, yp, res)
+        events(self, t, y, yp, values)
 
-    monkeypatch.setattr(ida.IDAIntegrator, "_residual", watched)
+    monkeypatch.setattr(phases.Events, "__call__", watched)
 
     def run():
         reached[0] = 0.0
@@ -493,23 +494,26 @@ def test_ida_hears_a_stop_within_a_step(monkeypatch):
 
 
 def test_ida_counts_the_steps_before_a_law_fails_in_its_residual(monkeypatch):
-    """A law's error raised in IDA's residual comes out as the run's error,
-    with IDA's steps up to it counted, both ways."""
+    """A law's error raised in IDA's residual (in Python: here Kelvin-Voigt's
+    compiled form is refused) comes out as the run's error, with IDA's
+    steps up to it counted, both ways."""
+    from porolines import lawkernels
     from porolines.errors import LawError, SolverError
     from porolines.residual import Discretisation
 
     case = dimensionless_case(q16_phases(), beta=5.0, integrator="ida", cells=40,
                               output_interval=45.0)
-    residual = Discretisation.compiled_residual  # Kelvin-Voigt's, which IDA calls
+    monkeypatch.setattr(lawkernels, "stress_kernels", lambda law, phi_zero: None)
+    residual = Discretisation.residual  # the law's methods, which IDA calls
     calls = [0]
 
-    def failing(self, y, yp, res):
+    def failing(self, t, y, yp, res):
         calls[0] += 1
         if calls[0] == 400:
             raise LawError("law 'x' failed here")
-        return residual(self, y, yp, res)
+        return residual(self, t, y, yp, res)
 
-    monkeypatch.setattr(Discretisation, "compiled_residual", failing)
+    monkeypatch.setattr(Discretisation, "residual", failing)
 
     def run():
         calls[0] = 0
@@ -520,6 +524,32 @@ def test_ida_counts_the_steps_before_a_law_fails_in_its_residual(monkeypatch):
     direct, stepped = both_ways(monkeypatch, run)
     assert direct.stats["steps"] == stepped.stats["steps"] > 100
     assert direct.time == stepped.time
+
+
+def test_ida_native_residual_falls_back_on_python_where_it_declines(monkeypatch):
+    """Where IDA's native residual declines (a stress that is not finite:
+    here the law's params made NaN in its context alone, so that it
+    declines at every call), the Python residual gives IDA the values: the
+    run takes the steps and gives the outputs of IDA stepped through
+    scikit-sundae, and the native residual counts none of its calls."""
+    from porolines import residual
+
+    init = residual.NativeResidual.__init__
+    made = []
+
+    def declining(self, disc):
+        init(self, disc)
+        self.params[:] = np.nan
+        made.append(self)
+
+    monkeypatch.setattr(residual.NativeResidual, "__init__", declining)
+    case = dimensionless_case([dict(rate=ALPHA, duration=20.0)], beta=5.0, integrator="ida",
+                              cells=30, output_interval=2.0)
+    direct, stepped = both_ways(monkeypatch, lambda: porolines.solve(case))
+    assert made and all(native.calls() == 0 for native in made)
+    assert direct.stats["steps"] == stepped.stats["steps"] > 20
+    assert direct.stats["residual_calls"] == stepped.stats["residual_calls"]
+    np.testing.assert_array_equal(direct["cavity radius"], stepped["cavity radius"])
 
 
 def test_ida_caps_the_steps_after_an_output_alike_both_ways(monkeypatch):

@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "024740ba9e41f6ac0d4806d6c2dee3f646905e8b32e80b5c86437cd92eb94b70"
+KERNEL_SOURCE = "5288e901976357a095b996543f483ae32a519abf29c1ae7176fe53a53007eee3"
 
 
 def kernel_digest() -> str:

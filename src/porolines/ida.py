@@ -4,19 +4,22 @@ viscous stress is not linear in the rate.
 
 Each phase restarts IDA from the state where the previous phase ended: a
 and phi carry over unchanged; the stresses, which are algebraic, and all
-rates are made consistent first (:mod:`porolines.consistent`). IDA runs
-its own loop from one output time to the next (its ``normal`` mode,
-through its C API: :mod:`porolines.sundials`); it fails after more than
-``numerics.max_steps_per_output`` steps from one output to the next
-(IDA's max_num_steps is what is left of them, counted across the restarts
-at a law's switches, plus one), and it stops at
-the roots of the events, and of one more that falls when the run is
+rates are made consistent first (:mod:`porolines.consistent`). IDA is made
+through its C API (:mod:`porolines.sundials`) and runs its own loop from
+one output time to the next (its ``normal`` mode). For a law linear in
+the rate with compiled kernels its residual is native code that IDA calls
+directly, and so are its events where they are the end events alone and
+the run cannot be asked to stop; else, and for the Jacobian, IDA calls
+Python. It fails after more than ``numerics.max_steps_per_output`` steps
+from one output to the next (IDA's max_num_steps is what is left of them,
+counted across the restarts at a law's switches, plus one), and it stops
+at the roots of the events, and of one more that falls when the run is
 asked to stop (:class:`Interruptible`), so that an interrupt is heard
 within a step; outputs at user times are interpolated by IDA, independent
 of its steps, and IDA counts its steps. Where its C API cannot be
-reached, scikit-sundae steps it, one step per call, counted here. The Jacobian is
-the exact stress block and grouped difference quotients for the rest
-(:mod:`porolines.jacobian`), solved by the sparse direct solver.
+reached, scikit-sundae steps it, one step per call, counted here. The
+Jacobian is the exact stress block and grouped difference quotients for
+the rest (:mod:`porolines.jacobian`), solved by the sparse direct solver.
 """
 
 import ctypes
@@ -31,7 +34,7 @@ import numpy as np  # noqa: E402
 import sksundae  # noqa: E402
 
 from . import lawkernels  # noqa: E402
-from .sundials import Direct  # noqa: E402
+from . import sundials  # noqa: E402
 from .jacobian import GroupedJacobian  # noqa: E402
 from .phases import Events, Failure, PhaseRunner, Sink  # noqa: E402
 
@@ -88,29 +91,63 @@ class IDAIntegrator(PhaseRunner):
                 disc.compile_residual(kernels, relative)
             else:
                 disc.law_kernels = kernels
-        # the compiled residual, where there is one (Discretisation.compiled_residual)
+        # the compiled residual, where there is one (Discretisation.compiled_residual),
+        # and its native form, which IDA calls directly (sundials.IDA)
         self.compiled = disc.compiled_residual if disc.compiled else None
+        self.native = disc.native_residual() if disc.compiled else None
         self.jacobian = GroupedJacobian(
             self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
             exact=(disc.stress_jacobian, *disc.stress_block()),
         )
         self.atol = self.absolute_tolerance(disc.size)
         self.pattern = disc.sparsity()
-        self.ida, self.stepped_once = None, False
-        self.direct, self.tstop = None, None  # IDA driven through its C API; the phase's end
+        self.ida, self.stepped_once = None, False  # scikit-sundae's IDA
+        self.direct, self.tstop = None, None  # IDA made through its C API; the phase's end
         self.pending, self.ida_time = None, 0.0  # (_start)
         self.ida_events = self.events if stop is None else Interruptible(self.events, stop)
 
     def _start(self, t, y, yp) -> None:
         """(Re)start IDA at (t, y, y'), a consistent state, with a new IDA
-        object: re-initialising one (IDAReInit) with the sparse solver leaks
-        about 1.3 MB per restart at 12801 unknowns in scikit-sundae 1.2.0 (2
-        MB per phase at N = 6400), a new one does not, and costs 1-2 ms. But
-        freeing a sparse-solver IDA that never completed a step crashes
-        (scikit-sundae 1.2.0, shared/notes): such a one is re-initialised
-        instead. Called only where IDA will step next."""
+        object: its own (:class:`porolines.sundials.IDA`, through SUNDIALS'
+        C API, its residual native code where the law has a compiled form),
+        or, where that cannot be made, scikit-sundae's (stepped one step per
+        call, :meth:`_one_step_at_a_time`). Re-initialising one (IDAReInit)
+        with the sparse solver leaked about 1.3 MB per restart at 12801
+        unknowns in scikit-sundae 1.2.0 (2 MB per phase at N = 6400); a new
+        one costs 1-2 ms. Called only where IDA will step next."""
+        if self.direct is not None:
+            self.direct.close()
+            self.direct = None
+        if sundials.available():
+            self.direct = sundials.IDA(
+                t, y, yp, rtol=self.numerics.rtol, atol=self.atol,
+                max_order=self.numerics.max_order, algebraic=self.disc.algebraic,
+                pattern=self.pattern, residual=self._residual, jacobian=self.jacobian,
+                events=self.ida_events, directions=self.ida_events.direction,
+                native=self.native, native_events=self._native_events())
+            if self.tstop is not None:
+                self.direct.stop_at(self.tstop)
+        else:
+            self._start_stepped(t, y, yp)
+        self.ida_time = t  # where IDA's last step ended
+        self.pending = None  # a root found beyond the next output (_one_step_at_a_time)
+
+    def _native_events(self) -> np.ndarray | None:
+        """The end events' parameters for IDA's native root function, where
+        it serves: a native residual, and a run whose events are the end
+        events alone (no switches) and that cannot be asked to stop (a stop
+        is heard in Python, between IDA's calls into it); else None."""
+        if self.native is None or self.ida_events is not self.events or \
+                self.events.count != Events.ENDS:
+            return None
+        return self.events.parameters()
+
+    def _start_stepped(self, t, y, yp) -> None:
+        """:meth:`_start` with scikit-sundae's IDA. Freeing one of its
+        sparse-solver IDAs that never completed a step crashes (scikit-sundae
+        1.2.0, shared/notes): such a one is re-initialised instead."""
         if self.ida is None or self.stepped_once:
-            self.close()
+            self._free_stepped()
             with warnings.catch_warnings():  # "custom sparse Jacobian ... ignored": intended
                 warnings.simplefilter("ignore", UserWarning)
                 self.ida = sksundae.ida.IDA(
@@ -121,23 +158,19 @@ class IDAIntegrator(PhaseRunner):
                     num_events=self.ida_events.count)
             self.stepped_once = False
         self.ida.init_step(t, y, yp)
-        if self.direct is not None:
-            self.direct.close()
-        self.direct = Direct.of(self.ida, self.disc.size, self.ida_events.count)
-        if self.direct is not None and self.tstop is not None:
-            self.direct.stop_at(self.tstop)
-        self.ida_time = t  # where IDA's last step ended
-        self.pending = None  # a root found beyond the next output (_one_step_at_a_time)
 
     def close(self):
-        """Free the IDA memory now: its callbacks refer back to this object,
-        and freeing that cycle later from the garbage collector crashed. One
-        that never completed a step cannot be freed without crashing: it is
-        kept for the life of the process (a deliberate leak, after a run
-        that failed at its first step)."""
+        """Free IDA's memory now: its callbacks refer back to this object,
+        and freeing that cycle later from the garbage collector crashed."""
         if self.direct is not None:
             self.direct.close()
             self.direct = None
+        self._free_stepped()
+
+    def _free_stepped(self) -> None:
+        """Drop scikit-sundae's IDA. One that never completed a step cannot
+        be freed without crashing: it is kept for the life of the process (a
+        deliberate leak, after a run that failed at its first step)."""
         if self.ida is not None and not self.stepped_once:
             ctypes.pythonapi.Py_IncRef(ctypes.py_object(self.ida))
         self.ida = None
@@ -193,7 +226,7 @@ class IDAIntegrator(PhaseRunner):
         before it, or a :class:`Failure`: more than
         ``numerics.max_steps_per_output`` steps since the last output
         (counted across restarts), or IDA's own. In IDA's own loop through
-        its C API where it can be (:class:`porolines.sundials.Direct`), the
+        its C API where it can be (:class:`porolines.sundials.IDA`), the
         stop asked for before and after; else through scikit-sundae, one
         step per call (:meth:`_one_step_at_a_time`)."""
         if self.direct is None:
@@ -201,14 +234,14 @@ class IDAIntegrator(PhaseRunner):
         rec, cap = self.recorder, self.numerics.max_steps_per_output
         self._may_step()
         self.direct.limit(cap + 1 - rec.since_output)
-        before = self.direct.steps()
         try:
             flag, reached = self.direct.solve(t)
         finally:  # also when a callback raised: those steps were taken
-            taken = self.direct.steps() - before
-            rec.steps += taken
-            rec.since_output += taken
-            self.stepped_once = self.stepped_once or before + taken > 0
+            rec.steps += self.direct.taken
+            rec.since_output += self.direct.taken
+            if self.direct.native_calls:  # the Python residual counts its own calls
+                rec.residual_calls += self.direct.native_calls
+                rec.last_time = self.native.time[0]
         self.ida_time = reached
         if flag < 0:
             self._failed(flag, reached)

@@ -57,7 +57,9 @@ import functools
 import math
 
 import numpy as np
-from numba import njit, types
+from llvmlite import ir
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 OK = -1  # status: every value finite
 SCRATCH = 10  # rows of the work array :func:`rates` is given
@@ -556,6 +558,163 @@ def dae_entries():
         function.compile(signature)
         entries.append(function.overloads[signature.args].entry_point)
     return tuple(entries)
+
+
+# IDA's residual as native code (dae_native_residual): the slots of its
+# context, an int64 array IDA hands it as its user data (addresses, sizes)
+(NATIVE_ARRAY_POINTER, NATIVE_CELLS, NATIVE_CONSTANTS, NATIVE_GRID, NATIVE_WORK,
+ NATIVE_WORK_SIZE, NATIVE_ELASTIC, NATIVE_VISCOSITY, NATIVE_RELATIVE, NATIVE_PARAMS,
+ NATIVE_PARAMS_SIZES, NATIVE_PERMEABLE, NATIVE_BRANCH, NATIVE_SWITCHES, NATIVE_FALLBACK,
+ NATIVE_CALLS, NATIVE_TIME, NATIVE_EVENTS) = range(18)
+NATIVE_SLOTS = NATIVE_EVENTS + 1
+# the end events' parameters, float64 at NATIVE_EVENTS (dae_native_events)
+(EVENT_TOLERANCE, EVENT_STEADY_ON, EVENT_FRACTION, EVENT_CLOSED_ON, EVENT_PHI_ZERO, EVENT_RIM,
+ EVENT_POROSITY_KNOWN) = range(7)
+EVENT_PARAMETERS = EVENT_POROSITY_KNOWN + 1
+
+
+@intrinsic
+def _pointer(typingctx, address):
+    """The int64 ``address`` as a void pointer (at run time: numba's cache
+    keeps no address)."""
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], ir.IntType(8).as_pointer())
+    return types.voidptr(address), codegen
+
+
+@intrinsic
+def _call_array_pointer(typingctx, address, vector):
+    """SUNDIALS' ``N_VGetArrayPointer`` at ``address`` called on an N_Vector:
+    its data (a void pointer)."""
+    def codegen(context, builder, signature, args):
+        pointer = ir.IntType(8).as_pointer()
+        function = builder.inttoptr(args[0], ir.FunctionType(pointer, [pointer]).as_pointer())
+        return builder.call(function, [args[1]])
+    return types.voidptr(address, vector), codegen
+
+
+@intrinsic
+def _call_residual(typingctx, address, t, yy, yp, rr, data):
+    """An ``IDAResFn`` at ``address`` called: int f(t, yy, yp, rr, data)."""
+    def codegen(context, builder, signature, args):
+        pointer = ir.IntType(8).as_pointer()
+        kind = ir.FunctionType(ir.IntType(32), [ir.DoubleType()] + [pointer] * 4)
+        return builder.call(builder.inttoptr(args[0], kind.as_pointer()), args[1:])
+    return types.int32(address, t, yy, yp, rr, data), codegen
+
+
+@intrinsic
+def _call_law(typingctx, address, arrays):
+    """A law's kernel called through numba's C wrapper of its compiled code
+    at ``address`` (:func:`native_address`), with a tuple of arrays: each is
+    passed as numba's array structure, by value, as that wrapper takes it."""
+    def codegen(context, builder, signature, args):
+        kinds = [context.get_value_type(kind) for kind in signature.args[1]]
+        function = ir.FunctionType(context.get_value_type(types.none), kinds)
+        values = [builder.extract_value(args[1], i) for i in range(len(kinds))]
+        builder.call(builder.inttoptr(args[0], function.as_pointer()), values)
+        return context.get_dummy_value()
+    return types.none(address, arrays), codegen
+
+
+def native_address(dispatcher) -> int:
+    """The address of numba's C wrapper of ``dispatcher``'s one compiled
+    code (its arguments as numba's structures, by value), which compiled
+    code calls directly (:func:`_call_law`)."""
+    (result,) = dispatcher.overloads.values()
+    return result.library.get_pointer_to_function(result.fndesc.llvm_cfunc_wrapper_name)
+
+
+@njit(cache=True, error_model="numpy")
+def dae_native_residual(t, yy, yp, rr, data):
+    """IDA's residual (an ``IDAResFn``) as native code, for a law linear in
+    the rate with compiled kernels: :func:`dae_prepare`, the law's kernels
+    (f, B, and k/k0 where the permeability varies) through their C wrappers,
+    then :func:`dae_rows`, on the N_Vectors yy, yp and rr (2N + 1); ``data``:
+    its context (int64, :data:`NATIVE_SLOTS`: the addresses of
+    ``N_VGetArrayPointer``, the constants, the grid, the work buffer of one
+    state, the law's kernels, their params (three arrays in one, their sizes
+    at NATIVE_PARAMS_SIZES), the branch table (switches, N), and of IDA's
+    residual in Python). Where :func:`dae_rows` declines (a stress not
+    finite, a k/k0 not positive) it returns what the Python residual returns
+    there, which names the culprit. Counts its calls (NATIVE_CALLS) and
+    keeps the last t (at NATIVE_TIME's address)."""
+    context = carray(data, (NATIVE_SLOTS,), dtype=np.int64)
+    n = context[NATIVE_CELLS]
+    get = context[NATIVE_ARRAY_POINTER]
+    y = carray(_call_array_pointer(get, yy), (1, 2 * n + 1), dtype=np.float64)
+    y_dot = carray(_call_array_pointer(get, yp), (1, 2 * n + 1), dtype=np.float64)
+    res = carray(_call_array_pointer(get, rr), (1, 2 * n + 1), dtype=np.float64)
+    c = carray(_pointer(context[NATIVE_CONSTANTS]), (DAE_CONSTANTS,), dtype=np.float64)
+    grid = carray(_pointer(context[NATIVE_GRID]), (6, n + 1), dtype=np.float64)
+    work = carray(_pointer(context[NATIVE_WORK]), (context[NATIVE_WORK_SIZE],), dtype=np.float64)
+    sizes = carray(_pointer(context[NATIVE_PARAMS_SIZES]), (3,), dtype=np.int64)
+    params = carray(_pointer(context[NATIVE_PARAMS]), (sizes[0] + sizes[1] + sizes[2],),
+                    dtype=np.float64)
+    p_elastic, p_viscosity = params[:sizes[0]], params[sizes[0]:sizes[0] + sizes[1]]
+    p_relative = params[sizes[0] + sizes[1]:]
+    table = carray(_pointer(context[NATIVE_BRANCH]), (context[NATIVE_SWITCHES], n),
+                   dtype=np.float64)
+    context[NATIVE_CALLS] += 1
+    times = carray(_pointer(context[NATIVE_TIME]), (1,), dtype=np.float64)
+    times[0] = t
+    dae_prepare(y, c, grid, work)
+    (_, _, _, _, phi, _, _, _, f, b, phi_face, k_faces), (_, _, _, _, k_rim, phi_last, _) = \
+        dae_fields(work, 1, n)
+    _call_law(context[NATIVE_ELASTIC], (phi[0], p_elastic, f[0]))
+    _call_law(context[NATIVE_VISCOSITY], (phi[0], f[0], table, p_viscosity, b[0]))
+    if context[NATIVE_PERMEABLE] != 0:
+        _call_law(context[NATIVE_RELATIVE], (phi_face[0], p_relative, k_faces[0]))
+        _call_law(context[NATIVE_RELATIVE], (phi_last, p_relative, k_rim))
+    if dae_rows(y, y_dot, c, grid, work, res) == OK:
+        return 0
+    context[NATIVE_CALLS] -= 1  # the Python residual counts its own call
+    return _call_residual(context[NATIVE_FALLBACK], t, yy, yp, rr, data)
+
+
+@njit(cache=True, error_model="numpy")
+def dae_native_events(t, yy, yp, values, data):
+    """IDA's root function (an ``IDARootFn``) as native code, for a run
+    whose events are the end events alone (:func:`dae_end_events`, into
+    ``values`` (4,)): the context of :func:`dae_native_residual`, the
+    events' parameters at NATIVE_EVENTS (:data:`EVENT_PARAMETERS`)."""
+    context = carray(data, (NATIVE_SLOTS,), dtype=np.int64)
+    n = context[NATIVE_CELLS]
+    get = context[NATIVE_ARRAY_POINTER]
+    y = carray(_call_array_pointer(get, yy), (2 * n + 1,), dtype=np.float64)
+    y_dot = carray(_call_array_pointer(get, yp), (2 * n + 1,), dtype=np.float64)
+    out = carray(values, (4,), dtype=np.float64)
+    c = carray(_pointer(context[NATIVE_CONSTANTS]), (DAE_CONSTANTS,), dtype=np.float64)
+    faces, v0, _, _, _, _ = dae_grid(carray(_pointer(context[NATIVE_GRID]), (6, n + 1),
+                                            dtype=np.float64))
+    e = carray(_pointer(context[NATIVE_EVENTS]), (EVENT_PARAMETERS,), dtype=np.float64)
+    dae_end_events(y, y_dot[2 * n], c[DAE_A0], int(c[DAE_D]), faces, v0,
+                   e[EVENT_POROSITY_KNOWN] != 0.0, e[EVENT_TOLERANCE], e[EVENT_STEADY_ON] != 0.0,
+                   e[EVENT_FRACTION], e[EVENT_CLOSED_ON] != 0.0, e[EVENT_PHI_ZERO],
+                   e[EVENT_RIM], out)
+    return 0
+
+
+@functools.cache
+def dae_native_residual_address() -> int:
+    """The address of :func:`dae_native_residual`'s C wrapper: int f(double
+    t, N_Vector yy, N_Vector yp, N_Vector rr, void *data), as IDA calls it."""
+    return _native(dae_native_residual)
+
+
+@functools.cache
+def dae_native_events_address() -> int:
+    """The address of :func:`dae_native_events`' C wrapper: int g(double
+    t, N_Vector yy, N_Vector yp, double *values, void *data)."""
+    return _native(dae_native_events)
+
+
+def _native(function) -> int:
+    """``function`` (t, four pointers) -> int32 compiled (or loaded from
+    numba's cache), and the address of its C wrapper."""
+    pointer = types.voidptr
+    function.compile(types.int32(types.float64, pointer, pointer, pointer, pointer))
+    return native_address(function)
 
 
 @njit(cache=True, error_model="numpy")

@@ -82,6 +82,21 @@ class Events:
         if self.count > self.ENDS:
             events[self.ENDS:] = self.disc.branch_margins(y, self.rtol, self.atol).ravel()
 
+    def parameters(self) -> np.ndarray:
+        """What the end events take beyond the state, as IDA's native root
+        function reads them (:func:`porolines.kernel.dae_native_events`,
+        :data:`porolines.kernel.EVENT_PARAMETERS`): for this phase, which
+        :attr:`active` sets."""
+        from . import kernel
+
+        values = np.empty(kernel.EVENT_PARAMETERS)
+        steady, closed = self.active
+        values[kernel.EVENT_TOLERANCE], values[kernel.EVENT_STEADY_ON] = self.tol, steady
+        values[kernel.EVENT_FRACTION], values[kernel.EVENT_CLOSED_ON] = self.frac, closed
+        values[kernel.EVENT_PHI_ZERO], values[kernel.EVENT_RIM] = self.phi_zero, limits.RIM
+        values[kernel.EVENT_POROSITY_KNOWN] = self._grid[4]
+        return values
+
     @staticmethod
     def reason(fired: np.ndarray) -> str | None:
         """Why a phase ends when the events ``fired`` (bool, one per event):

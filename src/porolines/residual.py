@@ -174,7 +174,8 @@ class CompiledResidual(NamedTuple):
     :func:`porolines.kernel.dae_stress_band`; the law's kernels ((code,
     params) of f, B and k/k0); the grid's constants; the kernels'
     constants; their work arrays by batch size; where the held values
-    (alpha, P, V) start in the constants; the status that says all went well."""
+    (alpha, P, V) start in the constants; the status that says all went
+    well; the law's kernels' numba dispatchers (f, B, k/k0)."""
 
     prepare: object
     rows: object
@@ -185,6 +186,75 @@ class CompiledResidual(NamedTuple):
     works: dict
     held: int
     ok: int
+    kernels: tuple
+
+
+class NativeResidual:
+    """The context of IDA's native residual for a discretisation whose
+    residual is compiled whole (:func:`porolines.kernel.dae_native_residual`):
+    an int64 array of the addresses and sizes it reads (``context``, handed
+    to IDA as its user data), and the arrays behind them, kept here. IDA
+    gives it the address of the Python residual to fall back on
+    (:meth:`fall_back_on`); :meth:`refresh` writes what the phase holds,
+    the law's branches and the end events' parameters, before every
+    (re)start. Its root function, :attr:`events_address`
+    (:func:`porolines.kernel.dae_native_events`), serves a run whose events
+    are the end events alone."""
+
+    def __init__(self, disc: "Discretisation"):
+        from . import kernel
+
+        compiled = disc._compiled
+        self.disc, self.address = disc, kernel.dae_native_residual_address()
+        (_, p_elastic), (_, p_viscosity), (_, p_relative) = compiled.law
+        n = disc.grid.cells
+        self.work, _ = kernel.dae_work(1, n)
+        self.constants = compiled.constants.copy()
+        self.grid = compiled.grid
+        self.params = np.concatenate([p_elastic, p_viscosity, p_relative, [0.0]])
+        self.sizes = np.array([p_elastic.size, p_viscosity.size, p_relative.size], np.int64)
+        switches = 0 if disc.branch is None else disc.branch.shape[0]
+        self.table = np.zeros((max(switches, 1), n))
+        self.time, self.events = np.zeros(1), np.zeros(kernel.EVENT_PARAMETERS)
+        c = self.context = np.zeros(kernel.NATIVE_SLOTS, np.int64)
+        c[kernel.NATIVE_CELLS], c[kernel.NATIVE_SWITCHES] = n, switches
+        c[kernel.NATIVE_WORK_SIZE] = self.work.size
+        c[kernel.NATIVE_PERMEABLE] = disc.permeability is not None
+        for slot, array in ((kernel.NATIVE_CONSTANTS, self.constants),
+                            (kernel.NATIVE_GRID, self.grid), (kernel.NATIVE_WORK, self.work),
+                            (kernel.NATIVE_PARAMS, self.params),
+                            (kernel.NATIVE_PARAMS_SIZES, self.sizes),
+                            (kernel.NATIVE_BRANCH, self.table), (kernel.NATIVE_TIME, self.time),
+                            (kernel.NATIVE_EVENTS, self.events)):
+            c[slot] = array.ctypes.data
+        for slot, dispatcher in zip((kernel.NATIVE_ELASTIC, kernel.NATIVE_VISCOSITY,
+                                     kernel.NATIVE_RELATIVE), compiled.kernels):
+            c[slot] = kernel.native_address(dispatcher)
+        self._held, self._calls = compiled.held, kernel.NATIVE_CALLS
+        self.events_address = kernel.dae_native_events_address()
+
+    def fall_back_on(self, array_pointer: int, residual: int) -> None:
+        """The addresses of SUNDIALS' ``N_VGetArrayPointer`` and of IDA's
+        residual in Python (an ``IDAResFn``), called where the native one
+        declines."""
+        from . import kernel
+
+        self.context[kernel.NATIVE_ARRAY_POINTER] = array_pointer
+        self.context[kernel.NATIVE_FALLBACK] = residual
+
+    def refresh(self, events: np.ndarray) -> None:
+        """What the phase holds (alpha, P, V), the law's branches and the end
+        events' parameters (``events``, :meth:`porolines.phases.Events.parameters`),
+        into the context's arrays: all change only where IDA restarts."""
+        held, disc = self._held, self.disc
+        self.events[:] = events
+        self.constants[held:held + 3] = disc.kernel_held
+        if disc.branch is not None:
+            self.table[:] = disc.branch
+
+    def calls(self) -> int:
+        """The native residual's calls so far (not those it fell back on)."""
+        return int(self.context[self._calls])
 
 
 class Kinematics:
@@ -461,7 +531,8 @@ class Discretisation(Kinematics):
         law = tuple((_entry(f), np.ascontiguousarray(p, dtype=float)) for f, p in
                     ((elastic, p_elastic), (viscosity, p_viscosity), relative))
         self._compiled = CompiledResidual(*kernel.dae_entries(), law, grid, c, {},
-                                          kernel.DAE_ALPHA, kernel.OK)
+                                          kernel.DAE_ALPHA, kernel.OK,
+                                          (elastic, viscosity, relative[0]))
 
     @property
     def compiled(self) -> bool:
@@ -492,6 +563,12 @@ class Discretisation(Kinematics):
         held = compiled.held
         c[held], c[held + 1], c[held + 2] = self.kernel_held
         return compiled.rows(y2, yp2, c, grid, work, res.reshape(k, -1)) == compiled.ok
+
+    def native_residual(self) -> "NativeResidual":
+        """IDA's residual as native code (:func:`porolines.kernel.dae_native_residual`),
+        where :meth:`compile_residual` was called: its context, which IDA
+        hands it (:class:`NativeResidual`)."""
+        return NativeResidual(self)
 
     def _compiled_stress_band(self, y) -> np.ndarray | None:
         """:meth:`stress_jacobian` at state y (2N + 1,) by the compiled

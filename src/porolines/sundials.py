@@ -1,27 +1,29 @@
-"""IDA's own loop, step count and roots, through SUNDIALS' C API: what
-scikit-sundae 1.2 keeps to itself.
+"""IDA made and driven through SUNDIALS' C API, from the libraries that
+scikit-sundae's wheel bundles (SUNDIALS 7), with callbacks of porolines'
+own.
 
-scikit-sundae builds IDA (its memory, linear solver and the callbacks into
-Python) and steps it, but each call of its ``step`` costs about 17 us
-beyond IDA's own work (its result object, copies, event records), as much
-as a step of IDA at N = 50, and it tells neither IDA's step count nor
-anything between its calls. :class:`Direct` takes the IDA memory of a
-solver it built and calls ``IDASolve`` itself, with vectors of its own for
-the result, sets ``IDASetStopTime`` and ``IDASetMaxNumSteps``, and reads
-``IDAGetNumSteps`` and ``IDAGetRootInfo``. The
-callbacks stay scikit-sundae's: a Python exception raised in one (a law's
-error, an interrupt) comes back from ``IDASolve`` as it comes back from
-scikit-sundae's ``step`` (ctypes' PyDLL holds the GIL and raises the error
-the callback left).
+scikit-sundae builds IDA with callbacks into Python of its own: each
+converts IDA's vectors to numpy arrays and calls Python, a few us a call,
+as much as IDA's own work per residual at N = 50; and each call of its
+``step`` costs about 17 us more (its result object, copies, event
+records), and it tells neither IDA's step count nor anything between its
+calls. :class:`IDA` makes IDA as scikit-sundae 1.2 does (the same options,
+the sparse direct solver SuperLU_MT on one thread, so the same steps), then:
 
-The IDA memory is a field of scikit-sundae's Cython object, not an
-attribute: in scikit-sundae 1.2.0 the object holds it, then its
-SUNContext, right after its header and vtable pointer, and IDA's memory
-starts with the SUNContext it was made with. :meth:`Direct.of` takes the
-memory only for scikit-sundae 1.2, where the object has that version's
-size and the two contexts agree; else None, and the caller steps IDA
-through scikit-sundae. It also clears SUNDIALS' error handlers of that
-context, which print every failure to stderr: the caller reports it.
+- its residual is native code where the law has a compiled form
+  (:func:`porolines.kernel.dae_native_residual`), which IDA calls with no
+  Python in between; else, and for the Jacobian and the events, a Python
+  function called through ctypes, on numpy views of IDA's vectors kept for
+  each vector;
+- it runs IDA's own loop (``IDASolve``) to each output time, with
+  ``IDASetStopTime`` and ``IDASetMaxNumSteps``, and reads
+  ``IDAGetNumSteps`` and ``IDAGetRootInfo``.
+
+A Python callback's exception (a law's error, an interrupt) is kept, the
+callback returns -1 so that IDA stops with a failure, and :meth:`IDA.solve`
+raises it. SUNDIALS' error handlers, which print every failure to stderr,
+are cleared: the caller reports the failure once. Where the libraries
+cannot be found (:func:`available`), scikit-sundae steps IDA instead.
 """
 
 import ctypes
@@ -30,109 +32,308 @@ import glob
 import os
 
 import numpy as np
+import scipy.sparse as sp
 import sksundae
 
 NORMAL = 1  # IDA_NORMAL: to the output time, interpolated there
-VERSION = "1.2."  # scikit-sundae's versions whose object layout this reads
-SIZE, MEMORY = 144, 24  # scikit-sundae 1.2.0's IDA object: its size, its memory's offset
+CSC = 0  # CSC_MAT: the sparse matrix by columns
+VERSION = b"7."  # the SUNDIALS these prototypes are of (sunindextype int)
+MAX_NONLINEAR_ITERATIONS, MAX_CONVERGENCE_FAILURES = 4, 10  # as scikit-sundae 1.2 sets them
+
+pointer, real, integer = ctypes.c_void_p, ctypes.c_double, ctypes.c_int
+RESIDUAL = ctypes.CFUNCTYPE(integer, real, pointer, pointer, pointer, pointer)
+JACOBIAN = ctypes.CFUNCTYPE(integer, real, real, pointer, pointer, pointer, pointer, pointer,
+                            pointer, pointer, pointer)
+ROOTS = ctypes.CFUNCTYPE(integer, real, pointer, pointer, pointer, pointer)
+
+_PROTOTYPES = {  # library: {function: (result, arguments)}
+    "core": {"SUNContext_Create": (integer, [integer, pointer]),
+             "SUNContext_Free": (integer, [pointer]),
+             "SUNContext_ClearErrHandlers": (integer, [pointer]),
+             "SUNDIALSGetVersion": (integer, [ctypes.c_char_p, integer]),
+             "N_VGetArrayPointer": (pointer, [pointer]),
+             "N_VDestroy": (None, [pointer]),
+             "SUNMatDestroy": (None, [pointer]),
+             "SUNLinSolFree": (integer, [pointer])},
+    "nvecserial": {"N_VNew_Serial": (pointer, [integer, pointer])},
+    "sunmatrixsparse": {"SUNSparseMatrix": (pointer, [integer, integer, integer, integer,
+                                                      pointer]),
+                        "SUNSparseMatrix_Data": (pointer, [pointer]),
+                        "SUNSparseMatrix_IndexValues": (pointer, [pointer]),
+                        "SUNSparseMatrix_IndexPointers": (pointer, [pointer])},
+    "sunlinsolsuperlumt": {"SUNLinSol_SuperLUMT": (pointer, [pointer, pointer, integer,
+                                                             pointer])},
+    "ida": {"IDACreate": (pointer, [pointer]),
+            "IDAInit": (integer, [pointer, pointer, real, pointer, pointer]),
+            "IDASVtolerances": (integer, [pointer, real, pointer]),
+            "IDASetUserData": (integer, [pointer, pointer]),
+            "IDASetLinearSolver": (integer, [pointer, pointer, pointer]),
+            "IDASetJacFn": (integer, [pointer, pointer]),
+            "IDASetMaxNonlinIters": (integer, [pointer, integer]),
+            "IDASetMaxConvFails": (integer, [pointer, integer]),
+            "IDARootInit": (integer, [pointer, integer, pointer]),
+            "IDASetRootDirection": (integer, [pointer, pointer]),
+            "IDASetId": (integer, [pointer, pointer]),
+            "IDASetMaxOrd": (integer, [pointer, integer]),
+            "IDASetMaxNumSteps": (integer, [pointer, ctypes.c_long]),
+            "IDASetStopTime": (integer, [pointer, real]),
+            "IDASolve": (integer, [pointer, real, ctypes.POINTER(real), pointer, pointer,
+                                   integer]),
+            "IDAGetNumSteps": (integer, [pointer, ctypes.POINTER(ctypes.c_long)]),
+            "IDAGetRootInfo": (integer, [pointer, ctypes.POINTER(integer)]),
+            "IDAFree": (None, [pointer])},
+}
 
 
 @functools.cache
-def _libraries():
-    """The SUNDIALS libraries scikit-sundae's wheel bundles (loaded already),
-    with the prototypes used here: (ida, nvecserial, core), or None."""
+def _libraries() -> dict | None:
+    """The SUNDIALS libraries of scikit-sundae's wheel (loaded already, as
+    ctypes' PyDLL: the GIL held, as Python callbacks need), by name, their
+    functions' prototypes set; None where one is missing or SUNDIALS is not
+    version 7."""
     folder = os.path.join(os.path.dirname(os.path.dirname(sksundae.__file__)),
                           "scikit_sundae.libs")
-    found = [sorted(glob.glob(os.path.join(folder, f"libsundials_{name}-*.so*")))
-             for name in ("ida", "nvecserial", "core")]
-    if not all(found):
+    libraries = {}
+    for name, functions in _PROTOTYPES.items():
+        paths = sorted(glob.glob(os.path.join(folder, f"libsundials_{name}-*.so*")))
+        if not paths:
+            return None
+        library = libraries[name] = ctypes.PyDLL(paths[0])
+        for function, (result, arguments) in functions.items():
+            getattr(library, function).restype = result
+            getattr(library, function).argtypes = arguments
+    version = ctypes.create_string_buffer(32)
+    if libraries["core"].SUNDIALSGetVersion(version, 32) != 0 or \
+            not version.value.startswith(VERSION):
         return None
-    ida, nvec, core = (ctypes.PyDLL(paths[0]) for paths in found)
-    pointer, real = ctypes.c_void_p, ctypes.c_double
-    ida.IDASolve.argtypes = [pointer, real, ctypes.POINTER(real), pointer, pointer, ctypes.c_int]
-    ida.IDASetStopTime.argtypes = [pointer, real]
-    ida.IDAGetNumSteps.argtypes = [pointer, ctypes.POINTER(ctypes.c_long)]
-    ida.IDAGetRootInfo.argtypes = [pointer, ctypes.POINTER(ctypes.c_int)]
-    ida.IDASetMaxNumSteps.argtypes = [pointer, ctypes.c_long]
-    nvec.N_VNew_Serial.argtypes = [ctypes.c_int, pointer]  # sunindextype: int in this build
-    nvec.N_VNew_Serial.restype = pointer
-    core.N_VGetArrayPointer.argtypes = [pointer]
-    core.N_VGetArrayPointer.restype = ctypes.POINTER(real)
-    core.N_VDestroy.argtypes = [pointer]
-    core.N_VDestroy.restype = None
-    core.SUNContext_ClearErrHandlers.argtypes = [pointer]
-    return ida, nvec, core
+    return libraries
 
 
-class Direct:
-    """The IDA memory of a ``sksundae.ida.IDA`` (initialised: init_step),
-    driven through the C API (the module docstring). ``size``: the number
-    of unknowns; ``events``: of root functions."""
+def available() -> bool:
+    """Whether :class:`IDA` can be made here (scikit-sundae's SUNDIALS 7)."""
+    return _libraries() is not None
 
-    def __init__(self, memory: int, context: int, size: int, events: int, libraries):
-        self._ida, nvec, self._core = libraries
-        self._memory = ctypes.c_void_p(memory)
-        self._vectors = [nvec.N_VNew_Serial(size, context) for _ in range(2)]
-        if not all(self._vectors):
-            raise MemoryError("N_VNew_Serial failed")
-        self.y, self.yp = (np.ctypeslib.as_array(self._core.N_VGetArrayPointer(v), (size,))
-                           for v in self._vectors)
+
+class IDA:
+    """One IDA, from (t0, y0, y'0) (``size`` unknowns), made as scikit-sundae
+    1.2 makes it for porolines: tolerances rtol and ``atol`` (size,); BDF up
+    to ``max_order``; the ``algebraic`` unknowns (indices); the sparse
+    direct solver on the Jacobian's ``pattern`` (CSC, sorted), which
+    ``jacobian(t, y, yp, res, cj, data)`` fills (data: the nonzeros in the
+    pattern's order); ``events(t, y, yp, values)`` of ``directions``.
+    ``residual(t, y, yp, res)`` is IDA's residual in Python; ``native``, a
+    :class:`porolines.residual.NativeResidual`, makes it native code, with
+    the Python one where it declines; ``native_events`` (with ``native``:
+    the end events' parameters, :meth:`porolines.phases.Events.parameters`)
+    makes the events its native root function, which stands for
+    ``events``.
+
+    Free it with :meth:`close` (its memory and the callbacks it holds)."""
+
+    def __init__(self, t0: float, y0, yp0, *, rtol: float, atol, max_order: int, algebraic,
+                 pattern: sp.csc_matrix, residual, jacobian, events, directions,
+                 native=None, native_events=None):
+        self._lib = lib = _libraries()
+        core, ida = lib["core"], lib["ida"]
+        n = len(y0)
+        self.size, self.events = n, len(directions)
+        self._python = residual, jacobian, events
+        self.error = None  # a Python callback's exception, raised by solve
+        self._arrays = {}
+        self._context = ctypes.c_void_p()
+        self._vectors, self._memory, self._matrix, self._solver = [], None, None, None
+        self._factored = False  # whether the solver has been given a Jacobian (close)
+        self._check(core.SUNContext_Create(0, ctypes.byref(self._context)), "SUNContext_Create")
+        core.SUNContext_ClearErrHandlers(self._context)
+        yy, yp, self._y, self._yp, tolerances, kinds = (self._vector() for _ in range(6))
+        for vector, values in ((yy, y0), (yp, yp0), (tolerances, atol)):
+            self._array(vector)[:] = values
+        self.y, self.yp = self._array(self._y), self._array(self._yp)
+        differential = self._array(kinds)
+        differential[:] = 1.0
+        differential[np.asarray(algebraic)] = 0.0
+
+        self._pattern = pattern
+        self._matrix = lib["sunmatrixsparse"].SUNSparseMatrix(n, n, pattern.nnz, CSC,
+                                                              self._context)
+        self._present(self._matrix, "SUNSparseMatrix")
+        self._solver = lib["sunlinsolsuperlumt"].SUNLinSol_SuperLUMT(yy, self._matrix, 1,
+                                                                     self._context)
+        self._present(self._solver, "SUNLinSol_SuperLUMT")
+        sparse = lib["sunmatrixsparse"]
+        self._nonzeros = np.ctypeslib.as_array(
+            ctypes.cast(sparse.SUNSparseMatrix_Data(self._matrix), ctypes.POINTER(real)),
+            (pattern.nnz,))
+        self._indices = np.ctypeslib.as_array(
+            ctypes.cast(sparse.SUNSparseMatrix_IndexValues(self._matrix), ctypes.POINTER(integer)),
+            (pattern.nnz,))
+        self._starts = np.ctypeslib.as_array(
+            ctypes.cast(sparse.SUNSparseMatrix_IndexPointers(self._matrix),
+                        ctypes.POINTER(integer)), (n + 1,))
+
+        self._callbacks = (RESIDUAL(self._residual), JACOBIAN(self._jacobian),
+                           ROOTS(self._roots))
+        residual_address = ctypes.cast(self._callbacks[0], pointer).value
+        roots_address = ctypes.cast(self._callbacks[2], pointer).value
+        user_data = None
+        if native is not None:
+            native.fall_back_on(ctypes.cast(core.N_VGetArrayPointer, pointer).value,
+                                residual_address)
+            native.refresh(np.zeros_like(native.events) if native_events is None
+                           else native_events)
+            residual_address, user_data = native.address, native.context.ctypes.data
+            if native_events is not None:
+                roots_address = native.events_address
+        self.native = native
+
+        self._memory = ida.IDACreate(self._context)
+        self._present(self._memory, "IDACreate")
+        memory = self._memory
+        self._directions = np.asarray(directions, dtype=np.intc)
+        for name, arguments in (("IDASetUserData", (user_data,)),
+                                ("IDAInit", (residual_address, t0, yy, yp)),
+                                ("IDASVtolerances", (rtol, tolerances)),
+                                ("IDASetLinearSolver", (self._solver, self._matrix)),
+                                ("IDASetJacFn", (self._callbacks[1],)),
+                                ("IDASetMaxNonlinIters", (MAX_NONLINEAR_ITERATIONS,)),
+                                ("IDASetMaxConvFails", (MAX_CONVERGENCE_FAILURES,)),
+                                ("IDARootInit", (self.events, roots_address)),
+                                ("IDASetRootDirection", (self._directions.ctypes.data,)),
+                                ("IDASetId", (kinds,)),
+                                ("IDASetMaxOrd", (max_order,))):
+            self._check(getattr(ida, name)(memory, *arguments), name)
         self._t, self._count = ctypes.c_double(), ctypes.c_long()
-        self._roots = (ctypes.c_int * max(events, 1))()
-        self.events = events
+        self._steps = self.taken = self.native_calls = 0  # (solve)
+        self._found = (integer * max(self.events, 1))()
 
-    @classmethod
-    def of(cls, solver, size: int, events: int) -> "Direct | None":
-        """The IDA memory of ``solver`` so driven, or None where it cannot
-        be found as the module docstring says."""
-        inner = getattr(solver, "_IDA__IDA", None)
-        if not sksundae.__version__.startswith(VERSION) or inner is None or \
-                type(inner).__basicsize__ != SIZE:
-            return None
-        libraries = _libraries()
-        memory = ctypes.c_void_p.from_address(id(inner) + MEMORY).value
-        context = ctypes.c_void_p.from_address(id(inner) + MEMORY + 8).value
-        if libraries is None or not memory or not context or \
-                ctypes.c_void_p.from_address(memory).value != context:
-            return None
-        # SUNDIALS prints its errors to stderr; porolines says what failed, once
-        libraries[2].SUNContext_ClearErrHandlers(context)
-        return cls(memory, context, size, events, libraries)
+    # -- making and freeing --------------------------------------------------
+
+    def _vector(self) -> int:
+        """A new serial N_Vector of :attr:`size`, freed by :meth:`close`."""
+        vector = self._lib["nvecserial"].N_VNew_Serial(self.size, self._context)
+        self._present(vector, "N_VNew_Serial")
+        self._vectors.append(vector)
+        return vector
+
+    def _present(self, made, name: str) -> None:
+        if not made:
+            self.close()
+            raise MemoryError(f"SUNDIALS' {name} failed")
+
+    def _check(self, flag: int, name: str) -> None:
+        if flag < 0:
+            self.close()
+            raise RuntimeError(f"SUNDIALS' {name} failed: flag {flag}")
+
+    def close(self) -> None:
+        """Free IDA, its solver, matrix, vectors and context (once). The
+        SuperLU_MT solver is freed only where it has factored a Jacobian:
+        freeing one that never did crashes (SUNDIALS 7.9; shared/notes), so
+        one is left, a small leak, after a run that failed before its first
+        Jacobian."""
+        core = self._lib["core"]
+        if self._memory:
+            self._lib["ida"].IDAFree(ctypes.byref(ctypes.c_void_p(self._memory)))
+        if self._solver and self._factored:
+            core.SUNLinSolFree(self._solver)
+        if self._matrix:
+            core.SUNMatDestroy(self._matrix)
+        for vector in self._vectors:
+            core.N_VDestroy(vector)
+        if self._context:
+            core.SUNContext_Free(ctypes.byref(self._context))
+        self._memory = self._solver = self._matrix = None
+        self._vectors, self._arrays = [], {}
+        self.y = self.yp = self._nonzeros = self._indices = self._starts = None
+
+    # -- the callbacks -------------------------------------------------------
+
+    def _array(self, vector: int) -> np.ndarray:
+        """The numpy view of an N_Vector of IDA's (its data), kept for it."""
+        array = self._arrays.get(vector)
+        if array is None:
+            data = self._lib["core"].N_VGetArrayPointer(vector)
+            array = self._arrays[vector] = np.ctypeslib.as_array(
+                ctypes.cast(data, ctypes.POINTER(real)), (self.size,))
+        return array
+
+    def _residual(self, t, yy, yp, rr, _data) -> int:
+        try:
+            self._python[0](t, self._array(yy), self._array(yp), self._array(rr))
+        except BaseException as exc:  # kept for solve to raise; IDA stops
+            self.error = exc
+            return -1
+        return 0
+
+    def _jacobian(self, t, cj, yy, yp, rr, _matrix, _data, _tmp1, _tmp2, _tmp3) -> int:
+        try:
+            self._python[1](t, self._array(yy), self._array(yp), self._array(rr), cj,
+                            self._nonzeros)
+            self._indices[:] = self._pattern.indices
+            self._starts[:] = self._pattern.indptr
+        except BaseException as exc:
+            self.error = exc
+            return -1
+        self._factored = True  # IDA's linear solver factors it next
+        return 0
+
+    def _roots(self, t, yy, yp, values, _data) -> int:
+        try:
+            found = self._arrays.get(values)
+            if found is None:
+                found = self._arrays[values] = np.ctypeslib.as_array(
+                    ctypes.cast(values, ctypes.POINTER(real)), (self.events,))
+            self._python[2](t, self._array(yy), self._array(yp), found)
+        except BaseException as exc:
+            self.error = exc
+            return -1
+        return 0
+
+    # -- driving it ----------------------------------------------------------
 
     def limit(self, steps: int) -> None:
         """At most ``steps`` (>= 1) steps in a call of :meth:`solve` (IDA's
         max_num_steps), else it returns IDA_TOO_MUCH_WORK."""
-        if self._ida.IDASetMaxNumSteps(self._memory, steps) < 0:
-            raise RuntimeError("IDASetMaxNumSteps failed")
+        self._check_set(self._lib["ida"].IDASetMaxNumSteps(self._memory, steps),
+                        "IDASetMaxNumSteps")
 
     def stop_at(self, t: float) -> None:
         """IDA stops at time t (its tstop), interpolating to none beyond it."""
-        if self._ida.IDASetStopTime(self._memory, t) < 0:
-            raise RuntimeError("IDASetStopTime failed")
+        self._check_set(self._lib["ida"].IDASetStopTime(self._memory, t), "IDASetStopTime")
+
+    @staticmethod
+    def _check_set(flag: int, name: str) -> None:
+        if flag < 0:
+            raise RuntimeError(f"SUNDIALS' {name} failed: flag {flag}")
 
     def solve(self, t: float) -> tuple[int, float]:
-        """IDA to time t in its own loop: (its flag, the time reached);
-        the state there in :attr:`y` and :attr:`yp` (overwritten by the
-        next call)."""
-        flag = self._ida.IDASolve(self._memory, t, ctypes.byref(self._t), self._vectors[0],
-                                  self._vectors[1], NORMAL)
+        """IDA to time t in its own loop: (its flag, the time reached); the
+        state there in :attr:`y` and :attr:`yp` (overwritten by the next
+        call), and in :attr:`taken` the steps it took and in
+        :attr:`native_calls` the native residual's calls (both also when it
+        raises). Raises what a Python callback raised."""
+        native = self.native
+        calls = 0 if native is None else native.calls()
+        try:
+            flag = self._lib["ida"].IDASolve(self._memory, t, ctypes.byref(self._t), self._y,
+                                             self._yp, NORMAL)
+        finally:
+            before, self._steps = self._steps, self.steps()
+            self.taken = self._steps - before
+            self.native_calls = 0 if native is None else native.calls() - calls
+        if self.error is not None:
+            error, self.error = self.error, None
+            raise error
         return flag, self._t.value
 
     def steps(self) -> int:
-        """IDA's steps since its last (re)initialisation."""
-        if self._ida.IDAGetNumSteps(self._memory, ctypes.byref(self._count)) < 0:
-            raise RuntimeError("IDAGetNumSteps failed")
+        """IDA's steps since it was made."""
+        self._check_set(self._lib["ida"].IDAGetNumSteps(self._memory, ctypes.byref(self._count)),
+                        "IDAGetNumSteps")
         return self._count.value
 
     def fired(self) -> np.ndarray:
         """Which root functions (bool, one per event) the last root return found."""
-        if self._ida.IDAGetRootInfo(self._memory, self._roots) < 0:
-            raise RuntimeError("IDAGetRootInfo failed")
-        return np.ctypeslib.as_array(self._roots)[:self.events] != 0
-
-    def close(self) -> None:
-        """Free the result vectors (before the IDA memory whose context made them)."""
-        for vector in self._vectors:
-            self._core.N_VDestroy(vector)
-        self._vectors = []
-        self.y = self.yp = None
+        self._check_set(self._lib["ida"].IDAGetRootInfo(self._memory, self._found),
+                        "IDAGetRootInfo")
+        return np.ctypeslib.as_array(self._found)[:self.events] != 0
