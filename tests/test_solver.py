@@ -532,14 +532,15 @@ def test_ida_native_residual_falls_back_on_python_where_it_declines(monkeypatch)
     declines at every call), the Python residual gives IDA the values: the
     run takes the steps and gives the outputs of IDA stepped through
     scikit-sundae, and the native residual counts none of its calls."""
-    from porolines import residual
+    from porolines import kernel, residual
 
     init = residual.NativeResidual.__init__
     made = []
 
     def declining(self, disc):
         init(self, disc)
-        self.params[:] = np.nan
+        self.nan_params = np.full(self.compiled.params.size, np.nan)
+        self.context[kernel.NATIVE_PARAMS] = self.nan_params.ctypes.data
         made.append(self)
 
     monkeypatch.setattr(residual.NativeResidual, "__init__", declining)

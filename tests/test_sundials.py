@@ -111,3 +111,29 @@ def test_an_ida_that_never_stepped_or_failed_at_once_is_freed_without_a_crash():
                           timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.strip() == "freed"
+
+
+def test_an_interrupt_raised_as_a_callback_is_entered_still_stops_ida(monkeypatch):
+    """Python raises a signal's KeyboardInterrupt at the first instruction it
+    runs, which may be a ctypes callback's before its own code: ctypes can
+    only report it as unraisable and hands IDA 0. solve keeps it all the
+    same, IDA stops at the next callback, solve raises it, and the
+    unraisable hook is given back."""
+    calls, jacobian = [0], sundials.IDA._jacobian
+
+    def entered(self, *args):
+        calls[0] += 1
+        if calls[0] == 3:
+            raise KeyboardInterrupt  # outside the callback's own try
+        return jacobian(self, *args)
+
+    monkeypatch.setattr(sundials.IDA, "_jacobian", entered)
+    hook = sys.unraisablehook
+    ida = decay()
+    try:
+        ida.limit(10_000)
+        with pytest.raises(KeyboardInterrupt):
+            ida.solve(2.0)
+        assert calls[0] == 3 and sys.unraisablehook is hook
+    finally:
+        ida.close()

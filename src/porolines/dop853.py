@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "5288e901976357a095b996543f483ae32a519abf29c1ae7176fe53a53007eee3"
+KERNEL_SOURCE = "a187bddca8ad650f484abfe027a622a089f9e154b25bc275264d9a5eca216699"
 
 
 def kernel_digest() -> str:

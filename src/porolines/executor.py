@@ -1,9 +1,10 @@
 """Running independent jobs in this process, in a local process pool, or on
 a Dask distributed cluster: the one executor that studies and fits share.
 
-scikit-sundae holds the GIL for a whole solve, so parallel solves need
-processes, not threads; results come back in the order of the jobs and are
-bit-identical to serial runs.
+IDA is driven holding the GIL for a whole solve (ctypes' PyDLL, as its
+Python callbacks need), so parallel solves need processes, not threads;
+results come back in the order of the jobs and are bit-identical to
+serial runs.
 """
 
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait

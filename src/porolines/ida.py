@@ -13,9 +13,9 @@ the run cannot be asked to stop; else, and for the Jacobian, IDA calls
 Python. It fails after more than ``numerics.max_steps_per_output`` steps
 from one output to the next (IDA's max_num_steps is what is left of them,
 counted across the restarts at a law's switches, plus one), and it stops
-at the roots of the events, and of one more that falls when the run is
-asked to stop (:class:`Interruptible`), so that an interrupt is heard
-within a step; outputs at user times are interpolated by IDA, independent
+at the roots of the events, and, in a run that can be asked to stop (the
+command's Ctrl-C), of one more that falls when it is (:class:`Interruptible`),
+so that the stop is heard within a step; outputs at user times are interpolated by IDA, independent
 of its steps, and IDA counts its steps. Where its C API cannot be
 reached, scikit-sundae steps it, one step per call, counted here. The
 Jacobian is the exact stress block and grouped difference quotients for
@@ -94,7 +94,7 @@ class IDAIntegrator(PhaseRunner):
         # the compiled residual, where there is one (Discretisation.compiled_residual),
         # and its native form, which IDA calls directly (sundials.IDA)
         self.compiled = disc.compiled_residual if disc.compiled else None
-        self.native = disc.native_residual() if disc.compiled else None
+        self.native = disc.native_residual() if disc.compiled and sundials.available() else None
         self.jacobian = GroupedJacobian(
             self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
             exact=(disc.stress_jacobian, *disc.stress_block()),
@@ -111,10 +111,10 @@ class IDAIntegrator(PhaseRunner):
         object: its own (:class:`porolines.sundials.IDA`, through SUNDIALS'
         C API, its residual native code where the law has a compiled form),
         or, where that cannot be made, scikit-sundae's (stepped one step per
-        call, :meth:`_one_step_at_a_time`). Re-initialising one (IDAReInit)
-        with the sparse solver leaked about 1.3 MB per restart at 12801
-        unknowns in scikit-sundae 1.2.0 (2 MB per phase at N = 6400); a new
-        one costs 1-2 ms. Called only where IDA will step next."""
+        call, :meth:`_one_step_at_a_time`). A new one at every (re)start
+        costs 1-2 ms: re-initialising scikit-sundae's (IDAReInit) with the
+        sparse solver leaked about 1.3 MB per restart at 12801 unknowns
+        (2 MB per phase at N = 6400). Called only where IDA will step next."""
         if self.direct is not None:
             self.direct.close()
             self.direct = None
@@ -160,8 +160,9 @@ class IDAIntegrator(PhaseRunner):
         self.ida.init_step(t, y, yp)
 
     def close(self):
-        """Free IDA's memory now: its callbacks refer back to this object,
-        and freeing that cycle later from the garbage collector crashed."""
+        """Free IDA's memory now, not whenever the garbage collector frees
+        the cycle its callbacks make with this object (that crashed with
+        scikit-sundae's)."""
         if self.direct is not None:
             self.direct.close()
             self.direct = None
@@ -253,7 +254,8 @@ class IDAIntegrator(PhaseRunner):
         """Raise where IDA must not step on: the run asked to stop, or the
         steps since the last output spent (before restarts at switches).
         Asked before a (re)start too, so that no IDA is made that would
-        never step (freeing one crashes: it would be kept, a leak)."""
+        never step (its solver, or scikit-sundae's whole IDA, cannot be
+        freed without a crash: it would be kept, a leak)."""
         self.ask_stop()
         self.check_stalled(self.ida_time)
 

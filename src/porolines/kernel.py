@@ -546,14 +546,14 @@ def dae_stress_band(c, grid, work, ab):
 
 @functools.cache
 def dae_entries():
-    """The compiled code of :func:`dae_prepare`, :func:`dae_rows` and
-    :func:`dae_stress_band` for their one signature (every array float64
-    and C-contiguous), called without numba's dispatch: compiled, or
-    loaded from numba's cache, when IDA first needs it."""
-    f1, f2 = types.float64[::1], types.float64[:, ::1]
+    """The compiled code of :func:`dae_residual` and :func:`dae_stress_band`
+    for their one signature (every array C-contiguous), called without
+    numba's dispatch: compiled, or loaded from numba's cache, when IDA
+    first needs it."""
+    f1, f2, i1 = types.float64[::1], types.float64[:, ::1], types.int64[::1]
     entries = []
-    for function, signature in ((dae_prepare, types.void(f2, f1, f2, f1)),
-                                (dae_rows, types.int64(f2, f2, f1, f2, f1, f2)),
+    for function, signature in ((dae_residual, types.int64(f2, f2, f1, f2, f1, f2, f1, i1, i1,
+                                                           f2)),
                                 (dae_stress_band, types.void(f1, f2, f1, f2))):
         function.compile(signature)
         entries.append(function.overloads[signature.args].entry_point)
@@ -563,10 +563,12 @@ def dae_entries():
 # IDA's residual as native code (dae_native_residual): the slots of its
 # context, an int64 array IDA hands it as its user data (addresses, sizes)
 (NATIVE_ARRAY_POINTER, NATIVE_CELLS, NATIVE_CONSTANTS, NATIVE_GRID, NATIVE_WORK,
- NATIVE_WORK_SIZE, NATIVE_ELASTIC, NATIVE_VISCOSITY, NATIVE_RELATIVE, NATIVE_PARAMS,
- NATIVE_PARAMS_SIZES, NATIVE_PERMEABLE, NATIVE_BRANCH, NATIVE_SWITCHES, NATIVE_FALLBACK,
- NATIVE_CALLS, NATIVE_TIME, NATIVE_EVENTS) = range(18)
+ NATIVE_WORK_SIZE, NATIVE_LAWS, NATIVE_PARAMS, NATIVE_PARAMS_SIZES, NATIVE_BRANCH,
+ NATIVE_SWITCHES, NATIVE_FALLBACK, NATIVE_CALLS, NATIVE_TIME, NATIVE_EVENTS) = range(15)
 NATIVE_SLOTS = NATIVE_EVENTS + 1
+# the law's kernels in dae_residual's ``laws`` (int64): the addresses of the C
+# wrappers of f, B and k/k0 (native_address), and whether k/k0 varies
+LAW_ELASTIC, LAW_VISCOSITY, LAW_RELATIVE, LAW_PERMEABLE = range(4)
 # the end events' parameters, float64 at NATIVE_EVENTS (dae_native_events)
 (EVENT_TOLERANCE, EVENT_STEADY_ON, EVENT_FRACTION, EVENT_CLOSED_ON, EVENT_PHI_ZERO, EVENT_RIM,
  EVENT_POROSITY_KNOWN) = range(7)
@@ -626,47 +628,64 @@ def native_address(dispatcher) -> int:
 
 
 @njit(cache=True, error_model="numpy")
+def dae_residual(y, yp, c, grid, work, table, params, sizes, laws, res):
+    """IDA's residual compiled whole, for a law whose stress is f(phi) +
+    B(phi) Dphi/Dt with compiled kernels: F(t, y, y') of K states (K, 2N +
+    1) into res (K, 2N + 1) by :func:`dae_prepare`, the law's kernels (f,
+    B, and k/k0 where it varies: ``laws``, :data:`LAW_ELASTIC` ...), called
+    through numba's C wrappers of their code (:func:`native_address`) on
+    the flat arrays of ``work`` (K N,), then :func:`dae_rows`. ``table``:
+    the branches (switches, K N), 1 where held; ``params``: the three
+    kernels' params one after the other, their sizes in ``sizes`` (3,).
+    Returns :func:`dae_rows`' status. The one sequence of the compiled
+    residual, for IDA's native residual (:func:`dae_native_residual`) and
+    for batches from Python (the Jacobian's)."""
+    k, n = y.shape[0], grid.shape[1] - 1
+    dae_prepare(y, c, grid, work)
+    (_, _, _, _, phi, _, _, _, f, b, phi_face, k_faces), (_, _, _, _, k_rim, phi_last, _) = \
+        dae_fields(work, k, n)
+    p_elastic, p_viscosity = params[:sizes[0]], params[sizes[0]:sizes[0] + sizes[1]]
+    p_relative = params[sizes[0] + sizes[1]:sizes[0] + sizes[1] + sizes[2]]
+    phi_flat, f_flat = phi.reshape(k * n), f.reshape(k * n)
+    _call_law(laws[LAW_ELASTIC], (phi_flat, p_elastic, f_flat))
+    _call_law(laws[LAW_VISCOSITY], (phi_flat, f_flat, table, p_viscosity, b.reshape(k * n)))
+    if laws[LAW_PERMEABLE] != 0:
+        _call_law(laws[LAW_RELATIVE], (phi_face.reshape(k * (n - 1)), p_relative,
+                                       k_faces.reshape(k * (n - 1))))
+        _call_law(laws[LAW_RELATIVE], (phi_last, p_relative, k_rim))
+    return dae_rows(y, yp, c, grid, work, res)
+
+
+@njit(cache=True, error_model="numpy")
 def dae_native_residual(t, yy, yp, rr, data):
-    """IDA's residual (an ``IDAResFn``) as native code, for a law linear in
-    the rate with compiled kernels: :func:`dae_prepare`, the law's kernels
-    (f, B, and k/k0 where the permeability varies) through their C wrappers,
-    then :func:`dae_rows`, on the N_Vectors yy, yp and rr (2N + 1); ``data``:
-    its context (int64, :data:`NATIVE_SLOTS`: the addresses of
-    ``N_VGetArrayPointer``, the constants, the grid, the work buffer of one
-    state, the law's kernels, their params (three arrays in one, their sizes
-    at NATIVE_PARAMS_SIZES), the branch table (switches, N), and of IDA's
-    residual in Python). Where :func:`dae_rows` declines (a stress not
-    finite, a k/k0 not positive) it returns what the Python residual returns
-    there, which names the culprit. Counts its calls (NATIVE_CALLS) and
-    keeps the last t (at NATIVE_TIME's address)."""
+    """IDA's residual (an ``IDAResFn``) as native code: :func:`dae_residual`
+    on the N_Vectors yy, yp and rr (2N + 1). ``data``: its context (int64,
+    :data:`NATIVE_SLOTS`: the addresses of ``N_VGetArrayPointer``, the
+    constants, the grid, the work buffer of one state, the law's kernels
+    (``laws``), their params and sizes, the branch table (switches, N), and
+    of IDA's residual in Python). Where :func:`dae_rows` declines (a stress
+    not finite, a k/k0 not positive) it returns what the Python residual
+    returns there, which names the culprit. Counts its calls (NATIVE_CALLS)
+    and keeps the last t (at NATIVE_TIME's address)."""
     context = carray(data, (NATIVE_SLOTS,), dtype=np.int64)
     n = context[NATIVE_CELLS]
     get = context[NATIVE_ARRAY_POINTER]
     y = carray(_call_array_pointer(get, yy), (1, 2 * n + 1), dtype=np.float64)
     y_dot = carray(_call_array_pointer(get, yp), (1, 2 * n + 1), dtype=np.float64)
     res = carray(_call_array_pointer(get, rr), (1, 2 * n + 1), dtype=np.float64)
-    c = carray(_pointer(context[NATIVE_CONSTANTS]), (DAE_CONSTANTS,), dtype=np.float64)
-    grid = carray(_pointer(context[NATIVE_GRID]), (6, n + 1), dtype=np.float64)
-    work = carray(_pointer(context[NATIVE_WORK]), (context[NATIVE_WORK_SIZE],), dtype=np.float64)
     sizes = carray(_pointer(context[NATIVE_PARAMS_SIZES]), (3,), dtype=np.int64)
-    params = carray(_pointer(context[NATIVE_PARAMS]), (sizes[0] + sizes[1] + sizes[2],),
-                    dtype=np.float64)
-    p_elastic, p_viscosity = params[:sizes[0]], params[sizes[0]:sizes[0] + sizes[1]]
-    p_relative = params[sizes[0] + sizes[1]:]
-    table = carray(_pointer(context[NATIVE_BRANCH]), (context[NATIVE_SWITCHES], n),
-                   dtype=np.float64)
     context[NATIVE_CALLS] += 1
-    times = carray(_pointer(context[NATIVE_TIME]), (1,), dtype=np.float64)
-    times[0] = t
-    dae_prepare(y, c, grid, work)
-    (_, _, _, _, phi, _, _, _, f, b, phi_face, k_faces), (_, _, _, _, k_rim, phi_last, _) = \
-        dae_fields(work, 1, n)
-    _call_law(context[NATIVE_ELASTIC], (phi[0], p_elastic, f[0]))
-    _call_law(context[NATIVE_VISCOSITY], (phi[0], f[0], table, p_viscosity, b[0]))
-    if context[NATIVE_PERMEABLE] != 0:
-        _call_law(context[NATIVE_RELATIVE], (phi_face[0], p_relative, k_faces[0]))
-        _call_law(context[NATIVE_RELATIVE], (phi_last, p_relative, k_rim))
-    if dae_rows(y, y_dot, c, grid, work, res) == OK:
+    carray(_pointer(context[NATIVE_TIME]), (1,), dtype=np.float64)[0] = t
+    status = dae_residual(
+        y, y_dot, carray(_pointer(context[NATIVE_CONSTANTS]), (DAE_CONSTANTS,), dtype=np.float64),
+        carray(_pointer(context[NATIVE_GRID]), (6, n + 1), dtype=np.float64),
+        carray(_pointer(context[NATIVE_WORK]), (context[NATIVE_WORK_SIZE],), dtype=np.float64),
+        carray(_pointer(context[NATIVE_BRANCH]), (context[NATIVE_SWITCHES], n),
+               dtype=np.float64),
+        carray(_pointer(context[NATIVE_PARAMS]), (sizes[0] + sizes[1] + sizes[2] + 1,),
+               dtype=np.float64), sizes,
+        carray(_pointer(context[NATIVE_LAWS]), (LAW_PERMEABLE + 1,), dtype=np.int64), res)
+    if status == OK:
         return 0
     context[NATIVE_CALLS] -= 1  # the Python residual counts its own call
     return _call_residual(context[NATIVE_FALLBACK], t, yy, yp, rr, data)

@@ -140,14 +140,6 @@ def _plain(size: int, y, *others) -> bool:
     return True
 
 
-def _entry(dispatcher):
-    """The compiled code of a law's kernel (a numba dispatcher compiled for
-    one signature, :mod:`porolines.lawkernels`), called without numba's
-    dispatch."""
-    (result,) = dispatcher.overloads.values()
-    return result.entry_point
-
-
 WALLS = (None, "impermeable", "drained")  # the kernels' code of each wall (Kinematics.piston)
 
 
@@ -168,25 +160,24 @@ class GridConstants(NamedTuple):
 
 
 class CompiledResidual(NamedTuple):
-    """IDA's residual compiled (:meth:`Discretisation.compile_residual`):
-    the compiled code of :func:`porolines.kernel.dae_prepare`,
-    :func:`porolines.kernel.dae_rows` and
-    :func:`porolines.kernel.dae_stress_band`; the law's kernels ((code,
-    params) of f, B and k/k0); the grid's constants; the kernels'
-    constants; their work arrays by batch size; where the held values
-    (alpha, P, V) start in the constants; the status that says all went
-    well; the law's kernels' numba dispatchers (f, B, k/k0)."""
+    """IDA's residual compiled whole (:meth:`Discretisation.compile_residual`):
+    the compiled code of :func:`porolines.kernel.dae_residual` and
+    :func:`porolines.kernel.dae_stress_band`; the grid's constants; the
+    kernels' constants; their work arrays by batch size; where the held
+    values (alpha, P, V) start in the constants; the status that says all
+    went well; the law's kernels as dae_residual takes them (their params
+    one after the other, their sizes, the addresses of their code)."""
 
-    prepare: object
-    rows: object
+    residual: object
     band: object
-    law: tuple
     grid: np.ndarray
     constants: np.ndarray
     works: dict
     held: int
     ok: int
-    kernels: tuple
+    params: np.ndarray
+    sizes: np.ndarray
+    laws: np.ndarray
 
 
 class NativeResidual:
@@ -206,30 +197,24 @@ class NativeResidual:
 
         compiled = disc._compiled
         self.disc, self.address = disc, kernel.dae_native_residual_address()
-        (_, p_elastic), (_, p_viscosity), (_, p_relative) = compiled.law
         n = disc.grid.cells
         self.work, _ = kernel.dae_work(1, n)
         self.constants = compiled.constants.copy()
-        self.grid = compiled.grid
-        self.params = np.concatenate([p_elastic, p_viscosity, p_relative, [0.0]])
-        self.sizes = np.array([p_elastic.size, p_viscosity.size, p_relative.size], np.int64)
+        self.compiled = compiled  # its grid and law's arrays, whose addresses the context holds
         switches = 0 if disc.branch is None else disc.branch.shape[0]
         self.table = np.zeros((max(switches, 1), n))
         self.time, self.events = np.zeros(1), np.zeros(kernel.EVENT_PARAMETERS)
         c = self.context = np.zeros(kernel.NATIVE_SLOTS, np.int64)
         c[kernel.NATIVE_CELLS], c[kernel.NATIVE_SWITCHES] = n, switches
         c[kernel.NATIVE_WORK_SIZE] = self.work.size
-        c[kernel.NATIVE_PERMEABLE] = disc.permeability is not None
         for slot, array in ((kernel.NATIVE_CONSTANTS, self.constants),
-                            (kernel.NATIVE_GRID, self.grid), (kernel.NATIVE_WORK, self.work),
-                            (kernel.NATIVE_PARAMS, self.params),
-                            (kernel.NATIVE_PARAMS_SIZES, self.sizes),
+                            (kernel.NATIVE_GRID, compiled.grid), (kernel.NATIVE_WORK, self.work),
+                            (kernel.NATIVE_LAWS, compiled.laws),
+                            (kernel.NATIVE_PARAMS, compiled.params),
+                            (kernel.NATIVE_PARAMS_SIZES, compiled.sizes),
                             (kernel.NATIVE_BRANCH, self.table), (kernel.NATIVE_TIME, self.time),
                             (kernel.NATIVE_EVENTS, self.events)):
             c[slot] = array.ctypes.data
-        for slot, dispatcher in zip((kernel.NATIVE_ELASTIC, kernel.NATIVE_VISCOSITY,
-                                     kernel.NATIVE_RELATIVE), compiled.kernels):
-            c[slot] = kernel.native_address(dispatcher)
         self._held, self._calls = compiled.held, kernel.NATIVE_CALLS
         self.events_address = kernel.dae_native_events_address()
 
@@ -513,9 +498,8 @@ class Discretisation(Kinematics):
 
     def compile_residual(self, kernels: tuple, relative: tuple) -> None:
         """Take the residual from the compiled kernels from now on
-        (:func:`porolines.kernel.dae_prepare`, the law's, then
-        :func:`porolines.kernel.dae_rows`): the law's stress f + B rate by
-        its compiled ``kernels`` and k/k0 by its permeability's
+        (:func:`porolines.kernel.dae_residual`): the law's stress f + B rate
+        by its compiled ``kernels`` and k/k0 by its permeability's
         ``relative``, both checked against their methods first
         (:func:`porolines.lawkernels.stress_kernels`,
         :func:`porolines.lawkernels.checked_relative`)."""
@@ -528,11 +512,17 @@ class Discretisation(Kinematics):
                                       g.spacings)
         c = np.zeros(kernel.DAE_CONSTANTS)
         c[kernel.DAE_A0], c[kernel.DAE_D], c[kernel.DAE_WALL] = self.a0, self.d, g.wall
-        law = tuple((_entry(f), np.ascontiguousarray(p, dtype=float)) for f, p in
-                    ((elastic, p_elastic), (viscosity, p_viscosity), relative))
-        self._compiled = CompiledResidual(*kernel.dae_entries(), law, grid, c, {},
-                                          kernel.DAE_ALPHA, kernel.OK,
-                                          (elastic, viscosity, relative[0]))
+        params = [np.ascontiguousarray(p, dtype=float).ravel()
+                  for p in (p_elastic, p_viscosity, relative[1])]
+        laws = np.zeros(kernel.LAW_PERMEABLE + 1, np.int64)
+        for slot, dispatcher in ((kernel.LAW_ELASTIC, elastic),
+                                 (kernel.LAW_VISCOSITY, viscosity),
+                                 (kernel.LAW_RELATIVE, relative[0])):
+            laws[slot] = kernel.native_address(dispatcher)
+        laws[kernel.LAW_PERMEABLE] = self.permeability is not None
+        self._compiled = CompiledResidual(
+            *kernel.dae_entries(), grid, c, {}, kernel.DAE_ALPHA, kernel.OK,
+            np.concatenate([*params, [0.0]]), np.array([p.size for p in params], np.int64), laws)
 
     @property
     def compiled(self) -> bool:
@@ -540,29 +530,20 @@ class Discretisation(Kinematics):
         return self._compiled is not None
 
     def compiled_residual(self, y, yp, res) -> bool:
-        """F(t, y, y') into res by the compiled kernels and the law's, for
+        """F(t, y, y') into res by :func:`porolines.kernel.dae_residual`, for
         one state or K (K, 2N + 1), where :meth:`compile_residual` was
-        called; whether they gave it. The arrays must be float64,
-        C-contiguous and of one shape (:meth:`residual` checks that; IDA's
-        are)."""
+        called; whether it gave it. The arrays must be float64, C-contiguous
+        and of one shape (:meth:`residual` checks that; IDA's are)."""
         compiled = self._compiled
-        grid, c = compiled.grid, compiled.constants
-        k = 1 if y.ndim == 1 else y.shape[0]
-        work, (phi, f, b, phi_face, k_faces, phi_last, k_rim, table) = \
-            compiled.works.get(k) or self._residual_work(k)
-        y2, yp2 = y.reshape(k, -1), yp.reshape(k, -1)
-        compiled.prepare(y2, c, grid, work)
-        (elastic, p_elastic), (viscosity, p_viscosity), (relative, p_relative) = compiled.law
-        elastic(phi, p_elastic, f)
+        c, k = compiled.constants, 1 if y.ndim == 1 else y.shape[0]
+        work, table = compiled.works.get(k) or self._residual_work(k)
         if self.branch is not None:
             table.reshape(self.branch.shape[0], k, -1)[:] = self.branch[:, None, :]
-        viscosity(phi, f, table, p_viscosity, b)
-        if self.permeability is not None:
-            relative(phi_face, p_relative, k_faces)
-            relative(phi_last, p_relative, k_rim)
         held = compiled.held
         c[held], c[held + 1], c[held + 2] = self.kernel_held
-        return compiled.rows(y2, yp2, c, grid, work, res.reshape(k, -1)) == compiled.ok
+        return compiled.residual(y.reshape(k, -1), yp.reshape(k, -1), c, compiled.grid, work,
+                                 table, compiled.params, compiled.sizes, compiled.laws,
+                                 res.reshape(k, -1)) == compiled.ok
 
     def native_residual(self) -> "NativeResidual":
         """IDA's residual as native code (:func:`porolines.kernel.dae_native_residual`),
@@ -584,20 +565,16 @@ class Discretisation(Kinematics):
 
     def _residual_work(self, k: int) -> tuple:
         """The compiled residual's buffer for k states
-        (:func:`porolines.kernel.dae_work`), kept for small batches, and the flat views of it
-        that the law's kernels fill: phi, f, B (k N,), phi and k/k0 at the
-        interior faces (k (N - 1),), phi and k/k0 in the last cells (k,),
-        and the branch table (switches, k N)."""
+        (:func:`porolines.kernel.dae_work`) and its branch table (switches,
+        k N), kept for small batches."""
         from .kernel import dae_work
 
-        work, ((_, _, _, _, phi, _, _, _, f, b, phi_face, k_faces),
-               (_, _, _, _, k_rim, phi_last, _)) = dae_work(k, self.grid.cells)
+        work, _ = dae_work(k, self.grid.cells)
         switches = 0 if self.branch is None else self.branch.shape[0]
-        flat = (phi.reshape(-1), f.reshape(-1), b.reshape(-1), phi_face.reshape(-1),
-                k_faces.reshape(-1), phi_last, k_rim, np.zeros((switches, phi.size)))
+        pair = work, np.zeros((switches, k * self.grid.cells))
         if k <= 64:  # IDA's one state and a Jacobian's batch, as Kinematics._ones keeps
-            self._compiled.works[k] = work, flat
-        return work, flat
+            self._compiled.works[k] = pair
+        return pair
 
     def area_rate(self, f: State) -> np.ndarray:
         """dA/dt = d a^(d-1) v_0 / a0^d, the kinematic condition at the wall (r_0 = a)."""

@@ -21,15 +21,26 @@ the sparse direct solver SuperLU_MT on one thread, so the same steps), then:
 
 A Python callback's exception (a law's error, an interrupt) is kept, the
 callback returns -1 so that IDA stops with a failure, and :meth:`IDA.solve`
-raises it. SUNDIALS' error handlers, which print every failure to stderr,
-are cleared: the caller reports the failure once. Where the libraries
-cannot be found (:func:`available`), scikit-sundae steps IDA instead.
+raises it. An interrupt (SIGINT's KeyboardInterrupt) that Python raises
+as a callback is entered, before its code runs, escapes the callback: ctypes
+reports it as unraisable and returns 0. :meth:`IDA.solve` keeps such a one
+too (``sys.unraisablehook``, for its callbacks only), and every callback
+after it returns -1 at once, so that IDA stops there as well. Python runs
+a signal's handler only between Python instructions, so while IDA runs
+native code alone an interrupt is heard at its next Python callback (a
+Jacobian) or when it returns (the next output).
+
+SUNDIALS' error handlers, which print every failure to stderr, are
+cleared: the caller reports the failure once. Where the libraries cannot
+be found, or were built with other types than these prototypes
+(:func:`available`), scikit-sundae steps IDA instead.
 """
 
 import ctypes
 import functools
 import glob
 import os
+import sys
 
 import numpy as np
 import scipy.sparse as sp
@@ -37,8 +48,10 @@ import sksundae
 
 NORMAL = 1  # IDA_NORMAL: to the output time, interpolated there
 CSC = 0  # CSC_MAT: the sparse matrix by columns
-VERSION = b"7."  # the SUNDIALS these prototypes are of (sunindextype int)
+VERSION = b"7."  # the SUNDIALS these prototypes are of
+TYPES = ("int", "double")  # and its sunindextype and sunrealtype
 MAX_NONLINEAR_ITERATIONS, MAX_CONVERGENCE_FAILURES = 4, 10  # as scikit-sundae 1.2 sets them
+NATIVE_EVENTS = 4  # the end events, which the native root function gives
 
 pointer, real, integer = ctypes.c_void_p, ctypes.c_double, ctypes.c_int
 RESIDUAL = ctypes.CFUNCTYPE(integer, real, pointer, pointer, pointer, pointer)
@@ -106,11 +119,16 @@ def _libraries() -> dict | None:
     if libraries["core"].SUNDIALSGetVersion(version, 32) != 0 or \
             not version.value.startswith(VERSION):
         return None
+    from sksundae._cy_common import config  # the types the wheel's SUNDIALS was built with
+
+    if (config.get("SUNDIALS_INT_TYPE"), config.get("SUNDIALS_FLOAT_TYPE")) != TYPES:
+        return None
     return libraries
 
 
 def available() -> bool:
-    """Whether :class:`IDA` can be made here (scikit-sundae's SUNDIALS 7)."""
+    """Whether :class:`IDA` can be made here: scikit-sundae's SUNDIALS 7,
+    built with int indices and double reals."""
     return _libraries() is not None
 
 
@@ -171,6 +189,7 @@ class IDA:
             ctypes.cast(sparse.SUNSparseMatrix_IndexPointers(self._matrix),
                         ctypes.POINTER(integer)), (n + 1,))
 
+        self._callables = (self._residual, self._jacobian, self._roots)
         self._callbacks = (RESIDUAL(self._residual), JACOBIAN(self._jacobian),
                            ROOTS(self._roots))
         residual_address = ctypes.cast(self._callbacks[0], pointer).value
@@ -183,6 +202,9 @@ class IDA:
                            else native_events)
             residual_address, user_data = native.address, native.context.ctypes.data
             if native_events is not None:
+                if self.events != NATIVE_EVENTS:
+                    raise ValueError(f"the native root function gives {NATIVE_EVENTS} events, "
+                                     f"not {self.events}")
                 roots_address = native.events_address
         self.native = native
 
@@ -190,6 +212,8 @@ class IDA:
         self._present(self._memory, "IDACreate")
         memory = self._memory
         self._directions = np.asarray(directions, dtype=np.intc)
+        roots = (("IDARootInit", (self.events, roots_address)),
+                 ("IDASetRootDirection", (self._directions.ctypes.data,))) if self.events else ()
         for name, arguments in (("IDASetUserData", (user_data,)),
                                 ("IDAInit", (residual_address, t0, yy, yp)),
                                 ("IDASVtolerances", (rtol, tolerances)),
@@ -197,9 +221,7 @@ class IDA:
                                 ("IDASetJacFn", (self._callbacks[1],)),
                                 ("IDASetMaxNonlinIters", (MAX_NONLINEAR_ITERATIONS,)),
                                 ("IDASetMaxConvFails", (MAX_CONVERGENCE_FAILURES,)),
-                                ("IDARootInit", (self.events, roots_address)),
-                                ("IDASetRootDirection", (self._directions.ctypes.data,)),
-                                ("IDASetId", (kinds,)),
+                                *roots, ("IDASetId", (kinds,)),
                                 ("IDASetMaxOrd", (max_order,))):
             self._check(getattr(ida, name)(memory, *arguments), name)
         self._t, self._count = ctypes.c_double(), ctypes.c_long()
@@ -259,6 +281,8 @@ class IDA:
 
     def _residual(self, t, yy, yp, rr, _data) -> int:
         try:
+            if self.error is not None:  # one escaped a callback (solve): stop
+                return -1
             self._python[0](t, self._array(yy), self._array(yp), self._array(rr))
         except BaseException as exc:  # kept for solve to raise; IDA stops
             self.error = exc
@@ -267,6 +291,8 @@ class IDA:
 
     def _jacobian(self, t, cj, yy, yp, rr, _matrix, _data, _tmp1, _tmp2, _tmp3) -> int:
         try:
+            if self.error is not None:
+                return -1
             self._python[1](t, self._array(yy), self._array(yp), self._array(rr), cj,
                             self._nonzeros)
             self._indices[:] = self._pattern.indices
@@ -279,6 +305,8 @@ class IDA:
 
     def _roots(self, t, yy, yp, values, _data) -> int:
         try:
+            if self.error is not None:
+                return -1
             found = self._arrays.get(values)
             if found is None:
                 found = self._arrays[values] = np.ctypeslib.as_array(
@@ -314,10 +342,12 @@ class IDA:
         raises). Raises what a Python callback raised."""
         native = self.native
         calls = 0 if native is None else native.calls()
+        self._hook, sys.unraisablehook = sys.unraisablehook, self._unraisable
         try:
             flag = self._lib["ida"].IDASolve(self._memory, t, ctypes.byref(self._t), self._y,
                                              self._yp, NORMAL)
         finally:
+            sys.unraisablehook = self._hook
             before, self._steps = self._steps, self.steps()
             self.taken = self._steps - before
             self.native_calls = 0 if native is None else native.calls() - calls
@@ -325,6 +355,16 @@ class IDA:
             error, self.error = self.error, None
             raise error
         return flag, self._t.value
+
+    def _unraisable(self, unraisable) -> None:
+        """sys.unraisablehook during :meth:`solve`: an exception that escaped
+        one of this IDA's callbacks (raised as it was entered: ctypes could
+        only report it) is kept for solve to raise; any other goes on to
+        the hook before."""
+        if unraisable.object in self._callables and self.error is None:
+            self.error = unraisable.exc_value
+        else:
+            self._hook(unraisable)
 
     def steps(self) -> int:
         """IDA's steps since it was made."""
