@@ -167,3 +167,48 @@ class NativeCall:
         for vector in self.vectors:
             self.core.N_VDestroy(vector)
         self.core.SUNContext_Free(ctypes.byref(self.context))
+
+
+def native_jacobian_call(disc, native_call, y, yp, cj, python=True):
+    """IDA's Jacobian at (y, y', cj) both ways, for tests: the grouped
+    difference quotients in Python (porolines.jacobian.GroupedJacobian, as
+    IDA's integrator builds it) and the native Jacobian
+    (porolines.kernel.dae_native_jacobian) through ``native_call`` (a
+    NativeCall), on arrays of their own: (python, native, flag, the native
+    one's row indices, column starts, its fallback's calls); ``python``
+    False: not the Python one (None), and res NaN."""
+    import ctypes
+
+    import numpy as np
+
+    from porolines import sundials
+    from porolines.jacobian import GroupedJacobian, NativeJacobian
+
+    scale = np.full(disc.size, 1e-3)
+    scale[-1] = 1.0
+    grouped = GroupedJacobian(disc.residual, disc.sparsity(), disc.column_groups(), scale,
+                              exact=(disc.stress_jacobian, *disc.stress_block()))
+    native = native_call.native
+    switches = 0 if disc.branch is None else disc.branch.shape[0]
+    made = NativeJacobian(grouped, native, switches, exact=True)
+    native.refresh(np.zeros_like(native.events))
+    res, values = np.full(disc.size, np.nan), None
+    if python:
+        disc.residual(0.0, y, yp, res)
+        values = np.empty(grouped.rows.size)
+        grouped(0.0, y, yp, res, cj, values)
+    data, indices = np.full(grouped.rows.size, np.nan), np.zeros(grouped.rows.size, np.int32)
+    starts, fallbacks = np.zeros(disc.size + 1, np.int32), []
+
+    def fallback(*args):
+        fallbacks.append(args[0])
+        return 0
+
+    keep = sundials.JACOBIAN(fallback)
+    made.attach(data.ctypes.data, indices.ctypes.data, starts.ctypes.data,
+                ctypes.cast(keep, ctypes.c_void_p).value)
+    arrays, vectors = native_call.arrays, native_call.vectors
+    arrays[0][:], arrays[1][:], arrays[2][:] = y, yp, res
+    flag = sundials.JACOBIAN(made.address)(0.0, cj, *vectors, None, native.context.ctypes.data,
+                                           None, None, None)
+    return values, data, flag, indices, starts, fallbacks

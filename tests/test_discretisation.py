@@ -11,7 +11,7 @@ from porolines.grid import Grid
 from porolines.jacobian import GroupedJacobian
 from porolines.residual import Discretisation
 
-from helpers import A0, ALPHA, NativeCall
+from helpers import A0, ALPHA, NativeCall, native_jacobian_call
 
 
 def random_state(disc, seed=1):
@@ -197,7 +197,9 @@ def test_the_residual_is_the_equations_of_the_docstring(geometry, piston, held, 
     then compiled whole (Discretisation.compile_residual: kernel.dae_prepare,
     the law's and the permeability's kernels, kernel.dae_rows), the law's
     methods never called; and the native residual IDA calls
-    (kernel.dae_native_residual), the compiled one's values bit for bit."""
+    (kernel.dae_native_residual), the compiled one's values bit for bit,
+    as the native Jacobian (kernel.dae_native_jacobian) gives the Python
+    one's (porolines.jacobian.GroupedJacobian with its exact stress block)."""
     from porolines import lawkernels
     from porolines.geometry import GEOMETRIES
 
@@ -242,6 +244,15 @@ def test_the_residual_is_the_equations_of_the_docstring(geometry, piston, held, 
         by_native, flag = native.residual(y[k], yp[k])  # what IDA calls: the same code
         assert flag == 0 and np.array_equal(by_native, one)
     assert native.fallbacks == [] and native.native.calls() == 3
+    if not (piston == "drained" and held == "velocity"):  # its stress block is in Python
+        for k in range(3):  # and IDA's Jacobian too, the Python one's bit for bit
+            python, by_native, flag, indices, starts, fallbacks = native_jacobian_call(
+                disc, native, y[k], yp[k], 37.5)
+            pattern = disc.sparsity()
+            assert flag == 0 and fallbacks == [] and np.array_equal(by_native, python)
+            assert np.array_equal(indices, pattern.indices)
+            assert np.array_equal(starts, pattern.indptr)
+        assert native.native.jacobian.evaluations() == 1  # (its own, made for each state)
     native.close()
 
 
@@ -319,7 +330,8 @@ def test_the_native_end_events_and_the_native_residuals_fallback(geometry):
     events of Events (its compiled kernel, checked above) bit for bit, with
     the porosity known or not and each event on or off; and the native
     residual hands a state whose stress is not finite (a NaN cell) to the
-    Python residual, once, and counts no call of its own."""
+    Python residual, once, and counts no call of its own, as the native
+    Jacobian hands it to the Jacobian in Python."""
     from porolines import lawkernels
     from porolines.geometry import GEOMETRIES
     from porolines.phases import Events
@@ -344,6 +356,9 @@ def test_the_native_end_events_and_the_native_residuals_fallback(geometry):
     res, flag = native.residual(y, yp)
     assert flag == 0 and np.isnan(res).all() and len(native.fallbacks) == 1
     assert native.native.calls() == 0
+    _, _, flag, _, _, fallbacks = native_jacobian_call(disc, native, y, yp, 2.0, python=False)
+    assert flag == 0 and fallbacks == [0.0]  # the Jacobian in Python, where IDA has one
+    assert native.native.calls() == 0 and native.native.jacobian.evaluations() == 0
     native.close()
 
 

@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "a187bddca8ad650f484abfe027a622a089f9e154b25bc275264d9a5eca216699"
+KERNEL_SOURCE = "cfd1408a25d5132474f80a44964f462a7fd97a4113b0a770b0607dba5ab28d48"
 
 
 def kernel_digest() -> str:

@@ -7,16 +7,18 @@ and phi carry over unchanged; the stresses, which are algebraic, and all
 rates are made consistent first (:mod:`porolines.consistent`). IDA is made
 through its C API (:mod:`porolines.sundials`) and runs its own loop from
 one output time to the next (its ``normal`` mode). For a law linear in
-the rate with compiled kernels its residual is native code that IDA calls
-directly, and so are its events where they are the end events alone and
-the run cannot be asked to stop; else, and for the Jacobian, IDA calls
-Python. It fails after more than ``numerics.max_steps_per_output`` steps
-from one output to the next (IDA's max_num_steps is what is left of them,
+the rate with compiled kernels its residual and its Jacobian are native
+code that IDA calls directly (the Jacobian but at a drained piston moved
+at a velocity), and so are its events where they are the end events
+alone and the run cannot be asked to stop; else IDA calls Python. It
+fails after more than ``numerics.max_steps_per_output`` steps from one
+output to the next (IDA's max_num_steps is what is left of them,
 counted across the restarts at a law's switches, plus one), and it stops
 at the roots of the events, and, in a run that can be asked to stop (the
-command's Ctrl-C), of one more that falls when it is (:class:`Interruptible`),
-so that the stop is heard within a step; outputs at user times are interpolated by IDA, independent
-of its steps, and IDA counts its steps. Where its C API cannot be
+command's Ctrl-C), of one more that falls when it is
+(:class:`Interruptible`), so that the stop is heard within a step;
+outputs at user times are interpolated by IDA, independent of its steps,
+and IDA counts its steps. Where its C API cannot be
 reached, scikit-sundae steps it, one step per call, counted here. The
 Jacobian is the exact stress block and grouped difference quotients for
 the rest (:mod:`porolines.jacobian`), solved by the sparse direct solver.
@@ -35,7 +37,7 @@ import sksundae  # noqa: E402
 
 from . import lawkernels  # noqa: E402
 from . import sundials  # noqa: E402
-from .jacobian import GroupedJacobian  # noqa: E402
+from .jacobian import GroupedJacobian, NativeJacobian  # noqa: E402
 from .phases import Events, Failure, PhaseRunner, Sink  # noqa: E402
 
 if TYPE_CHECKING:  # annotations only: the case imports the integrators' table
@@ -99,6 +101,10 @@ class IDAIntegrator(PhaseRunner):
             self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
             exact=(disc.stress_jacobian, *disc.stress_block()),
         )
+        # IDA's Jacobian as native code, where its residual is (_start says when)
+        self.native_jacobian = None if self.native is None else NativeJacobian(
+            self.jacobian, self.native, 0 if disc.branch is None else disc.branch.shape[0],
+            exact=True)
         self.atol = self.absolute_tolerance(disc.size)
         self.pattern = disc.sparsity()
         self.ida, self.stepped_once = None, False  # scikit-sundae's IDA
@@ -124,7 +130,8 @@ class IDAIntegrator(PhaseRunner):
                 max_order=self.numerics.max_order, algebraic=self.disc.algebraic,
                 pattern=self.pattern, residual=self._residual, jacobian=self.jacobian,
                 events=self.ida_events, directions=self.ida_events.direction,
-                native=self.native, native_events=self._native_events())
+                native=self.native, native_events=self._native_events(),
+                native_jacobian=self._native_jacobian())
             if self.tstop is not None:
                 self.direct.stop_at(self.tstop)
         else:
@@ -141,6 +148,15 @@ class IDAIntegrator(PhaseRunner):
                 self.events.count != Events.ENDS:
             return None
         return self.events.parameters()
+
+    def _native_jacobian(self) -> "NativeJacobian | None":
+        """IDA's native Jacobian where it serves this phase: its stress block
+        is the compiled one (:meth:`porolines.residual.Discretisation.stress_jacobian`),
+        as it is but at a drained piston moved at a velocity."""
+        disc = self.disc
+        if disc.piston == "drained" and disc.velocity is not None:
+            return None
+        return self.native_jacobian
 
     def _start_stepped(self, t, y, yp) -> None:
         """:meth:`_start` with scikit-sundae's IDA. Freeing one of its
@@ -178,7 +194,8 @@ class IDAIntegrator(PhaseRunner):
 
     @property
     def jacobian_evaluations(self) -> int:
-        return self.jacobian.evaluations
+        native = 0 if self.native_jacobian is None else self.native_jacobian.evaluations()
+        return self.jacobian.evaluations + native
 
     def _increment_scale(self) -> np.ndarray:
         """Typical sizes of the unknowns, floors for the DQ increments."""

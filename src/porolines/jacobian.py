@@ -5,12 +5,19 @@ together, one perturbed state per colour, and all colours are evaluated in a
 single batched residual call, so a Jacobian costs one call on a
 (colours, n) batch whatever N. Every entry of the exact pattern is kept, so
 Newton stays exact despite the dense area column.
+
+The rule is compiled once (:func:`porolines.kernel.dq_increments`,
+:func:`~porolines.kernel.dq_perturb`, :func:`~porolines.kernel.dq_assemble`)
+and serves twice: :class:`GroupedJacobian` around a residual in Python,
+and IDA's Jacobian as native code (:func:`porolines.kernel.dae_native_jacobian`,
+its context :class:`NativeJacobian`) where IDA's residual is native code,
+which gives the same values bit for bit.
 """
 
 import numpy as np
 import scipy.sparse as sp
 
-SQRT_EPS = np.sqrt(np.finfo(float).eps)
+from . import kernel
 
 
 class GroupedJacobian:
@@ -35,12 +42,13 @@ class GroupedJacobian:
         n = pattern.shape[0]
         self.rows = pattern.indices
         self.cols = np.repeat(np.arange(n), np.diff(pattern.indptr))
-        self.groups = np.asarray(groups)
+        self.starts = pattern.indptr
+        self.groups = np.ascontiguousarray(groups, dtype=np.int64)
         self.entry_group = self.groups[self.cols]
-        colours = np.arange(self.groups.max() + 1)
-        self.masks = (self.groups == colours[:, None]).astype(float)  # (colours, n)
-        self.scale = np.asarray(scale, dtype=float)
-        self._perturbed = np.empty((colours.size, n))
+        colours = int(self.groups.max()) + 1
+        self.scale = np.ascontiguousarray(scale, dtype=float)
+        self._increments = np.empty(n)
+        self._y, self._yp, self._perturbed = (np.empty((colours, n)) for _ in range(3))
         self.evaluations = 0
         self.exact = None
         if exact is not None:
@@ -50,12 +58,76 @@ class GroupedJacobian:
             self.exact = block, positions, band_rows, band_cols
 
     def __call__(self, t, y, yp, res, cj, JJ):
-        inc = SQRT_EPS * np.maximum(np.abs(y), self.scale)
-        inc = (y + inc) - y  # exactly representable increments
-        steps = self.masks * inc
-        self.residual(t, y + steps, yp + cj * steps, self._perturbed)
+        inc = self._increments
+        kernel.dq_increments(y, self.scale, inc)
+        kernel.dq_perturb(y, yp, cj, inc, self.groups, self._y, self._yp)
+        self.residual(t, self._y, self._yp, self._perturbed)
         self.evaluations += 1
-        JJ[:] = (self._perturbed[self.entry_group, self.rows] - res[self.rows]) / inc[self.cols]
+        kernel.dq_assemble(self._perturbed, res, self.entry_group, self.rows, self.cols, inc, JJ)
         if self.exact is not None:
             block, positions, band_rows, band_cols = self.exact
             JJ[positions] = block(y)[band_rows, band_cols]
+
+
+class NativeJacobian:
+    """The context of IDA's Jacobian as native code
+    (:func:`porolines.kernel.dae_native_jacobian`): ``grouped``'s difference
+    quotients and, where ``exact``, its exact stress block as the compiled
+    residual gives it (:func:`porolines.kernel.dae_stress_band`), for a
+    residual that is native code (``native``, a
+    :class:`porolines.residual.NativeResidual`, whose context it joins).
+    ``switches``: the law's. IDA gives it its sparse matrix's arrays and the
+    Jacobian in Python to fall back on (:meth:`attach`)."""
+
+    def __init__(self, grouped: GroupedJacobian, native, switches: int, exact: bool):
+        colours, size = grouped._perturbed.shape
+        n = (size - 1) // 2
+        self.grouped, self.address = grouped, kernel.dae_native_jacobian_address()
+        self.starts = np.ascontiguousarray(grouped.starts, dtype=np.int32)
+        self.rows = np.ascontiguousarray(grouped.rows, dtype=np.int32)
+        self.groups = np.ascontiguousarray(grouped.groups, dtype=np.int64)
+        self.columns = np.ascontiguousarray(grouped.cols, dtype=np.int64)
+        self.entry_group = np.ascontiguousarray(grouped.entry_group, dtype=np.int64)
+        _, positions, band_rows, band_cols = grouped.exact if exact else (None, [], [], [])
+        self.positions, self.band_rows, self.band_cols = (
+            np.ascontiguousarray(a, dtype=np.int64) for a in (positions, band_rows, band_cols))
+        self.increments, self.zeros, self.scratch = np.zeros(size), np.zeros(size), np.zeros(size)
+        self.y, self.yp, self.perturbed = (np.zeros((colours, size)) for _ in range(3))
+        self.work, _ = kernel.dae_work(colours, n)
+        self.table = np.zeros((max(switches, 1), colours * n))
+        self.band = np.zeros((3, n))
+        c = self.context = np.zeros(kernel.JAC_SLOTS, np.int64)
+        c[kernel.JAC_COLOURS], c[kernel.JAC_NONZEROS] = colours, self.rows.size
+        c[kernel.JAC_EXACT], c[kernel.JAC_WORK_SIZE] = self.positions.size, self.work.size
+        for slot, array in ((kernel.JAC_GROUPS, self.groups), (kernel.JAC_SCALE, grouped.scale),
+                            (kernel.JAC_ROWS, self.rows), (kernel.JAC_STARTS, self.starts),
+                            (kernel.JAC_COLUMNS, self.columns),
+                            (kernel.JAC_ENTRY_GROUP, self.entry_group),
+                            (kernel.JAC_POSITIONS, self.positions),
+                            (kernel.JAC_BAND_ROWS, self.band_rows),
+                            (kernel.JAC_BAND_COLUMNS, self.band_cols),
+                            (kernel.JAC_INCREMENTS, self.increments), (kernel.JAC_Y, self.y),
+                            (kernel.JAC_YP, self.yp), (kernel.JAC_PERTURBED, self.perturbed),
+                            (kernel.JAC_WORK, self.work), (kernel.JAC_TABLE, self.table),
+                            (kernel.JAC_BAND, self.band), (kernel.JAC_ZEROS, self.zeros),
+                            (kernel.JAC_SCRATCH, self.scratch)):
+            c[slot] = array.ctypes.data
+        native.context[kernel.NATIVE_JACOBIAN] = c.ctypes.data
+        native.jacobian = self
+
+    def attach(self, data: int, indices: int, pointers: int, fallback: int) -> None:
+        """The addresses of IDA's sparse matrix's nonzeros, row indices and
+        column starts, and of its Jacobian in Python (an ``IDALsJacFn``)."""
+        c = self.context
+        c[kernel.JAC_DATA], c[kernel.JAC_INDICES], c[kernel.JAC_POINTERS] = data, indices, pointers
+        c[kernel.JAC_FALLBACK] = fallback
+
+    def refresh(self, branch: np.ndarray | None) -> None:
+        """The law's branches (switches, N), for each state of the batch."""
+        if branch is not None:
+            colours = self.y.shape[0]
+            self.table.reshape(branch.shape[0], colours, -1)[:] = branch[:, None, :]
+
+    def evaluations(self) -> int:
+        """The native Jacobian's evaluations so far (not those it fell back on)."""
+        return int(self.context[kernel.JAC_EVALUATIONS])

@@ -62,6 +62,7 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 OK = -1  # status: every value finite
+SQRT_EPS = math.sqrt(np.finfo(np.float64).eps)  # difference quotients' relative increment
 SCRATCH = 10  # rows of the work array :func:`rates` is given
 
 
@@ -564,8 +565,16 @@ def dae_entries():
 # context, an int64 array IDA hands it as its user data (addresses, sizes)
 (NATIVE_ARRAY_POINTER, NATIVE_CELLS, NATIVE_CONSTANTS, NATIVE_GRID, NATIVE_WORK,
  NATIVE_WORK_SIZE, NATIVE_LAWS, NATIVE_PARAMS, NATIVE_PARAMS_SIZES, NATIVE_BRANCH,
- NATIVE_SWITCHES, NATIVE_FALLBACK, NATIVE_CALLS, NATIVE_TIME, NATIVE_EVENTS) = range(15)
-NATIVE_SLOTS = NATIVE_EVENTS + 1
+ NATIVE_SWITCHES, NATIVE_FALLBACK, NATIVE_CALLS, NATIVE_TIME, NATIVE_EVENTS,
+ NATIVE_JACOBIAN) = range(16)
+NATIVE_SLOTS = NATIVE_JACOBIAN + 1
+# the slots of the native Jacobian's context (dae_native_jacobian), an int64
+# array at NATIVE_JACOBIAN: its sizes, then the addresses of its arrays
+(JAC_COLOURS, JAC_NONZEROS, JAC_EXACT, JAC_EVALUATIONS, JAC_FALLBACK, JAC_GROUPS, JAC_SCALE,
+ JAC_ROWS, JAC_STARTS, JAC_COLUMNS, JAC_ENTRY_GROUP, JAC_POSITIONS, JAC_BAND_ROWS,
+ JAC_BAND_COLUMNS, JAC_INCREMENTS, JAC_Y, JAC_YP, JAC_PERTURBED, JAC_WORK, JAC_WORK_SIZE,
+ JAC_TABLE, JAC_BAND, JAC_ZEROS, JAC_SCRATCH, JAC_DATA, JAC_INDICES, JAC_POINTERS) = range(27)
+JAC_SLOTS = JAC_POINTERS + 1
 # the law's kernels in dae_residual's ``laws`` (int64): the addresses of the C
 # wrappers of f, B and k/k0 (native_address), and whether k/k0 varies
 LAW_ELASTIC, LAW_VISCOSITY, LAW_RELATIVE, LAW_PERMEABLE = range(4)
@@ -714,6 +723,125 @@ def dae_native_events(t, yy, yp, values, data):
     return 0
 
 
+@njit(cache=True, error_model="numpy")
+def dq_increments(y, scale, inc):
+    """The increments of grouped difference quotients at y (n,), into inc:
+    sqrt(eps) max(|y_j|, scale_j), made exactly representable as (y_j +
+    h) - y_j (scale: the unknowns' typical sizes, floors)."""
+    for j in range(y.size):
+        h = SQRT_EPS * max(abs(y[j]), scale[j])
+        inc[j] = (y[j] + h) - y[j]
+
+
+@njit(cache=True, error_model="numpy")
+def dq_perturb(y, yp, cj, inc, groups, y_out, yp_out):
+    """The perturbed states of grouped difference quotients, one per
+    colour: y + e and y' + cj e (colours, n), e the increments of the
+    columns of that colour (``groups`` (n,): each column's)."""
+    for g in range(y_out.shape[0]):
+        for j in range(y.size):
+            step = inc[j] if groups[j] == g else 0.0
+            y_out[g, j] = y[j] + step
+            yp_out[g, j] = yp[j] + cj * step
+
+
+@njit(cache=True, error_model="numpy")
+def dq_assemble(perturbed, res, entry_group, rows, cols, inc, data):
+    """The Jacobian's nonzeros (CSC order) from the perturbed residuals
+    (colours, n) and the residual res (n,): (F(y + e)_r - F(y)_r) / e_c for
+    entry (r, c), e of the colour of column c (``entry_group``)."""
+    for e in range(data.size):
+        data[e] = (perturbed[entry_group[e], rows[e]] - res[rows[e]]) / inc[cols[e]]
+
+
+@intrinsic
+def _call_jacobian(typingctx, address, t, cj, yy, yp, rr, matrix, data, tmp1, tmp2, tmp3):
+    """An ``IDALsJacFn`` at ``address`` called."""
+    def codegen(context, builder, signature, args):
+        pointer = ir.IntType(8).as_pointer()
+        kind = ir.FunctionType(ir.IntType(32), [ir.DoubleType()] * 2 + [pointer] * 8)
+        return builder.call(builder.inttoptr(args[0], kind.as_pointer()), args[1:])
+    return types.int32(address, t, cj, yy, yp, rr, matrix, data, tmp1, tmp2, tmp3), codegen
+
+
+@njit(cache=True, error_model="numpy")
+def dae_native_jacobian(t, cj, yy, yp, rr, matrix, data, tmp1, tmp2, tmp3):
+    """IDA's Jacobian (an ``IDALsJacFn``) as native code, where the residual
+    is (:func:`dae_native_residual`; ``data`` its context, the Jacobian's
+    own at NATIVE_JACOBIAN, :data:`JAC_SLOTS`): grouped difference
+    quotients (:func:`dq_increments`, :func:`dq_perturb`, one
+    :func:`dae_residual` on the batch of colours, :func:`dq_assemble`),
+    then the exact stress block (:func:`dae_stress_band` at y, where
+    JAC_EXACT), into the sparse matrix's arrays (JAC_DATA, JAC_INDICES,
+    JAC_POINTERS: the pattern's rows and column starts). Where the compiled
+    residual declines, it returns what the Jacobian in Python returns.
+    Counts its evaluations, and its residuals at NATIVE_CALLS."""
+    context = carray(data, (NATIVE_SLOTS,), dtype=np.int64)
+    jc = carray(_pointer(context[NATIVE_JACOBIAN]), (JAC_SLOTS,), dtype=np.int64)
+    n = context[NATIVE_CELLS]
+    size, colours, nonzeros = 2 * n + 1, jc[JAC_COLOURS], jc[JAC_NONZEROS]
+    get = context[NATIVE_ARRAY_POINTER]
+    y = carray(_call_array_pointer(get, yy), (size,), dtype=np.float64)
+    y_dot = carray(_call_array_pointer(get, yp), (size,), dtype=np.float64)
+    res = carray(_call_array_pointer(get, rr), (size,), dtype=np.float64)
+    inc = carray(_pointer(jc[JAC_INCREMENTS]), (size,), dtype=np.float64)
+    y_batch = carray(_pointer(jc[JAC_Y]), (colours, size), dtype=np.float64)
+    yp_batch = carray(_pointer(jc[JAC_YP]), (colours, size), dtype=np.float64)
+    perturbed = carray(_pointer(jc[JAC_PERTURBED]), (colours, size), dtype=np.float64)
+    values = carray(_pointer(jc[JAC_DATA]), (nonzeros,), dtype=np.float64)
+    rows = carray(_pointer(jc[JAC_ROWS]), (nonzeros,), dtype=np.int32)
+    c = carray(_pointer(context[NATIVE_CONSTANTS]), (DAE_CONSTANTS,), dtype=np.float64)
+    grid = carray(_pointer(context[NATIVE_GRID]), (6, n + 1), dtype=np.float64)
+    sizes = carray(_pointer(context[NATIVE_PARAMS_SIZES]), (3,), dtype=np.int64)
+    params = carray(_pointer(context[NATIVE_PARAMS]), (sizes[0] + sizes[1] + sizes[2] + 1,),
+                    dtype=np.float64)
+    laws = carray(_pointer(context[NATIVE_LAWS]), (LAW_PERMEABLE + 1,), dtype=np.int64)
+    switches = context[NATIVE_SWITCHES]
+    dq_increments(y, carray(_pointer(jc[JAC_SCALE]), (size,), dtype=np.float64), inc)
+    dq_perturb(y, y_dot, cj, inc, carray(_pointer(jc[JAC_GROUPS]), (size,), dtype=np.int64),
+               y_batch, yp_batch)
+    status = dae_residual(
+        y_batch, yp_batch, c, grid,
+        carray(_pointer(jc[JAC_WORK]), (jc[JAC_WORK_SIZE],), dtype=np.float64),
+        carray(_pointer(jc[JAC_TABLE]), (switches, colours * n), dtype=np.float64),
+        params, sizes, laws, perturbed)
+    if status == OK:
+        dq_assemble(perturbed, res, carray(_pointer(jc[JAC_ENTRY_GROUP]), (nonzeros,),
+                                           dtype=np.int64),
+                    rows, carray(_pointer(jc[JAC_COLUMNS]), (nonzeros,), dtype=np.int64), inc,
+                    values)
+    if status == OK and jc[JAC_EXACT] != 0:
+        work = carray(_pointer(context[NATIVE_WORK]), (context[NATIVE_WORK_SIZE],),
+                      dtype=np.float64)
+        status = dae_residual(
+            y.reshape(1, size), carray(_pointer(jc[JAC_ZEROS]), (1, size), dtype=np.float64),
+            c, grid, work,
+            carray(_pointer(context[NATIVE_BRANCH]), (switches, n), dtype=np.float64),
+            params, sizes, laws, carray(_pointer(jc[JAC_SCRATCH]), (1, size), dtype=np.float64))
+        if status == OK:
+            ab = carray(_pointer(jc[JAC_BAND]), (3, n), dtype=np.float64)
+            dae_stress_band(c, grid, work, ab)
+            positions = carray(_pointer(jc[JAC_POSITIONS]), (jc[JAC_EXACT],), dtype=np.int64)
+            band_rows = carray(_pointer(jc[JAC_BAND_ROWS]), (jc[JAC_EXACT],), dtype=np.int64)
+            band_cols = carray(_pointer(jc[JAC_BAND_COLUMNS]), (jc[JAC_EXACT],),
+                               dtype=np.int64)
+            for p in range(positions.size):
+                values[positions[p]] = ab[band_rows[p], band_cols[p]]
+    if status != OK:
+        return _call_jacobian(jc[JAC_FALLBACK], t, cj, yy, yp, rr, matrix, data, tmp1, tmp2,
+                              tmp3)
+    indices = carray(_pointer(jc[JAC_INDICES]), (nonzeros,), dtype=np.int32)
+    pointers = carray(_pointer(jc[JAC_POINTERS]), (size + 1,), dtype=np.int32)
+    starts = carray(_pointer(jc[JAC_STARTS]), (size + 1,), dtype=np.int32)
+    for e in range(nonzeros):
+        indices[e] = rows[e]
+    for j in range(size + 1):
+        pointers[j] = starts[j]
+    context[NATIVE_CALLS] += colours
+    jc[JAC_EVALUATIONS] += 1
+    return 0
+
+
 @functools.cache
 def dae_native_residual_address() -> int:
     """The address of :func:`dae_native_residual`'s C wrapper: int f(double
@@ -728,11 +856,19 @@ def dae_native_events_address() -> int:
     return _native(dae_native_events)
 
 
-def _native(function) -> int:
-    """``function`` (t, four pointers) -> int32 compiled (or loaded from
-    numba's cache), and the address of its C wrapper."""
-    pointer = types.voidptr
-    function.compile(types.int32(types.float64, pointer, pointer, pointer, pointer))
+@functools.cache
+def dae_native_jacobian_address() -> int:
+    """The address of :func:`dae_native_jacobian`'s C wrapper: an
+    ``IDALsJacFn``, int J(double t, double cj, N_Vector y, yp, r, SUNMatrix
+    J, void *data, N_Vector tmp1, tmp2, tmp3)."""
+    return _native(dae_native_jacobian, reals=2, pointers=8)
+
+
+def _native(function, reals: int = 1, pointers: int = 4) -> int:
+    """``function`` (``reals`` float64, then ``pointers`` pointers) -> int32
+    compiled (or loaded from numba's cache), and the address of its C
+    wrapper."""
+    function.compile(types.int32(*[types.float64] * reals, *[types.voidptr] * pointers))
     return native_address(function)
 
 

@@ -217,6 +217,7 @@ class NativeResidual:
             c[slot] = array.ctypes.data
         self._held, self._calls = compiled.held, kernel.NATIVE_CALLS
         self.events_address = kernel.dae_native_events_address()
+        self.jacobian = None  # the native Jacobian, where one joins (porolines.jacobian)
 
     def fall_back_on(self, array_pointer: int, residual: int) -> None:
         """The addresses of SUNDIALS' ``N_VGetArrayPointer`` and of IDA's
@@ -233,6 +234,8 @@ class NativeResidual:
         into the context's arrays: all change only where IDA restarts."""
         held, disc = self._held, self.disc
         self.events[:] = events
+        if self.jacobian is not None:
+            self.jacobian.refresh(disc.branch)
         self.constants[held:held + 3] = disc.kernel_held
         if disc.branch is not None:
             self.table[:] = disc.branch

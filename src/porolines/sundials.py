@@ -10,9 +10,11 @@ records), and it tells neither IDA's step count nor anything between its
 calls. :class:`IDA` makes IDA as scikit-sundae 1.2 does (the same options,
 the sparse direct solver SuperLU_MT on one thread, so the same steps), then:
 
-- its residual is native code where the law has a compiled form
-  (:func:`porolines.kernel.dae_native_residual`), which IDA calls with no
-  Python in between; else, and for the Jacobian and the events, a Python
+- its residual and its Jacobian are native code where the law has a
+  compiled form (:func:`porolines.kernel.dae_native_residual`,
+  :func:`porolines.kernel.dae_native_jacobian`), and so are the end
+  events where they are all (:func:`porolines.kernel.dae_native_events`),
+  which IDA calls with no Python in between; else each is a Python
   function called through ctypes, on numpy views of IDA's vectors kept for
   each vector;
 - it runs IDA's own loop (``IDASolve``) to each output time, with
@@ -144,13 +146,15 @@ class IDA:
     the Python one where it declines; ``native_events`` (with ``native``:
     the end events' parameters, :meth:`porolines.phases.Events.parameters`)
     makes the events its native root function, which stands for
-    ``events``.
+    ``events``; ``native_jacobian`` (with ``native``: a
+    :class:`porolines.jacobian.NativeJacobian`) makes the Jacobian native
+    code, with ``jacobian`` where it declines.
 
     Free it with :meth:`close` (its memory and the callbacks it holds)."""
 
     def __init__(self, t0: float, y0, yp0, *, rtol: float, atol, max_order: int, algebraic,
                  pattern: sp.csc_matrix, residual, jacobian, events, directions,
-                 native=None, native_events=None):
+                 native=None, native_events=None, native_jacobian=None):
         self._lib = lib = _libraries()
         core, ida = lib["core"], lib["ida"]
         n = len(y0)
@@ -160,6 +164,7 @@ class IDA:
         self._arrays = {}
         self._context = ctypes.c_void_p()
         self._vectors, self._memory, self._matrix, self._solver = [], None, None, None
+        self.native_jacobian, self._evaluations = None, 0  # (close)
         self._factored = False  # whether the solver has been given a Jacobian (close)
         self._check(core.SUNContext_Create(0, ctypes.byref(self._context)), "SUNContext_Create")
         core.SUNContext_ClearErrHandlers(self._context)
@@ -194,6 +199,7 @@ class IDA:
                            ROOTS(self._roots))
         residual_address = ctypes.cast(self._callbacks[0], pointer).value
         roots_address = ctypes.cast(self._callbacks[2], pointer).value
+        jacobian_address = ctypes.cast(self._callbacks[1], pointer).value
         user_data = None
         if native is not None:
             native.fall_back_on(ctypes.cast(core.N_VGetArrayPointer, pointer).value,
@@ -201,12 +207,17 @@ class IDA:
             native.refresh(np.zeros_like(native.events) if native_events is None
                            else native_events)
             residual_address, user_data = native.address, native.context.ctypes.data
+            if native_jacobian is not None:
+                native_jacobian.attach(self._nonzeros.ctypes.data, self._indices.ctypes.data,
+                                       self._starts.ctypes.data, jacobian_address)
+                jacobian_address = native_jacobian.address
             if native_events is not None:
                 if self.events != NATIVE_EVENTS:
                     raise ValueError(f"the native root function gives {NATIVE_EVENTS} events, "
                                      f"not {self.events}")
                 roots_address = native.events_address
-        self.native = native
+        self.native, self.native_jacobian = native, native_jacobian
+        self._evaluations = 0 if native_jacobian is None else native_jacobian.evaluations()
 
         self._memory = ida.IDACreate(self._context)
         self._present(self._memory, "IDACreate")
@@ -218,7 +229,7 @@ class IDA:
                                 ("IDAInit", (residual_address, t0, yy, yp)),
                                 ("IDASVtolerances", (rtol, tolerances)),
                                 ("IDASetLinearSolver", (self._solver, self._matrix)),
-                                ("IDASetJacFn", (self._callbacks[1],)),
+                                ("IDASetJacFn", (jacobian_address,)),
                                 ("IDASetMaxNonlinIters", (MAX_NONLINEAR_ITERATIONS,)),
                                 ("IDASetMaxConvFails", (MAX_CONVERGENCE_FAILURES,)),
                                 *roots, ("IDASetId", (kinds,)),
@@ -256,6 +267,9 @@ class IDA:
         core = self._lib["core"]
         if self._memory:
             self._lib["ida"].IDAFree(ctypes.byref(ctypes.c_void_p(self._memory)))
+        if self.native_jacobian is not None and \
+                self.native_jacobian.evaluations() > self._evaluations:
+            self._factored = True  # the native Jacobian gave it one
         if self._solver and self._factored:
             core.SUNLinSolFree(self._solver)
         if self._matrix:
