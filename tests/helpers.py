@@ -137,12 +137,21 @@ class NativeCall:
                             ctypes.cast(self._fallback, ctypes.c_void_p).value)
         native.refresh(np.zeros_like(native.events))
 
+    @staticmethod
+    def prototype(kind):
+        """``kind`` (a sundials callback type) as a function called with the
+        GIL held, as IDA calls it through ctypes' PyDLL (the native root
+        function asks Python for signals)."""
+        import ctypes
+
+        return ctypes.PYFUNCTYPE(kind._restype_, *kind._argtypes_)
+
     def residual(self, y, yp):
         """F(t, y, y') by the native residual (2N + 1,), and its flag."""
         from porolines import sundials
 
         self.arrays[0][:], self.arrays[1][:] = y, yp
-        function = sundials.RESIDUAL(self.native.address)
+        function = self.prototype(sundials.RESIDUAL)(self.native.address)
         flag = function(0.0, *self.vectors, self.native.context.ctypes.data)
         return self.arrays[2].copy(), flag
 
@@ -156,7 +165,7 @@ class NativeCall:
 
         self.arrays[0][:], self.arrays[1][:] = y, yp
         values = np.full(4, np.nan)
-        function = sundials.ROOTS(self.native.events_address)
+        function = self.prototype(sundials.ROOTS)(self.native.events_address)
         flag = function(0.0, self.vectors[0], self.vectors[1], values.ctypes.data,
                         self.native.context.ctypes.data)
         return values, flag
@@ -189,8 +198,7 @@ def native_jacobian_call(disc, native_call, y, yp, cj, python=True):
     grouped = GroupedJacobian(disc.residual, disc.sparsity(), disc.column_groups(), scale,
                               exact=(disc.stress_jacobian, *disc.stress_block()))
     native = native_call.native
-    switches = 0 if disc.branch is None else disc.branch.shape[0]
-    made = NativeJacobian(grouped, native, switches, exact=True)
+    made = NativeJacobian(grouped, native)
     native.refresh(np.zeros_like(native.events))
     res, values = np.full(disc.size, np.nan), None
     if python:
@@ -209,6 +217,6 @@ def native_jacobian_call(disc, native_call, y, yp, cj, python=True):
                 ctypes.cast(keep, ctypes.c_void_p).value)
     arrays, vectors = native_call.arrays, native_call.vectors
     arrays[0][:], arrays[1][:], arrays[2][:] = y, yp, res
-    flag = sundials.JACOBIAN(made.address)(0.0, cj, *vectors, None, native.context.ctypes.data,
-                                           None, None, None)
+    flag = native_call.prototype(sundials.JACOBIAN)(made.address)(
+        0.0, cj, *vectors, None, native.context.ctypes.data, None, None, None)
     return values, data, flag, indices, starts, fallbacks

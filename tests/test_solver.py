@@ -553,6 +553,58 @@ def test_ida_native_residual_falls_back_on_python_where_it_declines(monkeypatch)
     np.testing.assert_array_equal(direct["cavity radius"], stepped["cavity radius"])
 
 
+def test_ida_native_callbacks_free_the_solver_and_hear_signals(monkeypatch):
+    """Where IDA's callbacks are all native code (the elastic case as
+    Kelvin-Voigt at beta = 0, no stop asked for): the Jacobian in Python is never called, yet every IDA frees
+    its SuperLU_MT solver (its native Jacobians count as factored); and
+    the native root function asks Python for the signals that came at every
+    call (here a stand-in for PyErr_CheckSignals that fails at its 30th
+    call, as it does where a handler raised): IDA stops there."""
+    import ctypes
+
+    from porolines import kernel, residual, sundials
+    from porolines.errors import SolverError
+
+    case = dimensionless_case([dict(rate=ALPHA, duration=20.0)], beta=0.0, law_parameters={},
+                              integrator="ida", cells=30, output_interval=20.0)  # Kelvin-Voigt
+    python_jacobians, freed, close = [0], [], sundials.IDA.close
+    jacobian = sundials.IDA._jacobian
+
+    def counted(self, *args):
+        python_jacobians[0] += 1
+        return jacobian(self, *args)
+
+    def closing(self):
+        solver, factored = self._solver, None
+        close(self)
+        if solver:
+            freed.append(self._factored)
+
+    monkeypatch.setattr(sundials.IDA, "_jacobian", counted)
+    monkeypatch.setattr(sundials.IDA, "close", closing)
+    solution = porolines.solve(case)
+    assert solution.stats["jacobian_evaluations"] > 5 and python_jacobians[0] == 0
+    assert freed and all(freed)
+
+    checks = [0]
+
+    @ctypes.CFUNCTYPE(ctypes.c_int)
+    def failing():
+        checks[0] += 1
+        return -1 if checks[0] == 30 else 0
+
+    init = residual.NativeResidual.__init__
+
+    def with_failing(self, disc):
+        init(self, disc)
+        self.context[kernel.NATIVE_SIGNALS] = ctypes.cast(failing, ctypes.c_void_p).value
+
+    monkeypatch.setattr(residual.NativeResidual, "__init__", with_failing)
+    with pytest.raises(SolverError, match="IDA failed: Event-detection"):
+        porolines.solve(case)
+    assert checks[0] == 30
+
+
 def test_ida_caps_the_steps_after_an_output_alike_both_ways(monkeypatch):
     """The cap on the steps between outputs, met after a few outputs of a
     phase (here lowered to 2 once the run has passed t = 10 T_pe): the same

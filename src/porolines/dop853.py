@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "cfd1408a25d5132474f80a44964f462a7fd97a4113b0a770b0607dba5ab28d48"
+KERNEL_SOURCE = "27d6a9e4b26ba5acd9f7a578dd690e43b46e78fad3d50a7182fd2414c2e675e5"
 
 
 def kernel_digest() -> str:

@@ -103,8 +103,7 @@ class IDAIntegrator(PhaseRunner):
         )
         # IDA's Jacobian as native code, where its residual is (_start says when)
         self.native_jacobian = None if self.native is None else NativeJacobian(
-            self.jacobian, self.native, 0 if disc.branch is None else disc.branch.shape[0],
-            exact=True)
+            self.jacobian, self.native)
         self.atol = self.absolute_tolerance(disc.size)
         self.pattern = disc.sparsity()
         self.ida, self.stepped_once = None, False  # scikit-sundae's IDA
@@ -150,13 +149,11 @@ class IDAIntegrator(PhaseRunner):
         return self.events.parameters()
 
     def _native_jacobian(self) -> "NativeJacobian | None":
-        """IDA's native Jacobian where it serves this phase: its stress block
-        is the compiled one (:meth:`porolines.residual.Discretisation.stress_jacobian`),
-        as it is but at a drained piston moved at a velocity."""
-        disc = self.disc
-        if disc.piston == "drained" and disc.velocity is not None:
-            return None
-        return self.native_jacobian
+        """IDA's native Jacobian where it serves this phase: where the stress
+        block is the compiled one
+        (:meth:`porolines.residual.Discretisation.stress_jacobian`), as it is
+        but where what is held couples the first and last cells."""
+        return None if self.disc.ends_coupled else self.native_jacobian
 
     def _start_stepped(self, t, y, yp) -> None:
         """:meth:`_start` with scikit-sundae's IDA. Freeing one of its

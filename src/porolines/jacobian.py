@@ -58,6 +58,8 @@ class GroupedJacobian:
             self.exact = block, positions, band_rows, band_cols
 
     def __call__(self, t, y, yp, res, cj, JJ):
+        if JJ.shape != self.rows.shape:  # the compiled rule writes it unchecked
+            raise ValueError(f"the Jacobian has {self.rows.size} nonzeros, not {JJ.size}")
         inc = self._increments
         kernel.dq_increments(y, self.scale, inc)
         kernel.dq_perturb(y, yp, cj, inc, self.groups, self._y, self._yp)
@@ -72,23 +74,26 @@ class GroupedJacobian:
 class NativeJacobian:
     """The context of IDA's Jacobian as native code
     (:func:`porolines.kernel.dae_native_jacobian`): ``grouped``'s difference
-    quotients and, where ``exact``, its exact stress block as the compiled
-    residual gives it (:func:`porolines.kernel.dae_stress_band`), for a
-    residual that is native code (``native``, a
-    :class:`porolines.residual.NativeResidual`, whose context it joins).
-    ``switches``: the law's. IDA gives it its sparse matrix's arrays and the
-    Jacobian in Python to fall back on (:meth:`attach`)."""
+    quotients and its exact stress block as the compiled residual gives it
+    (:func:`porolines.kernel.dae_stress_band`), for a residual that is
+    native code (``native``, a :class:`porolines.residual.NativeResidual`,
+    whose context it joins). IDA gives it its sparse matrix's arrays and
+    the Jacobian in Python to fall back on (:meth:`attach`), one IDA at a
+    time."""
 
-    def __init__(self, grouped: GroupedJacobian, native, switches: int, exact: bool):
+    def __init__(self, grouped: GroupedJacobian, native):
+        if grouped.exact is None:
+            raise ValueError("the native Jacobian takes the stress block exactly: give "
+                             "GroupedJacobian its exact block")
         colours, size = grouped._perturbed.shape
-        n = (size - 1) // 2
+        n, switches = (size - 1) // 2, int(native.context[kernel.NATIVE_SWITCHES])
         self.grouped, self.address = grouped, kernel.dae_native_jacobian_address()
         self.starts = np.ascontiguousarray(grouped.starts, dtype=np.int32)
         self.rows = np.ascontiguousarray(grouped.rows, dtype=np.int32)
         self.groups = np.ascontiguousarray(grouped.groups, dtype=np.int64)
         self.columns = np.ascontiguousarray(grouped.cols, dtype=np.int64)
         self.entry_group = np.ascontiguousarray(grouped.entry_group, dtype=np.int64)
-        _, positions, band_rows, band_cols = grouped.exact if exact else (None, [], [], [])
+        _, positions, band_rows, band_cols = grouped.exact
         self.positions, self.band_rows, self.band_cols = (
             np.ascontiguousarray(a, dtype=np.int64) for a in (positions, band_rows, band_cols))
         self.increments, self.zeros, self.scratch = np.zeros(size), np.zeros(size), np.zeros(size)
@@ -122,11 +127,13 @@ class NativeJacobian:
         c[kernel.JAC_DATA], c[kernel.JAC_INDICES], c[kernel.JAC_POINTERS] = data, indices, pointers
         c[kernel.JAC_FALLBACK] = fallback
 
-    def refresh(self, branch: np.ndarray | None) -> None:
-        """The law's branches (switches, N), for each state of the batch."""
-        if branch is not None:
-            colours = self.y.shape[0]
-            self.table.reshape(branch.shape[0], colours, -1)[:] = branch[:, None, :]
+    def refresh(self, disc) -> None:
+        """The law's branches, for each state of the batch, as ``disc``'s
+        compiled residual lays them out for a batch (its branch table,
+        filled by :meth:`porolines.residual.Discretisation.compiled_inputs`)."""
+        if disc.branch is not None:
+            _, table = disc.compiled_inputs(self.y.shape[0])
+            self.table[:] = table
 
     def evaluations(self) -> int:
         """The native Jacobian's evaluations so far (not those it fell back on)."""

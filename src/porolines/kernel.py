@@ -547,7 +547,7 @@ def dae_stress_band(c, grid, work, ab):
 
 @functools.cache
 def dae_entries():
-    """The compiled code of :func:`dae_residual` and :func:`dae_stress_band`
+    """The compiled code of :func:`dae_residual` and :func:`dae_stress_band_at`
     for their one signature (every array C-contiguous), called without
     numba's dispatch: compiled, or loaded from numba's cache, when IDA
     first needs it."""
@@ -555,7 +555,8 @@ def dae_entries():
     entries = []
     for function, signature in ((dae_residual, types.int64(f2, f2, f1, f2, f1, f2, f1, i1, i1,
                                                            f2)),
-                                (dae_stress_band, types.void(f1, f2, f1, f2))):
+                                (dae_stress_band_at, types.int64(f2, f2, f1, f2, f1, f2, f1,
+                                                                 i1, i1, f2, f2))):
         function.compile(signature)
         entries.append(function.overloads[signature.args].entry_point)
     return tuple(entries)
@@ -566,8 +567,8 @@ def dae_entries():
 (NATIVE_ARRAY_POINTER, NATIVE_CELLS, NATIVE_CONSTANTS, NATIVE_GRID, NATIVE_WORK,
  NATIVE_WORK_SIZE, NATIVE_LAWS, NATIVE_PARAMS, NATIVE_PARAMS_SIZES, NATIVE_BRANCH,
  NATIVE_SWITCHES, NATIVE_FALLBACK, NATIVE_CALLS, NATIVE_TIME, NATIVE_EVENTS,
- NATIVE_JACOBIAN) = range(16)
-NATIVE_SLOTS = NATIVE_JACOBIAN + 1
+ NATIVE_JACOBIAN, NATIVE_SIGNALS) = range(17)
+NATIVE_SLOTS = NATIVE_SIGNALS + 1
 # the slots of the native Jacobian's context (dae_native_jacobian), an int64
 # array at NATIVE_JACOBIAN: its sizes, then the addresses of its arrays
 (JAC_COLOURS, JAC_NONZEROS, JAC_EXACT, JAC_EVALUATIONS, JAC_FALLBACK, JAC_GROUPS, JAC_SCALE,
@@ -615,6 +616,16 @@ def _call_residual(typingctx, address, t, yy, yp, rr, data):
 
 
 @intrinsic
+def _call_status(typingctx, address):
+    """A C function ``int f(void)`` at ``address`` called (Python's
+    ``PyErr_CheckSignals``: 0, or -1 where a signal's handler raised)."""
+    def codegen(context, builder, signature, args):
+        kind = ir.FunctionType(ir.IntType(32), [])
+        return builder.call(builder.inttoptr(args[0], kind.as_pointer()), [])
+    return types.int32(address), codegen
+
+
+@intrinsic
 def _call_law(typingctx, address, arrays):
     """A law's kernel called through numba's C wrapper of its compiled code
     at ``address`` (:func:`native_address`), with a tuple of arrays: each is
@@ -647,8 +658,9 @@ def dae_residual(y, yp, c, grid, work, table, params, sizes, laws, res):
     the branches (switches, K N), 1 where held; ``params``: the three
     kernels' params one after the other, their sizes in ``sizes`` (3,).
     Returns :func:`dae_rows`' status. The one sequence of the compiled
-    residual, for IDA's native residual (:func:`dae_native_residual`) and
-    for batches from Python (the Jacobian's)."""
+    residual, for IDA's native residual and Jacobian
+    (:func:`dae_native_residual`, :func:`dae_native_jacobian`) and for
+    batches from Python (the Jacobian's there)."""
     k, n = y.shape[0], grid.shape[1] - 1
     dae_prepare(y, c, grid, work)
     (_, _, _, _, phi, _, _, _, f, b, phi_face, k_faces), (_, _, _, _, k_rim, phi_last, _) = \
@@ -663,6 +675,20 @@ def dae_residual(y, yp, c, grid, work, table, params, sizes, laws, res):
                                        k_faces.reshape(k * (n - 1))))
         _call_law(laws[LAW_RELATIVE], (phi_last, p_relative, k_rim))
     return dae_rows(y, yp, c, grid, work, res)
+
+
+@njit(cache=True, error_model="numpy")
+def dae_stress_band_at(y, zeros, c, grid, work, table, params, sizes, laws, scratch, ab):
+    """The stress block at one state y (1, 2N + 1) into ab (3, N): the
+    compiled residual there (:func:`dae_residual`, its rates at y' =
+    ``zeros``, its rows into ``scratch``), then :func:`dae_stress_band`;
+    the residual's status (ab untouched where it declines). The one
+    sequence of the exact stress block, for the Jacobian in Python and the
+    native one."""
+    status = dae_residual(y, zeros, c, grid, work, table, params, sizes, laws, scratch)
+    if status == OK:
+        dae_stress_band(c, grid, work, ab)
+    return status
 
 
 @njit(cache=True, error_model="numpy")
@@ -705,8 +731,14 @@ def dae_native_events(t, yy, yp, values, data):
     """IDA's root function (an ``IDARootFn``) as native code, for a run
     whose events are the end events alone (:func:`dae_end_events`, into
     ``values`` (4,)): the context of :func:`dae_native_residual`, the
-    events' parameters at NATIVE_EVENTS (:data:`EVENT_PARAMETERS`)."""
+    events' parameters at NATIVE_EVENTS (:data:`EVENT_PARAMETERS`). Called
+    at every step, it first has Python run the handlers of the signals
+    that came (the function at NATIVE_SIGNALS, ``PyErr_CheckSignals``), so
+    that an interrupt is heard within a step: -1 (IDA stops, and the
+    handler's exception comes out of IDASolve) where one raised."""
     context = carray(data, (NATIVE_SLOTS,), dtype=np.int64)
+    if _call_status(context[NATIVE_SIGNALS]) != 0:
+        return -1
     n = context[NATIVE_CELLS]
     get = context[NATIVE_ARRAY_POINTER]
     y = carray(_call_array_pointer(get, yy), (2 * n + 1,), dtype=np.float64)
@@ -771,8 +803,8 @@ def dae_native_jacobian(t, cj, yy, yp, rr, matrix, data, tmp1, tmp2, tmp3):
     own at NATIVE_JACOBIAN, :data:`JAC_SLOTS`): grouped difference
     quotients (:func:`dq_increments`, :func:`dq_perturb`, one
     :func:`dae_residual` on the batch of colours, :func:`dq_assemble`),
-    then the exact stress block (:func:`dae_stress_band` at y, where
-    JAC_EXACT), into the sparse matrix's arrays (JAC_DATA, JAC_INDICES,
+    then the exact stress block (:func:`dae_stress_band_at` y, where
+    JAC_EXACT: the number of its entries), into the sparse matrix's arrays (JAC_DATA, JAC_INDICES,
     JAC_POINTERS: the pattern's rows and column starts). Where the compiled
     residual declines, it returns what the Jacobian in Python returns.
     Counts its evaluations, and its residuals at NATIVE_CALLS."""
@@ -811,16 +843,15 @@ def dae_native_jacobian(t, cj, yy, yp, rr, matrix, data, tmp1, tmp2, tmp3):
                     rows, carray(_pointer(jc[JAC_COLUMNS]), (nonzeros,), dtype=np.int64), inc,
                     values)
     if status == OK and jc[JAC_EXACT] != 0:
-        work = carray(_pointer(context[NATIVE_WORK]), (context[NATIVE_WORK_SIZE],),
-                      dtype=np.float64)
-        status = dae_residual(
+        ab = carray(_pointer(jc[JAC_BAND]), (3, n), dtype=np.float64)
+        status = dae_stress_band_at(
             y.reshape(1, size), carray(_pointer(jc[JAC_ZEROS]), (1, size), dtype=np.float64),
-            c, grid, work,
+            c, grid, carray(_pointer(context[NATIVE_WORK]), (context[NATIVE_WORK_SIZE],),
+                            dtype=np.float64),
             carray(_pointer(context[NATIVE_BRANCH]), (switches, n), dtype=np.float64),
-            params, sizes, laws, carray(_pointer(jc[JAC_SCRATCH]), (1, size), dtype=np.float64))
+            params, sizes, laws, carray(_pointer(jc[JAC_SCRATCH]), (1, size), dtype=np.float64),
+            ab)
         if status == OK:
-            ab = carray(_pointer(jc[JAC_BAND]), (3, n), dtype=np.float64)
-            dae_stress_band(c, grid, work, ab)
             positions = carray(_pointer(jc[JAC_POSITIONS]), (jc[JAC_EXACT],), dtype=np.int64)
             band_rows = carray(_pointer(jc[JAC_BAND_ROWS]), (jc[JAC_EXACT],), dtype=np.int64)
             band_cols = carray(_pointer(jc[JAC_BAND_COLUMNS]), (jc[JAC_EXACT],),

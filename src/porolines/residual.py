@@ -56,6 +56,7 @@ function of y, and the cell rows sum to its rate exactly: BDF with Newton
 keeps it to round-off whatever the Newton tolerance.
 """
 
+import ctypes
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -162,7 +163,7 @@ class GridConstants(NamedTuple):
 class CompiledResidual(NamedTuple):
     """IDA's residual compiled whole (:meth:`Discretisation.compile_residual`):
     the compiled code of :func:`porolines.kernel.dae_residual` and
-    :func:`porolines.kernel.dae_stress_band`; the grid's constants; the
+    :func:`porolines.kernel.dae_stress_band_at`; the grid's constants; the
     kernels' constants; their work arrays by batch size; where the held
     values (alpha, P, V) start in the constants; the status that says all
     went well; the law's kernels as dae_residual takes them (their params
@@ -215,6 +216,9 @@ class NativeResidual:
                             (kernel.NATIVE_BRANCH, self.table), (kernel.NATIVE_TIME, self.time),
                             (kernel.NATIVE_EVENTS, self.events)):
             c[slot] = array.ctypes.data
+        # where IDA's root function asks Python for the signals that came
+        c[kernel.NATIVE_SIGNALS] = ctypes.cast(ctypes.pythonapi.PyErr_CheckSignals,
+                                               ctypes.c_void_p).value
         self._held, self._calls = compiled.held, kernel.NATIVE_CALLS
         self.events_address = kernel.dae_native_events_address()
         self.jacobian = None  # the native Jacobian, where one joins (porolines.jacobian)
@@ -235,13 +239,15 @@ class NativeResidual:
         held, disc = self._held, self.disc
         self.events[:] = events
         if self.jacobian is not None:
-            self.jacobian.refresh(disc.branch)
+            self.jacobian.refresh(disc)
         self.constants[held:held + 3] = disc.kernel_held
         if disc.branch is not None:
             self.table[:] = disc.branch
 
     def calls(self) -> int:
-        """The native residual's calls so far (not those it fell back on)."""
+        """The native code's residuals so far: the native residual's calls
+        and the states of the native Jacobian's batches (not those they fell
+        back on)."""
         return int(self.context[self._calls])
 
 
@@ -537,16 +543,23 @@ class Discretisation(Kinematics):
         one state or K (K, 2N + 1), where :meth:`compile_residual` was
         called; whether it gave it. The arrays must be float64, C-contiguous
         and of one shape (:meth:`residual` checks that; IDA's are)."""
+        compiled, k = self._compiled, 1 if y.ndim == 1 else y.shape[0]
+        work, table = self.compiled_inputs(k)
+        return compiled.residual(y.reshape(k, -1), yp.reshape(k, -1), compiled.constants,
+                                 compiled.grid, work, table, compiled.params, compiled.sizes,
+                                 compiled.laws, res.reshape(k, -1)) == compiled.ok
+
+    def compiled_inputs(self, k: int) -> tuple:
+        """The compiled residual's work buffer and branch table for k states
+        (:meth:`_residual_work`), what the phase holds written into its
+        constants and the branches into the table, each state's the same."""
         compiled = self._compiled
-        c, k = compiled.constants, 1 if y.ndim == 1 else y.shape[0]
         work, table = compiled.works.get(k) or self._residual_work(k)
         if self.branch is not None:
             table.reshape(self.branch.shape[0], k, -1)[:] = self.branch[:, None, :]
-        held = compiled.held
+        c, held = compiled.constants, compiled.held
         c[held], c[held + 1], c[held + 2] = self.kernel_held
-        return compiled.residual(y.reshape(k, -1), yp.reshape(k, -1), c, compiled.grid, work,
-                                 table, compiled.params, compiled.sizes, compiled.laws,
-                                 res.reshape(k, -1)) == compiled.ok
+        return work, table
 
     def native_residual(self) -> "NativeResidual":
         """IDA's residual as native code (:func:`porolines.kernel.dae_native_residual`),
@@ -556,15 +569,16 @@ class Discretisation(Kinematics):
 
     def _compiled_stress_band(self, y) -> np.ndarray | None:
         """:meth:`stress_jacobian` at state y (2N + 1,) by the compiled
-        kernels (:func:`porolines.kernel.dae_stress_band`): B is the law's
+        kernels (:func:`porolines.kernel.dae_stress_band_at`): B is the law's
         exactly, where a difference quotient takes it otherwise; None where
         the compiled residual gives none at y."""
         compiled = self._compiled
-        if not self.compiled_residual(y, np.zeros_like(y), np.empty_like(y)):
-            return None
+        work, table = self.compiled_inputs(1)
         ab = np.empty((3, self.grid.cells))
-        compiled.band(compiled.constants, compiled.grid, compiled.works[1][0], ab)
-        return ab
+        status = compiled.band(y.reshape(1, -1), np.zeros((1, y.size)), compiled.constants,
+                               compiled.grid, work, table, compiled.params, compiled.sizes,
+                               compiled.laws, np.empty((1, y.size)), ab)
+        return ab if status == compiled.ok else None
 
     def _residual_work(self, k: int) -> tuple:
         """The compiled residual's buffer for k states
@@ -620,6 +634,15 @@ class Discretisation(Kinematics):
             m[..., -1] = self.rim_mobility(f.a, f.phi[..., -1])
         return m, (1 - f.phi) / f.volumes
 
+    @property
+    def ends_coupled(self) -> bool:
+        """Whether the stresses of the first and last cells are coupled by
+        what is held: at a drained piston moved at a velocity, the load that
+        moves it depends on both, outside the stress block's band (which
+        the compiled band, :func:`porolines.kernel.dae_stress_band`, does
+        not hold)."""
+        return self.piston == "drained" and self.velocity is not None
+
     def stress_jacobian(self, y: np.ndarray) -> np.ndarray:
         """d(stress rows)/d(sigma) at state y, banded storage (3, N): exact
         in the band (for :class:`porolines.jacobian.GroupedJacobian`; the
@@ -635,8 +658,8 @@ class Discretisation(Kinematics):
         (:meth:`compile_residual`), dS/d(rate) is the law's B itself
         (:meth:`_compiled_stress_band`), but at a drained piston moved at a
         velocity."""
-        if self._compiled is not None and y.ndim == 1 and _plain(self.size, y) and not (
-                self.piston == "drained" and self.velocity is not None):
+        if self._compiled is not None and y.ndim == 1 and _plain(self.size, y) and \
+                not self.ends_coupled:
             ab = self._compiled_stress_band(y)
             if ab is not None:
                 return ab
@@ -673,7 +696,7 @@ class Discretisation(Kinematics):
         ab[0, 1:] *= ds[:-1]
         ab[2, :-1] *= ds[1:]
         ab[1] += 1.0
-        if not (self.piston == "drained" and self.velocity is not None):
+        if not self.ends_coupled:
             return ab, None
         a = float(self.radius(y))
         m0, mn = (float(m) for m in self._end_mobilities(a))

@@ -28,9 +28,11 @@ as a callback is entered, before its code runs, escapes the callback: ctypes
 reports it as unraisable and returns 0. :meth:`IDA.solve` keeps such a one
 too (``sys.unraisablehook``, for its callbacks only), and every callback
 after it returns -1 at once, so that IDA stops there as well. Python runs
-a signal's handler only between Python instructions, so while IDA runs
-native code alone an interrupt is heard at its next Python callback (a
-Jacobian) or when it returns (the next output).
+a signal's handler only between Python instructions: where IDA's
+callbacks are all native code, its root function asks Python to run the
+handlers of the signals that came (``PyErr_CheckSignals``) at every call,
+and stops IDA where one raised, so that an interrupt is heard within a
+step there too.
 
 SUNDIALS' error handlers, which print every failure to stderr, are
 cleared: the caller reports the failure once. Where the libraries cannot
@@ -208,6 +210,8 @@ class IDA:
                            else native_events)
             residual_address, user_data = native.address, native.context.ctypes.data
             if native_jacobian is not None:
+                if native_jacobian.rows.size != pattern.nnz:
+                    raise ValueError("the native Jacobian's pattern is not IDA's")
                 native_jacobian.attach(self._nonzeros.ctypes.data, self._indices.ctypes.data,
                                        self._starts.ctypes.data, jacobian_address)
                 jacobian_address = native_jacobian.address
@@ -352,7 +356,7 @@ class IDA:
         """IDA to time t in its own loop: (its flag, the time reached); the
         state there in :attr:`y` and :attr:`yp` (overwritten by the next
         call), and in :attr:`taken` the steps it took and in
-        :attr:`native_calls` the native residual's calls (both also when it
+        :attr:`native_calls` the native code's residuals (both also when it
         raises). Raises what a Python callback raised."""
         native = self.native
         calls = 0 if native is None else native.calls()
