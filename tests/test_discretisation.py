@@ -256,6 +256,45 @@ def test_the_residual_is_the_equations_of_the_docstring(geometry, piston, held, 
     native.close()
 
 
+@pytest.mark.parametrize("geometry", ["planar", "cylindrical", "spherical"])
+@pytest.mark.parametrize("law", ["hertz", "linear"])
+def test_an_elastic_laws_residual_compiled_is_the_equations_of_the_docstring(geometry, law):
+    """An elastic law (its stress f(phi) whatever the rate) with a compiled
+    elastic kernel gets IDA's compiled residual with B = 0
+    (lawkernels.elastic_kernels): against the docstring's equations, its
+    native residual and Jacobian against the Python ones, the law's methods
+    never called; and where its kernel disagrees with its method, none."""
+    from porolines import lawkernels
+    from porolines.geometry import GEOMETRIES
+
+    made = porolines.create_law(law)
+    disc = Discretisation(Grid.graded(17, 1.5), made, 0.05, 0.01, geometry=GEOMETRIES[geometry])
+    y, yp = random_state(disc, 1)
+    y[-1] = 8.0 ** (disc.d / 2)
+    expected = docstring_residual(disc, y, yp)
+    kernels = lawkernels.elastic_kernels(made, -0.51 / 0.49)
+    assert kernels is not None
+    disc.compile_residual(kernels, lawkernels.checked_relative(None, -0.51 / 0.49))
+    elastic = made.elastic
+
+    def not_called(*args, **kwargs):
+        raise AssertionError("a law's method was called")
+
+    made.stress = made.elastic = not_called
+    one = np.empty(disc.size)
+    disc.residual(0.0, y, yp, one)
+    assert np.max(np.abs(one - expected)) < 1e-12 * np.abs(expected).max()
+    native = NativeCall(disc.native_residual())
+    by_native, flag = native.residual(y, yp)
+    assert flag == 0 and np.array_equal(by_native, one)
+    python, by_native, flag, _, _, fallbacks = native_jacobian_call(disc, native, y, yp, 12.0)
+    assert flag == 0 and fallbacks == [] and np.array_equal(by_native, python)
+    native.close()
+    made.elastic = lambda phi: elastic(phi) * (1 + 1e-9)  # a kernel that disagrees
+    del made.stress
+    assert lawkernels.elastic_kernels(made, -0.51 / 0.49) is None
+
+
 @pytest.mark.parametrize("law, parameters", [("kelvin-voigt", {}), ("kelvin-voigt", None),
                                              ("hysteretic", {"unloading": 0.2})])
 def test_the_stress_by_the_laws_kernels_is_the_laws_own(law, parameters):

@@ -86,8 +86,10 @@ class IDAIntegrator(PhaseRunner):
     def __init__(self, sim, sink: Sink, progress=None, stop=None):
         super().__init__(sim, sink, progress, stop)
         disc = self.disc
-        if disc.law.rate_dependent and disc.law.linear_in_rate:  # f + B rate, compiled if it can be
-            kernels = lawkernels.stress_kernels(disc.law, self.events.phi_zero)
+        law = disc.law  # f + B rate (B = 0 for an elastic law), compiled if it can be
+        if law.rate_dependent and law.linear_in_rate or not law.rate_dependent:
+            kernels = (lawkernels.stress_kernels if law.rate_dependent else
+                       lawkernels.elastic_kernels)(law, self.events.phi_zero)
             relative = lawkernels.checked_relative(disc.permeability, self.events.phi_zero)
             if kernels is not None and relative is not None:
                 disc.compile_residual(kernels, relative)

@@ -119,6 +119,13 @@ def no_switching(phi, rate, params, out):
 
 
 @law_kernel
+def no_viscosity(phi, f, branch, params, out):
+    """B = 0: the viscosity kernel of an elastic law, whose stress is f(phi)
+    whatever the rate (for IDA's compiled residual, :func:`elastic_kernels`)."""
+    out[:] = 0.0
+
+
+@law_kernel
 def unit_relative(phi, params, out):
     """k/k0 = 1: the kernel of a constant permeability (never called)."""
     out[:] = 1.0
@@ -234,6 +241,30 @@ def stress_kernels(law, phi_zero: float) -> tuple | None:
                             law.stress(phi, rate, branch), dtype=float)
         if not _agree(f + b * rate, method).all():
             return None
+    return compiled
+
+
+def elastic_kernels(law, phi_zero: float) -> tuple | None:
+    """The compiled form of an elastic law (its stress does not depend on
+    the rate), for IDA to take its stress as f + B rate with B = 0
+    (:func:`no_viscosity`): as :func:`kernels` gives a law's, from its
+    ``elastic_kernel``, where that is a @law_kernel of (phi, params, out)
+    that agrees with its ``elastic`` and its ``stress`` over the porosity
+    changes a run reaches (at rates of both signs); else None: its methods
+    serve."""
+    method = getattr(law, "elastic_kernel", None)
+    found = None if method is None else method()
+    if found is None or getattr(found[0], "arguments", None) != ROLES["elastic_kernel"][0]:
+        return None
+    (kernel, params), none = found, np.zeros(0)
+    compiled = ((kernel.compiled, np.ascontiguousarray(params, dtype=float)),
+                (no_viscosity.compiled, none), (no_switching.compiled, none))
+    phi = _reached(phi_zero)
+    f = np.empty_like(phi)
+    compiled[0][0](phi, compiled[0][1], f)
+    rate = np.linspace(-1.0, 1.0, phi.size)
+    if not (_agree(f, law.elastic(phi)).all() and _agree(f, law.stress(phi, rate)).all()):
+        return None
     return compiled
 
 
