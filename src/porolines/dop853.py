@@ -50,7 +50,7 @@ from . import kernel
 
 # sha256 of porolines/kernel.py, whose functions the march builds in (see the
 # module docstring): update it with kernel.py
-KERNEL_SOURCE = "27d6a9e4b26ba5acd9f7a578dd690e43b46e78fad3d50a7182fd2414c2e675e5"
+KERNEL_SOURCE = "cd53778a50b9d89acba477c525c16aeb5dab3261d92def9dd1fca55fdf31eb59"
 
 
 def kernel_digest() -> str:

@@ -7,7 +7,8 @@ and phi carry over unchanged; the stresses, which are algebraic, and all
 rates are made consistent first (:mod:`porolines.consistent`). IDA is made
 through its C API (:mod:`porolines.sundials`) and runs its own loop from
 one output time to the next (its ``normal`` mode). For a law linear in
-the rate with compiled kernels its residual and its Jacobian are native
+the rate with compiled kernels, or an elastic law with a compiled elastic
+kernel (B = 0), its residual and its Jacobian are native
 code that IDA calls directly (the Jacobian but at a drained piston moved
 at a velocity), and so are its events where they are the end events
 alone and the run cannot be asked to stop; else IDA calls Python. It
@@ -87,7 +88,7 @@ class IDAIntegrator(PhaseRunner):
         super().__init__(sim, sink, progress, stop)
         disc = self.disc
         law = disc.law  # f + B rate (B = 0 for an elastic law), compiled if it can be
-        if law.rate_dependent and law.linear_in_rate or not law.rate_dependent:
+        if law.linear_in_rate or not law.rate_dependent:
             kernels = (lawkernels.stress_kernels if law.rate_dependent else
                        lawkernels.elastic_kernels)(law, self.events.phi_zero)
             relative = lawkernels.checked_relative(disc.permeability, self.events.phi_zero)
@@ -99,15 +100,15 @@ class IDAIntegrator(PhaseRunner):
         # and its native form, which IDA calls directly (sundials.IDA)
         self.compiled = disc.compiled_residual if disc.compiled else None
         self.native = disc.native_residual() if disc.compiled and sundials.available() else None
+        self.pattern = disc.sparsity()
         self.jacobian = GroupedJacobian(
-            self._residual, disc.sparsity(), disc.column_groups(), self._increment_scale(),
+            self._residual, self.pattern, disc.column_groups(), self._increment_scale(),
             exact=(disc.stress_jacobian, *disc.stress_block()),
         )
         # IDA's Jacobian as native code, where its residual is (_start says when)
         self.native_jacobian = None if self.native is None else NativeJacobian(
             self.jacobian, self.native)
         self.atol = self.absolute_tolerance(disc.size)
-        self.pattern = disc.sparsity()
         self.ida, self.stepped_once = None, False  # scikit-sundae's IDA
         self.direct, self.tstop = None, None  # IDA made through its C API; the phase's end
         self.pending, self.ida_time = None, 0.0  # (_start)

@@ -18,6 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import kernel
+from .residual import KEPT_BATCH
 
 
 class GroupedJacobian:
@@ -75,7 +76,7 @@ class NativeJacobian:
     """The context of IDA's Jacobian as native code
     (:func:`porolines.kernel.dae_native_jacobian`): ``grouped``'s difference
     quotients and its exact stress block as the compiled residual gives it
-    (:func:`porolines.kernel.dae_stress_band`), for a residual that is
+    (:func:`porolines.kernel.dae_stress_band_at`), for a residual that is
     native code (``native``, a :class:`porolines.residual.NativeResidual`,
     whose context it joins). IDA gives it its sparse matrix's arrays and
     the Jacobian in Python to fall back on (:meth:`attach`), one IDA at a
@@ -86,8 +87,11 @@ class NativeJacobian:
             raise ValueError("the native Jacobian takes the stress block exactly: give "
                              "GroupedJacobian its exact block")
         colours, size = grouped._perturbed.shape
-        n, switches = (size - 1) // 2, int(native.context[kernel.NATIVE_SWITCHES])
+        if colours > KEPT_BATCH:  # its arrays would not stay those the context holds
+            raise ValueError(f"the native Jacobian takes at most {KEPT_BATCH} colours")
+        n = (size - 1) // 2
         self.grouped, self.address = grouped, kernel.dae_native_jacobian_address()
+        self.disc, self.colours = native.disc, colours
         self.starts = np.ascontiguousarray(grouped.starts, dtype=np.int32)
         self.rows = np.ascontiguousarray(grouped.rows, dtype=np.int32)
         self.groups = np.ascontiguousarray(grouped.groups, dtype=np.int64)
@@ -98,8 +102,8 @@ class NativeJacobian:
             np.ascontiguousarray(a, dtype=np.int64) for a in (positions, band_rows, band_cols))
         self.increments, self.zeros, self.scratch = np.zeros(size), np.zeros(size), np.zeros(size)
         self.y, self.yp, self.perturbed = (np.zeros((colours, size)) for _ in range(3))
-        self.work, _ = kernel.dae_work(colours, n)
-        self.table = np.zeros((max(switches, 1), colours * n))
+        # the compiled residual's own buffer and branch table for the batch (refresh)
+        self.work, self.table = native.disc.compiled_inputs(colours)
         self.band = np.zeros((3, n))
         c = self.context = np.zeros(kernel.JAC_SLOTS, np.int64)
         c[kernel.JAC_COLOURS], c[kernel.JAC_NONZEROS] = colours, self.rows.size
@@ -127,13 +131,10 @@ class NativeJacobian:
         c[kernel.JAC_DATA], c[kernel.JAC_INDICES], c[kernel.JAC_POINTERS] = data, indices, pointers
         c[kernel.JAC_FALLBACK] = fallback
 
-    def refresh(self, disc) -> None:
-        """The law's branches, for each state of the batch, as ``disc``'s
-        compiled residual lays them out for a batch (its branch table,
-        filled by :meth:`porolines.residual.Discretisation.compiled_inputs`)."""
-        if disc.branch is not None:
-            _, table = disc.compiled_inputs(self.y.shape[0])
-            self.table[:] = table
+    def refresh(self) -> None:
+        """The law's branches, for each state of the batch, into its table
+        (:meth:`porolines.residual.Discretisation.compiled_inputs`)."""
+        self.disc.compiled_inputs(self.colours)
 
     def evaluations(self) -> int:
         """The native Jacobian's evaluations so far (not those it fell back on)."""

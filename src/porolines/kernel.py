@@ -19,12 +19,15 @@ output), :func:`dae_geometry` and :func:`dae_fluxes` turn states y = (x_i,
 sigma_i, ..., A), their stresses given, into the same geometry, the
 discrete stress gradient, the fluxes and the rates; the law's stress is
 then taken in Python (any law, also one not linear in the rate). For a
-law linear in the rate with compiled kernels, IDA's residual is
-:func:`dae_prepare` (the geometry), the law's kernels (f, B, k/k0), then
-:func:`dae_rows` (the injection rate, the fluxes and the residual's rows),
-and its stress block :func:`dae_stress_band`, on the arrays of one
-buffer (:func:`dae_fields`), each called through its compiled code
-(:func:`dae_entries`). Both forms share :func:`conductance` and
+law linear in the rate with compiled kernels (or an elastic one, B = 0),
+IDA's residual is :func:`dae_residual`: :func:`dae_prepare` (the
+geometry), the law's kernels (f, B, k/k0) through numba's C wrappers of
+their code, then :func:`dae_rows` (the injection rate, the fluxes and the
+residual's rows), on the arrays of one buffer (:func:`dae_fields`); its
+stress block :func:`dae_stress_band_at`. IDA calls them as native code
+(:func:`dae_native_residual`, :func:`dae_native_jacobian`, and
+:func:`dae_native_events` for the end events), Python through their
+compiled code (:func:`dae_entries`). Both forms share :func:`conductance` and
 :func:`volume_rates`; the DAE's, compiled and in Python, share
 :func:`injection` (the reduced model builds the injection rate into its
 stresses' system instead, :func:`rates`).
@@ -606,23 +609,18 @@ def _call_array_pointer(typingctx, address, vector):
 
 
 @intrinsic
-def _call_residual(typingctx, address, t, yy, yp, rr, data):
-    """An ``IDAResFn`` at ``address`` called: int f(t, yy, yp, rr, data)."""
+def _call_int(typingctx, address, arguments):
+    """A C function returning int at ``address`` called with a tuple of
+    numbers and pointers (float64 as double, void pointers as such): IDA's
+    callbacks in Python to fall back on (an ``IDAResFn``, an
+    ``IDALsJacFn``), Python's ``PyErr_CheckSignals`` (no arguments: 0, or
+    -1 where a signal's handler raised)."""
     def codegen(context, builder, signature, args):
-        pointer = ir.IntType(8).as_pointer()
-        kind = ir.FunctionType(ir.IntType(32), [ir.DoubleType()] + [pointer] * 4)
-        return builder.call(builder.inttoptr(args[0], kind.as_pointer()), args[1:])
-    return types.int32(address, t, yy, yp, rr, data), codegen
-
-
-@intrinsic
-def _call_status(typingctx, address):
-    """A C function ``int f(void)`` at ``address`` called (Python's
-    ``PyErr_CheckSignals``: 0, or -1 where a signal's handler raised)."""
-    def codegen(context, builder, signature, args):
-        kind = ir.FunctionType(ir.IntType(32), [])
-        return builder.call(builder.inttoptr(args[0], kind.as_pointer()), [])
-    return types.int32(address), codegen
+        kinds = [context.get_value_type(kind) for kind in signature.args[1]]
+        function = ir.FunctionType(ir.IntType(32), kinds)
+        values = [builder.extract_value(args[1], i) for i in range(len(kinds))]
+        return builder.call(builder.inttoptr(args[0], function.as_pointer()), values)
+    return types.int32(address, arguments), codegen
 
 
 @intrinsic
@@ -723,7 +721,7 @@ def dae_native_residual(t, yy, yp, rr, data):
     if status == OK:
         return 0
     context[NATIVE_CALLS] -= 1  # the Python residual counts its own call
-    return _call_residual(context[NATIVE_FALLBACK], t, yy, yp, rr, data)
+    return _call_int(context[NATIVE_FALLBACK], (t, yy, yp, rr, data))
 
 
 @njit(cache=True, error_model="numpy")
@@ -737,7 +735,7 @@ def dae_native_events(t, yy, yp, values, data):
     that an interrupt is heard within a step: -1 (IDA stops, and the
     handler's exception comes out of IDASolve) where one raised."""
     context = carray(data, (NATIVE_SLOTS,), dtype=np.int64)
-    if _call_status(context[NATIVE_SIGNALS]) != 0:
+    if _call_int(context[NATIVE_SIGNALS], ()) != 0:
         return -1
     n = context[NATIVE_CELLS]
     get = context[NATIVE_ARRAY_POINTER]
@@ -784,16 +782,6 @@ def dq_assemble(perturbed, res, entry_group, rows, cols, inc, data):
     entry (r, c), e of the colour of column c (``entry_group``)."""
     for e in range(data.size):
         data[e] = (perturbed[entry_group[e], rows[e]] - res[rows[e]]) / inc[cols[e]]
-
-
-@intrinsic
-def _call_jacobian(typingctx, address, t, cj, yy, yp, rr, matrix, data, tmp1, tmp2, tmp3):
-    """An ``IDALsJacFn`` at ``address`` called."""
-    def codegen(context, builder, signature, args):
-        pointer = ir.IntType(8).as_pointer()
-        kind = ir.FunctionType(ir.IntType(32), [ir.DoubleType()] * 2 + [pointer] * 8)
-        return builder.call(builder.inttoptr(args[0], kind.as_pointer()), args[1:])
-    return types.int32(address, t, cj, yy, yp, rr, matrix, data, tmp1, tmp2, tmp3), codegen
 
 
 @njit(cache=True, error_model="numpy")
@@ -859,8 +847,7 @@ def dae_native_jacobian(t, cj, yy, yp, rr, matrix, data, tmp1, tmp2, tmp3):
             for p in range(positions.size):
                 values[positions[p]] = ab[band_rows[p], band_cols[p]]
     if status != OK:
-        return _call_jacobian(jc[JAC_FALLBACK], t, cj, yy, yp, rr, matrix, data, tmp1, tmp2,
-                              tmp3)
+        return _call_int(jc[JAC_FALLBACK], (t, cj, yy, yp, rr, matrix, data, tmp1, tmp2, tmp3))
     indices = carray(_pointer(jc[JAC_INDICES]), (nonzeros,), dtype=np.int32)
     pointers = carray(_pointer(jc[JAC_POINTERS]), (size + 1,), dtype=np.int32)
     starts = carray(_pointer(jc[JAC_STARTS]), (size + 1,), dtype=np.int32)

@@ -142,6 +142,7 @@ def _plain(size: int, y, *others) -> bool:
 
 
 WALLS = (None, "impermeable", "drained")  # the kernels' code of each wall (Kinematics.piston)
+KEPT_BATCH = 64  # the arrays of batches up to this many states are kept, made once
 
 
 class GridConstants(NamedTuple):
@@ -198,17 +199,15 @@ class NativeResidual:
 
         compiled = disc._compiled
         self.disc, self.address = disc, kernel.dae_native_residual_address()
-        n = disc.grid.cells
-        self.work, _ = kernel.dae_work(1, n)
-        self.constants = compiled.constants.copy()
-        self.compiled = compiled  # its grid and law's arrays, whose addresses the context holds
-        switches = 0 if disc.branch is None else disc.branch.shape[0]
-        self.table = np.zeros((max(switches, 1), n))
+        # the compiled residual's own buffer and branch table for one state, and
+        # its constants, which Discretisation.compiled_inputs fills (refresh)
+        self.work, self.table = disc.compiled_inputs(1)
+        self.compiled = compiled  # its arrays, whose addresses the context holds
         self.time, self.events = np.zeros(1), np.zeros(kernel.EVENT_PARAMETERS)
         c = self.context = np.zeros(kernel.NATIVE_SLOTS, np.int64)
-        c[kernel.NATIVE_CELLS], c[kernel.NATIVE_SWITCHES] = n, switches
+        c[kernel.NATIVE_CELLS], c[kernel.NATIVE_SWITCHES] = disc.grid.cells, self.table.shape[0]
         c[kernel.NATIVE_WORK_SIZE] = self.work.size
-        for slot, array in ((kernel.NATIVE_CONSTANTS, self.constants),
+        for slot, array in ((kernel.NATIVE_CONSTANTS, compiled.constants),
                             (kernel.NATIVE_GRID, compiled.grid), (kernel.NATIVE_WORK, self.work),
                             (kernel.NATIVE_LAWS, compiled.laws),
                             (kernel.NATIVE_PARAMS, compiled.params),
@@ -219,7 +218,7 @@ class NativeResidual:
         # where IDA's root function asks Python for the signals that came
         c[kernel.NATIVE_SIGNALS] = ctypes.cast(ctypes.pythonapi.PyErr_CheckSignals,
                                                ctypes.c_void_p).value
-        self._held, self._calls = compiled.held, kernel.NATIVE_CALLS
+        self._calls = kernel.NATIVE_CALLS
         self.events_address = kernel.dae_native_events_address()
         self.jacobian = None  # the native Jacobian, where one joins (porolines.jacobian)
 
@@ -236,13 +235,10 @@ class NativeResidual:
         """What the phase holds (alpha, P, V), the law's branches and the end
         events' parameters (``events``, :meth:`porolines.phases.Events.parameters`),
         into the context's arrays: all change only where IDA restarts."""
-        held, disc = self._held, self.disc
         self.events[:] = events
+        self.disc.compiled_inputs(1)  # what is held, and the branches, into this state's
         if self.jacobian is not None:
-            self.jacobian.refresh(disc)
-        self.constants[held:held + 3] = disc.kernel_held
-        if disc.branch is not None:
-            self.table[:] = disc.branch
+            self.jacobian.refresh()
 
     def calls(self) -> int:
         """The native code's residuals so far: the native residual's calls
@@ -336,7 +332,7 @@ class Kinematics:
         if k in self._unit:
             return self._unit[k]
         ones = np.ones((k, self.grid.cells - 1)), np.ones(k)
-        if k <= 64:
+        if k <= KEPT_BATCH:
             self._unit[k] = ones
         return ones
 
@@ -388,7 +384,7 @@ class Discretisation(Kinematics):
         switches = law.active_switches
         self.branch = np.zeros((switches, grid.cells), bool) if switches else None
         # the law's compiled kernels, where IDA found that they give its stress
-        # as f + B rate (porolines.lawkernels.stress_kernels)
+        # as f + B rate (porolines.lawkernels.stress_kernels, elastic_kernels)
         self.law_kernels = None
         self._compiled = None  # the residual compiled whole (:meth:`compile_residual`)
 
@@ -508,9 +504,10 @@ class Discretisation(Kinematics):
     def compile_residual(self, kernels: tuple, relative: tuple) -> None:
         """Take the residual from the compiled kernels from now on
         (:func:`porolines.kernel.dae_residual`): the law's stress f + B rate
-        by its compiled ``kernels`` and k/k0 by its permeability's
-        ``relative``, both checked against their methods first
-        (:func:`porolines.lawkernels.stress_kernels`,
+        by its compiled ``kernels`` (B = 0 for an elastic law) and k/k0 by
+        its permeability's ``relative``, both checked against their methods
+        first (:func:`porolines.lawkernels.stress_kernels`,
+        :func:`porolines.lawkernels.elastic_kernels`,
         :func:`porolines.lawkernels.checked_relative`)."""
         from . import kernel
 
@@ -552,7 +549,9 @@ class Discretisation(Kinematics):
     def compiled_inputs(self, k: int) -> tuple:
         """The compiled residual's work buffer and branch table for k states
         (:meth:`_residual_work`), what the phase holds written into its
-        constants and the branches into the table, each state's the same."""
+        constants and the branches into the table, each state's the same:
+        the same arrays at every call for k up to :data:`KEPT_BATCH` (IDA's
+        native code holds their addresses)."""
         compiled = self._compiled
         work, table = compiled.works.get(k) or self._residual_work(k)
         if self.branch is not None:
@@ -589,7 +588,7 @@ class Discretisation(Kinematics):
         work, _ = dae_work(k, self.grid.cells)
         switches = 0 if self.branch is None else self.branch.shape[0]
         pair = work, np.zeros((switches, k * self.grid.cells))
-        if k <= 64:  # IDA's one state and a Jacobian's batch, as Kinematics._ones keeps
+        if k <= KEPT_BATCH:  # IDA's one state and a Jacobian's batch
             self._compiled.works[k] = pair
         return pair
 

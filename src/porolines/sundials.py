@@ -157,6 +157,11 @@ class IDA:
     def __init__(self, t0: float, y0, yp0, *, rtol: float, atol, max_order: int, algebraic,
                  pattern: sp.csc_matrix, residual, jacobian, events, directions,
                  native=None, native_events=None, native_jacobian=None):
+        if native_jacobian is not None and native_jacobian.rows.size != pattern.nnz:
+            raise ValueError("the native Jacobian's pattern is not IDA's")
+        if native_events is not None and len(directions) != NATIVE_EVENTS:
+            raise ValueError(f"the native root function gives {NATIVE_EVENTS} events, "
+                             f"not {len(directions)}")
         self._lib = lib = _libraries()
         core, ida = lib["core"], lib["ida"]
         n = len(y0)
@@ -210,15 +215,10 @@ class IDA:
                            else native_events)
             residual_address, user_data = native.address, native.context.ctypes.data
             if native_jacobian is not None:
-                if native_jacobian.rows.size != pattern.nnz:
-                    raise ValueError("the native Jacobian's pattern is not IDA's")
                 native_jacobian.attach(self._nonzeros.ctypes.data, self._indices.ctypes.data,
                                        self._starts.ctypes.data, jacobian_address)
                 jacobian_address = native_jacobian.address
             if native_events is not None:
-                if self.events != NATIVE_EVENTS:
-                    raise ValueError(f"the native root function gives {NATIVE_EVENTS} events, "
-                                     f"not {self.events}")
                 roots_address = native.events_address
         self.native, self.native_jacobian = native, native_jacobian
         self._evaluations = 0 if native_jacobian is None else native_jacobian.evaluations()
