@@ -575,7 +575,7 @@ def test_ida_native_callbacks_free_the_solver_and_hear_signals(monkeypatch):
         return jacobian(self, *args)
 
     def closing(self):
-        solver, factored = self._solver, None
+        solver = self._solver
         close(self)
         if solver:
             freed.append(self._factored)
