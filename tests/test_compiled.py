@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import porolines
+from porolines import StressLaw, law_kernel
 from helpers import ALPHA, dimensionless_case, q16_phases
 
 
@@ -267,6 +268,55 @@ def test_kernels_against_their_methods():
     blind = (elastic, (constant_viscosity.compiled, np.array([2.0])), switches)
     with pytest.raises(porolines.LawError, match="viscosity_kernel gives"):
         lawkernels.check(law, blind, phi)
+
+
+def test_a_check_made_once_is_made_again_for_another_law():
+    """porolines.lawkernels.check is made once for a law (porolines.once):
+    a law of the same class with other parameters, or another beta, is
+    checked again. Here the kernels ignore both (a law's bug): they agree
+    at the values they were written for, and are refused at others."""
+    from pydantic import BaseModel, ConfigDict
+
+    from porolines import lawkernels
+    from porolines.laws import constant_viscosity
+
+    class Stiff(StressLaw):
+        name = "stiff"
+        rate_dependent = True
+
+        class Parameters(BaseModel):
+            model_config = ConfigDict(extra="forbid")
+            stiffness: float = 2.0
+
+        def elastic(self, phi):
+            return self.parameters.stiffness * phi
+
+        def viscosity(self, phi):
+            return np.full_like(phi, self.beta)
+
+        def elastic_kernel(self):
+            return scaled_elastic, np.array([2.0])  # the parameter forgotten
+
+        def viscosity_kernel(self):
+            return constant_viscosity, np.array([2.0])  # beta forgotten
+
+    phi = np.linspace(-0.9, 0.5, 141)
+
+    def check(stiffness, beta):
+        law = Stiff(Stiff.Parameters(stiffness=stiffness), beta)
+        lawkernels.check(law, lawkernels.kernels(law), phi)
+    check(2.0, 2.0)
+    check(2.0, 2.0)  # passed before: not made again
+    with pytest.raises(porolines.LawError, match="elastic_kernel gives"):
+        check(3.0, 2.0)
+    with pytest.raises(porolines.LawError, match="viscosity_kernel gives"):
+        check(2.0, 5.0)
+
+
+@law_kernel
+def scaled_elastic(phi, params, out):
+    for i in range(phi.size):
+        out[i] = params[0] * phi[i]
 
 
 def test_choice_of_integrator(tmp_path, fresh_plugins):

@@ -15,6 +15,7 @@ import numpy as np
 from .errors import LawError
 from .laws import SpringAndDashpot, StressLaw, evaluate
 from .limits import zero_porosity
+from .once import identity, once
 
 INVERSE_TOLERANCE = 1e-8  # |f(f^-1(sigma)) - sigma| / |sigma|
 ZERO_TOLERANCE = 1e-12  # |f(0)|, units of K
@@ -45,23 +46,14 @@ def phi_range(f, stress: float, porosity: float | None) -> float:
     return low
 
 
-_PASSED: set = set()  # (law class, its parameters, stress, porosity) already checked
-
-
 def check_elastic(law: StressLaw, stress: float, porosity: float | None) -> None:
     """Raise :class:`LawError` (one line naming the law and its origin) if
     the elastic part of ``law`` is not zero at phi = 0, not increasing, or
     not inverted by its ``elastic_inverse`` to :data:`INVERSE_TOLERANCE`,
     for stresses down to -``stress`` (units of K) and phi above zero
     porosity (``porosity``: phi_f0, None if unknown)."""
-    spring = elastic_law(law)
-    given = spring.parameters
-    key = (type(spring), given.model_dump_json() if hasattr(given, "model_dump_json")
-           else repr(given), stress, porosity)
-    if key in _PASSED:  # the same law over the same range (a fit's runs, a study's)
-        return
-    _check(spring, stress, porosity)
-    _PASSED.add(key)
+    spring = elastic_law(law)  # checked once over a range (a fit's runs, a study's)
+    once((identity(spring), stress, porosity), lambda: _check(spring, stress, porosity))
 
 
 def _check(spring: StressLaw, stress: float, porosity: float | None) -> None:

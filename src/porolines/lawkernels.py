@@ -52,6 +52,7 @@ import sys
 import numpy as np
 
 from .errors import LawError
+from .once import identity, once
 
 AGREEMENT = 1e-12  # |kernel - method| / max(1, |method|)
 # each method's kernel: its number of arguments, and what they are
@@ -152,12 +153,16 @@ def relative(permeability) -> tuple | None:
 def check_relative(permeability, compiled, phi: np.ndarray) -> None:
     """Raise :class:`LawError` naming ``permeability`` if its compiled k/k0
     (as :func:`relative` gives it) differs from its ``relative`` at ``phi``
-    by more than :data:`AGREEMENT` (a NaN agrees with a NaN)."""
+    by more than :data:`AGREEMENT` (a NaN agrees with a NaN); once for a
+    law of the same identity (:mod:`porolines.once`), kernel and ``phi``."""
     kernel, params = compiled
     phi = np.ascontiguousarray(phi, dtype=float)
-    values = np.empty_like(phi)
-    kernel(phi, params, values)
-    _compare(permeability, "relative", values, permeability.relative(phi), phi)
+
+    def compare():
+        values = np.empty_like(phi)
+        kernel(phi, params, values)
+        _compare(permeability, "relative", values, permeability.relative(phi), phi)
+    once(("relative", identity(permeability), kernel, params.tobytes(), phi.tobytes()), compare)
 
 
 def kernels(law) -> tuple | None:
@@ -290,9 +295,17 @@ def check(law, compiled, phi: np.ndarray) -> None:
     ``viscosity`` (on every branch) and ``switching`` at the porosity
     changes ``phi`` (1-D; rates of both signs for the switching functions)
     by more than :data:`AGREEMENT` (a NaN agrees with a NaN: where a law
-    stops, both forms must)."""
-    (elastic, p_elastic), (viscosity, p_viscosity), (switching, p_switching) = compiled
+    stops, both forms must); once for a law of the same identity
+    (:mod:`porolines.once`), kernels and ``phi``."""
     phi = np.ascontiguousarray(phi, dtype=float)
+    key = ("kernels", identity(law), *((kernel, params.tobytes()) for kernel, params in compiled),
+           phi.tobytes())
+    once(key, lambda: _check(law, compiled, phi))
+
+
+def _check(law, compiled, phi: np.ndarray) -> None:
+    """:func:`check`, made."""
+    (elastic, p_elastic), (viscosity, p_viscosity), (switching, p_switching) = compiled
     switches = law.active_switches
     f, b = np.empty_like(phi), np.empty_like(phi)
     elastic(phi, p_elastic, f)
