@@ -57,12 +57,16 @@ class ExplicitIntegrator(PhaseRunner):
         active-set iteration of :func:`porolines.consistent.settled` finds
         with them (the same iteration as IDA's start, each solve exact)."""
         z = self.model.z_of(y)
+        solved = []  # (y, y') of the last solve: on the branches settled on
+
+        def solve(_):
+            solved[:] = self.model.solve(z)
+            return solved[0]
         try:
-            y = settled(self.disc, lambda y: self.model.solve(z)[0], y, self.numerics.rtol,
-                        self.numerics.atol)
+            settled(self.disc, solve, y, self.numerics.rtol, self.numerics.atol)
         except InconsistentState as exc:
             raise Failure(t, f"{where}, {exc}") from None
-        return self.model.solve(z)
+        return tuple(solved)
 
     def _solver(self, t, z, t_bound):
         """DOP853 from (t, z), its first step the last one taken (a one-step
