@@ -49,9 +49,10 @@ rtol 1e-10 from 200, 400 and 800 nodes (Spec.anchor, Spec.peer_nodes):
 independent code and another integrator, but porolines is then graded
 against its own limit, by as much as that check's difference.
 
-A full run takes about 9.5 minutes on this machine with the references
-cached (40 s of it for the first three cases, the rest for the elastic one,
-whose peer runs on BDF; computing the references adds about 5 minutes);
+A full run takes 4.5-6.5 minutes on this machine with the references
+cached (about 50 s of it for the first three cases, the rest for the
+elastic one, whose peer runs on BDF; computing the references adds about
+5 minutes);
 --cases picks some; --quick (a ladder of ratio 2, rtols by decades, 3
 rounds) is shorter. --verbose prints every run of the search.
 """
