@@ -313,6 +313,57 @@ def test_a_check_made_once_is_made_again_for_another_law():
         check(2.0, 5.0)
 
 
+def test_a_law_is_known_again_only_by_all_it_is_made_of():
+    """porolines.once.identity tells apart laws whose parameters differ in
+    the last bit, or are inf and -inf, and whose beta or spring differ;
+    a law whose parameters JSON cannot hold exactly (an array) has none,
+    so that its checks are made every time."""
+    from pydantic import BaseModel, ConfigDict
+
+    from porolines import lawkernels
+    from porolines.laws import constant_viscosity
+    from porolines.once import identity
+    from porolines.plugins import create_law
+
+    class Weighted(StressLaw):
+        name = "weighted"
+        rate_dependent = True
+
+        class Parameters(BaseModel):
+            model_config = ConfigDict(extra="forbid", arbitrary_types_allowed=True)
+            weight: float = 2.0
+            weights: np.ndarray | None = None
+
+        def elastic(self, phi):
+            w = self.parameters.weight if self.parameters.weights is None else \
+                self.parameters.weights[0]
+            return w * phi
+
+        def viscosity(self, phi):
+            return np.full_like(phi, self.beta)
+
+        def elastic_kernel(self):
+            return scaled_elastic, np.array([2.0])
+
+        def viscosity_kernel(self):
+            return constant_viscosity, np.array([self.beta])
+
+    def law(beta=1.0, **given):
+        return Weighted(Weighted.Parameters(**given), beta)
+    assert identity(law(weight=0.1)) == identity(law(weight=0.1))
+    assert identity(law(weight=0.1)) != identity(law(weight=np.nextafter(0.1, 1.0)))
+    assert identity(law(weight=np.inf)) != identity(law(weight=-np.inf))
+    assert identity(law(beta=1.0)) != identity(law(beta=2.0))
+    assert identity(create_law("kelvin-voigt", {}, beta=1.0)) != identity(
+        create_law("kelvin-voigt", {"elastic": "linear"}, beta=1.0))
+    assert identity(law(weights=np.array([2.0]))) is None
+    phi = np.linspace(-0.9, 0.5, 141)
+    agreeing, other = law(weights=np.array([2.0])), law(weights=np.array([3.0]))
+    lawkernels.check(agreeing, lawkernels.kernels(agreeing), phi)
+    with pytest.raises(porolines.LawError, match="elastic_kernel gives"):
+        lawkernels.check(other, lawkernels.kernels(other), phi)
+
+
 @law_kernel
 def scaled_elastic(phi, params, out):
     for i in range(phi.size):

@@ -15,7 +15,7 @@ import numpy as np
 from .errors import LawError
 from .laws import SpringAndDashpot, StressLaw, evaluate
 from .limits import zero_porosity
-from .once import identity, once
+from .once import once
 
 INVERSE_TOLERANCE = 1e-8  # |f(f^-1(sigma)) - sigma| / |sigma|
 ZERO_TOLERANCE = 1e-12  # |f(0)|, units of K
@@ -53,7 +53,7 @@ def check_elastic(law: StressLaw, stress: float, porosity: float | None) -> None
     for stresses down to -``stress`` (units of K) and phi above zero
     porosity (``porosity``: phi_f0, None if unknown)."""
     spring = elastic_law(law)  # checked once over a range (a fit's runs, a study's)
-    once((identity(spring), stress, porosity), lambda: _check(spring, stress, porosity))
+    once(spring, (stress, porosity), lambda: _check(spring, stress, porosity))
 
 
 def _check(spring: StressLaw, stress: float, porosity: float | None) -> None:

@@ -52,7 +52,7 @@ import sys
 import numpy as np
 
 from .errors import LawError
-from .once import identity, once
+from .once import once
 
 AGREEMENT = 1e-12  # |kernel - method| / max(1, |method|)
 # each method's kernel: its number of arguments, and what they are
@@ -162,7 +162,7 @@ def check_relative(permeability, compiled, phi: np.ndarray) -> None:
         values = np.empty_like(phi)
         kernel(phi, params, values)
         _compare(permeability, "relative", values, permeability.relative(phi), phi)
-    once(("relative", identity(permeability), kernel, params.tobytes(), phi.tobytes()), compare)
+    once(permeability, ("relative", kernel, params.tobytes(), phi.tobytes()), compare)
 
 
 def kernels(law) -> tuple | None:
@@ -298,9 +298,9 @@ def check(law, compiled, phi: np.ndarray) -> None:
     stops, both forms must); once for a law of the same identity
     (:mod:`porolines.once`), kernels and ``phi``."""
     phi = np.ascontiguousarray(phi, dtype=float)
-    key = ("kernels", identity(law), *((kernel, params.tobytes()) for kernel, params in compiled),
-           phi.tobytes())
-    once(key, lambda: _check(law, compiled, phi))
+    inputs = ("kernels", *((kernel, params.tobytes()) for kernel, params in compiled),
+              phi.tobytes())
+    once(law, inputs, lambda: _check(law, compiled, phi))
 
 
 def _check(law, compiled, phi: np.ndarray) -> None:
