@@ -220,3 +220,37 @@ def native_jacobian_call(disc, native_call, y, yp, cj, python=True):
     flag = native_call.prototype(sundials.JACOBIAN)(made.address)(
         0.0, cj, *vectors, None, native.context.ctypes.data, None, None, None)
     return values, data, flag, indices, starts, fallbacks
+
+
+def beside(function, calls: list):
+    """``function`` wrapped so that each call says whether other threads
+    ran during it: a thread waiting on an event (its lock, the GIL let go)
+    is let go just before the call, and needs the GIL to note the time it
+    ran; ``calls`` gets (start, when it ran, end) of each call. A call that
+    holds the GIL throughout keeps the thread waiting to its end (the
+    thread may note its time just before ``end`` is taken); one that lets
+    it go (numba's nogil, ctypes' CDLL) lets it run at once, within a
+    fraction of a ms here: :func:`ran_during`."""
+    import threading
+    import time
+
+    def wrapped(*args):
+        go, ran = threading.Event(), []
+        thread = threading.Thread(target=lambda: (go.wait(), ran.append(time.monotonic())))
+        thread.start()
+        start = time.monotonic()
+        go.set()
+        try:
+            return function(*args)
+        finally:
+            end = time.monotonic()
+            thread.join()
+            calls.append((start, ran[0], end))
+    return wrapped
+
+
+def ran_during(calls: list) -> bool:
+    """Whether, in a call of 10 ms or more that :func:`beside` watched,
+    the other thread ran in the first half of it."""
+    return any(end - start >= 0.01 and ran - start < (end - start) / 2
+               for start, ran, end in calls)

@@ -16,7 +16,7 @@ import pytest
 
 import porolines
 from porolines import StressLaw, law_kernel
-from helpers import ALPHA, dimensionless_case, q16_phases
+from helpers import ALPHA, beside, dimensionless_case, q16_phases, ran_during
 
 
 def with_integrator(case, integrator):
@@ -368,6 +368,21 @@ def test_a_law_is_known_again_only_by_all_it_is_made_of():
 def scaled_elastic(phi, params, out):
     for i in range(phi.size):
         out[i] = params[0] * phi[i]
+
+
+def test_the_march_lets_other_threads_run(monkeypatch):
+    """The compiled march runs without the GIL (numba's nogil): a thread
+    that waits for the GIL runs at once during a call of it (this phase is
+    one call of about 20 ms), where holding it would keep the thread
+    waiting to the call's end (tests/helpers.beside)."""
+    from porolines import dop853
+
+    calls = []
+    monkeypatch.setattr(dop853, "run", beside(dop853.run, calls))
+    case = dimensionless_case([{"rate": ALPHA, "duration": 60.0}], beta=5.0, cells=1600,
+                              output_interval=5.0, rtol=1e-6)
+    assert porolines.solve(case).stats["integrator"] == "compiled"
+    assert ran_during(calls), calls
 
 
 def test_choice_of_integrator(tmp_path, fresh_plugins):

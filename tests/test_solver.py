@@ -605,6 +605,77 @@ def test_ida_native_callbacks_free_the_solver_and_hear_signals(monkeypatch):
     assert checks[0] == 30
 
 
+THREADS = """
+import sys, threading
+sys.path.insert(0, {tests!r})
+import numpy as np
+import porolines
+from helpers import ALPHA, dimensionless_case
+
+case = dimensionless_case([dict(rate=ALPHA, duration=200.0)], beta=0.0, law_parameters={{}},
+                          integrator="ida", cells=400, output_interval=50.0)  # Kelvin-Voigt
+alone = porolines.solve(case)["cavity radius"]
+found = [None, None]
+
+def solve(k):
+    found[k] = porolines.solve(case)["cavity radius"]
+threads = [threading.Thread(target=solve, args=(k,)) for k in range(2)]
+for thread in threads:
+    thread.start()
+for thread in threads:
+    thread.join()
+assert all(np.array_equal(radius, alone) for radius in found), found
+print("same")
+"""
+
+
+def test_ida_solves_in_two_threads_at_once_as_in_turn():
+    """SuperLU_MT, IDA's linear solver, keeps state of its own beyond each
+    solver: two of its factorisations at once, in two threads, crash (as
+    they did with IDASolve called without the GIL, by hand). IDA is
+    called holding the GIL (ctypes' PyDLL), which a thread in the
+    factorisation never lets go: two threads' all-native solves at once
+    give the outputs of one alone, bit for bit (in a process of its own,
+    which a crash would end)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = THREADS.format(tests=str(Path(__file__).parent))
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300)
+    assert (done.returncode, done.stdout) == (0, "same\n"), done.stderr[-2000:]
+
+
+def test_a_signals_handler_that_raises_stops_an_all_native_ida_run():
+    """An interrupt while IDA runs all-native: the native root function
+    runs the handler (here SIGALRM's, raising KeyboardInterrupt 0.2 s in,
+    of a run of about 2 s), IDA stops, and ctypes (the PyDLL) raises the
+    handler's exception as IDASolve returns: the run ends "interrupted"."""
+    import signal
+
+    from porolines.errors import SolverError
+
+    case = dimensionless_case([dict(rate=ALPHA, duration=400.0)], beta=0.0, law_parameters={},
+                              integrator="ida", cells=1600, output_interval=200.0)
+    porolines.solve(dimensionless_case([dict(rate=ALPHA, duration=1.0)], beta=0.0,
+                                       law_parameters={}, integrator="ida", cells=1600,
+                                       output_interval=1.0))  # IDA's code loaded before the alarm
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    before = signal.signal(signal.SIGALRM, handler)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.2)
+        with pytest.raises(SolverError) as caught:
+            porolines.solve(case)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, before)
+    assert caught.value.reason == "interrupted"
+
+
 def test_ida_caps_the_steps_after_an_output_alike_both_ways(monkeypatch):
     """The cap on the steps between outputs, met after a few outputs of a
     phase (here lowered to 2 once the run has passed t = 10 T_pe): the same

@@ -537,10 +537,13 @@ def first_class(kernel):
 
 # :func:`march`'s compiled code, called without numba's dispatch: the
 # arguments' types are those of its one signature (typing them at every call
-# cost 130 us against 15 us for this entry, on two cores, 16 arguments)
+# cost 130 us against 15 us for this entry, on two cores, 16 arguments); it
+# runs without the GIL, so that other threads run meanwhile (a law's kernels
+# are native code too)
 with _first_class():
     march = njit(types.void(_TABLEAU, _LAW, _GRID, _F1, _WORK, _F1, _F1, _F1, _F1, _F1, _F2,
-                            _F2, _F2, _F2, _F1, _I1), cache=CACHE, error_model="numpy")(march)
+                            _F2, _F2, _F2, _F1, _I1), cache=CACHE, error_model="numpy",
+                 nogil=True)(march)
 (_compiled,) = march.overloads.values()
 run = _compiled.entry_point
 
