@@ -270,7 +270,7 @@ def test_kernels_against_their_methods():
         lawkernels.check(law, blind, phi)
 
 
-def test_a_check_made_once_is_made_again_for_another_law():
+def test_a_check_made_once_is_made_again_for_another_law(monkeypatch):
     """porolines.lawkernels.check is made once for a law (porolines.once):
     a law of the same class with other parameters, or another beta, is
     checked again. Here the kernels ignore both (a law's bug): they agree
@@ -301,24 +301,28 @@ def test_a_check_made_once_is_made_again_for_another_law():
             return constant_viscosity, np.array([2.0])  # beta forgotten
 
     phi = np.linspace(-0.9, 0.5, 141)
+    made, compare = [], lawkernels._check
+    monkeypatch.setattr(lawkernels, "_check", lambda *args: (made.append(1), compare(*args)))
 
     def check(stiffness, beta):
         law = Stiff(Stiff.Parameters(stiffness=stiffness), beta)
         lawkernels.check(law, lawkernels.kernels(law), phi)
     check(2.0, 2.0)
     check(2.0, 2.0)  # passed before: not made again
+    assert len(made) == 1
     with pytest.raises(porolines.LawError, match="elastic_kernel gives"):
         check(3.0, 2.0)
     with pytest.raises(porolines.LawError, match="viscosity_kernel gives"):
         check(2.0, 5.0)
 
 
-def test_a_law_is_known_again_only_by_all_it_is_made_of():
+def test_a_law_is_known_again_only_by_all_it_is_made_of(monkeypatch):
     """porolines.once.identity tells apart laws whose parameters differ in
-    the last bit, or are inf and -inf, and whose beta or spring differ;
-    a law whose parameters JSON cannot hold exactly (an array) has none,
-    so that its checks are made every time."""
-    from pydantic import BaseModel, ConfigDict
+    the last bit, are inf and -inf, a tuple and a list, a dict's key 1 and
+    "1", or a field that pydantic's dump leaves out, and whose beta,
+    spring or methods differ; a law whose parameters have no exact key (an
+    array) has none, so that its checks are made every time."""
+    from pydantic import BaseModel, ConfigDict, Field
 
     from porolines import lawkernels
     from porolines.laws import constant_viscosity
@@ -333,6 +337,8 @@ def test_a_law_is_known_again_only_by_all_it_is_made_of():
             model_config = ConfigDict(extra="forbid", arbitrary_types_allowed=True)
             weight: float = 2.0
             weights: np.ndarray | None = None
+            table: tuple | list | dict = ()
+            hidden: float = Field(0.0, exclude=True)
 
         def elastic(self, phi):
             w = self.parameters.weight if self.parameters.weights is None else \
@@ -356,10 +362,21 @@ def test_a_law_is_known_again_only_by_all_it_is_made_of():
     assert identity(law(beta=1.0)) != identity(law(beta=2.0))
     assert identity(create_law("kelvin-voigt", {}, beta=1.0)) != identity(
         create_law("kelvin-voigt", {"elastic": "linear"}, beta=1.0))
+    assert identity(law(table=(1.0,))) != identity(law(table=[1.0]))
+    assert identity(law(table={1: 2.0})) != identity(law(table={"1": 2.0}))
+    assert identity(law(hidden=1.0)) != identity(law(hidden=5.0))
+    before = identity(law())
+    monkeypatch.setattr(Weighted, "elastic", lambda self, phi: 3.0 * phi)
+    assert identity(law()) != before
+    monkeypatch.undo()
     assert identity(law(weights=np.array([2.0]))) is None
     phi = np.linspace(-0.9, 0.5, 141)
+    made, compare = [], lawkernels._check
+    monkeypatch.setattr(lawkernels, "_check", lambda *args: (made.append(1), compare(*args)))
     agreeing, other = law(weights=np.array([2.0])), law(weights=np.array([3.0]))
-    lawkernels.check(agreeing, lawkernels.kernels(agreeing), phi)
+    for _ in range(2):
+        lawkernels.check(agreeing, lawkernels.kernels(agreeing), phi)
+    assert len(made) == 2  # no identity: checked every time
     with pytest.raises(porolines.LawError, match="elastic_kernel gives"):
         lawkernels.check(other, lawkernels.kernels(other), phi)
 
@@ -373,13 +390,13 @@ def scaled_elastic(phi, params, out):
 def test_the_march_lets_other_threads_run(monkeypatch):
     """The compiled march runs without the GIL (numba's nogil): a thread
     that waits for the GIL runs at once during a call of it (this phase is
-    one call of about 20 ms), where holding it would keep the thread
-    waiting to the call's end (tests/helpers.beside)."""
+    a call or two of about 60 ms here), where holding it would keep the
+    thread waiting to the call's end (tests/helpers.beside)."""
     from porolines import dop853
 
     calls = []
     monkeypatch.setattr(dop853, "run", beside(dop853.run, calls))
-    case = dimensionless_case([{"rate": ALPHA, "duration": 60.0}], beta=5.0, cells=1600,
+    case = dimensionless_case([{"rate": ALPHA, "duration": 200.0}], beta=5.0, cells=3200,
                               output_interval=5.0, rtol=1e-6)
     assert porolines.solve(case).stats["integrator"] == "compiled"
     assert ran_during(calls), calls

@@ -636,7 +636,8 @@ def test_ida_solves_in_two_threads_at_once_as_in_turn():
     called holding the GIL (ctypes' PyDLL), which a thread in the
     factorisation never lets go: two threads' all-native solves at once
     give the outputs of one alone, bit for bit (in a process of its own,
-    which a crash would end)."""
+    which a crash would end; with IDASolve through CDLL it crashed in
+    each of 5 tries, a race, not a certainty)."""
     import subprocess
     import sys
     from pathlib import Path

@@ -1,11 +1,12 @@
 """Running independent jobs in this process, in a local process pool, or on
 a Dask distributed cluster: the one executor that studies and fits share.
 
-IDA is driven holding the GIL for a whole solve (ctypes' PyDLL: its
-linear solver, SuperLU_MT, is not safe in two threads at once), so
-parallel solves need processes, not threads (the compiled march alone
-lets the GIL go); results come back in the order of the jobs and are
-bit-identical to serial runs.
+IDA is called holding the GIL (ctypes' PyDLL: its linear solver,
+SuperLU_MT, is not safe in two threads at once; a Python callback lets
+the GIL go to another thread only while it runs Python, never inside the
+solver), so parallel solves need processes, not threads (the compiled
+march alone lets the GIL go); results come back in the order of the jobs
+and are bit-identical to serial runs.
 """
 
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait

@@ -52,7 +52,7 @@ import sys
 import numpy as np
 
 from .errors import LawError
-from .once import once
+from .once import digest, once
 
 AGREEMENT = 1e-12  # |kernel - method| / max(1, |method|)
 # each method's kernel: its number of arguments, and what they are
@@ -162,7 +162,8 @@ def check_relative(permeability, compiled, phi: np.ndarray) -> None:
         values = np.empty_like(phi)
         kernel(phi, params, values)
         _compare(permeability, "relative", values, permeability.relative(phi), phi)
-    once(permeability, ("relative", kernel, params.tobytes(), phi.tobytes()), compare)
+    once(permeability, ("relative", kernel, digest(params.tobytes()), digest(phi.tobytes())),
+         compare)
 
 
 def kernels(law) -> tuple | None:
@@ -298,8 +299,8 @@ def check(law, compiled, phi: np.ndarray) -> None:
     stops, both forms must); once for a law of the same identity
     (:mod:`porolines.once`), kernels and ``phi``."""
     phi = np.ascontiguousarray(phi, dtype=float)
-    inputs = ("kernels", *((kernel, params.tobytes()) for kernel, params in compiled),
-              phi.tobytes())
+    inputs = ("kernels", *((kernel, digest(params.tobytes())) for kernel, params in compiled),
+              digest(phi.tobytes()))
     once(law, inputs, lambda: _check(law, compiled, phi))
 
 

@@ -105,8 +105,9 @@ _PROTOTYPES = {  # library: {function: (result, arguments)}
 @functools.cache
 def _libraries() -> dict | None:
     """The SUNDIALS libraries of scikit-sundae's wheel (loaded already, as
-    ctypes' PyDLL: the GIL held through each call, since SuperLU_MT is not
-    safe in two threads at once, tests/test_solver.py), by name, their
+    ctypes' PyDLL: the GIL held through each call but while a Python
+    callback runs Python, since SuperLU_MT is not safe in two threads at
+    once, tests/test_solver.py), by name, their
     functions' prototypes set; None where one is missing or SUNDIALS is not
     version 7."""
     folder = os.path.join(os.path.dirname(os.path.dirname(sksundae.__file__)),
