@@ -369,6 +369,9 @@ def test_a_law_is_known_again_only_by_all_it_is_made_of(monkeypatch):
     monkeypatch.setattr(Weighted, "elastic", lambda self, phi: 3.0 * phi)
     assert identity(law()) != before
     monkeypatch.undo()
+    patched = law()
+    patched.elastic = lambda phi: 3.0 * phi  # set on the instance
+    assert identity(patched) != before
     assert identity(law(weights=np.array([2.0]))) is None
     phi = np.linspace(-0.9, 0.5, 141)
     made, compare = [], lawkernels._check
