@@ -651,14 +651,17 @@ def test_ida_solves_in_two_threads_at_once_as_in_turn():
 def test_a_signals_handler_that_raises_stops_an_all_native_ida_run():
     """An interrupt while IDA runs all-native: the native root function
     runs the handler (here SIGALRM's, raising KeyboardInterrupt 0.2 s in,
-    of a run of about 2 s), IDA stops, and ctypes (the PyDLL) raises the
-    handler's exception as IDASolve returns: the run ends "interrupted"."""
+    of a run of about 1.5 s whose one output is at its end), IDA stops
+    within a step, and ctypes (the PyDLL) raises the handler's exception
+    as IDASolve returns: the run ends "interrupted", before that output
+    (without the native signal check the handler would run only once IDA
+    had reached it)."""
     import signal
 
     from porolines.errors import SolverError
 
     case = dimensionless_case([dict(rate=ALPHA, duration=400.0)], beta=0.0, law_parameters={},
-                              integrator="ida", cells=1600, output_interval=200.0)
+                              integrator="ida", cells=1600, output_interval=400.0)
     porolines.solve(dimensionless_case([dict(rate=ALPHA, duration=1.0)], beta=0.0,
                                        law_parameters={}, integrator="ida", cells=1600,
                                        output_interval=1.0))  # IDA's code loaded before the alarm
@@ -674,7 +677,7 @@ def test_a_signals_handler_that_raises_stops_an_all_native_ida_run():
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, before)
-    assert caught.value.reason == "interrupted"
+    assert caught.value.reason == "interrupted" and caught.value.time < 400.0
 
 
 def test_ida_caps_the_steps_after_an_output_alike_both_ways(monkeypatch):
